@@ -1,0 +1,8 @@
+# Two Clearpath Dingo-O omnidirectional bases, each with a Kinova Gen3-lite arm (paper Sec. IV-D).
+name: dingo_gen3lite
+count: 2
+# footprint [m] (length along base x, width); yaw [rad] kept constant; margin [m] added on every side;
+# limits from Clearpath's Dingo-O controller config: 1.3 m/s, 1.0 m/s^2 in x and y.
+base: {footprint: [0.686, 0.517], yaw: 0.0, margin: 0.03, max_speed: 1.3, max_accel: 1.0}
+# reach band [m] of the arm from the base centre at grasp height; App. A: 60 samples on a 0.55 m circle.
+arm: {reach: [0.35, 0.70], sample_radius: 0.55, samples: 60}

@@ -1,0 +1,99 @@
+"""Dataset config: a family of situations (scenes x objects x tables x yaws), paper Sec. IV-A."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterator
+
+from runtime.config.objects import ObjectConfig, load_object
+from runtime.config.reader import Fields, load_yaml
+from runtime.config.resolve import resolve_name
+from runtime.config.scenes import SceneConfig, load_scene
+from runtime.config.reader import Where
+from runtime.scene.goals import nearest_room_across
+from runtime.scene.situation import Situation, make_situation, table_start_pose
+
+GOAL_RULES = ("nearest_room_across",)
+
+
+@dataclass(frozen=True, eq=False)
+class DatasetConfig:
+    """Attributes:
+        name: dataset name.
+        scenes, objects: what is combined.
+        tables: table names to start on, or None for every table of each scene.
+        yaws: start yaws per table, uniform over [-pi, pi).
+        goal: the goal rule (``nearest_room_across``).
+    """
+
+    name: str
+    scenes: tuple[SceneConfig, ...]
+    objects: tuple[ObjectConfig, ...]
+    tables: tuple[str, ...] | None
+    yaws: int
+    goal: str
+    source: Path | None = None
+
+    def start_yaws(self) -> list[float]:
+        return [-math.pi + 2.0 * math.pi * k / self.yaws for k in range(self.yaws)]
+
+    def __len__(self) -> int:
+        n_tables = sum(len(self.tables or [t.name for t in s.tables]) for s in self.scenes)
+        return n_tables * len(self.objects) * self.yaws
+
+    def situations(self) -> Iterator[Situation]:
+        """Every situation, in a fixed order: scene, object, table, yaw."""
+        where = Where(self.source, "")
+        for scene in self.scenes:
+            tables = self.tables or tuple(t.name for t in scene.tables)
+            for obj in self.objects:
+                for table in tables:
+                    for yaw in self.start_yaws():
+                        T_start = table_start_pose(scene, table, yaw, where, "tables")
+                        room = nearest_room_across(scene, T_start.translation)
+                        if room is None:
+                            raise where.error(f"scene {scene.name!r}, table {table!r}: no unoccupied room across a"
+                                              " wall", "goal")
+                        yield make_situation(scene, obj, T_start, room.center, None, start_table=table,
+                                             goal_room=room.name, where=where)
+
+
+def parse_dataset(data: dict, source: str | Path | None = None) -> DatasetConfig:
+    f = Fields(data, source)
+    f.check_keys(["name", "scenes", "objects", "tables", "yaws", "goal"])
+    scenes = tuple(load_scene(resolve_name("scenes", n, f, f"scenes[{i}]")) for i, n in enumerate(_names(f, "scenes")))
+    objects = tuple(load_object(resolve_name("objects", n, f, f"objects[{i}]"))
+                    for i, n in enumerate(_names(f, "objects")))
+    tables_raw = f.raw("tables")
+    if tables_raw == "all":
+        tables = None
+    else:
+        tables = tuple(_names(f, "tables"))
+        for scene in scenes:
+            known = [t.name for t in scene.tables]
+            for i, t in enumerate(tables):
+                if t not in known:
+                    raise f.error(f"unknown table {t!r} in scene {scene.name!r} (tables: {', '.join(known)}, or all)",
+                                  f"tables[{i}]")
+    return DatasetConfig(
+        name=f.string("name"),
+        scenes=scenes,
+        objects=objects,
+        tables=tables,
+        yaws=f.integer("yaws", minimum=1),
+        goal=f.string("goal", choices=GOAL_RULES),
+        source=Path(source) if source else None,
+    )
+
+
+def _names(f: Fields, key: str) -> list[str]:
+    value = f.raw(key)
+    if not isinstance(value, list) or not value or not all(isinstance(v, str) and v for v in value):
+        raise f.error("expected a non-empty list of names" + (" or 'all'" if key == "tables" else ""), key)
+    return value
+
+
+def load_dataset(path: str | Path) -> DatasetConfig:
+    return parse_dataset(load_yaml(path), path)

@@ -1,0 +1,95 @@
+"""Robot team config: identical omnidirectional bases with arms (Dingo-O + Kinova Gen3-lite by default)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from runtime.config.reader import Fields, load_yaml
+from runtime.geometry.convex import ConvexPolygon
+
+
+@dataclass(frozen=True)
+class BaseConfig:
+    """Mobile base.
+
+    Attributes:
+        footprint: (length along the base x axis, width) [m] of the rectangular footprint.
+        yaw: constant world yaw of every base [rad] (omnidirectional bases keep it during transport).
+        margin: clearance added around the footprint for every collision check [m].
+        max_speed: translational speed limit [m/s].
+        max_accel: translational acceleration limit [m/s^2].
+    """
+
+    footprint: tuple[float, float]
+    yaw: float
+    margin: float
+    max_speed: float
+    max_accel: float
+
+    def footprint_polygon(self, center=(0.0, 0.0), inflate: float = 0.0) -> ConvexPolygon:
+        """The footprint box at ``center`` (2,) [m], grown by ``inflate`` [m] on every side."""
+        size = (self.footprint[0] + 2 * inflate, self.footprint[1] + 2 * inflate)
+        return ConvexPolygon.box(center, size, self.yaw)
+
+    def clearance_polygon(self, center=(0.0, 0.0)) -> ConvexPolygon:
+        """The footprint grown by ``margin``: what must stay clear of obstacles."""
+        return self.footprint_polygon(center, self.margin)
+
+
+@dataclass(frozen=True)
+class ArmConfig:
+    """Arm reach around the base centre, in the horizontal plane at the grasp height.
+
+    Attributes:
+        reach: (min, max) horizontal distance [m] from base centre to end effector (paper: 0.35, 0.70).
+        sample_radius: radius [m] of the circle of candidate base positions around a grasp point (App. A: 0.55).
+        samples: candidate base positions per grasp point (App. A: 60).
+    """
+
+    reach: tuple[float, float]
+    sample_radius: float
+    samples: int
+
+
+@dataclass(frozen=True)
+class RobotsConfig:
+    name: str
+    count: int
+    base: BaseConfig
+    arm: ArmConfig
+    source: Path | None = None
+
+
+def parse_robots(data: dict, source: str | Path | None = None) -> RobotsConfig:
+    f = Fields(data, source)
+    f.check_keys(["name", "count", "base", "arm"])
+    b = f.mapping("base")
+    b.check_keys(["footprint", "yaw", "margin", "max_speed", "max_accel"])
+    base = BaseConfig(
+        footprint=b.vector("footprint", 2, positive=True, unit="m"),  # type: ignore[arg-type]
+        yaw=b.number("yaw"),
+        margin=b.number("margin", nonnegative=True, unit="m"),
+        max_speed=b.number("max_speed", positive=True, unit="m/s"),
+        max_accel=b.number("max_accel", positive=True, unit="m/s^2"),
+    )
+    a = f.mapping("arm")
+    a.check_keys(["reach", "sample_radius", "samples"])
+    reach = a.vector("reach", 2, positive=True, unit="m")
+    if reach[0] >= reach[1]:
+        raise a.error(f"needs min < max, got [{reach[0]:g}, {reach[1]:g}]", "reach")
+    radius = a.number("sample_radius", positive=True, unit="m")
+    if not reach[0] <= radius <= reach[1]:
+        raise a.error(f"{radius:g} m is outside the reach band [{reach[0]:g}, {reach[1]:g}] m", "sample_radius")
+    arm = ArmConfig(reach=reach, sample_radius=radius, samples=a.integer("samples", minimum=1))  # type: ignore[arg-type]
+    return RobotsConfig(
+        name=f.string("name"),
+        count=f.integer("count", minimum=2),
+        base=base,
+        arm=arm,
+        source=Path(source) if source else None,
+    )
+
+
+def load_robots(path: str | Path) -> RobotsConfig:
+    return parse_robots(load_yaml(path), path)

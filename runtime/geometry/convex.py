@@ -1,0 +1,122 @@
+"""Convex polygons in both vertex and half-plane form, with vectorised point and segment queries.
+
+Everything that collides in cograsp (obstacle boxes, base footprints, convex pieces of the object) is a
+:class:`ConvexPolygon`; the base configuration-space obstacles are Minkowski sums of them.
+"""
+
+from __future__ import annotations
+
+from functools import cached_property
+
+import numpy as np
+
+from runtime.errors import GeometryError
+from runtime.geometry.transforms import rotation
+
+_EPS = 1e-12
+
+
+def convex_hull(points: np.ndarray) -> np.ndarray:
+    """Counter-clockwise convex hull (k, 2) of points (n, 2), collinear points dropped (Andrew's monotone chain)."""
+    pts = np.unique(np.asarray(points, dtype=float).reshape(-1, 2), axis=0)
+    if len(pts) < 3:
+        raise GeometryError(f"convex hull needs at least 3 distinct points, got {len(pts)}")
+
+    def cross(o, a, b):
+        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
+    lower: list[np.ndarray] = []
+    for p in pts:
+        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= _EPS:
+            lower.pop()
+        lower.append(p)
+    upper: list[np.ndarray] = []
+    for p in pts[::-1]:
+        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= _EPS:
+            upper.pop()
+        upper.append(p)
+    hull = np.array(lower[:-1] + upper[:-1])
+    if len(hull) < 3:
+        raise GeometryError("convex hull of collinear points has no area")
+    return hull
+
+
+class ConvexPolygon:
+    """A convex polygon: vertices (k, 2) counter-clockwise [m], and half-planes ``A p <= b``.
+
+    Rows of ``A`` are the outward unit normals of the edges (edge i runs from vertex i to vertex i + 1).
+    """
+
+    def __init__(self, vertices: np.ndarray):
+        v = np.asarray(vertices, dtype=float).reshape(-1, 2)
+        if len(v) < 3:
+            raise GeometryError(f"a convex polygon needs at least 3 vertices, got {len(v)}")
+        self.vertices = v
+        self.vertices.flags.writeable = False
+
+    @classmethod
+    def box(cls, center, size, yaw: float = 0.0) -> "ConvexPolygon":
+        """An oriented rectangle: ``center`` (2,) [m], ``size`` (2,) full side lengths [m], ``yaw`` [rad]."""
+        hx, hy = 0.5 * float(size[0]), 0.5 * float(size[1])
+        corners = np.array([[-hx, -hy], [hx, -hy], [hx, hy], [-hx, hy]])
+        return cls(corners @ rotation(yaw).T + np.asarray(center, dtype=float))
+
+    @classmethod
+    def hull(cls, points: np.ndarray) -> "ConvexPolygon":
+        return cls(convex_hull(points))
+
+    @cached_property
+    def halfplanes(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(A (k, 2), b (k,))`` with ``A p <= b`` inside; rows of A are unit outward normals."""
+        v = self.vertices
+        edges = np.roll(v, -1, axis=0) - v
+        normals = np.stack([edges[:, 1], -edges[:, 0]], axis=1)
+        normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+        return normals, np.einsum("ij,ij->i", normals, v)
+
+    @property
+    def area(self) -> float:
+        x, y = self.vertices[:, 0], self.vertices[:, 1]
+        return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
+
+    def minkowski_sum(self, other: "ConvexPolygon") -> "ConvexPolygon":
+        """The set ``{a + b}``: this polygon grown by ``other`` (e.g. an obstacle grown by a centred footprint)."""
+        sums = self.vertices[:, None, :] + other.vertices[None, :, :]
+        return ConvexPolygon.hull(sums.reshape(-1, 2))
+
+    def signed_distance_bound(self, points: np.ndarray) -> np.ndarray:
+        """max_i (a_i p - b_i) for points (n, 2): > 0 outside, <= 0 inside (the depth inside is exact)."""
+        A, b = self.halfplanes
+        return (np.asarray(points, dtype=float).reshape(-1, 2) @ A.T - b).max(axis=1)
+
+    def contains(self, points: np.ndarray, tol: float = 0.0) -> np.ndarray:
+        """(n,) bool: points (n, 2) inside or on the boundary (grown by ``tol`` [m])."""
+        return self.signed_distance_bound(points) <= tol
+
+    def intersects_segments(self, p0: np.ndarray, p1: np.ndarray) -> np.ndarray:
+        """(n,) bool: whether segments ``p0[i] -> p1[i]`` (n, 2) touch the polygon (closed sets)."""
+        A, b = self.halfplanes
+        p0 = np.asarray(p0, dtype=float).reshape(-1, 2)
+        d = np.asarray(p1, dtype=float).reshape(-1, 2) - p0
+        num = b[None, :] - p0 @ A.T  # need t * den <= num for every half-plane
+        den = d @ A.T
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = num / den
+        entering = den < -_EPS
+        leaving = den > _EPS
+        parallel_out = (~entering & ~leaving) & (num < -1e-12)
+        t_lo = np.max(np.where(entering, t, 0.0), axis=1, initial=0.0)
+        t_hi = np.min(np.where(leaving, t, 1.0), axis=1, initial=1.0)
+        return (t_lo <= t_hi) & ~parallel_out.any(axis=1)
+
+    def intersects(self, other: "ConvexPolygon", tol: float = 0.0) -> bool:
+        """Separating-axis test between two convex polygons; touching counts as intersecting."""
+        for poly_a, poly_b in ((self, other), (other, self)):
+            A, b = poly_a.halfplanes
+            # other's vertices all beyond one of this polygon's edges -> separated
+            if np.any((poly_b.vertices @ A.T - b).min(axis=0) > tol):
+                return False
+        return True
+
+    def __repr__(self) -> str:
+        return f"ConvexPolygon({len(self.vertices)} vertices, area={self.area:.4f} m^2)"
