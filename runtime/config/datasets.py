@@ -3,15 +3,14 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterator
 
 from runtime.config.objects import ObjectConfig, load_object
-from runtime.config.reader import Fields, load_yaml
+from runtime.config.reader import Fields, Where, load_yaml
 from runtime.config.resolve import resolve_name
 from runtime.config.scenes import SceneConfig, load_scene
-from runtime.config.reader import Where
 from runtime.scene.goals import nearest_room_across
 from runtime.scene.situation import Situation, make_situation, table_start_pose
 
@@ -54,8 +53,9 @@ class DatasetConfig:
                         T_start = table_start_pose(scene, table, yaw, where, "tables")
                         room = nearest_room_across(scene, T_start.translation)
                         if room is None:
-                            raise where.error(f"scene {scene.name!r}, table {table!r}: no unoccupied room across a"
-                                              " wall", "goal")
+                            same = ", ".join(r.name for r in scene.rooms if not r.occupied) or "none"
+                            raise where.error(f"scene {scene.name!r}, table {table!r}: no unoccupied room lies across"
+                                              f" a passage (same area: {same})", "goal")
                         yield make_situation(scene, obj, T_start, room.center, None, start_table=table,
                                              goal_room=room.name, where=where)
 

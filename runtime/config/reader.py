@@ -9,8 +9,9 @@ from __future__ import annotations
 import math
 import os
 import tempfile
+from collections.abc import Iterable
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any
 
 import yaml
 
@@ -78,7 +79,7 @@ class Where:
             return f"{self.path}[{key}]"
         return f"{self.path}.{key}" if self.path else key
 
-    def child(self, key: str | int) -> "Where":
+    def child(self, key: str | int) -> Where:
         return Where(self.source, self.field(key))
 
     def error(self, message: str, key: str | int | None = None) -> ConfigError:
@@ -175,10 +176,10 @@ class Fields(Where):
         at = self.child(key)
         return tuple(_vector(p, 2, at, i) for i, p in enumerate(value))  # type: ignore[return-value]
 
-    def mapping(self, key: str) -> "Fields":
+    def mapping(self, key: str) -> Fields:
         return Fields(self.raw(key), self.source, self.field(key))
 
-    def items(self, key: str, *, min_count: int = 0) -> list["Fields"]:
+    def items(self, key: str, *, min_count: int = 0) -> list[Fields]:
         """A list of mappings."""
         value = self.raw(key)
         if not isinstance(value, list):

@@ -48,7 +48,7 @@ def parse_task(data: dict, source: str | Path | None = None) -> TaskConfig:
         if goal_room == "nearest_across":
             room = nearest_room_across(scene, T_start.translation)
             if room is None:
-                raise goal.error("no unoccupied room across a wall from the start", "room")
+                raise goal.error("no unoccupied room lies across a passage from the start", "room")
         else:
             try:
                 room = scene.room(goal_room)

@@ -55,14 +55,14 @@ class ConvexPolygon:
         self.vertices.flags.writeable = False
 
     @classmethod
-    def box(cls, center, size, yaw: float = 0.0) -> "ConvexPolygon":
+    def box(cls, center, size, yaw: float = 0.0) -> ConvexPolygon:
         """An oriented rectangle: ``center`` (2,) [m], ``size`` (2,) full side lengths [m], ``yaw`` [rad]."""
         hx, hy = 0.5 * float(size[0]), 0.5 * float(size[1])
         corners = np.array([[-hx, -hy], [hx, -hy], [hx, hy], [-hx, hy]])
         return cls(corners @ rotation(yaw).T + np.asarray(center, dtype=float))
 
     @classmethod
-    def hull(cls, points: np.ndarray) -> "ConvexPolygon":
+    def hull(cls, points: np.ndarray) -> ConvexPolygon:
         return cls(convex_hull(points))
 
     @cached_property
@@ -79,7 +79,7 @@ class ConvexPolygon:
         x, y = self.vertices[:, 0], self.vertices[:, 1]
         return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
 
-    def minkowski_sum(self, other: "ConvexPolygon") -> "ConvexPolygon":
+    def minkowski_sum(self, other: ConvexPolygon) -> ConvexPolygon:
         """The set ``{a + b}``: this polygon grown by ``other`` (e.g. an obstacle grown by a centred footprint)."""
         sums = self.vertices[:, None, :] + other.vertices[None, :, :]
         return ConvexPolygon.hull(sums.reshape(-1, 2))
@@ -109,7 +109,7 @@ class ConvexPolygon:
         t_hi = np.min(np.where(leaving, t, 1.0), axis=1, initial=1.0)
         return (t_lo <= t_hi) & ~parallel_out.any(axis=1)
 
-    def intersects(self, other: "ConvexPolygon", tol: float = 0.0) -> bool:
+    def intersects(self, other: ConvexPolygon, tol: float = 0.0) -> bool:
         """Separating-axis test between two convex polygons; touching counts as intersecting."""
         for poly_a, poly_b in ((self, other), (other, self)):
             A, b = poly_a.halfplanes

@@ -43,7 +43,7 @@ class Pose2(NamedTuple):
         p_world = np.asarray(p_world, dtype=float)
         return (p_world - self.translation) @ rotation(self.yaw)
 
-    def compose(self, T_body_other: "Pose2") -> "Pose2":
+    def compose(self, T_body_other: Pose2) -> Pose2:
         """``T_world_other = T_world_body * T_body_other``."""
         p = self.apply(np.array([T_body_other.x, T_body_other.y]))
         return Pose2(float(p[0]), float(p[1]), float(wrap_angle(self.yaw + T_body_other.yaw)))

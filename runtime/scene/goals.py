@@ -80,7 +80,7 @@ def nearest_room_across(scene: SceneConfig, p_world_start: np.ndarray) -> Room |
     return rooms[0] if rooms else None
 
 
-_LABELS: "weakref.WeakKeyDictionary[SceneConfig, tuple[np.ndarray, object]]" = weakref.WeakKeyDictionary()
+_LABELS: weakref.WeakKeyDictionary[SceneConfig, tuple[np.ndarray, object]] = weakref.WeakKeyDictionary()
 
 
 def _cached_labels(scene: SceneConfig):

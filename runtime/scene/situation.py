@@ -13,7 +13,7 @@ import numpy as np
 from runtime.config.objects import ObjectConfig
 from runtime.config.reader import Where
 from runtime.config.robots import RobotsConfig
-from runtime.config.scenes import Room, SceneConfig
+from runtime.config.scenes import SceneConfig
 from runtime.geometry.transforms import Pose2
 from runtime.scene.world import SceneGeometry, scene_geometry
 
@@ -100,7 +100,7 @@ def make_situation(
             f" is in collision: object {obj.name!r} hits {', '.join(hits)}",
             "start",
         )
-    yaws = [goal_yaw] if goal_yaw is not None else list(np.linspace(-math.pi, math.pi, GOAL_YAW_SAMPLES, endpoint=False))
+    yaws = [goal_yaw] if goal_yaw is not None else np.linspace(-math.pi, math.pi, GOAL_YAW_SAMPLES, endpoint=False)
     goal_hits = [geom.object_collisions(obj, Pose2(p_world_goal[0], p_world_goal[1], float(y))) for y in yaws]
     if all(goal_hits):
         at = f"yaw {goal_yaw:.3f}" if goal_yaw is not None else f"every one of {GOAL_YAW_SAMPLES} yaws"

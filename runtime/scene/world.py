@@ -79,7 +79,7 @@ def object_pieces_in_world(obj: ObjectConfig, T_world_object: Pose2) -> list[Con
     return [ConvexPolygon(T_world_object.apply(p.vertices)) for p in obj.convex_pieces]
 
 
-_GEOMETRY: "weakref.WeakKeyDictionary[SceneConfig, SceneGeometry]" = weakref.WeakKeyDictionary()
+_GEOMETRY: weakref.WeakKeyDictionary[SceneConfig, SceneGeometry] = weakref.WeakKeyDictionary()
 
 
 def scene_geometry(scene: SceneConfig) -> SceneGeometry:

@@ -1,0 +1,38 @@
+# Two entry points for a fresh machine; both create and fill .venv themselves.
+#   make demo   the best end-to-end path that exists (now: default task -> grasp candidates -> picture)
+#   make test   the default test suite
+PYTHON ?= python3
+VENV ?= .venv
+BIN := $(VENV)/bin
+EXTRAS ?= runtime,sim,dev
+OUT ?= out/demo
+
+.PHONY: venv demo test test-all lint figures clean
+
+$(BIN)/.installed-$(subst ,,$(EXTRAS)): pyproject.toml
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e ".[$(EXTRAS)]"
+	touch $@
+
+venv: $(BIN)/.installed-$(subst ,,$(EXTRAS))
+
+demo: venv
+	$(BIN)/cograsp candidates configs/tasks/default.yaml --out $(OUT)/candidates.npz
+	$(BIN)/cograsp scene show configs/tasks/default.yaml --out $(OUT)/scene.png
+
+test: venv
+	$(BIN)/python -m pytest -q -m "not slow"
+
+test-all: venv
+	$(BIN)/python -m pytest -q
+
+lint: venv
+	$(BIN)/ruff check runtime drivers export sim_twin learning tests bench
+
+# the pictures in docs/scenes.md
+figures: venv
+	$(BIN)/python docs/make_scene_figures.py
+
+clean:
+	rm -rf $(VENV) out .pytest_cache
