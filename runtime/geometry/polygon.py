@@ -165,7 +165,18 @@ def convex_decomposition(vertices: np.ndarray) -> list[ConvexPolygon]:
         raise GeometryError("convex decomposition needs counter-clockwise vertices with positive area")
     if is_convex(v):
         return [ConvexPolygon(v)]
-    pieces: list[list[int]] = [list(t) for t in triangulate(v)]
+    # Ear clipping's result depends on where it starts; try every start and keep the fewest pieces.
+    best: list[np.ndarray] | None = None
+    for shift in range(len(v)):
+        rolled = np.roll(v, -shift, axis=0)
+        pieces = _merge_triangles(rolled, [list(t) for t in triangulate(rolled)])
+        if best is None or len(pieces) < len(best):
+            best = [rolled[p] for p in pieces]
+    return [ConvexPolygon(_drop_collinear(p)) for p in best]
+
+
+def _merge_triangles(v: np.ndarray, pieces: list[list[int]]) -> list[list[int]]:
+    """Greedily merge neighbouring pieces across shared diagonals while the union stays convex."""
     merged = True
     while merged:
         merged = False
@@ -179,7 +190,7 @@ def convex_decomposition(vertices: np.ndarray) -> list[ConvexPolygon]:
                     break
             if merged:
                 break
-    return [ConvexPolygon(_drop_collinear(v[p])) for p in pieces]
+    return pieces
 
 
 def _merge_across_edge(p: list[int], q: list[int]) -> list[int] | None:
