@@ -1,0 +1,85 @@
+"""The cograsp command: subcommands write what they say, and bad input exits with a clear message."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from runtime.cli.main import main
+from runtime.config.tasks import load_task
+from runtime.grasping.candidates import sample_grasp_candidates
+
+ROOT = Path(__file__).resolve().parents[1]
+DEFAULT_TASK = ROOT / "configs/tasks/default.yaml"
+
+
+def test_candidates_npz_matches_library(tmp_path: Path, capsys):
+    out = tmp_path / "sub/cands.npz"
+    assert main(["candidates", str(DEFAULT_TASK), "--out", str(out)]) == 0
+    with np.load(out) as z:
+        expected = sample_grasp_candidates(load_task(DEFAULT_TASK).situation)
+        np.testing.assert_array_equal(z["configs"], expected.configs)
+        np.testing.assert_array_equal(z["grasp_index"], expected.grasp_index)
+        meta = json.loads(str(z["meta"]))
+    assert meta["situation"] == "lab/lab_bar/table_1/yaw+0.500"
+    assert f"m = {expected.m}" in capsys.readouterr().out
+    assert not list(out.parent.glob(".*.tmp")), "no temporary file left behind"
+
+
+def test_scene_show_writes_png(tmp_path: Path):
+    out = tmp_path / "scene.png"
+    assert main(["scene", "show", str(DEFAULT_TASK), "--out", str(out)]) == 0
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    scene_out = tmp_path / "lab.png"
+    assert main(["scene", "show", str(ROOT / "configs/scenes/lab.yaml"), "--objects", "lab_bar", "--out",
+                 str(scene_out)]) == 0
+    assert scene_out.stat().st_size > 10_000
+
+
+def test_dataset_summary(capsys):
+    assert main(["candidates", str(ROOT / "configs/datasets/lab.yaml")]) == 0
+    out = capsys.readouterr().out
+    assert "dataset lab: 96 situations" in out and "lab_l_panel" in out
+
+
+def test_bad_input_exits_2_with_message(tmp_path: Path, capsys):
+    task = tmp_path / "tasks/t.yaml"
+    task.parent.mkdir()
+    task.write_text("scene: lab\nobject: sofa\nstart: {table: table_1, yaw: 0}\ngoal: {room: room_a}\n")
+    assert main(["candidates", str(task)]) == 2
+    err = capsys.readouterr().err
+    assert f"cograsp candidates: error: {task}: object: unknown object 'sofa' (available: " in err
+
+
+def test_console_script_help():
+    exe = Path(sys.executable).parent / "cograsp"
+    if not exe.exists():
+        pytest.skip("console script not installed (run through make test)")
+    out = subprocess.run([str(exe), "--help"], capture_output=True, text=True, check=True).stdout
+    assert "scene" in out and "candidates" in out
+
+
+def test_runtime_imports_without_torch(tmp_path: Path):
+    """runtime/ must never import torch: import every runtime module with torch made unimportable."""
+    code = """
+import importlib, pkgutil, sys
+class NoTorch:
+    def find_spec(self, name, path=None, target=None):
+        if name == "torch" or name.startswith("torch."):
+            raise ImportError("torch is forbidden in runtime/")
+sys.meta_path.insert(0, NoTorch())
+import runtime
+for m in pkgutil.walk_packages(runtime.__path__, "runtime."):
+    importlib.import_module(m.name)
+from runtime.config.tasks import load_task
+from runtime.grasping.candidates import sample_grasp_candidates
+print(sample_grasp_candidates(load_task(sys.argv[1]).situation).m)
+"""
+    out = subprocess.run([sys.executable, "-c", code, str(DEFAULT_TASK)], capture_output=True, text=True, cwd=ROOT)
+    assert out.returncode == 0, out.stderr
+    assert int(out.stdout.strip()) > 0
