@@ -118,5 +118,54 @@ class ConvexPolygon:
                 return False
         return True
 
+    def distance(self, other: "ConvexPolygon") -> float:
+        """Euclidean distance [m] between two convex polygons; 0 when they touch or overlap."""
+        if self.intersects(other):
+            return 0.0
+        return min(_points_to_edges(self.vertices, other.vertices).min(),
+                   _points_to_edges(other.vertices, self.vertices).min())
+
     def __repr__(self) -> str:
         return f"ConvexPolygon({len(self.vertices)} vertices, area={self.area:.4f} m^2)"
+
+
+def _points_to_edges(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
+    """(n,) distance from each point (n, 2) to the closest edge of a closed polygon (k, 2)."""
+    a = polygon[None, :, :]
+    ab = (np.roll(polygon, -1, axis=0) - polygon)[None, :, :]
+    ap = points[:, None, :] - a
+    t = np.clip(np.sum(ap * ab, axis=2) / np.maximum(np.sum(ab * ab, axis=2), _EPS), 0.0, 1.0)
+    return np.linalg.norm(ap - t[..., None] * ab, axis=2).min(axis=1)
+
+
+def _edge_normals(v: np.ndarray) -> np.ndarray:
+    """Outward normals (..., k, 2) of counter-clockwise polygons (..., k, 2)."""
+    e = np.roll(v, -1, axis=-2) - v
+    return np.stack([e[..., 1], -e[..., 0]], axis=-1)
+
+
+def batch_distances(polygons: np.ndarray, other: np.ndarray) -> np.ndarray:
+    """(n,) distance [m] between each convex polygon of ``polygons`` (n, a, 2) and the convex ``other`` (b, 2);
+    0 where they touch or overlap. Vertices counter-clockwise."""
+    P = np.asarray(polygons, dtype=float)
+    Q = np.asarray(other, dtype=float)
+    n = len(P)
+    # separating-axis test on every edge normal of both polygons
+    axes = np.concatenate([_edge_normals(P), np.broadcast_to(_edge_normals(Q), (n,) + Q.shape)], axis=1)
+    proj_p = np.einsum("nkd,nad->nka", axes, P)
+    proj_q = np.einsum("nkd,bd->nkb", axes, Q)
+    gap = np.maximum(proj_q.min(axis=2) - proj_p.max(axis=2), proj_p.min(axis=2) - proj_q.max(axis=2))
+    separated = (gap > 0).any(axis=1)
+    # disjoint convex polygons: the distance is reached at a vertex of one and an edge of the other
+    d_pq = _batch_points_to_edges(P, np.broadcast_to(Q, (n,) + Q.shape))
+    d_qp = _batch_points_to_edges(np.broadcast_to(Q, (n,) + Q.shape), P)
+    return np.where(separated, np.minimum(d_pq, d_qp), 0.0)
+
+
+def _batch_points_to_edges(points: np.ndarray, polygons: np.ndarray) -> np.ndarray:
+    """(n,) min distance from the points (n, a, 2) to the edges of polygons (n, b, 2)."""
+    a = polygons[:, None, :, :]
+    ab = (np.roll(polygons, -1, axis=1) - polygons)[:, None, :, :]
+    ap = points[:, :, None, :] - a
+    t = np.clip(np.sum(ap * ab, axis=3) / np.maximum(np.sum(ab * ab, axis=3), _EPS), 0.0, 1.0)
+    return np.linalg.norm(ap - t[..., None] * ab, axis=3).min(axis=(1, 2))

@@ -1,0 +1,80 @@
+"""Distance rasters for sound, cheap checks: how far a base is from free space, how deep a point is in a wall.
+
+Both come from a Euclidean distance transform on a fine raster. A lookup at a query point can be off by at most
+``error`` = one cell diagonal (half a diagonal from the query to its cell centre, half a diagonal from a cell
+centre to the set it stands for), so ``value - error`` is a lower bound of the true distance: checks that reject
+only when that lower bound exceeds a threshold are sound.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.ndimage import distance_transform_edt
+
+from runtime.config.scenes import SceneConfig
+from runtime.scene.world import scene_geometry
+
+FIELD_RESOLUTION = 0.025  # [m]
+OUTSIDE_PAD = 1.0          # [m] the wall field extends this far beyond the map (outside the map is wall)
+
+
+@dataclass(frozen=True, eq=False)
+class DistanceField:
+    """values (ny, nx) [m] on cells of ``resolution`` from ``origin``; lookups outside the grid give ``outside``."""
+
+    values: np.ndarray
+    origin: np.ndarray
+    resolution: float
+    outside: float
+
+    @property
+    def error(self) -> float:
+        """Bound on |lookup - true distance| [m]."""
+        return self.resolution * math.sqrt(2.0)
+
+    def lookup(self, points: np.ndarray) -> np.ndarray:
+        """(...) values at points (..., 2) [m] (nearest cell)."""
+        p = np.asarray(points, dtype=float)
+        col = np.floor((p[..., 0] - self.origin[0]) / self.resolution).astype(np.int64)
+        row = np.floor((p[..., 1] - self.origin[1]) / self.resolution).astype(np.int64)
+        ny, nx = self.values.shape
+        inside = (row >= 0) & (row < ny) & (col >= 0) & (col < nx)
+        out = np.full(p.shape[:-1], self.outside)
+        out[inside] = self.values[row[inside], col[inside]]
+        return out
+
+
+def _grid(lower: np.ndarray, upper: np.ndarray, res: float) -> tuple[np.ndarray, np.ndarray]:
+    nx = int(math.ceil((upper[0] - lower[0]) / res))
+    ny = int(math.ceil((upper[1] - lower[1]) / res))
+    xs = lower[0] + (np.arange(nx) + 0.5) * res
+    ys = lower[1] + (np.arange(ny) + 0.5) * res
+    gx, gy = np.meshgrid(xs, ys)
+    return np.stack([gx, gy], axis=-1), np.array(lower, dtype=float)
+
+
+def base_free_distance(scene: SceneConfig, resolution: float = FIELD_RESOLUTION) -> DistanceField:
+    """Distance [m] from a point to the nearest base centre whose footprint (with margin) is free."""
+    centers, origin = _grid(scene.lower, scene.upper, resolution)
+    free = scene_geometry(scene).base_free(centers.reshape(-1, 2)).reshape(centers.shape[:2])
+    if not free.any():
+        return DistanceField(np.full(free.shape, np.inf), origin, resolution, np.inf)
+    values = distance_transform_edt(~free) * resolution
+    return DistanceField(values, origin, resolution, outside=np.inf)
+
+
+def wall_depth(scene: SceneConfig, height: float, resolution: float = FIELD_RESOLUTION) -> DistanceField:
+    """Depth [m] of a point inside the obstacles taller than ``height`` or outside the map (0 in free space)."""
+    lower = scene.lower - OUTSIDE_PAD
+    upper = scene.upper + OUTSIDE_PAD
+    centers, origin = _grid(lower, upper, resolution)
+    flat = centers.reshape(-1, 2)
+    wall = np.any((flat < scene.lower) | (flat > scene.upper), axis=1)
+    for o in scene.obstacles_taller_than(height):
+        wall |= o.polygon.contains(flat)
+    wall = wall.reshape(centers.shape[:2])
+    values = distance_transform_edt(wall) * resolution
+    return DistanceField(values, origin, resolution, outside=np.inf)

@@ -1,0 +1,133 @@
+"""The geometry of one grasp pair: where each robot holds the object and how far it may drift (App. B, 6b-6d).
+
+Configuration q (7,) = (x_r1, y_r1, x_r2, y_r2, x_o, y_o, theta_o) [m, m, m, m, m, m, rad]: both base centres and
+the object pose, world frame. The bases keep their world yaw while the object turns, so seen from the object a
+base footprint turns by the object's yaw change; the formation radius r_i (6d) is the footprint's clearance from
+the object over the relative yaws the pair may use, so a base anywhere within r_i of its nominal place is clear of
+the object.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from runtime.geometry.convex import batch_distances
+from runtime.geometry.transforms import rotation
+from runtime.grasping.candidates import GraspCandidates
+from runtime.scene.situation import Situation
+
+Q_DIM = 7
+ROBOT_SLICES = (slice(0, 2), slice(2, 4))
+OBJECT_XY = slice(4, 6)
+OBJECT_YAW = 6
+
+MIN_FORMATION_RADIUS = 0.02  # [m] a base needs at least this much room around its nominal place
+MAX_FORMATION_RADIUS = 0.30  # [m] keeps the bases near their formation (the paper's intent for 6d)
+RELATIVE_YAW_SAMPLES = 72    # relative yaws at which the footprint-object clearance is tabulated
+SEPARATION_POWER = 8         # base-base separation as a smooth superellipse outside the two footprints
+
+
+class PairFormation(NamedTuple):
+    """Attributes:
+        i, j: candidate rows of robot 1 and robot 2.
+        p_object_grasp: (2, 2) grasp point of each robot, object frame [m] (x_g bar of 6b, 6c).
+        p_object_base: (2, 2) nominal base centre of each robot, object frame [m] (x_r bar of 6d).
+        formation_radius: (2,) r_collision of each robot [m] (6d).
+        max_yaw_change: bound on |theta_o(t) - theta_o(0)| [rad] for which the formation radii hold.
+        q0: (7,) start configuration.
+        base_box: (2,) footprint plus margins of one base [m]: two bases overlap iff |dx| < L and |dy| < W.
+        reach: (r_min, r_max) [m] (6b, 6c).
+    """
+
+    i: int
+    j: int
+    p_object_grasp: np.ndarray
+    p_object_base: np.ndarray
+    formation_radius: np.ndarray
+    max_yaw_change: float
+    q0: np.ndarray
+    base_box: np.ndarray
+    reach: tuple[float, float]
+
+
+class StartCheck(NamedTuple):
+    ok: bool
+    reason: str
+    detail: str
+
+
+def footprint_clearance(situation: Situation, p_object_base: np.ndarray, relative_yaws: np.ndarray) -> np.ndarray:
+    """(k,) clearance [m] between the object and a base (footprint + margin) at ``p_object_base`` (2,) in the
+    object frame when the object has turned by ``relative_yaws`` (k,) [rad] since the start."""
+    base = situation.robots.base
+    yaw0 = situation.T_world_object_start.yaw
+    half = 0.5 * np.array(base.footprint) + base.margin
+    corners = np.array([[-half[0], -half[1]], [half[0], -half[1]], [half[0], half[1]], [-half[0], half[1]]])
+    # footprint yaw in the object frame = base yaw - object yaw
+    c, s = np.cos(base.yaw - (yaw0 + relative_yaws)), np.sin(base.yaw - (yaw0 + relative_yaws))
+    R = np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)  # (k, 2, 2)
+    footprints = np.einsum("kij,aj->kai", R, corners) + p_object_base
+    return np.min([batch_distances(footprints, piece.vertices) for piece in situation.object.convex_pieces], axis=0)
+
+
+def formation_radius(clearance: np.ndarray, relative_yaws: np.ndarray) -> tuple[float, float]:
+    """(r, max_yaw_change): the largest yaw window around 0 in which the clearance stays above
+    ``MIN_FORMATION_RADIUS``, and the smallest clearance in it (capped at ``MAX_FORMATION_RADIUS``)."""
+    order = np.argsort(np.abs(relative_yaws), kind="stable")
+    window_min = np.inf
+    max_yaw = 0.0
+    for k in order:
+        if clearance[k] < MIN_FORMATION_RADIUS:
+            break
+        window_min = min(window_min, clearance[k])
+        max_yaw = abs(relative_yaws[k])
+    else:
+        max_yaw = np.pi
+    if not np.isfinite(window_min):
+        return float(clearance[order[0]]), 0.0
+    return float(min(window_min, MAX_FORMATION_RADIUS)), float(max_yaw)
+
+
+def pair_formation(situation: Situation, candidates: GraspCandidates, i: int, j: int) -> PairFormation:
+    """The formation of candidates ``i`` (robot 1) and ``j`` (robot 2) at the start pose."""
+    T0 = situation.T_world_object_start
+    rows = candidates.configs[[i, j]]
+    p_grasp = situation.object.grasp_points[candidates.grasp_index[[i, j]]]
+    p_base = T0.inverse_apply(rows[:, :2])
+    yaws = np.linspace(-np.pi, np.pi, RELATIVE_YAW_SAMPLES, endpoint=False)
+    radii, windows = [], []
+    for k in range(2):
+        r, w = formation_radius(footprint_clearance(situation, p_base[k], yaws), yaws)
+        radii.append(r)
+        windows.append(w)
+    base = situation.robots.base
+    q0 = np.concatenate([rows[0, :2], rows[1, :2], [T0.x, T0.y, T0.yaw]])
+    return PairFormation(
+        i=int(i), j=int(j), p_object_grasp=p_grasp, p_object_base=p_base, formation_radius=np.array(radii),
+        max_yaw_change=float(min(windows)), q0=q0,
+        base_box=np.array(base.footprint) + 2 * base.margin, reach=situation.robots.arm.reach,
+    )
+
+
+def separation_measure(dx: np.ndarray, dy: np.ndarray, base_box: np.ndarray) -> np.ndarray:
+    """(|dx|/L)^p + (|dy|/W)^p: at least 2 keeps the two grown footprints apart (sound: it implies
+    max(|dx|/L, |dy|/W) >= 1)."""
+    return (dx / base_box[0]) ** SEPARATION_POWER + (dy / base_box[1]) ** SEPARATION_POWER
+
+
+def check_start(situation: Situation, candidates: GraspCandidates, i: int, j: int) -> StartCheck:
+    """Reasons that reject a pair at once, before any search."""
+    if candidates.grasp_index[i] == candidates.grasp_index[j]:
+        return StartCheck(False, "same_grasp_point", f"both robots on grasp point {candidates.grasp_index[i]}")
+    base = situation.robots.base
+    d = candidates.configs[j, :2] - candidates.configs[i, :2]
+    box = np.array(base.footprint) + 2 * base.margin
+    if abs(d[0]) < box[0] and abs(d[1]) < box[1]:
+        return StartCheck(False, "bases_overlap", f"base centres {abs(d[0]):.3f}, {abs(d[1]):.3f} m apart"
+                          f" (footprints with margin need {box[0]:.3f} or {box[1]:.3f})")
+    if separation_measure(d[0], d[1], box) < 2.0:
+        return StartCheck(False, "bases_too_close", "bases clear of each other but closer than the planner's"
+                          " smooth separation bound")
+    return StartCheck(True, "", "")

@@ -1,0 +1,265 @@
+"""A sound, cheap necessary condition for a grasp pair: can the formation reach the goal at all?
+
+The formation's state is the object pose (x, y, yaw); the bases follow it within their formation radii (6d). We
+grid that space (``CELL_XY`` x ``CELL_YAW`` cells, yaw measured from the start yaw) and mark a cell *possible*
+unless every pose in it is certainly infeasible:
+
+* the object: some point of it lies deeper inside a wall (or outside the map) than any pose of the cell can move
+  that point;
+* a robot: its nominal place (``x_o + R(yaw) p_object_base``) is farther from the bases' free space than its
+  formation radius plus the cell's motion of that place.
+
+Both tests use distance fields with their lookup error subtracted, so a feasible trajectory's object path runs
+through possible cells only, and consecutive cells along it touch (26-neighbourhood). No such chain of possible
+cells from the start cell to a goal cell therefore proves the pair infeasible; the chain, when there is one, is the
+NLP's warm start. Yaw wraps around only when the pair may turn the object by a full turn.
+"""
+
+from __future__ import annotations
+
+import math
+from functools import cached_property
+from typing import NamedTuple
+
+import numpy as np
+from scipy.ndimage import label
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from runtime.geometry.polygon import points_in_polygon
+from runtime.planning.fields import DistanceField, base_free_distance, wall_depth
+from runtime.planning.formation import PairFormation
+from runtime.scene.situation import Situation
+
+CELL_XY = 0.1                   # [m]
+CELL_YAW = math.radians(10.0)   # [rad]
+OBJECT_SAMPLE_SPACING = 0.04    # [m] spacing of the object points tested against the walls
+_NEIGHBOURS = np.ones((3, 3, 3), dtype=bool)
+
+
+class PrefilterResult(NamedTuple):
+    """Attributes:
+        possible: False only if no trajectory can exist.
+        reason: why not (``no_corridor``, ``goal_yaw_outside_window``), "" if possible.
+        detail: a sentence for people.
+        warm_path: (n, 7) configurations along a chain of possible cells from start to goal, when possible.
+    """
+
+    possible: bool
+    reason: str
+    detail: str
+    warm_path: np.ndarray | None
+
+
+def object_sample_points(situation: Situation, spacing: float = OBJECT_SAMPLE_SPACING) -> np.ndarray:
+    """(k, 2) points of the object (object frame): its boundary every ``spacing`` and an interior grid."""
+    poly = situation.object.polygon
+    pts = []
+    for a, b in zip(poly, np.roll(poly, -1, axis=0)):
+        n = max(1, int(math.ceil(np.linalg.norm(b - a) / spacing)))
+        t = np.arange(n)[:, None] / n
+        pts.append(a + t * (b - a))
+    lo, hi = poly.min(axis=0), poly.max(axis=0)
+    g = np.stack(np.meshgrid(np.arange(lo[0], hi[0], 2.5 * spacing), np.arange(lo[1], hi[1], 2.5 * spacing)),
+                 -1).reshape(-1, 2)
+    pts.append(g[points_in_polygon(poly, g)])
+    return np.concatenate(pts)
+
+
+class FormationGrid:
+    """The per-situation part of the prefilter: cells, and which cells the object alone rules out."""
+
+    def __init__(self, situation: Situation):
+        self.situation = situation
+        sc = situation.scene
+        self.nx = int(math.ceil((sc.upper[0] - sc.lower[0]) / CELL_XY))
+        self.ny = int(math.ceil((sc.upper[1] - sc.lower[1]) / CELL_XY))
+        xs = sc.lower[0] + (np.arange(self.nx) + 0.5) * CELL_XY
+        ys = sc.lower[1] + (np.arange(self.ny) + 0.5) * CELL_XY
+        gx, gy = np.meshgrid(xs, ys)
+        self.centers = np.stack([gx, gy], axis=-1)  # (ny, nx, 2)
+        self.n_half = int(round(math.pi / CELL_YAW))  # layers l = -n_half .. n_half - 1 cover a full turn
+        self.yaw0 = situation.T_world_object_start.yaw
+        self.cell_reach = CELL_XY / math.sqrt(2.0)  # [m] farthest a cell centre is from a point of its cell
+
+    @cached_property
+    def base_field(self) -> DistanceField:
+        return base_free_distance(self.situation.scene)
+
+    @cached_property
+    def wall_field(self) -> DistanceField:
+        return wall_depth(self.situation.scene, self.situation.object.underside_height)
+
+    def layer_yaws(self) -> np.ndarray:
+        """(L,) absolute yaw [rad] of every layer (a full turn)."""
+        return self.yaw0 + np.arange(-self.n_half, self.n_half) * CELL_YAW
+
+    @cached_property
+    def object_possible(self) -> np.ndarray:
+        """(L, ny, nx) bool over a full turn: False where the object certainly hits a wall."""
+        pts = object_sample_points(self.situation)
+        rho = np.linalg.norm(pts, axis=1)
+        # a point moves at most this far between the cell centre pose and any pose in the cell
+        slack = self.cell_reach + rho * (CELL_YAW / 2) + self.wall_field.error
+        out = np.empty((2 * self.n_half, self.ny, self.nx), dtype=bool)
+        centers = self.centers.reshape(-1, 1, 2)
+        for k, yaw in enumerate(self.layer_yaws()):
+            c, s = math.cos(yaw), math.sin(yaw)
+            offsets = pts @ np.array([[c, s], [-s, c]])
+            depth = self.wall_field.lookup(centers + offsets[None, :, :])
+            out[k] = ~np.any(depth > slack[None, :], axis=1).reshape(self.ny, self.nx)
+        return out
+
+    def cell_of(self, x: float, y: float) -> tuple[int, int]:
+        sc = self.situation.scene
+        col = min(self.nx - 1, max(0, int((x - sc.lower[0]) // CELL_XY)))
+        row = min(self.ny - 1, max(0, int((y - sc.lower[1]) // CELL_XY)))
+        return row, col
+
+    def robot_possible(self, formation: PairFormation, robot: int, layers: np.ndarray) -> np.ndarray:
+        """(len(layers), ny, nx) bool: False where robot ``robot``'s nominal place is certainly too far from free
+        base space."""
+        p_b = formation.p_object_base[robot]
+        slack = (formation.formation_radius[robot] + self.cell_reach + np.linalg.norm(p_b) * (CELL_YAW / 2)
+                 + self.base_field.error)
+        yaws = self.yaw0 + layers * CELL_YAW
+        offsets = np.stack([np.cos(yaws) * p_b[0] - np.sin(yaws) * p_b[1],
+                            np.sin(yaws) * p_b[0] + np.cos(yaws) * p_b[1]], axis=-1)
+        nominal = self.centers[None, :, :, :] + offsets[:, None, None, :]
+        return self.base_field.lookup(nominal) <= slack
+
+    def check(self, formation: PairFormation, want_path: bool = True) -> PrefilterResult:
+        """The prefilter for one pair (see the module docstring)."""
+        situation = self.situation
+        window = formation.max_yaw_change
+        full_turn = window >= math.pi - 1e-9
+        n = self.n_half if full_turn else min(self.n_half, int(math.floor(window / CELL_YAW + 0.5)))
+        layers = np.arange(-self.n_half, self.n_half) if full_turn else np.arange(-n, n + 1)
+        if situation.goal_yaw is not None:
+            dyaw = (situation.goal_yaw - self.yaw0 + math.pi) % (2 * math.pi) - math.pi
+            if not full_turn and abs(dyaw) > window + CELL_YAW / 2:
+                return PrefilterResult(False, "goal_yaw_outside_window",
+                                       f"goal yaw needs a turn of {abs(dyaw):.2f} rad; the formation allows"
+                                       f" {window:.2f}", None)
+        possible = self.object_possible[layers + self.n_half]
+        for robot in range(2):
+            possible = possible & self.robot_possible(formation, robot, layers)
+        start_layer = int(np.flatnonzero(layers == 0)[0])
+        r0, c0 = self.cell_of(formation.q0[4], formation.q0[5])
+        possible[start_layer, r0, c0] = True  # the start is feasible by construction
+        labels, _ = label(possible, structure=_NEIGHBOURS)
+        if full_turn:
+            labels = _merge_wrapped_labels(labels)
+        start_label = labels[start_layer, r0, c0]
+        gr, gc = self.cell_of(*situation.p_world_goal)
+        goal_layers = self._goal_layers(layers)
+        goal_labels = labels[goal_layers, gr, gc]
+        if not np.any(goal_labels == start_label):
+            reach = labels == start_label
+            rows, cols = np.nonzero(reach.any(axis=0))
+            d = np.hypot(self.centers[rows, cols, 0] - situation.p_world_goal[0],
+                         self.centers[rows, cols, 1] - situation.p_world_goal[1])
+            k = int(np.argmin(d))
+            return PrefilterResult(False, "no_corridor",
+                                   f"the formation cannot get closer than {d[k]:.2f} m to the goal (stuck near"
+                                   f" x={self.centers[rows[k], cols[k], 0]:.1f}, y={self.centers[rows[k], cols[k], 1]:.1f})",
+                                   None)
+        path = self._path(formation, labels == start_label, layers, (start_layer, r0, c0), goal_layers, (gr, gc),
+                          full_turn) if want_path else None
+        return PrefilterResult(True, "", "", path)
+
+    def _goal_layers(self, layers: np.ndarray) -> np.ndarray:
+        goal_yaw = self.situation.goal_yaw
+        if goal_yaw is None:
+            return np.arange(len(layers))
+        dyaw = (goal_yaw - self.yaw0 + math.pi) % (2 * math.pi) - math.pi
+        return np.array([int(np.argmin(np.abs(layers * CELL_YAW - dyaw)))])
+
+    def _path(self, formation, mask, layers, start, goal_layers, goal_rc, full_turn) -> np.ndarray:
+        """Shortest chain of cells in ``mask`` from ``start`` to a goal cell, as (n, 7) configurations."""
+        idx = np.flatnonzero(mask.ravel())
+        L, ny, nx = mask.shape
+        lookup = np.full(mask.size, -1, dtype=np.int64)
+        lookup[idx] = np.arange(len(idx))
+        l, r, c = np.unravel_index(idx, mask.shape)
+        rho = max(0.2, float(np.abs(self.situation.object.polygon).max()))  # [m] makes a yaw step comparable
+        src, dst, w = [], [], []
+        for dl in (-1, 0, 1):
+            for dr in (-1, 0, 1):
+                for dc in (-1, 0, 1):
+                    if (dl, dr, dc) <= (0, 0, 0):
+                        continue  # each undirected edge once
+                    l2 = l + dl
+                    if full_turn:
+                        l2 = l2 % L
+                    r2, c2 = r + dr, c + dc
+                    ok = (l2 >= 0) & (l2 < L) & (r2 >= 0) & (r2 < ny) & (c2 >= 0) & (c2 < nx)
+                    nb = np.full(len(idx), -1, dtype=np.int64)
+                    nb[ok] = lookup[np.ravel_multi_index((l2[ok], r2[ok], c2[ok]), mask.shape)]
+                    good = nb >= 0
+                    src.append(np.flatnonzero(good))
+                    dst.append(nb[good])
+                    w.append(np.full(int(good.sum()), math.sqrt((dr * CELL_XY) ** 2 + (dc * CELL_XY) ** 2
+                                                               + (dl * CELL_YAW * rho) ** 2)))
+        src, dst, w = np.concatenate(src), np.concatenate(dst), np.concatenate(w)
+        graph = coo_matrix((w, (src, dst)), shape=(len(idx), len(idx))).tocsr()
+        s_node = lookup[np.ravel_multi_index(start, mask.shape)]
+        dist, pred = dijkstra(graph, directed=False, indices=s_node, return_predecessors=True)
+        goals = lookup[np.ravel_multi_index((goal_layers, np.full(len(goal_layers), goal_rc[0]),
+                                             np.full(len(goal_layers), goal_rc[1])), mask.shape)]
+        goals = goals[goals >= 0]
+        g_node = goals[int(np.argmin(dist[goals]))]
+        chain = [g_node]
+        while chain[-1] != s_node:
+            chain.append(pred[chain[-1]])
+        chain = np.array(chain[::-1])
+        yaw_steps = layers[l[chain]].astype(float)
+        if full_turn:  # unwrap the layer index along the chain
+            yaw_steps = np.concatenate([[yaw_steps[0]], yaw_steps[0] + np.cumsum(
+                (np.diff(yaw_steps) + L / 2) % L - L / 2)])
+        xy = self.centers[r[chain], c[chain]]
+        yaw = self.yaw0 + yaw_steps * CELL_YAW
+        xy[0] = formation.q0[4:6]
+        xy[-1] = self.situation.p_world_goal
+        return configurations_along(formation, xy, yaw)
+
+
+def configurations_along(formation: PairFormation, p_world_object: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+    """(n, 7) configurations with both bases at their nominal places for object poses (n, 2), (n,)."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    out = np.empty((len(yaw), 7))
+    for k in range(2):
+        pb = formation.p_object_base[k]
+        out[:, 2 * k] = p_world_object[:, 0] + c * pb[0] - s * pb[1]
+        out[:, 2 * k + 1] = p_world_object[:, 1] + s * pb[0] + c * pb[1]
+    out[:, 4:6] = p_world_object
+    out[:, 6] = yaw
+    return out
+
+
+def _merge_wrapped_labels(labels: np.ndarray) -> np.ndarray:
+    """Join components that touch across the yaw wrap (last layer next to the first)."""
+    first, last = labels[0], labels[-1]
+    parent: dict[int, int] = {}
+
+    def find(a: int) -> int:
+        while parent.get(a, a) != a:
+            a = parent.get(a, a)
+        return a
+
+    ny, nx = first.shape
+    for dr in (-1, 0, 1):
+        for dc in (-1, 0, 1):
+            a = first[max(0, dr):ny + min(0, dr), max(0, dc):nx + min(0, dc)]
+            b = last[max(0, -dr):ny + min(0, -dr), max(0, -dc):nx + min(0, -dc)]
+            both = (a > 0) & (b > 0)
+            for u, v in set(zip(a[both].tolist(), b[both].tolist())):
+                ru, rv = find(u), find(v)
+                if ru != rv:
+                    parent[max(ru, rv)] = min(ru, rv)
+    if not parent:
+        return labels
+    mapping = np.arange(labels.max() + 1)
+    for k in range(len(mapping)):
+        mapping[k] = find(k)
+    return mapping[labels]
