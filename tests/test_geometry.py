@@ -5,7 +5,8 @@ are drawn on dyadic grids or from integer angles/radii so that every case is wel
 few ulps apart) and shapely's exact predicates and our tolerances answer the same question. Cases that sit
 within round-off of a boundary are filtered out by distance, never by looking at our own answer.
 
-Known bugs in the library are pinned by ``xfail(strict=True)`` tests at the end of the relevant section.
+Round-off cases that once broke the library (hull of near-vertical sides, touching under normalised normals) have
+regression tests at the end of their sections.
 """
 
 from __future__ import annotations
@@ -217,8 +218,10 @@ def test_first_self_intersection_detects(v, what):
 
 
 def test_first_self_intersection_zero_length_edge():
-    """A repeated consecutive vertex is a zero-length edge, reported as (i, i) (shapely just drops it)."""
-    assert first_self_intersection(np.array([[0, 0], [1, 0], [1, 0], [0, 1]], dtype=float)) == (1, 1)
+    """A repeated consecutive vertex (a zero-length edge) makes the outline not simple for us; shapely just drops
+    the repeat, so this case has no shapely reference."""
+    assert first_self_intersection(np.array([[0, 0], [1, 0], [1, 0], [0, 1]], dtype=float)) is not None
+    assert first_self_intersection(np.array([[0, 0], [1, 0], [0, 1], [0, 1]], dtype=float)) is not None
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -256,6 +259,21 @@ def test_points_in_polygon_config_objects(name):
 @given(st.one_of(star_polygons(), rectilinear_polygons()), _points(lo=-4, hi=6))
 def test_distance_to_boundary_matches_shapely(v, pts):
     """Distance to the nearest edge equals shapely's ``exterior.distance`` inside and outside."""
+    ref = shapely.distance(Polygon(v).exterior, shapely.points(pts))
+    np.testing.assert_allclose(distance_to_boundary(v, pts), ref, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("name", NONCONVEX_OBJECTS)
+def test_distance_to_boundary_near_edge_ends(name):
+    """Points 1-5 mm off each edge of the T, L and panel, near both ends and the middle, measure like shapely
+    (catches a clamp of the edge parameter that leaves out the ends of edges)."""
+    v = _object_polygon(name)
+    a, b = v, np.roll(v, -1, axis=0)
+    normal = np.stack([(b - a)[:, 1], -(b - a)[:, 0]], axis=1)
+    normal /= np.linalg.norm(normal, axis=1, keepdims=True)
+    pts = [a + f * (b - a) + side * off * normal
+           for f in (0.002, 0.01, 0.5, 0.99, 0.998) for off in (0.001, 0.005) for side in (1.0, -1.0)]
+    pts = np.concatenate(pts)
     ref = shapely.distance(Polygon(v).exterior, shapely.points(pts))
     np.testing.assert_allclose(distance_to_boundary(v, pts), ref, rtol=0, atol=1e-12)
 
@@ -346,6 +364,9 @@ def test_convex_intersects_matches_shapely(va, vb, dx, dy, deg):
     assert b.intersects(a) == ref
 
 
+@pytest.mark.filterwarnings("ignore:overflow encountered in divide:RuntimeWarning")  # near-zero-length segments:
+# intersects_segments divides by ~1e-300 and the inf it gets is masked out (np.errstate there ignores only
+# divide/invalid)
 @FAST
 @given(convex_polygons(), _points(20), _points(20))
 def test_convex_intersects_segments_matches_shapely(v, p0, p1):
@@ -403,6 +424,20 @@ def test_minkowski_sum_brute_force(v, box_spec, pts):
     assert grown.area == pytest.approx(MultiPoint(sums).convex_hull.area, rel=1e-12)
 
 
+@SLOW
+@given(convex_polygons(), convex_polygons(1.0), _points(40, -5, 5))
+def test_minkowski_sum_general_other(va, vb, pts):
+    """For a non-symmetric ``other`` B: p is in A (+) B iff A meets p - B (B reflected and moved to p), shapely."""
+    grown = ConvexPolygon(va).minkowski_sum(ConvexPolygon(vb))
+    a_shape = Polygon(va)
+    reflected = affinity.scale(Polygon(vb), -1.0, -1.0, origin=(0, 0))
+    ours = grown.contains(pts)
+    for k, p in enumerate(pts):
+        ref = _robust_intersects(affinity.translate(reflected, p[0], p[1]), a_shape)
+        if ref is not None:
+            assert bool(ours[k]) == ref, p.tolist()
+
+
 @FAST
 @given(st.one_of(
     st.lists(st.tuples(_dyadic(-2, 2), _dyadic(-2, 2)), min_size=3, max_size=25),
@@ -421,17 +456,12 @@ def test_convex_hull_matches_shapely(pts):
     assert len(hull) == len(ref_vertices)
 
 
-@pytest.mark.xfail(strict=True, reason="convex_hull drops a true hull vertex when x coordinates differ by round-off: "
-                   "the monotone chain pops with cross <= 1e-12 and the lexicographic sort visits the near-vertical "
-                   "side in the wrong order")
 def test_convex_hull_roundoff_neighbours():
     """Points whose x differs by 4e-16 (as rotated vertices do) keep their whole hull: area 2, not 1.75."""
     pts = np.array([[0.0, 1.0], [0.0, 2.0], [4e-16, 0.0], [4e-16, 0.5], [1.0, 0.0], [1.0, 2.0]])
     assert Polygon(convex_hull(pts)).area == pytest.approx(MultiPoint(pts).convex_hull.area, abs=1e-9)
 
 
-@pytest.mark.xfail(strict=True, reason="convex_hull round-off bug: the Minkowski sum of a rectangle turned by "
-                   "exactly -pi/2 with a box misses two corners (area 1.776 instead of 2.123 m^2)")
 def test_minkowski_sum_rectangle_at_minus_half_pi():
     """The training rectangle at yaw -pi/2 grown by the base clearance box is a 1.346 x 1.577 m rectangle."""
     rect = _object_polygon("rectangle")  # 1.0 x 0.6 m
@@ -452,22 +482,17 @@ def _integer_convex_polygons(count: int = 100, seed: int = 7) -> list[np.ndarray
     return polys
 
 
-# The three tests below pin one round-off bug: ConvexPolygon normalises its edge normals, so with tol=0 a point
-# exactly on the boundary can come out up to ~1e-16 "outside". About 1 vertex in 9 of these integer polygons is
-# not contained in its own polygon; e.g. ConvexPolygon([[0, 0], [3, 1], [1, 3]]).contains(its vertices) ->
-# [True, True, False]. (Which ones fail depends on the batch shape of the matrix product, hence a batch of cases.)
+# Regression for a round-off bug: ConvexPolygon normalises its edge normals, so a point exactly on the boundary
+# could come out ~1e-16 "outside" (e.g. ConvexPolygon([[0, 0], [3, 1], [1, 3]]).contains(its vertices) was
+# [True, True, False]). Which cases fail depends on the batch shape, hence a batch of cases.
 
 
-@pytest.mark.xfail(strict=True, reason="contains(tol=0) is not closed under round-off (normalised normals): "
-                   "a polygon's own vertex can give max(A p - b) ~ 5e-17 > 0")
 def test_convex_contains_own_vertices():
     """'inside or on the boundary': every polygon contains each of its own vertices."""
     misses = [v.tolist() for v in _integer_convex_polygons() if not ConvexPolygon(v).contains(v).all()]
     assert not misses, f"{len(misses)} polygons miss a vertex, e.g. {misses[0]}"
 
 
-@pytest.mark.xfail(strict=True, reason="intersects(tol=0) misses polygons that share only a vertex (round-off in "
-                   "the normalised half-planes), though 'touching counts as intersecting'")
 def test_convex_intersects_sharing_a_vertex():
     """A convex polygon and its point reflection through one of its vertices touch at that vertex: they
     intersect (closed sets), as shapely says."""
@@ -480,8 +505,6 @@ def test_convex_intersects_sharing_a_vertex():
     assert not misses, f"{len(misses)} touching pairs reported apart, e.g. {misses[0]}"
 
 
-@pytest.mark.xfail(strict=True, reason="intersects_segments misses segments that start at a polygon vertex and "
-                   "leave it (round-off), though the sets are 'closed'")
 def test_convex_intersects_segment_from_vertex():
     """Segments from each vertex outwards (away from the centroid) touch the polygon at their start."""
     misses = []
@@ -553,7 +576,8 @@ def _raster_inputs(draw):
     for _ in range(n):
         c = (draw(_dyadic(-1, 5)), draw(_dyadic(-1, 4)))
         s = (draw(_dyadic(0.0625, 2.5)), draw(_dyadic(0.0625, 2.5)))
-        polys.append(ConvexPolygon.box(c, s, math.radians(draw(st.integers(0, 179)))))
+        deg = draw(st.one_of(st.just(0), st.integers(0, 179)))  # axis-aligned boxes often
+        polys.append(ConvexPolygon.box(c, s, math.radians(deg)))
     lower = np.array([draw(_dyadic(-1, 0.5)), draw(_dyadic(-1, 0.5))])
     upper = lower + np.array([draw(_dyadic(1, 6)), draw(_dyadic(1, 5))])
     res = draw(st.sampled_from([0.05, 0.1, 0.125, 0.25, 0.3]))
@@ -586,6 +610,14 @@ def test_rasterize_matches_shapely(inputs):
     assert (x0, y0) == (lower[0], lower[1]) and x1 >= upper[0] - 1e-9 and y1 >= upper[1] - 1e-9
 
 
+def test_rasterize_edges_close_to_cell_centres():
+    """Box edges 5 mm outside a row/column of cell centres still mark that row/column (closed, no culling slack)."""
+    r = rasterize([ConvexPolygon.box((1.5, 1.0), (0.91, 0.91))], np.array([0.0, 0.0]), np.array([3.0, 2.0]), 0.1)
+    expected = np.zeros((20, 30), dtype=bool)
+    expected[5:15, 10:20] = True  # centres 1.05 .. 1.95 in x, 0.55 .. 1.45 in y
+    np.testing.assert_array_equal(r.occupied, expected)
+
+
 def test_rasterize_orientation():
     """Row 0 is the lowest y, column 0 the lowest x: a box in the lower-right corner fills the last columns of the
     first rows."""
@@ -600,10 +632,11 @@ def test_rasterize_orientation():
 # goals
 
 
-def test_nearest_room_across_training_a():
-    """Every table of training_a (west of the divider) goes to a room east of the divider wall, the nearest such
-    unoccupied room by straight-line distance."""
-    scene = load_scene(CONFIGS / "scenes" / "training_a.yaml")
+@pytest.mark.parametrize("scene_name", ["training_a", "training_b", "generalisation"])
+def test_nearest_room_across_divider(scene_name):
+    """Every table (west of the divider) goes to a room east of the divider wall, the nearest such unoccupied room
+    by straight-line distance (training_b: room_2 is occupied and never chosen)."""
+    scene = load_scene(CONFIGS / "scenes" / f"{scene_name}.yaml")
     divider = scene.obstacle("divider_south")
     east_face = divider.center[0] + 0.5 * divider.size[0]
     east_rooms = [r for r in scene.rooms if r.center[0] > east_face and not r.occupied]

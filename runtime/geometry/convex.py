@@ -14,11 +14,19 @@ from runtime.errors import GeometryError
 from runtime.geometry.transforms import rotation
 
 _EPS = 1e-12
+_SNAP = 1e-9   # [m] hull input is snapped to this grid, so that round-off cannot reorder near-vertical sides
+_TOUCH = 1e-12  # [m] boundary tolerance: points this close to a face count as on it (normalised normals round)
 
 
 def convex_hull(points: np.ndarray) -> np.ndarray:
     """Counter-clockwise convex hull (k, 2) of points (n, 2), collinear points dropped (Andrew's monotone chain)."""
-    pts = np.unique(np.asarray(points, dtype=float).reshape(-1, 2), axis=0)
+    raw = np.asarray(points, dtype=float).reshape(-1, 2)
+    # order by coordinates snapped to a fine grid (round-off must not reorder a near-vertical side), keep the
+    # original coordinates
+    _, first = np.unique(np.round(raw / _SNAP), axis=0, return_index=True)
+    pts = raw[np.sort(first)]
+    keys = np.round(pts / _SNAP)
+    pts = pts[np.lexsort((keys[:, 1], keys[:, 0]))]
     if len(pts) < 3:
         raise GeometryError(f"convex hull needs at least 3 distinct points, got {len(pts)}")
 
@@ -91,16 +99,16 @@ class ConvexPolygon:
 
     def contains(self, points: np.ndarray, tol: float = 0.0) -> np.ndarray:
         """(n,) bool: points (n, 2) inside or on the boundary (grown by ``tol`` [m])."""
-        return self.signed_distance_bound(points) <= tol
+        return self.signed_distance_bound(points) <= tol + _TOUCH
 
     def intersects_segments(self, p0: np.ndarray, p1: np.ndarray) -> np.ndarray:
         """(n,) bool: whether segments ``p0[i] -> p1[i]`` (n, 2) touch the polygon (closed sets)."""
         A, b = self.halfplanes
         p0 = np.asarray(p0, dtype=float).reshape(-1, 2)
         d = np.asarray(p1, dtype=float).reshape(-1, 2) - p0
-        num = b[None, :] - p0 @ A.T  # need t * den <= num for every half-plane
+        num = b[None, :] + _TOUCH - p0 @ A.T  # need t * den <= num for every half-plane
         den = d @ A.T
-        with np.errstate(divide="ignore", invalid="ignore"):
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             t = num / den
         entering = den < -_EPS
         leaving = den > _EPS
@@ -114,11 +122,11 @@ class ConvexPolygon:
         for poly_a, poly_b in ((self, other), (other, self)):
             A, b = poly_a.halfplanes
             # other's vertices all beyond one of this polygon's edges -> separated
-            if np.any((poly_b.vertices @ A.T - b).min(axis=0) > tol):
+            if np.any((poly_b.vertices @ A.T - b).min(axis=0) > tol + _TOUCH):
                 return False
         return True
 
-    def distance(self, other: "ConvexPolygon") -> float:
+    def distance(self, other: ConvexPolygon) -> float:
         """Euclidean distance [m] between two convex polygons; 0 when they touch or overlap."""
         if self.intersects(other):
             return 0.0
@@ -144,22 +152,34 @@ def _edge_normals(v: np.ndarray) -> np.ndarray:
     return np.stack([e[..., 1], -e[..., 0]], axis=-1)
 
 
+def _sat_gaps(P: np.ndarray, Q: np.ndarray) -> np.ndarray:
+    """(n, a + b) signed gaps of polygons P (n, a, 2) and Q (b, 2) along every edge normal of both: a positive
+    gap separates them; when none is positive, -max(gap) is the penetration depth."""
+    n = len(P)
+    axes = np.concatenate([_edge_normals(P), np.broadcast_to(_edge_normals(Q), (n,) + Q.shape)], axis=1)
+    axes = axes / np.linalg.norm(axes, axis=-1, keepdims=True)
+    proj_p = np.einsum("nkd,nad->nka", axes, P)
+    proj_q = np.einsum("nkd,bd->nkb", axes, Q)
+    return np.maximum(proj_q.min(axis=2) - proj_p.max(axis=2), proj_p.min(axis=2) - proj_q.max(axis=2))
+
+
 def batch_distances(polygons: np.ndarray, other: np.ndarray) -> np.ndarray:
     """(n,) distance [m] between each convex polygon of ``polygons`` (n, a, 2) and the convex ``other`` (b, 2);
     0 where they touch or overlap. Vertices counter-clockwise."""
     P = np.asarray(polygons, dtype=float)
     Q = np.asarray(other, dtype=float)
-    n = len(P)
-    # separating-axis test on every edge normal of both polygons
-    axes = np.concatenate([_edge_normals(P), np.broadcast_to(_edge_normals(Q), (n,) + Q.shape)], axis=1)
-    proj_p = np.einsum("nkd,nad->nka", axes, P)
-    proj_q = np.einsum("nkd,bd->nkb", axes, Q)
-    gap = np.maximum(proj_q.min(axis=2) - proj_p.max(axis=2), proj_p.min(axis=2) - proj_q.max(axis=2))
-    separated = (gap > 0).any(axis=1)
+    separated = (_sat_gaps(P, Q) > 0).any(axis=1)
     # disjoint convex polygons: the distance is reached at a vertex of one and an edge of the other
-    d_pq = _batch_points_to_edges(P, np.broadcast_to(Q, (n,) + Q.shape))
-    d_qp = _batch_points_to_edges(np.broadcast_to(Q, (n,) + Q.shape), P)
-    return np.where(separated, np.minimum(d_pq, d_qp), 0.0)
+    Qn = np.broadcast_to(Q, (len(P),) + Q.shape)
+    d = np.minimum(_batch_points_to_edges(P, Qn), _batch_points_to_edges(Qn, P))
+    return np.where(separated, d, 0.0)
+
+
+def batch_penetration(polygons: np.ndarray, other: np.ndarray) -> np.ndarray:
+    """(n,) penetration depth [m] of each convex polygon (n, a, 2) into the convex ``other`` (b, 2): the least
+    translation that separates them, 0 when they are apart."""
+    gaps = _sat_gaps(np.asarray(polygons, dtype=float), np.asarray(other, dtype=float))
+    return np.maximum(0.0, -gaps.max(axis=1))
 
 
 def _batch_points_to_edges(points: np.ndarray, polygons: np.ndarray) -> np.ndarray:

@@ -29,11 +29,29 @@ class DistanceField:
     origin: np.ndarray
     resolution: float
     outside: float
+    nearest: np.ndarray | None = None  # (2, ny, nx) row, col of the nearest zero cell, when kept
 
     @property
     def error(self) -> float:
         """Bound on |lookup - true distance| [m]."""
         return self.resolution * math.sqrt(2.0)
+
+    def _cells(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        col = np.floor((p[..., 0] - self.origin[0]) / self.resolution).astype(np.int64)
+        row = np.floor((p[..., 1] - self.origin[1]) / self.resolution).astype(np.int64)
+        ny, nx = self.values.shape
+        return row, col, (row >= 0) & (row < ny) & (col >= 0) & (col < nx)
+
+    def nearest_zero(self, points: np.ndarray) -> np.ndarray:
+        """(n, 2) centre of the nearest cell where the field is 0 (e.g. the nearest free base place) [m]."""
+        if self.nearest is None:
+            raise ValueError("this field keeps no nearest-cell indices")
+        p = np.atleast_2d(np.asarray(points, dtype=float))
+        row, col, inside = self._cells(p)
+        row, col = np.clip(row, 0, self.values.shape[0] - 1), np.clip(col, 0, self.values.shape[1] - 1)
+        r, c = self.nearest[0, row, col], self.nearest[1, row, col]
+        return np.stack([self.origin[0] + (c + 0.5) * self.resolution, self.origin[1] + (r + 0.5) * self.resolution],
+                        axis=-1)
 
     def lookup(self, points: np.ndarray) -> np.ndarray:
         """(...) values at points (..., 2) [m] (nearest cell)."""
@@ -62,8 +80,40 @@ def base_free_distance(scene: SceneConfig, resolution: float = FIELD_RESOLUTION)
     free = scene_geometry(scene).base_free(centers.reshape(-1, 2)).reshape(centers.shape[:2])
     if not free.any():
         return DistanceField(np.full(free.shape, np.inf), origin, resolution, np.inf)
-    values = distance_transform_edt(~free) * resolution
-    return DistanceField(values, origin, resolution, outside=np.inf)
+    values, nearest = distance_transform_edt(~free, return_indices=True)
+    return DistanceField(values * resolution, origin, resolution, outside=np.inf, nearest=nearest)
+
+
+def base_clear_places(scene: SceneConfig, clearance: float, resolution: float = FIELD_RESOLUTION) -> DistanceField:
+    """Distance [m] from a point to the nearest base centre that keeps ``clearance`` [m] from every obstacle
+    (with footprint and margin) and from the map edge; ``nearest_zero`` gives that place."""
+    centers, origin = _grid(scene.lower, scene.upper, resolution)
+    free = scene_geometry(scene).base_free(centers.reshape(-1, 2)).reshape(centers.shape[:2])
+    clear = distance_transform_edt(free) * resolution >= clearance
+    if not clear.any():
+        clear = free
+    values, nearest = distance_transform_edt(~clear, return_indices=True)
+    return DistanceField(values * resolution, origin, resolution, outside=np.inf, nearest=nearest)
+
+
+def base_clearance(scene: SceneConfig, resolution: float = FIELD_RESOLUTION) -> DistanceField:
+    """Distance [m] from a free base place to the nearest place where the base (footprint + margin) collides."""
+    centers, origin = _grid(scene.lower, scene.upper, resolution)
+    free = scene_geometry(scene).base_free(centers.reshape(-1, 2)).reshape(centers.shape[:2])
+    return DistanceField(distance_transform_edt(free) * resolution, origin, resolution, outside=0.0)
+
+
+def wall_clearance_field(scene: SceneConfig, height: float, resolution: float = FIELD_RESOLUTION) -> DistanceField:
+    """Distance [m] from a point to the nearest obstacle taller than ``height`` or to the map edge."""
+    lower = scene.lower - OUTSIDE_PAD
+    upper = scene.upper + OUTSIDE_PAD
+    centers, origin = _grid(lower, upper, resolution)
+    flat = centers.reshape(-1, 2)
+    wall = np.any((flat < scene.lower) | (flat > scene.upper), axis=1)
+    for o in scene.obstacles_taller_than(height):
+        wall |= o.polygon.contains(flat)
+    values = distance_transform_edt(~wall.reshape(centers.shape[:2])) * resolution
+    return DistanceField(values, origin, resolution, outside=0.0)
 
 
 def wall_depth(scene: SceneConfig, height: float, resolution: float = FIELD_RESOLUTION) -> DistanceField:

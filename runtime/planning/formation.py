@@ -14,7 +14,6 @@ from typing import NamedTuple
 import numpy as np
 
 from runtime.geometry.convex import batch_distances
-from runtime.geometry.transforms import rotation
 from runtime.grasping.candidates import GraspCandidates
 from runtime.scene.situation import Situation
 

@@ -27,13 +27,21 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from runtime.geometry.polygon import points_in_polygon
-from runtime.planning.fields import DistanceField, base_free_distance, wall_depth
+from runtime.planning.fields import (
+    DistanceField,
+    base_clearance,
+    base_free_distance,
+    wall_clearance_field,
+    wall_depth,
+)
 from runtime.planning.formation import PairFormation
 from runtime.scene.situation import Situation
 
 CELL_XY = 0.1                   # [m]
 CELL_YAW = math.radians(10.0)   # [rad]
 OBJECT_SAMPLE_SPACING = 0.04    # [m] spacing of the object points tested against the walls
+CLEARANCE_WANTED = 0.15         # [m] the warm path keeps this much room where it can
+CLEARANCE_PENALTY = 10.0        # cost factor of a step with no room at all
 _NEIGHBOURS = np.ones((3, 3, 3), dtype=bool)
 
 
@@ -110,18 +118,48 @@ class FormationGrid:
             out[k] = ~np.any(depth > slack[None, :], axis=1).reshape(self.ny, self.nx)
         return out
 
+    @cached_property
+    def object_clearance(self) -> np.ndarray:
+        """(L, ny, nx) [m]: the object's clearance from the walls at the cell's centre pose (0 in collision):
+        the warm path prefers cells with room to spare."""
+        field = wall_clearance_field(self.situation.scene, self.situation.object.underside_height)
+        pts = object_sample_points(self.situation)
+        out = np.empty((2 * self.n_half, self.ny, self.nx))
+        centers = self.centers.reshape(-1, 1, 2)
+        for k, yaw in enumerate(self.layer_yaws()):
+            c, s = math.cos(yaw), math.sin(yaw)
+            clear = field.lookup(centers + (pts @ np.array([[c, s], [-s, c]]))[None, :, :])
+            out[k] = clear.min(axis=1).reshape(self.ny, self.nx)
+        return out
+
+    @cached_property
+    def base_clearance(self) -> DistanceField:
+        return base_clearance(self.situation.scene)
+
+    def robot_clearance(self, formation: PairFormation, robot: int, layers: np.ndarray) -> np.ndarray:
+        """(len(layers), ny, nx) [m]: clearance of robot ``robot``'s nominal place at the cell centres."""
+        p_b = formation.p_object_base[robot]
+        yaws = self.yaw0 + layers * CELL_YAW
+        offsets = np.stack([np.cos(yaws) * p_b[0] - np.sin(yaws) * p_b[1],
+                            np.sin(yaws) * p_b[0] + np.cos(yaws) * p_b[1]], axis=-1)
+        return self.base_clearance.lookup(self.centers[None, :, :, :] + offsets[:, None, None, :])
+
     def cell_of(self, x: float, y: float) -> tuple[int, int]:
         sc = self.situation.scene
         col = min(self.nx - 1, max(0, int((x - sc.lower[0]) // CELL_XY)))
         row = min(self.ny - 1, max(0, int((y - sc.lower[1]) // CELL_XY)))
         return row, col
 
-    def robot_possible(self, formation: PairFormation, robot: int, layers: np.ndarray) -> np.ndarray:
+    def robot_possible(self, formation: PairFormation, robot: int, layers: np.ndarray,
+                       strict: bool = False) -> np.ndarray:
         """(len(layers), ny, nx) bool: False where robot ``robot``'s nominal place is certainly too far from free
-        base space."""
+        base space (``strict``: where the nominal place at the cell centre is not itself within the formation
+        radius of free space)."""
         p_b = formation.p_object_base[robot]
         slack = (formation.formation_radius[robot] + self.cell_reach + np.linalg.norm(p_b) * (CELL_YAW / 2)
                  + self.base_field.error)
+        if strict:
+            slack = 0.5 * formation.formation_radius[robot]
         yaws = self.yaw0 + layers * CELL_YAW
         offsets = np.stack([np.cos(yaws) * p_b[0] - np.sin(yaws) * p_b[1],
                             np.sin(yaws) * p_b[0] + np.cos(yaws) * p_b[1]], axis=-1)
@@ -162,10 +200,17 @@ class FormationGrid:
             k = int(np.argmin(d))
             return PrefilterResult(False, "no_corridor",
                                    f"the formation cannot get closer than {d[k]:.2f} m to the goal (stuck near"
-                                   f" x={self.centers[rows[k], cols[k], 0]:.1f}, y={self.centers[rows[k], cols[k], 1]:.1f})",
+                                   f" x={self.centers[rows[k], cols[k], 0]:.1f},"
+                                   f" y={self.centers[rows[k], cols[k], 1]:.1f})",
                                    None)
-        path = self._path(formation, labels == start_label, layers, (start_layer, r0, c0), goal_layers, (gr, gc),
-                          full_turn) if want_path else None
+        if want_path:
+            clearance = self.object_clearance[layers + self.n_half]
+            for robot in range(2):
+                clearance = np.minimum(clearance, self.robot_clearance(formation, robot, layers))
+            path = self._path(formation, labels == start_label, clearance, layers, (start_layer, r0, c0),
+                              goal_layers, (gr, gc), full_turn)
+        else:
+            path = None
         return PrefilterResult(True, "", "", path)
 
     def _goal_layers(self, layers: np.ndarray) -> np.ndarray:
@@ -175,13 +220,17 @@ class FormationGrid:
         dyaw = (goal_yaw - self.yaw0 + math.pi) % (2 * math.pi) - math.pi
         return np.array([int(np.argmin(np.abs(layers * CELL_YAW - dyaw)))])
 
-    def _path(self, formation, mask, layers, start, goal_layers, goal_rc, full_turn) -> np.ndarray:
-        """Shortest chain of cells in ``mask`` from ``start`` to a goal cell, as (n, 7) configurations."""
+    def _path(self, formation, mask, clearance, layers, start, goal_layers, goal_rc, full_turn) -> np.ndarray:
+        """Shortest chain of cells in ``mask`` from ``start`` to a goal cell, as (n, 7) configurations; a step
+        costs up to ``1 + CLEARANCE_PENALTY`` times its length where the formation's ``clearance`` [m] at the cell
+        centre falls short of ``CLEARANCE_WANTED``."""
         idx = np.flatnonzero(mask.ravel())
         L, ny, nx = mask.shape
         lookup = np.full(mask.size, -1, dtype=np.int64)
         lookup[idx] = np.arange(len(idx))
         l, r, c = np.unravel_index(idx, mask.shape)
+        shortfall = np.clip(1.0 - clearance.ravel()[idx] / CLEARANCE_WANTED, 0.0, 1.0)
+        node_cost = 1.0 + CLEARANCE_PENALTY * shortfall
         rho = max(0.2, float(np.abs(self.situation.object.polygon).max()))  # [m] makes a yaw step comparable
         src, dst, w = [], [], []
         for dl in (-1, 0, 1):
@@ -199,8 +248,8 @@ class FormationGrid:
                     good = nb >= 0
                     src.append(np.flatnonzero(good))
                     dst.append(nb[good])
-                    w.append(np.full(int(good.sum()), math.sqrt((dr * CELL_XY) ** 2 + (dc * CELL_XY) ** 2
-                                                               + (dl * CELL_YAW * rho) ** 2)))
+                    step = math.sqrt((dr * CELL_XY) ** 2 + (dc * CELL_XY) ** 2 + (dl * CELL_YAW * rho) ** 2)
+                    w.append(step * 0.5 * (node_cost[np.flatnonzero(good)] + node_cost[nb[good]]))
         src, dst, w = np.concatenate(src), np.concatenate(dst), np.concatenate(w)
         graph = coo_matrix((w, (src, dst)), shape=(len(idx), len(idx))).tocsr()
         s_node = lookup[np.ravel_multi_index(start, mask.shape)]

@@ -1,0 +1,85 @@
+"""The NLP's warm start: the prefilter's chain of cells, resampled and pushed away from obstacles.
+
+The chain runs through cell centres and may graze walls (cells are only *possible*). Here the object poses are
+moved, a few millimetres at a time, to where the formation has more room: each waypoint tries small steps in
+(x, y, yaw) and keeps the one that best raises the formation's clearance (object from walls, both nominal bases
+from obstacles) while staying near the midpoint of its neighbours. The bases ride along at their nominal places.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from runtime.planning.formation import PairFormation
+from runtime.planning.prefilter import FormationGrid, configurations_along, object_sample_points
+
+RESAMPLE_STEP = 0.05                 # [m] between waypoints (yaw counts as its arc at the object's radius)
+RELAX_ITERATIONS = 25
+RELAX_STEPS = (0.02, 0.02, math.radians(2.0))
+CLEARANCE_CAP = 0.15                 # [m] more room than this earns nothing
+SMOOTHNESS = 2.0                     # weight of the pull towards the neighbours' midpoint [1/m]
+
+
+def resample(path: np.ndarray, rho: float, step: float = RESAMPLE_STEP) -> np.ndarray:
+    """(n', 7) path with waypoints about ``step`` apart in (x, y, rho * yaw) of the object."""
+    key = np.column_stack([path[:, 4:6], rho * path[:, 6]])
+    seg = np.linalg.norm(np.diff(key, axis=0), axis=1)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    if s[-1] <= 0:
+        return path[[0, -1]]
+    n = max(2, int(math.ceil(s[-1] / step)) + 1)
+    t = np.linspace(0.0, s[-1], n)
+    return np.column_stack([np.interp(t, s, path[:, d]) for d in range(path.shape[1])])
+
+
+class CorridorRelaxer:
+    """Clearance of the formation at object poses, and the relaxation of a corridor."""
+
+    def __init__(self, grid: FormationGrid):
+        from runtime.planning.fields import wall_clearance_field
+
+        self.grid = grid
+        situation = grid.situation
+        self.object_field = wall_clearance_field(situation.scene, situation.object.underside_height)
+        self.points = object_sample_points(situation)
+        self.rho = max(0.2, float(np.abs(situation.object.polygon).max()))
+
+    def clearance(self, formation: PairFormation, poses: np.ndarray) -> np.ndarray:
+        """(n,) [m] smallest of: the object's clearance from the walls, each nominal base's clearance."""
+        c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
+        px = poses[:, None, 0] + c[:, None] * self.points[None, :, 0] - s[:, None] * self.points[None, :, 1]
+        py = poses[:, None, 1] + s[:, None] * self.points[None, :, 0] + c[:, None] * self.points[None, :, 1]
+        clear = self.object_field.lookup(np.stack([px, py], -1)).min(axis=1)
+        for k in range(2):
+            pb = formation.p_object_base[k]
+            nominal = np.stack([poses[:, 0] + c * pb[0] - s * pb[1], poses[:, 1] + s * pb[0] + c * pb[1]], -1)
+            base_clear = self.grid.base_clearance.lookup(nominal) + formation.formation_radius[k]
+            clear = np.minimum(clear, base_clear)
+        return clear
+
+    def relax(self, formation: PairFormation, path: np.ndarray) -> np.ndarray:
+        """(n, 7) relaxed corridor from the prefilter's chain (n0, 7); start and goal stay where they are."""
+        path = resample(path, self.rho)
+        poses = path[:, 4:7].copy()
+        if len(poses) <= 2:
+            return configurations_along(formation, poses[:, :2], poses[:, 2])
+        steps = np.array([[dx, dy, dt] for dx in (-1, 0, 1) for dy in (-1, 0, 1) for dt in (-1, 0, 1)],
+                         dtype=float) * RELAX_STEPS
+        scale = np.array([1.0, 1.0, self.rho])
+        fixed_yaw_goal = self.grid.situation.goal_yaw is not None
+        for _ in range(RELAX_ITERATIONS):
+            inner = poses[1:-1]
+            mid = 0.5 * (poses[:-2] + poses[2:])
+            trials = inner[:, None, :] + steps[None, :, :]             # (n-2, 27, 3)
+            clear = np.minimum(self.clearance(formation, trials.reshape(-1, 3)).reshape(trials.shape[:2]),
+                               CLEARANCE_CAP)
+            pull = np.linalg.norm((trials - mid[:, None, :]) * scale, axis=2)
+            score = clear - SMOOTHNESS * pull**2
+            best = np.argmax(score, axis=1)
+            poses[1:-1] = trials[np.arange(len(inner)), best]
+        if not fixed_yaw_goal:
+            # a free goal yaw: let the last pose turn as its neighbour does
+            poses[-1, 2] = poses[-2, 2]
+        return configurations_along(formation, poses[:, :2], poses[:, 2])

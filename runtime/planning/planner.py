@@ -1,0 +1,384 @@
+"""Cooperative transport planner for grasp pairs (paper App. B): prefilter, regions, Bezier-chain NLP, re-check.
+
+``CooperativePlanner(situation)`` holds what all pairs of one situation share (candidates, the prefilter grid,
+base and object regions); ``plan_pair(i, j)`` returns a :class:`PlanResult` whose trajectory, when there is one,
+has passed the dense re-check. ``plan_pair(situation, i, j)`` is the one-off form.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable, Iterable, Iterator
+from functools import cached_property
+from typing import NamedTuple
+
+import numpy as np
+
+from runtime.errors import CograspError
+from runtime.grasping.candidates import GraspCandidates, sample_grasp_candidates
+from runtime.planning.bezier import Chain
+from runtime.planning.corridor import CorridorRelaxer
+from runtime.planning.fields import base_clear_places
+from runtime.planning.formation import PairFormation, check_start, pair_formation
+from runtime.planning.nlp import NlpOptions, SegmentRegions, solve_chain
+from runtime.planning.prefilter import FormationGrid, PrefilterResult
+from runtime.planning.recheck import RecheckResult, recheck
+from runtime.planning.regions import (
+    BaseRegionBuilder,
+    ObjectRegionBuilder,
+    RegionLibrary,
+    RegionSet,
+    base_regions,
+    object_library_path,
+)
+from runtime.scene.situation import Situation
+
+log = logging.getLogger(__name__)
+
+PLANNER_VERSION = "cograsp-planner-1"
+MAX_GROWN_PER_PATH = 24      # regions one corridor may add before the pair is given up
+BASE_PATH_CLEARANCE = 0.025  # [m] warm-start base paths keep this far from obstacles where the map allows
+
+#: every reason a pair can be called infeasible, and what it means
+REASONS = {
+    "same_grasp_point": "both robots would hold the same grasp point",
+    "bases_overlap": "the two bases overlap at the start",
+    "bases_too_close": "the bases are closer than the planner's separation bound at the start",
+    "goal_yaw_outside_window": "the goal yaw needs more turning than the formation allows",
+    "no_corridor": "prefilter: no chain of possible formation cells joins start and goal (proof of infeasibility)",
+    "no_region_chain": "no chain of convex regions could be found along the corridor",
+    "nlp_infeasible": "the NLP found no trajectory in any attempt",
+    "recheck_failed": "every trajectory the NLP returned failed the dense re-check",
+    "time_limit": "the pair's time budget ran out",
+}
+
+
+class PlannerError(CograspError, ValueError):
+    """Bad planner input (a pair index out of range, ...)."""
+
+
+class PlannerOptions(NamedTuple):
+    nlp: NlpOptions = NlpOptions()
+    attempts: int = 3                 # SNOPT from the corridor, SNOPT from a straightened start, IPOPT
+    recheck_samples: int = 50         # per segment
+    pair_time_limit: float = 15.0     # [s]
+    use_cache: bool = True            # regions on disk, shared by every planner of the same (scene, object)
+
+
+class PlanResult(NamedTuple):
+    """Attributes:
+        i, j: candidate rows of robot 1 and robot 2.
+        feasible: a trajectory exists and passed the dense re-check.
+        reason: key of ``REASONS`` when infeasible, "" when feasible.
+        detail: a sentence for people.
+        chain: the verified trajectory (control points (M, 4, 7)), or None.
+        formation: the pair's formation, or None when rejected before it was built.
+        timings: seconds per stage (start, prefilter, regions, nlp, recheck, total).
+        attempts: NLP attempts made.
+        planner_version: ``PLANNER_VERSION``.
+        recheck: the last re-check, or None.
+    """
+
+    i: int
+    j: int
+    feasible: bool
+    reason: str
+    detail: str
+    chain: Chain | None
+    formation: PairFormation | None
+    timings: dict[str, float]
+    attempts: int
+    planner_version: str = PLANNER_VERSION
+    recheck: RecheckResult | None = None
+
+
+class CooperativePlanner:
+    """Plans the pairs of one situation; shared state is built on first use."""
+
+    def __init__(self, situation: Situation, candidates: GraspCandidates | None = None,
+                 options: PlannerOptions = PlannerOptions()):
+        self.situation = situation
+        self.candidates = candidates if candidates is not None else sample_grasp_candidates(situation)
+        self.options = options
+
+    # -- shared state ------------------------------------------------------------------------------------------
+    @cached_property
+    def grid(self) -> FormationGrid:
+        return FormationGrid(self.situation)
+
+    @cached_property
+    def relaxer(self) -> CorridorRelaxer:
+        return CorridorRelaxer(self.grid)
+
+    @cached_property
+    def base_builder(self) -> BaseRegionBuilder:
+        return BaseRegionBuilder(self.situation.scene)
+
+    @cached_property
+    def base_regions(self) -> RegionSet:
+        return base_regions(self.situation.scene, use_cache=self.options.use_cache)
+
+    @cached_property
+    def object_builder(self) -> ObjectRegionBuilder:
+        return ObjectRegionBuilder(self.situation.scene, self.situation.object)
+
+    def formation(self, i: int, j: int) -> PairFormation:
+        return pair_formation(self.situation, self.candidates, i, j)
+
+    # -- the pipeline ------------------------------------------------------------------------------------------
+    def _check_indices(self, i: int, j: int) -> None:
+        m = self.candidates.m
+        for name, k in (("i", i), ("j", j)):
+            if not (isinstance(k, (int, np.integer)) and 0 <= k < m):
+                raise PlannerError(f"pair index {name}={k} is out of range (valid: 0..{m - 1}, m = {m})")
+        if i == j:
+            raise PlannerError(f"pair ({i}, {j}) names one candidate twice; a pair needs two different rows")
+
+    def prefilter(self, i: int, j: int, want_path: bool = False) -> tuple[PairFormation | None, PrefilterResult]:
+        """The cheap sound test alone: (formation, result)."""
+        self._check_indices(i, j)
+        start = check_start(self.situation, self.candidates, i, j)
+        if not start.ok:
+            return None, PrefilterResult(False, start.reason, start.detail, None)
+        formation = self.formation(i, j)
+        return formation, self.grid.check(formation, want_path=want_path)
+
+    def plan_pair(self, i: int, j: int) -> PlanResult:
+        """Plan candidates ``i`` (robot 1) and ``j`` (robot 2); see :class:`PlanResult`."""
+        t0 = time.perf_counter()
+        timings: dict[str, float] = {}
+
+        def done(feasible, reason, detail, chain=None, formation=None, attempts=0, check=None) -> PlanResult:
+            timings["total"] = time.perf_counter() - t0
+            return PlanResult(int(i), int(j), feasible, reason, detail, chain, formation, timings, attempts,
+                              PLANNER_VERSION, check)
+
+        self._check_indices(i, j)
+        formation, pre = self.prefilter(i, j, want_path=True)
+        timings["prefilter"] = time.perf_counter() - t0
+        if not pre.possible:
+            return done(False, pre.reason, pre.detail, formation=formation)
+
+        t = time.perf_counter()
+        corridor = self.relaxer.relax(formation, pre.warm_path)
+        timings["corridor"] = time.perf_counter() - t
+        t = time.perf_counter()
+        try:
+            path, seqs = self._assign_regions(corridor)
+        except _NoRegion as exc:
+            timings["regions"] = time.perf_counter() - t
+            return done(False, "no_region_chain", str(exc), formation=formation)
+        timings["regions"] = time.perf_counter() - t
+
+        segments, warm = self._segments(path, seqs)
+        attempts = 0
+        last_check = None
+        nlp_time = check_time = 0.0
+        starts = [("snopt", warm), ("snopt", _straightened(warm)), ("ipopt", warm)][: self.options.attempts]
+        for solver, guess in starts:
+            if time.perf_counter() - t0 > self.options.pair_time_limit:
+                timings["nlp"], timings["recheck"] = nlp_time, check_time
+                return done(False, "time_limit", f"stopped after {attempts} attempts", formation=formation,
+                            attempts=attempts, check=last_check)
+            attempts += 1
+            nlp_opts = self.options.nlp._replace(solver=solver)
+            res = solve_chain(formation, segments, guess, self.situation.p_world_goal, self.situation.goal_yaw,
+                              nlp_opts)
+            nlp_time += res.seconds
+            if not res.success:
+                log.debug("pair (%d, %d) attempt %d (%s): %s", i, j, attempts, solver, res.status)
+                continue
+            t = time.perf_counter()
+            last_check = recheck(self.situation, formation, res.chain, self.options.recheck_samples)
+            check_time += time.perf_counter() - t
+            if last_check.ok:
+                timings["nlp"], timings["recheck"] = nlp_time, check_time
+                return done(True, "", f"{res.solver}: {res.status}, {res.chain.segments} segments", res.chain,
+                            formation, attempts, last_check)
+            log.debug("pair (%d, %d) attempt %d failed the re-check: %s", i, j, attempts, last_check.first)
+        timings["nlp"], timings["recheck"] = nlp_time, check_time
+        if last_check is not None:
+            v = last_check.first
+            return done(False, "recheck_failed", f"{v.kind} at t={v.time:.2f} s by {v.amount:.4f}: {v.detail}",
+                        formation=formation, attempts=attempts, check=last_check)
+        return done(False, "nlp_infeasible", f"{attempts} attempts", formation=formation, attempts=attempts)
+
+    def plan_pairs(self, pairs: Iterable[tuple[int, int]],
+                   progress: Callable[[PlanResult], None] | None = None) -> Iterator[PlanResult]:
+        """Plan many pairs in order (the regions grown for one pair serve the next)."""
+        for i, j in pairs:
+            result = self.plan_pair(i, j)
+            if progress is not None:
+                progress(result)
+            yield result
+
+    def all_pairs(self) -> list[tuple[int, int]]:
+        """Every unordered pair (i < j): the robots are identical, so (j, i) has the same label."""
+        m = self.candidates.m
+        return [(i, j) for i in range(m) for j in range(i + 1, m)]
+
+    # -- regions along the corridor ----------------------------------------------------------------------------
+    @cached_property
+    def base_library(self) -> RegionLibrary:
+        """The scene's base cover plus the regions grown for this situation's pairs."""
+        return RegionLibrary(self.base_regions)
+
+    @cached_property
+    def object_library(self) -> RegionLibrary:
+        """Object regions grown along the corridors of this situation's pairs."""
+        path = object_library_path(self.situation.scene, self.situation.object) if self.options.use_cache else None
+        return RegionLibrary(RegionSet((), (), np.zeros((0, 3))), yaw_axis=2, path=path)
+
+    @property
+    def object_regions(self) -> RegionSet:
+        return self.object_library.base
+
+    def _assign_regions(self, path: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
+        """(path with base points moved clear of obstacles, region index per path point for robot 1, robot 2 and
+        the object)."""
+        path = path.copy()
+        seqs = []
+        for k in range(2):
+            path[1:, 2 * k:2 * k + 2] = self._free_base_points(path[1:, 2 * k:2 * k + 2])  # the start stays
+            seqs.append(self._sequence(self.base_library, path[:, 2 * k:2 * k + 2], self._grow_base, "base"))
+        path[1:-1, 4:7] = self._free_object_poses(path[1:-1, 4:7])
+        seqs.append(self._sequence(self.object_library, path[:, 4:7], self._grow_object, "object"))
+        return path, seqs
+
+    def _sequence(self, library: RegionLibrary, pts: np.ndarray, grow, what: str) -> np.ndarray:
+        for _ in range(MAX_GROWN_PER_PATH):
+            missing = library.uncovered(pts)
+            if len(missing) == 0:
+                seq = library.sequence(pts)
+                if seq is not None:
+                    return seq
+                # covered but not connected: grow at the first break, holding both sides
+                inside = library.contains(pts)
+                k = _first_break(inside, library._adj)
+                log.debug("%s regions: break between corridor points %d and %d", what, k, k + 1)
+                if not grow(pts[k + 1], pts[[k, k + 1]]):
+                    raise _NoRegion(f"no chain of {what} regions along the corridor near "
+                                    f"{np.round(pts[k], 3).tolist()}")
+                continue
+            k = int(missing[0])
+            log.debug("%s regions: corridor point %d of %d %s uncovered", what, k, len(pts), np.round(pts[k], 3))
+            contain = pts[[k - 1, k]] if k > 0 else pts[[k]]
+            if not grow(pts[k], contain) and not grow(pts[k], pts[[k]]):
+                raise _NoRegion(f"no {what} region holds the corridor near {np.round(pts[k], 3).tolist()}")
+        raise _NoRegion(f"{what} regions: gave up after growing {MAX_GROWN_PER_PATH} for one corridor")
+
+    def _grow_base(self, seed: np.ndarray, contain: np.ndarray) -> bool:
+        if not self.base_builder.is_free(contain).all():
+            return False
+        grown = self.base_builder.grow(seed, contain)
+        if grown is None:
+            return False
+        self.base_library.add(grown[0], grown[1], seed)
+        return True
+
+    def _grow_object(self, seed: np.ndarray, contain: np.ndarray) -> bool:
+        if not self.object_builder.is_free(contain).all():
+            return False
+        try:
+            A, b = self.object_builder.grow(seed, contain if len(contain) > 1 else None)
+        except RuntimeError as exc:
+            log.debug("IrisZo failed at %s: %s", seed, exc)
+            return False
+        if not np.all(contain @ A.T <= b + 1e-6):
+            return False
+        self.object_library.add(A, b, seed)
+        return True
+
+    @cached_property
+    def _base_places(self):
+        return base_clear_places(self.situation.scene, BASE_PATH_CLEARANCE, resolution=0.01)
+
+    def _free_base_points(self, pts: np.ndarray) -> np.ndarray:
+        """Move path points of a base that come closer than ``BASE_PATH_CLEARANCE`` to an obstacle to the
+        nearest place that keeps it, so that regions can hold them."""
+        near = self._base_places.lookup(pts) > 0
+        out = pts.copy()
+        if near.any():
+            out[near] = self._base_places.nearest_zero(pts[near])
+        still = ~self.base_builder.is_free(out)
+        for k in np.flatnonzero(still):
+            out[k] = _search_free(self.base_builder.is_free, out[k], radius=0.06)
+        return out
+
+    def _free_object_poses(self, poses: np.ndarray) -> np.ndarray:
+        """Move object poses of the corridor that touch a wall to a free pose nearby (the corridor is only a
+        relaxation)."""
+        free = self.object_builder.is_free(poses)
+        out = poses.copy()
+        rng = np.random.default_rng(0)
+        for k in np.flatnonzero(~free):
+            for scale in (0.02, 0.05, 0.1):
+                trial = poses[k] + rng.uniform(-1, 1, (64, 3)) * [scale, scale, scale * 2]
+                ok = self.object_builder.is_free(trial)
+                if ok.any():
+                    cand = trial[ok]
+                    out[k] = cand[np.argmin(np.linalg.norm(cand - poses[k], axis=1))]
+                    break
+        return out
+
+    def _segments(self, path: np.ndarray, seqs: list[np.ndarray]) -> tuple[list[SegmentRegions], np.ndarray]:
+        """One Bezier segment between consecutive points where any component changes region (and at least one
+        per stretch), with its regions and warm-start control points (M, 4, 7) along the path."""
+        n = len(path)
+        changes = sorted({t for seq in seqs for t in np.flatnonzero(np.diff(seq) != 0)})
+        # a change between t and t + 1: segment [.., t] in the old regions, [t + 1, ..] in the new; the junction
+        # point must lie in both, which the NLP finds (the regions intersect)
+        cuts = [0]
+        for t in changes:
+            if t + 1 > cuts[-1]:
+                cuts.append(t + 1)
+        if cuts[-1] != n - 1:
+            cuts.append(n - 1)
+        segments, warm = [], []
+        for a, b in zip(cuts[:-1], cuts[1:]):
+            r1, r2, ro = (int(seq[a]) for seq in seqs)  # constant over [a, b - 1]; b may be the next region's
+            segments.append(SegmentRegions((self.base_library.region(r1), self.base_library.region(r2)),
+                                           self.object_library.region(ro)))
+            p0, p3 = path[a], path[b]
+            warm.append(np.stack([p0, p0 + (p3 - p0) / 3, p0 + 2 * (p3 - p0) / 3, p3]))
+        warm = np.array(warm)
+        warm[0, 1] = warm[0, 0]          # at rest at the start
+        warm[-1, 2] = warm[-1, 3]        # and at the end
+        return segments, warm
+
+
+class _NoRegion(Exception):
+    pass
+
+
+def _first_break(inside: np.ndarray, adj: np.ndarray) -> int:
+    """First t where no region holding point t joins (same or intersecting) a region holding point t + 1."""
+    for t in range(inside.shape[1] - 1):
+        a, b = inside[:, t], inside[:, t + 1]
+        if not (a & b).any() and not adj[np.ix_(a, b)].any():
+            return t
+    return 0
+
+
+def _search_free(is_free, p: np.ndarray, radius: float) -> np.ndarray:
+    for r in np.linspace(0.005, radius, 12):
+        ang = np.linspace(0, 2 * np.pi, 16, endpoint=False)
+        ring = p + r * np.stack([np.cos(ang), np.sin(ang)], -1)
+        ok = is_free(ring)
+        if ok.any():
+            return ring[int(np.argmax(ok))]
+    return p
+
+
+def _straightened(warm: np.ndarray) -> np.ndarray:
+    """A second warm start: the same segment end points with zero tangents (slower, rounder turns)."""
+    out = warm.copy()
+    out[:, 1] = out[:, 0]
+    out[:, 2] = out[:, 3]
+    return out
+
+
+def plan_pair(situation: Situation, i: int, j: int, options: PlannerOptions = PlannerOptions()) -> PlanResult:
+    """Plan one pair of a situation (builds the situation's shared state; use :class:`CooperativePlanner` for many)."""
+    return CooperativePlanner(situation, options=options).plan_pair(i, j)

@@ -1,0 +1,127 @@
+"""A dense, exact re-check of a planned trajectory: nothing leaves the planner without passing it.
+
+At ``samples_per_segment`` points per segment (at least 50) it checks, with exact polygon geometry rather than the
+planner's regions and samples: bases (footprint + margin) inside the map, clear of every obstacle, of the object
+and of each other; the object clear of the walls and inside the map; reach annulus (6b, 6c); formation radius (6d);
+the yaw window; start, goal and rest conditions; C1 continuity at the junctions. Tolerances: 1 mm and 1e-3 rad.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from runtime.geometry.convex import ConvexPolygon, batch_penetration
+from runtime.planning.bezier import Chain
+from runtime.planning.formation import PairFormation
+from runtime.planning.nlp import PairConstraints
+from runtime.scene.situation import Situation
+
+LENGTH_TOL = 1e-3   # [m]
+ANGLE_TOL = 1e-3    # [rad]
+MIN_SAMPLES_PER_SEGMENT = 50
+
+
+class Violation(NamedTuple):
+    kind: str
+    time: float
+    amount: float
+    detail: str
+
+
+class RecheckResult(NamedTuple):
+    ok: bool
+    violations: list[Violation]
+    samples: int
+
+    @property
+    def first(self) -> Violation | None:
+        return min(self.violations, key=lambda v: v.time) if self.violations else None
+
+
+def recheck(situation: Situation, formation: PairFormation, chain: Chain,
+            samples_per_segment: int = MIN_SAMPLES_PER_SEGMENT) -> RecheckResult:
+    samples_per_segment = max(samples_per_segment, MIN_SAMPLES_PER_SEGMENT)
+    t, q, dq, _ = chain.sample(samples_per_segment)
+    violations: list[Violation] = []
+
+    def report(kind: str, amount: np.ndarray, tol: float, detail: str) -> None:
+        bad = np.flatnonzero(amount > tol)
+        if len(bad):
+            k = bad[0]
+            violations.append(Violation(kind, float(t[k]), float(amount[k]), detail))
+
+    scene = situation.scene
+    base = situation.robots.base
+    half = 0.5 * np.array(base.footprint) + base.margin
+    corners = ConvexPolygon.box((0, 0), 2 * half, base.yaw).vertices
+    footprints = [q[:, None, 2 * i:2 * i + 2] + corners[None] for i in range(2)]
+
+    # bases: map bounds, obstacles, each other
+    for i in range(2):
+        fp = footprints[i]
+        out = np.maximum(scene.lower - fp.min(axis=1), fp.max(axis=1) - scene.upper).max(axis=1)
+        report(f"base{i + 1}_outside_map", np.maximum(out, 0.0), LENGTH_TOL, f"robot {i + 1} leaves the map")
+        for o in scene.obstacles:
+            report(f"base{i + 1}_hits_{o.name}", batch_penetration(footprints[i], o.polygon.vertices), LENGTH_TOL,
+                   f"robot {i + 1} footprint overlaps {o.kind} {o.name}")
+    d = np.abs(q[:, 0:2] - q[:, 2:4])
+    overlap = np.minimum(2 * half[0] - d[:, 0], 2 * half[1] - d[:, 1])
+    report("bases_collide", np.maximum(overlap, 0.0), LENGTH_TOL, "the two footprints overlap")
+
+    # object: walls and map, and against the bases
+    yaw = q[:, 6]
+    c, s = np.cos(yaw), np.sin(yaw)
+    obj = situation.object
+    walls = scene.obstacles_taller_than(obj.underside_height)
+    for piece in obj.convex_pieces:
+        v = piece.vertices
+        world = np.stack([c[:, None] * v[None, :, 0] - s[:, None] * v[None, :, 1],
+                          s[:, None] * v[None, :, 0] + c[:, None] * v[None, :, 1]], -1) + q[:, None, 4:6]
+        out = np.maximum(scene.lower - world.min(axis=1), world.max(axis=1) - scene.upper).max(axis=1)
+        report("object_outside_map", np.maximum(out, 0.0), LENGTH_TOL, "the object leaves the map")
+        for o in walls:
+            report(f"object_hits_{o.name}", batch_penetration(world, o.polygon.vertices), LENGTH_TOL,
+                   f"the object hits {o.name}")
+        for i in range(2):
+            # footprint in the object's frame at each sample, against this (fixed) piece
+            rel = footprints[i] - q[:, None, 4:6]
+            local = np.stack([c[:, None] * rel[..., 0] + s[:, None] * rel[..., 1],
+                              -s[:, None] * rel[..., 0] + c[:, None] * rel[..., 1]], -1)
+            report(f"base{i + 1}_hits_object", batch_penetration(local, piece.vertices), LENGTH_TOL,
+                   f"robot {i + 1} footprint overlaps the object")
+
+    # annulus and formation, as lengths
+    r_min, r_max = formation.reach
+    val, _ = PairConstraints(formation).evaluate(q)
+    for i in range(2):
+        dist = np.sqrt(val[:, i])
+        report(f"robot{i + 1}_reach", np.maximum(r_min - dist, 0) + np.maximum(dist - r_max, 0), LENGTH_TOL,
+               f"robot {i + 1} outside its reach band [{r_min}, {r_max}] m")
+        form = np.sqrt(val[:, 2 + i])
+        report(f"robot{i + 1}_formation", np.maximum(form - formation.formation_radius[i], 0), LENGTH_TOL,
+               f"robot {i + 1} farther than {formation.formation_radius[i]:.3f} m from its formation place")
+    if formation.max_yaw_change < np.pi:
+        report("yaw_window", np.maximum(np.abs(yaw - formation.q0[6]) - formation.max_yaw_change, 0), ANGLE_TOL,
+               "the object turns beyond the formation's yaw window")
+
+    # boundary conditions and continuity
+    C = chain.control_points
+    end = len(t) - 1
+    report("start", np.r_[np.abs(q[0] - formation.q0).max(), np.zeros(end)], LENGTH_TOL, "q(0) != q0")
+    goal_err = np.zeros(len(t))
+    goal_err[end] = np.linalg.norm(q[end, 4:6] - np.asarray(situation.p_world_goal))
+    if situation.goal_yaw is not None:
+        goal_err[end] = max(goal_err[end], abs(q[end, 6] - situation.goal_yaw))
+    report("goal", goal_err, LENGTH_TOL, "the object does not end at the goal")
+    rest = np.zeros(len(t))
+    rest[0], rest[end] = np.abs(dq[0]).max(), np.abs(dq[end]).max()
+    report("rest", rest, LENGTH_TOL, "non-zero velocity at the start or the end")
+    if len(C) > 1:
+        jump = np.zeros(len(t))
+        gap = (np.abs(C[1:, 0] - C[:-1, 3]).max(axis=1)
+               + np.abs((C[1:, 1] - C[1:, 0]) - (C[:-1, 3] - C[:-1, 2])).max(axis=1))
+        jump[np.arange(1, len(C)) * samples_per_segment] = gap
+        report("continuity", jump, LENGTH_TOL, "the chain is not C1 at a junction")
+    return RecheckResult(not violations, violations, len(t))

@@ -1,0 +1,455 @@
+"""Convex collision-free regions (paper App. B) with Drake, cached on disk by content hash.
+
+* Base regions in R^2: ``pydrake.geometry.optimization.Iris`` against the bases' configuration-space obstacles
+  (obstacle (+) footprint + margin, grown by ``REGION_MARGIN``), a few ms each.
+* Object regions in (x, y, yaw): ``pydrake.planning.IrisZo`` on a plant with the object on a planar joint, the object
+  as welded convex prisms at the grasp height and the walls (obstacles taller than its underside) as boxes.
+
+Seeds are chosen automatically by a greedy cover: the uncovered free grid point farthest from obstacles seeds the
+next region, until almost all free grid points are covered. A planner that meets a configuration no cached region
+holds grows an extra region there (``grow_*``), seeded at that configuration with its neighbours on the path as
+containment points, so consecutive regions of a path intersect.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from runtime.config.objects import ObjectConfig
+from runtime.config.reader import atomic_write_bytes
+from runtime.config.scenes import SceneConfig
+from runtime.geometry.convex import ConvexPolygon
+from runtime.scene.world import scene_geometry
+
+log = logging.getLogger(__name__)
+
+REGION_MARGIN = 0.01                 # [m] object regions keep this far from walls
+BASE_REGION_MARGIN = 0.005           # [m] base regions keep this far from the grown footprint (3 cm margin already)
+BASE_COVER_STEP = 0.05               # [m] grid of the base cover
+BASE_COVER_TARGET = 0.98             # fraction of free grid points to cover
+BASE_MAX_REGIONS = 120
+OBJECT_COVER_STEP = (0.10, 0.10, math.radians(10.0))
+OBJECT_COVER_TARGET = 0.97
+OBJECT_MAX_REGIONS = 60
+OBJECT_REGION_REACH = np.array([1.5, 1.5, math.pi])  # half-size of the box an object region may grow in
+YAW_DOMAIN = (-math.pi - 0.6, math.pi + 0.6)  # [rad] object regions may overlap the yaw wrap
+REGIONS_VERSION = 1
+
+
+def cache_dir() -> Path:
+    """Where regions are cached: ``$COGRASP_CACHE`` or ``~/.cache/cograsp``."""
+    return Path(os.environ.get("COGRASP_CACHE", Path.home() / ".cache" / "cograsp")) / "regions"
+
+
+@dataclass(frozen=True, eq=False)
+class RegionSet:
+    """Convex regions ``A_k x <= b_k``; every row of A_k has unit norm (so ``b - A x`` is a distance in R^2)."""
+
+    A: tuple[np.ndarray, ...]
+    b: tuple[np.ndarray, ...]
+    seeds: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.A)
+
+    def contains(self, points: np.ndarray, tol: float = 0.0) -> np.ndarray:
+        """(n_regions, n_points) bool."""
+        p = np.atleast_2d(points)
+        return np.array([np.all(p @ A.T <= b + tol, axis=1) for A, b in zip(self.A, self.b)]).reshape(len(self), -1)
+
+    def margin(self, k: int, points: np.ndarray) -> np.ndarray:
+        """(n,) min_i (b_i - a_i x) of region k: > 0 strictly inside."""
+        return np.min(self.b[k][None, :] - np.atleast_2d(points) @ self.A[k].T, axis=1)
+
+    def with_region(self, A: np.ndarray, b: np.ndarray, seed: np.ndarray) -> RegionSet:
+        return RegionSet(self.A + (A,), self.b + (b,), np.vstack([self.seeds, seed[None, :]]))
+
+    def to_bytes(self) -> bytes:
+        import io
+        buf = io.BytesIO()
+        arrays = {f"A{k}": a for k, a in enumerate(self.A)} | {f"b{k}": b for k, b in enumerate(self.b)}
+        np.savez_compressed(buf, n=np.array(len(self)), seeds=self.seeds, **arrays)
+        return buf.getvalue()
+
+    @classmethod
+    def load(cls, path: Path) -> RegionSet:
+        with np.load(path) as z:
+            n = int(z["n"])
+            return cls(tuple(z[f"A{k}"] for k in range(n)), tuple(z[f"b{k}"] for k in range(n)), z["seeds"])
+
+
+def _normalise(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    norm = np.linalg.norm(A, axis=1)
+    keep = norm > 1e-12
+    return A[keep] / norm[keep, None], b[keep] / norm[keep]
+
+
+def _hash(payload) -> str:
+    return hashlib.sha256(json.dumps(payload, sort_keys=True, default=float).encode()).hexdigest()[:16]
+
+
+def _scene_payload(scene: SceneConfig) -> dict:
+    return {"bounds": scene.bounds, "obstacles": [(o.kind, o.center, o.size, o.yaw, o.height) for o in scene.obstacles]}
+
+
+# -- base regions ----------------------------------------------------------------------------------------------------
+
+
+def base_region_key(scene: SceneConfig) -> str:
+    base = scene.robots.base
+    return "base-" + _hash({"v": REGIONS_VERSION, "scene": _scene_payload(scene), "footprint": base.footprint,
+                            "yaw": base.yaw, "margin": base.margin, "region_margin": BASE_REGION_MARGIN,
+                            "step": BASE_COVER_STEP, "target": BASE_COVER_TARGET})
+
+
+class BaseRegionBuilder:
+    """Iris in R^2 for one scene's bases."""
+
+    def __init__(self, scene: SceneConfig):
+        from pydrake.geometry.optimization import HPolyhedron, VPolytope
+
+        self.scene = scene
+        geom = scene_geometry(scene)
+        grown = geom.base_clearance.minkowski_sum(ConvexPolygon.box((0, 0), (2 * BASE_REGION_MARGIN,
+                                                                               2 * BASE_REGION_MARGIN)))
+        self.obstacle_polygons = [o.polygon.minkowski_sum(grown) for o in scene.obstacles]
+        self.obstacles = [HPolyhedron(VPolytope(p.vertices.T)) for p in self.obstacle_polygons]
+        self._obstacle_interiors = [HPolyhedron(o.A(), o.b() - 1e-6 * np.linalg.norm(o.A(), axis=1))
+                                    for o in self.obstacles]
+        lo, hi = geom.base_center_bounds
+        self.lo, self.hi = lo + BASE_REGION_MARGIN, hi - BASE_REGION_MARGIN
+        self.domain = HPolyhedron.MakeBox(self.lo, self.hi)
+
+    def is_free(self, points: np.ndarray) -> np.ndarray:
+        p = np.atleast_2d(points)
+        free = np.all((p >= self.lo) & (p <= self.hi), axis=1)
+        for poly in self.obstacle_polygons:
+            free &= poly.signed_distance_bound(p) > 0
+        return free
+
+    def is_collision_free(self, A: np.ndarray, b: np.ndarray) -> bool:
+        """Exact: the region {A x <= b} is not empty and meets no (grown) obstacle."""
+        from pydrake.geometry.optimization import HPolyhedron
+
+        region = HPolyhedron(A, b)
+        # faces of Iris regions lie on the obstacles: test against obstacles shrunk by a micrometre
+        return not region.IsEmpty() and all(region.Intersection(o).IsEmpty() for o in self._obstacle_interiors)
+
+    def grow(self, seed: np.ndarray, containment: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray] | None:
+        """An Iris region from ``seed``; with ``containment`` (k, 2) points, one that holds them all (Iris starts
+        from a thin ellipse around their segment and stops early enough to keep them), or None. Every region is
+        checked exactly against the obstacles."""
+        from pydrake.geometry.optimization import Hyperellipsoid, Iris, IrisOptions
+
+        if containment is None or len(containment) < 2:
+            options = IrisOptions()
+            options.require_sample_point_is_contained = True
+            region = Iris(self.obstacles, np.asarray(seed, dtype=float), self.domain, options)
+            A, b = _normalise(region.A(), region.b())
+            return (A, b) if self.is_collision_free(A, b) else None
+        p, q = containment[0], containment[-1]
+        d = q - p
+        length = float(np.linalg.norm(d))
+        if length < 1e-9:
+            return self.grow(p)
+        u = d / length
+        frame = np.stack([u, [-u[1], u[0]]])
+        ellipse = Hyperellipsoid(np.diag([1.0 / (0.5 * length + 1e-3), 1e3]) @ frame, 0.5 * (p + q))
+        for iterations in (3, 1):
+            options = IrisOptions()
+            options.require_sample_point_is_contained = True
+            options.starting_ellipse = ellipse
+            options.iteration_limit = iterations
+            region = Iris(self.obstacles, 0.5 * (p + q), self.domain, options)
+            A, b = _normalise(region.A(), region.b())
+            if np.all(containment @ A.T <= b[None, :] + 1e-9) and self.is_collision_free(A, b):
+                return A, b
+        return None
+
+    def cover(self) -> RegionSet:
+        from scipy.ndimage import distance_transform_edt
+
+        xs = np.arange(self.lo[0], self.hi[0], BASE_COVER_STEP)
+        ys = np.arange(self.lo[1], self.hi[1], BASE_COVER_STEP)
+        grid = np.stack(np.meshgrid(xs, ys), -1)
+        free = self.is_free(grid.reshape(-1, 2)).reshape(grid.shape[:2])
+        clearance = distance_transform_edt(np.pad(free, 1))[1:-1, 1:-1].ravel()  # the domain edge is an obstacle
+        pts = grid.reshape(-1, 2)
+        uncovered = free.ravel().copy()
+        n_free = int(uncovered.sum())
+        regions = RegionSet((), (), np.zeros((0, 2)))
+        while uncovered.sum() > (1 - BASE_COVER_TARGET) * n_free and len(regions) < BASE_MAX_REGIONS:
+            k = int(np.argmax(np.where(uncovered, clearance, -1)))
+            grown = self.grow(pts[k])
+            if grown is None:
+                uncovered[k] = False
+                continue
+            A, b = grown
+            regions = regions.with_region(A, b, pts[k])
+            inside = np.all(pts @ A.T <= b, axis=1)
+            inside[k] = True
+            uncovered &= ~inside
+        log.info("base regions for %s: %d regions cover %.1f%% of free space", self.scene.name, len(regions),
+                 100 * (1 - uncovered.sum() / max(n_free, 1)))
+        return regions
+
+
+def base_regions(scene: SceneConfig, use_cache: bool = True) -> RegionSet:
+    """The base region cover of ``scene``, from the disk cache when there is one."""
+    path = cache_dir() / f"{base_region_key(scene)}.npz"
+    if use_cache and path.is_file():
+        return RegionSet.load(path)
+    regions = BaseRegionBuilder(scene).cover()
+    if use_cache:
+        atomic_write_bytes(path, regions.to_bytes())
+    return regions
+
+
+# -- object regions --------------------------------------------------------------------------------------------------
+
+
+def object_region_key(scene: SceneConfig, obj: ObjectConfig) -> str:
+    return "object-" + _hash({"v": REGIONS_VERSION, "scene": _scene_payload(scene), "polygon": obj.polygon.tolist(),
+                              "underside": obj.underside_height, "thickness": obj.thickness,
+                              "grasp_height": obj.grasp_height, "margin": REGION_MARGIN,
+                              "step": OBJECT_COVER_STEP, "target": OBJECT_COVER_TARGET})
+
+
+def _prism_obj(vertices: np.ndarray, thickness: float) -> str:
+    lines = [f"v {x:.9f} {y:.9f} {-thickness / 2:.9f}" for x, y in vertices]
+    lines += [f"v {x:.9f} {y:.9f} {thickness / 2:.9f}" for x, y in vertices]
+    n = len(vertices)
+    lines.append("f " + " ".join(str(k + 1) for k in range(n)))
+    lines.append("f " + " ".join(str(n + k + 1) for k in reversed(range(n))))
+    return "\n".join(lines) + "\n"
+
+
+class ObjectRegionBuilder:
+    """IrisZo in (x, y, yaw) for one object among one scene's walls."""
+
+    def __init__(self, scene: SceneConfig, obj: ObjectConfig):
+        from pydrake.common import MemoryFile, Parallelism
+        from pydrake.geometry import Box, Convex, InMemoryMesh
+        from pydrake.geometry.optimization import HPolyhedron
+        from pydrake.math import RigidTransform, RollPitchYaw
+        from pydrake.multibody.plant import CoulombFriction
+        from pydrake.multibody.tree import PlanarJoint, SpatialInertia
+        from pydrake.planning import (
+            CollisionCheckerParams,
+            IrisZoOptions,
+            RobotDiagramBuilder,
+            SceneGraphCollisionChecker,
+        )
+
+        self.scene, self.object = scene, obj
+        builder = RobotDiagramBuilder(time_step=0.0)
+        plant = builder.plant()
+        body = plant.AddRigidBody("object", SpatialInertia.SolidBoxWithMass(1.0, 1.0, 1.0, obj.thickness))
+        joint = plant.AddJoint(PlanarJoint("object_planar", plant.world_frame(), body.body_frame(), np.zeros(3)))
+        friction = CoulombFriction(0.5, 0.5)
+        for k, piece in enumerate(obj.convex_pieces):
+            mesh = InMemoryMesh(mesh_file=MemoryFile(_prism_obj(piece.vertices, obj.thickness), ".obj", f"p{k}.obj"))
+            plant.RegisterCollisionGeometry(body, RigidTransform([0.0, 0.0, obj.grasp_height]), Convex(mesh),
+                                            f"piece_{k}", friction)
+        lo, hi = scene.lower, scene.upper
+        walls = list(scene.obstacles_taller_than(obj.underside_height))
+        for o in walls:
+            X = RigidTransform(RollPitchYaw(0.0, 0.0, o.yaw), [o.center[0], o.center[1], 0.5 * o.height])
+            plant.RegisterCollisionGeometry(plant.world_body(), X, Box(o.size[0], o.size[1], o.height), o.name,
+                                            friction)
+        # the map edge as walls, so that regions keep the whole object inside the map
+        span = hi - lo
+        for name, center, size in [("edge_w", (lo[0] - 0.5, lo[1] + span[1] / 2), (1.0, span[1] + 2)),
+                                   ("edge_e", (hi[0] + 0.5, lo[1] + span[1] / 2), (1.0, span[1] + 2)),
+                                   ("edge_s", (lo[0] + span[0] / 2, lo[1] - 0.5), (span[0] + 2, 1.0)),
+                                   ("edge_n", (lo[0] + span[0] / 2, hi[1] + 0.5), (span[0] + 2, 1.0))]:
+            plant.RegisterCollisionGeometry(plant.world_body(), RigidTransform([center[0], center[1], 1.0]),
+                                            Box(size[0], size[1], 2.0), name, friction)
+        self.lower = np.array([lo[0], lo[1], YAW_DOMAIN[0]])
+        self.upper = np.array([hi[0], hi[1], YAW_DOMAIN[1]])
+        joint.set_position_limits(self.lower, self.upper)
+        plant.Finalize()
+        params = CollisionCheckerParams()
+        params.model = builder.Build()
+        params.robot_model_instances = [body.model_instance()]
+        params.edge_step_size = 0.02
+        params.env_collision_padding = REGION_MARGIN
+        params.configuration_distance_function = lambda q1, q2: float(np.linalg.norm(q1 - q2))
+        self.checker = SceneGraphCollisionChecker(params)
+        self.domain = HPolyhedron.MakeBox(self.lower, self.upper)
+        self.options = IrisZoOptions()
+        self.options.sampled_iris_options.parallelism = Parallelism(1)
+        self.options.sampled_iris_options.random_seed = 0
+
+    def is_free(self, q: np.ndarray) -> np.ndarray:
+        """(n,) bool for object configurations (n, 3)."""
+        q = np.atleast_2d(q)
+        return np.array(self.checker.CheckConfigsCollisionFree(list(q)), dtype=bool) if len(q) else np.zeros(0, bool)
+
+    def grow(self, seed: np.ndarray, containment: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        from pydrake.geometry.optimization import HPolyhedron, Hyperellipsoid
+        from pydrake.planning import IrisZo
+
+        options = self.options
+        if containment is not None and len(containment):
+            options.sampled_iris_options.containment_points = np.asarray(containment, dtype=float).T
+        else:
+            options.sampled_iris_options.containment_points = None
+        seed = np.asarray(seed, dtype=float)
+        lo = np.maximum(self.lower, seed - OBJECT_REGION_REACH)
+        hi = np.minimum(self.upper, seed + OBJECT_REGION_REACH)
+        region = IrisZo(self.checker, Hyperellipsoid.MakeHypersphere(1e-3, seed), HPolyhedron.MakeBox(lo, hi),
+                        options)
+        options.sampled_iris_options.containment_points = None
+        return region.A().copy(), region.b().copy()
+
+    def cover(self, yaw_free_grid: np.ndarray | None = None) -> RegionSet:
+        """Greedy cover of the object's free configurations on the ``OBJECT_COVER_STEP`` grid."""
+        from scipy.ndimage import distance_transform_edt
+
+        sx, sy, syaw = OBJECT_COVER_STEP
+        xs = np.arange(self.lower[0] + sx / 2, self.upper[0], sx)
+        ys = np.arange(self.lower[1] + sy / 2, self.upper[1], sy)
+        yaws = np.arange(-math.pi, math.pi, syaw)
+        grid = np.stack(np.meshgrid(yaws, ys, xs, indexing="ij"), -1)[..., ::-1]  # (L, ny, nx, 3) as (x, y, yaw)
+        pts = grid.reshape(-1, 3)
+        free = self.is_free(pts)
+        clearance = distance_transform_edt(np.pad(free.reshape(grid.shape[:3]), 1))[1:-1, 1:-1, 1:-1].ravel()
+        uncovered = free.copy()
+        n_free = int(free.sum())
+        regions = RegionSet((), (), np.zeros((0, 3)))
+        while uncovered.sum() > (1 - OBJECT_COVER_TARGET) * n_free and len(regions) < OBJECT_MAX_REGIONS:
+            k = int(np.argmax(np.where(uncovered, clearance, -1)))
+            try:
+                A, b = self.grow(pts[k])
+            except RuntimeError as exc:  # a seed IrisZo finds in collision at its padding
+                log.debug("object seed %s skipped: %s", pts[k], exc)
+                uncovered[k] = False
+                continue
+            regions = regions.with_region(A, b, pts[k])
+            inside = np.zeros(len(pts), dtype=bool)
+            for shift in (-2 * math.pi, 0.0, 2 * math.pi):
+                inside |= np.all((pts + [0.0, 0.0, shift]) @ A.T <= b, axis=1)
+            inside[k] = True
+            uncovered &= ~inside
+        log.info("object regions for %s in %s: %d regions cover %.1f%% of free poses", self.object.name,
+                 self.scene.name, len(regions), 100 * (1 - uncovered.sum() / max(n_free, 1)))
+        return regions
+
+
+def object_library_path(scene: SceneConfig, obj: ObjectConfig) -> Path:
+    """The disk cache of object regions grown for (scene, object)."""
+    return cache_dir() / f"{object_region_key(scene, obj)}-grown.npz"
+
+
+def object_regions(scene: SceneConfig, obj: ObjectConfig, use_cache: bool = True) -> RegionSet:
+    """The object region cover of (scene, object), from the disk cache when there is one."""
+    path = cache_dir() / f"{object_region_key(scene, obj)}.npz"
+    if use_cache and path.is_file():
+        return RegionSet.load(path)
+    regions = ObjectRegionBuilder(scene, obj).cover()
+    if use_cache:
+        atomic_write_bytes(path, regions.to_bytes())
+    return regions
+
+
+class RegionLibrary:
+    """A growing set of regions with their intersection graph; object regions get copies shifted by a full turn
+    in yaw (``yaw_axis``), so that an unwrapped yaw path finds them. With ``path``, every region added is saved
+    there (atomically), and the next planner of the same (scene, object) starts from them."""
+
+    def __init__(self, regions: RegionSet, yaw_axis: int | None = None, path: Path | None = None):
+        self.path = path
+        if path is not None and path.is_file():
+            regions = RegionSet.load(path)
+        self.base = regions
+        self.yaw_axis = yaw_axis
+        self._A: list[np.ndarray] = []
+        self._b: list[np.ndarray] = []
+        self._adj = np.zeros((0, 0), dtype=bool)
+        for A, b in zip(regions.A, regions.b):
+            self._append(A, b)
+
+    def __len__(self) -> int:
+        return len(self._A)
+
+    def _copies(self, A: np.ndarray, b: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+        if self.yaw_axis is None:
+            return [(A, b)]
+        return [(A, b + A[:, self.yaw_axis] * s) for s in (0.0, -2 * math.pi, 2 * math.pi)]
+
+    def _append(self, A: np.ndarray, b: np.ndarray) -> None:
+        from pydrake.geometry.optimization import HPolyhedron
+
+        for Ak, bk in self._copies(A, b):
+            n = len(self._A)
+            row = np.zeros(n + 1, dtype=bool)
+            row[n] = True
+            new = HPolyhedron(Ak, bk)
+            for k in range(n):
+                row[k] = not new.Intersection(HPolyhedron(self._A[k], self._b[k])).IsEmpty()
+            adj = np.zeros((n + 1, n + 1), dtype=bool)
+            adj[:n, :n] = self._adj
+            adj[n, :] = row
+            adj[:, n] = row
+            self._adj = adj
+            self._A.append(Ak)
+            self._b.append(bk)
+
+    def add(self, A: np.ndarray, b: np.ndarray, seed: np.ndarray) -> None:
+        self.base = self.base.with_region(A, b, seed)
+        self._append(A, b)
+        if self.path is not None:
+            atomic_write_bytes(self.path, self.base.to_bytes())
+
+    def region(self, k: int) -> tuple[np.ndarray, np.ndarray]:
+        return self._A[k], self._b[k]
+
+    def contains(self, points: np.ndarray, tol: float = 1e-9) -> np.ndarray:
+        """(len, n) bool."""
+        p = np.atleast_2d(points)
+        if not self._A:
+            return np.zeros((0, len(p)), dtype=bool)
+        return np.array([np.all(p @ A.T <= b + tol, axis=1) for A, b in zip(self._A, self._b)])
+
+    def sequence(self, points: np.ndarray) -> np.ndarray | None:
+        """(n,) region index per path point: each point in its region, and a change of region only between
+        intersecting regions; the fewest changes. None if there is no such sequence."""
+        inside = self.contains(points)
+        K, n = inside.shape
+        if K == 0:
+            return None
+        INF = 10**9
+        cost = np.where(inside[:, 0], 0, INF)
+        back = np.zeros((n, K), dtype=np.int64)
+        back[0] = np.arange(K)
+        hop = np.where(self._adj, 1, INF)
+        for t in range(1, n):
+            via = cost[:, None] + hop               # from region a (rows) to b (columns)
+            best_from = np.argmin(via, axis=0)
+            best = via[best_from, np.arange(K)]
+            stay = cost
+            use_stay = stay <= best
+            new = np.where(use_stay, stay, best)
+            back[t] = np.where(use_stay, np.arange(K), best_from)
+            cost = np.where(inside[:, t], np.minimum(new, INF), INF)
+        if cost.min() >= INF:
+            return None
+        seq = np.empty(n, dtype=np.int64)
+        seq[-1] = int(np.argmin(cost))
+        for t in range(n - 1, 0, -1):
+            seq[t - 1] = back[t, seq[t]]
+        return seq
+
+    def uncovered(self, points: np.ndarray) -> np.ndarray:
+        """Indices of points no region holds."""
+        inside = self.contains(points)
+        return np.flatnonzero(~inside.any(axis=0)) if len(inside) else np.arange(len(np.atleast_2d(points)))
