@@ -55,8 +55,9 @@ class CorridorRelaxer:
         for k in range(2):
             pb = formation.p_object_base[k]
             nominal = np.stack([poses[:, 0] + c * pb[0] - s * pb[1], poses[:, 1] + s * pb[0] + c * pb[1]], -1)
-            base_clear = self.grid.base_clearance.lookup(nominal) + formation.formation_radius[k]
-            clear = np.minimum(clear, base_clear)
+            # signed: how far the base could stay from obstacles within its formation radius of the nominal place
+            signed = self.grid.base_clearance.lookup(nominal) - self.grid.base_field.lookup(nominal)
+            clear = np.minimum(clear, signed + formation.formation_radius[k])
         return clear
 
     def relax(self, formation: PairFormation, path: np.ndarray) -> np.ndarray:

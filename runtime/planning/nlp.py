@@ -34,9 +34,10 @@ class SegmentRegions(NamedTuple):
 class NlpOptions(NamedTuple):
     samples: int = 10                # constraint samples per segment (both ends included)
     segment_duration: float = 1.0    # [s] of every segment (time is re-parameterised later by Ruckig)
-    polish: bool = True              # second solve with the full cost
+    polish: bool = False             # second solve with the full cost (slow: off until it is made fast)
     time_limit: float = 3.0          # [s] per solve
-    major_iterations: int = 400
+    major_iterations: int = 300
+    minor_iterations: int = 20000
     solver: str = "snopt"            # or "ipopt"
 
 
@@ -64,7 +65,7 @@ class PairConstraints:
         self.f = formation
         r_min, r_max = formation.reach
         rc = formation.formation_radius
-        self.lower = np.array([r_min**2, r_min**2, -np.inf, -np.inf, 2.0])
+        self.lower = np.array([r_min**2, r_min**2, -np.inf, -np.inf, 2.0 ** (1.0 / SEPARATION_POWER)])
         self.upper = np.array([r_max**2, r_max**2, rc[0] ** 2, rc[1] ** 2, np.inf])
 
     def evaluate(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -82,12 +83,15 @@ class PairConstraints:
                 jac[:, row, 2 * i:2 * i + 2] = 2 * e
                 jac[:, row, 4:6] = -2 * e
                 jac[:, row, 6] = -2 * np.einsum("nd,nd->n", e, dRp)
+        # separation as a p-norm of the offset in footprint units (well scaled, unlike its p-th power)
         d = q[:, 0:2] - q[:, 2:4]
         L, W = self.f.base_box
         P = SEPARATION_POWER
-        val[:, 4] = (d[:, 0] / L) ** P + (d[:, 1] / W) ** P
-        gx = P * d[:, 0] ** (P - 1) / L**P
-        gy = P * d[:, 1] ** (P - 1) / W**P
+        u, v = d[:, 0] / L, d[:, 1] / W
+        norm = np.maximum((u**P + v**P) ** (1.0 / P), 1e-12)
+        val[:, 4] = norm
+        gx = (u / norm) ** (P - 1) / L
+        gy = (v / norm) ** (P - 1) / W
         jac[:, 4, 0], jac[:, 4, 1], jac[:, 4, 2], jac[:, 4, 3] = gx, gy, -gx, -gy
         return val, jac
 
@@ -179,9 +183,9 @@ def solve_chain(formation: PairFormation, regions: list[SegmentRegions], warm: n
     if solver_name == "snopt":
         sid = SnoptSolver.id()
         opts.SetOption(sid, "Major iterations limit", options.major_iterations)
-        opts.SetOption(sid, "Iterations limit", 200000)
+        opts.SetOption(sid, "Iterations limit", options.minor_iterations)
         opts.SetOption(sid, "Major feasibility tolerance", 1e-7)
-        opts.SetOption(sid, "Time limit", options.time_limit)
+        opts.SetOption(sid, "Time limit", options.time_limit)  # honoured by SNOPT >= 7.7; iterations cap the rest
     else:
         iid = IpoptSolver.id()
         opts.SetOption(iid, "max_cpu_time", options.time_limit)

@@ -8,6 +8,7 @@ has passed the dense re-check. ``plan_pair(situation, i, j)`` is the one-off for
 from __future__ import annotations
 
 import logging
+import math
 import time
 from collections.abc import Callable, Iterable, Iterator
 from functools import cached_property
@@ -22,7 +23,7 @@ from runtime.planning.corridor import CorridorRelaxer
 from runtime.planning.fields import base_clear_places
 from runtime.planning.formation import PairFormation, check_start, pair_formation
 from runtime.planning.nlp import NlpOptions, SegmentRegions, solve_chain
-from runtime.planning.prefilter import FormationGrid, PrefilterResult
+from runtime.planning.prefilter import FormationGrid, PrefilterResult, configurations_along
 from runtime.planning.recheck import RecheckResult, recheck
 from runtime.planning.regions import (
     BaseRegionBuilder,
@@ -38,6 +39,10 @@ log = logging.getLogger(__name__)
 
 PLANNER_VERSION = "cograsp-planner-1"
 MAX_GROWN_PER_PATH = 24      # regions one corridor may add before the pair is given up
+MAX_INSERTED_POINTS = 20      # corridor points the region chain may insert
+MIN_GAP = 0.005                # [m] closer neighbours that share no region are given up
+MAX_POINTS_PER_SEGMENT = 8     # corridor points (5 cm apart) one Bezier segment may span
+BASE_SHIFT_FRACTION = 0.8    # warm-start bases move at most this fraction of their formation radius
 BASE_PATH_CLEARANCE = 0.025  # [m] warm-start base paths keep this far from obstacles where the map allows
 
 #: every reason a pair can be called infeasible, and what it means
@@ -161,6 +166,7 @@ class CooperativePlanner:
             return done(False, pre.reason, pre.detail, formation=formation)
 
         t = time.perf_counter()
+        self._current_formation = formation
         corridor = self.relaxer.relax(formation, pre.warm_path)
         timings["corridor"] = time.perf_counter() - t
         t = time.perf_counter()
@@ -234,38 +240,53 @@ class CooperativePlanner:
     def object_regions(self) -> RegionSet:
         return self.object_library.base
 
-    def _assign_regions(self, path: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
-        """(path with base points moved clear of obstacles, region index per path point for robot 1, robot 2 and
-        the object)."""
+    def _assign_regions(self, path: np.ndarray) -> tuple[np.ndarray, list[list[tuple[int, int, int]]]]:
+        """(the corridor with its base points moved clear of obstacles and points inserted where two neighbours
+        share no region, the region runs of robot 1, robot 2 and the object)."""
         path = path.copy()
-        seqs = []
-        for k in range(2):
-            path[1:, 2 * k:2 * k + 2] = self._free_base_points(path[1:, 2 * k:2 * k + 2])  # the start stays
-            seqs.append(self._sequence(self.base_library, path[:, 2 * k:2 * k + 2], self._grow_base, "base"))
+        # the object first (the bases' formation places follow from it), then the bases near those places
         path[1:-1, 4:7] = self._free_object_poses(path[1:-1, 4:7])
-        seqs.append(self._sequence(self.object_library, path[:, 4:7], self._grow_object, "object"))
-        return path, seqs
+        formation = self._current_formation
+        path[1:] = configurations_along(formation, path[1:, 4:6], path[1:, 6])
+        for k in range(2):
+            reach = BASE_SHIFT_FRACTION * formation.formation_radius[k]
+            path[1:, 2 * k:2 * k + 2] = self._free_base_points(path[1:, 2 * k:2 * k + 2], reach)  # the start stays
+        for _ in range(MAX_INSERTED_POINTS + 1):
+            try:
+                runs = [self._sequence(self.base_library, path[:, 0:2], self._grow_base, "base"),
+                        self._sequence(self.base_library, path[:, 2:4], self._grow_base, "base"),
+                        self._sequence(self.object_library, path[:, 4:7], self._grow_object, "object")]
+                return path, runs
+            except _Gap as gap:
+                path = self._insert_between(path, gap.index, formation)
+        raise _NoRegion(f"regions: the corridor still has gaps after inserting {MAX_INSERTED_POINTS} points")
 
-    def _sequence(self, library: RegionLibrary, pts: np.ndarray, grow, what: str) -> np.ndarray:
+    def _insert_between(self, path: np.ndarray, t: int, formation: PairFormation) -> np.ndarray:
+        """A new corridor point between t - 1 and t: the object halfway, the bases near their formation places."""
+        mid = 0.5 * (path[t - 1] + path[t])
+        mid = configurations_along(formation, mid[None, 4:6], mid[None, 6])[0]
+        for k in range(2):
+            reach = BASE_SHIFT_FRACTION * formation.formation_radius[k]
+            mid[2 * k:2 * k + 2] = self._free_base_points(mid[None, 2 * k:2 * k + 2], reach)[0]
+        return np.insert(path, t, mid, axis=0)
+
+    def _sequence(self, library: RegionLibrary, pts: np.ndarray, grow, what: str) -> list[tuple[int, int, int]]:
+        """Runs of regions along ``pts`` (see ``RegionLibrary.runs``), growing regions where the path leaves them;
+        raises ``_Gap`` where two neighbours cannot share a region."""
         for _ in range(MAX_GROWN_PER_PATH):
-            missing = library.uncovered(pts)
-            if len(missing) == 0:
-                seq = library.sequence(pts)
-                if seq is not None:
-                    return seq
-                # covered but not connected: grow at the first break, holding both sides
-                inside = library.contains(pts)
-                k = _first_break(inside, library._adj)
-                log.debug("%s regions: break between corridor points %d and %d", what, k, k + 1)
-                if not grow(pts[k + 1], pts[[k, k + 1]]):
-                    raise _NoRegion(f"no chain of {what} regions along the corridor near "
-                                    f"{np.round(pts[k], 3).tolist()}")
+            runs, t = library.runs(pts)
+            if runs is not None:
+                return runs
+            log.debug("%s regions: no region holds corridor point %d of %d %s", what, t, len(pts),
+                      np.round(pts[t], 3))
+            if t == 0:
+                if not grow(pts[0], pts[[0]]):
+                    raise _NoRegion(f"no {what} region holds the start {np.round(pts[0], 3).tolist()}")
                 continue
-            k = int(missing[0])
-            log.debug("%s regions: corridor point %d of %d %s uncovered", what, k, len(pts), np.round(pts[k], 3))
-            contain = pts[[k - 1, k]] if k > 0 else pts[[k]]
-            if not grow(pts[k], contain) and not grow(pts[k], pts[[k]]):
-                raise _NoRegion(f"no {what} region holds the corridor near {np.round(pts[k], 3).tolist()}")
+            if not grow(pts[t], pts[[t - 1, t]]) and not grow(pts[t], pts[[t]]):
+                if np.linalg.norm(pts[t] - pts[t - 1]) < MIN_GAP:
+                    raise _NoRegion(f"no {what} region holds the corridor near {np.round(pts[t], 3).tolist()}")
+                raise _Gap(t)
         raise _NoRegion(f"{what} regions: gave up after growing {MAX_GROWN_PER_PATH} for one corridor")
 
     def _grow_base(self, seed: np.ndarray, contain: np.ndarray) -> bool:
@@ -280,6 +301,9 @@ class CooperativePlanner:
     def _grow_object(self, seed: np.ndarray, contain: np.ndarray) -> bool:
         if not self.object_builder.is_free(contain).all():
             return False
+        # grow in the principal yaw branch; the library adds the copies a full turn away
+        shift = 2 * math.pi * round(seed[2] / (2 * math.pi))
+        seed, contain = seed - [0, 0, shift], contain - [0, 0, shift]
         try:
             A, b = self.object_builder.grow(seed, contain if len(contain) > 1 else None)
         except RuntimeError as exc:
@@ -294,16 +318,19 @@ class CooperativePlanner:
     def _base_places(self):
         return base_clear_places(self.situation.scene, BASE_PATH_CLEARANCE, resolution=0.01)
 
-    def _free_base_points(self, pts: np.ndarray) -> np.ndarray:
-        """Move path points of a base that come closer than ``BASE_PATH_CLEARANCE`` to an obstacle to the
-        nearest place that keeps it, so that regions can hold them."""
+    def _free_base_points(self, pts: np.ndarray, reach: float) -> np.ndarray:
+        """Move base path points that come closer than ``BASE_PATH_CLEARANCE`` to an obstacle towards the
+        nearest place that keeps it, but by at most ``reach`` [m] (the base must stay near its formation place)."""
         near = self._base_places.lookup(pts) > 0
         out = pts.copy()
         if near.any():
-            out[near] = self._base_places.nearest_zero(pts[near])
+            target = self._base_places.nearest_zero(pts[near])
+            step = target - pts[near]
+            length = np.linalg.norm(step, axis=1, keepdims=True)
+            out[near] = pts[near] + step * np.minimum(1.0, reach / np.maximum(length, 1e-12))
         still = ~self.base_builder.is_free(out)
         for k in np.flatnonzero(still):
-            out[k] = _search_free(self.base_builder.is_free, out[k], radius=0.06)
+            out[k] = _search_free(self.base_builder.is_free, out[k], radius=reach)
         return out
 
     def _free_object_poses(self, poses: np.ndarray) -> np.ndarray:
@@ -322,24 +349,27 @@ class CooperativePlanner:
                     break
         return out
 
-    def _segments(self, path: np.ndarray, seqs: list[np.ndarray]) -> tuple[list[SegmentRegions], np.ndarray]:
-        """One Bezier segment between consecutive points where any component changes region (and at least one
-        per stretch), with its regions and warm-start control points (M, 4, 7) along the path."""
+    def _segments(self, path: np.ndarray, runs: list[list[tuple[int, int, int]]]
+                  ) -> tuple[list[SegmentRegions], np.ndarray]:
+        """One Bezier segment between consecutive junctions of any component (and at most
+        ``MAX_POINTS_PER_SEGMENT`` corridor points long), with its regions and warm-start control points
+        (M, 4, 7) along the path."""
         n = len(path)
-        changes = sorted({t for seq in seqs for t in np.flatnonzero(np.diff(seq) != 0)})
-        # a change between t and t + 1: segment [.., t] in the old regions, [t + 1, ..] in the new; the junction
-        # point must lie in both, which the NLP finds (the regions intersect)
+        junctions = sorted({0, n - 1} | {r[0] for comp in runs for r in comp})
         cuts = [0]
-        for t in changes:
-            if t + 1 > cuts[-1]:
-                cuts.append(t + 1)
-        if cuts[-1] != n - 1:
-            cuts.append(n - 1)
+        for t in junctions[1:]:
+            while t - cuts[-1] > MAX_POINTS_PER_SEGMENT:  # a cubic follows a short stretch only
+                cuts.append(cuts[-1] + MAX_POINTS_PER_SEGMENT)
+            if t > cuts[-1]:
+                cuts.append(t)
+        libraries = (self.base_library, self.base_library, self.object_library)
         segments, warm = [], []
         for a, b in zip(cuts[:-1], cuts[1:]):
-            r1, r2, ro = (int(seq[a]) for seq in seqs)  # constant over [a, b - 1]; b may be the next region's
-            segments.append(SegmentRegions((self.base_library.region(r1), self.base_library.region(r2)),
-                                           self.object_library.region(ro)))
+            regions = []
+            for comp, lib in zip(runs, libraries):
+                k = next(r for (first, last, r) in comp if first <= a and b <= last)
+                regions.append(lib.region(k))
+            segments.append(SegmentRegions((regions[0], regions[1]), regions[2]))
             p0, p3 = path[a], path[b]
             warm.append(np.stack([p0, p0 + (p3 - p0) / 3, p0 + 2 * (p3 - p0) / 3, p3]))
         warm = np.array(warm)
@@ -352,13 +382,12 @@ class _NoRegion(Exception):
     pass
 
 
-def _first_break(inside: np.ndarray, adj: np.ndarray) -> int:
-    """First t where no region holding point t joins (same or intersecting) a region holding point t + 1."""
-    for t in range(inside.shape[1] - 1):
-        a, b = inside[:, t], inside[:, t + 1]
-        if not (a & b).any() and not adj[np.ix_(a, b)].any():
-            return t
-    return 0
+class _Gap(Exception):
+    """Corridor points ``index - 1`` and ``index`` share no region."""
+
+    def __init__(self, index: int):
+        super().__init__(index)
+        self.index = index
 
 
 def _search_free(is_free, p: np.ndarray, radius: float) -> np.ndarray:

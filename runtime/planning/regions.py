@@ -42,6 +42,7 @@ OBJECT_MAX_REGIONS = 60
 OBJECT_REGION_REACH = np.array([1.5, 1.5, math.pi])  # half-size of the box an object region may grow in
 YAW_DOMAIN = (-math.pi - 0.6, math.pi + 0.6)  # [rad] object regions may overlap the yaw wrap
 REGIONS_VERSION = 1
+JUMP_COST = 3  # a change of region between two intersecting regions that share no corridor point
 
 
 def cache_dir() -> Path:
@@ -420,34 +421,52 @@ class RegionLibrary:
             return np.zeros((0, len(p)), dtype=bool)
         return np.array([np.all(p @ A.T <= b + tol, axis=1) for A, b in zip(self._A, self._b)])
 
-    def sequence(self, points: np.ndarray) -> np.ndarray | None:
-        """(n,) region index per path point: each point in its region, and a change of region only between
-        intersecting regions; the fewest changes. None if there is no such sequence."""
+    def runs(self, points: np.ndarray) -> tuple[list[tuple[int, int, int]] | None, int]:
+        """Cover a path with runs ``(first, last, region)``: every point of a run lies in its region, and a run
+        ends at the point where the next begins (that point lies in both regions, so the two regions meet
+        there). Fewest runs. Returns (runs, -1), or (None, t) when no run reaches point t."""
         inside = self.contains(points)
         K, n = inside.shape
-        if K == 0:
-            return None
+        self._jumps: dict[int, np.ndarray] = {}
+        if K == 0 or not inside[:, 0].any():
+            return None, 0
         INF = 10**9
+        hop = np.where(self._adj, JUMP_COST, INF)  # between intersecting regions, off the path
+        np.fill_diagonal(hop, INF)
         cost = np.where(inside[:, 0], 0, INF)
-        back = np.zeros((n, K), dtype=np.int64)
-        back[0] = np.arange(K)
-        hop = np.where(self._adj, 1, INF)
-        for t in range(1, n):
-            via = cost[:, None] + hop               # from region a (rows) to b (columns)
-            best_from = np.argmin(via, axis=0)
-            best = via[best_from, np.arange(K)]
-            stay = cost
-            use_stay = stay <= best
-            new = np.where(use_stay, stay, best)
-            back[t] = np.where(use_stay, np.arange(K), best_from)
-            cost = np.where(inside[:, t], np.minimum(new, INF), INF)
-        if cost.min() >= INF:
-            return None
-        seq = np.empty(n, dtype=np.int64)
-        seq[-1] = int(np.argmin(cost))
-        for t in range(n - 1, 0, -1):
-            seq[t - 1] = back[t, seq[t]]
-        return seq
+        switched_from = np.zeros((n, K), dtype=np.int64)   # region held before the switch at point t
+        for t in range(n):
+            avail = inside[:, t]
+            best = int(np.argmin(np.where(avail, cost, INF)))
+            after = np.where(avail & (cost > cost[best] + 1), cost[best] + 1, cost)
+            switched_from[t] = np.where(after < cost, best, np.arange(K))
+            cost = np.where(avail, after, INF)
+            if t + 1 < n:
+                stay = np.where(inside[:, t + 1], cost, INF)
+                via = cost[:, None] + hop          # jump from a region holding t to one holding t + 1
+                jump_from = np.argmin(via, axis=0)
+                jump = np.where(inside[:, t + 1], via[jump_from, np.arange(K)], INF)
+                use_jump = jump < stay
+                cost = np.where(use_jump, jump, stay)
+                if use_jump.any():
+                    self._jumps[(t + 1)] = np.where(use_jump, jump_from, -1)
+                if cost.min() >= INF:
+                    return None, t + 1
+        region = int(np.argmin(cost))
+        runs: list[tuple[int, int, int]] = []
+        end = n - 1
+        for t in range(n - 1, -1, -1):
+            before = int(switched_from[t, region])
+            if before != region:
+                runs.append((t, end, region))
+                end, region = t, before
+            jumps = self._jumps.get(t)
+            if t > 0 and jumps is not None and jumps[region] >= 0:
+                # reached t by a jump from a region holding t - 1: the junction lies off the path, between them
+                runs.append((t, end, region))
+                end, region = t, int(jumps[region])
+        runs.append((0, end, region))
+        return runs[::-1], -1
 
     def uncovered(self, points: np.ndarray) -> np.ndarray:
         """Indices of points no region holds."""
