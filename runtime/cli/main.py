@@ -19,7 +19,7 @@ ENTRY_POINT_GROUP = "cograsp.commands"
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from runtime.cli import candidates_cmd, scene_cmd
+    from runtime.cli import candidates_cmd, plan_cmd, scene_cmd
 
     parser = argparse.ArgumentParser(
         prog="cograsp",
@@ -30,6 +30,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub.required = True
     scene_cmd.register(sub)
     candidates_cmd.register(sub)
+    plan_cmd.register(sub)
     for ep in sorted(entry_points(group=ENTRY_POINT_GROUP), key=lambda e: e.name):
         ep.load()(sub)
     return parser
@@ -39,6 +40,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO, format="%(levelname)s %(message)s")
+    logging.getLogger("drake").setLevel(logging.INFO if args.verbose else logging.WARNING)
     try:
         return int(args.func(args) or 0)
     except CograspError as exc:

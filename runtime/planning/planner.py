@@ -38,6 +38,8 @@ from runtime.scene.situation import Situation
 log = logging.getLogger(__name__)
 
 PLANNER_VERSION = "cograsp-planner-1"
+MAX_BASE_GROWTH_PER_PAIR = 30   # Iris calls one pair may make (a few ms each)
+MAX_OBJECT_GROWTH_PER_PAIR = 20 # IrisZo calls one pair may make (about 0.5 s each); regions are kept for later pairs
 MAX_GROWN_PER_PATH = 24      # regions one corridor may add before the pair is given up
 MAX_INSERTED_POINTS = 20      # corridor points the region chain may insert
 MIN_GAP = 0.005                # [m] closer neighbours that share no region are given up
@@ -67,7 +69,8 @@ class PlannerOptions(NamedTuple):
     nlp: NlpOptions = NlpOptions()
     attempts: int = 3                 # SNOPT from the corridor, SNOPT from a straightened start, IPOPT
     recheck_samples: int = 50         # per segment
-    pair_time_limit: float = 15.0     # [s]
+    pair_time_limit: float = 15.0     # [s] for the NLP attempts
+    regions_time_limit: float = 20.0  # [s] for growing the regions one pair needs
     use_cache: bool = True            # regions on disk, shared by every planner of the same (scene, object)
 
 
@@ -167,6 +170,8 @@ class CooperativePlanner:
 
         t = time.perf_counter()
         self._current_formation = formation
+        self._budget = {"base": MAX_BASE_GROWTH_PER_PAIR, "object": MAX_OBJECT_GROWTH_PER_PAIR,
+                        "deadline": time.perf_counter() + self.options.regions_time_limit}
         corridor = self.relaxer.relax(formation, pre.warm_path)
         timings["corridor"] = time.perf_counter() - t
         t = time.perf_counter()
@@ -289,9 +294,21 @@ class CooperativePlanner:
                 raise _Gap(t)
         raise _NoRegion(f"{what} regions: gave up after growing {MAX_GROWN_PER_PATH} for one corridor")
 
+    def _spend(self, what: str) -> None:
+        budget = getattr(self, "_budget", None)
+        if budget is None:
+            return
+        if budget[what] <= 0:
+            raise _NoRegion(f"{what} regions: this pair's budget of new regions is spent")
+        if time.perf_counter() > budget["deadline"]:
+            raise _NoRegion(f"regions: this pair's {self.options.regions_time_limit:.0f} s for growing regions ran"
+                            " out")
+        budget[what] -= 1
+
     def _grow_base(self, seed: np.ndarray, contain: np.ndarray) -> bool:
         if not self.base_builder.is_free(contain).all():
             return False
+        self._spend("base")
         grown = self.base_builder.grow(seed, contain)
         if grown is None:
             return False
@@ -301,6 +318,7 @@ class CooperativePlanner:
     def _grow_object(self, seed: np.ndarray, contain: np.ndarray) -> bool:
         if not self.object_builder.is_free(contain).all():
             return False
+        self._spend("object")
         # grow in the principal yaw branch; the library adds the copies a full turn away
         shift = 2 * math.pi * round(seed[2] / (2 * math.pi))
         seed, contain = seed - [0, 0, shift], contain - [0, 0, shift]

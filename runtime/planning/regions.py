@@ -41,7 +41,8 @@ OBJECT_COVER_TARGET = 0.97
 OBJECT_MAX_REGIONS = 60
 OBJECT_REGION_REACH = np.array([1.5, 1.5, math.pi])  # half-size of the box an object region may grow in
 YAW_DOMAIN = (-math.pi - 0.6, math.pi + 0.6)  # [rad] object regions may overlap the yaw wrap
-REGIONS_VERSION = 1
+REGIONS_VERSION = 2
+VERIFY_SAMPLES = 1500                # uniform samples that check every IrisZo region
 JUMP_COST = 3  # a change of region between two intersecting regions that share no corridor point
 
 
@@ -295,11 +296,37 @@ class ObjectRegionBuilder:
         q = np.atleast_2d(q)
         return np.array(self.checker.CheckConfigsCollisionFree(list(q)), dtype=bool) if len(q) else np.zeros(0, bool)
 
+    def sampled_collisions(self, A: np.ndarray, b: np.ndarray, samples: int = VERIFY_SAMPLES) -> int:
+        """How many of ``samples`` uniform samples of the region {A x <= b} collide (with the 1 cm padding)."""
+        from pydrake.common import RandomGenerator
+        from pydrake.geometry.optimization import HPolyhedron
+
+        region = HPolyhedron(A, b)
+        rng = RandomGenerator(7)
+        x = region.ChebyshevCenter()
+        pts = np.empty((samples, 3))
+        for k in range(samples):
+            x = region.UniformSample(rng, x, 3)
+            pts[k] = x
+        return int((~self.is_free(pts)).sum())
+
     def grow(self, seed: np.ndarray, containment: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """An IrisZo region from ``seed`` (holding ``containment`` (k, 3) when given), checked by sampling: a region
+        with a sampled collision is given up (RuntimeError), since IrisZo's guarantee is only probabilistic."""
+        A, b = self._grow(seed, containment, 0.01, 1000)
+        hits = self.sampled_collisions(A, b)
+        if hits:
+            raise RuntimeError(f"the IrisZo region at {np.round(seed, 3).tolist()} has {hits} of {VERIFY_SAMPLES}"
+                               " samples in collision")
+        return A, b
+
+    def _grow(self, seed, containment, epsilon: float, particles: int) -> tuple[np.ndarray, np.ndarray]:
         from pydrake.geometry.optimization import HPolyhedron, Hyperellipsoid
         from pydrake.planning import IrisZo
 
         options = self.options
+        options.sampled_iris_options.epsilon = epsilon
+        options.sampled_iris_options.num_particles = particles
         if containment is not None and len(containment):
             options.sampled_iris_options.containment_points = np.asarray(containment, dtype=float).T
         else:

@@ -1,0 +1,73 @@
+"""``cograsp plan``: plan one grasp pair (with a picture) or every pair of a task (with a summary)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from collections import Counter
+
+import numpy as np
+
+from runtime.config.reader import atomic_write_bytes
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "plan",
+        help="plan the cooperative transport of grasp pairs (paper App. B)",
+        description="--pair I J: plan candidates I (robot 1) and J (robot 2), print the verdict and the time of each"
+        " stage, and draw the object and footprints along the path (--out). --all-pairs: every unordered pair,"
+        " with a progress bar and a summary (--max-pairs N plans a seeded random subset).",
+    )
+    p.add_argument("task", help="TASK.yaml")
+    which = p.add_mutually_exclusive_group(required=True)
+    which.add_argument("--pair", nargs=2, type=int, metavar=("I", "J"))
+    which.add_argument("--all-pairs", action="store_true")
+    p.add_argument("--out", help="--pair: picture (.png); --all-pairs: results (.json)")
+    p.add_argument("--max-pairs", type=int, default=None, help="--all-pairs: plan at most N pairs (seeded sample)")
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from runtime.config.tasks import load_task
+    from runtime.planning.planner import CooperativePlanner
+
+    situation = load_task(args.task).situation
+    planner = CooperativePlanner(situation)
+    if args.pair:
+        i, j = args.pair
+        result = planner.plan_pair(i, j)
+        verdict = "feasible" if result.feasible else f"infeasible: {result.reason}"
+        print(f"{situation.name}: pair ({i}, {j}) {verdict}. {result.detail}")
+        print("  " + ", ".join(f"{k} {v:.3f} s" for k, v in result.timings.items()))
+        if args.out:
+            from runtime.viz.scene_plot import save_figure
+            from runtime.viz.trajectory_plot import trajectory_figure
+
+            print(f"wrote {save_figure(trajectory_figure(situation, result), args.out)}")
+        return 0 if result.feasible else 1
+
+    from runtime.progress import Progress
+
+    pairs = planner.all_pairs()
+    if args.max_pairs is not None and args.max_pairs < len(pairs):
+        rng = np.random.default_rng(args.seed)
+        pairs = [pairs[k] for k in sorted(rng.choice(len(pairs), args.max_pairs, replace=False))]
+    reasons: Counter[str] = Counter()
+    rows = []
+    with Progress(len(pairs), "pairs") as bar:
+        for result in planner.plan_pairs(pairs):
+            reasons[result.reason or "feasible"] += 1
+            rows.append({"i": result.i, "j": result.j, "feasible": result.feasible, "reason": result.reason,
+                         "timings": result.timings})
+            bar.update(1, note=f"{reasons['feasible']} feasible")
+    total = sum(r["timings"]["total"] for r in rows)
+    print(f"{situation.name}: {len(rows)} pairs of m = {planner.candidates.m}, {reasons['feasible']} feasible,"
+          f" {total:.1f} s planning ({len(rows) / max(total, 1e-9):.1f} labels/s)")
+    for reason, n in reasons.most_common():
+        print(f"  {reason:<26} {n:>6}")
+    if args.out:
+        payload = {"situation": situation.name, "m": planner.candidates.m, "pairs": rows}
+        print(f"wrote {atomic_write_bytes(args.out, json.dumps(payload, indent=1).encode())}")
+    return 0

@@ -1,0 +1,218 @@
+"""Planner pieces (paper App. B): Bezier algebra, constraint Jacobians, formation geometry, prefilter, re-check,
+region cache, and plan_pair on a pair that must be feasible."""
+
+from __future__ import annotations
+
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+from shapely import affinity
+from shapely.geometry import Polygon, box
+
+from runtime.config.tasks import load_task
+from runtime.planning import regions as regions_module
+from runtime.planning.bezier import Chain, basis, quadratic_energy
+from runtime.planning.formation import check_start, footprint_clearance, pair_formation
+from runtime.planning.nlp import PairConstraints
+from runtime.planning.planner import REASONS, CooperativePlanner, PlannerError, PlannerOptions
+from runtime.planning.recheck import recheck
+
+CONFIGS = Path(__file__).resolve().parents[1] / "configs"
+
+
+def _rows(candidates, grasp: int, sample: int) -> int:
+    idx = np.flatnonzero((candidates.grasp_index == grasp) & (candidates.sample_index == sample))
+    assert len(idx) == 1, f"candidate grasp {grasp} sample {sample} missing"
+    return int(idx[0])
+
+
+@pytest.fixture(scope="module")
+def straight():
+    """The lab bar along x on table_1, and the pair holding both ends from outside (bases at angle 0 and pi):
+    it can be carried end-first through the 0.65 m passage."""
+    situation = load_task(CONFIGS / "tasks/lab_bar_straight.yaml").situation
+    # generous budgets: a slower CI machine must not turn this verdict into a time-out
+    planner = CooperativePlanner(situation, options=PlannerOptions(regions_time_limit=120.0, pair_time_limit=60.0))
+    c = planner.candidates
+    return situation, planner, _rows(c, 3, 0), _rows(c, 7, 30)
+
+
+@pytest.fixture(scope="module")
+def feasible_result(straight):
+    situation, planner, i, j = straight
+    return planner.plan_pair(i, j)
+
+
+# -- Bezier algebra ----------------------------------------------------------------------------------------------
+
+
+def test_bezier_derivatives_match_finite_differences():
+    rng = np.random.default_rng(0)
+    C = rng.normal(size=(1, 4, 3))
+    h = 0.7
+    s = np.linspace(0.05, 0.95, 7)
+    eps = 1e-6
+    B, dB, ddB = basis(s, h)
+    Bp, Bm = basis(s + eps, h)[0], basis(s - eps, h)[0]
+    np.testing.assert_allclose((Bp - Bm) / (2 * eps * h), dB, atol=1e-6)
+    dBp, dBm = basis(s + eps, h)[1], basis(s - eps, h)[1]
+    np.testing.assert_allclose((dBp - dBm) / (2 * eps * h), ddB, atol=1e-4)
+    chain = Chain(C, h)
+    np.testing.assert_allclose(chain.at(s * h), B @ C[0], atol=1e-12)
+
+
+@pytest.mark.parametrize("derivative", [1, 2])
+def test_quadratic_energy_matches_dense_integral(derivative):
+    rng = np.random.default_rng(1)
+    c = rng.normal(size=4)
+    h = 1.3
+    Q = quadratic_energy(h, derivative)
+    s = np.linspace(0, 1, 20001)
+    values = basis(s, h)[derivative] @ c
+    assert c @ Q @ c == pytest.approx(np.trapezoid(values**2, s * h), rel=1e-6)
+
+
+def test_constraint_jacobian_matches_finite_differences(straight):
+    situation, planner, i, j = straight
+    cons = PairConstraints(planner.formation(i, j))
+    rng = np.random.default_rng(2)
+    q = planner.formation(i, j).q0[None, :] + rng.normal(scale=0.2, size=(5, 7))
+    _, jac = cons.evaluate(q)
+    eps = 1e-7
+    for d in range(7):
+        dq = np.zeros(7)
+        dq[d] = eps
+        fd = (cons.evaluate(q + dq)[0] - cons.evaluate(q - dq)[0]) / (2 * eps)
+        np.testing.assert_allclose(fd, jac[:, :, d], atol=1e-5, rtol=1e-5)
+
+
+# -- formation -----------------------------------------------------------------------------------------------------
+
+
+def test_footprint_clearance_matches_shapely(straight):
+    situation, planner, i, j = straight
+    c = planner.candidates
+    T0 = situation.T_world_object_start
+    base = situation.robots.base
+    yaws = np.linspace(-math.pi, math.pi, 24, endpoint=False)
+    for row in (i, j, 5, 40):
+        p_object_base = T0.inverse_apply(c.configs[row, :2])
+        ours = footprint_clearance(situation, p_object_base, yaws)
+        obj = Polygon(situation.object.polygon)
+        size = np.array(base.footprint) + 2 * base.margin
+        for k, dyaw in enumerate(yaws):
+            fp = affinity.rotate(box(-size[0] / 2, -size[1] / 2, size[0] / 2, size[1] / 2),
+                                 base.yaw - (T0.yaw + dyaw), origin=(0, 0), use_radians=True)
+            fp = affinity.translate(fp, *p_object_base)
+            assert ours[k] == pytest.approx(fp.distance(obj), abs=1e-9)
+
+
+def test_start_checks_name_the_reason(straight):
+    situation, planner, i, j = straight
+    c = planner.candidates
+    same = np.flatnonzero(c.grasp_index == c.grasp_index[i])
+    other = int(same[same != i][0])
+    assert check_start(situation, c, i, other).reason == "same_grasp_point"
+    # two bases next to each other on neighbouring grasp points overlap
+    d = np.abs(c.configs[:, None, :2] - c.configs[None, :, :2])
+    box_size = np.array(situation.robots.base.footprint) + 2 * situation.robots.base.margin
+    overlap = (d[..., 0] < box_size[0]) & (d[..., 1] < box_size[1]) & (c.grasp_index[:, None] != c.grasp_index)
+    a, b = map(int, np.argwhere(overlap)[0])
+    result = planner.plan_pair(a, b)
+    assert (result.feasible, result.reason) == (False, "bases_overlap")
+    assert result.reason in REASONS
+
+
+def test_bad_pair_indices_raise_clear_errors(straight):
+    situation, planner, i, j = straight
+    m = planner.candidates.m
+    with pytest.raises(PlannerError, match=re.escape(f"pair index j={m} is out of range (valid: 0..{m - 1}")):
+        planner.plan_pair(i, m)
+    with pytest.raises(PlannerError, match="names one candidate twice"):
+        planner.plan_pair(i, i)
+
+
+# -- the whole pipeline on a pair that must be feasible --------------------------------------------------------------
+
+
+def test_end_first_pair_is_feasible_and_rechecked(feasible_result):
+    result = feasible_result
+    assert result.feasible, (result.reason, result.detail)
+    assert result.recheck is not None and result.recheck.ok
+    assert result.recheck.samples >= 50 * result.chain.segments
+    assert set(result.timings) >= {"prefilter", "corridor", "regions", "nlp", "recheck", "total"}
+    q = result.chain.sample(50)[1]
+    np.testing.assert_allclose(q[0], result.formation.q0, atol=1e-6)
+    assert np.linalg.norm(q[-1, 4:6] - np.array([6.5, 1.2])) < 1e-3
+
+
+def test_prefilter_passes_a_feasible_pair(straight):
+    situation, planner, i, j = straight
+    _, pre = planner.prefilter(i, j)
+    assert pre.possible
+
+
+def test_recheck_rejects_a_corrupted_trajectory(straight, feasible_result):
+    """The checker can fail: the verified trajectory with the object pushed 0.3 m into wall_1 mid-way, and with
+    robot 1 pushed into table_1 at the start of the second segment."""
+    situation, planner, i, j = straight
+    chain, formation = feasible_result.chain, feasible_result.formation
+    q = chain.sample(50)[1]
+    # the sample where the object is closest to the passage: move it 0.3 m south, into wall_1
+    k = int(np.argmin(np.abs(q[:, 4] - 4.15) + np.abs(q[:, 5] - 2.3)))
+    seg = min(k // 50, chain.segments - 1)
+    bad = chain.control_points.copy()
+    bad[seg, 1:3, 5] -= 0.3
+    check = recheck(situation, formation, Chain(bad, chain.h))
+    assert not check.ok
+    kinds = {v.kind for v in check.violations}
+    assert "object_hits_wall_1" in kinds
+    assert check.first.time == pytest.approx(seg * chain.h, abs=chain.h)
+
+    bad = chain.control_points.copy()
+    table = situation.scene.obstacle("table_1")
+    bad[1, 1:3, 0:2] = table.center
+    check = recheck(situation, formation, Chain(bad, chain.h))
+    assert "base1_hits_table_1" in {v.kind for v in check.violations}
+
+
+def test_base_regions_load_from_cache(straight, monkeypatch):
+    situation, planner, i, j = straight
+    first = regions_module.base_regions(situation.scene)
+    path = regions_module.cache_dir() / f"{regions_module.base_region_key(situation.scene)}.npz"
+    assert path.is_file()
+
+    def no_recompute(self):
+        raise AssertionError("cached regions were recomputed")
+
+    monkeypatch.setattr(regions_module.BaseRegionBuilder, "cover", no_recompute)
+    again = regions_module.base_regions(situation.scene)
+    assert len(again) == len(first)
+    for a, b in zip(first.A, again.A):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_base_regions_are_collision_free(straight):
+    """Every cached base region, sampled densely, holds only free base places (exact footprint check)."""
+    situation, planner, i, j = straight
+    regions = regions_module.base_regions(situation.scene)
+    rng = np.random.default_rng(3)
+    lo, hi = situation.scene.lower, situation.scene.upper
+    pts = rng.uniform(lo, hi, size=(20000, 2))
+    inside = regions.contains(pts).any(axis=0)
+    assert inside.mean() > 0.3
+    assert situation.geometry.base_free(pts[inside]).all()
+
+
+def test_formation_of_the_feasible_pair(straight):
+    situation, planner, i, j = straight
+    f = pair_formation(situation, planner.candidates, i, j)
+    np.testing.assert_allclose(f.p_object_grasp, [[0.315, 0.0], [-0.315, 0.0]])
+    np.testing.assert_allclose(f.p_object_base, [[0.865, 0.0], [-0.865, 0.0]], atol=1e-12)
+    # bar ends: the footprint (0.746 x 0.577 with margin) is 0.55 - 0.373 = 0.177 m from the bar end at yaw 0;
+    # over a full turn its corner (0.4715 m from its centre) comes closest: 0.55 - 0.4715 = 0.0785 m
+    assert f.max_yaw_change == pytest.approx(math.pi)
+    np.testing.assert_allclose(f.formation_radius, 0.0785, atol=2e-3)
