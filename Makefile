@@ -1,5 +1,6 @@
 # Two entry points for a fresh machine; both create and fill .venv themselves.
-#   make demo   the best end-to-end path that exists (now: default task -> grasp candidates -> picture)
+#   make demo   the best end-to-end path that exists (now: default task -> grasp candidates -> pairs in the
+#               geometric baseline order -> Drake planner until one is feasible -> pictures)
 #   make test   the default test suite
 PYTHON ?= python3
 VENV ?= .venv
@@ -20,6 +21,7 @@ venv: $(BIN)/.installed-$(subst ,,$(EXTRAS))
 demo: venv
 	$(BIN)/cograsp candidates configs/tasks/default.yaml --out $(OUT)/candidates.npz
 	$(BIN)/cograsp scene show configs/tasks/default.yaml --out $(OUT)/scene.png
+	$(BIN)/cograsp plan configs/tasks/default.yaml --first-feasible 20 --out $(OUT)/plan.png
 
 test: venv
 	$(BIN)/python -m pytest -q -m "not slow"

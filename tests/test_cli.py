@@ -83,3 +83,18 @@ print(sample_grasp_candidates(load_task(sys.argv[1]).situation).m)
     out = subprocess.run([sys.executable, "-c", code, str(DEFAULT_TASK)], capture_output=True, text=True, cwd=ROOT)
     assert out.returncode == 0, out.stderr
     assert int(out.stdout.strip()) > 0
+
+
+def test_plan_first_feasible_writes_picture(tmp_path: Path, capsys):
+    out = tmp_path / "plan.png"
+    code = main(["plan", str(ROOT / "configs/tasks/lab_bar_straight.yaml"), "--first-feasible", "5", "--out",
+                 str(out)])
+    text = capsys.readouterr().out
+    assert code == 0, text
+    assert "feasible" in text and out.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_plan_bad_pair_index(capsys):
+    code = main(["plan", str(DEFAULT_TASK), "--pair", "0", "100000"])
+    assert code == 2
+    assert "pair index j=100000 is out of range" in capsys.readouterr().err

@@ -17,12 +17,15 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="plan the cooperative transport of grasp pairs (paper App. B)",
         description="--pair I J: plan candidates I (robot 1) and J (robot 2), print the verdict and the time of each"
         " stage, and draw the object and footprints along the path (--out). --all-pairs: every unordered pair,"
-        " with a progress bar and a summary (--max-pairs N plans a seeded random subset).",
+        " with a progress bar and a summary (--max-pairs N plans a seeded random subset). --first-feasible K: the"
+        " geometric baseline order (widest grasp separation first) until a pair is feasible.",
     )
     p.add_argument("task", help="TASK.yaml")
     which = p.add_mutually_exclusive_group(required=True)
     which.add_argument("--pair", nargs=2, type=int, metavar=("I", "J"))
     which.add_argument("--all-pairs", action="store_true")
+    which.add_argument("--first-feasible", type=int, metavar="K",
+                       help="plan pairs in order of grasp separation (widest first) until one is feasible, at most K")
     p.add_argument("--out", help="--pair: picture (.png); --all-pairs: results (.json)")
     p.add_argument("--max-pairs", type=int, default=None, help="--all-pairs: plan at most N pairs (seeded sample)")
     p.add_argument("--seed", type=int, default=0)
@@ -30,23 +33,40 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    import logging
+
+    import pydrake.common  # noqa: F401  (pydrake sets its logger to INFO when imported; quieten it after)
+
     from runtime.config.tasks import load_task
     from runtime.planning.planner import CooperativePlanner
 
+    verbose = logging.getLogger().level <= logging.DEBUG
+    logging.getLogger("drake").setLevel(logging.INFO if verbose else logging.WARNING)
+
     situation = load_task(args.task).situation
     planner = CooperativePlanner(situation)
+    if args.first_feasible is not None:
+        from runtime.grasping.heuristics import pairs_by_grasp_separation
+        from runtime.planning.formation import check_start
+
+        tried = 0
+        result = None
+        for i, j in pairs_by_grasp_separation(planner.candidates):
+            if not check_start(situation, planner.candidates, i, j).ok:
+                continue
+            tried += 1
+            result = planner.plan_pair(int(i), int(j))
+            print(f"  try {tried}: pair ({i}, {j}) {'feasible' if result.feasible else result.reason}"
+                  f" ({result.timings['total']:.2f} s)")
+            if result.feasible or tried >= args.first_feasible:
+                break
+        if result is None:
+            print(f"{situation.name}: no pair passes the start checks")
+            return 1
+        return _report(situation, result, args.out)
     if args.pair:
         i, j = args.pair
-        result = planner.plan_pair(i, j)
-        verdict = "feasible" if result.feasible else f"infeasible: {result.reason}"
-        print(f"{situation.name}: pair ({i}, {j}) {verdict}. {result.detail}")
-        print("  " + ", ".join(f"{k} {v:.3f} s" for k, v in result.timings.items()))
-        if args.out:
-            from runtime.viz.scene_plot import save_figure
-            from runtime.viz.trajectory_plot import trajectory_figure
-
-            print(f"wrote {save_figure(trajectory_figure(situation, result), args.out)}")
-        return 0 if result.feasible else 1
+        return _report(situation, planner.plan_pair(i, j), args.out)
 
     from runtime.progress import Progress
 
@@ -71,3 +91,15 @@ def run(args: argparse.Namespace) -> int:
         payload = {"situation": situation.name, "m": planner.candidates.m, "pairs": rows}
         print(f"wrote {atomic_write_bytes(args.out, json.dumps(payload, indent=1).encode())}")
     return 0
+
+
+def _report(situation, result, out) -> int:
+    verdict = "feasible" if result.feasible else f"infeasible: {result.reason}"
+    print(f"{situation.name}: pair ({result.i}, {result.j}) {verdict}. {result.detail}")
+    print("  " + ", ".join(f"{k} {v:.3f} s" for k, v in result.timings.items()))
+    if out:
+        from runtime.viz.scene_plot import save_figure
+        from runtime.viz.trajectory_plot import trajectory_figure
+
+        print(f"wrote {save_figure(trajectory_figure(situation, result), out)}")
+    return 0 if result.feasible else 1

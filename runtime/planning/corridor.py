@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 from runtime.planning.formation import PairFormation
-from runtime.planning.prefilter import FormationGrid, configurations_along, object_sample_points
+from runtime.planning.prefilter import FormationGrid, configurations_along, object_sample_points, turning_radius
 
 RESAMPLE_STEP = 0.05                 # [m] between waypoints (yaw counts as its arc at the object's radius)
 RELAX_ITERATIONS = 25
@@ -44,7 +44,6 @@ class CorridorRelaxer:
         situation = grid.situation
         self.object_field = wall_clearance_field(situation.scene, situation.object.underside_height)
         self.points = object_sample_points(situation)
-        self.rho = max(0.2, float(np.abs(situation.object.polygon).max()))
 
     def clearance(self, formation: PairFormation, poses: np.ndarray) -> np.ndarray:
         """(n,) [m] smallest of: the object's clearance from the walls, each nominal base's clearance."""
@@ -62,13 +61,14 @@ class CorridorRelaxer:
 
     def relax(self, formation: PairFormation, path: np.ndarray) -> np.ndarray:
         """(n, 7) relaxed corridor from the prefilter's chain (n0, 7); start and goal stay where they are."""
-        path = resample(path, self.rho)
+        rho = turning_radius(self.grid.situation, formation)
+        path = resample(path, rho)
         poses = path[:, 4:7].copy()
         if len(poses) <= 2:
             return configurations_along(formation, poses[:, :2], poses[:, 2])
         steps = np.array([[dx, dy, dt] for dx in (-1, 0, 1) for dy in (-1, 0, 1) for dt in (-1, 0, 1)],
                          dtype=float) * RELAX_STEPS
-        scale = np.array([1.0, 1.0, self.rho])
+        scale = np.array([1.0, 1.0, rho])
         fixed_yaw_goal = self.grid.situation.goal_yaw is not None
         for _ in range(RELAX_ITERATIONS):
             inner = poses[1:-1]

@@ -231,7 +231,7 @@ class FormationGrid:
         l, r, c = np.unravel_index(idx, mask.shape)
         shortfall = np.clip(1.0 - clearance.ravel()[idx] / CLEARANCE_WANTED, 0.0, 1.0)
         node_cost = 1.0 + CLEARANCE_PENALTY * shortfall
-        rho = max(0.2, float(np.abs(self.situation.object.polygon).max()))  # [m] makes a yaw step comparable
+        rho = turning_radius(self.situation, formation)  # [m] makes a yaw step comparable to a step in x, y
         src, dst, w = [], [], []
         for dl in (-1, 0, 1):
             for dr in (-1, 0, 1):
@@ -271,6 +271,12 @@ class FormationGrid:
         xy[0] = formation.q0[4:6]
         xy[-1] = self.situation.p_world_goal
         return configurations_along(formation, xy, yaw)
+
+
+def turning_radius(situation: Situation, formation: PairFormation) -> float:
+    """[m] the farthest a base or object point is from the object frame: turning by dyaw moves it rho * dyaw."""
+    return max(0.2, float(np.linalg.norm(situation.object.polygon, axis=1).max()),
+               float(np.linalg.norm(formation.p_object_base, axis=1).max()))
 
 
 def configurations_along(formation: PairFormation, p_world_object: np.ndarray, yaw: np.ndarray) -> np.ndarray:
