@@ -74,10 +74,26 @@ def _grid(lower: np.ndarray, upper: np.ndarray, res: float) -> tuple[np.ndarray,
     return np.stack([gx, gy], axis=-1), np.array(lower, dtype=float)
 
 
+def _base_free(scene: SceneConfig, resolution: float) -> tuple[np.ndarray, np.ndarray]:
+    """((ny, nx) bool: a base centred on the cell centre is free, origin (2,))."""
+    centers, origin = _grid(scene.lower, scene.upper, resolution)
+    return scene_geometry(scene).base_free(centers.reshape(-1, 2)).reshape(centers.shape[:2]), origin
+
+
+def _walls(scene: SceneConfig, height: float, resolution: float) -> tuple[np.ndarray, np.ndarray]:
+    """((ny, nx) bool over the map grown by ``OUTSIDE_PAD``: inside an obstacle taller than ``height`` or outside
+    the map, origin (2,))."""
+    centers, origin = _grid(scene.lower - OUTSIDE_PAD, scene.upper + OUTSIDE_PAD, resolution)
+    flat = centers.reshape(-1, 2)
+    wall = np.any((flat < scene.lower) | (flat > scene.upper), axis=1)
+    for o in scene.obstacles_taller_than(height):
+        wall |= o.polygon.contains(flat)
+    return wall.reshape(centers.shape[:2]), origin
+
+
 def base_free_distance(scene: SceneConfig, resolution: float = FIELD_RESOLUTION) -> DistanceField:
     """Distance [m] from a point to the nearest base centre whose footprint (with margin) is free."""
-    centers, origin = _grid(scene.lower, scene.upper, resolution)
-    free = scene_geometry(scene).base_free(centers.reshape(-1, 2)).reshape(centers.shape[:2])
+    free, origin = _base_free(scene, resolution)
     if not free.any():
         return DistanceField(np.full(free.shape, np.inf), origin, resolution, np.inf)
     values, nearest = distance_transform_edt(~free, return_indices=True)
@@ -87,8 +103,7 @@ def base_free_distance(scene: SceneConfig, resolution: float = FIELD_RESOLUTION)
 def base_clear_places(scene: SceneConfig, clearance: float, resolution: float = FIELD_RESOLUTION) -> DistanceField:
     """Distance [m] from a point to the nearest base centre that keeps ``clearance`` [m] from every obstacle
     (with footprint and margin) and from the map edge; ``nearest_zero`` gives that place."""
-    centers, origin = _grid(scene.lower, scene.upper, resolution)
-    free = scene_geometry(scene).base_free(centers.reshape(-1, 2)).reshape(centers.shape[:2])
+    free, origin = _base_free(scene, resolution)
     clear = distance_transform_edt(free) * resolution >= clearance
     if not clear.any():
         clear = free
@@ -98,33 +113,17 @@ def base_clear_places(scene: SceneConfig, clearance: float, resolution: float = 
 
 def base_clearance(scene: SceneConfig, resolution: float = FIELD_RESOLUTION) -> DistanceField:
     """Distance [m] from a free base place to the nearest place where the base (footprint + margin) collides."""
-    centers, origin = _grid(scene.lower, scene.upper, resolution)
-    free = scene_geometry(scene).base_free(centers.reshape(-1, 2)).reshape(centers.shape[:2])
+    free, origin = _base_free(scene, resolution)
     return DistanceField(distance_transform_edt(free) * resolution, origin, resolution, outside=0.0)
 
 
 def wall_clearance_field(scene: SceneConfig, height: float, resolution: float = FIELD_RESOLUTION) -> DistanceField:
     """Distance [m] from a point to the nearest obstacle taller than ``height`` or to the map edge."""
-    lower = scene.lower - OUTSIDE_PAD
-    upper = scene.upper + OUTSIDE_PAD
-    centers, origin = _grid(lower, upper, resolution)
-    flat = centers.reshape(-1, 2)
-    wall = np.any((flat < scene.lower) | (flat > scene.upper), axis=1)
-    for o in scene.obstacles_taller_than(height):
-        wall |= o.polygon.contains(flat)
-    values = distance_transform_edt(~wall.reshape(centers.shape[:2])) * resolution
-    return DistanceField(values, origin, resolution, outside=0.0)
+    wall, origin = _walls(scene, height, resolution)
+    return DistanceField(distance_transform_edt(~wall) * resolution, origin, resolution, outside=0.0)
 
 
 def wall_depth(scene: SceneConfig, height: float, resolution: float = FIELD_RESOLUTION) -> DistanceField:
     """Depth [m] of a point inside the obstacles taller than ``height`` or outside the map (0 in free space)."""
-    lower = scene.lower - OUTSIDE_PAD
-    upper = scene.upper + OUTSIDE_PAD
-    centers, origin = _grid(lower, upper, resolution)
-    flat = centers.reshape(-1, 2)
-    wall = np.any((flat < scene.lower) | (flat > scene.upper), axis=1)
-    for o in scene.obstacles_taller_than(height):
-        wall |= o.polygon.contains(flat)
-    wall = wall.reshape(centers.shape[:2])
-    values = distance_transform_edt(wall) * resolution
-    return DistanceField(values, origin, resolution, outside=np.inf)
+    wall, origin = _walls(scene, height, resolution)
+    return DistanceField(distance_transform_edt(wall) * resolution, origin, resolution, outside=np.inf)

@@ -150,16 +150,12 @@ class FormationGrid:
         row = min(self.ny - 1, max(0, int((y - sc.lower[1]) // CELL_XY)))
         return row, col
 
-    def robot_possible(self, formation: PairFormation, robot: int, layers: np.ndarray,
-                       strict: bool = False) -> np.ndarray:
+    def robot_possible(self, formation: PairFormation, robot: int, layers: np.ndarray) -> np.ndarray:
         """(len(layers), ny, nx) bool: False where robot ``robot``'s nominal place is certainly too far from free
-        base space (``strict``: where the nominal place at the cell centre is not itself within the formation
-        radius of free space)."""
+        base space."""
         p_b = formation.p_object_base[robot]
         slack = (formation.formation_radius[robot] + self.cell_reach + np.linalg.norm(p_b) * (CELL_YAW / 2)
                  + self.base_field.error)
-        if strict:
-            slack = 0.5 * formation.formation_radius[robot]
         yaws = self.yaw0 + layers * CELL_YAW
         offsets = np.stack([np.cos(yaws) * p_b[0] - np.sin(yaws) * p_b[1],
                             np.sin(yaws) * p_b[0] + np.cos(yaws) * p_b[1]], axis=-1)

@@ -5,10 +5,11 @@
 * Object regions in (x, y, yaw): ``pydrake.planning.IrisZo`` on a plant with the object on a planar joint, the object
   as welded convex prisms at the grasp height and the walls (obstacles taller than its underside) as boxes.
 
-Seeds are chosen automatically by a greedy cover: the uncovered free grid point farthest from obstacles seeds the
-next region, until almost all free grid points are covered. A planner that meets a configuration no cached region
-holds grows an extra region there (``grow_*``), seeded at that configuration with its neighbours on the path as
-containment points, so consecutive regions of a path intersect.
+Seeds are chosen automatically. Base regions: a greedy cover per scene (the uncovered free grid point farthest from
+obstacles seeds the next region, until almost all free grid points are covered). Object regions: grown along the
+corridors the planner meets, seeded at the first corridor point no region holds, with its predecessor as a
+containment point so that consecutive regions intersect. Both kinds are kept in a ``RegionLibrary`` that saves
+every new region to the cache.
 """
 
 from __future__ import annotations
@@ -36,9 +37,6 @@ BASE_REGION_MARGIN = 0.005           # [m] base regions keep this far from the g
 BASE_COVER_STEP = 0.05               # [m] grid of the base cover
 BASE_COVER_TARGET = 0.98             # fraction of free grid points to cover
 BASE_MAX_REGIONS = 120
-OBJECT_COVER_STEP = (0.10, 0.10, math.radians(10.0))
-OBJECT_COVER_TARGET = 0.97
-OBJECT_MAX_REGIONS = 60
 OBJECT_REGION_REACH = np.array([1.5, 1.5, math.pi])  # half-size of the box an object region may grow in
 YAW_DOMAIN = (-math.pi - 0.6, math.pi + 0.6)  # [rad] object regions may overlap the yaw wrap
 REGIONS_VERSION = 2
@@ -66,10 +64,6 @@ class RegionSet:
         """(n_regions, n_points) bool."""
         p = np.atleast_2d(points)
         return np.array([np.all(p @ A.T <= b + tol, axis=1) for A, b in zip(self.A, self.b)]).reshape(len(self), -1)
-
-    def margin(self, k: int, points: np.ndarray) -> np.ndarray:
-        """(n,) min_i (b_i - a_i x) of region k: > 0 strictly inside."""
-        return np.min(self.b[k][None, :] - np.atleast_2d(points) @ self.A[k].T, axis=1)
 
     def with_region(self, A: np.ndarray, b: np.ndarray, seed: np.ndarray) -> RegionSet:
         return RegionSet(self.A + (A,), self.b + (b,), np.vstack([self.seeds, seed[None, :]]))
@@ -222,7 +216,7 @@ def object_region_key(scene: SceneConfig, obj: ObjectConfig) -> str:
     return "object-" + _hash({"v": REGIONS_VERSION, "scene": _scene_payload(scene), "polygon": obj.polygon.tolist(),
                               "underside": obj.underside_height, "thickness": obj.thickness,
                               "grasp_height": obj.grasp_height, "margin": REGION_MARGIN,
-                              "step": OBJECT_COVER_STEP, "target": OBJECT_COVER_TARGET})
+                              "reach": OBJECT_REGION_REACH.tolist(), "verify": VERIFY_SAMPLES})
 
 
 def _prism_obj(vertices: np.ndarray, thickness: float) -> str:
@@ -339,54 +333,9 @@ class ObjectRegionBuilder:
         options.sampled_iris_options.containment_points = None
         return region.A().copy(), region.b().copy()
 
-    def cover(self, yaw_free_grid: np.ndarray | None = None) -> RegionSet:
-        """Greedy cover of the object's free configurations on the ``OBJECT_COVER_STEP`` grid."""
-        from scipy.ndimage import distance_transform_edt
-
-        sx, sy, syaw = OBJECT_COVER_STEP
-        xs = np.arange(self.lower[0] + sx / 2, self.upper[0], sx)
-        ys = np.arange(self.lower[1] + sy / 2, self.upper[1], sy)
-        yaws = np.arange(-math.pi, math.pi, syaw)
-        grid = np.stack(np.meshgrid(yaws, ys, xs, indexing="ij"), -1)[..., ::-1]  # (L, ny, nx, 3) as (x, y, yaw)
-        pts = grid.reshape(-1, 3)
-        free = self.is_free(pts)
-        clearance = distance_transform_edt(np.pad(free.reshape(grid.shape[:3]), 1))[1:-1, 1:-1, 1:-1].ravel()
-        uncovered = free.copy()
-        n_free = int(free.sum())
-        regions = RegionSet((), (), np.zeros((0, 3)))
-        while uncovered.sum() > (1 - OBJECT_COVER_TARGET) * n_free and len(regions) < OBJECT_MAX_REGIONS:
-            k = int(np.argmax(np.where(uncovered, clearance, -1)))
-            try:
-                A, b = self.grow(pts[k])
-            except RuntimeError as exc:  # a seed IrisZo finds in collision at its padding
-                log.debug("object seed %s skipped: %s", pts[k], exc)
-                uncovered[k] = False
-                continue
-            regions = regions.with_region(A, b, pts[k])
-            inside = np.zeros(len(pts), dtype=bool)
-            for shift in (-2 * math.pi, 0.0, 2 * math.pi):
-                inside |= np.all((pts + [0.0, 0.0, shift]) @ A.T <= b, axis=1)
-            inside[k] = True
-            uncovered &= ~inside
-        log.info("object regions for %s in %s: %d regions cover %.1f%% of free poses", self.object.name,
-                 self.scene.name, len(regions), 100 * (1 - uncovered.sum() / max(n_free, 1)))
-        return regions
-
-
 def object_library_path(scene: SceneConfig, obj: ObjectConfig) -> Path:
     """The disk cache of object regions grown for (scene, object)."""
     return cache_dir() / f"{object_region_key(scene, obj)}-grown.npz"
-
-
-def object_regions(scene: SceneConfig, obj: ObjectConfig, use_cache: bool = True) -> RegionSet:
-    """The object region cover of (scene, object), from the disk cache when there is one."""
-    path = cache_dir() / f"{object_region_key(scene, obj)}.npz"
-    if use_cache and path.is_file():
-        return RegionSet.load(path)
-    regions = ObjectRegionBuilder(scene, obj).cover()
-    if use_cache:
-        atomic_write_bytes(path, regions.to_bytes())
-    return regions
 
 
 class RegionLibrary:
