@@ -216,3 +216,21 @@ def test_formation_of_the_feasible_pair(straight):
     # over a full turn its corner (0.4715 m from its centre) comes closest: 0.55 - 0.4715 = 0.0785 m
     assert f.max_yaw_change == pytest.approx(math.pi)
     np.testing.assert_allclose(f.formation_radius, 0.0785, atol=2e-3)
+
+
+def test_a_pair_that_must_turn_the_object_is_feasible():
+    """The bar lies across the passage direction; held at both ends it can only pass end-first, so the planner
+    must turn it by about 90 degrees before the passage, and the re-checked trajectory does."""
+    situation = load_task(CONFIGS / "tasks/lab_bar_across.yaml").situation
+    planner = CooperativePlanner(situation, options=PlannerOptions(regions_time_limit=120.0, pair_time_limit=60.0))
+    c = planner.candidates
+    i, j = _rows(c, 3, 15), _rows(c, 7, 45)  # bases along the bar's axis, beyond both ends
+    result = planner.plan_pair(i, j)
+    assert result.feasible, (result.reason, result.detail)
+    assert result.recheck.ok
+    q = result.chain.sample(50)[1]
+    in_passage = np.abs(q[:, 4] - 4.15) < 0.25
+    assert in_passage.any()
+    # end-first: the bar's axis is along x (yaw near 0 or pi) wherever the object is in the passage
+    assert np.all(np.abs(np.sin(q[in_passage, 6])) < 0.35)
+    assert abs(np.sin(q[0, 6])) > 0.99

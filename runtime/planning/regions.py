@@ -27,7 +27,7 @@ import numpy as np
 from runtime.config.objects import ObjectConfig
 from runtime.config.reader import atomic_write_bytes
 from runtime.config.scenes import SceneConfig
-from runtime.geometry.convex import ConvexPolygon
+from runtime.geometry.convex import ConvexPolygon, batch_penetration
 from runtime.scene.world import scene_geometry
 
 log = logging.getLogger(__name__)
@@ -39,7 +39,7 @@ BASE_COVER_TARGET = 0.98             # fraction of free grid points to cover
 BASE_MAX_REGIONS = 120
 OBJECT_REGION_REACH = np.array([1.5, 1.5, math.pi])  # half-size of the box an object region may grow in
 YAW_DOMAIN = (-math.pi - 0.6, math.pi + 0.6)  # [rad] object regions may overlap the yaw wrap
-REGIONS_VERSION = 2
+REGIONS_VERSION = 3
 VERIFY_SAMPLES = 1500                # uniform samples that check every IrisZo region
 JUMP_COST = 3  # a change of region between two intersecting regions that share no corridor point
 
@@ -290,8 +290,26 @@ class ObjectRegionBuilder:
         q = np.atleast_2d(q)
         return np.array(self.checker.CheckConfigsCollisionFree(list(q)), dtype=bool) if len(q) else np.zeros(0, bool)
 
+    def collides_exactly(self, q: np.ndarray, tol: float = 1e-4) -> np.ndarray:
+        """(n,) bool: the object at poses (n, 3) overlaps a wall by more than ``tol`` [m] or leaves the map
+        (exact polygons, no padding; independent of Drake's checker)."""
+        q = np.atleast_2d(q)
+        c, s = np.cos(q[:, 2]), np.sin(q[:, 2])
+        hit = np.zeros(len(q), dtype=bool)
+        walls = self.scene.obstacles_taller_than(self.object.underside_height)
+        for piece in self.object.convex_pieces:
+            v = piece.vertices
+            world = np.stack([c[:, None] * v[None, :, 0] - s[:, None] * v[None, :, 1],
+                              s[:, None] * v[None, :, 0] + c[:, None] * v[None, :, 1]], -1) + q[:, None, :2]
+            hit |= np.any(world < self.scene.lower - tol, axis=(1, 2)) | np.any(world > self.scene.upper + tol,
+                                                                               axis=(1, 2))
+            for o in walls:
+                hit |= batch_penetration(world, o.polygon.vertices) > tol
+        return hit
+
     def sampled_collisions(self, A: np.ndarray, b: np.ndarray, samples: int = VERIFY_SAMPLES) -> int:
-        """How many of ``samples`` uniform samples of the region {A x <= b} collide (with the 1 cm padding)."""
+        """How many of ``samples`` uniform samples of the region {A x <= b} truly collide (IrisZo may leave a small
+        fraction of its region inside the 1 cm padding; the exact test allows that, not a real overlap)."""
         from pydrake.common import RandomGenerator
         from pydrake.geometry.optimization import HPolyhedron
 
@@ -302,7 +320,7 @@ class ObjectRegionBuilder:
         for k in range(samples):
             x = region.UniformSample(rng, x, 3)
             pts[k] = x
-        return int((~self.is_free(pts)).sum())
+        return int(self.collides_exactly(pts).sum())
 
     def grow(self, seed: np.ndarray, containment: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """An IrisZo region from ``seed`` (holding ``containment`` (k, 3) when given), checked by sampling: a region
