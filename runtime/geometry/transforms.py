@@ -54,3 +54,10 @@ class Pose2(NamedTuple):
         T[:2, :2] = rotation(self.yaw)
         T[:2, 2] = self.translation
         return T
+
+
+def rotate_points(points: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+    """(n, k, 2): the points (k, 2) turned by each of the yaws (n,) [rad] about the origin."""
+    p = np.asarray(points, dtype=float)
+    c, s = np.cos(np.asarray(yaw, dtype=float))[:, None], np.sin(np.asarray(yaw, dtype=float))[:, None]
+    return np.stack([c * p[None, :, 0] - s * p[None, :, 1], s * p[None, :, 0] + c * p[None, :, 1]], axis=-1)

@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 
+from runtime.geometry.transforms import rotate_points
 from runtime.planning.formation import PairFormation
 from runtime.planning.prefilter import FormationGrid, configurations_along, object_sample_points, turning_radius
 
@@ -47,13 +48,11 @@ class CorridorRelaxer:
 
     def clearance(self, formation: PairFormation, poses: np.ndarray) -> np.ndarray:
         """(n,) [m] smallest of: the object's clearance from the walls, each nominal base's clearance."""
-        c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
-        px = poses[:, None, 0] + c[:, None] * self.points[None, :, 0] - s[:, None] * self.points[None, :, 1]
-        py = poses[:, None, 1] + s[:, None] * self.points[None, :, 0] + c[:, None] * self.points[None, :, 1]
-        clear = self.object_field.lookup(np.stack([px, py], -1)).min(axis=1)
+        points = rotate_points(self.points, poses[:, 2]) + poses[:, None, :2]
+        clear = self.object_field.lookup(points).min(axis=1)
+        bases = rotate_points(formation.p_object_base, poses[:, 2]) + poses[:, None, :2]
         for k in range(2):
-            pb = formation.p_object_base[k]
-            nominal = np.stack([poses[:, 0] + c * pb[0] - s * pb[1], poses[:, 1] + s * pb[0] + c * pb[1]], -1)
+            nominal = bases[:, k]
             # signed: how far the base could stay from obstacles within its formation radius of the nominal place
             signed = self.grid.base_clearance.lookup(nominal) - self.grid.base_field.lookup(nominal)
             clear = np.minimum(clear, signed + formation.formation_radius[k])

@@ -13,6 +13,7 @@ from typing import NamedTuple
 import numpy as np
 
 from runtime.geometry.convex import ConvexPolygon, batch_penetration
+from runtime.geometry.transforms import rotate_points
 from runtime.planning.bezier import Chain
 from runtime.planning.formation import PairFormation
 from runtime.planning.nlp import PairConstraints
@@ -72,23 +73,15 @@ def recheck(situation: Situation, formation: PairFormation, chain: Chain,
 
     # object: walls and map, and against the bases
     yaw = q[:, 6]
-    c, s = np.cos(yaw), np.sin(yaw)
-    obj = situation.object
-    walls = scene.obstacles_taller_than(obj.underside_height)
-    for piece in obj.convex_pieces:
-        v = piece.vertices
-        world = np.stack([c[:, None] * v[None, :, 0] - s[:, None] * v[None, :, 1],
-                          s[:, None] * v[None, :, 0] + c[:, None] * v[None, :, 1]], -1) + q[:, None, 4:6]
-        out = np.maximum(scene.lower - world.min(axis=1), world.max(axis=1) - scene.upper).max(axis=1)
-        report("object_outside_map", np.maximum(out, 0.0), LENGTH_TOL, "the object leaves the map")
-        for o in walls:
-            report(f"object_hits_{o.name}", batch_penetration(world, o.polygon.vertices), LENGTH_TOL,
-                   f"the object hits {o.name}")
+    overlaps = situation.geometry.object_overlaps(situation.object, q[:, 4:7])
+    report("object_outside_map", overlaps.pop("bounds"), LENGTH_TOL, "the object leaves the map")
+    for name, depth in overlaps.items():
+        report(f"object_hits_{name}", depth, LENGTH_TOL, f"the object hits {name}")
+    for piece in situation.object.convex_pieces:
         for i in range(2):
-            # footprint in the object's frame at each sample, against this (fixed) piece
+            # the footprint in the object's frame at each sample, against this (fixed) piece
             rel = footprints[i] - q[:, None, 4:6]
-            local = np.stack([c[:, None] * rel[..., 0] + s[:, None] * rel[..., 1],
-                              -s[:, None] * rel[..., 0] + c[:, None] * rel[..., 1]], -1)
+            local = np.einsum("nkd,ned->nke", rel, rotate_points(np.eye(2), yaw))  # R(yaw)^T applied to each
             report(f"base{i + 1}_hits_object", batch_penetration(local, piece.vertices), LENGTH_TOL,
                    f"robot {i + 1} footprint overlaps the object")
 

@@ -27,7 +27,7 @@ import numpy as np
 from runtime.config.objects import ObjectConfig
 from runtime.config.reader import atomic_write_bytes
 from runtime.config.scenes import SceneConfig
-from runtime.geometry.convex import ConvexPolygon, batch_penetration
+from runtime.geometry.convex import ConvexPolygon
 from runtime.scene.world import scene_geometry
 
 log = logging.getLogger(__name__)
@@ -293,19 +293,8 @@ class ObjectRegionBuilder:
     def collides_exactly(self, q: np.ndarray, tol: float = 1e-4) -> np.ndarray:
         """(n,) bool: the object at poses (n, 3) overlaps a wall by more than ``tol`` [m] or leaves the map
         (exact polygons, no padding; independent of Drake's checker)."""
-        q = np.atleast_2d(q)
-        c, s = np.cos(q[:, 2]), np.sin(q[:, 2])
-        hit = np.zeros(len(q), dtype=bool)
-        walls = self.scene.obstacles_taller_than(self.object.underside_height)
-        for piece in self.object.convex_pieces:
-            v = piece.vertices
-            world = np.stack([c[:, None] * v[None, :, 0] - s[:, None] * v[None, :, 1],
-                              s[:, None] * v[None, :, 0] + c[:, None] * v[None, :, 1]], -1) + q[:, None, :2]
-            hit |= np.any(world < self.scene.lower - tol, axis=(1, 2)) | np.any(world > self.scene.upper + tol,
-                                                                               axis=(1, 2))
-            for o in walls:
-                hit |= batch_penetration(world, o.polygon.vertices) > tol
-        return hit
+        overlaps = scene_geometry(self.scene).object_overlaps(self.object, q)
+        return np.max(np.stack(list(overlaps.values())), axis=0) > tol
 
     def sampled_collisions(self, A: np.ndarray, b: np.ndarray, samples: int = VERIFY_SAMPLES) -> int:
         """How many of ``samples`` uniform samples of the region {A x <= b} truly collide (IrisZo may leave a small

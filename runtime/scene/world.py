@@ -14,9 +14,9 @@ import numpy as np
 
 from runtime.config.objects import ObjectConfig
 from runtime.config.scenes import Obstacle, SceneConfig
-from runtime.geometry.convex import ConvexPolygon
+from runtime.geometry.convex import ConvexPolygon, batch_penetration
 from runtime.geometry.raster import OccupancyRaster, rasterize
-from runtime.geometry.transforms import Pose2
+from runtime.geometry.transforms import Pose2, rotate_points
 
 
 class SceneGeometry:
@@ -72,6 +72,24 @@ class SceneGeometry:
             if any(piece.intersects(o.polygon) for piece in pieces):
                 hits.append(o.name)
         return hits
+
+
+    def object_overlaps(self, obj: ObjectConfig, poses: np.ndarray) -> dict[str, np.ndarray]:
+        """Exact overlaps [m] of the carried object at poses (n, 3) = (x, y, yaw): for every obstacle taller than
+        its underside, the penetration depth of the deepest convex piece (0 when clear), and under ``"bounds"``
+        how far it reaches outside the map."""
+        poses = np.atleast_2d(poses)
+        out = {"bounds": np.zeros(len(poses))}
+        walls = self.tall_obstacles(obj.underside_height)
+        for o in walls:
+            out[o.name] = np.zeros(len(poses))
+        for piece in obj.convex_pieces:
+            world = rotate_points(piece.vertices, poses[:, 2]) + poses[:, None, :2]
+            outside = np.maximum(self.scene.lower - world.min(axis=1), world.max(axis=1) - self.scene.upper)
+            out["bounds"] = np.maximum(out["bounds"], np.maximum(outside.max(axis=1), 0.0))
+            for o in walls:
+                out[o.name] = np.maximum(out[o.name], batch_penetration(world, o.polygon.vertices))
+        return out
 
 
 def object_pieces_in_world(obj: ObjectConfig, T_world_object: Pose2) -> list[ConvexPolygon]:
