@@ -40,6 +40,7 @@ from runtime.scene.situation import Situation
 CELL_XY = 0.1                   # [m]
 CELL_YAW = math.radians(10.0)   # [rad]
 OBJECT_SAMPLE_SPACING = 0.04    # [m] spacing of the object points tested against the walls
+LIKELY_SHIFT = 0.7              # warm path: bases at most this fraction of their formation radius from free space
 CLEARANCE_WANTED = 0.15         # [m] the warm path keeps this much room where it can
 CLEARANCE_PENALTY = 10.0        # cost factor of a step with no room at all
 _NEIGHBOURS = np.ones((3, 3, 3), dtype=bool)
@@ -203,11 +204,33 @@ class FormationGrid:
             clearance = self.object_clearance[layers + self.n_half]
             for robot in range(2):
                 clearance = np.minimum(clearance, self.robot_clearance(formation, robot, layers))
-            path = self._path(formation, labels == start_label, clearance, layers, (start_layer, r0, c0),
-                              goal_layers, (gr, gc), full_turn)
+            mask = self._likely_cells(formation, layers, labels == start_label, full_turn,
+                                      (start_layer, r0, c0), goal_layers, (gr, gc))
+            path = self._path(formation, mask, clearance, layers, (start_layer, r0, c0), goal_layers, (gr, gc),
+                              full_turn)
         else:
             path = None
         return PrefilterResult(True, "", "", path)
+
+    def _likely_cells(self, formation, layers, possible, full_turn, start, goal_layers, goal_rc) -> np.ndarray:
+        """The cells the warm path should use: where the object at the cell centre is clear of the walls and each
+        nominal base is within ``LIKELY_SHIFT`` of its formation radius from free space, if those cells still join
+        start and goal; otherwise all possible cells."""
+        likely = possible & (self.object_clearance[layers + self.n_half] > 0)
+        for robot in range(2):
+            p_b = formation.p_object_base[robot]
+            yaws = self.yaw0 + layers * CELL_YAW
+            offsets = np.stack([np.cos(yaws) * p_b[0] - np.sin(yaws) * p_b[1],
+                                np.sin(yaws) * p_b[0] + np.cos(yaws) * p_b[1]], axis=-1)
+            nominal = self.centers[None, :, :, :] + offsets[:, None, None, :]
+            likely &= self.base_field.lookup(nominal) <= LIKELY_SHIFT * formation.formation_radius[robot]
+        likely[start] = True
+        labels, _ = label(likely, structure=_NEIGHBOURS)
+        if full_turn:
+            labels = _merge_wrapped_labels(labels)
+        if labels[start] > 0 and np.any(labels[goal_layers, goal_rc[0], goal_rc[1]] == labels[start]):
+            return labels == labels[start]
+        return possible
 
     def _goal_layers(self, layers: np.ndarray) -> np.ndarray:
         goal_yaw = self.situation.goal_yaw
