@@ -96,11 +96,6 @@ def distance_to_boundary(vertices: np.ndarray, points: np.ndarray) -> np.ndarray
     return np.linalg.norm(p[:, None, :] - closest, axis=2).min(axis=1)
 
 
-def perimeter(vertices: np.ndarray) -> float:
-    v = np.asarray(vertices, dtype=float)
-    return float(np.linalg.norm(np.roll(v, -1, axis=0) - v, axis=1).sum())
-
-
 def is_convex(vertices: np.ndarray) -> bool:
     """Whether a counter-clockwise polygon has no reflex vertex."""
     v = np.asarray(vertices, dtype=float)

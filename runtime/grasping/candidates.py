@@ -18,7 +18,6 @@ from typing import NamedTuple
 
 import numpy as np
 
-from runtime.geometry.convex import ConvexPolygon
 from runtime.scene.situation import Situation
 from runtime.scene.world import object_pieces_in_world
 
@@ -104,9 +103,3 @@ def sample_grasp_candidates(situation: Situation) -> GraspCandidates:
     keep = remaining
     configs = np.concatenate([bases[keep], grasps[keep]], axis=1)
     return GraspCandidates(configs, grasp_index[keep], sample_index[keep], rejected)
-
-
-def base_footprints(situation: Situation, candidates: GraspCandidates) -> list[ConvexPolygon]:
-    """The (ungrown) base footprint of every candidate, for plots and checks."""
-    base = situation.robots.base
-    return [base.footprint_polygon(p) for p in candidates.p_world_base]

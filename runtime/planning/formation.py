@@ -110,10 +110,13 @@ def pair_formation(situation: Situation, candidates: GraspCandidates, i: int, j:
     )
 
 
+SEPARATION_BOUND = 2.0 ** (1.0 / SEPARATION_POWER)
+
+
 def separation_measure(dx: np.ndarray, dy: np.ndarray, base_box: np.ndarray) -> np.ndarray:
-    """(|dx|/L)^p + (|dy|/W)^p: at least 2 keeps the two grown footprints apart (sound: it implies
-    max(|dx|/L, |dy|/W) >= 1)."""
-    return (dx / base_box[0]) ** SEPARATION_POWER + (dy / base_box[1]) ** SEPARATION_POWER
+    """||(dx / L, dy / W)||_p: at least ``SEPARATION_BOUND`` keeps the two grown footprints apart (sound: it
+    implies max(|dx|/L, |dy|/W) >= 1)."""
+    return ((dx / base_box[0]) ** SEPARATION_POWER + (dy / base_box[1]) ** SEPARATION_POWER) ** (1 / SEPARATION_POWER)
 
 
 def check_start(situation: Situation, candidates: GraspCandidates, i: int, j: int) -> StartCheck:
@@ -126,7 +129,7 @@ def check_start(situation: Situation, candidates: GraspCandidates, i: int, j: in
     if abs(d[0]) < box[0] and abs(d[1]) < box[1]:
         return StartCheck(False, "bases_overlap", f"base centres {abs(d[0]):.3f}, {abs(d[1]):.3f} m apart"
                           f" (footprints with margin need {box[0]:.3f} or {box[1]:.3f})")
-    if separation_measure(d[0], d[1], box) < 2.0:
+    if separation_measure(d[0], d[1], box) < SEPARATION_BOUND:
         return StartCheck(False, "bases_too_close", "bases clear of each other but closer than the planner's"
                           " smooth separation bound")
     return StartCheck(True, "", "")

@@ -18,7 +18,7 @@ from typing import NamedTuple
 import numpy as np
 
 from runtime.planning.bezier import Chain, basis, quadratic_energy
-from runtime.planning.formation import SEPARATION_POWER, PairFormation
+from runtime.planning.formation import SEPARATION_BOUND, SEPARATION_POWER, PairFormation
 
 W_FORMATION = 20.0  # w_F of (6a)
 
@@ -65,7 +65,7 @@ class PairConstraints:
         self.f = formation
         r_min, r_max = formation.reach
         rc = formation.formation_radius
-        self.lower = np.array([r_min**2, r_min**2, -np.inf, -np.inf, 2.0 ** (1.0 / SEPARATION_POWER)])
+        self.lower = np.array([r_min**2, r_min**2, -np.inf, -np.inf, SEPARATION_BOUND])
         self.upper = np.array([r_max**2, r_max**2, rc[0] ** 2, rc[1] ** 2, np.inf])
 
     def evaluate(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -94,11 +94,6 @@ class PairConstraints:
         gy = (v / norm) ** (P - 1) / W
         jac[:, 4, 0], jac[:, 4, 1], jac[:, 4, 2], jac[:, 4, 3] = gx, gy, -gx, -gy
         return val, jac
-
-    def violation(self, q: np.ndarray) -> np.ndarray:
-        """(n, 5) amount by which each constraint is violated (0 when met), in the constraint's units."""
-        val, _ = self.evaluate(q)
-        return np.maximum(self.lower - val, 0.0) + np.maximum(val - self.upper, 0.0)
 
 
 def _autodiff_wrap(fun_value_jac, scalar: bool = False):

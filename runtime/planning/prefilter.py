@@ -27,6 +27,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from runtime.geometry.polygon import points_in_polygon
+from runtime.geometry.transforms import rotate_points
 from runtime.planning.fields import (
     DistanceField,
     base_clearance,
@@ -139,11 +140,7 @@ class FormationGrid:
 
     def robot_clearance(self, formation: PairFormation, robot: int, layers: np.ndarray) -> np.ndarray:
         """(len(layers), ny, nx) [m]: clearance of robot ``robot``'s nominal place at the cell centres."""
-        p_b = formation.p_object_base[robot]
-        yaws = self.yaw0 + layers * CELL_YAW
-        offsets = np.stack([np.cos(yaws) * p_b[0] - np.sin(yaws) * p_b[1],
-                            np.sin(yaws) * p_b[0] + np.cos(yaws) * p_b[1]], axis=-1)
-        return self.base_clearance.lookup(self.centers[None, :, :, :] + offsets[:, None, None, :])
+        return self.base_clearance.lookup(self.nominal_places(formation, robot, layers))
 
     def cell_of(self, x: float, y: float) -> tuple[int, int]:
         sc = self.situation.scene
@@ -157,11 +154,12 @@ class FormationGrid:
         p_b = formation.p_object_base[robot]
         slack = (formation.formation_radius[robot] + self.cell_reach + np.linalg.norm(p_b) * (CELL_YAW / 2)
                  + self.base_field.error)
-        yaws = self.yaw0 + layers * CELL_YAW
-        offsets = np.stack([np.cos(yaws) * p_b[0] - np.sin(yaws) * p_b[1],
-                            np.sin(yaws) * p_b[0] + np.cos(yaws) * p_b[1]], axis=-1)
-        nominal = self.centers[None, :, :, :] + offsets[:, None, None, :]
-        return self.base_field.lookup(nominal) <= slack
+        return self.base_field.lookup(self.nominal_places(formation, robot, layers)) <= slack
+
+    def nominal_places(self, formation: PairFormation, robot: int, layers: np.ndarray) -> np.ndarray:
+        """(len(layers), ny, nx, 2) [m]: robot ``robot``'s nominal place with the object at each cell centre."""
+        offsets = rotate_points(formation.p_object_base[robot][None, :], self.yaw0 + layers * CELL_YAW)[:, 0]
+        return self.centers[None, :, :, :] + offsets[:, None, None, :]
 
     def check(self, formation: PairFormation, want_path: bool = True) -> PrefilterResult:
         """The prefilter for one pair (see the module docstring)."""
@@ -218,11 +216,7 @@ class FormationGrid:
         start and goal; otherwise all possible cells."""
         likely = possible & (self.object_clearance[layers + self.n_half] > 0)
         for robot in range(2):
-            p_b = formation.p_object_base[robot]
-            yaws = self.yaw0 + layers * CELL_YAW
-            offsets = np.stack([np.cos(yaws) * p_b[0] - np.sin(yaws) * p_b[1],
-                                np.sin(yaws) * p_b[0] + np.cos(yaws) * p_b[1]], axis=-1)
-            nominal = self.centers[None, :, :, :] + offsets[:, None, None, :]
+            nominal = self.nominal_places(formation, robot, layers)
             likely &= self.base_field.lookup(nominal) <= LIKELY_SHIFT * formation.formation_radius[robot]
         likely[start] = True
         labels, _ = label(likely, structure=_NEIGHBOURS)

@@ -450,8 +450,3 @@ class RegionLibrary:
                 end, region = t, int(jumps[region])
         runs.append((0, end, region))
         return runs[::-1], -1
-
-    def uncovered(self, points: np.ndarray) -> np.ndarray:
-        """Indices of points no region holds."""
-        inside = self.contains(points)
-        return np.flatnonzero(~inside.any(axis=0)) if len(inside) else np.arange(len(np.atleast_2d(points)))

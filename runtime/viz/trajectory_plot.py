@@ -10,6 +10,7 @@ import numpy as np
 from matplotlib.patches import Polygon as PolygonPatch
 
 from runtime.geometry.transforms import Pose2
+from runtime.grasping.candidates import sample_grasp_candidates
 from runtime.planning.planner import PlanResult
 from runtime.scene.situation import Situation
 from runtime.viz.scene_plot import draw_object, draw_scene
@@ -25,10 +26,11 @@ def trajectory_figure(situation: Situation, result: PlanResult, snapshots: int =
     title = f"{situation.name}\npair ({result.i}, {result.j}): "
     if not result.feasible or result.chain is None:
         draw_object(ax, situation.object, situation.T_world_object_start)
-        for k, row in enumerate((result.i, result.j)):
-            from runtime.grasping.candidates import sample_grasp_candidates
-
-            base = sample_grasp_candidates(situation).configs[row, :2]
+        if result.formation is not None:
+            starts = result.formation.q0[:4].reshape(2, 2)
+        else:
+            starts = sample_grasp_candidates(situation).configs[[result.i, result.j], :2]
+        for k, base in enumerate(starts):
             fp = situation.robots.base.footprint_polygon(base).vertices
             ax.add_patch(PolygonPatch(fp, closed=True, fill=False, edgecolor=ROBOT_COLORS[k], lw=1.5))
         ax.set_title(title + f"infeasible ({result.reason}): {result.detail}", fontsize=8)
