@@ -1,0 +1,197 @@
+"""Clearpath Dingo-O adapter: base setpoints (world frame) -> pose loop on motion capture -> ``cmd_vel``.
+
+The adapter takes the newest ``BaseSetpoint`` of its robot (target pose and feed-forward velocity, world frame),
+closes a proportional loop on the mocap pose of the base, turns the world velocity into the body frame and
+publishes ``geometry_msgs/TwistStamped`` on ``<namespace>/cmd_vel`` (through zenoh-bridge-ros2dds), clamped per
+axis to the base limits of the robots config (1.3 m/s, 1.0 m/s^2 in x and y; 4 rad/s, 2 rad/s^2 yaw). The
+Dingo's controller drops commands older than 0.1 s, so a stop is a zero twist sent a few times and then silence.
+An e-stop on ``cograsp/<fleet>/estop`` latches ``platform/emergency_stop`` until it is released.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import threading
+import time
+from typing import Any, NamedTuple
+
+from drivers.base import Driver
+from runtime.bus import keys as bus_keys
+from runtime.bus import messages as m
+from runtime.bus.deploy import BaseDriverConfig, DeployConfig
+from runtime.bus.pubsub import ESTOP, SETPOINT, Publisher
+
+log = logging.getLogger(__name__)
+
+STOP_REPEATS = 10  # zero twists sent after a stop (0.2 s at 50 Hz), in case the bridge or DDS loses one
+
+
+class BaseTwist(NamedTuple):
+    """A base velocity command in the body frame: vx, vy [m/s], wz [rad/s]; ``clamped``: a limit changed it."""
+
+    vx: float
+    vy: float
+    wz: float
+    clamped: bool = False
+
+
+class MocapPose(NamedTuple):
+    x: float
+    y: float
+    yaw: float
+    t_rx: float  # monotonic arrival [s]
+
+
+def wrap_angle(a: float) -> float:
+    """``a`` [rad] in [-pi, pi)."""
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def _limit(value: float, bound: float) -> float:
+    return max(-bound, min(bound, value))
+
+
+def clamp_twist(cmd: BaseTwist, previous: BaseTwist, dt: float, cfg: BaseDriverConfig) -> BaseTwist:
+    """``cmd`` limited per axis in speed and, relative to ``previous`` over ``dt`` [s], in acceleration."""
+    out = []
+    for value, prev, vmax, amax in ((cmd.vx, previous.vx, cfg.max_speed, cfg.max_accel),
+                                    (cmd.vy, previous.vy, cfg.max_speed, cfg.max_accel),
+                                    (cmd.wz, previous.wz, cfg.max_yaw_rate, cfg.max_yaw_accel)):
+        v = _limit(value, vmax)
+        v = prev + _limit(v - prev, amax * dt)
+        out.append(v)
+    clamped = any(abs(a - b) > 1e-12 for a, b in zip(out, (cmd.vx, cmd.vy, cmd.wz)))
+    return BaseTwist(out[0], out[1], out[2], clamped)
+
+
+def pose_loop(setpoint: Any, pose: MocapPose, cfg: BaseDriverConfig) -> BaseTwist:
+    """Body-frame twist that drives the base from ``pose`` to the ``BaseSetpoint`` (before clamping)."""
+    vx_w = setpoint.vx + cfg.position_gain * (setpoint.x - pose.x)
+    vy_w = setpoint.vy + cfg.position_gain * (setpoint.y - pose.y)
+    wz = setpoint.wz + cfg.yaw_gain * wrap_angle(setpoint.yaw - pose.yaw)
+    c, s = math.cos(pose.yaw), math.sin(pose.yaw)
+    return BaseTwist(c * vx_w + s * vy_w, -s * vx_w + c * vy_w, wz)
+
+
+def _validate_setpoint(msg: Any) -> str | None:
+    if not m.all_finite(msg.x, msg.y, msg.yaw, msg.vx, msg.vy, msg.wz):
+        return "non-finite"
+    return None
+
+
+class DingoDriver(Driver):
+    """Dingo-O base of robot ``robot`` (a name in the deploy config's ``robots``)."""
+
+    def __init__(self, deploy: DeployConfig, robot: str):
+        super().__init__(deploy, f"{robot}/base")
+        self.robot = robot
+        self.cfg = deploy.robot(robot).base
+        self.setpoint: Any = None
+        self.pose: MocapPose | None = None
+        self.estopped = False
+        self._previous = BaseTwist(0.0, 0.0, 0.0)
+        self._t_previous = math.nan
+        self._stop_repeats = 0
+        self._cmd_lock = threading.Lock()
+
+    # -- hardware: the ROS side through the bridge -------------------------------------------------------------------
+    def _connect_hardware(self) -> None:
+        pass  # the bridge is reached through the bus session
+
+    def _disconnect_hardware(self) -> None:
+        pass
+
+    def _declare(self) -> None:
+        self._cmd_vel = Publisher(self.session, bus_keys.ros_cmd_vel(self.cfg.namespace), m.TWIST_STAMPED, SETPOINT)
+        self._estop_pub = Publisher(self.session, bus_keys.ros_emergency_stop(self.cfg.namespace), m.BOOL, ESTOP)
+        self._pubs += [self._cmd_vel, self._estop_pub]
+        self._subscribe(self.keys.base_setpoint(self.robot), m.BASE_SETPOINT, self._on_setpoint, _validate_setpoint)
+        self._subscribe(self.keys.mocap_body(self.cfg.mocap_body), m.MOCAP_BODY, self._on_mocap)
+        self._subscribe(self.keys.estop, m.BOOL, self._on_estop)
+        self._spawn(self._control_loop, "control")
+
+    def send_twist(self, vx: float, vy: float, wz: float, *, limit_accel: bool = True) -> BaseTwist:
+        """Publish a body-frame twist on ``cmd_vel`` after clamping; returns what was actually sent."""
+        with self._cmd_lock:
+            now = time.monotonic()
+            cmd = BaseTwist(float(vx), float(vy), float(wz))
+            if limit_accel:
+                dt = now - self._t_previous if self._t_previous == self._t_previous else 1.0 / self.cfg.rate
+                sent = clamp_twist(cmd, self._previous, min(dt, 2.0 / self.cfg.rate), self.cfg)
+            else:  # a stop is sent as is: the base's own controller ramps it down
+                sent = BaseTwist(cmd.vx, cmd.vy, cmd.wz, False)
+            self._cmd_vel.put(m.twist_stamped(time.time_ns(), sent.vx, sent.vy, sent.wz))
+            self._previous, self._t_previous = sent, now
+            self._record_sent((sent.vx, sent.vy, sent.wz), sent.clamped)
+            return sent
+
+    def stop_hardware(self) -> None:
+        if self.session is None:
+            return
+        self.send_twist(0.0, 0.0, 0.0, limit_accel=False)
+        self._stop_repeats = STOP_REPEATS
+
+    def send_estop(self, engaged: bool) -> bool:
+        """Set the Dingo's e-stop; returns what was sent."""
+        self._estop_pub.put(m.bool_msg(engaged))
+        return bool(engaged)
+
+    # -- inputs ---------------------------------------------------------------------------------------------------
+    def _on_setpoint(self, msg: Any, _key: str, t_rx: float) -> None:
+        if self._accept_setpoint(msg.seq, t_rx):
+            self.setpoint = msg
+
+    def _on_mocap(self, msg: Any, _key: str, t_rx: float) -> None:
+        if msg.valid:
+            p = msg.pose.pose
+            self.pose = MocapPose(p.position.x, p.position.y, m.quaternion_yaw(p.orientation), t_rx)
+        else:
+            self.pose = None  # never steer on the last pose of a body that is not tracked
+
+    def _on_estop(self, msg: Any, _key: str, _t_rx: float) -> None:
+        with self._lock:
+            if msg.data and not self.estopped:
+                self.estopped = True
+                self.send_estop(True)
+                self._stop("e-stop", m.STATE_ESTOP)
+                self.state = m.STATE_ESTOP
+            elif not msg.data and self.estopped:
+                self.estopped = False
+                self.send_estop(False)
+                self.state, self.detail = m.STATE_STOPPED, "e-stop released"
+                log.warning("%s: e-stop released", self.name)
+
+    # -- the pose loop --------------------------------------------------------------------------------------------
+    def step(self, now: float | None = None) -> BaseTwist | None:
+        """One tick of the pose loop; returns the twist sent, or None if nothing was sent."""
+        now = time.monotonic() if now is None else now
+        with self._lock:
+            if self.state != m.STATE_ACTIVE:
+                if self._stop_repeats > 0:
+                    self._stop_repeats -= 1
+                    return self.send_twist(0.0, 0.0, 0.0, limit_accel=False)
+                return None
+            pose, setpoint = self.pose, self.setpoint
+            if pose is None or now - pose.t_rx > self.deploy.safety.mocap_timeout:
+                # blind: stop at once rather than coast down at the acceleration limit
+                self.detail = "no fresh mocap pose: holding still"
+                return self.send_twist(0.0, 0.0, 0.0, limit_accel=False)
+            self.detail = ""
+            cmd = pose_loop(setpoint, pose, self.cfg)
+            return self.send_twist(cmd.vx, cmd.vy, cmd.wz)
+
+    def _control_loop(self) -> None:
+        period = 1.0 / self.cfg.rate
+        next_t = time.monotonic()
+        while not self._closing.is_set():
+            next_t += period
+            try:
+                self.step()
+            except Exception:
+                log.exception("%s: control step failed", self.name)
+            delay = next_t - time.monotonic()
+            if delay < -period:  # fell behind (a stall): do not burst to catch up
+                next_t = time.monotonic()
+            elif delay > 0 and self._closing.wait(delay):
+                break

@@ -1,0 +1,200 @@
+"""Message types on the bus: ROS 2 types in CDR through the ``rosbags`` typestore (no ROS install needed).
+
+Standard types travel unchanged, so ROS 2 tools read them through zenoh-bridge-ros2dds:
+``geometry_msgs/msg/TwistStamped`` (Dingo-O ``cmd_vel``), ``std_msgs/msg/Bool`` (e-stops). The custom types below
+(package ``cograsp_msgs``) carry a sequence number next to the header stamp; their ``.msg`` text is
+:data:`CUSTOM_MSGS`, enough to build the package for ROS 2 tools. Every payload is CDR with its 4-byte
+encapsulation header; publishers also name the type in the Zenoh encoding (``application/cdr;<type>``).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+from runtime.bus.stamps import join_ns, split_ns
+from runtime.errors import CograspError
+
+BASE_SETPOINT = "cograsp_msgs/msg/BaseSetpoint"
+ARM_SETPOINT = "cograsp_msgs/msg/ArmSetpoint"
+MOCAP_BODY = "cograsp_msgs/msg/MocapBody"
+DRIVER_STATUS = "cograsp_msgs/msg/DriverStatus"
+TWIST_STAMPED = "geometry_msgs/msg/TwistStamped"
+POSE_STAMPED = "geometry_msgs/msg/PoseStamped"
+BOOL = "std_msgs/msg/Bool"
+
+CUSTOM_MSGS: dict[str, str] = {
+    BASE_SETPOINT: """\
+# Where one base should be now: target pose and feed-forward velocity, world frame.
+std_msgs/Header header   # stamp: when the runtime computed it; frame_id: world
+uint64 seq               # increases by 1 per setpoint of this stream
+float64 x                # target position [m]
+float64 y
+float64 yaw              # target yaw [rad]
+float64 vx               # feed-forward velocity [m/s], world frame
+float64 vy
+float64 wz               # feed-forward yaw rate [rad/s]
+""",
+    ARM_SETPOINT: """\
+# End-effector setpoint and gripper for one arm, arm base frame.
+uint8 MODE_TWIST=0
+uint8 MODE_POSE=1
+std_msgs/Header header
+uint64 seq
+uint8 mode
+geometry_msgs/Twist twist   # MODE_TWIST: end-effector twist [m/s, rad/s]
+geometry_msgs/Pose pose     # MODE_POSE: reach-pose target [m]
+float64 gripper             # position 0 (open) .. 1 (closed); NaN leaves the gripper as it is
+""",
+    MOCAP_BODY: """\
+# One rigid body in one motion-capture frame. An invalid sample has valid=false and a NaN pose.
+geometry_msgs/PoseStamped pose   # world frame [m]; stamp: when the frame arrived
+uint64 seq
+uint64 frame                     # frame counter of the capture stream
+float64 latency                  # [s] from the frame's arrival to its publication (plus the system's own if known)
+bool valid                       # the body was tracked in this frame
+""",
+    DRIVER_STATUS: """\
+# What a driver is doing and what it last sent to its hardware.
+uint8 STATE_IDLE=0      # connected, no setpoint yet
+uint8 STATE_ACTIVE=1    # following fresh setpoints
+uint8 STATE_STOPPED=2   # stopped by the watchdog (stale setpoints or the runtime gone)
+uint8 STATE_ESTOP=3     # emergency stop latched
+uint8 STATE_FAULT=4     # hardware error
+std_msgs/Header header
+uint64 seq
+string driver           # e.g. robot1/base, robot1/arm, mocap
+uint8 state
+uint64 setpoint_seq     # last accepted setpoint
+float64 setpoint_age    # [s] since it arrived; NaN before the first
+uint64 accepted
+uint64 rejected         # malformed, wrong type, non-finite or out-of-order payloads
+uint64 lost             # setpoint sequence numbers never seen
+bool runtime_alive
+float64[] sent          # the last command sent to the hardware, after clamping
+bool clamped            # whether clamping changed it
+string detail
+""",
+}
+
+STATE_IDLE, STATE_ACTIVE, STATE_STOPPED, STATE_ESTOP, STATE_FAULT = range(5)
+STATE_NAMES = ("idle", "active", "stopped", "estop", "fault")
+MODE_TWIST, MODE_POSE = 0, 1
+
+_store = get_typestore(Stores.ROS2_JAZZY)
+for _name, _text in CUSTOM_MSGS.items():
+    _store.register(get_types_from_msg(_text, _name))
+
+# message classes, for building messages
+Types = _store.types
+Header = Types["std_msgs/msg/Header"]
+Time = Types["builtin_interfaces/msg/Time"]
+Vector3 = Types["geometry_msgs/msg/Vector3"]
+Twist = Types["geometry_msgs/msg/Twist"]
+Point = Types["geometry_msgs/msg/Point"]
+Quaternion = Types["geometry_msgs/msg/Quaternion"]
+Pose = Types["geometry_msgs/msg/Pose"]
+
+
+class BadPayload(CograspError, ValueError):
+    """A payload that is not a valid message of the expected type."""
+
+
+def typestore():
+    """The typestore holding the ROS 2 Jazzy types and ``cograsp_msgs``."""
+    return _store
+
+
+def encode(msg: Any, msgtype: str) -> bytes:
+    """CDR bytes (little endian, with the 4-byte encapsulation header) of ``msg``."""
+    return bytes(_store.serialize_cdr(msg, msgtype))
+
+
+def decode(payload: bytes, msgtype: str) -> Any:
+    """The message of type ``msgtype`` in ``payload``; :class:`BadPayload` if it is not exactly one.
+
+    CDR carries no type name, so a payload of another type can parse by chance: the length check (re-encoding must
+    give the same number of bytes, up to the final alignment padding) rejects most of those.
+    """
+    try:
+        msg = _store.deserialize_cdr(payload, msgtype)
+    except Exception as exc:  # rosbags raises SerdeError, struct.error, UnicodeDecodeError, ...
+        raise BadPayload(f"not a {msgtype}: {exc}") from None
+    size = len(_store.serialize_cdr(msg, msgtype))
+    if not size <= len(payload) <= size + 3:
+        raise BadPayload(f"not a {msgtype}: {len(payload)} bytes where the message it parses to has {size}")
+    return msg
+
+
+def header(ns: int, frame_id: str = "world") -> Any:
+    sec, nanosec = split_ns(ns)
+    return Header(stamp=Time(sec=sec, nanosec=nanosec), frame_id=frame_id)
+
+
+def stamp_ns(hdr: Any) -> int:
+    """The stamp of a ``std_msgs/Header`` [ns]."""
+    return join_ns(hdr.stamp.sec, hdr.stamp.nanosec)
+
+
+def twist(linear=(0.0, 0.0, 0.0), angular=(0.0, 0.0, 0.0)) -> Any:
+    return Twist(linear=Vector3(*map(float, linear)), angular=Vector3(*map(float, angular)))
+
+
+def pose(position=(0.0, 0.0, 0.0), quaternion_xyzw=(0.0, 0.0, 0.0, 1.0)) -> Any:
+    return Pose(position=Point(*map(float, position)), orientation=Quaternion(*map(float, quaternion_xyzw)))
+
+
+def yaw_quaternion(yaw: float) -> tuple[float, float, float, float]:
+    """(x, y, z, w) of a rotation by ``yaw`` [rad] about z."""
+    return (0.0, 0.0, math.sin(yaw / 2.0), math.cos(yaw / 2.0))
+
+
+def quaternion_yaw(q: Any) -> float:
+    """Yaw [rad] about world z of a ``geometry_msgs/Quaternion`` (x, y, z, w)."""
+    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+
+
+def base_setpoint(seq: int, ns: int, x: float, y: float, yaw: float, vx=0.0, vy=0.0, wz=0.0) -> Any:
+    return Types[BASE_SETPOINT](header=header(ns), seq=seq, x=float(x), y=float(y), yaw=float(yaw),
+                                vx=float(vx), vy=float(vy), wz=float(wz))
+
+
+def arm_setpoint(seq: int, ns: int, mode: int = MODE_TWIST, linear=(0.0, 0.0, 0.0), angular=(0.0, 0.0, 0.0),
+                 position=(0.0, 0.0, 0.0), quaternion_xyzw=(0.0, 0.0, 0.0, 1.0), gripper=math.nan) -> Any:
+    return Types[ARM_SETPOINT](header=header(ns, "arm_base"), seq=seq, mode=int(mode),
+                               twist=twist(linear, angular), pose=pose(position, quaternion_xyzw),
+                               gripper=float(gripper))
+
+
+def twist_stamped(ns: int, vx: float, vy: float, wz: float, frame_id: str = "base_link") -> Any:
+    return Types[TWIST_STAMPED](header=header(ns, frame_id), twist=twist((vx, vy, 0.0), (0.0, 0.0, wz)))
+
+
+def bool_msg(value: bool) -> Any:
+    return Types[BOOL](data=bool(value))
+
+
+def mocap_body(seq: int, frame: int, ns: int, position, quaternion_xyzw, latency: float, valid: bool) -> Any:
+    if not valid:
+        # never a stale pose: an untracked body has no pose at all
+        position, quaternion_xyzw = (math.nan,) * 3, (math.nan,) * 4
+    ps = Types[POSE_STAMPED](header=header(ns), pose=pose(position, quaternion_xyzw))
+    return Types[MOCAP_BODY](pose=ps, seq=seq, frame=frame, latency=float(latency), valid=bool(valid))
+
+
+def driver_status(seq: int, ns: int, driver: str, state: int, *, setpoint_seq=0, setpoint_age=math.nan,
+                  accepted=0, rejected=0, lost=0, runtime_alive=False, sent=(), clamped=False, detail="") -> Any:
+    import numpy as np
+
+    return Types[DRIVER_STATUS](
+        header=header(ns, ""), seq=seq, driver=driver, state=int(state), setpoint_seq=int(setpoint_seq),
+        setpoint_age=float(setpoint_age), accepted=int(accepted), rejected=int(rejected), lost=int(lost),
+        runtime_alive=bool(runtime_alive), sent=np.asarray(sent, dtype=np.float64), clamped=bool(clamped),
+        detail=str(detail),
+    )
+
+
+def all_finite(*values: float) -> bool:
+    return all(math.isfinite(v) for v in values)

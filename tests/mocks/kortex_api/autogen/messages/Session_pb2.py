@@ -1,0 +1,5 @@
+from kortex_api.autogen.messages._message import Message
+
+
+class CreateSessionInfo(Message):
+    pass
