@@ -198,3 +198,23 @@ def driver_status(seq: int, ns: int, driver: str, state: int, *, setpoint_seq=0,
 
 def all_finite(*values: float) -> bool:
     return all(math.isfinite(v) for v in values)
+
+
+_SAMPLES = {
+    BASE_SETPOINT: lambda: base_setpoint(0, 0, 0.0, 0.0, 0.0),
+    ARM_SETPOINT: lambda: arm_setpoint(0, 0),
+    MOCAP_BODY: lambda: mocap_body(0, 0, 0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0), 0.0, True),
+    DRIVER_STATUS: lambda: driver_status(0, 0, "", STATE_IDLE),
+    TWIST_STAMPED: lambda: twist_stamped(0, 0.0, 0.0, 0.0),
+    BOOL: lambda: bool_msg(False),
+}
+_warm: set[str] = set()
+
+
+def warm_up(msgtype: str) -> None:
+    """Encode and decode one message of ``msgtype`` now: rosbags builds its (de)serialiser on first use, which
+    costs ~5-50 ms, and that must not land on the first setpoint."""
+    if msgtype in _warm or msgtype not in _SAMPLES:
+        return
+    decode(encode(_SAMPLES[msgtype](), msgtype), msgtype)
+    _warm.add(msgtype)

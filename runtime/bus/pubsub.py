@@ -19,7 +19,7 @@ from typing import Any, NamedTuple
 
 import zenoh
 
-from runtime.bus.messages import BadPayload, decode, encode
+from runtime.bus.messages import BadPayload, decode, encode, warm_up
 
 log = logging.getLogger(__name__)
 
@@ -49,6 +49,7 @@ class Publisher:
         self.key = key
         self.msgtype = msgtype
         self.sent = 0
+        warm_up(msgtype)
         self._pub = session.declare_publisher(key, encoding=cdr_encoding(msgtype), priority=qos.priority,
                                               congestion_control=qos.congestion, express=qos.express)
 
@@ -81,6 +82,7 @@ class Subscriber:
         self._callback = callback
         self._validate = validate
         self._lock = threading.Lock()
+        warm_up(msgtype)
         self._sub = session.declare_subscriber(key, self._sample)
 
     def _reject(self, reason: str, detail: str) -> None:
