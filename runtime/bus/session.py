@@ -38,6 +38,11 @@ def session_config(deploy: DeployConfig, role: str | None = None) -> zenoh.Confi
         "transport/link/tx/keep_alive": 4,
         # open() waits this long for links before returning; links to peers that come later are made anyway
         "scouting/delay": 50,
+        # setpoints go express, one batch each: room for a burst of every stream at once, and a few ms of grace
+        # for a stalled tx thread before a message is dropped (Zenoh's default: 2 batches, 1 ms)
+        "transport/link/tx/queue/size/real_time": 8,
+        "transport/link/tx/queue/size/interactive_high": 4,
+        "transport/link/tx/queue/congestion_control/drop/wait_before_drop": 5000,
     }
     if z.mode == "peer":
         # peers come up in any order: keep retrying the ones not up yet, quickly at first
