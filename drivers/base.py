@@ -1,26 +1,24 @@
 """The base class of every driver: bus connection, liveliness, status, and the setpoint watchdog.
 
-A driver stops its hardware when its newest setpoint is older than ``safety.setpoint_timeout`` (100 ms) or the
-runtime's liveliness token disappears, whichever comes first, and stays stopped until a fresh setpoint arrives
-from a live runtime. Setpoints are refused while the runtime's token is absent, and after an e-stop until it is
-released.
+The setpoint rules themselves (stop when setpoints are older than ``safety.setpoint_timeout`` or the runtime's
+token disappears; refuse setpoints without a live runtime or under an e-stop) live in
+:class:`runtime.bus.watchdog.SetpointWatchdog`, so that the twin's backends follow exactly the same ones.
 """
 
 from __future__ import annotations
 
 import logging
-import math
 import threading
-import time
 from typing import Any
 
 from runtime.bus import messages as m
 from runtime.bus.deploy import DeployConfig
 from runtime.bus.keys import Keys
-from runtime.bus.liveliness import AliveWatch, declare_token
+from runtime.bus.liveliness import declare_token
 from runtime.bus.pubsub import STATUS, Publisher, Subscriber
 from runtime.bus.session import open_session
-from runtime.bus.stamps import SeqTracker, Stamper
+from runtime.bus.stamps import Stamper
+from runtime.bus.watchdog import SetpointWatchdog
 from runtime.errors import CograspError
 
 log = logging.getLogger(__name__)
@@ -31,10 +29,11 @@ class DriverError(CograspError, RuntimeError):
 
 
 class Driver:
-    """One driver process.
+    """One driver process; use it as a context manager (``with DingoDriver(deploy, "robot1") as d: ...``).
 
-    Subclasses implement ``_connect_hardware``, ``_disconnect_hardware``, ``stop_hardware`` and, when they take
-    setpoints, ``_declare`` (their subscribers, which call :meth:`_accept_setpoint`).
+    Subclasses implement ``_connect_hardware``, ``_disconnect_hardware``, ``stop_hardware`` and ``_declare``
+    (their subscribers and publishers); setpoint handlers call :meth:`_accept_setpoint` first and send nothing when
+    it says False. ``send_*`` methods return what was actually sent after clamping.
 
     Args:
         deploy: the deployment config.
@@ -48,23 +47,53 @@ class Driver:
         self.keys = Keys(deploy.fleet)
         self.takes_setpoints = takes_setpoints
         self.session = None
-        self.state = m.STATE_IDLE
-        self.detail = ""
-        self.seq = SeqTracker()
-        self.last_setpoint_rx = math.nan  # monotonic [s]
-        self.stops = 0
-        self.last_stop: tuple[float, str] | None = None  # (monotonic time [s], reason)
+        self.watchdog: SetpointWatchdog | None = None
         self.last_sent: tuple[float, ...] = ()
         self.last_clamped = False
+        self._state = m.STATE_IDLE
+        self._detail = ""
         self._lock = threading.RLock()
         self._closing = threading.Event()
         self._threads: list[threading.Thread] = []
         self._subs: list[Subscriber] = []
         self._pubs: list[Publisher] = []
         self._token = None
-        self.runtime: AliveWatch | None = None
         self._status_stamps = Stamper()
-        self._runtime_seen = 0
+
+    # -- state: the watchdog's when there is one ------------------------------------------------------------------
+    @property
+    def state(self) -> int:
+        return self.watchdog.state if self.watchdog else self._state
+
+    @state.setter
+    def state(self, value: int) -> None:
+        if self.watchdog:
+            self.watchdog.state = value
+        else:
+            self._state = value
+
+    @property
+    def detail(self) -> str:
+        return self.watchdog.detail if self.watchdog else self._detail
+
+    @detail.setter
+    def detail(self, value: str) -> None:
+        if self.watchdog:
+            self.watchdog.detail = value
+        else:
+            self._detail = value
+
+    @property
+    def stops(self) -> int:
+        return self.watchdog.stops if self.watchdog else 0
+
+    @property
+    def rejected(self) -> int:
+        return sum(s.rejected for s in self._subs)
+
+    @property
+    def accepted(self) -> int:
+        return sum(s.accepted for s in self._subs)
 
     # -- lifecycle ------------------------------------------------------------------------------------------------
     def connect(self) -> Driver:
@@ -72,10 +101,11 @@ class Driver:
         try:
             self.session = open_session(self.deploy, self.name)
             self._status_pub = self._publisher(self._status_key(), m.DRIVER_STATUS, STATUS)
-            self._declare()
             if self.takes_setpoints:
-                self.runtime = AliveWatch(self.session, self.keys.alive_runtime, self._on_runtime)
-                self._spawn(self._watchdog_loop, "watchdog")
+                s = self.deploy.safety
+                self.watchdog = SetpointWatchdog(self.session, self.keys, self.name, s.setpoint_timeout,
+                                                 s.watchdog_period, self.stop_hardware, self._lock)
+            self._declare()
             self._spawn(self._status_loop, "status")
             self._token = declare_token(self.session, self.keys.alive_driver(self.name))
         except BaseException:
@@ -90,15 +120,14 @@ class Driver:
             t.join(timeout=2.0)
         self._threads.clear()
         try:
-            if self.takes_setpoints:
-                self._stop("driver shutting down")
+            if self.watchdog is not None:
+                self.watchdog.stop("driver shutting down")
         finally:
             if self._token is not None:
                 self._token.undeclare()
                 self._token = None
-            if self.runtime is not None:
-                self.runtime.close()
-                self.runtime = None
+            if self.watchdog is not None:
+                self.watchdog.close()
             for s in self._subs:
                 s.close()
             for p in self._pubs:
@@ -138,6 +167,12 @@ class Driver:
     def _declare(self) -> None:
         """Declare the driver's subscribers and publishers."""
 
+    def _accept_setpoint(self, seq: int, t_rx: float) -> bool:
+        return self.watchdog is not None and self.watchdog.accept(seq, t_rx)
+
+    def _stop(self, reason: str, state: int = m.STATE_STOPPED) -> None:
+        self.watchdog.stop(reason, state)
+
     def _status_key(self) -> str:
         robot, _, part = self.name.partition("/")
         if part == "base":
@@ -165,84 +200,14 @@ class Driver:
         self.last_sent = tuple(float(v) for v in values)
         self.last_clamped = bool(clamped)
 
-    @property
-    def rejected(self) -> int:
-        return sum(s.rejected for s in self._subs)
-
-    @property
-    def accepted(self) -> int:
-        return sum(s.accepted for s in self._subs)
-
-    # -- setpoints and the watchdog -------------------------------------------------------------------------------
-    def _accept_setpoint(self, seq: int, t_rx: float) -> bool:
-        """Book one decoded setpoint; False if it must not reach the hardware (no runtime, e-stop, old seq)."""
-        with self._lock:
-            if self.runtime is None or not self.runtime.alive:
-                self.detail = "setpoint refused: runtime not alive"
-                return False
-            if self.runtime.appeared != self._runtime_seen:
-                # a (re)started runtime counts its setpoints from 1 again
-                self._runtime_seen = self.runtime.appeared
-                self.seq = SeqTracker()
-            if not self.seq.accept(seq):
-                return False
-            if self.state == m.STATE_ESTOP:
-                return False
-            self.last_setpoint_rx = t_rx
-            if self.state != m.STATE_ACTIVE:
-                log.info("%s active (setpoint %d)", self.name, seq)
-            self.state = m.STATE_ACTIVE
-            self.detail = ""
-            return True
-
-    def setpoint_age(self, now: float | None = None) -> float:
-        now = time.monotonic() if now is None else now
-        return now - self.last_setpoint_rx if self.last_setpoint_rx == self.last_setpoint_rx else math.nan
-
-    def check(self, now: float | None = None) -> None:
-        """Stop the hardware if the setpoints went stale or the runtime is gone (the watchdog calls this)."""
-        with self._lock:
-            if self.state != m.STATE_ACTIVE:
-                return
-            if self.runtime is None or not self.runtime.alive:
-                self._stop("runtime liveliness lost")
-            elif self.setpoint_age(now) > self.deploy.safety.setpoint_timeout:
-                self._stop(f"setpoints older than {self.deploy.safety.setpoint_timeout * 1000:.0f} ms")
-
-    def _on_runtime(self, alive: bool) -> None:
-        if not alive:
-            self.check()
-
-    def _stop(self, reason: str, state: int = m.STATE_STOPPED) -> None:
-        with self._lock:
-            was = self.state
-            self.state = state if was != m.STATE_ESTOP else was
-            self.detail = reason
-            self.stops += 1
-            self.last_stop = (time.monotonic(), reason)
-            try:
-                self.stop_hardware()
-            except Exception as exc:  # keep the driver alive; the status says what failed
-                self.state = m.STATE_FAULT
-                self.detail = f"stop failed: {exc!r}"
-                log.exception("%s: stop failed", self.name)
-        if was == m.STATE_ACTIVE:
-            log.warning("%s stopped: %s", self.name, reason)
-
-    def _watchdog_loop(self) -> None:
-        period = self.deploy.safety.watchdog_period
-        while not self._closing.wait(period):
-            self.check()
-
     # -- status ---------------------------------------------------------------------------------------------------
     def status(self) -> Any:
         st = self._status_stamps.next()
         with self._lock:
-            return m.driver_status(
-                st.seq, st.ns, self.name, self.state, setpoint_seq=self.seq.last, setpoint_age=self.setpoint_age(),
-                accepted=self.accepted, rejected=self.rejected, lost=self.seq.lost,
-                runtime_alive=bool(self.runtime and self.runtime.alive), sent=self.last_sent,
-                clamped=self.last_clamped, detail=self.detail)
+            extra = self.watchdog.status_fields() if self.watchdog else {}
+            return m.driver_status(st.seq, st.ns, self.name, self.state, accepted=self.accepted,
+                                   rejected=self.rejected, sent=self.last_sent, clamped=self.last_clamped,
+                                   detail=self.detail, **extra)
 
     def _status_loop(self) -> None:
         period = 1.0 / self.deploy.status_rate

@@ -150,17 +150,16 @@ class DingoDriver(Driver):
             self.pose = None  # never steer on the last pose of a body that is not tracked
 
     def _on_estop(self, msg: Any, _key: str, _t_rx: float) -> None:
+        engaged = bool(msg.data)
         with self._lock:
-            if msg.data and not self.estopped:
-                self.estopped = True
-                self.send_estop(True)
-                self._stop("e-stop", m.STATE_ESTOP)
-                self.state = m.STATE_ESTOP
-            elif not msg.data and self.estopped:
-                self.estopped = False
+            if engaged == self.estopped:
+                return
+            if engaged:
+                self.send_estop(True)  # the robot's own e-stop first, then the zero twist
+            self.watchdog.estop(engaged)
+            if not engaged:
                 self.send_estop(False)
-                self.state, self.detail = m.STATE_STOPPED, "e-stop released"
-                log.warning("%s: e-stop released", self.name)
+            self.estopped = engaged
 
     # -- the pose loop --------------------------------------------------------------------------------------------
     def step(self, now: float | None = None) -> BaseTwist | None:
