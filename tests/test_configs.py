@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 import yaml
 
+from runtime.bus.deploy import load_deploy
 from runtime.config.datasets import load_dataset
 from runtime.config.objects import load_object
 from runtime.config.robots import load_robots
@@ -118,7 +119,7 @@ def test_names_fall_back_to_project_configs(tmp_path: Path):
 @pytest.mark.parametrize("path", sorted(CONFIGS.glob("*/*.yaml")), ids=lambda p: f"{p.parent.name}/{p.name}")
 def test_every_shipped_config_loads(path: Path):
     loader = {"objects": load_object, "robots": load_robots, "scenes": load_scene, "tasks": load_task,
-              "datasets": load_dataset}.get(path.parent.name)
+              "datasets": load_dataset, "deploy": load_deploy}.get(path.parent.name)
     if loader is None:
         pytest.skip(f"{path.parent.name} configs belong to later issues")
     loaded = loader(path)
