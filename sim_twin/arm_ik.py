@@ -1,0 +1,163 @@
+"""Inverse kinematics of the Gen3-lite for a grasp at the fixed grasp height, by PyBullet IK on a private arm model.
+
+The grasp element is a vertical cylinder, so the gripper may turn about it: the tool's approach axis (z) and its
+closing axis (y) are horizontal, its x axis points down, and its yaw is ours to choose. We aim the approach so
+that the wrist stays ``WRIST_DISTANCE`` from the joint-1 axis where it can (a comfortable elbow across the whole
+reach band) and straight out from the axis when the grasp is farther. Every solution is checked with the numpy
+forward kinematics: a target the arm cannot reach comes back with its residual, never clamped silently.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+from typing import NamedTuple
+
+import numpy as np
+
+from sim_twin import gen3lite
+from sim_twin.robot_urdf import arm_urdf
+
+WRIST_DISTANCE = 0.40     # [m] preferred horizontal distance of the wrist from the joint-1 axis
+POSITION_TOL = 0.005      # [m] a solution farther than this from its target is "out of reach"
+ANGLE_TOL = math.radians(3.0)
+#: seed postures (joints 2..5) and whether joint 1 faces the target (False) or away from it (True); found by a
+#: search over a grid of postures: together they reach every bearing of the band [0.33, 0.70] m at grasp height
+SEEDS = (
+    (True, (0.0, 0.0, 0.0, 1.2)),
+    (True, (0.8, 0.0, 0.0, 1.2)),
+    (False, (-0.8, 1.2, math.pi / 2, -1.2)),
+    (False, (-1.5, -2.2, 0.0, -1.2)),
+    (True, (0.8, -1.2, math.pi / 2, 1.2)),
+)
+OUTER_ITERATIONS = 8  # PyBullet IK calls, each from the previous answer
+
+class IkResult(NamedTuple):
+    """Attributes:
+        q: (6,) joint angles [rad] within the joint limits.
+        position_error: distance [m] of the tool from its target.
+        angle_error: angle [rad] between the tool orientation and its target.
+    """
+
+    q: np.ndarray
+    position_error: float
+    angle_error: float
+
+    @property
+    def ok(self) -> bool:
+        return self.position_error <= POSITION_TOL and self.angle_error <= ANGLE_TOL
+
+
+def grasp_tool_rotation(p_arm_grasp: np.ndarray) -> np.ndarray:
+    """(3, 3) ``R_arm_tool`` for a grasp at ``p_arm_grasp`` (3,) [m] in the arm base frame (see module docstring)."""
+    x, y = float(p_arm_grasp[0]), float(p_arm_grasp[1])
+    r = math.hypot(x, y)
+    bearing = math.atan2(y, x)
+    L = gen3lite.DH[5].d
+    # angle between the approach and the radial direction that puts the wrist WRIST_DISTANCE from the axis
+    c = (r * r + L * L - WRIST_DISTANCE ** 2) / (2.0 * r * L) if r > 1e-9 else 1.0
+    psi = bearing + math.acos(min(max(c, -1.0), 1.0))
+    c, s = math.cos(psi), math.sin(psi)
+    # columns: x down, y (closing) horizontal, z (approach) horizontal; x = y cross z
+    return np.array([[0.0, -s, c], [0.0, c, s], [-1.0, 0.0, 0.0]])
+
+
+def angle_between(Ra: np.ndarray, Rb: np.ndarray) -> float:
+    """Rotation angle [rad] of ``Ra^T Rb``."""
+    c = (np.trace(Ra.T @ Rb) - 1.0) / 2.0
+    return float(math.acos(min(max(c, -1.0), 1.0)))
+
+
+def _quaternion(R: np.ndarray) -> tuple[float, float, float, float]:
+    """(x, y, z, w) of a rotation matrix."""
+    w = math.sqrt(max(0.0, 1.0 + R[0, 0] + R[1, 1] + R[2, 2])) / 2.0
+    x = math.sqrt(max(0.0, 1.0 + R[0, 0] - R[1, 1] - R[2, 2])) / 2.0
+    y = math.sqrt(max(0.0, 1.0 - R[0, 0] + R[1, 1] - R[2, 2])) / 2.0
+    z = math.sqrt(max(0.0, 1.0 - R[0, 0] - R[1, 1] + R[2, 2])) / 2.0
+    x = math.copysign(x, R[2, 1] - R[1, 2])
+    y = math.copysign(y, R[0, 2] - R[2, 0])
+    z = math.copysign(z, R[1, 0] - R[0, 1])
+    return x, y, z, w
+
+
+class ArmIk:
+    """PyBullet IK of one Gen3-lite in its own DIRECT client (so the solver never moves the simulated robot)."""
+
+    def __init__(self):
+        import pybullet
+        from pybullet_utils.bullet_client import BulletClient
+
+        self.p = BulletClient(connection_mode=pybullet.DIRECT)
+        self._pb = pybullet
+        with tempfile.TemporaryDirectory() as tmp:
+            path = os.path.join(tmp, "gen3lite.urdf")
+            with open(path, "w") as f:
+                f.write(arm_urdf())
+            self.body = self.p.loadURDF(path, useFixedBase=True)
+        self.tool = self.p.getNumJoints(self.body) - 1
+        self.lower = list(-gen3lite.JOINT_LIMITS)
+        self.upper = list(gen3lite.JOINT_LIMITS)
+        self.ranges = list(2 * gen3lite.JOINT_LIMITS)
+        self._joints = list(range(gen3lite.N_JOINTS))
+        self._client = self.p._client
+
+    def close(self) -> None:
+        if self.p is not None:
+            self.p.disconnect()
+            self.p = None
+
+    def seeds_for(self, p_arm_grasp: np.ndarray) -> list[np.ndarray]:
+        """Seed postures for a grasp at ``p_arm_grasp`` (3,): joint 1 towards or away from its bearing."""
+        bearing = math.atan2(p_arm_grasp[1], p_arm_grasp[0])
+        out = []
+        for away, rest in SEEDS:
+            q1 = bearing - math.copysign(math.pi, bearing) if away else bearing
+            q1 = float(np.clip(q1, -gen3lite.JOINT_LIMITS[0] + 0.05, gen3lite.JOINT_LIMITS[0] - 0.05))
+            out.append(np.array([q1, *rest, 0.0]))
+        return out
+
+    def solve(self, p_arm_target: np.ndarray, R_arm_tool: np.ndarray, q_seed: np.ndarray) -> IkResult:
+        """Joint angles putting the tool at ``p_arm_target`` (3,) [m] with ``R_arm_tool`` (3, 3), from ``q_seed``:
+        PyBullet's null-space IK (joint limits, rest pose = the current answer), restarted from its own answer
+        until the residual stops shrinking. Joint angles are kept within the limits."""
+        q = np.asarray(q_seed, dtype=float)
+        target = [float(v) for v in p_arm_target]
+        quat = _quaternion(R_arm_tool)
+        best: IkResult | None = None
+        for _ in range(OUTER_ITERATIONS):
+            rest = [float(v) for v in q]
+            # the raw module calls: the client wrapper costs more than these calls themselves
+            self._pb.resetJointStatesMultiDof(self.body, self._joints, [[v] for v in rest],
+                                              physicsClientId=self._client)
+            out = self._pb.calculateInverseKinematics(
+                self.body, self.tool, target, quat, lowerLimits=self.lower, upperLimits=self.upper,
+                jointRanges=self.ranges, restPoses=rest, maxNumIterations=20, residualThreshold=1e-7,
+                physicsClientId=self._client)
+            q = np.clip(np.array(out[:gen3lite.N_JOINTS]), -gen3lite.JOINT_LIMITS, gen3lite.JOINT_LIMITS)
+            T = gen3lite.tool_pose(q)
+            res = IkResult(q, float(np.linalg.norm(T[:3, 3] - p_arm_target)), angle_between(T[:3, :3], R_arm_tool))
+            improved = best is None or res.position_error + res.angle_error < best.position_error + best.angle_error
+            if improved:
+                best = res
+            if best.position_error < 1e-4 and best.angle_error < 1e-3 or not improved:
+                break
+        assert best is not None
+        return best
+
+    def solve_grasp(self, p_arm_grasp: np.ndarray, q_seed: np.ndarray | None = None) -> IkResult:
+        """IK for a grasp at ``p_arm_grasp`` (3,) [m] (arm base frame) with the tool orientation of
+        :func:`grasp_tool_rotation`: from ``q_seed`` when given (warm start along a trajectory), else from each of
+        :meth:`seeds_for` until one reaches. The best answer comes back either way; check ``ok``."""
+        p_arm_grasp = np.asarray(p_arm_grasp, dtype=float)
+        R = grasp_tool_rotation(p_arm_grasp)
+        seeds = [np.asarray(q_seed, dtype=float)] if q_seed is not None else self.seeds_for(p_arm_grasp)
+        best: IkResult | None = None
+        for seed in seeds:
+            res = self.solve(p_arm_grasp, R, seed)
+            if best is None or res.position_error + res.angle_error < best.position_error + best.angle_error:
+                best = res
+            if best.ok:
+                break
+        assert best is not None
+        return best

@@ -1,0 +1,293 @@
+"""Replay validation (paper Fig. 6a): drive both robots and the held object along a planned trajectory in the twin
+and report every contact that should not happen, with its time and the two bodies.
+
+The trajectory gives q(t) = (x_r1, y_r1, x_r2, y_r2, x_o, y_o, yaw_o). At every control tick the bases get their
+planned centres and the arms the PyBullet IK answer (``sim_twin.arm_ik``) for their grasp point on the planned
+object pose at grasp height; between ticks the joint targets are interpolated and the physics steps at
+``physics_hz``. The object is not driven: two hinge grasps (``TwinWorld.grasp``) carry it.
+
+Reported (first occurrence of each kind and pair of bodies), checked after every physics step unless noted:
+``base_obstacle``, ``arm_table``, ``arm_wall``, ``object_wall``, ``object_table``, ``robot_robot``,
+``base_object``, ``arm_object`` (an arm link touching the object, or a gripper touching it farther than
+``GRASP_ALLOWANCE`` from its own grasp point: control ticks), ``out_of_reach`` (the IK residual exceeds
+``arm_ik.POSITION_TOL`` or ``ANGLE_TOL``: the command is reported, not clamped; control ticks),
+``base_speed`` (a planned base speed above the configured limit: control ticks) and ``outside_map`` (a base
+footprint or the object leaves the map bounds: control ticks). A replay is clean when nothing is reported.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from typing import NamedTuple
+
+import numpy as np
+
+from runtime.geometry.transforms import Pose2
+from runtime.scene.situation import Situation
+from sim_twin.arm_ik import ArmIk
+from sim_twin.world import ARM_TORQUE, BASE_FORCE, PHYSICS_HZ, TwinWorld
+
+CONTROL_HZ = 60.0          # arm IK and base targets; the Dingo-O's own controller runs at 50 Hz
+CONTACT_DEPTH_TOL = 5e-4   # [m] penetration that counts as a contact (PyBullet reports touching pairs at ~0)
+GRASP_ALLOWANCE = 0.08     # [m] a gripper may touch the object this close to its own grasp point (as candidates)
+KINDS = ("base_obstacle", "arm_table", "arm_wall", "object_wall", "object_table", "robot_robot", "base_object",
+         "arm_object", "out_of_reach", "base_speed", "outside_map")
+
+
+class Contact(NamedTuple):
+    """One thing that should not happen.
+
+    Attributes:
+        time: [s] along the trajectory.
+        kind: one of ``KINDS``.
+        body_a, body_b: names (``robot1.link_4``, ``wall_2``, ``object``, ``object.grasp_3``, ``map_bounds``).
+        position: (3,) world point of the contact [m] (the grasp target for ``out_of_reach``).
+        amount: penetration [m], IK residual [m], speed [m/s] or distance outside the map [m].
+    """
+
+    time: float
+    kind: str
+    body_a: str
+    body_b: str
+    position: tuple[float, float, float]
+    amount: float
+
+    def describe(self) -> str:
+        x, y, z = self.position
+        return (f"t = {self.time:6.3f} s  {self.kind:<13} {self.body_a} - {self.body_b}"
+                f"  at ({x:.3f}, {y:.3f}, {z:.3f})  amount {self.amount:.4f}")
+
+
+class ReplayReport(NamedTuple):
+    """Attributes:
+        clean: nothing was reported.
+        events: the first ``Contact`` of each (kind, body_a, body_b), in time order.
+        duration: trajectory time replayed [s].
+        physics_steps: steps taken.
+        control_dt: control period [s] (the time resolution of tick checks).
+        wall_time: seconds the replay took (without building the world).
+        max_grasp_error: largest distance [m] between a gripper's tool point and its grasp element's centre.
+    """
+
+    clean: bool
+    events: list[Contact]
+    duration: float
+    physics_steps: int
+    control_dt: float
+    wall_time: float
+    max_grasp_error: float
+
+    @property
+    def first(self) -> Contact | None:
+        return self.events[0] if self.events else None
+
+    @property
+    def real_time_factor(self) -> float:
+        return self.duration / self.wall_time if self.wall_time > 0 else float("inf")
+
+
+class Trajectory:
+    """Anything with ``duration`` [s] and ``at(t) -> (n, 7)``; a ``runtime.planning.bezier.Chain`` is one."""
+
+    duration: float
+
+    def at(self, t: np.ndarray) -> np.ndarray:  # pragma: no cover - protocol
+        raise NotImplementedError
+
+
+def grasp_indices_of(situation: Situation, p_object_grasp: np.ndarray) -> tuple[int, int]:
+    """Indices in ``object.grasp_points`` of the two grasp points (2, 2) [m] of a pair (object frame)."""
+    gp = situation.object.grasp_points
+    out = []
+    for p in np.asarray(p_object_grasp):
+        d = np.linalg.norm(gp - p, axis=1)
+        k = int(np.argmin(d))
+        if d[k] > 1e-6:
+            raise ValueError(f"({p[0]:.3f}, {p[1]:.3f}) is not a grasp point of {situation.object.name!r}")
+        out.append(k)
+    return out[0], out[1]
+
+
+class _Recorder:
+    def __init__(self, stop_at_first: bool):
+        self.events: dict[tuple[str, str, str], Contact] = {}
+        self.stop_at_first = stop_at_first
+
+    def add(self, t, kind, a, b, position, amount) -> None:
+        key = (kind, a, b)
+        if key not in self.events:
+            self.events[key] = Contact(float(t), kind, a, b, tuple(float(v) for v in position), float(amount))
+
+    @property
+    def stop(self) -> bool:
+        return self.stop_at_first and bool(self.events)
+
+
+def replay(situation: Situation, trajectory, grasp_indices: tuple[int, int], *,
+           physics_hz: float = PHYSICS_HZ, control_hz: float = CONTROL_HZ, duration: float | None = None,
+           stop_at_first: bool = False, gui: bool = False,
+           on_frame: Callable[[TwinWorld, float], None] | None = None, frame_hz: float = 10.0) -> ReplayReport:
+    """Replay ``trajectory`` (``at(t)``, ``duration``) with robot 1 holding grasp point ``grasp_indices[0]`` and
+    robot 2 ``grasp_indices[1]``; see the module docstring. ``duration`` cuts the replay short [s];
+    ``stop_at_first`` returns at the first report (labelling needs no more); ``on_frame(world, t)`` is called
+    ``frame_hz`` times per trajectory second (rendering)."""
+    with TwinWorld(situation, gui=gui, physics_hz=physics_hz) as world:
+        return _replay(world, trajectory, grasp_indices, control_hz, duration, stop_at_first, on_frame, frame_hz)
+
+
+def _replay(world: TwinWorld, trajectory, grasp_indices, control_hz, duration, stop_at_first, on_frame,
+            frame_hz) -> ReplayReport:
+    situation = world.situation
+    p, pb = world.p, world.pb
+    cid = p._client  # hot loop: raw module calls (the client wrapper costs as much as the short calls)
+    obj = situation.object
+    base_cfg = situation.robots.base
+    T_end = float(trajectory.duration if duration is None else min(duration, trajectory.duration))
+    substeps = max(1, int(round((1.0 / control_hz) / world.dt)))
+    control_dt = substeps * world.dt
+    n_ticks = int(math.ceil(T_end / control_dt - 1e-9))
+    frame_every = max(1, int(round(1.0 / (frame_hz * world.dt)))) if on_frame else 0
+    rec = _Recorder(stop_at_first)
+    ik = ArmIk()
+    p_object_grasp = obj.grasp_points[list(grasp_indices)]
+    R_base = np.array([[math.cos(base_cfg.yaw), -math.sin(base_cfg.yaw)],
+                       [math.sin(base_cfg.yaw), math.cos(base_cfg.yaw)]])
+    half = 0.5 * np.array(base_cfg.footprint)
+    lower, upper = situation.scene.lower, situation.scene.upper
+
+    def targets(t: float, q_seed: list[np.ndarray | None]) -> tuple[np.ndarray, list[np.ndarray]]:
+        """Planned configuration at t and the arm joint targets; reports what the arms cannot reach."""
+        q = np.asarray(trajectory.at(np.array([t]))[0], dtype=float)
+        p_grasp = Pose2(q[4], q[5], q[6]).apply(p_object_grasp)
+        arms = []
+        for r in range(2):
+            p_arm, _ = world.arm_base_in_world(q[2 * r:2 * r + 2])
+            rel = np.r_[R_base.T @ (p_grasp[r] - p_arm[:2]), obj.grasp_height - p_arm[2]]
+            res = ik.solve_grasp(rel, q_seed[r])
+            if not res.ok and q_seed[r] is not None:
+                res = min(res, ik.solve_grasp(rel), key=lambda x: x.position_error + x.angle_error)
+            if not res.ok:
+                rec.add(t, "out_of_reach", f"robot{r + 1}.tool", f"object.grasp_{grasp_indices[r]}",
+                        (*p_grasp[r], obj.grasp_height), res.position_error)
+            arms.append(res.q)
+        return q, arms
+
+    t0_wall = time.perf_counter()
+    q_now, arms_now = targets(0.0, [None, None])
+    for r, robot in enumerate(world.robots):
+        world.set_robot(robot, q_now[2 * r:2 * r + 2], arms_now[r])
+    world.set_object(q_now[4], q_now[5], q_now[6])
+    for r, robot in enumerate(world.robots):
+        world.grasp(robot, grasp_indices[r])
+    joints = [[robot.base_x, robot.base_y, *robot.arm] for robot in world.robots]
+    # fingers close on the handles and stay there
+    for robot in world.robots:
+        for j in robot.fingers:
+            p.setJointMotorControl2(robot.body, j, pb.POSITION_CONTROL, targetPosition=0.015, force=20.0)
+    forces = [BASE_FORCE, BASE_FORCE] + [ARM_TORQUE] * 6
+    steps = 0
+    max_grasp_error = 0.0
+    names = world.names
+    robot_of = {robot.body: robot for robot in world.robots}
+    for k in range(n_ticks):
+        t_k = k * control_dt
+        t_next = min((k + 1) * control_dt, T_end)
+        q_next, arms_next = targets(t_next, arms_now)
+        for r in range(2):
+            speed = float(np.linalg.norm(q_next[2 * r:2 * r + 2] - q_now[2 * r:2 * r + 2])) / control_dt
+            if speed > base_cfg.max_speed * (1 + 1e-3):
+                rec.add(t_next, "base_speed", f"robot{r + 1}.base", "limit", (*q_next[2 * r:2 * r + 2], 0.0), speed)
+        start = [np.r_[q_now[2 * r:2 * r + 2], arms_now[r]] for r in range(2)]
+        goal = [np.r_[q_next[2 * r:2 * r + 2], arms_next[r]] for r in range(2)]
+        vel = [(g - s) / control_dt for s, g in zip(start, goal)]
+        for s in range(1, substeps + 1):
+            a = s / substeps
+            for r, robot in enumerate(world.robots):
+                pb.setJointMotorControlArray(robot.body, joints[r], pb.POSITION_CONTROL,
+                                             targetPositions=list(start[r] + a * (goal[r] - start[r])),
+                                             targetVelocities=list(vel[r]), forces=forces, physicsClientId=cid)
+            pb.stepSimulation(physicsClientId=cid)
+            steps += 1
+            t = t_k + a * control_dt
+            for c in pb.getContactPoints(physicsClientId=cid):
+                if c[8] > -CONTACT_DEPTH_TOL:
+                    continue
+                kind, na, nb = _classify(world, robot_of, c[1], c[3], c[2], c[4])
+                if kind:
+                    rec.add(t, kind, na, nb, c[5], -c[8])
+            if frame_every and steps % frame_every == 0:
+                on_frame(world, t)
+            if rec.stop:
+                break
+        q_now, arms_now = q_next, arms_next
+        # tick checks: grippers against the object away from their grasp, the map bounds, the hold itself
+        for r, robot in enumerate(world.robots):
+            p_tool = np.array(p.getLinkState(robot.body, robot.tool)[4])
+            p_elem = np.array(p.getLinkState(world.object, world.grasp_links[grasp_indices[r]])[4])
+            max_grasp_error = max(max_grasp_error, float(np.linalg.norm(p_tool - p_elem)))
+            for link in robot.gripper_links:
+                for c in p.getClosestPoints(robot.body, world.object, 0.0, link):
+                    if c[8] > -CONTACT_DEPTH_TOL:
+                        continue
+                    if np.linalg.norm(np.array(c[5]) - p_elem) > GRASP_ALLOWANCE:
+                        rec.add(t_next, "arm_object", names[(robot.body, link)], world.name(c[2], c[4]), c[5], -c[8])
+            xy = np.array([p.getJointState(robot.body, robot.base_x)[0], p.getJointState(robot.body, robot.base_y)[0]])
+            corners = xy + np.array([[sx, sy] for sx in (-1, 1) for sy in (-1, 1)]) * half @ R_base.T
+            out = max(float(np.max(lower - corners)), float(np.max(corners - upper)))
+            if out > CONTACT_DEPTH_TOL:
+                rec.add(t_next, "outside_map", f"robot{r + 1}.base", "map_bounds", (*xy, 0.0), out)
+        lo3, hi3 = _object_aabb(world)
+        out = max(float(np.max(lower - lo3[:2])), float(np.max(hi3[:2] - upper)))
+        if out > CONTACT_DEPTH_TOL:
+            rec.add(t_next, "outside_map", "object", "map_bounds", (*(0.5 * (lo3 + hi3))[:2], 0.0), out)
+        if rec.stop:
+            break
+    wall = time.perf_counter() - t0_wall
+    ik.close()
+    events = sorted(rec.events.values(), key=lambda e: e.time)
+    return ReplayReport(not events, events, min(steps * world.dt, T_end), steps, control_dt, wall, max_grasp_error)
+
+
+def _object_aabb(world: TwinWorld) -> tuple[np.ndarray, np.ndarray]:
+    p = world.p
+    los, his = [], []
+    for link in range(-1, p.getNumJoints(world.object)):
+        lo, hi = p.getAABB(world.object, link)
+        los.append(lo)
+        his.append(hi)
+    return np.min(los, axis=0), np.max(his, axis=0)
+
+
+def _classify(world: TwinWorld, robot_of: dict, body_a: int, link_a: int, body_b: int, link_b: int
+              ) -> tuple[str | None, str, str]:
+    """(kind or None when allowed, name a, name b) of a contact; the robot or object comes first."""
+    kinds = world.obstacle_kind
+    na, nb = world.name(body_a, link_a), world.name(body_b, link_b)
+    if body_a in kinds and body_b not in kinds:
+        body_a, link_a, body_b, link_b, na, nb = body_b, link_b, body_a, link_a, nb, na
+    if body_b in kinds:
+        if body_a in kinds:
+            return None, na, nb
+        kind = kinds[body_b]
+        if body_a == world.object:
+            return f"object_{kind}", na, nb
+        if body_a in robot_of:
+            robot = robot_of[body_a]
+            if link_a == robot.base_y:  # the base box is the base_y joint's child link
+                return "base_obstacle", na, nb
+            return f"arm_{kind}", na, nb
+        return None, na, nb
+    if body_a in robot_of and body_b in robot_of:
+        if body_a == body_b:
+            return None, na, nb  # self-contact is not modelled
+        return "robot_robot", na, nb
+    if world.object in (body_a, body_b):
+        if body_a == world.object:
+            body_a, link_a, body_b, link_b, na, nb = body_b, link_b, body_a, link_a, nb, na
+        robot = robot_of.get(body_a)
+        if robot is None:
+            return None, na, nb
+        return ("base_object" if link_a == robot.base_y else "arm_object"), na, nb
+    return None, na, nb
