@@ -148,16 +148,20 @@ class ArmIk:
     def solve_grasp(self, p_arm_grasp: np.ndarray, q_seed: np.ndarray | None = None) -> IkResult:
         """IK for a grasp at ``p_arm_grasp`` (3,) [m] (arm base frame) with the tool orientation of
         :func:`grasp_tool_rotation`: from ``q_seed`` when given (warm start along a trajectory), else from each of
-        :meth:`seeds_for` until one reaches. The best answer comes back either way; check ``ok``."""
+        :meth:`seeds_for`. The best answer comes back either way; check ``ok``."""
         p_arm_grasp = np.asarray(p_arm_grasp, dtype=float)
         R = grasp_tool_rotation(p_arm_grasp)
-        seeds = [np.asarray(q_seed, dtype=float)] if q_seed is not None else self.seeds_for(p_arm_grasp)
-        best: IkResult | None = None
-        for seed in seeds:
-            res = self.solve(p_arm_grasp, R, seed)
-            if best is None or res.position_error + res.angle_error < best.position_error + best.angle_error:
-                best = res
-            if best.ok:
-                break
-        assert best is not None
-        return best
+        if q_seed is not None:
+            return self.solve(p_arm_grasp, R, np.asarray(q_seed, dtype=float))
+        # cold start: of the postures that reach, the one whose wrist stays highest (an elbow-down posture would
+        # sweep the forearm through a table the grasp lies over); else the closest miss
+        answers = [self.solve(p_arm_grasp, R, seed) for seed in self.seeds_for(p_arm_grasp)]
+        reached = [a for a in answers if a.ok]
+        if reached:
+            return max(reached, key=lambda a: lowest_wrist_point(a.q))
+        return min(answers, key=lambda a: a.position_error + a.angle_error)
+
+
+def lowest_wrist_point(q: np.ndarray) -> float:
+    """Height [m] above the arm base of the lowest of DH frames 3, 4 and 5 (elbow, forearm end, wrist)."""
+    return float(min(T[2, 3] for T in gen3lite.dh_frames(q)[3:6]))

@@ -30,7 +30,8 @@ from sim_twin.arm_ik import ArmIk
 from sim_twin.world import ARM_TORQUE, BASE_FORCE, PHYSICS_HZ, TwinWorld
 
 CONTROL_HZ = 60.0          # arm IK and base targets; the Dingo-O's own controller runs at 50 Hz
-CONTACT_DEPTH_TOL = 5e-4   # [m] penetration that counts as a contact (PyBullet reports touching pairs at ~0)
+CONTACT_DEPTH_TOL = 1e-5   # [m] penetration that counts as a contact: the solver stops a base at a wall within
+                           # a fraction of a millimetre, so any real touch counts (near pairs report distance > 0)
 GRASP_ALLOWANCE = 0.08     # [m] a gripper may touch the object this close to its own grasp point (as candidates)
 KINDS = ("base_obstacle", "arm_table", "arm_wall", "object_wall", "object_table", "robot_robot", "base_object",
          "arm_object", "out_of_reach", "base_speed", "outside_map")

@@ -1,0 +1,130 @@
+"""The twin's Gen3-lite: PyBullet's link frames against an independent numpy DH product, joint limits, and the reach
+of the IK at grasp height against the candidates' 0.35-0.70 m band."""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+
+import numpy as np
+import pytest
+
+pybullet = pytest.importorskip("pybullet")
+
+from sim_twin import gen3lite  # noqa: E402
+from sim_twin.arm_ik import ArmIk, grasp_tool_rotation  # noqa: E402
+from sim_twin.robot_urdf import ARM_MOUNT, CHASSIS_TOP, joint_indices, robot_urdf  # noqa: E402
+
+GRASP_HEIGHT = 0.45  # [m] every shipped object
+
+
+def _dh_numpy(q):
+    """Classical DH, written out from the table here (not through sim_twin.gen3lite's helpers)."""
+    T = np.eye(4)
+    out = [T]
+    for (alpha, a, d, off), qi in zip(gen3lite.DH, q):
+        ct, st, ca, sa = math.cos(qi + off), math.sin(qi + off), math.cos(alpha), math.sin(alpha)
+        A = np.array([[ct, -st * ca, st * sa, a * ct], [st, ct * ca, -ct * sa, a * st], [0, sa, ca, d], [0, 0, 0, 1]])
+        T = T @ A
+        out.append(T)
+    return out
+
+
+@pytest.fixture(scope="module")
+def robot():
+    from pybullet_utils.bullet_client import BulletClient
+
+    p = BulletClient(connection_mode=pybullet.DIRECT)
+    with tempfile.TemporaryDirectory() as tmp:
+        path = os.path.join(tmp, "r.urdf")
+        with open(path, "w") as f:
+            f.write(robot_urdf("r", (0.686, 0.517), 0.0))
+        body = p.loadURDF(path, useFixedBase=True)
+    yield p, body, joint_indices(p, body)
+    p.disconnect()
+
+
+def _pose(p, body, link):
+    s = p.getLinkState(body, link, computeForwardKinematics=True)
+    T = np.eye(4)
+    T[:3, :3] = np.array(p.getMatrixFromQuaternion(s[5])).reshape(3, 3)
+    T[:3, 3] = s[4]
+    return T
+
+
+def test_link_frames_match_an_independent_dh_computation(robot):
+    p, body, idx = robot
+    rng = np.random.default_rng(7)
+    base_xy = np.array([1.3, -0.4])
+    p.resetJointState(body, idx["base_x"], base_xy[0])
+    p.resetJointState(body, idx["base_y"], base_xy[1])
+    T_world_arm = np.eye(4)
+    T_world_arm[:3, 3] = [base_xy[0] + ARM_MOUNT[0], base_xy[1] + ARM_MOUNT[1], CHASSIS_TOP]
+    for _ in range(20):
+        q = rng.uniform(-gen3lite.JOINT_LIMITS, gen3lite.JOINT_LIMITS)
+        for i in range(6):
+            p.resetJointState(body, idx[f"joint_{i + 1}"], q[i])
+        frames = _dh_numpy(q)
+        for i in range(6):
+            # link_{i+1} is DH frame i turned by q_{i+1} about its z axis
+            Rz = np.eye(4)
+            Rz[:2, :2] = [[math.cos(q[i]), -math.sin(q[i])], [math.sin(q[i]), math.cos(q[i])]]
+            np.testing.assert_allclose(_pose(p, body, idx[f"link_{i + 1}"]), T_world_arm @ frames[i] @ Rz, atol=1e-6)
+        np.testing.assert_allclose(_pose(p, body, idx["tool"]), T_world_arm @ frames[6], atol=1e-6)
+
+
+def test_urdf_joint_limits_are_the_published_ranges(robot):
+    p, body, idx = robot
+    for i in range(6):
+        info = p.getJointInfo(body, idx[f"joint_{i + 1}"])
+        assert info[8] == pytest.approx(-gen3lite.JOINT_LIMITS[i], abs=1e-6)
+        assert info[9] == pytest.approx(gen3lite.JOINT_LIMITS[i], abs=1e-6)
+    assert math.degrees(gen3lite.JOINT_LIMITS[0]) == pytest.approx(154.1)
+
+
+def test_straight_up_at_zero_and_the_measured_reach():
+    # at q = 0 the Gen3 lite stands straight up: 243.3 + 280 + 245 + 235 mm, 57 mm and 10 mm off the axis
+    np.testing.assert_allclose(gen3lite.tool_pose(np.zeros(6))[:3, 3], [0.057, -0.010, 1.0033], atol=1e-9)
+    # FACTS.md: the tool frame was measured at most 0.763 m from the shoulder over random configurations
+    assert gen3lite.max_reach_from_shoulder() == pytest.approx(0.763, abs=0.003)
+
+
+@pytest.fixture(scope="module")
+def ik():
+    solver = ArmIk()
+    yield solver
+    solver.close()
+
+
+def _target(r, bearing):
+    return np.array([r * math.cos(bearing), r * math.sin(bearing), GRASP_HEIGHT - CHASSIS_TOP])
+
+
+@pytest.mark.parametrize("r", [0.35, 0.45, 0.55, 0.65, 0.70])
+def test_ik_reaches_the_whole_band_at_every_bearing(ik, r):
+    for bearing in np.radians(np.arange(-180, 180, 30)):
+        target = _target(r, bearing)
+        res = ik.solve_grasp(target)
+        assert res.ok, (r, math.degrees(bearing), res.position_error, res.angle_error)
+        T = gen3lite.tool_pose(res.q)
+        assert np.linalg.norm(T[:3, 3] - target) < 0.005
+        # approach and closing axes horizontal, fingers close around the vertical grasp element
+        assert abs(T[2, 2]) < 0.05 and abs(T[2, 1]) < 0.05
+        assert np.all(np.abs(res.q) <= gen3lite.JOINT_LIMITS + 1e-9)
+
+
+@pytest.mark.parametrize("r", [0.76, 0.85])
+def test_ik_beyond_reach_is_reported_not_clamped(ik, r):
+    for bearing in np.radians([0.0, 120.0, -150.0]):
+        res = ik.solve_grasp(_target(r, bearing))
+        assert not res.ok
+        assert res.position_error > 0.01  # the best it can do, returned with its miss
+
+
+def test_tool_rotation_is_a_rotation_with_x_down():
+    for p in ([0.5, 0.1, 0.3], [-0.2, -0.4, 0.3], [0.36, 0.0, 0.3]):
+        R = grasp_tool_rotation(np.array(p))
+        np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-12)
+        assert np.linalg.det(R) == pytest.approx(1.0)
+        np.testing.assert_allclose(R[:, 0], [0, 0, -1])
