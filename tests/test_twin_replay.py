@@ -70,6 +70,10 @@ def test_a_trajectory_moved_into_a_wall_reports_bodies_and_time(planned, dy, wal
     assert abs(first.time - t_geom) <= report.control_dt
     walls = [e for e in report.events if e.body_b == wall]
     assert walls and walls[0].body_a == "robot1.base"  # robot 1 leads through the passage
+    # labelling stops at the first report: the same verdict, sooner
+    quick = replay(situation, shifted, grasps, stop_at_first=True)
+    assert [(e.kind, e.body_a, e.body_b) for e in quick.events] == [(first.kind, first.body_a, first.body_b)]
+    assert quick.first.time == pytest.approx(first.time) and quick.duration < first.time + report.control_dt
 
 
 class _BaseDrift:
