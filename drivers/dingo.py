@@ -143,11 +143,11 @@ class DingoDriver(Driver):
             self.setpoint = msg
 
     def _on_mocap(self, msg: Any, _key: str, t_rx: float) -> None:
+        # An invalid sample leaves the last valid pose in place, ageing: the loop steers on it for at most
+        # safety.mocap_timeout, so a one-frame dropout does not jerk the base to a halt, a longer one stops it.
         if msg.valid:
             p = msg.pose.pose
             self.pose = MocapPose(p.position.x, p.position.y, m.quaternion_yaw(p.orientation), t_rx)
-        else:
-            self.pose = None  # never steer on the last pose of a body that is not tracked
 
     def _on_estop(self, msg: Any, _key: str, _t_rx: float) -> None:
         engaged = bool(msg.data)
