@@ -161,3 +161,15 @@ def test_estop_latches_and_releases(bench_of):
             assert wait_until(lambda: not b.ros.estop[-1].msg.data, 1.0)
             rt.wait_line("LAST")
     assert b.ros.estop[0].t - t_e < 0.15
+
+
+def test_holds_still_without_mocap(bench_of):
+    path, b = bench_of()
+    with driver("dingo", path) as drv:  # no mocap driver: the loop has no pose to close on
+        assert b.driver_alive.wait(True, 15), drv.output()
+        with runtime(path, "--duration", "0.5", "--hold", "0.3", "--target", "5.0", "2.0", "0.0", "1.0") as rt:
+            rt.wait_line("LAST")
+        assert wait_until(lambda: any(s.detail == "no fresh mocap pose: holding still" for s in b.status), 1.0)
+    tw = b.ros.twists()
+    assert len(tw) >= 15, "it keeps sending, zeros"
+    assert all(x[1] == x[2] == x[3] == 0.0 for x in tw)

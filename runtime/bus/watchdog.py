@@ -70,7 +70,7 @@ class SetpointWatchdog:
             self.last_rx = t_rx
             if self.state != m.STATE_ACTIVE:
                 log.info("%s active (setpoint %d)", self.name, seq)
-            self.state, self.detail = m.STATE_ACTIVE, ""
+                self.state, self.detail = m.STATE_ACTIVE, ""  # the stop reason is history now
             return True
 
     def age(self, now: float | None = None) -> float:
