@@ -178,8 +178,14 @@ def batch_distances(polygons: np.ndarray, other: np.ndarray) -> np.ndarray:
 def batch_penetration(polygons: np.ndarray, other: np.ndarray) -> np.ndarray:
     """(n,) penetration depth [m] of each convex polygon (n, a, 2) into the convex ``other`` (b, 2): the least
     translation that separates them, 0 when they are apart."""
-    gaps = _sat_gaps(np.asarray(polygons, dtype=float), np.asarray(other, dtype=float))
-    return np.maximum(0.0, -gaps.max(axis=1))
+    P = np.asarray(polygons, dtype=float)
+    Q = np.asarray(other, dtype=float)
+    out = np.zeros(len(P))
+    # broad phase: polygons whose bounding boxes do not overlap Q's are apart (most of them, in a re-check)
+    near = np.all((P.min(axis=1) < Q.max(axis=0)) & (P.max(axis=1) > Q.min(axis=0)), axis=1)
+    if near.any():
+        out[near] = np.maximum(0.0, -_sat_gaps(P[near], Q).max(axis=1))
+    return out
 
 
 def _batch_points_to_edges(points: np.ndarray, polygons: np.ndarray) -> np.ndarray:
