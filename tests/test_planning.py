@@ -18,7 +18,9 @@ from runtime.planning.bezier import Chain, basis, quadratic_energy
 from runtime.planning.formation import check_start, footprint_clearance, pair_formation
 from runtime.planning.nlp import PairConstraints
 from runtime.planning.planner import REASONS, CooperativePlanner, PlannerError, PlannerOptions
+from runtime.planning.prefilter import configurations_along
 from runtime.planning.recheck import recheck
+from runtime.planning.rigid import rigid_chain
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 
@@ -143,10 +145,44 @@ def test_end_first_pair_is_feasible_and_rechecked(feasible_result):
     assert result.feasible, (result.reason, result.detail)
     assert result.recheck is not None and result.recheck.ok
     assert result.recheck.samples >= 50 * result.chain.segments
-    assert set(result.timings) >= {"prefilter", "corridor", "regions", "nlp", "recheck", "total"}
+    assert set(result.timings) >= {"prefilter", "corridor", "total"}
     q = result.chain.sample(50)[1]
     np.testing.assert_allclose(q[0], result.formation.q0, atol=1e-6)
     assert np.linalg.norm(q[-1, 4:6] - np.array([6.5, 1.2])) < 1e-3
+
+
+def test_the_nlp_also_solves_the_end_first_pair(straight):
+    """With the rigid corridor switched off, regions and the App. B NLP find a re-checked trajectory."""
+    situation, planner, i, j = straight
+    nlp_only = CooperativePlanner(situation, planner.candidates, planner.options._replace(direct=False))
+    result = nlp_only.plan_pair(i, j)
+    assert result.feasible, (result.reason, result.detail)
+    assert result.attempts >= 1 and result.recheck.ok
+    assert set(result.timings) >= {"prefilter", "corridor", "regions", "nlp", "recheck", "total"}
+
+
+def test_rigid_chain_keeps_the_formation_and_is_c1(straight):
+    """Bases attached to an object path that turns: C1 at every junction, at rest at both ends, exactly at their
+    formation places at the junctions, and within a fraction of a millimetre of them in between."""
+    situation, planner, i, j = straight
+    f = planner.formation(i, j)
+    n = 40
+    yaw = f.q0[6] + np.linspace(0.0, 1.2, n) ** 2
+    xy = f.q0[4:6] + np.column_stack([np.linspace(0, 2.0, n), 0.3 * np.sin(np.linspace(0, 3, n))])
+    chain = rigid_chain(f, np.column_stack([xy, yaw]))
+    C = chain.control_points
+    np.testing.assert_allclose(C[1:, 0], C[:-1, 3], atol=1e-12)
+    np.testing.assert_allclose(C[1:, 1] - C[1:, 0], C[:-1, 3] - C[:-1, 2], atol=1e-12)
+    np.testing.assert_allclose(C[0, 1], C[0, 0], atol=1e-12)
+    np.testing.assert_allclose(C[-1, 2], C[-1, 3], atol=1e-12)
+    np.testing.assert_allclose(C[0, 0], f.q0, atol=1e-9)
+    _, q, _, _ = chain.sample(50)
+    places = configurations_along(f, q[:, 4:6], q[:, 6])
+    ends = np.r_[np.arange(0, len(q), 50), np.arange(49, len(q), 50)]   # segment end samples
+    np.testing.assert_allclose(places[ends], q[ends], atol=1e-9)
+    assert np.abs(places - q).max() < 5e-4
+    with pytest.raises(ValueError, match="at least 2 object poses"):
+        rigid_chain(f, np.zeros((1, 3)))
 
 
 def test_prefilter_passes_a_feasible_pair(straight):

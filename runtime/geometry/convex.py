@@ -175,14 +175,17 @@ def batch_distances(polygons: np.ndarray, other: np.ndarray) -> np.ndarray:
     return np.where(separated, d, 0.0)
 
 
-def batch_penetration(polygons: np.ndarray, other: np.ndarray) -> np.ndarray:
+def batch_penetration(polygons: np.ndarray, other: np.ndarray,
+                      bounds: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
     """(n,) penetration depth [m] of each convex polygon (n, a, 2) into the convex ``other`` (b, 2): the least
-    translation that separates them, 0 when they are apart."""
+    translation that separates them, 0 when they are apart. ``bounds``: the polygons' bounding boxes (lower (n, 2),
+    upper (n, 2)) when the caller has them (tests against many ``other`` share them)."""
     P = np.asarray(polygons, dtype=float)
     Q = np.asarray(other, dtype=float)
     out = np.zeros(len(P))
+    lower, upper = bounds if bounds is not None else (P.min(axis=1), P.max(axis=1))
     # broad phase: polygons whose bounding boxes do not overlap Q's are apart (most of them, in a re-check)
-    near = np.all((P.min(axis=1) < Q.max(axis=0)) & (P.max(axis=1) > Q.min(axis=0)), axis=1)
+    near = np.all((lower < Q.max(axis=0)) & (upper > Q.min(axis=0)), axis=1)
     if near.any():
         out[near] = np.maximum(0.0, -_sat_gaps(P[near], Q).max(axis=1))
     return out

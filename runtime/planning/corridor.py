@@ -67,18 +67,32 @@ class CorridorRelaxer:
             return configurations_along(formation, poses[:, :2], poses[:, 2])
         steps = np.array([[dx, dy, dt] for dx in (-1, 0, 1) for dy in (-1, 0, 1) for dt in (-1, 0, 1)],
                          dtype=float) * RELAX_STEPS
+        stay = 13  # the zero step
         scale = np.array([1.0, 1.0, rho])
         fixed_yaw_goal = self.grid.situation.goal_yaw is not None
+        window = formation.max_yaw_change
+        yaw_range = (formation.q0[6] - window, formation.q0[6] + window) if window < math.pi else None
+        active = np.ones(len(poses) - 2, dtype=bool)
         for _ in range(RELAX_ITERATIONS):
-            inner = poses[1:-1]
-            mid = 0.5 * (poses[:-2] + poses[2:])
-            trials = inner[:, None, :] + steps[None, :, :]             # (n-2, 27, 3)
+            # only waypoints that moved, or whose neighbours moved, can still improve
+            idx = np.flatnonzero(active)
+            if not len(idx):
+                break
+            inner = poses[idx + 1]
+            mid = 0.5 * (poses[idx] + poses[idx + 2])
+            trials = inner[:, None, :] + steps[None, :, :]             # (k, 27, 3)
+            if yaw_range is not None:
+                trials[..., 2] = np.clip(trials[..., 2], *yaw_range)
             clear = np.minimum(self.clearance(formation, trials.reshape(-1, 3)).reshape(trials.shape[:2]),
                                CLEARANCE_CAP)
             pull = np.linalg.norm((trials - mid[:, None, :]) * scale, axis=2)
             score = clear - SMOOTHNESS * pull**2
             best = np.argmax(score, axis=1)
-            poses[1:-1] = trials[np.arange(len(inner)), best]
+            best = np.where(score[np.arange(len(idx)), best] > score[:, stay] + 1e-9, best, stay)
+            poses[idx + 1] = trials[np.arange(len(idx)), best]
+            moved = np.zeros(len(active) + 2, dtype=bool)
+            moved[idx + 1] = best != stay
+            active = (moved[:-2] | moved[1:-1] | moved[2:])
         if not fixed_yaw_goal:
             # a free goal yaw: let the last pose turn as its neighbour does
             poses[-1, 2] = poses[-2, 2]

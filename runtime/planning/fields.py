@@ -60,9 +60,8 @@ class DistanceField:
         row = np.floor((p[..., 1] - self.origin[1]) / self.resolution).astype(np.int64)
         ny, nx = self.values.shape
         inside = (row >= 0) & (row < ny) & (col >= 0) & (col < nx)
-        out = np.full(p.shape[:-1], self.outside)
-        out[inside] = self.values[row[inside], col[inside]]
-        return out
+        flat = np.clip(row, 0, ny - 1) * nx + np.clip(col, 0, nx - 1)
+        return np.where(inside, self.values.ravel().take(flat), self.outside)
 
 
 def _grid(lower: np.ndarray, upper: np.ndarray, res: float) -> tuple[np.ndarray, np.ndarray]:

@@ -35,9 +35,9 @@ class NlpOptions(NamedTuple):
     samples: int = 10                # constraint samples per segment (both ends included)
     segment_duration: float = 1.0    # [s] of every segment (time is re-parameterised later by Ruckig)
     polish: bool = False             # second solve with the full cost (slow: off until it is made fast)
-    time_limit: float = 3.0          # [s] per solve
+    time_limit: float = 1.5          # [s] per solve (IPOPT honours it; SNOPT stops at its iteration limits)
     major_iterations: int = 300
-    minor_iterations: int = 20000
+    minor_iterations: int = 4000
     solver: str = "snopt"            # or "ipopt"
 
 

@@ -33,13 +33,14 @@ from runtime.planning.regions import (
     base_regions,
     object_library_path,
 )
+from runtime.planning.rigid import rigid_chain
 from runtime.scene.situation import Situation
 
 log = logging.getLogger(__name__)
 
 PLANNER_VERSION = "cograsp-planner-1"
 MAX_BASE_GROWTH_PER_PAIR = 30   # Iris calls one pair may make (a few ms each)
-MAX_OBJECT_GROWTH_PER_PAIR = 20 # IrisZo calls one pair may make (about 0.5 s each); regions are kept for later pairs
+MAX_OBJECT_GROWTH_PER_PAIR = 8  # IrisZo calls one pair may make (about 0.5 s each); regions are kept for later pairs
 MAX_GROWN_PER_PATH = 24      # regions one corridor may add before the pair is given up
 MAX_INSERTED_POINTS = 20      # corridor points the region chain may insert
 MIN_GAP = 0.005                # [m] closer neighbours that share no region are given up
@@ -69,9 +70,10 @@ class PlannerOptions(NamedTuple):
     nlp: NlpOptions = NlpOptions()
     attempts: int = 3                 # SNOPT from the corridor, SNOPT from a straightened start, IPOPT
     recheck_samples: int = 50         # per segment
-    pair_time_limit: float = 15.0     # [s] for the NLP attempts
-    regions_time_limit: float = 20.0  # [s] for growing the regions one pair needs
+    pair_time_limit: float = 4.0      # [s] for the NLP attempts
+    regions_time_limit: float = 4.0   # [s] for growing the regions one pair needs
     use_cache: bool = True            # regions on disk, shared by every planner of the same (scene, object)
+    direct: bool = True               # try the corridor itself, bases rigidly attached, before regions and NLP
 
 
 class PlanResult(NamedTuple):
@@ -163,17 +165,29 @@ class CooperativePlanner:
                               PLANNER_VERSION, check)
 
         self._check_indices(i, j)
-        formation, pre = self.prefilter(i, j, want_path=True)
+        formation, pre = self.prefilter(i, j, want_path=False)
         timings["prefilter"] = time.perf_counter() - t0
         if not pre.possible:
             return done(False, pre.reason, pre.detail, formation=formation)
 
+        t = time.perf_counter()
+        pre = self.grid.check(formation, want_path=True)
+        timings["warm_path"] = time.perf_counter() - t
         t = time.perf_counter()
         self._current_formation = formation
         self._budget = {"base": MAX_BASE_GROWTH_PER_PAIR, "object": MAX_OBJECT_GROWTH_PER_PAIR,
                         "deadline": time.perf_counter() + self.options.regions_time_limit}
         corridor = self.relaxer.relax(formation, pre.warm_path)
         timings["corridor"] = time.perf_counter() - t
+        if self.options.direct:
+            # the relaxed corridor is a rigid-formation path: often it already passes the re-check as it is
+            t = time.perf_counter()
+            chain = rigid_chain(formation, corridor[:, 4:7])
+            check = recheck(self.situation, formation, chain, self.options.recheck_samples)
+            timings["direct"] = time.perf_counter() - t
+            if check.ok:
+                return done(True, "", f"the corridor with the bases attached rigidly, {chain.segments} segments",
+                            chain, formation, 0, check)
         t = time.perf_counter()
         try:
             path, seqs = self._assign_regions(corridor)

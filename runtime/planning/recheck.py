@@ -62,10 +62,11 @@ def recheck(situation: Situation, formation: PairFormation, chain: Chain,
     # bases: map bounds, obstacles, each other
     for i in range(2):
         fp = footprints[i]
-        out = np.maximum(scene.lower - fp.min(axis=1), fp.max(axis=1) - scene.upper).max(axis=1)
+        box = (q[:, 2 * i:2 * i + 2] + corners.min(axis=0), q[:, 2 * i:2 * i + 2] + corners.max(axis=0))
+        out = np.maximum(scene.lower - box[0], box[1] - scene.upper).max(axis=1)
         report(f"base{i + 1}_outside_map", np.maximum(out, 0.0), LENGTH_TOL, f"robot {i + 1} leaves the map")
         for o in scene.obstacles:
-            report(f"base{i + 1}_hits_{o.name}", batch_penetration(footprints[i], o.polygon.vertices), LENGTH_TOL,
+            report(f"base{i + 1}_hits_{o.name}", batch_penetration(fp, o.polygon.vertices, box), LENGTH_TOL,
                    f"robot {i + 1} footprint overlaps {o.kind} {o.name}")
     d = np.abs(q[:, 0:2] - q[:, 2:4])
     overlap = np.minimum(2 * half[0] - d[:, 0], 2 * half[1] - d[:, 1])

@@ -85,10 +85,11 @@ class SceneGeometry:
             out[o.name] = np.zeros(len(poses))
         for piece in obj.convex_pieces:
             world = rotate_points(piece.vertices, poses[:, 2]) + poses[:, None, :2]
-            outside = np.maximum(self.scene.lower - world.min(axis=1), world.max(axis=1) - self.scene.upper)
+            box = (world.min(axis=1), world.max(axis=1))
+            outside = np.maximum(self.scene.lower - box[0], box[1] - self.scene.upper)
             out["bounds"] = np.maximum(out["bounds"], np.maximum(outside.max(axis=1), 0.0))
             for o in walls:
-                out[o.name] = np.maximum(out[o.name], batch_penetration(world, o.polygon.vertices))
+                out[o.name] = np.maximum(out[o.name], batch_penetration(world, o.polygon.vertices, box))
         return out
 
 
