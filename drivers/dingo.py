@@ -14,70 +14,25 @@ import logging
 import math
 import threading
 import time
-from typing import Any, NamedTuple
+from typing import Any
 
 from drivers.base import Driver
 from runtime.bus import keys as bus_keys
 from runtime.bus import messages as m
-from runtime.bus.deploy import BaseDriverConfig, DeployConfig
+from runtime.bus.deploy import DeployConfig
+from runtime.bus.limits import (  # noqa: F401  (re-exported: the rules live in runtime.bus)
+    BaseTwist,
+    MocapPose,
+    clamp_twist,
+    pose_loop,
+    validate_base_setpoint,
+    wrap_angle,
+)
 from runtime.bus.pubsub import ESTOP, SETPOINT, Publisher
 
 log = logging.getLogger(__name__)
 
 STOP_REPEATS = 10  # zero twists sent after a stop (0.2 s at 50 Hz), in case the bridge or DDS loses one
-
-
-class BaseTwist(NamedTuple):
-    """A base velocity command in the body frame: vx, vy [m/s], wz [rad/s]; ``clamped``: a limit changed it."""
-
-    vx: float
-    vy: float
-    wz: float
-    clamped: bool = False
-
-
-class MocapPose(NamedTuple):
-    x: float
-    y: float
-    yaw: float
-    t_rx: float  # monotonic arrival [s]
-
-
-def wrap_angle(a: float) -> float:
-    """``a`` [rad] in [-pi, pi)."""
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
-
-
-def _limit(value: float, bound: float) -> float:
-    return max(-bound, min(bound, value))
-
-
-def clamp_twist(cmd: BaseTwist, previous: BaseTwist, dt: float, cfg: BaseDriverConfig) -> BaseTwist:
-    """``cmd`` limited per axis in speed and, relative to ``previous`` over ``dt`` [s], in acceleration."""
-    out = []
-    for value, prev, vmax, amax in ((cmd.vx, previous.vx, cfg.max_speed, cfg.max_accel),
-                                    (cmd.vy, previous.vy, cfg.max_speed, cfg.max_accel),
-                                    (cmd.wz, previous.wz, cfg.max_yaw_rate, cfg.max_yaw_accel)):
-        v = _limit(value, vmax)
-        v = prev + _limit(v - prev, amax * dt)
-        out.append(v)
-    clamped = any(abs(a - b) > 1e-12 for a, b in zip(out, (cmd.vx, cmd.vy, cmd.wz)))
-    return BaseTwist(out[0], out[1], out[2], clamped)
-
-
-def pose_loop(setpoint: Any, pose: MocapPose, cfg: BaseDriverConfig) -> BaseTwist:
-    """Body-frame twist that drives the base from ``pose`` to the ``BaseSetpoint`` (before clamping)."""
-    vx_w = setpoint.vx + cfg.position_gain * (setpoint.x - pose.x)
-    vy_w = setpoint.vy + cfg.position_gain * (setpoint.y - pose.y)
-    wz = setpoint.wz + cfg.yaw_gain * wrap_angle(setpoint.yaw - pose.yaw)
-    c, s = math.cos(pose.yaw), math.sin(pose.yaw)
-    return BaseTwist(c * vx_w + s * vy_w, -s * vx_w + c * vy_w, wz)
-
-
-def _validate_setpoint(msg: Any) -> str | None:
-    if not m.all_finite(msg.x, msg.y, msg.yaw, msg.vx, msg.vy, msg.wz):
-        return "non-finite"
-    return None
 
 
 class DingoDriver(Driver):
@@ -106,7 +61,7 @@ class DingoDriver(Driver):
         self._cmd_vel = Publisher(self.session, bus_keys.ros_cmd_vel(self.cfg.namespace), m.TWIST_STAMPED, SETPOINT)
         self._estop_pub = Publisher(self.session, bus_keys.ros_emergency_stop(self.cfg.namespace), m.BOOL, ESTOP)
         self._pubs += [self._cmd_vel, self._estop_pub]
-        self._subscribe(self.keys.base_setpoint(self.robot), m.BASE_SETPOINT, self._on_setpoint, _validate_setpoint)
+        self._subscribe(self.keys.base_setpoint(self.robot), m.BASE_SETPOINT, self._on_setpoint, validate_base_setpoint)
         self._subscribe(self.keys.mocap_body(self.cfg.mocap_body), m.MOCAP_BODY, self._on_mocap)
         self._subscribe(self.keys.estop, m.BOOL, self._on_estop)
         self._spawn(self._control_loop, "control")

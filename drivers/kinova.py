@@ -15,11 +15,18 @@ import math
 import os
 import threading
 from types import SimpleNamespace
-from typing import Any, NamedTuple
+from typing import Any
 
 from drivers.base import Driver, DriverError
 from runtime.bus import messages as m
-from runtime.bus.deploy import ArmDriverConfig, DeployConfig
+from runtime.bus.deploy import DeployConfig
+from runtime.bus.limits import (  # noqa: F401  (re-exported: the rules live in runtime.bus)
+    ArmTwist,
+    clamp_arm_twist,
+    clamp_gripper,
+    validate_arm_setpoint,
+)
+from runtime.bus.limits import quaternion_to_euler_deg as _quaternion_to_euler_deg
 
 log = logging.getLogger(__name__)
 
@@ -44,51 +51,6 @@ def import_kortex() -> SimpleNamespace:
         raise DriverError(f"{INSTALL_NOTE} ({exc})") from None
     return SimpleNamespace(BaseClient=BaseClient, Base_pb2=Base_pb2, Session_pb2=Session_pb2,
                            RouterClient=RouterClient, SessionManager=SessionManager, TCPTransport=TCPTransport)
-
-
-class ArmTwist(NamedTuple):
-    """End-effector twist, arm base frame: linear [m/s] and angular [rad/s] (x, y, z); ``clamped``: limited."""
-
-    linear: tuple[float, float, float]
-    angular: tuple[float, float, float]
-    clamped: bool = False
-
-
-def _scale_to_norm(v: tuple[float, ...], bound: float) -> tuple[tuple[float, ...], bool]:
-    n = math.sqrt(sum(x * x for x in v))
-    if n <= bound:
-        return tuple(float(x) for x in v), False
-    return tuple(float(x) * bound / n for x in v), True
-
-
-def clamp_arm_twist(linear, angular, cfg: ArmDriverConfig) -> ArmTwist:
-    """Scale each part to its norm limit (keeping the direction)."""
-    lin, c1 = _scale_to_norm(tuple(linear), cfg.max_linear_speed)
-    ang, c2 = _scale_to_norm(tuple(angular), cfg.max_angular_speed)
-    return ArmTwist(lin, ang, c1 or c2)  # type: ignore[arg-type]
-
-
-def _quaternion_to_euler_deg(q) -> tuple[float, float, float]:
-    """Kortex's theta_x, theta_y, theta_z [deg] (rotations about fixed x, then y, then z) of (x, y, z, w)."""
-    x, y, z, w = q
-    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
-    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-    return math.degrees(roll), math.degrees(pitch), math.degrees(yaw)
-
-
-def _validate_setpoint(msg: Any) -> str | None:
-    t, p = msg.twist, msg.pose
-    if msg.mode not in (m.MODE_TWIST, m.MODE_POSE):
-        return "unknown mode"
-    if not m.all_finite(t.linear.x, t.linear.y, t.linear.z, t.angular.x, t.angular.y, t.angular.z):
-        return "non-finite"
-    if msg.mode == m.MODE_POSE and not m.all_finite(p.position.x, p.position.y, p.position.z, p.orientation.x,
-                                                    p.orientation.y, p.orientation.z, p.orientation.w):
-        return "non-finite"
-    if math.isinf(msg.gripper):
-        return "non-finite"
-    return None
 
 
 class KinovaDriver(Driver):
@@ -150,7 +112,7 @@ class KinovaDriver(Driver):
         self._record_sent((0.0,) * 6, False)
 
     def _declare(self) -> None:
-        self._subscribe(self.keys.arm_setpoint(self.robot), m.ARM_SETPOINT, self._on_setpoint, _validate_setpoint)
+        self._subscribe(self.keys.arm_setpoint(self.robot), m.ARM_SETPOINT, self._on_setpoint, validate_arm_setpoint)
 
     # -- commands -------------------------------------------------------------------------------------------------
     def send_twist(self, linear, angular) -> ArmTwist:
@@ -189,7 +151,7 @@ class KinovaDriver(Driver):
     def send_gripper(self, position: float) -> float:
         """Move the gripper to ``position`` in [0, 1] (clamped); returns the position sent."""
         k = self.k
-        value = min(1.0, max(0.0, float(position)))
+        value = clamp_gripper(position)
         cmd = k.Base_pb2.GripperCommand()
         cmd.mode = k.Base_pb2.GRIPPER_POSITION
         finger = cmd.gripper.finger.add()
