@@ -12,7 +12,13 @@ key                                         payload                             
 ``mocap/body/<body>``                       cograsp_msgs/MocapBody                 mocap driver or twin
 ``mocap/status``                            cograsp_msgs/DriverStatus              mocap driver or twin
 ``estop``                                   std_msgs/Bool                          runtime, supervisor, a person
+``twin/<robot>/base/cmd_vel``               geometry_msgs/TwistStamped (body)      twin only: its Dingo's cmd_vel
+``twin/truth/<body>``                       cograsp_msgs/MocapBody                 twin only: true pose, no noise
 ==========================================  =====================================  =================================
+
+The ``twin/...`` keys exist only when the twin runs (``cograsp twin serve``): a runtime never needs them; tests,
+benchmarks and evaluations read them. The twin never publishes on the ROS bridge keys below, so a twin started by
+mistake on the lab network cannot drive a real base.
 
 Liveliness tokens: ``cograsp/<fleet>/alive/runtime`` (the runtime), ``cograsp/<fleet>/alive/<robot>/base``,
 ``.../alive/<robot>/arm``, ``.../alive/mocap`` (drivers or twin).
@@ -75,6 +81,13 @@ class Keys:
     @property
     def estop(self) -> str:
         return f"{self.prefix}/estop"
+
+    # the twin's own keys (not on the real system)
+    def twin_cmd_vel(self, robot: str) -> str:
+        return f"{self.prefix}/twin/{_segment(robot, 'robot')}/base/cmd_vel"
+
+    def twin_truth(self, body: str) -> str:
+        return f"{self.prefix}/twin/truth/{_segment(body, 'body')}"
 
     # liveliness
     @property

@@ -1,0 +1,236 @@
+"""A simulated Gen3-lite arm and gripper together with its adapter, on the keys of ``cograsp driver kinova``.
+
+Setpoints (``cograsp_msgs/ArmSetpoint``, arm base frame) are taken as ``drivers/kinova.py`` takes them: a twist
+(``mode 0``) is clamped to the end-effector limits and runs until the next setpoint or a stop (a Kortex twist
+never expires); a pose (``mode 1``) starts a reach towards it, sent again only when the target moves by more than
+``POSE_RESEND``; ``gripper`` 0 (open) .. 1 (closed), NaN leaves it. A stop (stale setpoints, runtime lost) is
+``Base.Stop()``: the twist ends and a running reach is aborted; the arm holds where its target is.
+
+The arm follows a tool target (position and orientation, arm base frame): a twist integrates it, a reach moves
+it in a straight line at the arm's linear and angular speed limits. At every control tick the target is solved by
+PyBullet IK (``sim_twin.arm_ik``, warm-started from the last answer) and the joints are driven to the answer,
+interpolated over the tick. A target the arm cannot reach (IK misses by more than 5 mm or 3 degrees) is not taken:
+the arm stops at the last reachable target and the status says so.
+
+Grasps: the fingers close at ``FINGER_SPEED``; when they reach the width of a grasp element (the command is at
+least ``GRASP_CLOSED``) and the tool point is within ``GRASP_TOLERANCE`` of a grasp element's centre, with the
+tool's x axis within ``GRASP_TILT`` of vertical, the gripper holds that element: a hinge (two point constraints on
+the tool's x axis) made at the pose where it closed. Closing anywhere else closes on nothing. A command below
+``GRASP_CLOSED`` releases the hinge.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import zenoh
+
+from runtime.bus import messages as m
+from runtime.bus.deploy import DeployConfig
+from runtime.bus.keys import Keys
+from runtime.bus.limits import clamp_arm_twist, clamp_gripper, quaternion_to_euler_deg, validate_arm_setpoint
+from sim_twin import gen3lite
+from sim_twin.arm_ik import ArmIk
+from sim_twin.backends.device import TwinDevice
+from sim_twin.robot_urdf import FINGER_TRAVEL
+from sim_twin.world import ARM_TORQUE, GRASP_ELEMENT_RADIUS, GRASP_MAX_FORCE, HINGE_HALF_LENGTH, RobotHandles
+
+POSE_RESEND = 1e-3            # [m] and [rad], as drivers/kinova.py
+GRASP_CLOSED = 0.5            # gripper command at and above which the fingers close on a handle
+GRASP_TOLERANCE = 0.02        # [m] tool point to grasp-element centre when the fingers close
+GRASP_TILT = math.radians(20.0)  # tool x axis from straight down
+FINGER_SPEED = 0.1            # [m/s] per finger (a full close in 0.5 s)
+FINGER_FORCE = 20.0           # [N]
+
+
+def quaternion_matrix(q) -> np.ndarray:
+    """(3, 3) rotation of an (x, y, z, w) quaternion (normalised here)."""
+    x, y, z, w = np.asarray(q, dtype=float) / np.linalg.norm(q)
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+
+
+def rotation_about(axis_angle: np.ndarray) -> np.ndarray:
+    """(3, 3) rotation by the rotation vector ``axis_angle`` (3,) [rad] (Rodrigues)."""
+    theta = float(np.linalg.norm(axis_angle))
+    if theta < 1e-12:
+        return np.eye(3)
+    k = np.asarray(axis_angle) / theta
+    K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    return np.eye(3) + math.sin(theta) * K + (1.0 - math.cos(theta)) * K @ K
+
+
+def rotation_vector(R: np.ndarray) -> np.ndarray:
+    """The rotation vector (3,) [rad] of ``R`` (angle in [0, pi])."""
+    c = (np.trace(R) - 1.0) / 2.0
+    theta = math.acos(min(1.0, max(-1.0, c)))
+    if theta < 1e-9:
+        return np.zeros(3)
+    if theta > math.pi - 1e-6:  # axis from the symmetric part
+        axis = np.sqrt(np.maximum(np.diag(R) + 1.0, 0.0) / 2.0)
+        i = int(np.argmax(axis))
+        axis = (R[:, i] + np.eye(3)[:, i]) / (2.0 * axis[i])
+        return theta * axis / np.linalg.norm(axis)
+    v = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]]) / (2.0 * math.sin(theta))
+    return theta * v
+
+
+class TwinArm(TwinDevice):
+    """Robot ``robot``'s arm in the twin, starting at joint angles ``q_home`` (6,) [rad]."""
+
+    def __init__(self, session: zenoh.Session, keys: Keys, deploy: DeployConfig, robot: str,
+                 handles: RobotHandles, world, q_home: np.ndarray, ik: ArmIk):
+        s = deploy.safety
+        self.robot = robot
+        self.cfg = deploy.robot(robot).arm
+        self.handles = handles
+        self.world = world
+        self.ik = ik
+        T = gen3lite.tool_pose(q_home)
+        self.p_target, self.R_target = T[:3, 3].copy(), T[:3, :3].copy()  # arm base frame
+        self.q_from = np.array(q_home, dtype=float)
+        self.q_to = self.q_from.copy()
+        self.twist = None          # clamped ArmTwist while a twist runs
+        self.goal = None           # (position (3,), R (3, 3)) while a reach runs
+        self.gripper = 0.0         # commanded position 0..1 (starts open)
+        self.grasped: int | None = None   # index of the grasp element held
+        self.constraints: list[int] = []
+        self.reach_misses = 0
+        self._last_pose: tuple[float, ...] | None = None
+        self._close_decided = False
+        super().__init__(session, keys, f"{robot}/arm", keys.arm_status(robot), s.setpoint_timeout,
+                         s.watchdog_period)
+        self._subscribe(session, keys.arm_setpoint(robot), m.ARM_SETPOINT, self._on_setpoint,
+                        validate_arm_setpoint)
+
+    # -- the adapter (Zenoh's thread) -----------------------------------------------------------------------------
+    def _on_setpoint(self, msg: Any, _key: str, t_rx: float) -> None:
+        with self.lock:
+            if not self.watchdog.accept(msg.seq, t_rx):
+                return
+            if msg.mode == m.MODE_TWIST:
+                t = msg.twist
+                sent = clamp_arm_twist((t.linear.x, t.linear.y, t.linear.z), (t.angular.x, t.angular.y,
+                                                                               t.angular.z), self.cfg)
+                self.twist, self.goal = sent, None
+                self._record_sent(sent.linear + sent.angular, sent.clamped)
+            else:
+                p = msg.pose
+                pos = (p.position.x, p.position.y, p.position.z)
+                quat = (p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w)
+                target = pos + quaternion_to_euler_deg(quat)
+                last = self._last_pose
+                if last is None or max(abs(a - b) for a, b in zip(target[:3], last[:3])) > POSE_RESEND or max(
+                        abs(a - b) for a, b in zip(target[3:], last[3:])) > math.degrees(POSE_RESEND):
+                    self.goal, self.twist = (np.array(pos), quaternion_matrix(quat)), None
+                    self._last_pose = target
+                    self._record_sent(target, False)
+            if not math.isnan(msg.gripper):
+                self.gripper = clamp_gripper(msg.gripper)
+
+    def _stop_device(self) -> None:
+        # Base.Stop(): the twist ends, a running reach is aborted
+        self.twist = self.goal = None
+        self._last_pose = None
+        self._record_sent((0.0,) * 6, False)
+
+    # -- the arm (sim thread) -------------------------------------------------------------------------------------
+    def control(self, dt: float) -> None:
+        """One control tick of ``dt`` [s]: move the tool target, solve it, command the fingers, grasp or release."""
+        with self.lock:
+            twist, goal, gripper = self.twist, self.goal, self.gripper
+        p, R = self.p_target, self.R_target
+        if twist is not None:
+            p_new = p + np.asarray(twist.linear) * dt
+            R_new = rotation_about(np.asarray(twist.angular) * dt) @ R
+        elif goal is not None:
+            d = goal[0] - p
+            n = float(np.linalg.norm(d))
+            p_new = p + d * min(1.0, self.cfg.max_linear_speed * dt / n) if n > 1e-12 else goal[0].copy()
+            v = rotation_vector(goal[1] @ R.T)
+            a = float(np.linalg.norm(v))
+            R_new = rotation_about(v * min(1.0, self.cfg.max_angular_speed * dt / a)) @ R if a > 1e-12 else goal[1]
+        else:
+            p_new = None
+        self.q_from = self.q_to
+        if p_new is not None and (np.any(p_new != p) or np.any(R_new != R)):
+            res = self.ik.solve(p_new, R_new, self.q_to)
+            if res.ok:
+                self.p_target, self.R_target, self.q_to = p_new, R_new, res.q
+                if self.reach_misses:
+                    self.note = self._grasp_note()
+                self.reach_misses = 0
+            else:
+                self.reach_misses += 1
+                self.note = f"target out of reach (IK misses by {1000 * res.position_error:.0f} mm)"
+        self._gripper(gripper)
+
+    def drive(self, fraction: float) -> None:
+        """Joint targets for the physics step at ``fraction`` (0..1] of the current control tick."""
+        h, pb = self.handles, self.world.pb
+        q = self.q_from + fraction * (self.q_to - self.q_from)
+        pb.setJointMotorControlArray(h.body, list(h.arm), pb.POSITION_CONTROL, targetPositions=list(q),
+                                     forces=[ARM_TORQUE] * len(h.arm), physicsClientId=self.world.p._client)
+
+    def _gripper(self, command: float) -> None:
+        p, h = self.world.p, self.handles
+        closing = command >= GRASP_CLOSED
+        if not closing:
+            self._close_decided = False
+            if self.grasped is not None:
+                for c in self.constraints:
+                    p.removeConstraint(c)
+                self.constraints.clear()
+                self.grasped = None
+                self.note = ""
+        width = FINGER_TRAVEL * (1.0 - command)
+        if self.grasped is not None:
+            width = max(width, GRASP_ELEMENT_RADIUS)  # the handle is between the fingers
+        for j in h.fingers:
+            p.setJointMotorControl2(h.body, j, self.world.pb.POSITION_CONTROL, targetPosition=width,
+                                    force=FINGER_FORCE, maxVelocity=FINGER_SPEED)
+        if closing and self.grasped is None and not self._close_decided:
+            finger = p.getJointState(h.body, h.fingers[0])[0]
+            if finger <= GRASP_ELEMENT_RADIUS + 0.003:
+                self._close_decided = True
+                self._try_grasp()
+
+    def _try_grasp(self) -> None:
+        p, h, w = self.world.p, self.handles, self.world
+        tool = p.getLinkState(h.body, h.tool)
+        p_tool, q_tool = np.array(tool[4]), tool[5]
+        R_tool = quaternion_matrix(q_tool)
+        tilt = math.acos(min(1.0, max(-1.0, -R_tool[2, 0])))  # tool x against world -z
+        best, best_d = None, math.inf
+        for k, link in enumerate(w.grasp_links):
+            d = float(np.linalg.norm(np.array(p.getLinkState(w.object, link)[4]) - p_tool))
+            if d < best_d:
+                best, best_d = k, d
+        if best is None or best_d > GRASP_TOLERANCE or tilt > GRASP_TILT:
+            self.note = (f"gripper closed on nothing (nearest grasp element {best} at {100 * best_d:.1f} cm, "
+                         f"tool {math.degrees(tilt):.0f} deg from vertical)")
+            return
+        link = w.grasp_links[best]
+        elem = p.getLinkState(w.object, link)
+        inv_pos, inv_orn = p.invertTransform(elem[4], elem[5])
+        for sgn in (-1.0, 1.0):
+            pivot_tool = [sgn * HINGE_HALF_LENGTH, 0.0, 0.0]
+            pivot_world, _ = p.multiplyTransforms(tool[4], tool[5], pivot_tool, [0, 0, 0, 1])
+            pivot_elem, _ = p.multiplyTransforms(inv_pos, inv_orn, pivot_world, [0, 0, 0, 1])
+            c = p.createConstraint(h.body, h.tool, w.object, link, w.pb.JOINT_POINT2POINT, [0, 0, 0], pivot_tool,
+                                   list(pivot_elem))
+            p.changeConstraint(c, maxForce=GRASP_MAX_FORCE)
+            self.constraints.append(c)
+        self.grasped = best
+        self.note = self._grasp_note()
+
+    def _grasp_note(self) -> str:
+        return f"holding object.grasp_{self.grasped}" if self.grasped is not None else ""
+
+    def tool_world(self) -> tuple[np.ndarray, np.ndarray]:
+        """The tool frame's world position (3,) [m] and (x, y, z, w) orientation, as simulated."""
+        s = self.world.p.getLinkState(self.handles.body, self.handles.tool)
+        return np.array(s[4]), np.array(s[5])

@@ -1,0 +1,75 @@
+"""What every simulated device shares with a real driver: the setpoint watchdog, its subscribers, its status."""
+
+from __future__ import annotations
+
+import threading
+from typing import Any
+
+import zenoh
+
+from runtime.bus import messages as m
+from runtime.bus.keys import Keys
+from runtime.bus.pubsub import STATUS, Publisher, Subscriber
+from runtime.bus.stamps import Stamper
+from runtime.bus.watchdog import SetpointWatchdog
+
+
+class TwinDevice:
+    """One simulated device named ``name`` (``robot1/base``) publishing its status on ``status_key``.
+
+    Subclasses implement ``_stop_device`` (called by the watchdog with ``lock`` held). ``last_sent`` and
+    ``last_clamped`` are what the real driver would have sent to its hardware.
+    """
+
+    def __init__(self, session: zenoh.Session, keys: Keys, name: str, status_key: str, timeout: float,
+                 period: float):
+        self.name = name
+        self.lock = threading.RLock()
+        self.last_sent: tuple[float, ...] = ()
+        self.last_clamped = False
+        self.note = ""  # what the twin adds to the status detail (a grasp held, a target out of reach)
+        self.subs: list[Subscriber] = []
+        self.pubs: list[Publisher] = []
+        self.watchdog = SetpointWatchdog(session, keys, name, timeout, period, self._stop_device, self.lock)
+        self._status_pub = self._publisher(session, status_key, m.DRIVER_STATUS, STATUS)
+        self._stamps = Stamper()
+
+    def _publisher(self, session, key: str, msgtype: str, qos) -> Publisher:
+        pub = Publisher(session, key, msgtype, qos)
+        self.pubs.append(pub)
+        return pub
+
+    def _subscribe(self, session, key: str, msgtype: str, callback, validate=None) -> Subscriber:
+        sub = Subscriber(session, key, msgtype, callback, validate)
+        self.subs.append(sub)
+        return sub
+
+    def _stop_device(self) -> None:
+        raise NotImplementedError
+
+    def _record_sent(self, values, clamped: bool) -> None:
+        self.last_sent = tuple(float(v) for v in values)
+        self.last_clamped = bool(clamped)
+
+    @property
+    def rejected(self) -> int:
+        return sum(s.rejected for s in self.subs)
+
+    def status(self) -> Any:
+        st = self._stamps.next()
+        with self.lock:
+            w = self.watchdog
+            detail = "; ".join(d for d in (w.detail, self.note) if d)
+            return m.driver_status(st.seq, st.ns, self.name, w.state, accepted=sum(s.accepted for s in self.subs),
+                                   rejected=self.rejected, sent=self.last_sent, clamped=self.last_clamped,
+                                   detail=detail, **w.status_fields())
+
+    def publish_status(self) -> None:
+        self._status_pub.put(self.status())
+
+    def close(self) -> None:
+        self.watchdog.close()
+        for s in self.subs:
+            s.close()
+        for p in self.pubs:
+            p.close()

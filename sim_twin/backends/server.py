@@ -1,0 +1,358 @@
+"""``TwinServer``: the twin world in real time on the bus, standing in for the drivers of both robots and the
+motion capture (``cograsp twin serve``; docs/twin.md, "Serve").
+
+One process, one Zenoh session (role ``twin`` of the deploy config). It holds the liveliness tokens of every device
+it replaces (``<robot>/base``, ``<robot>/arm``, ``mocap``), takes the same setpoint keys with the same rules, and
+publishes the same status and mocap keys, so that a runtime cannot tell it from the lab. Everything PyBullet
+does happens on the loop's thread; Zenoh's threads and the watchdogs only change the devices' commands under their
+locks.
+
+The loop steps the physics at ``physics_hz`` against the monotonic clock; the mocap frames (``mocap_rate``), the
+bases' pose loops (their ``rate``), the arms' control ticks (``arm_rate``) and the status messages
+(``status_rate``) fall on the physics steps nearest their own periods. A stall longer than ``RESYNC_STEPS``
+steps is not caught up in a burst: the clock moves on and the stall is counted.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import threading
+import time
+from collections import deque
+from typing import NamedTuple
+
+import numpy as np
+
+from runtime.bus import messages as m
+from runtime.bus.deploy import DeployConfig
+from runtime.bus.keys import Keys
+from runtime.bus.liveliness import declare_token
+from runtime.bus.pubsub import SAMPLE, STATUS, Publisher
+from runtime.bus.session import open_session
+from runtime.bus.stamps import Stamper
+from runtime.errors import CograspError
+from runtime.scene.situation import Situation
+from sim_twin.arm_ik import ArmIk
+from sim_twin.backends.arm import TwinArm
+from sim_twin.backends.base import TwinBase
+from sim_twin.backends.mocap_model import MocapModel, MocapNoise
+from sim_twin.robot_urdf import CHASSIS_TOP
+from sim_twin.world import BASE_FORCE, PHYSICS_HZ, TwinWorld
+
+log = logging.getLogger(__name__)
+
+HOME_TOOL = (0.35, 0.0, 0.45)  # [m] arm base frame: the tool 13 cm above grasp height, in front of the base
+ARM_RATE = 60.0                # [Hz] arm control ticks (IK), as the replay
+RESYNC_STEPS = 5               # a loop this many physics steps late moves its clock on instead of bursting
+START_CONTACT_TOL = 1e-4       # [m] penetration of a robot at the start that counts as a collision
+STATS_WINDOW = 60.0            # [s] of step times kept for the percentiles
+
+
+class TwinServeError(CograspError, ValueError):
+    """The twin cannot serve this task and deploy config (with the reason and the option to change)."""
+
+
+class ServeOptions(NamedTuple):
+    """Attributes:
+        mocap_rate: simulated motion-capture frame rate [Hz].
+        noise: the mocap noise and dropout model.
+        seed: seed of the mocap noise.
+        physics_hz: physics step rate [Hz].
+        arm_rate: arm control (IK) rate [Hz].
+        object_body: the mocap rigid-body name of the object.
+        bases: start positions ((x1, y1), (x2, y2)) [m] of the bases, or None: the two grasp candidates (paper
+            App. A) farthest apart.
+        role: the Zenoh role in the deploy config (its listen endpoint in loopback).
+        settle: physics time [s] run before going live, so the object comes to rest on its table.
+    """
+
+    mocap_rate: float = 120.0
+    noise: MocapNoise = MocapNoise()
+    seed: int = 0
+    physics_hz: float = PHYSICS_HZ
+    arm_rate: float = ARM_RATE
+    object_body: str = "object"
+    bases: tuple[tuple[float, float], tuple[float, float]] | None = None
+    role: str = "twin"
+    settle: float = 0.5
+
+
+class LoopStats(NamedTuple):
+    """What the real-time loop achieved (rates over the wall time, step times over the last minute).
+
+    Attributes:
+        duration: wall time served [s].
+        physics_rate, mocap_rate, base_rate, arm_rate: achieved rates [Hz] (bases and arms: per device).
+        step_p50, step_p99, step_max: work per physics step, bus I/O and control included [s].
+        period: the physics period [s]; headroom = 1 - step_p99 / period.
+        stalls: times the loop fell more than ``RESYNC_STEPS`` behind and moved its clock on.
+        late_p99: how late the steps started after their due time, 99th percentile [s].
+    """
+
+    duration: float
+    physics_rate: float
+    mocap_rate: float
+    base_rate: float
+    arm_rate: float
+    step_p50: float
+    step_p99: float
+    step_max: float
+    period: float
+    stalls: int
+    late_p99: float
+
+    @property
+    def headroom(self) -> float:
+        return 1.0 - self.step_p99 / self.period
+
+    def describe(self) -> str:
+        return (f"{self.duration:.1f} s: physics {self.physics_rate:.1f} Hz, mocap {self.mocap_rate:.1f} Hz, "
+                f"base loops {self.base_rate:.1f} Hz, arm ticks {self.arm_rate:.1f} Hz; step p50 "
+                f"{1e3 * self.step_p50:.3f} ms, p99 {1e3 * self.step_p99:.3f} ms, max {1e3 * self.step_max:.2f} ms "
+                f"of {1e3 * self.period:.3f} ms (headroom {100 * self.headroom:.0f} %); start late p99 "
+                f"{1e3 * self.late_p99:.3f} ms; {self.stalls} stalls")
+
+
+def default_bases(situation: Situation) -> tuple[tuple[float, float], tuple[float, float]]:
+    """The base positions of the two grasp candidates farthest apart (a formation on opposite sides)."""
+    from runtime.grasping.candidates import sample_grasp_candidates
+
+    P = sample_grasp_candidates(situation).p_world_base
+    if len(P) < 2:
+        raise TwinServeError(f"{situation.name}: fewer than two grasp candidates: give the start with --bases")
+    d = np.linalg.norm(P[:, None, :] - P[None, :, :], axis=2)
+    i, j = np.unravel_index(int(np.argmax(d)), d.shape)
+    return (float(P[i, 0]), float(P[i, 1])), (float(P[j, 0]), float(P[j, 1]))
+
+
+class TwinServer:
+    """Serve ``situation`` on the bus of ``deploy``; ``run()`` blocks, ``close()`` ends everything."""
+
+    def __init__(self, situation: Situation, deploy: DeployConfig, options: ServeOptions = ServeOptions()):
+        self.situation = situation
+        self.deploy = deploy
+        self.options = options
+        self.keys = Keys(deploy.fleet)
+        if len(deploy.robots) != 2:
+            raise TwinServeError(f"{deploy.source}: robots: the twin has two robots, the deploy config names "
+                                 f"{len(deploy.robots)}")
+        base_bodies = {r.base.mocap_body: k for k, r in enumerate(deploy.robots)}
+        bodies = deploy.mocap.bodies
+        if options.object_body not in bodies:
+            raise TwinServeError(f"--object-body {options.object_body!r} is not a mocap body of {deploy.source} "
+                                 f"(bodies: {', '.join(bodies)})")
+        unknown = [b for b in bodies if b not in base_bodies and b != options.object_body]
+        if unknown:
+            raise TwinServeError(f"{deploy.source}: mocap.bodies: the twin simulates the bases "
+                                 f"({', '.join(base_bodies)}) and the object ({options.object_body}), not "
+                                 f"{', '.join(unknown)}")
+        for name, rate in (("--mocap-rate", options.mocap_rate), ("--physics-hz", options.physics_hz),
+                           ("--arm-rate", options.arm_rate)):
+            if not rate > 0:
+                raise TwinServeError(f"{name} must be > 0, got {rate}")
+        self._base_of_body = base_bodies
+        self.bodies = bodies
+        self.session = None
+        self._tokens = []
+        self.bases: list[TwinBase] = []
+        self.arms: list[TwinArm] = []
+        self._pubs: list[Publisher] = []
+        self._closing = threading.Event()
+        self.world = TwinWorld(situation, physics_hz=options.physics_hz)
+        self.ik = ArmIk()
+        try:
+            self._build()
+            self._open_bus()
+        except BaseException:
+            self.close()
+            raise
+
+    # -- setting up -----------------------------------------------------------------------------------------------
+    def _build(self) -> None:
+        w, p, pb = self.world, self.world.p, self.world.pb
+        # nothing collides with the drawn floor of the replay world; here a placed object must land somewhere
+        self.ground = p.createMultiBody(0.0, p.createCollisionShape(pb.GEOM_PLANE), -1, [0, 0, 0])
+        starts = self.options.bases or default_bases(self.situation)
+        lo, hi = self.situation.scene.lower, self.situation.scene.upper
+        res = self.ik.solve_grasp(np.array(HOME_TOOL))
+        if not res.ok:  # pragma: no cover - a model change would show here first
+            raise TwinServeError(f"the arm model does not reach its home pose {HOME_TOOL}")
+        self.q_home = res.q
+        for k, (robot, xy) in enumerate(zip(w.robots, starts)):
+            if not (lo[0] <= xy[0] <= hi[0] and lo[1] <= xy[1] <= hi[1]):
+                raise TwinServeError(f"--bases: robot {k + 1} at ({xy[0]:.2f}, {xy[1]:.2f}) is outside the map "
+                                     f"[{lo[0]:g}, {hi[0]:g}] x [{lo[1]:g}, {hi[1]:g}]")
+            w.set_robot(robot, np.asarray(xy, dtype=float), self.q_home, finger_gap=0.05)
+            p.setJointMotorControlArray(robot.body, [robot.base_x, robot.base_y], pb.VELOCITY_CONTROL,
+                                        targetVelocities=[0.0, 0.0], forces=[BASE_FORCE] * 2)
+            p.setJointMotorControlArray(robot.body, list(robot.arm), pb.POSITION_CONTROL,
+                                        targetPositions=list(self.q_home), forces=[40.0] * 6)
+        p.performCollisionDetection()
+        for robot in w.robots:
+            for c in p.getContactPoints(bodyA=robot.body):
+                if c[2] != robot.body and c[2] != self.ground and c[8] < -START_CONTACT_TOL:
+                    raise TwinServeError(f"--bases: {w.name(c[1], c[3])} starts in contact with "
+                                         f"{w.name(c[2], c[4])} ({1000 * -c[8]:.0f} mm deep): choose other starts")
+        self.starts = starts
+        for _ in range(int(round(self.options.settle * self.options.physics_hz))):
+            p.stepSimulation()
+
+    def _open_bus(self) -> None:
+        d, o, keys = self.deploy, self.options, self.keys
+        self.session = s = open_session(d, o.role)
+        for r, handles in zip(d.robots, self.world.robots):
+            base = TwinBase(s, keys, d, r.name, handles, self.situation.robots.base.yaw)
+            base.bind(self.world.pb, self.world.p._client)
+            self.bases.append(base)
+            self.arms.append(TwinArm(s, keys, d, r.name, handles, self.world, self.q_home, self.ik))
+        self.mocap = MocapModel(self.bodies, o.noise, o.seed)
+        self._mocap_pubs = {b: self._publisher(keys.mocap_body(b), m.MOCAP_BODY, SAMPLE) for b in self.bodies}
+        self._truth_pubs = {b: self._publisher(keys.twin_truth(b), m.MOCAP_BODY, SAMPLE) for b in self.bodies}
+        self._mocap_status = self._publisher(keys.mocap_status, m.DRIVER_STATUS, STATUS)
+        self._mocap_stamps = {b: Stamper() for b in self.bodies}
+        self._status_stamps = Stamper()
+        self.frames = 0
+        for dev in (*self.bases, *self.arms):
+            self._tokens.append(declare_token(s, keys.alive_driver(dev.name)))
+        self._tokens.append(declare_token(s, keys.alive_driver("mocap")))
+
+    def _publisher(self, key: str, msgtype: str, qos) -> Publisher:
+        pub = Publisher(self.session, key, msgtype, qos)
+        self._pubs.append(pub)
+        return pub
+
+    # -- what the capture system sees -----------------------------------------------------------------------------
+    def true_pose(self, body: str) -> tuple[np.ndarray, np.ndarray]:
+        """(position (3,) [m], quaternion (x, y, z, w)) of mocap body ``body`` in the simulation."""
+        p = self.world.p
+        k = self._base_of_body.get(body)
+        if k is None:
+            pos, quat = p.getBasePositionAndOrientation(self.world.object)
+            return np.array(pos), np.array(quat)
+        r = self.world.robots[k]
+        x = p.getJointState(r.body, r.base_x)[0]
+        y = p.getJointState(r.body, r.base_y)[0]
+        return np.array([x, y, CHASSIS_TOP]), np.array(m.yaw_quaternion(self.situation.robots.base.yaw))
+
+    def mocap_frame(self) -> None:
+        t_frame = time.monotonic()
+        self.frames += 1
+        for body in self.bodies:
+            pos, quat = self.true_pose(body)
+            po, qo, valid = self.mocap.observe(body, pos, quat)
+            st = self._mocap_stamps[body].next()
+            now = time.monotonic()
+            self._mocap_pubs[body].put(m.mocap_body(st.seq, self.frames, st.ns, po, qo, now - t_frame, valid))
+            self._truth_pubs[body].put(m.mocap_body(st.seq, self.frames, st.ns, pos, quat, 0.0, True))
+            k = self._base_of_body.get(body)
+            if k is not None:
+                yaw = math.atan2(2.0 * (qo[3] * qo[2] + qo[0] * qo[1]), 1.0 - 2.0 * (qo[1] ** 2 + qo[2] ** 2))
+                self.bases[k].on_mocap(valid, float(po[0]), float(po[1]), yaw, now)
+
+    def publish_status(self) -> None:
+        for dev in (*self.bases, *self.arms):
+            dev.publish_status()
+        st = self._status_stamps.next()
+        self._mocap_status.put(m.driver_status(
+            st.seq, st.ns, "mocap", m.STATE_ACTIVE,
+            detail=f"{self.frames} frames, {self.mocap.invalid} invalid samples (twin)"))
+
+    # -- the loop -------------------------------------------------------------------------------------------------
+    def run(self, duration: float | None = None) -> LoopStats:
+        """Serve in real time for ``duration`` [s] (None: until :meth:`request_exit`)."""
+        o, w = self.options, self.world
+        pb, cid = w.pb, w.p._client
+        dt = w.dt
+        periods = {"mocap": 1.0 / o.mocap_rate, "base": 1.0 / self.deploy.robots[0].base.rate,
+                   "arm": 1.0 / o.arm_rate, "status": 1.0 / self.deploy.status_rate}
+        due = dict.fromkeys(periods, 0.0)
+        counts = dict.fromkeys(periods, 0)
+        window = int(STATS_WINDOW * o.physics_hz)
+        work: deque[float] = deque(maxlen=window)
+        late: deque[float] = deque(maxlen=window)
+        step_max = 0.0
+        stalls = 0
+        arm_tick_t = 0.0
+        k = 0
+        t_start = time.monotonic()
+        t0 = t_start
+        t_end = math.inf if duration is None else t_start + duration
+        while not self._closing.is_set():
+            t_sim = k * dt
+            delay = t0 + t_sim - time.monotonic()
+            if delay > 0:
+                if self._closing.wait(delay):
+                    break
+            elif delay < -RESYNC_STEPS * dt:
+                t0 -= delay
+                stalls += 1
+            now = time.monotonic()
+            if now >= t_end:
+                break
+            late.append(max(0.0, now - (t0 + t_sim)))
+            w0 = time.perf_counter()
+            if t_sim >= due["mocap"]:
+                self.mocap_frame()
+                due["mocap"] += periods["mocap"]
+                counts["mocap"] += 1
+            if t_sim >= due["base"]:
+                for b in self.bases:
+                    b.step(now)
+                due["base"] += periods["base"]
+                counts["base"] += 1
+            if t_sim >= due["arm"]:
+                for a in self.arms:
+                    a.control(periods["arm"])
+                arm_tick_t = t_sim
+                due["arm"] += periods["arm"]
+                counts["arm"] += 1
+            fraction = min(1.0, (t_sim + dt - arm_tick_t) / periods["arm"])
+            for b in self.bases:
+                b.drive(now, dt)
+            for a in self.arms:
+                a.drive(fraction)
+            pb.stepSimulation(physicsClientId=cid)
+            if t_sim >= due["status"]:
+                self.publish_status()
+                due["status"] += periods["status"]
+                counts["status"] += 1
+            spent = time.perf_counter() - w0
+            work.append(spent)
+            step_max = max(step_max, spent)
+            k += 1
+        wall = max(time.monotonic() - t_start, 1e-9)
+        wk = np.array(work) if work else np.zeros(1)
+        lt = np.array(late) if late else np.zeros(1)
+        return LoopStats(wall, k / wall, counts["mocap"] / wall, counts["base"] / wall, counts["arm"] / wall,
+                         float(np.percentile(wk, 50)), float(np.percentile(wk, 99)), step_max, dt, stalls,
+                         float(np.percentile(lt, 99)))
+
+    def request_exit(self, *_args) -> None:
+        self._closing.set()
+
+    def close(self) -> None:
+        """Stop every device (as a driver shutting down does), drop the tokens, close the bus and the world."""
+        self._closing.set()
+        for dev in (*self.bases, *self.arms):
+            try:
+                dev.watchdog.stop("twin shutting down")
+            except Exception:  # keep closing the rest
+                log.exception("%s: stop on close failed", dev.name)
+        for t in self._tokens:
+            t.undeclare()
+        self._tokens.clear()
+        for dev in (*self.bases, *self.arms):
+            dev.close()
+        for pub in self._pubs:
+            pub.close()
+        self._pubs.clear()
+        if self.session is not None:
+            self.session.close()
+            self.session = None
+        if self.ik is not None:
+            self.ik.close()
+            self.ik = None
+        if self.world is not None:
+            self.world.close()
+            self.world = None
