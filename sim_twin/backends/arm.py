@@ -6,11 +6,13 @@ never expires); a pose (``mode 1``) starts a reach towards it, sent again only w
 ``POSE_RESEND``; ``gripper`` 0 (open) .. 1 (closed), NaN leaves it. A stop (stale setpoints, runtime lost) is
 ``Base.Stop()``: the twist ends and a running reach is aborted; the arm holds where its target is.
 
-The arm follows a tool target (position and orientation, arm base frame): a twist integrates it, a reach moves
-it in a straight line at the arm's linear and angular speed limits. At every control tick the target is solved by
-PyBullet IK (``sim_twin.arm_ik``, warm-started from the last answer) and the joints are driven to the answer,
-interpolated over the tick. A target the arm cannot reach (IK misses by more than 5 mm or 3 degrees) is not taken:
-the arm stops at the last reachable target and the status says so.
+The arm follows a tool target (position and orientation, arm base frame). A twist integrates it and every control
+tick solves it by PyBullet IK (``sim_twin.arm_ik``, warm-started from the last answer); at a joint limit or the
+edge of the workspace the arm stops and the status says "target out of reach". A reach solves the goal once (the
+answer nearest the current joints: warm start, then the seed postures) and moves there in joint space, timed so
+that the tool keeps to the linear and angular speed limits and the joints to their speed limit; a goal the IK
+cannot reach (misses by more than 5 mm or 3 degrees) is not started. The joints are driven to each tick's answer,
+interpolated over the tick.
 
 Grasps: the fingers close at ``FINGER_SPEED``; when they reach the width of a grasp element (the command is at
 least ``GRASP_CLOSED``) and the tool point is within ``GRASP_TOLERANCE`` of a grasp element's centre, with the
@@ -101,6 +103,7 @@ class TwinArm(TwinDevice):
         self.reach_misses = 0
         self._last_pose: tuple[float, ...] | None = None
         self._close_decided = False
+        self._plan: tuple | None = None   # (goal, q_start, q_goal, duration [s], elapsed [s]) of the running reach
         super().__init__(session, keys, f"{robot}/arm", keys.arm_status(robot), s.setpoint_timeout,
                          s.watchdog_period)
         self._subscribe(session, keys.arm_setpoint(robot), m.ARM_SETPOINT, self._on_setpoint,
@@ -142,31 +145,60 @@ class TwinArm(TwinDevice):
         """One control tick of ``dt`` [s]: move the tool target, solve it, command the fingers, grasp or release."""
         with self.lock:
             twist, goal, gripper = self.twist, self.goal, self.gripper
-        p, R = self.p_target, self.R_target
-        if twist is not None:
-            p_new = p + np.asarray(twist.linear) * dt
-            R_new = rotation_about(np.asarray(twist.angular) * dt) @ R
-        elif goal is not None:
-            d = goal[0] - p
-            n = float(np.linalg.norm(d))
-            p_new = p + d * min(1.0, self.cfg.max_linear_speed * dt / n) if n > 1e-12 else goal[0].copy()
-            v = rotation_vector(goal[1] @ R.T)
-            a = float(np.linalg.norm(v))
-            R_new = rotation_about(v * min(1.0, self.cfg.max_angular_speed * dt / a)) @ R if a > 1e-12 else goal[1]
-        else:
-            p_new = None
         self.q_from = self.q_to
-        if p_new is not None and (np.any(p_new != p) or np.any(R_new != R)):
+        if twist is not None:
+            self._plan = None
+            p_new = self.p_target + np.asarray(twist.linear) * dt
+            R_new = rotation_about(np.asarray(twist.angular) * dt) @ self.R_target
             res = self.ik.solve(p_new, R_new, self.q_to)
             if res.ok:
                 self.p_target, self.R_target, self.q_to = p_new, R_new, res.q
-                if self.reach_misses:
-                    self.note = self._grasp_note()
-                self.reach_misses = 0
-            else:
-                self.reach_misses += 1
-                self.note = f"target out of reach (IK misses by {1000 * res.position_error:.0f} mm)"
+                self._reached()
+            else:  # at a joint limit or the edge of the workspace the arm stops, as the real one does
+                self._missed(res.position_error)
+        elif goal is not None:
+            if self._plan is None or self._plan[0] is not goal:
+                self._plan = self._plan_reach(goal)
+            if self._plan is not None:
+                _, q_start, q_goal, T, t = self._plan
+                t = min(T, t + dt)
+                self._plan = (goal, q_start, q_goal, T, t)
+                self.q_to = q_start + (t / T) * (q_goal - q_start)
+                Tt = gen3lite.tool_pose(self.q_to)
+                self.p_target, self.R_target = Tt[:3, 3].copy(), Tt[:3, :3].copy()
+        else:
+            self._plan = None
         self._gripper(gripper)
+
+    def _plan_reach(self, goal) -> tuple | None:
+        """A reach to ``goal`` (position, R) in joint space: the IK answer nearest the current joints (warm, then
+        from the seed postures), timed so that the tool keeps to the linear and angular speed limits and the
+        joints to their speed."""
+        p_goal, R_goal = goal
+        res = self.ik.solve(p_goal, R_goal, self.q_to)
+        if not res.ok:
+            answers = [self.ik.solve(p_goal, R_goal, seed) for seed in self.ik.seeds_for(p_goal)]
+            reached = [a for a in answers if a.ok]
+            if not reached:
+                best = min(answers + [res], key=lambda a: a.position_error)
+                self._missed(best.position_error)
+                return None
+            res = min(reached, key=lambda a: float(np.max(np.abs(a.q - self.q_to))))
+        self._reached()
+        angle = float(np.linalg.norm(rotation_vector(R_goal @ self.R_target.T)))
+        T = max(float(np.linalg.norm(p_goal - self.p_target)) / self.cfg.max_linear_speed,
+                angle / self.cfg.max_angular_speed, float(np.max(np.abs(res.q - self.q_to))) / gen3lite.JOINT_SPEED,
+                1e-6)
+        return goal, self.q_to.copy(), res.q, T, 0.0
+
+    def _reached(self) -> None:
+        if self.reach_misses:
+            self.note = self._grasp_note()
+        self.reach_misses = 0
+
+    def _missed(self, error: float) -> None:
+        self.reach_misses += 1
+        self.note = f"target out of reach (IK misses by {1000 * error:.0f} mm)"
 
     def drive(self, fraction: float) -> None:
         """Joint targets for the physics step at ``fraction`` (0..1] of the current control tick."""
