@@ -23,6 +23,7 @@ the tool's x axis) made at the pose where it closed. Closing anywhere else close
 
 from __future__ import annotations
 
+import logging
 import math
 from typing import Any
 
@@ -38,6 +39,8 @@ from sim_twin.arm_ik import ArmIk
 from sim_twin.backends.device import TwinDevice
 from sim_twin.robot_urdf import FINGER_TRAVEL
 from sim_twin.world import ARM_TORQUE, GRASP_ELEMENT_RADIUS, GRASP_MAX_FORCE, HINGE_HALF_LENGTH, RobotHandles
+
+log = logging.getLogger(__name__)
 
 POSE_RESEND = 1e-3            # [m] and [rad], as drivers/kinova.py
 GRASP_CLOSED = 0.5            # gripper command at and above which the fingers close on a handle
@@ -189,6 +192,7 @@ class TwinArm(TwinDevice):
         T = max(float(np.linalg.norm(p_goal - self.p_target)) / self.cfg.max_linear_speed,
                 angle / self.cfg.max_angular_speed, float(np.max(np.abs(res.q - self.q_to))) / gen3lite.JOINT_SPEED,
                 1e-6)
+        log.info("%s: reach of %.2f s to (%.3f, %.3f, %.3f)", self.name, T, *p_goal)
         return goal, self.q_to.copy(), res.q, T, 0.0
 
     def _reached(self) -> None:
