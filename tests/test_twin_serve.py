@@ -16,7 +16,7 @@ from runtime.bus import messages as m
 from runtime.bus.deploy import load_deploy
 from runtime.bus.keys import Keys
 from runtime.bus.liveliness import AliveWatch, declare_token
-from runtime.bus.pubsub import SETPOINT, Publisher, Subscriber
+from runtime.bus.pubsub import ESTOP, SETPOINT, Publisher, Subscriber
 from runtime.bus.session import open_session
 from runtime.bus.stamps import Stamper
 from runtime.config.tasks import load_task
@@ -251,6 +251,32 @@ def test_base_stops_when_the_runtime_process_is_killed(served):
     assert _speed(view.truth["dingo2"], t_stop + 0.6, t_stop + 0.75) < 0.01
     st = view.last_status("robot2/base")
     assert st.state == m.STATE_STOPPED and "runtime liveliness lost" in st.detail and not st.runtime_alive
+
+
+def test_estop_halts_the_bases_at_once_and_latches_until_released(served):
+    _, view, _ = served
+    rt = FakeRuntime(view)
+    estop = Publisher(view.session, view.keys.estop, m.BOOL, ESTOP)
+    try:
+        x0, y0, _ = view.position("dingo1")
+        t_start = time.monotonic()
+        while time.monotonic() - t_start < 0.6:
+            rt.base("robot1", x0 - 0.5, y0)  # back towards its start
+            time.sleep(0.02)
+        assert _speed(view.truth["dingo1"], time.monotonic() - 0.15, time.monotonic()) > 0.2
+        t_e = time.monotonic()
+        estop.put(m.bool_msg(True))
+        while time.monotonic() - t_e < 0.4:  # setpoints keep coming: refused while the e-stop is latched
+            rt.base("robot1", x0 - 0.5, y0)
+            time.sleep(0.02)
+        assert _speed(view.truth["dingo1"], t_e + 0.05, t_e + 0.4) < 0.005
+        assert all(view.last_status(d).state == m.STATE_ESTOP for d in ("robot1/base", "robot2/base"))
+        estop.put(m.bool_msg(False))
+        assert wait_until(lambda: view.last_status("robot1/base").state == m.STATE_STOPPED, 1.0)
+    finally:
+        estop.put(m.bool_msg(False))
+        estop.close()
+        rt.close()
 
 
 def test_mocap_dropouts_are_invalid_samples(tmp_path):
