@@ -270,3 +270,24 @@ def test_a_pair_that_must_turn_the_object_is_feasible():
     # end-first: the bar's axis is along x (yaw near 0 or pi) wherever the object is in the passage
     assert np.all(np.abs(np.sin(q[in_passage, 6])) < 0.35)
     assert abs(np.sin(q[0, 6])) > 0.99
+
+
+def test_grid_lookup_equals_pointwise_lookup(straight):
+    """The strided lookup of the prefilter gives exactly the field's nearest-cell lookup, inside and outside."""
+    from runtime.planning.fields import lookup_on_grid
+
+    situation, planner, _, _ = straight
+    grid = planner.grid
+    field = grid.base_field
+    offsets = np.array([[0.0, 0.0], [0.37, -0.81], [-1.234, 0.05], [5.0, 3.0], [-0.0124, 0.0126]])
+    # grid points off the field's cell boundaries (on a boundary round-off may pick either cell, both within the
+    # field's error bound), so the nearest-cell lookups must agree exactly
+    first = grid.centers[0, 0] + 0.0031
+    fast = lookup_on_grid(field, first, 0.1, grid.centers.shape[:2], offsets)
+    slow = field.lookup(grid.centers[None] + 0.0031 + offsets[:, None, None, :])
+    np.testing.assert_array_equal(fast, slow)
+    assert (fast == field.outside).any() and (fast < field.outside).any()   # inside and outside the field
+    odd = lookup_on_grid(field, grid.centers[0, 0], 0.07, (5, 7), offsets)  # not a whole number of cells
+    xs, ys = grid.centers[0, 0, 0] + 0.07 * np.arange(7), grid.centers[0, 0, 1] + 0.07 * np.arange(5)
+    pts = np.stack(np.meshgrid(xs, ys), axis=-1)
+    np.testing.assert_array_equal(odd, field.lookup(pts[None] + offsets[:, None, None, :]))

@@ -9,6 +9,7 @@ only when that lower bound exceeds a threshold are sound.
 from __future__ import annotations
 
 import math
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
@@ -62,6 +63,48 @@ class DistanceField:
         inside = (row >= 0) & (row < ny) & (col >= 0) & (col < nx)
         flat = np.clip(row, 0, ny - 1) * nx + np.clip(col, 0, nx - 1)
         return np.where(inside, self.values.ravel().take(flat), self.outside)
+
+
+def lookup_on_grid(field: DistanceField, first_center: np.ndarray, step: float, shape: tuple[int, int],
+                   offsets: np.ndarray) -> np.ndarray:
+    """(L, ny, nx) values at ``first_center + step * (col, row) + offsets[l]`` for a regular grid of ``shape``
+    (ny, nx) and offsets (L, 2) [m]: the same as ``field.lookup`` on those points. When ``step`` is a whole number
+    of field cells, each offset is one strided slice of the field (no per-point arithmetic)."""
+    ny, nx = shape
+    ratio = step / field.resolution
+    k = int(round(ratio))
+    offsets = np.asarray(offsets, dtype=float).reshape(-1, 2)
+    if k < 1 or abs(ratio - k) > 1e-9:
+        xs = first_center[0] + step * np.arange(nx)
+        ys = first_center[1] + step * np.arange(ny)
+        pts = np.stack(np.meshgrid(xs, ys), axis=-1)
+        return field.lookup(pts[None] + offsets[:, None, None, :])
+    # the field index of grid point (r, c) is floor(a + k c) = floor(a) + k c for the offset's base index a
+    col0 = np.floor((first_center[0] + offsets[:, 0] - field.origin[0]) / field.resolution).astype(np.int64)
+    row0 = np.floor((first_center[1] + offsets[:, 1] - field.origin[1]) / field.resolution).astype(np.int64)
+    fy, fx = field.values.shape
+    pad = int(max(0, -col0.min(), -row0.min(), col0.max() + k * (nx - 1) + 1 - fx,
+                  row0.max() + k * (ny - 1) + 1 - fy))
+    values = _padded(field, pad)
+    out = np.empty((len(offsets), ny, nx))
+    for n in range(len(offsets)):
+        r, c = row0[n] + pad, col0[n] + pad
+        out[n] = values[r:r + k * (ny - 1) + 1:k, c:c + k * (nx - 1) + 1:k]
+    return out
+
+
+_PADDED: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _padded(field: DistanceField, pad: int) -> np.ndarray:
+    """The field's values with ``pad`` cells of ``outside`` around them (kept per field, grown on demand)."""
+    have = _PADDED.get(field)
+    if have is None or have[0] < pad:
+        pad = max(pad, 8)
+        have = (pad, np.pad(field.values, pad, constant_values=field.outside))
+        _PADDED[field] = have
+    p0, values = have
+    return values[p0 - pad:values.shape[0] - (p0 - pad), p0 - pad:values.shape[1] - (p0 - pad)]
 
 
 def _grid(lower: np.ndarray, upper: np.ndarray, res: float) -> tuple[np.ndarray, np.ndarray]:

@@ -156,78 +156,95 @@ class CooperativePlanner:
 
     def plan_pair(self, i: int, j: int) -> PlanResult:
         """Plan candidates ``i`` (robot 1) and ``j`` (robot 2); see :class:`PlanResult`."""
-        t0 = time.perf_counter()
-        timings: dict[str, float] = {}
-
-        def done(feasible, reason, detail, chain=None, formation=None, attempts=0, check=None) -> PlanResult:
-            timings["total"] = time.perf_counter() - t0
-            return PlanResult(int(i), int(j), feasible, reason, detail, chain, formation, timings, attempts,
-                              PLANNER_VERSION, check)
-
+        run = _Run(i, j)
         self._check_indices(i, j)
         formation, pre = self.prefilter(i, j, want_path=False)
-        timings["prefilter"] = time.perf_counter() - t0
+        run.lap("prefilter")
         if not pre.possible:
-            return done(False, pre.reason, pre.detail, formation=formation)
-
-        t = time.perf_counter()
+            return run.done(False, pre.reason, pre.detail, formation=formation)
         pre = self.grid.check(formation, want_path=True)
-        timings["warm_path"] = time.perf_counter() - t
-        t = time.perf_counter()
+        run.lap("warm_path")
+        corridor = self.relaxer.relax(formation, pre.warm_path)
+        run.lap("corridor")
+        return self._solve_along(run, formation, corridor, self.options)
+
+    def plan_along(self, i: int, j: int, object_poses: np.ndarray, solvers: tuple[str, ...] = ("snopt", "ipopt"),
+                   options: PlannerOptions | None = None) -> PlanResult:
+        """Audit form: skip the prefilter and plan pair (i, j) along a given object path (n, 3) from the start pose
+        to the goal (e.g. the object path of another pair's verified trajectory): the rigid chain, then regions
+        and one NLP attempt per solver, each re-checked."""
+        options = options or self.options
+        run = _Run(i, j)
+        self._check_indices(i, j)
+        start = check_start(self.situation, self.candidates, i, j)
+        if not start.ok:
+            return run.done(False, start.reason, start.detail)
+        formation = self.formation(i, j)
+        poses = np.asarray(object_poses, dtype=float)
+        if len(poses) < 2 or np.abs(poses[0] - formation.q0[4:7]).max() > 1e-6:
+            raise PlannerError(f"plan_along: the object path must start at the object's start pose "
+                               f"{np.round(formation.q0[4:7], 4).tolist()}")
+        corridor = configurations_along(formation, poses[:, :2], poses[:, 2])
+        starts = tuple((solver, False) for solver in solvers)
+        return self._solve_along(run, formation, corridor, options, starts)
+
+    def _solve_along(self, run: _Run, formation: PairFormation, corridor: np.ndarray, options: PlannerOptions,
+                     starts: tuple[tuple[str, bool], ...] | None = None) -> PlanResult:
+        """The stages after the corridor: the rigid chain, regions, NLP attempts (solver, straightened start),
+        each trajectory re-checked."""
+        if options.direct:
+            # the relaxed corridor is a rigid-formation path: often it already passes the re-check as it is
+            chain = rigid_chain(formation, corridor[:, 4:7])
+            check = recheck(self.situation, formation, chain, options.recheck_samples)
+            run.lap("direct")
+            if check.ok:
+                return run.done(True, "", f"the corridor with the bases attached rigidly, {chain.segments} segments",
+                                chain, formation, 0, check)
         self._current_formation = formation
         self._budget = {"base": MAX_BASE_GROWTH_PER_PAIR, "object": MAX_OBJECT_GROWTH_PER_PAIR,
-                        "deadline": time.perf_counter() + self.options.regions_time_limit}
-        corridor = self.relaxer.relax(formation, pre.warm_path)
-        timings["corridor"] = time.perf_counter() - t
-        if self.options.direct:
-            # the relaxed corridor is a rigid-formation path: often it already passes the re-check as it is
-            t = time.perf_counter()
-            chain = rigid_chain(formation, corridor[:, 4:7])
-            check = recheck(self.situation, formation, chain, self.options.recheck_samples)
-            timings["direct"] = time.perf_counter() - t
-            if check.ok:
-                return done(True, "", f"the corridor with the bases attached rigidly, {chain.segments} segments",
-                            chain, formation, 0, check)
-        t = time.perf_counter()
+                        "deadline": time.perf_counter() + options.regions_time_limit}
         try:
             path, seqs = self._assign_regions(corridor)
         except _NoRegion as exc:
-            timings["regions"] = time.perf_counter() - t
-            return done(False, "no_region_chain", str(exc), formation=formation)
-        timings["regions"] = time.perf_counter() - t
+            run.lap("regions")
+            return run.done(False, "no_region_chain", str(exc), formation=formation)
+        finally:
+            self._budget = None
+        run.lap("regions")
 
         segments, warm = self._segments(path, seqs)
         attempts = 0
         last_check = None
         nlp_time = check_time = 0.0
-        starts = [("snopt", warm), ("snopt", _straightened(warm)), ("ipopt", warm)][: self.options.attempts]
-        for solver, guess in starts:
-            if time.perf_counter() - t0 > self.options.pair_time_limit:
-                timings["nlp"], timings["recheck"] = nlp_time, check_time
-                return done(False, "time_limit", f"stopped after {attempts} attempts", formation=formation,
-                            attempts=attempts, check=last_check)
+        if starts is None:
+            starts = (("snopt", False), ("snopt", True), ("ipopt", False))[: options.attempts]
+        for solver, straightened in starts:
+            if time.perf_counter() - run.t0 > options.pair_time_limit:
+                run.timings["nlp"], run.timings["recheck"] = nlp_time, check_time
+                return run.done(False, "time_limit", f"stopped after {attempts} attempts", formation=formation,
+                                attempts=attempts, check=last_check)
             attempts += 1
-            nlp_opts = self.options.nlp._replace(solver=solver)
+            guess = _straightened(warm) if straightened else warm
             res = solve_chain(formation, segments, guess, self.situation.p_world_goal, self.situation.goal_yaw,
-                              nlp_opts)
+                              options.nlp._replace(solver=solver))
             nlp_time += res.seconds
             if not res.success:
-                log.debug("pair (%d, %d) attempt %d (%s): %s", i, j, attempts, solver, res.status)
+                log.debug("pair (%d, %d) attempt %d (%s): %s", run.i, run.j, attempts, solver, res.status)
                 continue
             t = time.perf_counter()
-            last_check = recheck(self.situation, formation, res.chain, self.options.recheck_samples)
+            last_check = recheck(self.situation, formation, res.chain, options.recheck_samples)
             check_time += time.perf_counter() - t
             if last_check.ok:
-                timings["nlp"], timings["recheck"] = nlp_time, check_time
-                return done(True, "", f"{res.solver}: {res.status}, {res.chain.segments} segments", res.chain,
-                            formation, attempts, last_check)
-            log.debug("pair (%d, %d) attempt %d failed the re-check: %s", i, j, attempts, last_check.first)
-        timings["nlp"], timings["recheck"] = nlp_time, check_time
+                run.timings["nlp"], run.timings["recheck"] = nlp_time, check_time
+                return run.done(True, "", f"{res.solver}: {res.status}, {res.chain.segments} segments", res.chain,
+                                formation, attempts, last_check)
+            log.debug("pair (%d, %d) attempt %d failed the re-check: %s", run.i, run.j, attempts, last_check.first)
+        run.timings["nlp"], run.timings["recheck"] = nlp_time, check_time
         if last_check is not None:
             v = last_check.first
-            return done(False, "recheck_failed", f"{v.kind} at t={v.time:.2f} s by {v.amount:.4f}: {v.detail}",
-                        formation=formation, attempts=attempts, check=last_check)
-        return done(False, "nlp_infeasible", f"{attempts} attempts", formation=formation, attempts=attempts)
+            return run.done(False, "recheck_failed", f"{v.kind} at t={v.time:.2f} s by {v.amount:.4f}: {v.detail}",
+                            formation=formation, attempts=attempts, check=last_check)
+        return run.done(False, "nlp_infeasible", f"{attempts} attempts", formation=formation, attempts=attempts)
 
     def plan_pairs(self, pairs: Iterable[tuple[int, int]],
                    progress: Callable[[PlanResult], None] | None = None) -> Iterator[PlanResult]:
@@ -408,6 +425,25 @@ class CooperativePlanner:
         warm[0, 1] = warm[0, 0]          # at rest at the start
         warm[-1, 2] = warm[-1, 3]        # and at the end
         return segments, warm
+
+
+class _Run:
+    """Stage timings of one pair and the PlanResult it ends with."""
+
+    def __init__(self, i: int, j: int):
+        self.i, self.j = int(i), int(j)
+        self.t0 = self._last = time.perf_counter()
+        self.timings: dict[str, float] = {}
+
+    def lap(self, stage: str) -> None:
+        now = time.perf_counter()
+        self.timings[stage] = self.timings.get(stage, 0.0) + now - self._last
+        self._last = now
+
+    def done(self, feasible, reason, detail, chain=None, formation=None, attempts=0, check=None) -> PlanResult:
+        self.timings["total"] = time.perf_counter() - self.t0
+        return PlanResult(self.i, self.j, feasible, reason, detail, chain, formation, self.timings, attempts,
+                          PLANNER_VERSION, check)
 
 
 class _NoRegion(Exception):

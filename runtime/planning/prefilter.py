@@ -32,6 +32,7 @@ from runtime.planning.fields import (
     DistanceField,
     base_clearance,
     base_free_distance,
+    lookup_on_grid,
     wall_clearance_field,
     wall_depth,
 )
@@ -140,7 +141,13 @@ class FormationGrid:
 
     def robot_clearance(self, formation: PairFormation, robot: int, layers: np.ndarray) -> np.ndarray:
         """(len(layers), ny, nx) [m]: clearance of robot ``robot``'s nominal place at the cell centres."""
-        return self.base_clearance.lookup(self.nominal_places(formation, robot, layers))
+        return self._at_nominal_places(self.base_clearance, formation, robot, layers)
+
+    def _at_nominal_places(self, field: DistanceField, formation: PairFormation, robot: int,
+                           layers: np.ndarray) -> np.ndarray:
+        """(len(layers), ny, nx): ``field`` at robot ``robot``'s nominal places (see ``nominal_places``)."""
+        offsets = rotate_points(formation.p_object_base[robot][None, :], self.yaw0 + layers * CELL_YAW)[:, 0]
+        return lookup_on_grid(field, self.centers[0, 0], CELL_XY, (self.ny, self.nx), offsets)
 
     def cell_of(self, x: float, y: float) -> tuple[int, int]:
         sc = self.situation.scene
@@ -154,7 +161,7 @@ class FormationGrid:
         p_b = formation.p_object_base[robot]
         slack = (formation.formation_radius[robot] + self.cell_reach + np.linalg.norm(p_b) * (CELL_YAW / 2)
                  + self.base_field.error)
-        return self.base_field.lookup(self.nominal_places(formation, robot, layers)) <= slack
+        return self._at_nominal_places(self.base_field, formation, robot, layers) <= slack
 
     def nominal_places(self, formation: PairFormation, robot: int, layers: np.ndarray) -> np.ndarray:
         """(len(layers), ny, nx, 2) [m]: robot ``robot``'s nominal place with the object at each cell centre."""
@@ -216,8 +223,8 @@ class FormationGrid:
         start and goal; otherwise all possible cells."""
         likely = possible & (self.object_clearance[layers + self.n_half] > 0)
         for robot in range(2):
-            nominal = self.nominal_places(formation, robot, layers)
-            likely &= self.base_field.lookup(nominal) <= LIKELY_SHIFT * formation.formation_radius[robot]
+            shift = self._at_nominal_places(self.base_field, formation, robot, layers)
+            likely &= shift <= LIKELY_SHIFT * formation.formation_radius[robot]
         likely[start] = True
         labels, _ = label(likely, structure=_NEIGHBOURS)
         if full_turn:
