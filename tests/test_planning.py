@@ -291,3 +291,117 @@ def test_grid_lookup_equals_pointwise_lookup(straight):
     xs, ys = grid.centers[0, 0, 0] + 0.07 * np.arange(7), grid.centers[0, 0, 1] + 0.07 * np.arange(5)
     pts = np.stack(np.meshgrid(xs, ys), axis=-1)
     np.testing.assert_array_equal(odd, field.lookup(pts[None] + offsets[:, None, None, :]))
+
+
+# -- infeasible pairs get the right reason -------------------------------------------------------------------------
+
+
+def _object_frame_bases(situation, candidates) -> np.ndarray:
+    """(m, 2) [m] every candidate's base centre in the object frame at the start."""
+    return situation.T_world_object_start.inverse_apply(candidates.configs[:, 0:2])
+
+
+@pytest.fixture(scope="module")
+def far_side(tmp_path_factory):
+    """A 1.6 m bar on the lab's table_1, across the passage direction, and every pair whose bases both stand
+    behind its long side that faces away from the passage (between its ends)."""
+    import yaml
+
+    root = tmp_path_factory.mktemp("far_side")
+    (root / "objects").mkdir()
+    (root / "tasks").mkdir()
+    (root / "objects/long_bar.yaml").write_text(yaml.safe_dump({
+        "name": "long_bar", "polygon": [[-0.8, -0.03], [0.8, -0.03], [0.8, 0.03], [-0.8, 0.03]],
+        "grasp_points": [[-0.5, -0.03], [0.0, -0.03], [0.5, -0.03], [0.8, 0.0], [0.5, 0.03], [0.0, 0.03],
+                         [-0.5, 0.03], [-0.8, 0.0]],
+        "grasp_height": 0.45, "thickness": 0.03}))
+    task = root / "tasks/far_side.yaml"
+    task.write_text("scene: lab\nobject: long_bar\nstart: {table: table_1, yaw: 1.5708}\ngoal: {room: room_a}\n")
+    situation = load_task(task).situation
+    planner = CooperativePlanner(situation)
+    c = planner.candidates
+    # object frame +y points away from the passage (the bar's yaw is pi/2; the passage lies at +x)
+    assert situation.T_world_object_start.apply(np.array([[0.0, 1.0]]))[0, 0] < situation.T_world_object_start.x
+    p = _object_frame_bases(situation, c)
+    behind = np.flatnonzero((p[:, 1] > 0.3) & (np.abs(p[:, 0]) < 0.65))
+    pairs = [(a, b) for a in behind for b in behind if a < b and check_start(situation, c, a, b).ok]
+    return planner, pairs
+
+
+def test_both_robots_on_the_far_side_are_rejected_by_the_prefilter(far_side):
+    """Side by side the formation is 1.6 m wide, turned end-first it spans 0.35 m of reach plus a base beside the
+    bar: wider than the 0.65 m passage either way. The prefilter proves most such pairs infeasible at once
+    (``no_corridor``); the slow test below plans the rest."""
+    planner, pairs = far_side
+    assert len(pairs) >= 20
+    proven = [planner.plan_pair(a, b) for a, b in pairs if planner.prefilter(a, b)[1].reason == "no_corridor"]
+    assert all(r.reason == "no_corridor" for r in proven)
+    assert len(proven) >= 2 * len(pairs) // 3
+    assert all(r.chain is None and r.timings["total"] < 1.0 for r in proven)
+    assert all("cannot get closer than" in r.detail for r in proven)
+
+
+@pytest.mark.slow
+def test_no_far_side_pair_is_feasible(far_side):
+    planner, pairs = far_side
+    verdicts = {pair: planner.plan_pair(*pair) for pair in pairs}
+    assert not any(r.feasible for r in verdicts.values())
+    assert {r.reason for r in verdicts.values()} <= {"no_corridor", "no_region_chain", "nlp_infeasible",
+                                                      "time_limit"}
+
+
+def test_a_grasp_that_forces_a_base_through_a_wall():
+    """Bar along the passage, robot 1 beyond its leading end, robot 2 at the middle of a long side: carried
+    end-first, robot 2's base sits 0.57 m off the passage axis. The prefilter proves the pair infeasible, and the
+    object path that serves the end-held pair, tried with this pair's bases attached, drives robot 2 into a wall."""
+    situation = load_task(CONFIGS / "tasks/lab_bar_straight.yaml").situation
+    planner = CooperativePlanner(situation, options=PlannerOptions(regions_time_limit=120.0, pair_time_limit=60.0))
+    c = planner.candidates
+    i, j = _rows(c, 2, 56), _rows(c, 4, 17)
+    p = _object_frame_bases(situation, c)
+    assert p[i, 0] > 0.6 and abs(p[i, 1]) < 0.3 and abs(p[j, 0]) < 0.12 and p[j, 1] > 0.5
+    result = planner.plan_pair(i, j)
+    assert not result.feasible and result.reason == "no_corridor", (result.reason, result.detail)
+    assert re.search(r"stuck near x=(3\.\d|4\.[0-4])", result.detail), result.detail   # at the passage (x = 4.15)
+
+    served = planner.plan_pair(_rows(c, 3, 0), _rows(c, 7, 30))   # held at both ends: end-first works
+    assert served.feasible
+    object_path = served.chain.sample(8)[1][:, 4:7]
+    along = rigid_chain(planner.formation(i, j), object_path)
+    check = recheck(situation, planner.formation(i, j), along)
+    hits = {v.kind for v in check.violations}
+    assert hits & {"base2_hits_wall_1", "base2_hits_wall_2"}, hits
+
+
+def test_a_passage_narrower_than_any_formation_rejects_every_pair(tmp_path):
+    """The lab with the passage narrowed to 0.30 m (a base alone is 0.577 m wide with its margin): every pair
+    is infeasible, each with a typed reason, and the prefilter decides it at once."""
+    import yaml
+
+    scene = yaml.safe_load((CONFIGS / "scenes/lab.yaml").read_text())
+    scene["name"] = "lab_narrow"
+    scene["obstacles"][0].update(center=[4.15, 1.175], size=[0.5, 2.35])   # wall_1 now ends at y = 2.35
+    (tmp_path / "scenes").mkdir()
+    (tmp_path / "scenes/lab_narrow.yaml").write_text(yaml.safe_dump(scene))
+    (tmp_path / "tasks").mkdir()
+    task = tmp_path / "tasks/narrow.yaml"
+    task.write_text("scene: lab_narrow\nobject: lab_bar\nstart: {table: table_1, yaw: 0.0}\ngoal: {room: room_a}\n")
+    situation = load_task(task).situation
+    planner = CooperativePlanner(situation)
+    pairs = planner.all_pairs()[::7]
+    results = [planner.plan_pair(i, j) for i, j in pairs]
+    assert not any(r.feasible for r in results)
+    assert {r.reason for r in results} <= {"same_grasp_point", "bases_overlap", "bases_too_close", "no_corridor"}
+    assert sum(r.reason == "no_corridor" for r in results) >= len(results) // 3
+    assert all(r.reason in REASONS for r in results)
+    assert max(r.timings["total"] for r in results) < 2.0
+
+
+def test_every_nlp_attempt_is_bounded_by_the_pair_time_limit(straight):
+    """A pair time limit that is already spent gives a typed ``time_limit`` verdict, never a hang."""
+    situation, planner, i, j = straight
+    capped = CooperativePlanner(situation, planner.candidates,
+                                planner.options._replace(direct=False, pair_time_limit=0.0))
+    result = capped.plan_pair(i, j)
+    assert not result.feasible and result.reason == "time_limit" and result.attempts == 0
+    assert result.timings["total"] < 5.0   # one region growth (about 1 s) may already be under way

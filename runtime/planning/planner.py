@@ -70,7 +70,7 @@ class PlannerOptions(NamedTuple):
     nlp: NlpOptions = NlpOptions()
     attempts: int = 3                 # SNOPT from the corridor, SNOPT from a straightened start, IPOPT
     recheck_samples: int = 50         # per segment
-    pair_time_limit: float = 4.0      # [s] for the NLP attempts
+    pair_time_limit: float = 4.0      # [s] for the whole pair: no region growth or NLP attempt starts later
     regions_time_limit: float = 4.0   # [s] for growing the regions one pair needs
     use_cache: bool = True            # regions on disk, shared by every planner of the same (scene, object)
     direct: bool = True               # try the corridor itself, bases rigidly attached, before regions and NLP
@@ -201,12 +201,16 @@ class CooperativePlanner:
                 return run.done(True, "", f"the corridor with the bases attached rigidly, {chain.segments} segments",
                                 chain, formation, 0, check)
         self._current_formation = formation
+        pair_deadline = run.t0 + options.pair_time_limit
         self._budget = {"base": MAX_BASE_GROWTH_PER_PAIR, "object": MAX_OBJECT_GROWTH_PER_PAIR,
-                        "deadline": time.perf_counter() + options.regions_time_limit}
+                        "deadline": min(time.perf_counter() + options.regions_time_limit, pair_deadline)}
         try:
             path, seqs = self._assign_regions(corridor)
         except _NoRegion as exc:
             run.lap("regions")
+            if time.perf_counter() > pair_deadline:
+                return run.done(False, "time_limit", f"the pair's {options.pair_time_limit:g} s ran out while"
+                                f" growing regions ({exc})", formation=formation)
             return run.done(False, "no_region_chain", str(exc), formation=formation)
         finally:
             self._budget = None
