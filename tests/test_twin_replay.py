@@ -31,8 +31,9 @@ def planned():
     return situation, result.chain, grasp_indices_of(situation, result.formation.p_object_grasp)
 
 
-def _first_geometric_contact(situation, chain, dt=1e-3):
-    """(time, robot name, obstacle name) of the first exact footprint overlap (no margin) of either base."""
+def _first_geometric_contact(situation, chain, dt=1e-3, obstacles=None):
+    """(time, robot name, obstacle name) of the first exact footprint overlap (no margin) of either base with an
+    obstacle (of those named in ``obstacles``, when given)."""
     t = np.arange(0.0, chain.duration, dt)
     q = chain.at(t)
     corners = ConvexPolygon.box((0, 0), situation.robots.base.footprint, situation.robots.base.yaw).vertices
@@ -40,6 +41,8 @@ def _first_geometric_contact(situation, chain, dt=1e-3):
     for r in range(2):
         fp = q[:, None, 2 * r:2 * r + 2] + corners[None]
         for o in situation.scene.obstacles:
+            if obstacles is not None and o.name not in obstacles:
+                continue
             hit = np.flatnonzero(batch_penetration(fp, o.polygon.vertices) > 0.0)
             if len(hit) and t[hit[0]] < best[0]:
                 best = (float(t[hit[0]]), f"robot{r + 1}.base", o.name)
@@ -63,7 +66,8 @@ def test_a_trajectory_moved_into_a_wall_reports_bodies_and_time(planned, dy, wal
     t_geom, robot, obstacle = _first_geometric_contact(situation, shifted)
     if dy < 0:  # moved down, robot 2's base meets table_1 first: then the wall
         assert (robot, obstacle) == ("robot2.base", "table_1")
-    report = replay(situation, shifted, grasps, duration=8.5)  # the walls are met by 7.7 s
+    t_wall = min(_first_geometric_contact(situation, shifted, obstacles=(wall,))[0], shifted.duration)
+    report = replay(situation, shifted, grasps, duration=min(shifted.duration, t_wall + 0.5))
     assert not report.clean
     first = report.first
     assert (first.kind, first.body_a, first.body_b) == ("base_obstacle", robot, obstacle)

@@ -194,7 +194,8 @@ class CooperativePlanner:
         each trajectory re-checked."""
         if options.direct:
             # the relaxed corridor is a rigid-formation path: often it already passes the re-check as it is
-            chain = rigid_chain(formation, corridor[:, 4:7])
+            # one segment per corridor step: the same pace as an NLP segment spanning MAX_POINTS_PER_SEGMENT steps
+            chain = rigid_chain(formation, corridor[:, 4:7], options.nlp.segment_duration / MAX_POINTS_PER_SEGMENT)
             check = recheck(self.situation, formation, chain, options.recheck_samples)
             run.lap("direct")
             if check.ok:
