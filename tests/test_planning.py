@@ -337,7 +337,7 @@ def test_both_robots_on_the_far_side_are_rejected_by_the_prefilter(far_side):
     proven = [planner.plan_pair(a, b) for a, b in pairs if planner.prefilter(a, b)[1].reason == "no_corridor"]
     assert all(r.reason == "no_corridor" for r in proven)
     assert len(proven) >= 2 * len(pairs) // 3
-    assert all(r.chain is None and r.timings["total"] < 1.0 for r in proven)
+    assert all(r.chain is None and not {"corridor", "regions", "nlp"} & set(r.timings) for r in proven)
     assert all("cannot get closer than" in r.detail for r in proven)
 
 
@@ -394,7 +394,8 @@ def test_a_passage_narrower_than_any_formation_rejects_every_pair(tmp_path):
     assert {r.reason for r in results} <= {"same_grasp_point", "bases_overlap", "bases_too_close", "no_corridor"}
     assert sum(r.reason == "no_corridor" for r in results) >= len(results) // 3
     assert all(r.reason in REASONS for r in results)
-    assert max(r.timings["total"] for r in results) < 2.0
+    # decided before any region growth or NLP (no timing claims: CI machines differ)
+    assert not any({"regions", "nlp"} & set(r.timings) for r in results)
 
 
 def test_every_nlp_attempt_is_bounded_by_the_pair_time_limit(straight):
@@ -404,4 +405,4 @@ def test_every_nlp_attempt_is_bounded_by_the_pair_time_limit(straight):
                                 planner.options._replace(direct=False, pair_time_limit=0.0))
     result = capped.plan_pair(i, j)
     assert not result.feasible and result.reason == "time_limit" and result.attempts == 0
-    assert result.timings["total"] < 5.0   # one region growth (about 1 s) may already be under way
+    assert result.timings.get("nlp", 0.0) == 0.0   # no solve started

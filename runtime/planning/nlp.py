@@ -35,9 +35,9 @@ class NlpOptions(NamedTuple):
     samples: int = 10                # constraint samples per segment (both ends included)
     segment_duration: float = 1.0    # [s] of every segment (time is re-parameterised later by Ruckig)
     polish: bool = False             # second solve with the full cost (slow: off until it is made fast)
-    time_limit: float = 1.5          # [s] per solve (IPOPT honours it; SNOPT stops at its iteration limits)
+    time_limit: float = 5.0          # [s] per solve (IPOPT honours it; SNOPT stops at its iteration limits)
     major_iterations: int = 300
-    minor_iterations: int = 4000
+    minor_iterations: int = 10000
     solver: str = "snopt"            # or "ipopt"
 
 
@@ -183,6 +183,7 @@ def solve_chain(formation: PairFormation, regions: list[SegmentRegions], warm: n
         opts.SetOption(sid, "Time limit", options.time_limit)  # honoured by SNOPT >= 7.7; iterations cap the rest
     else:
         iid = IpoptSolver.id()
+        opts.SetOption(iid, "max_iter", options.major_iterations)   # the cap that does not depend on load
         opts.SetOption(iid, "max_cpu_time", options.time_limit)
         opts.SetOption(iid, "print_level", 0)
         opts.SetOption(iid, "tol", 1e-7)

@@ -70,8 +70,10 @@ class PlannerOptions(NamedTuple):
     nlp: NlpOptions = NlpOptions()
     attempts: int = 3                 # SNOPT from the corridor, SNOPT from a straightened start, IPOPT
     recheck_samples: int = 50         # per segment
-    pair_time_limit: float = 4.0      # [s] for the whole pair: no region growth or NLP attempt starts later
-    regions_time_limit: float = 4.0   # [s] for growing the regions one pair needs
+    # Verdicts are bounded by work (region calls, solver iterations), so they do not depend on the machine's load;
+    # the wall-clock caps below are a safety net that a loaded machine should not reach.
+    pair_time_limit: float = 30.0     # [s] for the whole pair: no region growth or NLP attempt starts later
+    regions_time_limit: float = 15.0  # [s] for growing the regions one pair needs
     use_cache: bool = True            # regions on disk, shared by every planner of the same (scene, object)
     direct: bool = True               # try the corridor itself, bases rigidly attached, before regions and NLP
 
