@@ -26,3 +26,8 @@ class ConfigError(CograspError, ValueError):
 
 class GeometryError(CograspError, ValueError):
     """Geometry input that no computation can use (degenerate polygon, empty set, ...)."""
+
+
+class ModelError(CograspError, ValueError):
+    """A ranking model or its inputs cannot be used: metadata or input names that do not match, m < 2, NaN inputs,
+    a map of the wrong size. The message says what was found and what is expected."""

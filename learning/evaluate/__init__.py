@@ -1,0 +1,1 @@
+"""Evaluation of a trained CE model: paper Tables II-IV and Figs. 8-9."""

@@ -1,0 +1,38 @@
+"""``cograsp evaluate runs/NAME --data DIR [--novel DIR] [--out DIR]``: paper Tables II-IV, Figs. 8-9."""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+from pathlib import Path
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "evaluate",
+        help="evaluate a trained CE model: top-k success, baselines, classification metrics, figures",
+        description="Uses the test split recorded in the checkpoint (situations of --data), and every situation of"
+        " --novel (novel objects, Table IV). Writes OUT/report.md and PNG figures (default: the run folder).",
+    )
+    p.add_argument("run", help="run folder (holds checkpoint.pt) or a checkpoint file")
+    p.add_argument("--data", required=True, help="the shards the model was trained on")
+    p.add_argument("--novel", help="shards of novel objects (generalisation)")
+    p.add_argument("--out", help="report folder (default: the run folder)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from learning.evaluate.evaluator import evaluate_run
+
+    ckpt = Path(args.run)
+    if ckpt.is_dir():
+        ckpt = ckpt / "checkpoint.pt"
+    out = Path(args.out) if args.out else ckpt.parent
+    command = "cograsp " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[0].endswith("cograsp") else (
+        f"cograsp evaluate {args.run} --data {args.data}" + (f" --novel {args.novel}" if args.novel else "")
+        + (f" --out {args.out}" if args.out else ""))
+    path, summary = evaluate_run(ckpt, args.data, args.novel, out, command=command)
+    print(summary)
+    print(f"wrote {path}")
+    return 0

@@ -1,0 +1,62 @@
+"""Evaluate one checkpoint on its test split and on novel objects; write the report."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from learning.evaluate import metrics as M
+from learning.evaluate.inference import embed_all
+from learning.evaluate.report import topk_table, write_report
+from learning.train.batching import prepare
+from learning.train.samples_io import load_samples
+from learning.train.trainer import load_checkpoint, normalisation_of
+from runtime.errors import CograspError
+
+
+def _scored(model, state, samples):
+    items = prepare(samples, normalisation_of(state))
+    return embed_all(model, items)
+
+
+def evaluate_samples(model, state, samples):
+    """(rows, TopK all, TopK solvable, Classification) of samples."""
+    alpha, tau = state["config"]["train"]["alpha"], state["config"]["train"]["tau"]
+    emb = _scored(model, state, samples)
+    t_all, rows = topk_table(emb, samples, alpha)
+    solv = [k for k, s in enumerate(samples) if s.solvable]
+    t_solv, _ = topk_table([emb[k] for k in solv], [samples[k] for k in solv], alpha)
+    table = M.pair_table(emb, samples, tau)
+    return rows, t_all, t_solv, M.classification(table.labels, table.probabilities, state["f1_threshold"])
+
+
+def test_samples(state: dict, samples) -> list:
+    keys = set(state["split"]["test"])
+    chosen = [s for s in samples if str(s.meta.get("shard")) in keys]
+    if len(chosen) != len(keys):
+        raise CograspError(f"--data holds {len(chosen)} of the {len(keys)} test situations recorded in the"
+                           f" checkpoint (dataset {state['dataset_id']}): pass the shards it was trained on")
+    return chosen
+
+
+def evaluate_run(checkpoint: Path, data: str | Path, novel: str | Path | None, out: Path, *, command: str):
+    model, state = load_checkpoint(checkpoint)
+    samples, dataset_id = load_samples(data)
+    if dataset_id != state["dataset_id"]:
+        raise CograspError(f"{data}: dataset {dataset_id} is not the one the checkpoint was trained on"
+                           f" ({state['dataset_id']})")
+    rows, t_all, t_solv, cls = evaluate_samples(model, state, test_samples(state, samples))
+    novel_result = novel_cls = None
+    if novel is not None:
+        n_samples, _ = load_samples(novel)
+        n_rows, n_all, n_solv, novel_cls = evaluate_samples(model, state, n_samples)
+        novel_result = (n_rows, n_all, n_solv)
+    path = write_report(out, run_name=checkpoint.parent.name, state=state, command=command,
+                        test=(rows, t_all, t_solv), novel=novel_result, classification=cls,
+                        novel_classification=novel_cls)
+    summary = (f"test ({t_all.n}, solvable {t_solv.n}): strict top-1/3/5 solvable "
+               + "/".join(f"{t_solv.model[k]:.1f}" for k in (1, 3, 5))
+               + f" %, AUC {100 * cls.auc:.2f} %")
+    if novel_result is not None:
+        summary += ("; novel: top-1/3/5 solvable " + "/".join(f"{novel_result[2].model[k]:.1f}" for k in (1, 3, 5))
+                    + f" %, AUC {100 * novel_cls.auc:.2f} %")
+    return path, summary

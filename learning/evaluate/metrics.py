@@ -1,0 +1,187 @@
+"""Metrics of DESIGN.md "Metrics": strict top-k success, the random and heuristic baselines, in-list Hit@k
+(the authors' semantics), weighted accuracy / precision / recall / F1 and ROC-AUC. numpy only.
+
+Pair scores: an unordered pair {i, j} scores max(A_ij, A_ji); P(feasible) = sigmoid(score / tau). Pairs on the
+same grasp point are never ranked.
+"""
+
+from __future__ import annotations
+
+from math import comb
+from typing import NamedTuple
+
+import numpy as np
+
+from runtime.ranking.affinity import affinity_matrix, pair_scores, top_pairs
+from runtime.ranking.features import same_grasp_mask
+from runtime.ranking.sample import LABEL_FEASIBLE, LABEL_UNKNOWN, SituationSample
+
+
+def sigmoid(x):
+    return 1.0 / (1.0 + np.exp(-x))
+
+
+class PairTable(NamedTuple):
+    """Every labelled unordered pair of a set of situations: labels (P,) 0/1, probabilities (P,), situation (P,)."""
+
+    labels: np.ndarray
+    probabilities: np.ndarray
+    situation: np.ndarray
+
+
+def pair_table(embeddings, samples: list[SituationSample], tau: float) -> PairTable:
+    labels, probs, which = [], [], []
+    for k, ((E_c, E_x), s) in enumerate(zip(embeddings, samples)):
+        if s.labels is None:
+            continue
+        S = pair_scores(affinity_matrix(E_c, E_x))
+        i, j = np.triu_indices(s.m, k=1)
+        keep = (s.labels[i, j] != LABEL_UNKNOWN) & ~same_grasp_mask(s.configs)[i, j]
+        labels.append(s.labels[i, j][keep].astype(int))
+        probs.append(sigmoid(S[i, j][keep] / tau))
+        which.append(np.full(int(keep.sum()), k))
+    cat = (lambda xs, dt: np.concatenate(xs).astype(dt) if xs else np.zeros(0, dt))
+    return PairTable(cat(labels, int), cat(probs, float), cat(which, int))
+
+
+# -- discriminative metrics (Table III) ---------------------------------------------------------------------------
+class Classification(NamedTuple):
+    accuracy: float
+    precision: float
+    recall: float
+    f1: float
+    auc: float
+    threshold: float
+
+
+def _class_prf(y: np.ndarray, pred: np.ndarray, c: int) -> tuple[float, float, float]:
+    tp = np.sum((pred == c) & (y == c))
+    fp = np.sum((pred == c) & (y != c))
+    fn = np.sum((pred != c) & (y == c))
+    p = tp / (tp + fp) if tp + fp else 0.0
+    r = tp / (tp + fn) if tp + fn else 0.0
+    f = 2 * p * r / (p + r) if p + r else 0.0
+    return float(p), float(r), float(f)
+
+
+def weighted_prf(y: np.ndarray, pred: np.ndarray) -> tuple[float, float, float]:
+    """Precision, recall, F1 per class averaged with the classes' support as weights (the paper's Table III)."""
+    y, pred = np.asarray(y).astype(int), np.asarray(pred).astype(int)
+    out = np.zeros(3)
+    for c in (0, 1):
+        out += np.mean(y == c) * np.array(_class_prf(y, pred, c))
+    return float(out[0]), float(out[1]), float(out[2])
+
+
+def roc_auc(y: np.ndarray, score: np.ndarray) -> float:
+    """P(score of a random positive > score of a random negative), ties counting one half (Mann-Whitney)."""
+    y = np.asarray(y).astype(bool)
+    score = np.asarray(score, dtype=float)
+    n_pos, n_neg = int(y.sum()), int((~y).sum())
+    if n_pos == 0 or n_neg == 0:
+        return float("nan")
+    order = np.argsort(score, kind="mergesort")
+    ranks = np.empty(len(score))
+    s = score[order]
+    k = 0
+    while k < len(s):  # average ranks over ties
+        e = k
+        while e + 1 < len(s) and s[e + 1] == s[k]:
+            e += 1
+        ranks[order[k:e + 1]] = 0.5 * (k + e) + 1.0
+        k = e + 1
+    return float((ranks[y].sum() - n_pos * (n_pos + 1) / 2) / (n_pos * n_neg))
+
+
+def choose_threshold(y: np.ndarray, prob: np.ndarray) -> float:
+    """The probability threshold (predict feasible when prob >= t) with the best weighted F1 (ties: lowest t)."""
+    y = np.asarray(y).astype(int)
+    if len(y) == 0:
+        return 0.5
+    candidates = np.unique(np.round(prob, 6))
+    if len(candidates) > 400:
+        candidates = np.unique(np.quantile(prob, np.linspace(0, 1, 401)))
+    best_t, best_f = 0.5, -1.0
+    for t in candidates:
+        f = weighted_prf(y, (prob >= t).astype(int))[2]
+        if f > best_f + 1e-12:
+            best_t, best_f = float(t), f
+    return best_t
+
+
+def classification(y: np.ndarray, prob: np.ndarray, threshold: float) -> Classification:
+    pred = (np.asarray(prob) >= threshold).astype(int)
+    p, r, f = weighted_prf(y, pred)
+    return Classification(float(np.mean(pred == np.asarray(y))) if len(y) else float("nan"), p, r, f,
+                          roc_auc(y, prob), threshold)
+
+
+# -- ranking metrics (Tables II, IV) ------------------------------------------------------------------------------
+def valid_pairs(s: SituationSample) -> tuple[np.ndarray, np.ndarray]:
+    """(i, j) of every unordered pair on different grasp points."""
+    i, j = np.triu_indices(s.m, k=1)
+    keep = ~same_grasp_mask(s.configs)[i, j]
+    return i[keep], j[keep]
+
+
+def topk_success(pairs: np.ndarray, s: SituationSample, verify=None) -> tuple[bool, int]:
+    """(some pair of ``pairs`` is feasible, how many had no label). ``verify(i, j) -> bool`` (the planner)
+    decides pairs without a label; without it they count as infeasible."""
+    unknown = 0
+    for i, j in pairs:
+        v = int(s.labels[i, j]) if s.labels is not None else LABEL_UNKNOWN
+        if v == LABEL_UNKNOWN:
+            unknown += 1
+            if verify is not None and verify(int(i), int(j)):
+                return True, unknown
+        elif v == LABEL_FEASIBLE:
+            return True, unknown
+    return False, unknown
+
+
+def model_topk(E_c: np.ndarray, E_x: np.ndarray, s: SituationSample, k: int) -> np.ndarray:
+    return top_pairs(affinity_matrix(E_c, E_x), k, same_grasp_mask(s.configs))[0]
+
+
+def random_topk_probability(s: SituationSample, k: int) -> float:
+    """Exact chance that k pairs drawn uniformly without replacement (different grasp points) hold a feasible one."""
+    i, j = valid_pairs(s)
+    n = len(i)
+    f = int(np.sum(s.labels[i, j] == LABEL_FEASIBLE)) if s.labels is not None else 0
+    k = min(k, n)
+    return 0.0 if n == 0 else 1.0 - comb(n - f, k) / comb(n, k)
+
+
+def heuristic_topk(s: SituationSample, k: int) -> np.ndarray:
+    """The geometric baseline: widest grasp-point separation first, then bases farther apart (as
+    runtime.grasping.heuristics.pairs_by_grasp_separation, on the sample's configurations)."""
+    i, j = valid_pairs(s)
+    G = np.asarray(s.configs)
+    grasp = np.linalg.norm(G[i, 2:] - G[j, 2:], axis=1)
+    base = np.linalg.norm(G[i, :2] - G[j, :2], axis=1)
+    order = np.lexsort((j, i, -np.round(base, 9), -np.round(grasp, 9)))[:k]
+    return np.stack([i[order], j[order]], axis=1)
+
+
+def hit_at_k_in_list(E_c: np.ndarray, E_x: np.ndarray, s: SituationSample, k: int, alpha: float,
+                     rng: np.random.Generator) -> float | None:
+    """The authors' in-list Hit@k: for each center with feasible partners, rank its K = ceil(alpha max |DC|)
+    list (its positives plus sampled negatives) by affinity; the fraction of centers with a positive in the top k.
+    None when the situation has no feasible pair."""
+    from learning.train.loss import pair_weights
+
+    if s.labels is None:
+        return None
+    w_pos, w_neg = pair_weights(s.labels, alpha, rng)
+    A = affinity_matrix(E_c, E_x)
+    hits = []
+    for c in np.flatnonzero(w_pos.sum(1) > 0):
+        members = np.flatnonzero((w_pos[c] > 0) | (w_neg[c] > 0))
+        best = members[np.argsort(-A[c, members], kind="stable")[:k]]
+        hits.append(bool(np.any(w_pos[c, best] > 0)))
+    return float(np.mean(hits)) if hits else None
+
+
+def success_rate(flags) -> float:
+    flags = list(flags)
+    return 100.0 * float(np.mean(flags)) if flags else float("nan")

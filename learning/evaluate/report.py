@@ -1,0 +1,178 @@
+"""The evaluation report: Tables II-IV and Figs. 8-9 of the paper for one checkpoint, as markdown and PNGs."""
+
+from __future__ import annotations
+
+import io
+from collections import defaultdict
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+
+from learning.evaluate import metrics as M
+from runtime.config.reader import atomic_write_bytes
+
+KS = (1, 3, 5)
+
+
+class TopK(NamedTuple):
+    """Success rates [%] per k over a set of situations."""
+
+    n: int
+    model: dict
+    random: dict
+    heuristic: dict
+    hit_in_list: dict
+    unknown: int
+
+
+def topk_table(embeddings, samples, alpha: float, seed: int = 0, verify=None) -> tuple[TopK, list[dict]]:
+    """Strict top-k of the model, the exact random baseline, the heuristic, in-list Hit@k; and one row per
+    situation (for the figures)."""
+    rng = np.random.default_rng([seed, 99])
+    rows = []
+    unknown = 0
+    for (E_c, E_x), s in zip(embeddings, samples):
+        row = {"m": s.m, "solvable": s.solvable, "table": s.meta.get("table"), "object": s.meta.get("object"),
+               "scene": s.meta.get("scene")}
+        ranked = M.model_topk(E_c, E_x, s, max(KS))
+        heur = M.heuristic_topk(s, max(KS))
+        for k in KS:
+            ok, unk = M.topk_success(ranked[:k], s, None if verify is None else (lambda i, j, s=s: verify(s, i, j)))
+            unknown += unk if k == max(KS) else 0
+            row[f"model{k}"] = ok
+            row[f"heur{k}"] = M.topk_success(heur[:k], s)[0]
+            row[f"rand{k}"] = M.random_topk_probability(s, k)
+            row[f"hit{k}"] = M.hit_at_k_in_list(E_c, E_x, s, k, alpha, rng)
+        rows.append(row)
+    return summarise(rows, unknown), rows
+
+
+def summarise(rows: list[dict], unknown: int = 0) -> TopK:
+    def rate(key):
+        return M.success_rate(r[key] for r in rows)
+
+    hits = {k: [r[f"hit{k}"] for r in rows if r[f"hit{k}"] is not None] for k in KS}
+    return TopK(len(rows), {k: rate(f"model{k}") for k in KS}, {k: rate(f"rand{k}") for k in KS},
+                {k: rate(f"heur{k}") for k in KS},
+                {k: 100.0 * float(np.mean(hits[k])) if hits[k] else float("nan") for k in KS}, unknown)
+
+
+def _topk_md(title: str, t_all: TopK, t_solv: TopK) -> str:
+    lines = [f"**{title}**", "", "| method | situations | top-1 % | top-3 % | top-5 % |", "|---|---|---|---|---|"]
+    for name, key in (("CE model (strict)", "model"), ("random (exact expectation)", "random"),
+                      ("heuristic: widest grasp separation", "heuristic")):
+        for label, t in (("all", t_all), ("solvable", t_solv)):
+            v = getattr(t, key)
+            lines.append(f"| {name} | {label} ({t.n}) | " + " | ".join(f"{v[k]:.2f}" for k in KS) + " |")
+    v = t_solv.hit_in_list
+    lines.append(f"| CE model, in-list Hit@k (authors' semantics) | solvable ({t_solv.n}) | "
+                 + " | ".join(f"{v[k]:.2f}" for k in KS) + " |")
+    return "\n".join(lines)
+
+
+def _figure_png(fig) -> bytes:
+    import matplotlib.pyplot as plt
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def fig_by_table_object(rows: list[dict], title: str) -> bytes:
+    """Fig. 8: top-5 success by start table and by object (solvable situations)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
+    for ax, key in zip(axes, ("table", "object")):
+        groups = defaultdict(list)
+        for r in rows:
+            if r["solvable"]:
+                groups[str(r[key])].append(r["model5"])
+        names = sorted(groups)
+        ax.bar(names, [100 * np.mean(groups[n]) for n in names], color="#2a6fdb")
+        for x, n in enumerate(names):
+            ax.text(x, 2, f"n={len(groups[n])}", ha="center", fontsize=7, color="white")
+        ax.set_ylim(0, 105)
+        ax.set_ylabel("top-5 success [%]")
+        ax.set_title(f"{title}: by {key}", fontsize=9)
+        ax.tick_params(axis="x", labelrotation=30, labelsize=7)
+    fig.tight_layout()
+    return _figure_png(fig)
+
+
+def fig_by_m(rows: list[dict], title: str) -> bytes:
+    """Fig. 9: top-1/3/5 success against the number of candidates m (solvable situations, binned)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    solv = [r for r in rows if r["solvable"]]
+    fig, ax = plt.subplots(figsize=(6, 3.6))
+    if solv:
+        ms = np.array([r["m"] for r in solv])
+        edges = np.unique(np.quantile(ms, np.linspace(0, 1, 6)).round())
+        centers = []
+        for k in KS:
+            ys = []
+            centers = []
+            for a, b in zip(edges[:-1], edges[1:]):
+                sel = [r for r in solv if a <= r["m"] <= b]
+                if sel:
+                    ys.append(100 * np.mean([r[f"model{k}"] for r in sel]))
+                    centers.append(0.5 * (a + b))
+            ax.plot(centers, ys, "o-", label=f"top-{k}")
+    ax.set_xlabel("candidates m")
+    ax.set_ylabel("success [%]")
+    ax.set_ylim(0, 105)
+    ax.legend(fontsize=8)
+    ax.set_title(f"{title}: success against m", fontsize=9)
+    fig.tight_layout()
+    return _figure_png(fig)
+
+
+def write_report(out_dir: str | Path, *, run_name: str, state: dict, command: str, test, novel=None,
+                 classification: M.Classification, novel_classification: M.Classification | None = None) -> Path:
+    """``test`` and ``novel``: (rows, TopK all, TopK solvable) tuples. Writes report.md and the PNGs."""
+    out = Path(out_dir)
+    labels = ", ".join(state.get("labels", []))
+    synthetic = "synthetic" in labels
+    parts = [f"# CE model evaluation: {run_name}", ""]
+    if synthetic:
+        parts += ["> **Labels are synthetic** (a known geometric rule, learning/train/synthetic.py), not planner"
+                  " labels: these figures measure the pipeline, not transport feasibility.", ""]
+    parts += [f"Command: `{command}`", "",
+              f"Checkpoint: dataset `{state['dataset_id']}`, code `{state['code_version']}`, epoch"
+              f" {state['epoch']} of {state.get('epochs_run')}, training {state.get('train_seconds', 0):.0f} s,"
+              f" F1 threshold {state['f1_threshold']:.3f} (chosen on validation), labels: {labels}.", ""]
+    rows, t_all, t_solv = test
+    parts += [_topk_md(f"Table II: top-k success, test split ({t_all.n} situations)", t_all, t_solv), ""]
+    c = classification
+    parts += ["**Table III: pair classification, test split** (weighted over both classes, as the paper)", "",
+              "| accuracy % | precision % | recall % | F1 % | ROC-AUC % | threshold |", "|---|---|---|---|---|---|",
+              f"| {100 * c.accuracy:.2f} | {100 * c.precision:.2f} | {100 * c.recall:.2f} | {100 * c.f1:.2f} |"
+              f" {100 * c.auc:.2f} | {c.threshold:.3f} |", ""]
+    atomic_write_bytes(out / "fig8_test.png", fig_by_table_object(rows, "test"))
+    atomic_write_bytes(out / "fig9_test.png", fig_by_m(rows, "test"))
+    parts += ["![Fig. 8 test](fig8_test.png)", "![Fig. 9 test](fig9_test.png)", ""]
+    if novel is not None:
+        rows_n, n_all, n_solv = novel
+        parts += [_topk_md(f"Table IV: top-k success, novel objects ({n_all.n} situations)", n_all, n_solv), ""]
+        if novel_classification is not None:
+            c = novel_classification
+            parts += ["Novel objects, pair classification: "
+                      f"accuracy {100 * c.accuracy:.2f} %, precision {100 * c.precision:.2f} %, recall"
+                      f" {100 * c.recall:.2f} %, F1 {100 * c.f1:.2f} %, ROC-AUC {100 * c.auc:.2f} %.", ""]
+        atomic_write_bytes(out / "fig8_novel.png", fig_by_table_object(rows_n, "novel objects"))
+        atomic_write_bytes(out / "fig9_novel.png", fig_by_m(rows_n, "novel objects"))
+        parts += ["![Fig. 8 novel](fig8_novel.png)", "![Fig. 9 novel](fig9_novel.png)", ""]
+    if t_all.unknown or (novel is not None and novel[1].unknown):
+        parts += [f"Top-5 pairs without a label: {t_all.unknown} (test)"
+                  + (f", {novel[1].unknown} (novel)" if novel is not None else "")
+                  + "; counted infeasible.", ""]
+    return atomic_write_bytes(out / "report.md", "\n".join(parts).encode())

@@ -1,0 +1,1 @@
+"""The Conditional Embedding (CE) model of paper Sec. III-A (torch)."""

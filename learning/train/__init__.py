@@ -1,0 +1,1 @@
+"""Negative-sampling training of the CE model (paper eq. 5), datasets and synthetic data."""

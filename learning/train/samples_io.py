@@ -1,0 +1,68 @@
+"""Situation samples on disk: one ``.npz`` shard per situation, written atomically; a dataset id from content.
+
+This is the adapter layer between dataset shards and :class:`~runtime.ranking.sample.SituationSample`. A shard
+holds the raster (occupied, origin, resolution), the object polygon at the start pose, the candidates, the goal,
+every labelled unordered pair with 1 / 0 / -1 and a JSON ``meta``. Shards of the dataset generator are read by
+:func:`read_sample` once their layout is fixed; only this module has to change.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+from pathlib import Path
+
+import numpy as np
+
+from runtime.config.reader import atomic_write_bytes
+from runtime.errors import CograspError
+from runtime.geometry.raster import OccupancyRaster
+from runtime.ranking.sample import SituationSample, labels_from_pairs
+
+SHARD_KEYS = ("raster_occupied", "raster_origin", "raster_resolution", "vertices", "configs", "goal", "pairs",
+              "pair_labels", "meta")
+
+
+def write_sample(path: str | Path, s: SituationSample) -> Path:
+    i, j = np.triu_indices(s.m, k=1)
+    values = s.labels[i, j] if s.labels is not None else np.full(len(i), -1, np.int8)
+    buf = io.BytesIO()
+    np.savez_compressed(buf, raster_occupied=np.asarray(s.raster.occupied), raster_origin=np.asarray(s.raster.origin),
+                        raster_resolution=np.float64(s.raster.resolution), vertices=s.p_world_vertices,
+                        configs=s.configs, goal=s.p_world_goal, pairs=np.stack([i, j], 1).astype(np.int32),
+                        pair_labels=values.astype(np.int8), meta=np.array(json.dumps(s.meta)))
+    return atomic_write_bytes(path, buf.getvalue())
+
+
+def read_sample(path: str | Path) -> SituationSample:
+    with np.load(path, allow_pickle=False) as z:
+        missing = [k for k in SHARD_KEYS if k not in z.files]
+        if missing:
+            raise CograspError(f"{path}: not a situation shard (missing {', '.join(missing)})")
+        raster = OccupancyRaster(z["raster_occupied"].astype(bool), z["raster_origin"].astype(float),
+                                 float(z["raster_resolution"]))
+        configs = z["configs"].astype(float)
+        labels = labels_from_pairs(len(configs), z["pairs"], z["pair_labels"])
+        meta = json.loads(str(z["meta"]))
+        meta.setdefault("shard", Path(path).name)
+        return SituationSample(raster, z["vertices"].astype(float), configs, z["goal"].astype(float), labels, meta)
+
+
+def shard_paths(data_dir: str | Path) -> list[Path]:
+    d = Path(data_dir)
+    paths = sorted(d.glob("*.npz"))
+    if not paths:
+        raise CograspError(f"{d}: no situation shards (*.npz) found")
+    return paths
+
+
+def load_samples(data_dir: str | Path) -> tuple[list[SituationSample], str]:
+    """(samples in shard-name order, dataset id = sha256 over shard names and bytes, 16 hex digits)."""
+    h = hashlib.sha256()
+    samples = []
+    for p in shard_paths(data_dir):
+        h.update(p.name.encode())
+        h.update(hashlib.sha256(p.read_bytes()).digest())
+        samples.append(read_sample(p))
+    return samples, h.hexdigest()[:16]

@@ -1,0 +1,219 @@
+"""Training loop: seeded and deterministic on CPU, resumable, a progress bar, self-describing checkpoints.
+
+A run directory holds ``last.pt`` (every epoch: model, optimiser, scheduler, history; ``--resume`` continues from
+it) and ``checkpoint.pt`` (the epoch with the lowest validation loss, plus the F1 threshold chosen on validation).
+Every checkpoint carries the experiment config, the input normalisation, the dataset id, the split and the code
+version.
+"""
+
+from __future__ import annotations
+
+import io
+import logging
+import math
+import subprocess
+import time
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+import torch
+
+from learning.model.ce_model import CEModel, affinity
+from learning.model.config import ExperimentConfig
+from learning.train.batching import Prepared, collate, prepare
+from learning.train.loss import batch_weights, ce_loss
+from runtime.config.reader import atomic_write_bytes
+from runtime.errors import CograspError
+from runtime.progress import Progress
+from runtime.ranking.features import CANVAS_RESOLUTION, CANVAS_SHAPE, Normalisation, fit_normalisation
+
+CHECKPOINT_FORMAT = "cograsp-ce-checkpoint/1"
+VALIDATION_SEED = 1_000_003  # negatives of the validation loss are the same every epoch
+log = logging.getLogger(__name__)
+
+
+class Split(NamedTuple):
+    train: list[int]
+    validation: list[int]
+    test: list[int]
+
+
+def split_indices(n: int, fractions: tuple[float, float, float], seed: int) -> Split:
+    """Situations (not rows) shuffled with ``seed`` and cut into train / validation / test."""
+    perm = np.random.default_rng([seed, 7]).permutation(n)
+    n_train = int(round(fractions[0] * n))
+    n_val = int(round(fractions[1] * n))
+    n_train = min(max(n_train, 1), n - 1)
+    n_val = min(max(n_val, 1), n - n_train)
+    return Split(sorted(perm[:n_train].tolist()), sorted(perm[n_train:n_train + n_val].tolist()),
+                 sorted(perm[n_train + n_val:].tolist()))
+
+
+def code_version() -> str:
+    root = Path(__file__).resolve().parents[2]
+    try:
+        rev = subprocess.run(["git", "rev-parse", "--short=12", "HEAD"], cwd=root, capture_output=True, text=True,
+                             timeout=5).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root,
+                               capture_output=True, text=True, timeout=5).stdout.strip()
+        return (rev or "unknown") + ("-dirty" if dirty else "")
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def set_determinism(seed: int, threads: int) -> None:
+    torch.manual_seed(seed)
+    torch.set_num_threads(threads)
+    torch.use_deterministic_algorithms(True)
+
+
+def batches(items: list[Prepared], size: int, rng: np.random.Generator | None):
+    idx = np.arange(len(items)) if rng is None else rng.permutation(len(items))
+    for k in range(0, len(idx), size):
+        yield [items[i] for i in idx[k:k + size]]
+
+
+def batch_loss(model: CEModel, items: list[Prepared], alpha: float, tau: float, rng) -> torch.Tensor:
+    b = collate(items)
+    E_c, E_x = model(*b.inputs())
+    W_pos, W_neg = batch_weights([p.labels for p in items], b.candidates.shape[1], alpha, rng)
+    return ce_loss(affinity(E_c, E_x), W_pos, W_neg, tau)
+
+
+def evaluate_loss(model: CEModel, items: list[Prepared], cfg: ExperimentConfig) -> float:
+    model.eval()
+    rng = np.random.default_rng([cfg.train.seed, VALIDATION_SEED])
+    total, n = 0.0, 0
+    with torch.no_grad():
+        for chunk in batches(items, cfg.train.batch_size, None):
+            w = sum(int((p.labels == 1).sum()) for p in chunk)
+            total += float(batch_loss(model, chunk, cfg.train.alpha, cfg.train.tau, rng)) * max(w, 1)
+            n += max(w, 1)
+    return total / max(n, 1)
+
+
+def save(path: Path, payload: dict) -> Path:
+    buf = io.BytesIO()
+    torch.save(payload, buf)
+    return atomic_write_bytes(path, buf.getvalue())
+
+
+class TrainResult(NamedTuple):
+    checkpoint: Path
+    epochs: int
+    best_epoch: int
+    best_validation_loss: float
+    seconds: float
+    f1_threshold: float
+
+
+def train(cfg: ExperimentConfig, samples, dataset_id: str, out: str | Path, *, resume: bool = False,
+          epochs: int | None = None, quiet: bool = False, sample_keys: list[str] | None = None) -> TrainResult:
+    """Train a CE model on labelled ``samples`` (a list of SituationSample) into the run directory ``out``."""
+    from learning.evaluate.metrics import choose_threshold, pair_table
+
+    out = Path(out)
+    t = cfg.train
+    n_epochs = epochs or t.epochs
+    set_determinism(t.seed, t.threads)
+    split = split_indices(len(samples), (t.split_train, t.split_validation, t.split_test), t.seed)
+    train_samples = [samples[i] for i in split.train]
+    if not any(s.solvable for s in train_samples):
+        raise CograspError("the training split holds no feasible pair: nothing to learn")
+    norm = fit_normalisation(train_samples)
+    items = prepare(samples, norm)
+    train_items = [items[i] for i in split.train]
+    val_items = [items[i] for i in split.validation]
+
+    model = CEModel(cfg.model)
+    params = [p for p in model.parameters() if p.requires_grad]
+    opt = torch.optim.AdamW(params, lr=t.learning_rate, weight_decay=t.weight_decay)
+    sched = torch.optim.lr_scheduler.ReduceLROnPlateau(opt, mode="min", factor=t.scheduler_factor,
+                                                       patience=t.scheduler_patience)
+    history: list[dict] = []
+    start = 0
+    best = (math.inf, -1)
+    keys = sample_keys or [str(s.meta.get("shard") or s.meta.get("hash") or k) for k, s in enumerate(samples)]
+    meta = {"format": CHECKPOINT_FORMAT, "config": cfg.to_dict(), "normalisation": norm.to_dict(),
+            "dataset_id": dataset_id, "code_version": code_version(),
+            "canvas": {"shape": list(CANVAS_SHAPE), "resolution": CANVAS_RESOLUTION},
+            "split": {"train": [keys[i] for i in split.train], "validation": [keys[i] for i in split.validation],
+                      "test": [keys[i] for i in split.test]},
+            "labels": sorted({str(s.meta.get("labels", "planner")) for s in samples})}
+    last = out / "last.pt"
+    if resume and last.is_file():
+        state = torch.load(last, map_location="cpu", weights_only=False)
+        if state["dataset_id"] != dataset_id or state["config"] != meta["config"]:
+            raise CograspError(f"{last}: cannot resume: it was trained on dataset {state['dataset_id']} with another"
+                               f" config (now dataset {dataset_id})")
+        model.load_state_dict(state["state_dict"])
+        opt.load_state_dict(state["optimizer"])
+        sched.load_state_dict(state["scheduler"])
+        history, start = state["history"], state["epoch"]
+        best = (state["best_validation_loss"], state["best_epoch"])
+        log.info("resumed %s at epoch %d", last, start)
+
+    n_batches = math.ceil(len(train_items) / t.batch_size)
+    t0 = time.perf_counter() - sum(h["seconds"] for h in history)
+    stream = open("/dev/null", "w") if quiet else None  # noqa: SIM115
+    try:
+        with Progress((n_epochs - start) * n_batches, "batches", stream=stream) as bar:
+            for epoch in range(start, n_epochs):
+                te = time.perf_counter()
+                model.train()
+                rng = np.random.default_rng([t.seed, epoch])
+                losses = []
+                for chunk in batches(train_items, t.batch_size, rng):
+                    loss = batch_loss(model, chunk, t.alpha, t.tau, rng)
+                    opt.zero_grad()
+                    loss.backward()
+                    opt.step()
+                    losses.append(float(loss.detach()))
+                    bar.update(1, note=f"epoch {epoch + 1}/{n_epochs} loss {np.mean(losses):.4f}")
+                val = evaluate_loss(model, val_items, cfg)
+                sched.step(val)
+                history.append({"epoch": epoch + 1, "train_loss": float(np.mean(losses)), "validation_loss": val,
+                                "lr": opt.param_groups[0]["lr"], "seconds": time.perf_counter() - te})
+                bar.note = f"epoch {epoch + 1}/{n_epochs} loss {np.mean(losses):.4f} val {val:.4f}"
+                if val < best[0]:
+                    best = (val, epoch + 1)
+                    save(out / "best_state.pt", {"state_dict": model.state_dict(), "epoch": epoch + 1})
+                save(last, dict(meta, state_dict=model.state_dict(), optimizer=opt.state_dict(),
+                                scheduler=sched.state_dict(), history=history, epoch=epoch + 1,
+                                best_validation_loss=best[0], best_epoch=best[1]))
+    finally:
+        if stream is not None:
+            stream.close()
+    seconds = time.perf_counter() - t0
+    best_state = torch.load(out / "best_state.pt", map_location="cpu", weights_only=True)
+    model.load_state_dict(best_state["state_dict"])
+    from learning.evaluate.inference import embed_all
+
+    val_scores = pair_table(embed_all(model, val_items), [p.sample for p in val_items], cfg.train.tau)
+    threshold = choose_threshold(val_scores.labels, val_scores.probabilities)
+    ckpt = save(out / "checkpoint.pt", dict(meta, state_dict=model.state_dict(), history=history,
+                                            epoch=best[1], best_validation_loss=best[0], f1_threshold=threshold,
+                                            train_seconds=seconds, epochs_run=len(history)))
+    return TrainResult(ckpt, len(history), best[1], best[0], seconds, threshold)
+
+
+def load_checkpoint(path: str | Path) -> tuple[CEModel, dict]:
+    """(model in eval mode, the checkpoint's other entries)."""
+    path = Path(path)
+    if not path.is_file():
+        raise CograspError(f"{path}: checkpoint not found")
+    state = torch.load(path, map_location="cpu", weights_only=False)
+    if state.get("format") != CHECKPOINT_FORMAT:
+        raise CograspError(f"{path}: not a CE checkpoint (format {state.get('format')!r}, expected"
+                           f" {CHECKPOINT_FORMAT!r})")
+    cfg = ExperimentConfig.from_dict(state["config"])
+    model_cfg = cfg.model.__class__(**dict(cfg.model.__dict__, map_weights=None))  # weights are in the state dict
+    model = CEModel(model_cfg)
+    model.load_state_dict(state["state_dict"])
+    model.eval()
+    return model, state
+
+
+def normalisation_of(state: dict) -> Normalisation:
+    return Normalisation.from_dict(state["normalisation"])

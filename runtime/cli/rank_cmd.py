@@ -1,0 +1,62 @@
+"""``cograsp rank TASK.yaml --model models/NAME.onnx``: the CE model's top-k grasp pairs, printed and drawn."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "rank",
+        help="rank the grasp pairs of a task with an exported CE model (onnxruntime, no torch)",
+        description="Samples the task's grasp candidates (App. A), scores every unordered pair with the CE model"
+        " (max(A_ij, A_ji), A = E_center E_context^T) and prints the k best with P(feasible) = sigmoid(A / tau)."
+        " --robots N ranks N-robot tuples (Sec. III-D) instead. --out draws the top pairs.",
+    )
+    p.add_argument("task", help="TASK.yaml")
+    p.add_argument("--model", required=True, help="models/NAME.onnx")
+    p.add_argument("-k", "--top", type=int, default=5, help="how many pairs (default 5)")
+    p.add_argument("--robots", type=int, default=2, help="robots per tuple (default 2: pairs)")
+    p.add_argument("--out", help="picture of the top pairs (.png)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    import time
+
+    from runtime.config.tasks import load_task
+    from runtime.errors import ModelError
+    from runtime.grasping.candidates import sample_grasp_candidates
+    from runtime.ranking.onnx_ranker import OnnxGraspRanker
+    from runtime.ranking.sample import sample_from_situation
+
+    if args.top < 1:
+        raise ModelError(f"-k must be at least 1, got {args.top}")
+    situation = load_task(args.task).situation
+    cands = sample_grasp_candidates(situation)
+    ranker = OnnxGraspRanker(args.model)
+    sample = sample_from_situation(situation, cands)
+    info = ranker.info
+    print(f"{situation.name}: m = {cands.m} candidates; model {args.model} (dataset {info.dataset_id},"
+          f" labels {info.labels or 'unknown'}, threshold {info.f1_threshold:.2f})")
+    t0 = time.perf_counter()
+    if args.robots != 2:
+        r = ranker.rank_tuples(sample, args.robots, args.top)
+        dt = time.perf_counter() - t0
+        print(f"top {len(r.tuples)} {args.robots}-robot tuples ({dt * 1e3:.1f} ms, {r.expansions} expansions"
+              f"{'' if r.complete else ', search bound reached'}):")
+        for rank, (t, s) in enumerate(zip(r.tuples, r.scores), 1):
+            print(f"  {rank:2d}. center {t[0]} with {', '.join(str(x) for x in t[1:])}  affinity {s:+.3f}")
+        return 0
+    r = ranker.rank(sample, args.top)
+    dt = time.perf_counter() - t0
+    print(f"top {len(r.pairs)} pairs ({dt * 1e3:.1f} ms):")
+    print(f"  {'rank':>4} {'i':>4} {'j':>4} {'grasp i':>7} {'grasp j':>7} {'affinity':>9} {'P(feasible)':>11}")
+    for rank, ((i, j), s, p) in enumerate(zip(r.pairs, r.scores, r.probabilities), 1):
+        print(f"  {rank:>4} {i:>4} {j:>4} {cands.grasp_index[i]:>7} {cands.grasp_index[j]:>7} {s:>+9.3f} {p:>11.3f}")
+    if args.out:
+        from runtime.viz.rank_plot import ranked_pairs_figure
+        from runtime.viz.scene_plot import save_figure
+
+        print(f"wrote {save_figure(ranked_pairs_figure(situation, cands, r), args.out)}")
+    return 0

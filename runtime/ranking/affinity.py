@@ -1,0 +1,135 @@
+"""Affinities from CE embeddings (paper Sec. III-C, III-D) and the searches that rank pairs and N-robot tuples.
+
+The robots are identical, so an unordered pair {i, j} scores ``max(A_ij, A_ji)`` with ``A = E_center E_context^T``:
+the better of the two ways to assign it. Two candidates on the same grasp point never form a pair.
+"""
+
+from __future__ import annotations
+
+import heapq
+from typing import NamedTuple
+
+import numpy as np
+
+
+class RankedPairs(NamedTuple):
+    """Attributes:
+        pairs: (k, 2) candidate indices (i < j), best first, in the caller's candidate order.
+        scores: (k,) affinities max(A_ij, A_ji) (dot products of unit vectors, in [-1, 1]).
+        probabilities: (k,) P(feasible) = sigmoid(score / tau) (paper eq. 3).
+        affinity: (m, m) A_ij = e_center_i . e_context_j, or None when not asked for.
+    """
+
+    pairs: np.ndarray
+    scores: np.ndarray
+    probabilities: np.ndarray
+    affinity: np.ndarray | None
+
+
+class RankedTuples(NamedTuple):
+    """Attributes:
+        tuples: (k, N) candidate indices, the center first, then its N - 1 partners in ascending order.
+        scores: (k,) affinities e_center . mean(e_context of the partners) (Sec. III-D).
+        complete: True when the search proved these are the k best (it did not run out of expansions).
+        expansions: search states popped.
+    """
+
+    tuples: np.ndarray
+    scores: np.ndarray
+    complete: bool
+    expansions: int
+
+
+def affinity_matrix(E_center: np.ndarray, E_context: np.ndarray) -> np.ndarray:
+    """(m, m) A = E_center E_context^T from embeddings (m, d)."""
+    return np.asarray(E_center, dtype=np.float32) @ np.asarray(E_context, dtype=np.float32).T
+
+
+def pair_scores(A: np.ndarray) -> np.ndarray:
+    """(m, m) symmetric unordered-pair scores max(A_ij, A_ji)."""
+    return np.maximum(A, A.T)
+
+
+def top_pairs(A: np.ndarray, k: int, forbidden: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The k best unordered pairs (i < j) by ``max(A_ij, A_ji)``, skipping ``forbidden`` (m, m) bool pairs.
+
+    Returns (pairs (k', 2), scores (k',)) with k' = min(k, number of allowed pairs); ties by (i, j)."""
+    m = len(A)
+    i, j = np.triu_indices(m, k=1)
+    s = pair_scores(A)[i, j]
+    if forbidden is not None:
+        keep = ~forbidden[i, j]
+        i, j, s = i[keep], j[keep], s[keep]
+    k = min(int(k), len(s))
+    if k <= 0:
+        return np.zeros((0, 2), dtype=int), np.zeros(0, dtype=np.float32)
+    if k < len(s):
+        part = np.argpartition(-s, k - 1)[:k]
+    else:
+        part = np.arange(len(s))
+    part = part[np.lexsort((j[part], i[part], -s[part]))]
+    return np.stack([i[part], j[part]], axis=1), s[part]
+
+
+def tuple_affinity(E_center: np.ndarray, E_context: np.ndarray, center: int, partners) -> float:
+    """A(G_center, P_N) = e_center . (1 / (N - 1)) sum of the partners' context embeddings (Sec. III-D)."""
+    partners = list(partners)
+    return float(E_center[center] @ E_context[partners].mean(axis=0))
+
+
+def top_tuples(E_center: np.ndarray, E_context: np.ndarray, n_robots: int, k: int,
+               same_grasp: np.ndarray | None = None, max_expansions: int = 200_000) -> RankedTuples:
+    """The k best N-robot grasp tuples by :func:`tuple_affinity`, by a bounded best-first search.
+
+    A tuple's score is a sum over its partners of one row of A / (N - 1), so each center's partner sets can be
+    enumerated in descending score from that row sorted (the successors of a set of sorted positions move one
+    position down by one). One heap over every center pops tuples in descending score; a tuple whose members
+    repeat a candidate or share a grasp point (``same_grasp``, (m, m) bool) is skipped, and a set of members
+    already found with another center is kept once (its best assignment). The search stops after k tuples or
+    ``max_expansions`` pops (then ``complete`` is False).
+    """
+    if n_robots < 2:
+        raise ValueError(f"n_robots must be at least 2, got {n_robots}")
+    E_center = np.asarray(E_center, dtype=np.float64)
+    E_context = np.asarray(E_context, dtype=np.float64)
+    m = len(E_center)
+    r = n_robots - 1
+    rows = (E_center @ E_context.T) / r
+    if same_grasp is None:
+        same_grasp = np.eye(m, dtype=bool)
+    order, values = [], []
+    heap: list[tuple[float, int, tuple[int, ...]]] = []
+    seen: list[set] = []
+    for c in range(m):
+        allowed = np.flatnonzero(~same_grasp[c] & (np.arange(m) != c))
+        idx = allowed[np.lexsort((allowed, -rows[c, allowed]))]
+        order.append(idx)
+        values.append(rows[c, idx])
+        seen.append(set())
+        if len(idx) >= r:
+            state = tuple(range(r))
+            seen[c].add(state)
+            heapq.heappush(heap, (-float(values[c][:r].sum()), c, state))
+    found: list[tuple[int, ...]] = []
+    scores: list[float] = []
+    members_found: set[tuple[int, ...]] = set()
+    pops = 0
+    while heap and len(found) < k and pops < max_expansions:
+        neg, c, state = heapq.heappop(heap)
+        pops += 1
+        partners = order[c][list(state)]
+        key = tuple(sorted((c, *partners.tolist())))
+        if key not in members_found and not same_grasp[np.ix_(partners, partners)][~np.eye(r, dtype=bool)].any():
+            members_found.add(key)
+            found.append((c, *sorted(partners.tolist())))
+            scores.append(-neg)
+        n = len(order[c])
+        for t in range(r):
+            nxt = state[t] + 1
+            if nxt < (state[t + 1] if t + 1 < r else n):
+                succ = state[:t] + (nxt,) + state[t + 1:]
+                if succ not in seen[c]:
+                    seen[c].add(succ)
+                    heapq.heappush(heap, (neg + values[c][state[t]] - values[c][nxt], c, succ))
+    complete = len(found) >= k or not heap
+    return RankedTuples(np.array(found, dtype=int).reshape(-1, n_robots), np.array(scores), complete, pops)

@@ -1,0 +1,173 @@
+"""Model inputs of the CE model, built by numpy alone: training, export checks and the onboard ranker share them.
+
+- map: the scene's occupancy resampled onto a fixed canvas of ``CANVAS_SHAPE`` cells of ``CANVAS_RESOLUTION`` [m]
+  whose lower-left corner is the map's, values in [0, 1] (fraction occupied); the canvas beyond the map is
+  occupied (robots cannot go there). Never jittered.
+- vertices (n, 6): the object polygon at the start pose and where the goal lies from it.
+- candidates (m, 10): each grasp configuration, absolute and relative to its grasp point and to the object.
+
+Coordinates are taken from the map's lower-left corner. Vertex and candidate features are standardised with the
+training set's :class:`Normalisation`. The context network reads candidates as a sequence; ``canonical_order``
+fixes that sequence from the content alone (around the object, then around each grasp point), so the m x m
+affinity matrix does not depend on the order the candidates came in.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from runtime.errors import ModelError
+from runtime.geometry.raster import OccupancyRaster
+from runtime.ranking.sample import SituationSample
+
+CANVAS_SHAPE = (64, 128)  # (rows along y, columns along x)
+CANVAS_RESOLUTION = 0.10  # [m] per canvas cell: 6.4 m x 12.8 m
+SUPERSAMPLE = 2  # raster look-ups per canvas cell and axis
+VERTEX_FEATURES = ("x", "y", "x_rel", "y_rel", "goal_x_rel", "goal_y_rel")
+CANDIDATE_FEATURES = ("x_r", "y_r", "x_g", "y_g", "arm_x", "arm_y", "x_r_rel", "y_r_rel", "x_g_rel", "y_g_rel")
+SAME_GRASP_TOLERANCE = 1e-6  # [m] two candidates closer than this on their grasp point share it
+
+
+class Normalisation(NamedTuple):
+    """Feature standardisation fitted on the training split: ``(raw - mean) / std``."""
+
+    vertex_mean: np.ndarray
+    vertex_std: np.ndarray
+    candidate_mean: np.ndarray
+    candidate_std: np.ndarray
+
+    def to_dict(self) -> dict:
+        return {k: [float(x) for x in v] for k, v in self._asdict().items()}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> Normalisation:
+        try:
+            n = cls(**{k: np.asarray(d[k], dtype=np.float64) for k in cls._fields})
+        except (KeyError, TypeError) as exc:
+            raise ModelError(f"input normalisation is incomplete (needs {', '.join(cls._fields)}): {exc}") from None
+        if n.vertex_mean.shape != (len(VERTEX_FEATURES),) or n.candidate_mean.shape != (len(CANDIDATE_FEATURES),):
+            raise ModelError(f"input normalisation has {n.vertex_mean.shape} vertex and {n.candidate_mean.shape}"
+                             f" candidate features (expected {len(VERTEX_FEATURES)} and {len(CANDIDATE_FEATURES)})")
+        return n
+
+    @classmethod
+    def identity(cls) -> Normalisation:
+        nv, nc = len(VERTEX_FEATURES), len(CANDIDATE_FEATURES)
+        return cls(np.zeros(nv), np.ones(nv), np.zeros(nc), np.ones(nc))
+
+
+class ModelInputs(NamedTuple):
+    """Float32 arrays in the model's layout (batch of one) and the order the candidates were put in.
+
+    Attributes:
+        map: (1, 1, H, W) canvas in [0, 1].
+        vertices: (1, n, 6) standardised vertex features.
+        candidates: (1, m, 10) standardised candidate features, rows in canonical order.
+        order: (m,) ``candidates[0, k]`` is input row ``order[k]``.
+    """
+
+    map: np.ndarray
+    vertices: np.ndarray
+    candidates: np.ndarray
+    order: np.ndarray
+
+
+def map_canvas(raster: OccupancyRaster, shape: tuple[int, int] = CANVAS_SHAPE,
+               resolution: float = CANVAS_RESOLUTION) -> np.ndarray:
+    """(H, W) float32 fraction of each canvas cell that the raster marks occupied (1 beyond the raster).
+
+    Raises ModelError when the map does not fit on the canvas."""
+    ny, nx = raster.shape
+    size = (nx * raster.resolution, ny * raster.resolution)
+    cap = (shape[1] * resolution, shape[0] * resolution)
+    if size[0] > cap[0] + 1e-9 or size[1] > cap[1] + 1e-9:
+        raise ModelError(f"map of {size[0]:.2f} x {size[1]:.2f} m does not fit the model's canvas of {cap[0]:.2f} x"
+                         f" {cap[1]:.2f} m ({shape[1]} x {shape[0]} cells of {resolution} m)")
+    s = SUPERSAMPLE
+    offs = (np.arange(s) + 0.5) / s
+    xs = ((np.arange(shape[1])[:, None] + offs[None, :]) * resolution).reshape(-1)
+    ys = ((np.arange(shape[0])[:, None] + offs[None, :]) * resolution).reshape(-1)
+    col = np.floor(xs / raster.resolution).astype(int)
+    row = np.floor(ys / raster.resolution).astype(int)
+    inside_c, inside_r = col < nx, row < ny
+    occ = np.ones((len(ys), len(xs)), dtype=np.float32)
+    grid = raster.occupied.astype(np.float32)
+    occ[np.ix_(inside_r, inside_c)] = grid[np.ix_(row[inside_r], col[inside_c])]
+    return occ.reshape(shape[0], s, shape[1], s).mean(axis=(1, 3))
+
+
+def raw_vertex_features(sample: SituationSample) -> np.ndarray:
+    """(n, 6) vertex features [m] before standardisation (``VERTEX_FEATURES``)."""
+    o = np.asarray(sample.raster.origin, dtype=float)
+    v = np.asarray(sample.p_world_vertices, dtype=float) - o
+    c = v.mean(axis=0)
+    g = np.asarray(sample.p_world_goal, dtype=float) - o
+    return np.concatenate([v, v - c, np.broadcast_to(g - c, v.shape)], axis=1)
+
+
+def raw_candidate_features(sample: SituationSample) -> np.ndarray:
+    """(m, 10) candidate features [m] before standardisation (``CANDIDATE_FEATURES``)."""
+    o = np.asarray(sample.raster.origin, dtype=float)
+    G = np.asarray(sample.configs, dtype=float)
+    base, grasp = G[:, :2] - o, G[:, 2:] - o
+    c = (np.asarray(sample.p_world_vertices, dtype=float) - o).mean(axis=0)
+    return np.concatenate([base, grasp, grasp - base, base - c, grasp - c], axis=1)
+
+
+def canonical_order(sample: SituationSample) -> np.ndarray:
+    """(m,) permutation: candidates by the angle of their grasp point about the object's vertex centroid, then by
+    the angle of their base about the grasp point (angles rounded to 1e-6 rad, ties by input row)."""
+    G = np.asarray(sample.configs, dtype=float)
+    c = np.asarray(sample.p_world_vertices, dtype=float).mean(axis=0)
+    a_grasp = np.round(np.arctan2(G[:, 3] - c[1], G[:, 2] - c[0]), 6)
+    a_base = np.round(np.arctan2(G[:, 1] - G[:, 3], G[:, 0] - G[:, 2]), 6)
+    return np.lexsort((np.arange(len(G)), a_base, a_grasp))
+
+
+def check_sample(sample: SituationSample) -> None:
+    """Raise ModelError for inputs no model can rank: m < 2, NaN or infinite values, wrong shapes."""
+    G = np.asarray(sample.configs)
+    if G.ndim != 2 or G.shape[1] != 4:
+        raise ModelError(f"candidate configurations must be (m, 4) = (x_r, y_r, x_g, y_g), got shape {G.shape}")
+    if len(G) < 2:
+        raise ModelError(f"need at least 2 grasp candidates to rank pairs, got m = {len(G)}")
+    V = np.asarray(sample.p_world_vertices)
+    if V.ndim != 2 or V.shape[1] != 2 or len(V) < 3:
+        raise ModelError(f"object polygon must be (n >= 3, 2) vertices, got shape {V.shape}")
+    for name, a in (("candidate configurations", G), ("object vertices", V), ("goal", sample.p_world_goal)):
+        bad = ~np.isfinite(np.asarray(a, dtype=float))
+        if bad.any():
+            raise ModelError(f"{name} hold {int(bad.sum())} NaN or infinite values (first at index "
+                             f"{tuple(int(i) for i in np.argwhere(bad)[0])})")
+
+
+def build_inputs(sample: SituationSample, norm: Normalisation, canvas: np.ndarray | None = None) -> ModelInputs:
+    """The model inputs of one sample (``canvas``: a precomputed :func:`map_canvas` of its raster)."""
+    check_sample(sample)
+    order = canonical_order(sample)
+    vert = (raw_vertex_features(sample) - norm.vertex_mean) / norm.vertex_std
+    cand = (raw_candidate_features(sample)[order] - norm.candidate_mean) / norm.candidate_std
+    grid = map_canvas(sample.raster) if canvas is None else canvas
+    return ModelInputs(grid[None, None].astype(np.float32), vert[None].astype(np.float32),
+                       cand[None].astype(np.float32), order)
+
+
+def fit_normalisation(samples) -> Normalisation:
+    """Per-feature mean and std over every vertex and candidate of ``samples`` (std floored at 1e-3)."""
+    v = np.concatenate([raw_vertex_features(s) for s in samples])
+    c = np.concatenate([raw_candidate_features(s) for s in samples])
+    return Normalisation(v.mean(0), np.maximum(v.std(0), 1e-3), c.mean(0), np.maximum(c.std(0), 1e-3))
+
+
+def same_grasp_mask(configs: np.ndarray) -> np.ndarray:
+    """(m, m) bool: candidates i, j grip the same grasp point (two grippers cannot share one); diagonal True."""
+    g = np.asarray(configs, dtype=float)[:, 2:]
+    return np.linalg.norm(g[:, None, :] - g[None, :, :], axis=-1) < SAME_GRASP_TOLERANCE
+
+
+def canvas_extent(shape: tuple[int, int] = CANVAS_SHAPE, resolution: float = CANVAS_RESOLUTION) -> tuple[float, float]:
+    """(width, height) [m] of the canvas."""
+    return (shape[1] * resolution, shape[0] * resolution)
+

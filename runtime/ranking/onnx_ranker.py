@@ -1,0 +1,149 @@
+"""The onboard ranker: CE embeddings from an ONNX model (onnxruntime, no torch), pairs and N-robot tuples.
+
+    ranker = OnnxGraspRanker("models/ce_synthetic.onnx")
+    ranked = ranker.rank(situation, k=5)            # RankedPairs, indices into the situation's candidates
+    tuples = ranker.rank_tuples(situation, 3, k=5)  # Sec. III-D, bounded search
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+
+from runtime.errors import ModelError
+from runtime.ranking.affinity import RankedPairs, RankedTuples, affinity_matrix, top_pairs, top_tuples
+from runtime.ranking.features import (
+    CANDIDATE_FEATURES,
+    CANVAS_RESOLUTION,
+    CANVAS_SHAPE,
+    VERTEX_FEATURES,
+    ModelInputs,
+    Normalisation,
+    build_inputs,
+    map_canvas,
+    same_grasp_mask,
+)
+from runtime.ranking.sample import SituationSample, sample_from_situation
+
+MODEL_FORMAT = "cograsp-ce-onnx/1"
+INPUT_NAMES = ("map", "vertices", "candidates")
+OUTPUT_NAMES = ("center", "context")
+REQUIRED_METADATA = ("format", "embedding_size", "tau", "f1_threshold", "normalisation", "map_encoder",
+                     "canvas_shape", "canvas_resolution", "vertex_features", "candidate_features", "dataset_id",
+                     "checkpoint_sha256")
+
+
+class ModelInfo(NamedTuple):
+    embedding_size: int
+    tau: float
+    f1_threshold: float
+    normalisation: Normalisation
+    map_encoder: str
+    dataset_id: str
+    checkpoint_sha256: str
+    labels: str
+    metadata: dict
+
+
+class Embeddings(NamedTuple):
+    """E_center, E_context (m, d) in the caller's candidate order."""
+
+    center: np.ndarray
+    context: np.ndarray
+
+
+def _check_metadata(path: Path, meta: dict) -> ModelInfo:
+    missing = [k for k in REQUIRED_METADATA if k not in meta]
+    if missing:
+        raise ModelError(f"{path}: not a cograsp CE model: metadata lacks {', '.join(missing)} (needs"
+                         f" {', '.join(REQUIRED_METADATA)})")
+    if meta["format"] != MODEL_FORMAT:
+        raise ModelError(f"{path}: model format {meta['format']!r} is not supported (supported: {MODEL_FORMAT})")
+    if json.loads(meta["vertex_features"]) != list(VERTEX_FEATURES) or \
+            json.loads(meta["candidate_features"]) != list(CANDIDATE_FEATURES):
+        raise ModelError(f"{path}: model features {meta['vertex_features']} / {meta['candidate_features']} do not"
+                         f" match this runtime's {list(VERTEX_FEATURES)} / {list(CANDIDATE_FEATURES)}")
+    shape = tuple(json.loads(meta["canvas_shape"]))
+    if shape != CANVAS_SHAPE or abs(float(meta["canvas_resolution"]) - CANVAS_RESOLUTION) > 1e-12:
+        raise ModelError(f"{path}: model map canvas {shape} at {meta['canvas_resolution']} m does not match this"
+                         f" runtime's {CANVAS_SHAPE} at {CANVAS_RESOLUTION} m")
+    return ModelInfo(int(meta["embedding_size"]), float(meta["tau"]), float(meta["f1_threshold"]),
+                     Normalisation.from_dict(json.loads(meta["normalisation"])), meta["map_encoder"],
+                     meta["dataset_id"], meta["checkpoint_sha256"], meta.get("labels", ""), dict(meta))
+
+
+class OnnxGraspRanker:
+    """Ranks the grasp pairs of a situation with an exported CE model; one onnxruntime session, CPU."""
+
+    def __init__(self, model_path: str | Path, threads: int = 1):
+        import onnxruntime as ort
+
+        self.path = Path(model_path)
+        if not self.path.is_file():
+            raise ModelError(f"{self.path}: model file not found")
+        opts = ort.SessionOptions()
+        opts.intra_op_num_threads = threads
+        opts.inter_op_num_threads = 1
+        opts.log_severity_level = 3
+        try:
+            self.session = ort.InferenceSession(str(self.path), opts, providers=["CPUExecutionProvider"])
+        except Exception as exc:  # onnxruntime raises its own exception types
+            raise ModelError(f"{self.path}: onnxruntime cannot load it: {exc}") from None
+        names = tuple(i.name for i in self.session.get_inputs())
+        if names != INPUT_NAMES:
+            raise ModelError(f"{self.path}: model inputs {list(names)} do not match {list(INPUT_NAMES)}")
+        outs = tuple(o.name for o in self.session.get_outputs())
+        if outs[:2] != OUTPUT_NAMES:
+            raise ModelError(f"{self.path}: model outputs {list(outs)} do not start with {list(OUTPUT_NAMES)}")
+        self.info = _check_metadata(self.path, dict(self.session.get_modelmeta().custom_metadata_map))
+        self._canvas: dict[int, np.ndarray] = {}
+
+    # -- inputs ----------------------------------------------------------------------------------------------------
+    def inputs(self, sample: SituationSample) -> ModelInputs:
+        key = id(sample.raster)
+        if key not in self._canvas:  # a scene's raster is shared by its situations: resample it once
+            self._canvas = {key: map_canvas(sample.raster)}
+        return build_inputs(sample, self.info.normalisation, self._canvas[key])
+
+    def run(self, x: ModelInputs) -> Embeddings:
+        """Embeddings of model inputs, rows back in the caller's order."""
+        if x.map.shape[2:] != CANVAS_SHAPE:
+            raise ModelError(f"map input is {x.map.shape[2]} x {x.map.shape[3]} cells, the model takes"
+                             f" {CANVAS_SHAPE[0]} x {CANVAS_SHAPE[1]}")
+        for name, a in (("map", x.map), ("vertices", x.vertices), ("candidates", x.candidates)):
+            if not np.all(np.isfinite(a)):
+                raise ModelError(f"{name} input holds NaN or infinite values")
+        E_c, E_x = self.session.run(list(OUTPUT_NAMES), {"map": x.map, "vertices": x.vertices,
+                                                         "candidates": x.candidates})
+        inv = np.empty(len(x.order), dtype=int)
+        inv[x.order] = np.arange(len(x.order))
+        return Embeddings(E_c[inv], E_x[inv])
+
+    def embed(self, what) -> Embeddings:
+        """Embeddings of a Situation or a SituationSample."""
+        return self.run(self.inputs(self._sample(what)))
+
+    # -- ranking ---------------------------------------------------------------------------------------------------
+    def rank(self, what, k: int = 5, *, with_affinity: bool = False) -> RankedPairs:
+        """The k best unordered pairs of a Situation (its App. A candidates) or a SituationSample."""
+        sample = self._sample(what)
+        E = self.run(self.inputs(sample))
+        A = affinity_matrix(E.center, E.context)
+        pairs, scores = top_pairs(A, k, same_grasp_mask(sample.configs))
+        prob = 1.0 / (1.0 + np.exp(-scores / self.info.tau))
+        return RankedPairs(pairs, scores, prob, A if with_affinity else None)
+
+    def rank_tuples(self, what, n_robots: int, k: int = 5, max_expansions: int = 200_000) -> RankedTuples:
+        """The k best N-robot tuples (Sec. III-D) by a bounded best-first search."""
+        sample = self._sample(what)
+        E = self.run(self.inputs(sample))
+        return top_tuples(E.center, E.context, n_robots, k, same_grasp_mask(sample.configs), max_expansions)
+
+    @staticmethod
+    def _sample(what) -> SituationSample:
+        if isinstance(what, SituationSample):
+            return what
+        return sample_from_situation(what)

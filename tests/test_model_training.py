@@ -1,0 +1,93 @@
+"""Training: deterministic, resumable, self-describing checkpoints; a known rule is learned."""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+import torch
+
+from learning.train.trainer import load_checkpoint, split_indices, train
+from tests.model_helpers import lab_samples, tiny_config
+
+
+def _states_equal(a, b):
+    return all(torch.equal(a[k], b[k]) for k in a)
+
+
+def test_training_is_deterministic_and_resumes_exactly(tmp_path):
+    samples = list(lab_samples(10))
+    cfg = tiny_config(epochs=2)
+    a = train(cfg, samples, "d", tmp_path / "a", quiet=True)
+    b = train(cfg, samples, "d", tmp_path / "b", quiet=True)
+    sa = torch.load(a.checkpoint, weights_only=False)
+    sb = torch.load(b.checkpoint, weights_only=False)
+    assert _states_equal(sa["state_dict"], sb["state_dict"])
+    train(cfg, samples, "d", tmp_path / "c", quiet=True, epochs=1)
+    c = train(cfg, samples, "d", tmp_path / "c", quiet=True, resume=True)
+    sc = torch.load(tmp_path / "c" / "last.pt", weights_only=False)
+    sa_last = torch.load(tmp_path / "a" / "last.pt", weights_only=False)
+    assert sc["epoch"] == 2 and len(sc["history"]) == 2
+    assert _states_equal(sa_last["state_dict"], sc["state_dict"])
+    assert c.best_epoch == a.best_epoch
+    for key in ("config", "normalisation", "dataset_id", "code_version", "split", "f1_threshold", "canvas"):
+        assert key in sa
+    assert sa["labels"] == ["synthetic"]
+    model, state = load_checkpoint(a.checkpoint)
+    assert not model.training and state["dataset_id"] == "d"
+
+
+def test_resume_refuses_another_dataset(tmp_path):
+    from runtime.errors import CograspError
+
+    samples = list(lab_samples(10))
+    train(tiny_config(epochs=1), samples, "d1", tmp_path / "r", quiet=True)
+    with pytest.raises(CograspError, match="cannot resume"):
+        train(tiny_config(epochs=2), samples, "d2", tmp_path / "r", quiet=True, resume=True)
+
+
+def test_split_is_by_situation_and_complete():
+    s = split_indices(100, (0.7, 0.2, 0.1), 0)
+    assert (len(s.train), len(s.validation), len(s.test)) == (70, 20, 10)
+    assert sorted(s.train + s.validation + s.test) == list(range(100))
+
+
+def _ahead_behind(s):
+    """The known rule: one grasp point ahead of the object's centre towards the goal, the other behind it, each at
+    least 0.1 m from the centre along that direction."""
+    import numpy as np
+
+    from runtime.ranking.sample import SituationSample
+
+    configs = s.configs[::3]  # a third of the candidates keeps the problem small
+    c = s.p_world_vertices.mean(axis=0)
+    u = (s.p_world_goal - c) / np.linalg.norm(s.p_world_goal - c)
+    proj = (configs[:, 2:] - c) @ u
+    ahead, behind = proj > 0.1, proj < -0.1
+    labels = ((ahead[:, None] & behind[None, :]) | (behind[:, None] & ahead[None, :])).astype(np.int8)
+    np.fill_diagonal(labels, -1)
+    return SituationSample(s.raster, s.p_world_vertices, configs, s.p_world_goal, labels, s.meta)
+
+
+@pytest.mark.slow
+def test_known_feasibility_rule_is_learned_within_a_minute(tmp_path):
+    """A rule of the grasp points and the goal direction on 40 lab situations: held-out AUC > 0.95."""
+    from learning.evaluate.inference import embed_all
+    from learning.evaluate.metrics import pair_table, roc_auc
+    from learning.train.batching import prepare
+    from learning.train.trainer import normalisation_of
+
+    samples = [_ahead_behind(s) for s in lab_samples(40)]
+    fractions = (0.75, 0.125, 0.125)
+    cfg = tiny_config(epochs=12, batch_size=2, learning_rate=3e-3, split_train=fractions[0],
+                      split_validation=fractions[1], split_test=fractions[2])
+    t0 = time.perf_counter()
+    r = train(cfg, samples, "rule", tmp_path / "run", quiet=True)
+    seconds = time.perf_counter() - t0
+    model, state = load_checkpoint(r.checkpoint)
+    test = [samples[i] for i in split_indices(len(samples), fractions, 0).test]
+    table = pair_table(embed_all(model, prepare(test, normalisation_of(state))), test, cfg.train.tau)
+    auc = roc_auc(table.labels, table.probabilities)
+    print(f"AUC {auc:.4f} after {seconds:.1f} s")
+    assert auc > 0.95
+    assert seconds < 60
