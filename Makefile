@@ -5,7 +5,8 @@
 PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
-EXTRAS ?= runtime,sim,dev
+# learn: torch and onnx, for the CE model tests (parity, training, export)
+EXTRAS ?= runtime,sim,dev,learn
 OUT ?= out/demo
 
 .PHONY: venv demo test test-all lint figures clean

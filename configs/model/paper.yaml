@@ -2,7 +2,7 @@
 name: paper
 model:
   embedding_size: 44          # d
-  hidden: 64                  # width of the MLP heads and of every Bi-GRU direction
+  hidden: 32                  # width of the MLP heads and Bi-GRUs (64 ranked 4x slower at m = 450: bench/ranking.py)
   set_features: 128           # pooled Bi-GRU output per set (object vertices, grasp configurations)
   map_features: 128           # map encoder output
   map_encoder: small_cnn      # small_cnn (trained from scratch) or resnet18 (torchvision layer names)

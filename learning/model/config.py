@@ -14,7 +14,7 @@ OPTIMIZERS = ("adamw",)
 @dataclass(frozen=True)
 class ModelConfig:
     embedding_size: int = 44
-    hidden: int = 64
+    hidden: int = 32
     set_features: int = 128
     map_features: int = 128
     map_encoder: str = "small_cnn"

@@ -1,0 +1,151 @@
+"""Ranking latency and memory of the onboard ranker (onnxruntime) against torch eager, same inputs, same run.
+
+For m = 50, 150, 450, 1000 candidates on the default task's map and object (candidates placed around its grasp
+points; collisions are not filtered, this times the model): the full rank call (features, inference, affinity,
+top-k) with onnxruntime, inference alone with the affinity product in numpy or inside the graph, and torch eager
+on the same inputs. One thread each. Then the resident memory of a process that loaded the ONNX model and ranked,
+against one that imported torch and loaded the checkpoint.
+
+    .venv/bin/python bench/ranking.py --model models/ce_synthetic.onnx --checkpoint models/ce_synthetic.pt
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+SIZES = (50, 150, 450, 1000)
+
+
+def candidates_for(situation, m: int) -> np.ndarray:
+    """(m, 4) configurations: bases on the candidate circle around each grasp point, angles spread evenly."""
+    p = situation.p_world_grasp_points
+    r = situation.robots.arm.sample_radius
+    per = -(-m // len(p))
+    rows = []
+    for k in range(per):
+        for g in p:
+            a = 2 * np.pi * (k + 0.5 * (hash(tuple(g)) % 2)) / per
+            rows.append([g[0] + r * np.cos(a), g[1] + r * np.sin(a), g[0], g[1]])
+    return np.array(rows[:m])
+
+
+def median_ms(fn, repeats: int) -> float:
+    fn()
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return 1e3 * statistics.median(times)
+
+
+RSS_ONNX = """
+import sys
+from runtime.config.tasks import load_task
+from runtime.ranking.onnx_ranker import OnnxGraspRanker
+r = OnnxGraspRanker(sys.argv[1]).rank(load_task('configs/tasks/default.yaml').situation, 5)
+print('torch' in sys.modules, open('/proc/self/status').read().split('VmHWM:')[1].split()[0])
+"""
+RSS_TORCH = """
+import sys
+import torch
+torch.set_num_threads(1)
+from learning.train.trainer import load_checkpoint, normalisation_of
+from export.onnx_export import EmbeddingGraph
+from runtime.config.tasks import load_task
+from runtime.ranking.features import build_inputs
+from runtime.ranking.sample import sample_from_situation
+model, state = load_checkpoint(sys.argv[1])
+x = build_inputs(sample_from_situation(load_task('configs/tasks/default.yaml').situation), normalisation_of(state))
+with torch.no_grad():
+    EmbeddingGraph(model)(*(torch.from_numpy(a) for a in x[:3]))
+print('torch' in sys.modules, open('/proc/self/status').read().split('VmHWM:')[1].split()[0])
+"""
+
+
+def peak_rss_mb(code: str, arg: str) -> float:
+    """VmHWM of a fresh process (ru_maxrss would count the forked parent's pages)."""
+    out = subprocess.run([sys.executable, "-c", code, arg], capture_output=True, text=True, cwd=ROOT, check=True)
+    return int(out.stdout.split()[-1]) / 1024
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--model", default=str(ROOT / "models/ce_synthetic.onnx"))
+    parser.add_argument("--checkpoint", default=str(ROOT / "models/ce_synthetic.pt"))
+    parser.add_argument("--repeats", type=int, default=15)
+    args = parser.parse_args()
+
+    import onnxruntime as ort
+    import torch
+
+    from export.onnx_export import EmbeddingGraph, export_checkpoint
+    from learning.train.trainer import load_checkpoint
+    from runtime.config.tasks import load_task
+    from runtime.ranking.affinity import affinity_matrix, top_pairs
+    from runtime.ranking.features import same_grasp_mask
+    from runtime.ranking.onnx_ranker import OnnxGraspRanker
+    from runtime.ranking.sample import SituationSample, sample_from_situation
+
+    torch.set_num_threads(1)
+    situation = load_task(ROOT / "configs/tasks/default.yaml").situation
+    base = sample_from_situation(situation)
+    ranker = OnnxGraspRanker(args.model, threads=1)
+    model, _ = load_checkpoint(args.checkpoint)
+    graph = EmbeddingGraph(model).eval()
+    with tempfile.TemporaryDirectory() as tmp:
+        in_graph = export_checkpoint(args.checkpoint, Path(tmp) / "a.onnx", affinity_in_graph=True).path
+        opts = ort.SessionOptions()
+        opts.intra_op_num_threads = 1
+        sess_a = ort.InferenceSession(str(in_graph), opts, providers=["CPUExecutionProvider"])
+
+    print(f"ranking latency, median of {args.repeats} [ms], one thread (onnxruntime {ort.__version__}, torch"
+          f" {torch.__version__})")
+    print(f"{'m':>5} {'rank() ort':>11} {'ort+numpy A':>12} {'ort A in graph':>15} {'torch eager':>12}"
+          f" {'torch/ort':>10}")
+    for m in SIZES:
+        s = SituationSample(base.raster, base.p_world_vertices, candidates_for(situation, m), base.p_world_goal)
+        x = ranker.inputs(s)
+        feeds = {"map": x.map, "vertices": x.vertices, "candidates": x.candidates}
+        same = same_grasp_mask(s.configs[x.order])
+        t_rank = median_ms(lambda s=s: ranker.rank(s, 5), args.repeats)
+
+        def ort_numpy(feeds=feeds, same=same):
+            E_c, E_x = ranker.session.run(["center", "context"], feeds)
+            return top_pairs(affinity_matrix(E_c, E_x), 5, same)
+
+        def ort_graph(feeds=feeds, same=same):
+            return top_pairs(sess_a.run(["affinity"], feeds)[0], 5, same)
+
+        tensors = tuple(torch.from_numpy(a) for a in x[:3])
+
+        def torch_eager(tensors=tensors, same=same):
+            with torch.no_grad():
+                E_c, E_x = graph(*tensors)
+            return top_pairs(affinity_matrix(E_c.numpy(), E_x.numpy()), 5, same)
+
+        t_np = median_ms(ort_numpy, args.repeats)
+        t_gr = median_ms(ort_graph, args.repeats)
+        t_torch = median_ms(torch_eager, args.repeats)
+        print(f"{m:>5} {t_rank:>11.2f} {t_np:>12.2f} {t_gr:>15.2f} {t_torch:>12.2f} {t_torch / t_np:>9.2f}x")
+
+    rss_onnx = peak_rss_mb(RSS_ONNX, args.model)
+    rss_torch = peak_rss_mb(RSS_TORCH, args.checkpoint)
+    print(f"peak RSS: runtime + ONNX model, ranked the default task: {rss_onnx:.0f} MB; torch + checkpoint, same"
+          f" inputs: {rss_torch:.0f} MB ({rss_torch / rss_onnx:.2f}x)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,174 @@
+"""The onboard ranker: torch-free, agrees with torch, clear errors for wrong models and inputs."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import onnx
+import pytest
+
+from runtime.errors import ModelError
+from runtime.ranking.onnx_ranker import OnnxGraspRanker
+from runtime.ranking.sample import SituationSample
+from tests.model_helpers import ROOT, lab_samples, tiny_model
+
+
+def test_runtime_imports_and_ranks_without_torch(tmp_path):
+    _, model = tiny_model()
+    script = textwrap.dedent(f"""
+        import importlib, importlib.abc, pkgutil, sys
+
+        class NoTorch(importlib.abc.MetaPathFinder):
+            def find_spec(self, name, path=None, target=None):
+                if name == "torch" or name.startswith("torch."):
+                    raise ImportError("torch is not allowed on the robots")
+
+        sys.meta_path.insert(0, NoTorch())
+        import runtime
+        names = [m.name for m in pkgutil.walk_packages(runtime.__path__, "runtime.")]
+        for name in names:
+            importlib.import_module(name)
+        from runtime.config.tasks import load_task
+        from runtime.ranking.onnx_ranker import OnnxGraspRanker
+        situation = load_task({str(ROOT / "configs/tasks/default.yaml")!r}).situation
+        r = OnnxGraspRanker({str(model)!r}).rank(situation, 5)
+        assert "torch" not in sys.modules
+        print(len(names), "modules;", r.pairs.tolist())
+    """)
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert "runtime.ranking.onnx_ranker" in script and "modules;" in out.stdout
+    assert len(json.loads(out.stdout.split(";")[1].strip())) == 5
+
+
+def test_ranker_agrees_with_torch_model():
+    import torch
+
+    from learning.evaluate.inference import embed_all
+    from learning.train.batching import prepare
+    from learning.train.trainer import load_checkpoint, normalisation_of
+    from runtime.ranking.affinity import affinity_matrix, top_pairs
+    from runtime.ranking.features import same_grasp_mask
+
+    ckpt, path = tiny_model()
+    model, state = load_checkpoint(ckpt)
+    ranker = OnnxGraspRanker(path)
+    s = lab_samples(10)[4]
+    r = ranker.rank(s, 10, with_affinity=True)
+    with torch.no_grad():
+        (E_c, E_x), = embed_all(model, prepare([s], normalisation_of(state)))
+    A = affinity_matrix(E_c, E_x)
+    np.testing.assert_allclose(r.affinity, A, atol=1e-5)
+    pairs, _ = top_pairs(A, 10, same_grasp_mask(s.configs))
+    np.testing.assert_array_equal(r.pairs, pairs)
+    assert np.all(np.diff(r.scores) <= 0) and np.all(r.pairs[:, 0] < r.pairs[:, 1])
+    G = s.configs
+    assert np.all(np.linalg.norm(G[r.pairs[:, 0], 2:] - G[r.pairs[:, 1], 2:], axis=1) > 0)  # never one grasp point
+    t = ranker.rank_tuples(s, 3, 4)
+    assert t.tuples.shape == (4, 3) and t.complete
+
+
+def _rewrite(src, dst, edit):
+    proto = onnx.load(str(src))
+    edit(proto)
+    onnx.save(proto, str(dst))
+    return dst
+
+
+def test_model_with_wrong_metadata_or_inputs(tmp_path):
+    _, path = tiny_model()
+
+    def drop_tau(p):
+        keep = [(e.key, e.value) for e in p.metadata_props if e.key != "tau"]
+        del p.metadata_props[:]
+        for k, v in keep:
+            e = p.metadata_props.add()
+            e.key, e.value = k, v
+
+    with pytest.raises(ModelError, match="metadata lacks tau"):
+        OnnxGraspRanker(_rewrite(path, tmp_path / "a.onnx", drop_tau))
+
+    def other_format(p):
+        for e in p.metadata_props:
+            if e.key == "format":
+                e.value = "someone-else/2"
+
+    with pytest.raises(ModelError, match=r"format 'someone-else/2' is not supported \(supported: cograsp-ce-onnx/1\)"):
+        OnnxGraspRanker(_rewrite(path, tmp_path / "b.onnx", other_format))
+
+    def rename_input(p):
+        old = p.graph.input[0].name
+        p.graph.input[0].name = "image"
+        for node in p.graph.node:
+            for k, name in enumerate(node.input):
+                if name == old:
+                    node.input[k] = "image"
+
+    with pytest.raises(ModelError, match=r"model inputs \['image', 'vertices', 'candidates'\] do not match"):
+        OnnxGraspRanker(_rewrite(path, tmp_path / "c.onnx", rename_input))
+    with pytest.raises(ModelError, match="model file not found"):
+        OnnxGraspRanker(tmp_path / "missing.onnx")
+
+
+def test_bad_inputs_have_clear_errors():
+    from runtime.geometry.raster import OccupancyRaster
+
+    _, path = tiny_model()
+    ranker = OnnxGraspRanker(path)
+    s = lab_samples(10)[0]
+    one = SituationSample(s.raster, s.p_world_vertices, s.configs[:1], s.p_world_goal)
+    with pytest.raises(ModelError, match="need at least 2 grasp candidates to rank pairs, got m = 1"):
+        ranker.rank(one)
+    bad = s.configs.copy()
+    bad[3, 1] = np.nan
+    with pytest.raises(ModelError, match=r"candidate configurations hold 1 NaN or infinite values \(first at index"
+                                         r" \(3, 1\)\)"):
+        ranker.rank(SituationSample(s.raster, s.p_world_vertices, bad, s.p_world_goal))
+    big = OccupancyRaster(np.zeros((80, 300), bool), np.zeros(2), 0.05)  # 15 m x 4 m
+    with pytest.raises(ModelError, match=r"map of 15.00 x 4.00 m does not fit the model's canvas of 12.80 x 6.40 m"):
+        ranker.rank(SituationSample(big, s.p_world_vertices, s.configs, s.p_world_goal))
+    x = ranker.inputs(s)
+    with pytest.raises(ModelError, match="map input is 32 x 64 cells, the model takes 64 x 128"):
+        ranker.run(x._replace(map=x.map[:, :, :32, :64]))
+
+
+def test_map_canvas_marks_beyond_the_map_occupied():
+    from runtime.geometry.raster import OccupancyRaster
+    from runtime.ranking.features import map_canvas
+
+    occ = np.zeros((20, 40), bool)  # 2 m x 4 m at 0.1 m
+    occ[:, :10] = True
+    c = map_canvas(OccupancyRaster(occ, np.array([3.0, 1.0]), 0.1))
+    assert c.shape == (64, 128)
+    assert np.all(c[:20, :10] == 1) and np.all(c[:20, 10:40] == 0) and np.all(c[20:] == 1) and np.all(c[:, 40:] == 1)
+
+
+def test_rank_cli_prints_pairs_and_draws(tmp_path, capsys):
+    from runtime.cli.main import main
+
+    _, path = tiny_model()
+    png = tmp_path / "rank.png"
+    assert main(["rank", str(ROOT / "configs/tasks/default.yaml"), "--model", str(path), "-k", "3",
+                 "--out", str(png)]) == 0
+    out = capsys.readouterr().out
+    assert "top 3 pairs" in out and "P(feasible)" in out
+    assert png.stat().st_size > 10_000
+    assert main(["rank", str(ROOT / "configs/tasks/default.yaml"), "--model", str(path), "--robots", "3",
+                 "-k", "2"]) == 0
+    assert "3-robot tuples" in capsys.readouterr().out
+    assert main(["rank", str(ROOT / "configs/tasks/default.yaml"), "--model", str(tmp_path / "no.onnx")]) == 2
+
+
+def test_shipped_model_ranks_the_default_task():
+    model = ROOT / "models" / "ce_synthetic.onnx"
+    assert model.is_file(), "the shipped model is part of the repository"
+    ranker = OnnxGraspRanker(model)
+    assert "synthetic" in ranker.info.labels  # labelled as what it is until planner labels exist
+    from runtime.config.tasks import load_task
+
+    r = ranker.rank(load_task(ROOT / "configs/tasks/default.yaml").situation, 5)
+    assert r.pairs.shape == (5, 2) and np.all(np.diff(r.scores) <= 0)
