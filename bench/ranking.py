@@ -2,9 +2,9 @@
 
 For m = 50, 150, 450, 1000 candidates on the default task's map and object (candidates placed around its grasp
 points; collisions are not filtered, this times the model): the full rank call (features, inference, affinity,
-top-k) with onnxruntime, inference alone with the affinity product in numpy or inside the graph, and torch eager
-on the same inputs. One thread each. Then the resident memory of a process that loaded the ONNX model and ranked,
-against one that imported torch and loaded the checkpoint.
+top-k) with onnxruntime; inference and top-k with the affinity product in numpy or inside the graph; and torch
+eager on the same inputs (product in torch, same top-k). One thread each. Then the peak resident memory of a
+process that loaded the ONNX model and ranked, against one that imported torch and loaded the checkpoint.
 
     .venv/bin/python bench/ranking.py --model models/ce_synthetic.onnx --checkpoint models/ce_synthetic.pt
 """
@@ -105,15 +105,17 @@ def main() -> int:
     model, _ = load_checkpoint(args.checkpoint)
     graph = EmbeddingGraph(model).eval()
     with tempfile.TemporaryDirectory() as tmp:
+        no_a = export_checkpoint(args.checkpoint, Path(tmp) / "e.onnx", affinity_in_graph=False).path
         in_graph = export_checkpoint(args.checkpoint, Path(tmp) / "a.onnx", affinity_in_graph=True).path
         opts = ort.SessionOptions()
         opts.intra_op_num_threads = 1
+        sess_e = ort.InferenceSession(str(no_a), opts, providers=["CPUExecutionProvider"])
         sess_a = ort.InferenceSession(str(in_graph), opts, providers=["CPUExecutionProvider"])
 
     print(f"ranking latency, median of {args.repeats} [ms], one thread (onnxruntime {ort.__version__}, torch"
           f" {torch.__version__})")
     print(f"{'m':>5} {'rank() ort':>11} {'ort+numpy A':>12} {'ort A in graph':>15} {'torch eager':>12}"
-          f" {'torch/ort':>10}")
+          f" {'torch / ort A in graph':>23}")
     for m in SIZES:
         s = SituationSample(base.raster, base.p_world_vertices, candidates_for(situation, m), base.p_world_goal)
         x = ranker.inputs(s)
@@ -122,7 +124,7 @@ def main() -> int:
         t_rank = median_ms(lambda s=s: ranker.rank(s, 5), args.repeats)
 
         def ort_numpy(feeds=feeds, same=same):
-            E_c, E_x = ranker.session.run(["center", "context"], feeds)
+            E_c, E_x = sess_e.run(["center", "context"], feeds)
             return top_pairs(affinity_matrix(E_c, E_x), 5, same)
 
         def ort_graph(feeds=feeds, same=same):
@@ -133,12 +135,13 @@ def main() -> int:
         def torch_eager(tensors=tensors, same=same):
             with torch.no_grad():
                 E_c, E_x = graph(*tensors)
-            return top_pairs(affinity_matrix(E_c.numpy(), E_x.numpy()), 5, same)
+                A = E_c @ E_x.T
+            return top_pairs(A.numpy(), 5, same)
 
         t_np = median_ms(ort_numpy, args.repeats)
         t_gr = median_ms(ort_graph, args.repeats)
         t_torch = median_ms(torch_eager, args.repeats)
-        print(f"{m:>5} {t_rank:>11.2f} {t_np:>12.2f} {t_gr:>15.2f} {t_torch:>12.2f} {t_torch / t_np:>9.2f}x")
+        print(f"{m:>5} {t_rank:>11.2f} {t_np:>12.2f} {t_gr:>15.2f} {t_torch:>12.2f} {t_torch / t_gr:>22.2f}x")
 
     rss_onnx = peak_rss_mb(RSS_ONNX, args.model)
     rss_torch = peak_rss_mb(RSS_TORCH, args.checkpoint)

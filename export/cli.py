@@ -17,7 +17,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("checkpoint", help="runs/NAME/checkpoint.pt")
     p.add_argument("--out", required=True, help="models/NAME.onnx")
     p.add_argument("--check", nargs="*", default=None, help="TASK.yaml or DATASET.yaml files for the real checks")
-    p.add_argument("--affinity-in-graph", action="store_true", help="also output the m x m affinity matrix")
+    p.add_argument("--affinity-in-numpy", action="store_true",
+                   help="leave the m x m affinity product to the ranker's numpy (default: computed in the graph)")
     p.set_defaults(func=run)
 
 
@@ -45,7 +46,8 @@ def run(args: argparse.Namespace) -> int:
     from export.onnx_export import export_checkpoint
 
     checks = args.check if args.check is not None else ["configs/tasks/default.yaml", "configs/datasets/training.yaml"]
-    r = export_checkpoint(args.checkpoint, args.out, real_situations(checks), affinity_in_graph=args.affinity_in_graph)
+    r = export_checkpoint(args.checkpoint, args.out, real_situations(checks),
+                          affinity_in_graph=not args.affinity_in_numpy)
     print(f"wrote {r.path} ({r.bytes / 1e6:.2f} MB); {r.checks} parity checks, max |A_onnx - A_torch| ="
           f" {r.max_abs_diff:.2e}")
     return 0

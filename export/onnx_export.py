@@ -2,7 +2,9 @@
 
 Graph inputs (batch of one, from :func:`runtime.ranking.features.build_inputs`): ``map`` (1, 1, H, W), ``vertices``
 (1, n, 6), ``candidates`` (1, m, 10) in canonical order. Outputs: ``center`` (m, d) and ``context`` (m, d) unit
-embeddings; with ``affinity_in_graph`` also ``affinity`` (m, m). The metadata carries everything the ranker needs.
+embeddings; with ``affinity_in_graph`` (the default: it ranked faster than the product in numpy, whose
+multithreaded BLAS call was slow on a loaded machine, bench/ranking.py) also ``affinity`` (m, m). The metadata
+carries everything the ranker needs.
 
 The export checks itself before it writes: onnxruntime against torch on random inputs and real situations, max
 abs difference <= ``TOLERANCE`` on the affinities and the same top-k pairs in the same order, else ExportError.
@@ -115,10 +117,11 @@ def metadata_of(state: dict, checkpoint_sha: str, affinity_in_graph: bool) -> di
 def compare(session, graph: EmbeddingGraph, inputs, same_grasp: np.ndarray | None = None) -> float:
     """Max abs affinity difference between onnxruntime and torch; raises ExportError on a top-k order change."""
     feeds = dict(zip(INPUT_NAMES, inputs))
-    E_c, E_x = session.run(["center", "context"], feeds)
+    outs = session.run(None, feeds)
+    E_c, E_x = outs[0], outs[1]
     with torch.no_grad():
         T_c, T_x = graph(*(torch.from_numpy(a) for a in inputs))[:2]
-    A_onnx = affinity_matrix(E_c, E_x)
+    A_onnx = outs[2] if len(outs) > 2 else affinity_matrix(E_c, E_x)
     A_torch = affinity_matrix(T_c.numpy(), T_x.numpy())
     diff = float(np.max(np.abs(A_onnx - A_torch)))
     p_onnx, _ = top_pairs(A_onnx, TOPK, same_grasp)
@@ -135,7 +138,7 @@ def random_inputs(rng: np.random.Generator, H: int, W: int, n: int, m: int):
             rng.standard_normal((1, m, len(CANDIDATE_FEATURES))).astype(np.float32))
 
 
-def export_checkpoint(checkpoint: str | Path, out: str | Path, samples=(), *, affinity_in_graph: bool = False,
+def export_checkpoint(checkpoint: str | Path, out: str | Path, samples=(), *, affinity_in_graph: bool = True,
                       seed: int = 0) -> ExportResult:
     """Export, verify on random inputs (m = 2 ... 400) and on ``samples`` (SituationSample), then write ``out``."""
     import onnxruntime as ort

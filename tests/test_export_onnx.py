@@ -61,10 +61,17 @@ def test_affinity_in_graph_equals_numpy_product(tmp_path):
     import onnxruntime as ort
 
     from export.onnx_export import export_checkpoint, random_inputs
+    from runtime.ranking.onnx_ranker import OnnxGraspRanker
 
-    ckpt, _ = tiny_model()
-    r = export_checkpoint(ckpt, tmp_path / "a.onnx", affinity_in_graph=True)
-    sess = ort.InferenceSession(str(r.path), providers=["CPUExecutionProvider"])
+    ckpt, in_graph = tiny_model()  # the default export computes the affinity in the graph
+    sess = ort.InferenceSession(str(in_graph), providers=["CPUExecutionProvider"])
+    assert [o.name for o in sess.get_outputs()] == ["center", "context", "affinity"]
     x = random_inputs(np.random.default_rng(0), 64, 128, 5, 33)
     E_c, E_x, A = sess.run(None, dict(zip(("map", "vertices", "candidates"), x)))
     np.testing.assert_allclose(A, E_c @ E_x.T, atol=1e-6)
+    numpy_variant = export_checkpoint(ckpt, tmp_path / "e.onnx", affinity_in_graph=False).path
+    s = lab_samples(10)[2]
+    a = OnnxGraspRanker(in_graph).rank(s, 8, with_affinity=True)
+    b = OnnxGraspRanker(numpy_variant).rank(s, 8, with_affinity=True)
+    np.testing.assert_array_equal(a.pairs, b.pairs)
+    np.testing.assert_allclose(a.affinity, b.affinity, atol=1e-6)

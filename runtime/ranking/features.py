@@ -27,7 +27,7 @@ CANVAS_RESOLUTION = 0.10  # [m] per canvas cell: 6.4 m x 12.8 m
 SUPERSAMPLE = 2  # raster look-ups per canvas cell and axis
 VERTEX_FEATURES = ("x", "y", "x_rel", "y_rel", "goal_x_rel", "goal_y_rel")
 CANDIDATE_FEATURES = ("x_r", "y_r", "x_g", "y_g", "arm_x", "arm_y", "x_r_rel", "y_r_rel", "x_g_rel", "y_g_rel")
-SAME_GRASP_TOLERANCE = 1e-6  # [m] two candidates closer than this on their grasp point share it
+SAME_GRASP_TOLERANCE = 1e-6  # [m] grasp points equal after rounding to this are one grasp point
 
 
 class Normalisation(NamedTuple):
@@ -163,8 +163,10 @@ def fit_normalisation(samples) -> Normalisation:
 
 def same_grasp_mask(configs: np.ndarray) -> np.ndarray:
     """(m, m) bool: candidates i, j grip the same grasp point (two grippers cannot share one); diagonal True."""
-    g = np.asarray(configs, dtype=float)[:, 2:]
-    return np.linalg.norm(g[:, None, :] - g[None, :, :], axis=-1) < SAME_GRASP_TOLERANCE
+    g = np.round(np.asarray(configs, dtype=float)[:, 2:] / SAME_GRASP_TOLERANCE)
+    _, ids = np.unique(g, axis=0, return_inverse=True)
+    ids = ids.reshape(-1)
+    return ids[:, None] == ids[None, :]
 
 
 def canvas_extent(shape: tuple[int, int] = CANVAS_SHAPE, resolution: float = CANVAS_RESOLUTION) -> tuple[float, float]:

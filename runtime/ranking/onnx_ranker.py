@@ -49,10 +49,11 @@ class ModelInfo(NamedTuple):
 
 
 class Embeddings(NamedTuple):
-    """E_center, E_context (m, d) in the caller's candidate order."""
+    """E_center, E_context (m, d) in the caller's candidate order; affinity (m, m) when the graph computes it."""
 
     center: np.ndarray
     context: np.ndarray
+    affinity: np.ndarray | None = None
 
 
 def _check_metadata(path: Path, meta: dict) -> ModelInfo:
@@ -99,6 +100,8 @@ class OnnxGraspRanker:
         if outs[:2] != OUTPUT_NAMES:
             raise ModelError(f"{self.path}: model outputs {list(outs)} do not start with {list(OUTPUT_NAMES)}")
         self.info = _check_metadata(self.path, dict(self.session.get_modelmeta().custom_metadata_map))
+        # the m x m product inside the graph ranked faster than numpy's (bench/ranking.py): use it when present
+        self._outputs = list(outs[:3]) if "affinity" in outs else list(OUTPUT_NAMES)
         self._canvas: dict[int, np.ndarray] = {}
 
     # -- inputs ----------------------------------------------------------------------------------------------------
@@ -116,11 +119,11 @@ class OnnxGraspRanker:
         for name, a in (("map", x.map), ("vertices", x.vertices), ("candidates", x.candidates)):
             if not np.all(np.isfinite(a)):
                 raise ModelError(f"{name} input holds NaN or infinite values")
-        E_c, E_x = self.session.run(list(OUTPUT_NAMES), {"map": x.map, "vertices": x.vertices,
-                                                         "candidates": x.candidates})
+        out = self.session.run(self._outputs, {"map": x.map, "vertices": x.vertices, "candidates": x.candidates})
         inv = np.empty(len(x.order), dtype=int)
         inv[x.order] = np.arange(len(x.order))
-        return Embeddings(E_c[inv], E_x[inv])
+        A = out[2][np.ix_(inv, inv)] if len(out) > 2 else None
+        return Embeddings(out[0][inv], out[1][inv], A)
 
     def embed(self, what) -> Embeddings:
         """Embeddings of a Situation or a SituationSample."""
@@ -131,7 +134,7 @@ class OnnxGraspRanker:
         """The k best unordered pairs of a Situation (its App. A candidates) or a SituationSample."""
         sample = self._sample(what)
         E = self.run(self.inputs(sample))
-        A = affinity_matrix(E.center, E.context)
+        A = E.affinity if E.affinity is not None else affinity_matrix(E.center, E.context)
         pairs, scores = top_pairs(A, k, same_grasp_mask(sample.configs))
         prob = 1.0 / (1.0 + np.exp(-scores / self.info.tau))
         return RankedPairs(pairs, scores, prob, A if with_affinity else None)
