@@ -1,0 +1,166 @@
+"""Audit a generated dataset's labels on seeded random samples; writes ``FOLDER/audit.json`` for the card.
+
+- Feasible labels: the stored trajectory is re-checked with the planner's dense re-check at twice its samples
+  (100 per segment) and replayed in the twin in full (not stopping at the first report); both must be clean.
+- Infeasible labels: the pair is planned again by a fresh planner with every time budget multiplied by
+  ``factor``, and a trajectory it finds is replayed; a clean one makes the label a false negative. Reasons that
+  are proofs (start checks, ``no_corridor``) can only come back the same; the rate is reported over all sampled
+  infeasible labels and over the non-proof reasons alone. The planner's per-pair caps on the number of regions
+  grown (constants of ``runtime.planning.planner``) stay as they are.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+import time
+from collections import defaultdict
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+
+from learning.data.generate import GENERATION_NAME
+from learning.data.label import label_pair, quiet_drake, replay_quietly
+from learning.data.shard import Shard, ShardError, read_shard, shard_paths
+from learning.data.spec import SpecError, spec_from_json
+from runtime.config.datasets import load_dataset
+from runtime.config.reader import atomic_write_bytes
+from runtime.grasping.candidates import sample_grasp_candidates
+from runtime.planning.formation import pair_formation
+from runtime.planning.planner import CooperativePlanner
+from runtime.planning.recheck import recheck
+from runtime.scene.situation import Situation
+from sim_twin.replay import grasp_indices_of
+
+AUDIT_NAME = "audit.json"
+PROOF_REASONS = ("same_grasp_point", "bases_overlap", "bases_too_close", "goal_yaw_outside_window", "no_corridor")
+RECHECK_SAMPLES = 100
+
+
+class AuditResult(NamedTuple):
+    feasible: list[dict]
+    infeasible: list[dict]
+    seconds: float
+    path: Path
+
+    @property
+    def feasible_failed(self) -> int:
+        return sum(not r["clean"] for r in self.feasible)
+
+    @property
+    def false_negatives(self) -> int:
+        return sum(r["false_negative"] for r in self.infeasible)
+
+    def summary(self) -> str:
+        nf, ni = len(self.feasible), len(self.infeasible)
+        non_proof = [r for r in self.infeasible if r["reason"] not in PROOF_REASONS]
+        fn_np = sum(r["false_negative"] for r in non_proof)
+        return (f"audit: {nf - self.feasible_failed}/{nf} feasible labels re-check and replay clean;"
+                f" {self.false_negatives}/{ni} infeasible labels were false negatives"
+                f" ({fn_np}/{len(non_proof)} among non-proof reasons); {self.seconds:.0f} s -> {self.path}")
+
+
+def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """95 % Wilson interval of a proportion k / n."""
+    if n == 0:
+        return (0.0, 1.0)
+    p = k / n
+    d = 1 + z * z / n
+    c = (p + z * z / (2 * n)) / d
+    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
+    return (max(0.0, c - h), min(1.0, c + h))
+
+
+def situation_of(folder: Path, shard: Shard) -> Situation:
+    """Rebuild a shard's situation from the dataset config named in ``generation.json``; its content hash must
+    match the shard's."""
+    doc = json.loads((folder / GENERATION_NAME).read_text())
+    spec = spec_from_json(doc["spec"])
+    k = int(shard.meta["index"])
+    situation = next(itertools.islice(load_dataset(spec.dataset).situations(), k, None))
+    if situation.content_hash() != shard.meta["situation_hash"]:
+        raise SpecError(f"{shard.path.name}: situation {k} of {spec.dataset} is not the one labelled (hash"
+                        f" {situation.content_hash()} vs {shard.meta['situation_hash']}): the config changed")
+    return situation
+
+
+def _sample(shards: list[Shard], feasible: bool, n: int, rng) -> list[tuple[int, int]]:
+    """(shard number, labelled pair number) of n seeded labels with the given verdict."""
+    pool = [(s, k) for s, sh in enumerate(shards) for k in np.flatnonzero((sh.arrays["label"] == 1) == feasible)]
+    if len(pool) > n:
+        pool = [pool[p] for p in sorted(rng.choice(len(pool), n, replace=False))]
+    return [(int(s), int(k)) for s, k in pool]
+
+
+def audit(folder: str | Path, *, n_feasible: int = 20, n_infeasible: int = 20, factor: float = 4.0,
+          seed: int = 0) -> AuditResult:
+    folder = Path(folder)
+    quiet_drake()
+    t0 = time.perf_counter()
+    shards = []
+    for path in shard_paths(folder):
+        try:
+            shards.append(read_shard(path))
+        except ShardError:
+            continue  # the card reports bad shards; the audit samples the intact ones
+    if not shards:
+        raise SpecError(f"{folder}: no intact shards to audit")
+    rng = np.random.default_rng([seed, 3])
+    situations: dict[int, Situation] = {}
+
+    def sit(s: int) -> Situation:
+        if s not in situations:
+            situations[s] = situation_of(folder, shards[s])
+        return situations[s]
+
+    feasible_rows = []
+    for s, k in _sample(shards, True, n_feasible, rng):
+        sh = shards[s]
+        i, j = (int(v) for v in sh.arrays["pairs"][k])
+        situation = sit(s)
+        candidates = sample_grasp_candidates(situation)
+        same_candidates = bool(np.array_equal(candidates.configs, sh.arrays["candidates"]))
+        chain = sh.chain(k)
+        formation = pair_formation(situation, candidates, i, j)
+        check = recheck(situation, formation, chain, RECHECK_SAMPLES)
+        report = replay_quietly(situation, chain, grasp_indices_of(situation, formation.p_object_grasp))
+        feasible_rows.append({
+            "shard": sh.path.name, "pair": [i, j], "candidates_match": same_candidates, "recheck_ok": check.ok,
+            "recheck_first": check.first.kind if check.first else None, "replay_clean": report.clean,
+            "replay_first": report.first.describe().strip() if report.first else None,
+            "clean": same_candidates and check.ok and report.clean})
+
+    infeasible_rows = []
+    by_shard: dict[int, list[int]] = defaultdict(list)
+    for s, k in _sample(shards, False, n_infeasible, rng):
+        by_shard[s].append(k)
+    for s, ks in sorted(by_shard.items()):
+        sh = shards[s]
+        situation = sit(s)
+        st = sh.meta["settings"]
+        base = spec_from_json({"dataset": "", **st}).planner_options()
+        options = base._replace(pair_time_limit=factor * st["pair_time_limit"],
+                                regions_time_limit=factor * st["regions_time_limit"],
+                                nlp=base.nlp._replace(time_limit=factor * st["nlp_time_limit"]))
+        planner = CooperativePlanner(situation, options=options)
+        reasons = sh.reasons()
+        for k in ks:
+            i, j = (int(v) for v in sh.arrays["pairs"][k])
+            t = time.perf_counter()
+            lab = label_pair(planner, i, j)
+            infeasible_rows.append({"shard": sh.path.name, "pair": [i, j], "reason": reasons[k],
+                                    "replanned": lab.reason or "feasible", "false_negative": lab.feasible,
+                                    "seconds": time.perf_counter() - t})
+
+    seconds = time.perf_counter() - t0
+    non_proof = [r for r in infeasible_rows if r["reason"] not in PROOF_REASONS]
+    fn_all = sum(r["false_negative"] for r in infeasible_rows)
+    fn_np = sum(r["false_negative"] for r in non_proof)
+    doc = {"seed": seed, "factor": factor, "recheck_samples": RECHECK_SAMPLES, "seconds": seconds,
+           "feasible": feasible_rows, "infeasible": infeasible_rows,
+           "false_negative_rate": {"all": [fn_all, len(infeasible_rows), *wilson(fn_all, len(infeasible_rows))],
+                                   "non_proof": [fn_np, len(non_proof), *wilson(fn_np, len(non_proof))]}}
+    path = atomic_write_bytes(folder / AUDIT_NAME, (json.dumps(doc, indent=1) + "\n").encode())
+    return AuditResult(feasible_rows, infeasible_rows, seconds, path)

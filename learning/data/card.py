@@ -1,0 +1,267 @@
+"""The dataset card: what was generated, what was sampled, how the labels came out, what it cost, what the audit
+found. Markdown plus plots (matplotlib, Agg) in a folder beside it. Every shard is verified when read; one that
+does not read intact is listed by name and never counted.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import statistics
+from collections import Counter, defaultdict
+from pathlib import Path
+
+import numpy as np
+
+from learning.data.audit import AUDIT_NAME, PROOF_REASONS
+from learning.data.generate import GENERATION_NAME
+from learning.data.index import build_index
+from learning.data.shard import Shard, ShardError, read_shard, shard_paths
+from learning.data.spec import SpecError, spec_from_json
+from runtime.config.reader import atomic_write_bytes
+
+
+def _pct(x: float) -> str:
+    return f"{100 * x:.1f} %"
+
+
+def _table(header: list[str], rows: list[list]) -> list[str]:
+    out = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    out += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
+    return out
+
+
+def _group_rows(shards: list[Shard], key) -> list[list]:
+    groups: dict[str, list[Shard]] = defaultdict(list)
+    for sh in shards:
+        groups[key(sh)].append(sh)
+    rows = []
+    for name in sorted(groups):
+        g = groups[name]
+        lab = sum(s.n_labelled for s in g)
+        fea = sum(s.n_feasible for s in g)
+        none = sum(s.n_feasible == 0 for s in g)
+        rows.append([name, len(g), lab, fea, _pct(fea / lab) if lab else "-", _pct(none / len(g))])
+    return rows
+
+
+def _plots(shards: list[Shard], img: Path) -> dict[str, Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    img.mkdir(parents=True, exist_ok=True)
+    out = {}
+    ms = [s.m for s in shards]
+    fracs = [s.n_feasible / s.n_labelled if s.n_labelled else 0.0 for s in shards]
+    fig, axes = plt.subplots(1, 2, figsize=(9, 3.2))
+    axes[0].hist(ms, bins=min(20, max(1, len(set(ms)))), color="#4878a8")
+    axes[0].set_xlabel("m (grasp configuration candidates)")
+    axes[0].set_ylabel("situations")
+    axes[1].hist(fracs, bins=20, range=(0, max(0.05, max(fracs))), color="#58a05a")
+    axes[1].set_xlabel("feasible fraction of the labelled pairs")
+    axes[1].set_ylabel("situations")
+    fig.tight_layout()
+    out["distributions"] = img / "distributions.png"
+    fig.savefig(out["distributions"], dpi=110)
+    plt.close(fig)
+
+    times: dict[str, list[float]] = defaultdict(list)
+    for s in shards:
+        total = s.arrays["timings"][:, s.meta["timing_names"].index("total")]
+        for r, t in zip(s.reasons(), total):
+            times[r or "feasible"].append(float(t))
+    names = sorted(times, key=lambda r: -len(times[r]))
+    fig, ax = plt.subplots(figsize=(9, 0.45 * len(names) + 1.2))
+    ax.boxplot([times[n] for n in names], vert=False, showfliers=True)
+    ax.set_yticks(range(1, len(names) + 1), [f"{n} ({len(times[n])})" for n in names])
+    ax.set_xscale("symlog", linthresh=0.01)
+    ax.set_xlabel("seconds per label (planner + replay), one core")
+    fig.tight_layout()
+    out["times"] = img / "label_times.png"
+    fig.savefig(out["times"], dpi=110)
+    plt.close(fig)
+    return out
+
+
+def write_card(folder: str | Path, out: str | Path | None = None, cores: int = 64) -> tuple[Path, list[ShardError]]:
+    """Write the card of the dataset in ``folder`` (to ``out``, default ``folder/card.md``); returns (path, bad
+    shards)."""
+    folder = Path(folder)
+    gen_path = folder / GENERATION_NAME
+    if not gen_path.is_file():
+        raise SpecError(f"{folder}: no {GENERATION_NAME} (not a dataset folder made by `cograsp data generate`)")
+    gen = json.loads(gen_path.read_text())
+    spec = spec_from_json(gen["spec"])
+    index = build_index(folder, spec.split, spec.seed)
+    shards, bad = [], list(index.bad)
+    for path in shard_paths(folder):
+        try:
+            shards.append(read_shard(path))
+        except ShardError:
+            pass  # already in index.bad
+    out = Path(out) if out else folder / "card.md"
+    img = out.parent / f"{out.stem}_img"
+    if not shards:
+        raise SpecError(f"{folder}: no intact shards ({len(bad)} bad)")
+    cfg = spec.config()
+    n_all_situations = len(cfg)
+    st = shards[0].meta["settings"]
+    labelled = sum(s.n_labelled for s in shards)
+    feasible = sum(s.n_feasible for s in shards)
+    pairs_total = sum(s.meta["sampling"]["pairs_total"] for s in shards)
+    no_feasible = sum(s.n_feasible == 0 for s in shards)
+    ms = [s.m for s in shards]
+    seconds = [float(s.meta["run"]["seconds"]) for s in shards]
+    core_s = sum(seconds)
+    per_label = core_s / labelled if labelled else float("nan")
+    hosts = sorted({s.meta["run"]["host"] for s in shards})
+    plots = _plots(shards, img)
+
+    sample_rule = ("all unordered pairs" if st["max_pairs"] is None else f"at most {st['max_pairs']} per situation")
+    machine = platform.processor() or platform.machine()
+    L = [f"# Dataset card: {cfg.name} ({folder.name})", ""]
+    L += ["Generated by `cograsp data generate` (learning/data/), written by `cograsp data card`. Labels: feasible"
+          " = the planner's trajectory passed its dense re-check *and* replayed clean in the PyBullet twin;"
+          " infeasible = the planner's reason, or `replay_<kind>` for the twin's first report; unlabelled ="
+          " not in the pair sample.", ""]
+    L += ["## What was generated and what was sampled", ""]
+    L += [f"- dataset config: `{Path(spec.dataset).name}` ({cfg.name}: {n_all_situations} situations =",
+          f"  {len(cfg.scenes)} scene(s) x {len(cfg.objects)} object(s) x tables x {cfg.yaws} yaws); config hash"
+          f" `{gen['config_hash']}`, planner `{shards[0].meta['planner_version']}`",
+          f"- situations in this folder: **{len(shards)} of {n_all_situations}**"
+          + (f" ({len(bad)} bad shard(s) listed below)" if bad else ""),
+          f"- pair sample: {sample_rule}"
+          f" (seed {st['seed']}; {shards[0].meta['sampling']['rule']}): **{labelled} of {pairs_total}"
+          f" unordered pairs labelled ({_pct(labelled / pairs_total)})**, the rest unlabelled",
+          f"- planner budgets (wall clock): pair {st['pair_time_limit']} s, regions {st['regions_time_limit']} s,"
+          f" NLP solve {st['nlp_time_limit']} s; regions per situation in memory (no shared cache)"]
+    runs = gen.get("runs", [])
+    for r in runs:
+        sel = r["spec"]
+        what = []
+        if sel.get("situations"):
+            what.append(f"situations {sel['situations'][0]}:{sel['situations'][1]}")
+        if sel.get("max_situations"):
+            what.append(f"a seeded subset of {sel['max_situations']} (seed {sel['seed']})")
+        L.append(f"- run {r['started']}: {r['generated']} labelled, {r['skipped']} skipped"
+                 f" ({', '.join(what) or 'every situation'}), {r['seconds']:.0f} s wall,"
+                 f" workers {r['workers'] if not r['scheduler'] else r['scheduler']}")
+    L += ["", f"Indices labelled: {_ranges([s.meta['index'] for s in shards])}.", ""]
+
+    L += ["## Labels", "",
+          f"- {labelled} labels, **{feasible} feasible ({_pct(feasible / labelled)})**",
+          f"- situations with no feasible labelled pair: **{no_feasible} of {len(shards)}"
+          f" ({_pct(no_feasible / len(shards))})** (with a pair sample this counts sampled pairs only)",
+          f"- m (candidates per situation): min {min(ms)}, median {statistics.median(ms):g}, max {max(ms)}",
+          f"- split ({index_mode(spec)}): " + ", ".join(f"{k} {v}" for k, v in _split_counts(folder).items() if v),
+          "", f"![m and feasible fraction]({plots['distributions'].relative_to(out.parent)})", ""]
+    L += ["Per object:", ""] + _table(["object", "situations", "labelled", "feasible", "feasible fraction",
+                                       "situations with none"], _group_rows(shards, lambda s: s.meta["object"]))
+    L += ["", "Per table:", ""] + _table(["scene/table", "situations", "labelled", "feasible", "feasible fraction",
+                                          "situations with none"],
+                                         _group_rows(shards, lambda s: f"{s.meta['scene']}/{s.meta['table']}"))
+    reasons: Counter[str] = Counter()
+    times: dict[str, list[float]] = defaultdict(list)
+    for s in shards:
+        total = s.arrays["timings"][:, s.meta["timing_names"].index("total")]
+        for r, t in zip(s.reasons(), total):
+            reasons[r or "feasible"] += 1
+            times[r or "feasible"].append(float(t))
+    L += ["", "Verdicts:", ""] + _table(
+        ["verdict", "labels", "fraction", "median s", "max s", "share of labelling time"],
+        [[r, c, _pct(c / labelled), f"{statistics.median(times[r]):.3f}", f"{max(times[r]):.2f}",
+          _pct(sum(times[r]) / max(1e-9, sum(sum(v) for v in times.values())))] for r, c in reasons.most_common()])
+    L += ["", f"![seconds per label by verdict]({plots['times'].relative_to(out.parent)})", ""]
+
+    L += ["## Generation time", "",
+          f"Measured on {', '.join(hosts)} ({os.cpu_count()} CPUs seen by the card; {machine}),"
+          " one situation per core:", "",
+          f"- {core_s:.0f} core-seconds for {len(shards)} situations and {labelled} labels:"
+          f" **{per_label:.2f} s per label**, {labelled / core_s:.2f} labels per core-second"
+          f" ({core_s / len(shards):.1f} s per situation at this pair sample)"]
+    full_pairs = _full_pairs(cfg, shards)
+    full_core_s = per_label * full_pairs
+    L += [f"- the full set ({n_all_situations} situations, every unordered pair: about {full_pairs:,} labels, m of"
+          " unseen situations taken as the mean m seen) at this throughput:"
+          f" **{_hours(full_core_s)} on one core, {_hours(full_core_s / 2)} on this 2-core machine,"
+          f" {_hours(full_core_s / cores)} on {cores} cores** (labelling is embarrassingly parallel; per-core"
+          " throughput is assumed to hold on the cluster)"]
+    if st["max_pairs"] is not None:
+        sampled = n_all_situations * st["max_pairs"]
+        L += [f"- every situation at this pair sample ({st['max_pairs']} per situation, {sampled:,} labels):"
+              f" {_hours(per_label * sampled)} on one core, {_hours(per_label * sampled / cores)} on {cores} cores"]
+    L += ["- the time per label is a mean over a uniform pair sample, so it estimates the mean over all pairs;"
+          " it changes with the planner (see the verdicts table for where the time goes)", ""]
+
+    L += _audit_section(folder)
+    if bad:
+        L += ["## Bad shards (not read as data)", ""] + [f"- `{e.path.name}`: {e.why}" for e in bad] + [""]
+    text = "\n".join(L) + "\n"
+    atomic_write_bytes(out, text.encode())
+    return out, bad
+
+
+def index_mode(spec) -> str:
+    return "70/20/10 by situation, seeded" if spec.split == "train-val-test" else "novel-object set, kept apart"
+
+
+def _split_counts(folder: Path) -> dict[str, int]:
+    return json.loads((folder / "index.json").read_text())["split_counts"]
+
+
+def _full_pairs(cfg, shards: list[Shard]) -> int:
+    mean_pairs = float(np.mean([s.meta["sampling"]["pairs_total"] for s in shards]))
+    return int(round(mean_pairs * len(cfg)))
+
+
+def _hours(seconds: float) -> str:
+    if seconds < 120:
+        return f"{seconds:.0f} s"
+    if seconds < 7200:
+        return f"{seconds / 60:.0f} min"
+    if seconds < 3 * 86400:
+        return f"{seconds / 3600:.1f} h"
+    return f"{seconds / 86400:.1f} days"
+
+
+def _ranges(idx: list[int]) -> str:
+    idx = sorted(idx)
+    parts, start = [], None
+    for k, v in enumerate(idx):
+        if start is None:
+            start = v
+        if k + 1 == len(idx) or idx[k + 1] != v + 1:
+            parts.append(str(start) if start == v else f"{start}-{v}")
+            start = None
+    return ", ".join(parts)
+
+
+def _audit_section(folder: Path) -> list[str]:
+    path = folder / AUDIT_NAME
+    L = ["## Label audit", ""]
+    if not path.is_file():
+        return L + ["Not audited yet (`cograsp data audit FOLDER`).", ""]
+    a = json.loads(path.read_text())
+    fe = a["feasible"]
+    clean = sum(r["clean"] for r in fe)
+    L += [f"`cograsp data audit` (seed {a['seed']}, {a['seconds']:.0f} s):", "",
+          f"- feasible labels: **{clean} of {len(fe)}** sampled stored trajectories re-check clean"
+          f" ({a['recheck_samples']} samples per segment) and replay clean in the twin (full replay)"]
+    for r in fe:
+        if not r["clean"]:
+            L.append(f"  - `{r['shard']}` pair {tuple(r['pair'])}: re-check {r['recheck_first'] or 'ok'},"
+                     f" replay {r['replay_first'] or 'clean'}")
+    for key, what in (("all", "all sampled infeasible labels"), ("non_proof", "non-proof reasons only")):
+        k, n, lo, hi = a["false_negative_rate"][key]
+        rate = f"{_pct(k / n)} (95 % Wilson {_pct(lo)}-{_pct(hi)})" if n else "-"
+        L.append(f"- false-negative rate, {what}: **{k} of {n}**, {rate}; re-planned by a fresh planner with"
+                 f" every time budget x{a['factor']:g}")
+    by = Counter((r["reason"], r["replanned"]) for r in a["infeasible"])
+    if by:
+        L += ["", "Infeasible sample by reason:", ""]
+        L += _table(["label reason", "re-plan verdict", "pairs", "proof"],
+                    [[r, v, c, "yes" if r in PROOF_REASONS else "no"] for (r, v), c in sorted(by.items())])
+    return L + [""]

@@ -1,0 +1,120 @@
+"""``cograsp data generate|audit|card``: registered as the entry point ``data = "learning.data.cli:register"``.
+
+Heavy imports (Drake, PyBullet, Dask, matplotlib) happen inside each ``func``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("data", help="labelled dataset generation, audit and dataset card (paper Sec. IV-A)",
+                       description="Generate labelled grasp-pair datasets from a dataset config, audit the labels"
+                       " and write a dataset card.")
+    data_sub = p.add_subparsers(dest="data_command", metavar="DATA_COMMAND")
+    data_sub.required = True
+
+    g = data_sub.add_parser(
+        "generate", help="label the situations of a dataset config into a folder of shards",
+        description="One shard per situation (candidates, occupancy raster, a label per sampled unordered pair:"
+        " feasible = planner + dense re-check + clean twin replay), written atomically; a rerun skips finished"
+        " shards. Serial with --workers 0, a Dask LocalCluster on 127.0.0.1 with --workers N (default), or an"
+        " existing cluster with --scheduler tcp://HOST:PORT.")
+    g.add_argument("dataset", help="DATASET.yaml (configs/datasets/)")
+    g.add_argument("--out", required=True, help="dataset folder (created; a rerun into it resumes)")
+    g.add_argument("--workers", type=int, default=None,
+                   help="local Dask worker processes (default: the CPU count); 0 labels in this process")
+    g.add_argument("--scheduler", help="address of an existing Dask scheduler (tcp://HOST:PORT)")
+    g.add_argument("--max-pairs", type=int, default=None, metavar="N",
+                   help="label a seeded sample of N unordered pairs per situation (the rest stay unlabelled)")
+    g.add_argument("--situations", metavar="A:B", help="only situations A..B-1 of the dataset's order")
+    g.add_argument("--max-situations", type=int, default=None, metavar="N",
+                   help="a seeded subset of at most N of the (selected) situations")
+    g.add_argument("--seed", type=int, default=0, help="seeds situation subset, pair sample, plan order, split")
+    g.add_argument("--split", default="train-val-test", choices=("train-val-test", "novel"),
+                   help="70/20/10 by situation, or all situations in the novel-object set (generalisation)")
+    g.add_argument("--pair-time-limit", type=float, default=None, help="[s] planner NLP budget per pair")
+    g.add_argument("--regions-time-limit", type=float, default=None, help="[s] region growth budget per pair")
+    g.add_argument("--quiet", action="store_true", help="no progress bar")
+    g.set_defaults(func=run_generate)
+
+    a = data_sub.add_parser(
+        "audit", help="re-check a sample of the labels: feasible trajectories again, infeasible pairs re-planned",
+        description="Feasible sample: the stored trajectory goes through the planner's dense re-check and a"
+        " full twin replay again. Infeasible sample: the pair is planned again with budgets x FACTOR; a pair"
+        " found feasible (and replaying clean) is a false negative of the label. Writes FOLDER/audit.json.")
+    a.add_argument("folder")
+    a.add_argument("--feasible", type=int, default=20, metavar="N", help="feasible labels to re-check")
+    a.add_argument("--infeasible", type=int, default=20, metavar="N", help="infeasible labels to re-plan")
+    a.add_argument("--factor", type=float, default=4.0, help="budget multiplier for the re-plan (default 4)")
+    a.add_argument("--seed", type=int, default=0)
+    a.set_defaults(func=run_audit)
+
+    c = data_sub.add_parser("card", help="write the dataset card (markdown and plots)",
+                            description="Situations, m distribution, feasible fraction per situation, situations"
+                            " with no feasible pair, per table and per object, generation time, audit, sampling.")
+    c.add_argument("folder")
+    c.add_argument("--out", help="card path (default FOLDER/card.md); plots go to a folder beside it")
+    c.add_argument("--cores", type=int, default=64, help="cluster size for the extrapolated time (default 64)")
+    c.set_defaults(func=run_card)
+
+
+def _spec(args: argparse.Namespace):
+    from learning.data.spec import GenerationSpec, SpecError, parse_range
+    from runtime.config.datasets import load_dataset
+
+    if args.workers is None:
+        args.workers = os.cpu_count() or 1
+    if args.workers < 0:
+        raise SpecError(f"--workers {args.workers}: must be 0 (serial) or more")
+    if args.max_pairs is not None and args.max_pairs < 1:
+        raise SpecError(f"--max-pairs {args.max_pairs}: must be at least 1")
+    if args.max_situations is not None and args.max_situations < 1:
+        raise SpecError(f"--max-situations {args.max_situations}: must be at least 1")
+    n = len(load_dataset(args.dataset))
+    spec = GenerationSpec(args.dataset, seed=args.seed, max_pairs=args.max_pairs,
+                          situations=parse_range(args.situations, n) if args.situations else None,
+                          max_situations=args.max_situations, split=args.split)
+    if args.pair_time_limit is not None:
+        spec = spec._replace(pair_time_limit=args.pair_time_limit)
+    if args.regions_time_limit is not None:
+        spec = spec._replace(regions_time_limit=args.regions_time_limit)
+    return spec
+
+
+def run_generate(args: argparse.Namespace) -> int:
+    from learning.data.generate import generate
+
+    spec = _spec(args)
+    report = generate(spec, args.out, workers=args.workers, scheduler=args.scheduler, progress=not args.quiet)
+    rows = report.index.rows
+    feasible = sum(r["feasible"] for r in rows)
+    labelled = sum(r["labelled"] for r in rows)
+    print(f"{args.out}: {report.generated} situations labelled now ({report.pairs} pairs, {report.seconds:.1f} s),"
+          f" {report.skipped} already there; {len(rows)} shards, {labelled} labels, {feasible} feasible")
+    for name, why in report.failed:
+        print(f"  failed: {name}: {why}")
+    for bad in report.index.bad:
+        print(f"  bad shard: {bad}")
+    return 1 if report.failed or report.index.bad else 0
+
+
+def run_audit(args: argparse.Namespace) -> int:
+    from learning.data.audit import audit
+
+    result = audit(args.folder, n_feasible=args.feasible, n_infeasible=args.infeasible, factor=args.factor,
+                   seed=args.seed)
+    print(result.summary())
+    return 0 if result.feasible_failed == 0 else 1
+
+
+def run_card(args: argparse.Namespace) -> int:
+    from learning.data.card import write_card
+
+    path, bad = write_card(args.folder, args.out, cores=args.cores)
+    print(f"wrote {path}")
+    for e in bad:
+        print(f"  bad shard (not read as data): {e}")
+    return 1 if bad else 0

@@ -1,0 +1,185 @@
+"""Generate a labelled dataset into a folder: ``generation.json``, ``shards/`` (one per situation), ``index.json``.
+
+Resumable: a shard that exists, reads intact and carries this run's config hash is skipped; a shard that does not
+read (truncated, corrupted) is reported by name and labelled again; temporary files of a killed run are removed.
+A killed run therefore loses at most the situations in flight. Shards are written by this process as results
+arrive (workers need no shared file system).
+
+Parallel: ``workers=0`` labels in this process; ``workers=N`` starts a Dask ``LocalCluster`` of N single-threaded
+worker processes bound to 127.0.0.1 with no dashboard; ``scheduler="tcp://HOST:PORT"`` uses an existing cluster.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import sys
+import time
+from collections.abc import Iterator
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import NamedTuple
+
+from learning.data.index import IndexResult, build_index
+from learning.data.label import SituationJob, label_situation
+from learning.data.shard import ShardError, read_shard, shard_name, write_shard
+from learning.data.spec import GenerationSpec, SpecError, config_hash, selected_situations, spec_to_json
+from runtime.config.reader import atomic_write_bytes
+from runtime.grasping.candidates import sample_grasp_candidates
+from runtime.progress import Progress
+
+log = logging.getLogger(__name__)
+GENERATION_NAME = "generation.json"
+
+
+class GenerationReport(NamedTuple):
+    """Attributes:
+        selected: situations this run covers; skipped: already finished; generated: labelled now.
+        redone: names of shards that did not read intact and were labelled again.
+        failed: (situation name, error) of situations whose labelling raised (no shard; a rerun retries).
+        pairs: pairs labelled now; seconds: wall time of the run; index: the index written at the end.
+    """
+
+    selected: int
+    skipped: int
+    generated: int
+    redone: list[str]
+    failed: list[tuple[str, str]]
+    pairs: int
+    seconds: float
+    index: IndexResult
+
+
+def _check_generation_file(out: Path, spec: GenerationSpec, chash: str, dataset_name: str) -> dict:
+    path = out / GENERATION_NAME
+    settings = spec.label_settings()
+    if path.is_file():
+        doc = json.loads(path.read_text())
+        if doc.get("config_hash") != chash:
+            old = doc.get("label_settings", {})
+            diff = [f"{k}: {old.get(k)!r} there, {v!r} now" for k, v in settings.items() if old.get(k) != v]
+            if doc.get("dataset_name") != dataset_name:
+                diff.append(f"dataset: {doc.get('dataset_name')!r} there, {dataset_name!r} now")
+            raise SpecError(f"{out} holds a dataset made with other settings (config hash {doc.get('config_hash')},"
+                            f" this run {chash}; {'; '.join(diff) or 'the situations differ'}): use another --out")
+        return doc
+    return {"dataset_name": dataset_name, "config_hash": chash, "label_settings": settings, "runs": []}
+
+
+def _pending(out: Path, jobs: list[SituationJob], chash: str) -> tuple[list[SituationJob], int, list[str]]:
+    """(jobs still to label, shards already finished, names of bad shards found)."""
+    todo, skipped, bad = [], 0, []
+    for job in jobs:
+        path = out / "shards" / shard_name(job.index, job.situation.content_hash())
+        if path.exists():
+            try:
+                shard = read_shard(path)
+                if shard.meta.get("config_hash") == chash:
+                    skipped += 1
+                    continue
+                log.warning("%s: made with config hash %s, not %s: labelling again", path.name,
+                            shard.meta.get("config_hash"), chash)
+            except ShardError as exc:
+                log.warning("bad shard %s (%s): labelling again", path.name, exc.why)
+                bad.append(path.name)
+        todo.append(job)
+    return todo, skipped, bad
+
+
+def _pairs_of(job: SituationJob) -> int:
+    m = sample_grasp_candidates(job.situation).m
+    n = m * (m - 1) // 2
+    return n if job.spec.max_pairs is None else min(n, job.spec.max_pairs)
+
+
+def _serial(jobs: list[SituationJob], bar: Progress | None) -> Iterator[tuple[SituationJob, object]]:
+    for job in jobs:
+        try:
+            yield job, label_situation(job, on_pair=(lambda _lab: bar.update(1)) if bar else None)
+        except Exception as exc:  # noqa: BLE001  (one situation's failure must not lose the others)
+            log.exception("labelling %s failed", job.situation.name)
+            yield job, exc
+
+
+def local_cluster(workers: int):
+    """A Dask LocalCluster of ``workers`` single-threaded processes, every socket on 127.0.0.1, no dashboard."""
+    from distributed import LocalCluster
+
+    return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                        scheduler_port=0, dashboard_address=None, worker_dashboard_address=None,
+                        silence_logs=logging.WARNING)
+
+
+def _dask(jobs: list[SituationJob], workers: int, scheduler: str | None
+          ) -> Iterator[tuple[SituationJob, object]]:
+    from distributed import Client, as_completed
+
+    cluster = None if scheduler else local_cluster(workers)
+    client = Client(scheduler) if scheduler else Client(cluster)
+    try:
+        futures = {client.submit(label_situation, job, pure=False, key=f"label-{job.index}-{job.config_hash}"): job
+                   for job in jobs}
+        for future in as_completed(futures):
+            job = futures[future]
+            try:
+                yield job, future.result()
+            except Exception as exc:  # noqa: BLE001
+                log.error("labelling %s failed on a worker: %s", job.situation.name, exc)
+                yield job, exc
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def generate(spec: GenerationSpec, out: str | Path, *, workers: int = 0, scheduler: str | None = None,
+             progress: bool = True, stream=None) -> GenerationReport:
+    """Label the situations ``spec`` selects into ``out`` (see the module docstring)."""
+    t0 = time.perf_counter()
+    started = datetime.now(UTC).isoformat(timespec="seconds")
+    out = Path(out)
+    cfg = spec.config()
+    chash = config_hash(spec, cfg)
+    doc = _check_generation_file(out, spec, chash, cfg.name)
+    (out / "shards").mkdir(parents=True, exist_ok=True)
+    for tmp in (out / "shards").glob(".s*.npz.*.tmp"):  # a killed run's half-written shard
+        tmp.unlink(missing_ok=True)
+    doc["spec"] = spec_to_json(spec)
+    atomic_write_bytes(out / GENERATION_NAME, (json.dumps(doc, indent=1) + "\n").encode())
+
+    jobs = [SituationJob(k, s, spec, chash, cfg.name) for k, s in selected_situations(spec, cfg)]
+    todo, skipped, bad = _pending(out, jobs, chash)
+    n_pairs = sum(_pairs_of(job) for job in todo)
+    stream = stream or sys.stderr
+    if skipped:
+        print(f"{skipped} of {len(jobs)} situations already labelled in {out}", file=stream)
+    for name in bad:
+        print(f"bad shard {name}: labelling it again", file=stream)
+
+    generated, failed, pairs_done = 0, [], 0
+    bar = Progress(n_pairs, "pairs", stream=stream) if progress else None
+    results = _serial(todo, bar) if workers == 0 and not scheduler else _dask(todo, workers, scheduler)
+    try:
+        for job, result in results:
+            if isinstance(result, Exception):
+                failed.append((job.situation.name, f"{type(result).__name__}: {result}"))
+                continue
+            meta, arrays = result
+            write_shard(out / "shards" / shard_name(job.index, meta["situation_hash"]), meta, arrays)
+            generated += 1
+            pairs_done += len(arrays["label"])
+            if bar is not None:
+                if workers or scheduler:
+                    bar.update(len(arrays["label"]))
+                bar.update(0, note=f"situations {generated + len(failed)}/{len(todo)}")
+    finally:
+        if bar is not None:
+            bar.__exit__(None, None, None)
+
+    index = build_index(out, spec.split, spec.seed)
+    seconds = time.perf_counter() - t0
+    doc["runs"].append({"started": started, "seconds": seconds, "workers": workers, "scheduler": scheduler,
+                        "selected": len(jobs), "skipped": skipped, "generated": generated, "pairs": pairs_done,
+                        "failed": [name for name, _ in failed], "redone": bad, "spec": spec_to_json(spec)})
+    atomic_write_bytes(out / GENERATION_NAME, (json.dumps(doc, indent=1) + "\n").encode())
+    return GenerationReport(len(jobs), skipped, generated, bad, failed, pairs_done, seconds, index)

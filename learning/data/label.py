@@ -1,0 +1,178 @@
+"""Label one situation: candidates (App. A), the occupancy raster, and a verdict for a seeded sample of its
+unordered pairs (the robots are identical, so (i, j) and (j, i) share one label).
+
+A pair is feasible only when the planner returns a trajectory that passed its dense re-check and the trajectory
+replays clean in the PyBullet twin; a planned pair whose replay reports a contact is infeasible with the reason
+``replay_<kind>``. Every situation gets a planner of its own with regions in memory only
+(``PlannerOptions(use_cache=False)``), and pairs are planned in the seeded sample's order, so a situation's labels
+do not depend on what else was generated before it, in which process, or in what order.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import os
+import platform
+import sys
+import time
+from collections.abc import Callable
+from datetime import UTC, datetime
+from typing import NamedTuple
+
+import numpy as np
+
+from learning.data.spec import GenerationSpec, pair_sample
+from runtime.grasping.candidates import sample_grasp_candidates
+from runtime.planning.planner import PLANNER_VERSION, REASONS, CooperativePlanner, PlanResult
+from runtime.scene.situation import Situation
+from sim_twin.replay import KINDS as REPLAY_KINDS
+from sim_twin.replay import grasp_indices_of, replay
+
+#: every reason a label can carry, in code order (shard ``reason`` indexes this list)
+LABEL_REASONS = tuple(REASONS) + tuple(f"replay_{k}" for k in REPLAY_KINDS)
+TIMING_NAMES = ("prefilter", "corridor", "regions", "nlp", "recheck", "replay", "total")
+
+
+class SituationJob(NamedTuple):
+    """What a worker needs to label one situation (pickled to Dask workers)."""
+
+    index: int
+    situation: Situation
+    spec: GenerationSpec
+    config_hash: str
+    dataset_name: str
+
+
+class PairLabel(NamedTuple):
+    i: int
+    j: int
+    feasible: bool
+    reason: str
+    detail: str
+    plan: PlanResult
+    replay_time: float       # [s] first twin report, NaN when clean or not replayed
+    replay_seconds: float    # wall time of the replay
+
+
+def situation_meta(job: SituationJob) -> dict:
+    s = job.situation
+    T = s.T_world_object_start
+    return {
+        "dataset": job.dataset_name, "index": job.index, "situation": s.name, "situation_hash": s.content_hash(),
+        "scene": s.scene.name, "object": s.object.name, "table": s.start_table,
+        "start": [float(T.x), float(T.y), float(T.yaw)], "goal": [float(v) for v in s.p_world_goal],
+        "goal_yaw": s.goal_yaw, "goal_room": s.goal_room, "config_hash": job.config_hash,
+    }
+
+
+def label_pair(planner: CooperativePlanner, i: int, j: int) -> PairLabel:
+    """Plan (i, j); replay a planned trajectory in the twin (stopping at its first report)."""
+    plan = planner.plan_pair(int(i), int(j))
+    if not plan.feasible:
+        return PairLabel(plan.i, plan.j, False, plan.reason, plan.detail, plan, float("nan"), 0.0)
+    t = time.perf_counter()
+    situation = planner.situation
+    grasps = grasp_indices_of(situation, plan.formation.p_object_grasp)
+    report = replay_quietly(situation, plan.chain, grasps, stop_at_first=True)
+    seconds = time.perf_counter() - t
+    if report.clean:
+        return PairLabel(plan.i, plan.j, True, "", plan.detail, plan, float("nan"), seconds)
+    first = report.first
+    return PairLabel(plan.i, plan.j, False, f"replay_{first.kind}", first.describe().strip(), plan, first.time,
+                     seconds)
+
+
+@contextlib.contextmanager
+def native_stdout_silenced():
+    """Send file descriptor 1 to /dev/null for a while: PyBullet's C code prints ``argv[0]=`` on every connect,
+    which would break the progress bar and fill worker logs."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 1)
+        yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+        os.close(devnull)
+
+
+def replay_quietly(situation: Situation, chain, grasps: tuple[int, int], **kwargs):
+    """``sim_twin.replay.replay`` without PyBullet's prints on stdout."""
+    with native_stdout_silenced():
+        return replay(situation, chain, grasps, **kwargs)
+
+
+def quiet_drake() -> None:
+    import pydrake.common  # noqa: F401  (pydrake sets its logger to INFO when imported; quieten it after)
+
+    logging.getLogger("drake").setLevel(logging.WARNING)
+
+
+def label_situation(job: SituationJob, on_pair: Callable[[PairLabel], None] | None = None
+                    ) -> tuple[dict, dict[str, np.ndarray]]:
+    """(meta, arrays) of the situation's shard (see ``learning.data.shard``); ``on_pair`` sees every label."""
+    quiet_drake()
+    started = datetime.now(UTC).isoformat(timespec="seconds")
+    t0 = time.perf_counter()
+    s, spec = job.situation, job.spec
+    candidates = sample_grasp_candidates(s)
+    raster = s.geometry.raster
+    planner = CooperativePlanner(s, candidates, options=spec.planner_options())
+    pairs = pair_sample(candidates.m, spec.max_pairs, spec.seed, s.content_hash())
+    setup = time.perf_counter() - t0
+
+    n = len(pairs)
+    label = np.zeros(n, dtype=np.int8)
+    reason = np.full(n, -1, dtype=np.int8)
+    attempts = np.zeros(n, dtype=np.int8)
+    timings = np.zeros((n, len(TIMING_NAMES)), dtype=np.float32)
+    replay_time = np.full(n, np.nan)
+    traj_h = np.full(n, np.nan)
+    offsets = np.zeros(n + 1, dtype=np.int32)
+    controls: list[np.ndarray] = []
+    details: list[str] = []
+    for k, (i, j) in enumerate(pairs):
+        lab = label_pair(planner, int(i), int(j))
+        label[k] = 1 if lab.feasible else 0
+        reason[k] = -1 if lab.feasible else LABEL_REASONS.index(lab.reason)
+        attempts[k] = lab.plan.attempts
+        tm = dict(lab.plan.timings, replay=lab.replay_seconds)
+        tm["total"] = tm.get("total", 0.0) + lab.replay_seconds
+        timings[k] = [tm.get(name, 0.0) for name in TIMING_NAMES]
+        replay_time[k] = lab.replay_time
+        chain = lab.plan.chain
+        offsets[k + 1] = offsets[k] + (len(chain.control_points) if chain is not None else 0)
+        if chain is not None:
+            controls.append(np.asarray(chain.control_points, dtype=float))
+            traj_h[k] = chain.h
+        details.append(lab.detail)
+        if on_pair is not None:
+            on_pair(lab)
+
+    arrays = {
+        "candidates": candidates.configs.astype(float), "grasp_index": candidates.grasp_index.astype(np.int16),
+        "sample_index": candidates.sample_index.astype(np.int16),
+        "raster": np.asarray(raster.occupied, dtype=bool), "raster_origin": np.asarray(raster.origin, dtype=float),
+        "pairs": pairs, "label": label, "reason": reason, "attempts": attempts,
+        "traj_offsets": offsets,
+        "traj_control": np.concatenate(controls) if controls else np.zeros((0, 4, 7)),
+        "traj_h": traj_h, "replay_time": replay_time, "timings": timings,
+    }
+    n_all = candidates.m * (candidates.m - 1) // 2
+    meta = situation_meta(job) | {
+        "planner_version": PLANNER_VERSION, "m": int(candidates.m), "candidates_rejected": candidates.rejected,
+        "raster_resolution": float(raster.resolution), "reasons": list(LABEL_REASONS),
+        "timing_names": list(TIMING_NAMES),
+        "sampling": {"pairs_total": n_all, "pairs_labelled": int(n), "pairs_unlabelled": n_all - int(n),
+                     "max_pairs": spec.max_pairs, "seed": spec.seed,
+                     "rule": "numpy default_rng([seed, int(situation_hash, 16) % 2**63]).permutation of the"
+                             " unordered pairs in np.triu_indices(m, 1) order, first max_pairs, planned in that"
+                             " order"},
+        "settings": spec.label_settings(),
+        "run": {"started": started, "seconds": time.perf_counter() - t0, "setup_seconds": setup,
+                "host": platform.node(), "pid": os.getpid(), "details": details},
+    }
+    return meta, arrays
