@@ -2,15 +2,18 @@
 
 - Feasible labels: the stored trajectory is re-checked with the planner's dense re-check at twice its samples
   (100 per segment) and replayed in the twin in full (not stopping at the first report); both must be clean.
-- Infeasible labels: the pair is planned again by a fresh planner with every time budget multiplied by
-  ``factor``, and a trajectory it finds is replayed; a clean one makes the label a false negative. Reasons that
+- Infeasible labels: the pair is planned again by a fresh planner with ``factor`` times the budgets (the per-pair
+  caps on regions grown and corridor points inserted, the module constants of ``runtime.planning.planner``, set
+  for the audit only; the NLP iteration limits; any wall-clock limits the labels had), and a trajectory it finds
+  is replayed; a clean one makes the label a false negative. (A fresh planner lacks the regions that the pairs
+  planned before this one grew in the label's run.) Reasons that
   are proofs (start checks, ``no_corridor``) can only come back the same; the rate is reported over all sampled
-  infeasible labels and over the non-proof reasons alone. The planner's per-pair caps on the number of regions
-  grown (constants of ``runtime.planning.planner``) stay as they are.
+  infeasible labels and over the non-proof reasons alone.
 """
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import json
 import math
@@ -60,6 +63,24 @@ class AuditResult(NamedTuple):
         return (f"audit: {nf - self.feasible_failed}/{nf} feasible labels re-check and replay clean;"
                 f" {self.false_negatives}/{ni} infeasible labels were false negatives"
                 f" ({fn_np}/{len(non_proof)} among non-proof reasons); {self.seconds:.0f} s -> {self.path}")
+
+
+PLANNER_CAPS = ("MAX_BASE_GROWTH_PER_PAIR", "MAX_OBJECT_GROWTH_PER_PAIR", "MAX_GROWN_PER_PATH", "MAX_INSERTED_POINTS")
+
+
+@contextlib.contextmanager
+def larger_planner_caps(factor: float):
+    """The planner's per-pair count caps times ``factor`` while inside (this process only; restored after)."""
+    from runtime.planning import planner as planner_module
+
+    old = {name: getattr(planner_module, name) for name in PLANNER_CAPS}
+    try:
+        for name, v in old.items():
+            setattr(planner_module, name, int(math.ceil(factor * v)))
+        yield
+    finally:
+        for name, v in old.items():
+            setattr(planner_module, name, v)
 
 
 def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
@@ -140,16 +161,17 @@ def audit(folder: str | Path, *, n_feasible: int = 20, n_infeasible: int = 20, f
         sh = shards[s]
         situation = sit(s)
         st = sh.meta["settings"]
-        base = spec_from_json({"dataset": "", **st}).planner_options()
-        options = base._replace(pair_time_limit=factor * st["pair_time_limit"],
-                                regions_time_limit=factor * st["regions_time_limit"],
-                                nlp=base.nlp._replace(time_limit=factor * st["nlp_time_limit"]))
+        options = spec_from_json({"dataset": "", **st}).planner_options(factor)
+        options = options._replace(nlp=options.nlp._replace(
+            major_iterations=int(factor * options.nlp.major_iterations),
+            minor_iterations=int(factor * options.nlp.minor_iterations)))
         planner = CooperativePlanner(situation, options=options)
         reasons = sh.reasons()
         for k in ks:
             i, j = (int(v) for v in sh.arrays["pairs"][k])
             t = time.perf_counter()
-            lab = label_pair(planner, i, j)
+            with larger_planner_caps(factor):
+                lab = label_pair(planner, i, j)
             infeasible_rows.append({"shard": sh.path.name, "pair": [i, j], "reason": reasons[k],
                                     "replanned": lab.reason or "feasible", "false_negative": lab.feasible,
                                     "seconds": time.perf_counter() - t})

@@ -35,15 +35,18 @@ def register(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--seed", type=int, default=0, help="seeds situation subset, pair sample, plan order, split")
     g.add_argument("--split", default="train-val-test", choices=("train-val-test", "novel"),
                    help="70/20/10 by situation, or all situations in the novel-object set (generalisation)")
-    g.add_argument("--pair-time-limit", type=float, default=None, help="[s] planner NLP budget per pair")
-    g.add_argument("--regions-time-limit", type=float, default=None, help="[s] region growth budget per pair")
+    g.add_argument("--pair-time-limit", type=float, default=None,
+                   help="[s] wall-clock budget per pair (default none: labels then do not depend on machine load)")
+    g.add_argument("--regions-time-limit", type=float, default=None,
+                   help="[s] wall-clock region growth budget per pair (default none)")
     g.add_argument("--quiet", action="store_true", help="no progress bar")
     g.set_defaults(func=run_generate)
 
     a = data_sub.add_parser(
         "audit", help="re-check a sample of the labels: feasible trajectories again, infeasible pairs re-planned",
         description="Feasible sample: the stored trajectory goes through the planner's dense re-check and a"
-        " full twin replay again. Infeasible sample: the pair is planned again with budgets x FACTOR; a pair"
+        " full twin replay again. Infeasible sample: the pair is planned again by a fresh planner with budgets x FACTOR"
+        " (region and corridor caps, NLP iterations); a pair"
         " found feasible (and replaying clean) is a false negative of the label. Writes FOLDER/audit.json.")
     a.add_argument("folder")
     a.add_argument("--feasible", type=int, default=20, metavar="N", help="feasible labels to re-check")
@@ -77,10 +80,7 @@ def _spec(args: argparse.Namespace):
     spec = GenerationSpec(args.dataset, seed=args.seed, max_pairs=args.max_pairs,
                           situations=parse_range(args.situations, n) if args.situations else None,
                           max_situations=args.max_situations, split=args.split)
-    if args.pair_time_limit is not None:
-        spec = spec._replace(pair_time_limit=args.pair_time_limit)
-    if args.regions_time_limit is not None:
-        spec = spec._replace(regions_time_limit=args.regions_time_limit)
+    spec = spec._replace(pair_time_limit=args.pair_time_limit, regions_time_limit=args.regions_time_limit)
     return spec
 
 

@@ -23,6 +23,7 @@ from runtime.scene.situation import Situation
 SHARD_FORMAT = 1
 SPLIT_MODES = ("train-val-test", "novel")
 SPLIT_FRACTIONS = (0.7, 0.2, 0.1)
+NO_LIMIT = 1e9  # [s] a wall-clock budget that never runs out
 
 
 class SpecError(CograspError, ValueError):
@@ -36,7 +37,9 @@ class GenerationSpec(NamedTuple):
         max_pairs: label at most this many unordered pairs per situation (seeded sample), None for all.
         situations: (start, stop) slice of the dataset's situation order, None for all.
         max_situations: then keep a seeded subset of at most this many, None for all.
-        pair_time_limit, regions_time_limit, nlp_time_limit: [s] the planner's budgets (wall clock).
+        pair_time_limit, regions_time_limit, nlp_time_limit: [s] wall-clock budgets of the planner, None for none
+            (the default): labels then depend only on the planner's count caps (regions grown per pair, NLP
+            attempts and iterations), not on how loaded the machine is, so a rerun reproduces them exactly.
         split: ``train-val-test`` (70/20/10 by situation) or ``novel`` (every situation in the novel-object set).
     """
 
@@ -45,9 +48,9 @@ class GenerationSpec(NamedTuple):
     max_pairs: int | None = None
     situations: tuple[int, int] | None = None
     max_situations: int | None = None
-    pair_time_limit: float = PlannerOptions().pair_time_limit
-    regions_time_limit: float = PlannerOptions().regions_time_limit
-    nlp_time_limit: float = PlannerOptions().nlp.time_limit
+    pair_time_limit: float | None = None
+    regions_time_limit: float | None = None
+    nlp_time_limit: float | None = None
     split: str = "train-val-test"
 
     def label_settings(self) -> dict:
@@ -62,11 +65,17 @@ class GenerationSpec(NamedTuple):
     def config(self) -> DatasetConfig:
         return load_dataset(self.dataset)
 
-    def planner_options(self) -> PlannerOptions:
+    def planner_options(self, factor: float = 1.0) -> PlannerOptions:
+        """The planner's options: regions in memory per situation (no shared disk cache), these budgets times
+        ``factor``."""
         base = PlannerOptions()
-        return base._replace(use_cache=False, pair_time_limit=self.pair_time_limit,
-                             regions_time_limit=self.regions_time_limit,
-                             nlp=base.nlp._replace(time_limit=self.nlp_time_limit))
+
+        def limit(v):
+            return NO_LIMIT if v is None else factor * v
+
+        return base._replace(use_cache=False, pair_time_limit=limit(self.pair_time_limit),
+                             regions_time_limit=limit(self.regions_time_limit),
+                             nlp=base.nlp._replace(time_limit=limit(self.nlp_time_limit)))
 
 
 def config_hash(spec: GenerationSpec, cfg: DatasetConfig) -> str:

@@ -1,0 +1,195 @@
+"""Dataset generation end to end on a tiny dataset (the lab scene, the lab bar on table_1, 3 yaws, 3 pairs each,
+seed 21: a sample in which every stage runs, with one feasible pair that replays clean, in about a minute):
+a `cograsp data generate` process killed by SIGKILL part-way resumes to shards identical to an uninterrupted run;
+a Dask LocalCluster on 127.0.0.1 with 2 worker processes gives the serial labels; the card reports a damaged
+shard by name and counts only intact ones; the audit re-checks what the labels claim."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pybullet")
+pytest.importorskip("distributed")
+
+from learning.data.audit import PROOF_REASONS, audit  # noqa: E402
+from learning.data.card import write_card  # noqa: E402
+from learning.data.generate import generate, local_cluster  # noqa: E402
+from learning.data.label import LABEL_REASONS  # noqa: E402
+from learning.data.shard import read_shard, shard_paths  # noqa: E402
+from learning.data.spec import GenerationSpec  # noqa: E402
+
+TINY = """name: tiny
+scenes: [lab]
+objects: [lab_bar]
+tables: [table_1]
+yaws: 3
+goal: nearest_room_across
+"""
+MAX_PAIRS = 3
+SEED = 21
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory) -> Path:
+    path = tmp_path_factory.mktemp("cfg") / "datasets" / "tiny.yaml"
+    path.parent.mkdir()
+    path.write_text(TINY)
+    return path
+
+
+@pytest.fixture(scope="module")
+def serial_run(tiny, tmp_path_factory) -> Path:
+    """The uninterrupted, serial reference run."""
+    out = tmp_path_factory.mktemp("serial")
+    report = generate(GenerationSpec(str(tiny), seed=SEED, max_pairs=MAX_PAIRS), out, workers=0, progress=False)
+    assert report.generated == 3 and not report.failed
+    return out
+
+
+def _digests(out: Path) -> dict[str, str]:
+    return {p.name: read_shard(p).labels_digest for p in shard_paths(out)}
+
+
+def _cograsp() -> list[str]:
+    exe = Path(sys.executable).parent / "cograsp"
+    return [str(exe)] if exe.is_file() else [sys.executable, "-m", "runtime.cli.main"]
+
+
+@pytest.mark.slow
+def test_labels_are_real_and_complete(serial_run: Path):
+    shards = [read_shard(p) for p in shard_paths(serial_run)]
+    assert len(shards) == 3
+    for sh in shards:
+        a = sh.arrays
+        assert sh.n_labelled == MAX_PAIRS and len({tuple(p) for p in a["pairs"]}) == MAX_PAIRS
+        assert (a["pairs"][:, 0] < a["pairs"][:, 1]).all() and a["pairs"].max() < sh.m
+        assert sh.meta["sampling"]["pairs_unlabelled"] == sh.m * (sh.m - 1) // 2 - MAX_PAIRS
+        assert a["candidates"].shape == (sh.m, 4) and a["raster"].any()
+        assert sh.meta["planner_version"].startswith("cograsp-planner")
+        for k, r in enumerate(sh.reasons()):
+            assert (r == "") == (a["label"][k] == 1)
+            assert r == "" or r in LABEL_REASONS
+            if a["label"][k] == 1:  # a feasible label carries its verified trajectory
+                assert sh.chain(k) is not None
+        assert (a["timings"][:, -1] >= 0).all()
+    reasons = [r for sh in shards for r in sh.reasons()]
+    assert "" in reasons, "the sample holds a feasible pair"
+    assert {"no_corridor", "no_region_chain"} <= set(reasons)
+    index = json.loads((serial_run / "index.json").read_text())
+    assert index["situations"] == 3 and sum(index["split_counts"].values()) == 3
+    gen = json.loads((serial_run / "generation.json").read_text())
+    assert gen["runs"][-1]["generated"] == 3
+
+
+@pytest.mark.slow
+def test_a_killed_run_resumes_to_identical_shards(tiny: Path, serial_run: Path, tmp_path: Path):
+    out = tmp_path / "killed"
+    cmd = [*_cograsp(), "data", "generate", str(tiny), "--out", str(out), "--workers", "0",
+           "--max-pairs", str(MAX_PAIRS), "--seed", str(SEED), "--quiet"]
+    log = (tmp_path / "killed.log").open("wb")
+    proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 600
+        while not shard_paths(out) and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert proc.poll() is None, "the run ended before it could be killed"
+        os.kill(proc.pid, signal.SIGKILL)
+        assert proc.wait(timeout=30) == -signal.SIGKILL
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    at_kill = {p.name: p.read_bytes() for p in shard_paths(out)}
+    assert 1 <= len(at_kill) < 3, "killed part-way"
+    # what a kill during a write leaves behind: a temporary file, removed by the rerun
+    (out / "shards" / ".s00002-0000000000000000.npz.dead.tmp").write_bytes(b"half a shard")
+
+    rerun = subprocess.run([*cmd[:-1]], capture_output=True, text=True, timeout=900)
+    assert rerun.returncode == 0, rerun.stdout + rerun.stderr
+    assert f"{len(at_kill)} of 3 situations already labelled" in rerun.stderr
+    names = [p.name for p in shard_paths(out)]
+    assert names == sorted(_digests(serial_run)), "every shard present once"
+    assert not list((out / "shards").glob(".*.tmp"))
+    for name, data in at_kill.items():
+        assert (out / "shards" / name).read_bytes() == data, f"{name} was skipped, not labelled again"
+    assert _digests(out) == _digests(serial_run)
+    for name in names:
+        a, b = read_shard(out / "shards" / name), read_shard(serial_run / "shards" / name)
+        for key in a.arrays:
+            if key != "timings":
+                np.testing.assert_array_equal(a.arrays[key], b.arrays[key], err_msg=f"{name}: {key}")
+    runs = json.loads((out / "generation.json").read_text())["runs"]
+    assert [r["generated"] for r in runs] == [3 - len(at_kill)]  # the killed run never got to record itself
+
+
+@pytest.mark.slow
+def test_dask_local_cluster_gives_the_serial_labels(tiny: Path, serial_run: Path, tmp_path: Path):
+    out = tmp_path / "dask"
+    report = generate(GenerationSpec(str(tiny), seed=SEED, max_pairs=MAX_PAIRS), out, workers=2, progress=False)
+    assert report.generated == 3 and not report.failed
+    assert _digests(out) == _digests(serial_run)
+    pids = {read_shard(p).meta["run"]["pid"] for p in shard_paths(out)}
+    assert os.getpid() not in pids and 1 <= len(pids) <= 2, "labelled in the worker processes"
+
+
+@pytest.mark.slow
+def test_the_local_cluster_listens_on_loopback_only():
+    psutil = pytest.importorskip("psutil")
+    from distributed import Client
+
+    with local_cluster(2) as cluster, Client(cluster) as client:
+        info = client.scheduler_info()
+        assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
+        assert len(info["workers"]) == 2 and all(a.startswith("tcp://127.0.0.1:") for a in info["workers"])
+        me = psutil.Process()
+        procs = [me, *me.children(recursive=True)]
+        listening = [c.laddr for p in procs for c in p.net_connections(kind="inet")
+                     if c.status == psutil.CONN_LISTEN]
+        assert listening and all(addr.ip == "127.0.0.1" for addr in listening), listening
+
+
+@pytest.mark.slow
+def test_the_card_reports_a_damaged_shard_by_name(serial_run: Path, tmp_path: Path):
+    folder = tmp_path / "copy"
+    shutil.copytree(serial_run, folder)
+    victim = shard_paths(folder)[1]
+    victim.write_bytes(victim.read_bytes()[:-200])  # truncated
+    card, bad = write_card(folder, cores=64)
+    assert [e.path.name for e in bad] == [victim.name]
+    text = card.read_text()
+    assert "## Bad shards (not read as data)" in text and victim.name in text
+    assert "situations in this folder: **2 of 3**" in text
+    good = [read_shard(p) for p in shard_paths(folder) if p != victim]
+    assert f"{sum(s.n_labelled for s in good)} labels" in text
+    assert (card.parent / "card_img" / "distributions.png").read_bytes()[:4] == b"\x89PNG"
+    index = json.loads((folder / "index.json").read_text())
+    assert index["bad_shards"][0]["shard"] == victim.name and index["situations"] == 2
+
+
+@pytest.mark.slow
+def test_the_audit_rechecks_feasible_labels_and_replans_infeasible_ones(serial_run: Path, tmp_path: Path):
+    folder = tmp_path / "audited"
+    shutil.copytree(serial_run, folder)
+    result = audit(folder, n_feasible=5, n_infeasible=3, factor=1.0, seed=0)
+    assert len(result.feasible) == 1  # all the feasible labels there are
+    row = result.feasible[0]
+    assert row["candidates_match"] and row["recheck_ok"] and row["replay_clean"] and row["clean"]
+    assert len(result.infeasible) == 3
+    for r in result.infeasible:
+        if r["reason"] in PROOF_REASONS:  # proofs come back the same
+            assert r["replanned"] == r["reason"] and not r["false_negative"]
+    doc = json.loads((folder / "audit.json").read_text())
+    k, n, lo, hi = doc["false_negative_rate"]["all"]
+    assert n == 3 and k == result.false_negatives and 0.0 <= lo <= k / n <= hi <= 1.0
+    card, _ = write_card(folder)
+    assert "feasible labels: **1 of 1**" in card.read_text()
