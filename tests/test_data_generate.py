@@ -180,16 +180,43 @@ def test_the_card_reports_a_damaged_shard_by_name(serial_run: Path, tmp_path: Pa
 def test_the_audit_rechecks_feasible_labels_and_replans_infeasible_ones(serial_run: Path, tmp_path: Path):
     folder = tmp_path / "audited"
     shutil.copytree(serial_run, folder)
-    result = audit(folder, n_feasible=5, n_infeasible=3, factor=1.0, seed=0)
+    result = audit(folder, n_feasible=5, n_infeasible=2, n_proofs=1, factor=1.0, seed=0)
     assert len(result.feasible) == 1  # all the feasible labels there are
     row = result.feasible[0]
     assert row["candidates_match"] and row["recheck_ok"] and row["replay_clean"] and row["clean"]
     assert len(result.infeasible) == 3
+    assert sum(r["reason"] in PROOF_REASONS for r in result.infeasible) == 1
     for r in result.infeasible:
         if r["reason"] in PROOF_REASONS:  # proofs come back the same
             assert r["replanned"] == r["reason"] and not r["false_negative"]
     doc = json.loads((folder / "audit.json").read_text())
-    k, n, lo, hi = doc["false_negative_rate"]["all"]
-    assert n == 3 and k == result.false_negatives and 0.0 <= lo <= k / n <= hi <= 1.0
+    k, n, lo, hi = doc["false_negative_rate"]["non_proof"]
+    assert n == 2 and 0.0 <= lo <= k / n <= hi <= 1.0
+    assert 0.0 <= doc["false_negative_rate"]["all_estimated"] <= k / n
     card, _ = write_card(folder)
     assert "feasible labels: **1 of 1**" in card.read_text()
+
+
+@pytest.mark.slow
+def test_after_prefilter_sampling_labels_every_proof_and_plans_a_sample_of_the_rest(tiny: Path, serial_run: Path,
+                                                                                     tmp_path: Path):
+    out = tmp_path / "prefilter"
+    spec = GenerationSpec(str(tiny), seed=SEED, max_pairs=1, sampling="after-prefilter", situations=(1, 2))
+    report = generate(spec, out, workers=0, progress=False)
+    assert report.generated == 1
+    (path,) = shard_paths(out)
+    sh = read_shard(path)
+    proofs, planned = sh.meta["sampling"]["strata"]
+    assert proofs["total"] + planned["total"] == sh.meta["sampling"]["pairs_total"] == sh.m * (sh.m - 1) // 2
+    assert proofs["labelled"] == proofs["total"] > 0 and planned["labelled"] == 1
+    assert sh.n_labelled == proofs["total"] + 1 and (sh.arrays["stratum"] == 1).sum() == 1
+    assert all(r in PROOF_REASONS for r, st in zip(sh.reasons(), sh.arrays["stratum"]) if st == 0)
+    # the uniform run's labels of the same pairs with a proof reason agree
+    uniform = read_shard(serial_run / "shards" / path.name)
+    mine = {tuple(p): r for p, r in zip(sh.arrays["pairs"].tolist(), sh.reasons())}
+    checked = 0
+    for p, r in zip(uniform.arrays["pairs"].tolist(), uniform.reasons()):
+        if r in PROOF_REASONS:
+            assert mine[tuple(p)] == r
+            checked += 1
+    assert checked >= 1

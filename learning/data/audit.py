@@ -14,7 +14,6 @@
 from __future__ import annotations
 
 import contextlib
-import itertools
 import json
 import math
 import time
@@ -60,9 +59,11 @@ class AuditResult(NamedTuple):
         nf, ni = len(self.feasible), len(self.infeasible)
         non_proof = [r for r in self.infeasible if r["reason"] not in PROOF_REASONS]
         fn_np = sum(r["false_negative"] for r in non_proof)
+        proofs = len(self.infeasible) - len(non_proof)
         return (f"audit: {nf - self.feasible_failed}/{nf} feasible labels re-check and replay clean;"
                 f" {self.false_negatives}/{ni} infeasible labels were false negatives"
-                f" ({fn_np}/{len(non_proof)} among non-proof reasons); {self.seconds:.0f} s -> {self.path}")
+                f" ({fn_np}/{len(non_proof)} with non-proof reasons, {self.false_negatives - fn_np}/{proofs} proofs);"
+                f" {self.seconds:.0f} s -> {self.path}")
 
 
 PLANNER_CAPS = ("MAX_BASE_GROWTH_PER_PAIR", "MAX_OBJECT_GROWTH_PER_PAIR", "MAX_GROWN_PER_PATH", "MAX_INSERTED_POINTS")
@@ -94,29 +95,45 @@ def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
     return (max(0.0, c - h), min(1.0, c + h))
 
 
-def situation_of(folder: Path, shard: Shard) -> Situation:
-    """Rebuild a shard's situation from the dataset config named in ``generation.json``; its content hash must
-    match the shard's."""
+def dataset_situations(folder: Path) -> list[Situation]:
+    """Every situation of the dataset config named in ``folder/generation.json``, in the dataset's order."""
     doc = json.loads((folder / GENERATION_NAME).read_text())
-    spec = spec_from_json(doc["spec"])
+    return list(load_dataset(spec_from_json(doc["spec"], folder).dataset).situations())
+
+
+def situation_of(situations: list[Situation], shard: Shard) -> Situation:
+    """A shard's situation among the dataset's; its content hash must match the shard's."""
     k = int(shard.meta["index"])
-    situation = next(itertools.islice(load_dataset(spec.dataset).situations(), k, None))
-    if situation.content_hash() != shard.meta["situation_hash"]:
-        raise SpecError(f"{shard.path.name}: situation {k} of {spec.dataset} is not the one labelled (hash"
-                        f" {situation.content_hash()} vs {shard.meta['situation_hash']}): the config changed")
-    return situation
+    if k >= len(situations) or situations[k].content_hash() != shard.meta["situation_hash"]:
+        raise SpecError(f"{shard.path.name}: situation {k} of the dataset config is not the one labelled (hash"
+                        f" {shard.meta['situation_hash']}): the config changed since")
+    return situations[k]
 
 
-def _sample(shards: list[Shard], feasible: bool, n: int, rng) -> list[tuple[int, int]]:
-    """(shard number, labelled pair number) of n seeded labels with the given verdict."""
-    pool = [(s, k) for s, sh in enumerate(shards) for k in np.flatnonzero((sh.arrays["label"] == 1) == feasible)]
+def _pool(shards: list[Shard], which: str) -> list[tuple[int, int]]:
+    """(shard number, labelled pair number) of every label of a kind: feasible, proof (infeasible by a start check
+    or the prefilter) or non_proof (infeasible for any other reason)."""
+    out = []
+    for s, sh in enumerate(shards):
+        reasons = sh.reasons()
+        for k, r in enumerate(reasons):
+            kind = "feasible" if r == "" else "proof" if r in PROOF_REASONS else "non_proof"
+            if kind == which:
+                out.append((s, k))
+    return out
+
+
+def _sample(pool: list[tuple[int, int]], n: int, rng) -> list[tuple[int, int]]:
     if len(pool) > n:
         pool = [pool[p] for p in sorted(rng.choice(len(pool), n, replace=False))]
-    return [(int(s), int(k)) for s, k in pool]
+    return pool
 
 
-def audit(folder: str | Path, *, n_feasible: int = 20, n_infeasible: int = 20, factor: float = 4.0,
-          seed: int = 0) -> AuditResult:
+def audit(folder: str | Path, *, n_feasible: int = 20, n_infeasible: int = 20, n_proofs: int = 10,
+          factor: float = 4.0, seed: int = 0) -> AuditResult:
+    """Audit seeded samples: ``n_feasible`` feasible labels, ``n_infeasible`` infeasible labels with a non-proof
+    reason and ``n_proofs`` with a proof reason (sampled apart, since proofs are most labels and cannot be wrong
+    unless the prefilter is); see the module docstring."""
     folder = Path(folder)
     quiet_drake()
     t0 = time.perf_counter()
@@ -129,15 +146,15 @@ def audit(folder: str | Path, *, n_feasible: int = 20, n_infeasible: int = 20, f
     if not shards:
         raise SpecError(f"{folder}: no intact shards to audit")
     rng = np.random.default_rng([seed, 3])
-    situations: dict[int, Situation] = {}
+    every: list[Situation] = []
 
     def sit(s: int) -> Situation:
-        if s not in situations:
-            situations[s] = situation_of(folder, shards[s])
-        return situations[s]
+        if not every:
+            every.extend(dataset_situations(folder))
+        return situation_of(every, shards[s])
 
     feasible_rows = []
-    for s, k in _sample(shards, True, n_feasible, rng):
+    for s, k in _sample(_pool(shards, "feasible"), n_feasible, rng):
         sh = shards[s]
         i, j = (int(v) for v in sh.arrays["pairs"][k])
         situation = sit(s)
@@ -155,8 +172,10 @@ def audit(folder: str | Path, *, n_feasible: int = 20, n_infeasible: int = 20, f
 
     infeasible_rows = []
     by_shard: dict[int, list[int]] = defaultdict(list)
-    for s, k in _sample(shards, False, n_infeasible, rng):
-        by_shard[s].append(k)
+    pools = {kind: _pool(shards, kind) for kind in ("non_proof", "proof")}
+    for kind, n in (("non_proof", n_infeasible), ("proof", n_proofs)):
+        for s, k in _sample(pools[kind], n, rng):
+            by_shard[s].append(k)
     for s, ks in sorted(by_shard.items()):
         sh = shards[s]
         situation = sit(s)
@@ -177,12 +196,17 @@ def audit(folder: str | Path, *, n_feasible: int = 20, n_infeasible: int = 20, f
                                     "seconds": time.perf_counter() - t})
 
     seconds = time.perf_counter() - t0
-    non_proof = [r for r in infeasible_rows if r["reason"] not in PROOF_REASONS]
-    fn_all = sum(r["false_negative"] for r in infeasible_rows)
-    fn_np = sum(r["false_negative"] for r in non_proof)
+    rates = {}
+    for kind in ("non_proof", "proof"):
+        rows = [r for r in infeasible_rows if (r["reason"] in PROOF_REASONS) == (kind == "proof")]
+        k = sum(r["false_negative"] for r in rows)
+        rates[kind] = [k, len(rows), *wilson(k, len(rows))]
+    # all infeasible labels: each kind's rate weighted by its share of the infeasible labels
+    sizes = {kind: len(p) for kind, p in pools.items()}
+    total = sum(sizes.values())
+    est = sum(sizes[kd] * rates[kd][0] / rates[kd][1] for kd in rates if rates[kd][1]) / total if total else 0.0
     doc = {"seed": seed, "factor": factor, "recheck_samples": RECHECK_SAMPLES, "seconds": seconds,
-           "feasible": feasible_rows, "infeasible": infeasible_rows,
-           "false_negative_rate": {"all": [fn_all, len(infeasible_rows), *wilson(fn_all, len(infeasible_rows))],
-                                   "non_proof": [fn_np, len(non_proof), *wilson(fn_np, len(non_proof))]}}
+           "feasible": feasible_rows, "infeasible": infeasible_rows, "infeasible_labels": sizes,
+           "false_negative_rate": rates | {"all_estimated": est}}
     path = atomic_write_bytes(folder / AUDIT_NAME, (json.dumps(doc, indent=1) + "\n").encode())
     return AuditResult(feasible_rows, infeasible_rows, seconds, path)

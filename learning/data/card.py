@@ -17,6 +17,7 @@ import numpy as np
 from learning.data.audit import AUDIT_NAME, PROOF_REASONS
 from learning.data.generate import GENERATION_NAME
 from learning.data.index import build_index
+from learning.data.label import LABEL_REASONS
 from learning.data.shard import Shard, ShardError, read_shard, shard_paths
 from learning.data.spec import SpecError, spec_from_json
 from runtime.config.reader import atomic_write_bytes
@@ -44,6 +45,40 @@ def _group_rows(shards: list[Shard], key) -> list[list]:
         none = sum(s.n_feasible == 0 for s in g)
         rows.append([name, len(g), lab, fea, _pct(fea / lab) if lab else "-", _pct(none / len(g))])
     return rows
+
+
+def _total_times(sh: Shard) -> np.ndarray:
+    return sh.arrays["timings"][:, sh.meta["timing_names"].index("total")].astype(float)
+
+
+def stratum_estimates(shards: list[Shard]) -> tuple[float, float, dict[str, list[float]]]:
+    """(estimated feasible pairs over all pairs of these situations, estimated core-seconds to label every pair of
+    them, pooled per-stratum [pairs in all, labelled, seconds]). Within a stratum the labelled pairs are a
+    uniform sample, so its feasible fraction and mean time scale to its total; a stratum with nothing labelled
+    in one situation takes the pooled mean time of that stratum."""
+    pooled: dict[str, list[float]] = defaultdict(lambda: [0.0, 0.0, 0.0, 0.0])  # total, labelled, seconds, feasible
+    for sh in shards:
+        t, lab = _total_times(sh), sh.arrays["label"]
+        for k, st in enumerate(sh.meta["sampling"]["strata"]):
+            sel = sh.arrays["stratum"] == k
+            p = pooled[st["name"]]
+            p[0] += st["total"]
+            p[1] += int(sel.sum())
+            p[2] += float(t[sel].sum())
+            p[3] += int((lab[sel] == 1).sum())
+    feasible = cost = 0.0
+    for sh in shards:
+        t, lab = _total_times(sh), sh.arrays["label"]
+        for k, st in enumerate(sh.meta["sampling"]["strata"]):
+            sel = sh.arrays["stratum"] == k
+            p = pooled[st["name"]]
+            if sel.any():
+                feasible += st["total"] * float((lab[sel] == 1).mean())
+                cost += st["total"] * float(t[sel].mean())
+            elif p[1]:
+                feasible += st["total"] * p[3] / p[1]
+                cost += st["total"] * p[2] / p[1]
+    return feasible, cost, dict(pooled)
 
 
 def _plots(shards: list[Shard], img: Path) -> dict[str, Path]:
@@ -94,7 +129,7 @@ def write_card(folder: str | Path, out: str | Path | None = None, cores: int = 6
     if not gen_path.is_file():
         raise SpecError(f"{folder}: no {GENERATION_NAME} (not a dataset folder made by `cograsp data generate`)")
     gen = json.loads(gen_path.read_text())
-    spec = spec_from_json(gen["spec"])
+    spec = spec_from_json(gen["spec"], folder)
     index = build_index(folder, spec.split, spec.seed)
     shards, bad = [], list(index.bad)
     for path in shard_paths(folder):
@@ -120,7 +155,10 @@ def write_card(folder: str | Path, out: str | Path | None = None, cores: int = 6
     hosts = sorted({s.meta["run"]["host"] for s in shards})
     plots = _plots(shards, img)
 
-    sample_rule = ("all unordered pairs" if st["max_pairs"] is None else f"at most {st['max_pairs']} per situation")
+    cap = "every pair" if st["max_pairs"] is None else f"at most {st['max_pairs']} per situation"
+    sample_rule = (f"`{st['sampling']}`, {cap} planned" if st["sampling"] == "uniform" else
+                   f"`{st['sampling']}`: every pair through the start checks and prefilter, {cap} of the pairs they"
+                   " leave possible planned")
     limits = {k: st[k] for k in ("pair_time_limit", "regions_time_limit", "nlp_time_limit") if st[k] is not None}
     budgets = (", ".join(f"{k} {v:g} s" for k, v in limits.items()) if limits else
                "none (only the planner's count caps: labels do not depend on machine load)")
@@ -154,13 +192,23 @@ def write_card(folder: str | Path, out: str | Path | None = None, cores: int = 6
                  f" workers {r['workers'] if not r['scheduler'] else r['scheduler']}")
     L += ["", f"Indices labelled: {_ranges([s.meta['index'] for s in shards])}.", ""]
 
+    est_feasible, est_cost, strata = stratum_estimates(shards)
+    planned_ok = sum(int(((s.arrays["label"] == 1) | np.isin(s.reasons(), _REPLAY_REASONS)).sum()) for s in shards)
     L += ["## Labels", "",
-          f"- {labelled} labels, **{feasible} feasible ({_pct(feasible / labelled)})**",
+          f"- {labelled} labels, **{feasible} feasible ({_pct(feasible / labelled)} of the labelled pairs)**;"
+          f" estimated feasible fraction of *all* pairs of these situations (each sampling stratum scaled to its"
+          f" size): **{_pct(est_feasible / pairs_total)}**",
           f"- situations with no feasible labelled pair: **{no_feasible} of {len(shards)}"
-          f" ({_pct(no_feasible / len(shards))})** (with a pair sample this counts sampled pairs only)",
+          f" ({_pct(no_feasible / len(shards))})** (sampled pairs only: a situation may still have feasible"
+          " unlabelled pairs)",
+          f"- the planner returned a re-checked trajectory for {planned_ok} pairs; {feasible} of them replayed clean"
+          " in the twin (the others carry `replay_<kind>`)",
           f"- m (candidates per situation): min {min(ms)}, median {statistics.median(ms):g}, max {max(ms)}",
           f"- split ({index_mode(spec)}): " + ", ".join(f"{k} {v}" for k, v in _split_counts(folder).items() if v),
-          "", f"![m and feasible fraction]({plots['distributions'].relative_to(out.parent)})", ""]
+          "", "Sampling strata (pooled over the situations here):", ""]
+    L += _table(["stratum", "pairs in all", "labelled", "feasible", "seconds spent"],
+                [[name, int(p[0]), int(p[1]), int(p[3]), f"{p[2]:.0f}"] for name, p in strata.items()])
+    L += ["", f"![m and feasible fraction]({plots['distributions'].relative_to(out.parent)})", ""]
     L += ["Per object:", ""] + _table(["object", "situations", "labelled", "feasible", "feasible fraction",
                                        "situations with none"], _group_rows(shards, lambda s: s.meta["object"]))
     L += ["", "Per table:", ""] + _table(["scene/table", "situations", "labelled", "feasible", "feasible fraction",
@@ -169,8 +217,7 @@ def write_card(folder: str | Path, out: str | Path | None = None, cores: int = 6
     reasons: Counter[str] = Counter()
     times: dict[str, list[float]] = defaultdict(list)
     for s in shards:
-        total = s.arrays["timings"][:, s.meta["timing_names"].index("total")]
-        for r, t in zip(s.reasons(), total):
+        for r, t in zip(s.reasons(), _total_times(s)):
             reasons[r or "feasible"] += 1
             times[r or "feasible"].append(float(t))
     L += ["", "Verdicts:", ""] + _table(
@@ -179,25 +226,24 @@ def write_card(folder: str | Path, out: str | Path | None = None, cores: int = 6
           _pct(sum(times[r]) / max(1e-9, sum(sum(v) for v in times.values())))] for r, c in reasons.most_common()])
     L += ["", f"![seconds per label by verdict]({plots['times'].relative_to(out.parent)})", ""]
 
+    per_situation = core_s / len(shards)
+    full_core_s = est_cost / len(shards) * n_all_situations
+    this_core_s = per_situation * n_all_situations
     L += ["## Generation time", "",
           f"Measured on {', '.join(hosts)} ({os.cpu_count()} CPUs seen by the card; {machine}),"
           " one situation per core:", "",
           f"- {core_s:.0f} core-seconds for {len(shards)} situations and {labelled} labels:"
-          f" **{per_label:.2f} s per label**, {labelled / core_s:.2f} labels per core-second"
-          f" ({core_s / len(shards):.1f} s per situation at this pair sample)"]
-    full_pairs = _full_pairs(cfg, shards)
-    full_core_s = per_label * full_pairs
-    L += [f"- the full set ({n_all_situations} situations, every unordered pair: about {full_pairs:,} labels, m of"
-          " unseen situations taken as the mean m seen) at this throughput:"
-          f" **{_hours(full_core_s)} on one core, {_hours(full_core_s / 2)} on this 2-core machine,"
-          f" {_hours(full_core_s / cores)} on {cores} cores** (labelling is embarrassingly parallel; per-core"
-          " throughput is assumed to hold on the cluster)"]
-    if st["max_pairs"] is not None:
-        sampled = n_all_situations * st["max_pairs"]
-        L += [f"- every situation at this pair sample ({st['max_pairs']} per situation, {sampled:,} labels):"
-              f" {_hours(per_label * sampled)} on one core, {_hours(per_label * sampled / cores)} on {cores} cores"]
-    L += ["- the time per label is a mean over a uniform pair sample, so it estimates the mean over all pairs;"
-          " it changes with the planner (see the verdicts table for where the time goes)", ""]
+          f" {per_label:.2f} s per label on average, **{per_situation:.1f} s per situation** at this sampling",
+          f"- every situation of the config ({n_all_situations}) at this sampling: **{_hours(this_core_s)} on one"
+          f" core, {_hours(this_core_s / 2)} on this 2-core machine, {_hours(this_core_s / cores)} on {cores}"
+          " cores**",
+          f"- the full set ({n_all_situations} situations, every unordered pair labelled, about"
+          f" {_full_pairs(cfg, shards):,} pairs; each stratum's mean seconds per pair scaled to its size, unseen"
+          f" situations taken as the mean of these): **{_hours(full_core_s)} on one core,"
+          f" {_hours(full_core_s / 2)} on this 2-core machine, {_hours(full_core_s / cores)} on {cores} cores**",
+          "- labelling is embarrassingly parallel (one small result per situation); the cluster figures assume"
+          " this machine's per-core throughput. They change with the planner: see the verdicts for where the time"
+          " goes", ""]
 
     L += _audit_section(folder)
     if bad:
@@ -205,6 +251,9 @@ def write_card(folder: str | Path, out: str | Path | None = None, cores: int = 6
     text = "\n".join(L) + "\n"
     atomic_write_bytes(out, text.encode())
     return out, bad
+
+
+_REPLAY_REASONS = [r for r in LABEL_REASONS if r.startswith("replay_")]
 
 
 def index_mode(spec) -> str:
@@ -257,11 +306,16 @@ def _audit_section(folder: Path) -> list[str]:
         if not r["clean"]:
             L.append(f"  - `{r['shard']}` pair {tuple(r['pair'])}: re-check {r['recheck_first'] or 'ok'},"
                      f" replay {r['replay_first'] or 'clean'}")
-    for key, what in (("all", "all sampled infeasible labels"), ("non_proof", "non-proof reasons only")):
-        k, n, lo, hi = a["false_negative_rate"][key]
+    rates = a["false_negative_rate"]
+    for key, what in (("non_proof", "infeasible labels with a non-proof reason"),
+                      ("proof", "infeasible labels with a proof reason (start checks, prefilter)")):
+        k, n, lo, hi = rates[key]
         rate = f"{_pct(k / n)} (95 % Wilson {_pct(lo)}-{_pct(hi)})" if n else "-"
-        L.append(f"- false-negative rate, {what}: **{k} of {n}**, {rate}; re-planned by a fresh planner with"
-                 f" budgets x{a['factor']:g} (region and corridor caps, NLP iterations)")
+        L.append(f"- false negatives among {what}: **{k} of {n}** sampled ({a['infeasible_labels'][key]} such"
+                 f" labels), {rate}")
+    L.append(f"- estimated false-negative rate of all infeasible labels (each kind weighted by its share):"
+             f" **{_pct(rates['all_estimated'])}**; re-planned by a fresh planner with budgets x{a['factor']:g}"
+             " (region and corridor caps, NLP iterations)")
     by = Counter((r["reason"], r["replanned"]) for r in a["infeasible"])
     if by:
         L += ["", "Infeasible sample by reason:", ""]

@@ -29,6 +29,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--scheduler", help="address of an existing Dask scheduler (tcp://HOST:PORT)")
     g.add_argument("--max-pairs", type=int, default=None, metavar="N",
                    help="label a seeded sample of N unordered pairs per situation (the rest stay unlabelled)")
+    g.add_argument("--sampling", default="uniform", choices=("uniform", "after-prefilter"),
+                   help="uniform: plan a seeded sample of all pairs (default); after-prefilter: label every pair"
+                   " the start checks and prefilter prove infeasible (milliseconds each), plan a seeded sample of"
+                   " --max-pairs of the rest")
     g.add_argument("--situations", metavar="A:B", help="only situations A..B-1 of the dataset's order")
     g.add_argument("--max-situations", type=int, default=None, metavar="N",
                    help="a seeded subset of at most N of the (selected) situations")
@@ -50,7 +54,10 @@ def register(sub: argparse._SubParsersAction) -> None:
         " found feasible (and replaying clean) is a false negative of the label. Writes FOLDER/audit.json.")
     a.add_argument("folder")
     a.add_argument("--feasible", type=int, default=20, metavar="N", help="feasible labels to re-check")
-    a.add_argument("--infeasible", type=int, default=20, metavar="N", help="infeasible labels to re-plan")
+    a.add_argument("--infeasible", type=int, default=20, metavar="N",
+                   help="infeasible labels with a non-proof reason to re-plan")
+    a.add_argument("--proofs", type=int, default=10, metavar="N",
+                   help="infeasible labels with a proof reason (start checks, prefilter) to re-plan")
     a.add_argument("--factor", type=float, default=4.0, help="budget multiplier for the re-plan (default 4)")
     a.add_argument("--seed", type=int, default=0)
     a.set_defaults(func=run_audit)
@@ -77,7 +84,7 @@ def _spec(args: argparse.Namespace):
     if args.max_situations is not None and args.max_situations < 1:
         raise SpecError(f"--max-situations {args.max_situations}: must be at least 1")
     n = len(load_dataset(args.dataset))
-    spec = GenerationSpec(args.dataset, seed=args.seed, max_pairs=args.max_pairs,
+    spec = GenerationSpec(args.dataset, seed=args.seed, max_pairs=args.max_pairs, sampling=args.sampling,
                           situations=parse_range(args.situations, n) if args.situations else None,
                           max_situations=args.max_situations, split=args.split)
     spec = spec._replace(pair_time_limit=args.pair_time_limit, regions_time_limit=args.regions_time_limit)
@@ -104,7 +111,8 @@ def run_generate(args: argparse.Namespace) -> int:
 def run_audit(args: argparse.Namespace) -> int:
     from learning.data.audit import audit
 
-    result = audit(args.folder, n_feasible=args.feasible, n_infeasible=args.infeasible, factor=args.factor,
+    result = audit(args.folder, n_feasible=args.feasible, n_infeasible=args.infeasible, n_proofs=args.proofs,
+                   factor=args.factor,
                    seed=args.seed)
     print(result.summary())
     return 0 if result.feasible_failed == 0 else 1

@@ -139,15 +139,16 @@ def generate(spec: GenerationSpec, out: str | Path, *, workers: int = 0, schedul
     started = datetime.now(UTC).isoformat(timespec="seconds")
     out = Path(out)
     cfg = spec.config()
-    chash = config_hash(spec, cfg)
+    situations = list(cfg.situations())
+    chash = config_hash(spec, cfg, situations)
     doc = _check_generation_file(out, spec, chash, cfg.name)
     (out / "shards").mkdir(parents=True, exist_ok=True)
     for tmp in (out / "shards").glob(".s*.npz.*.tmp"):  # a killed run's half-written shard
         tmp.unlink(missing_ok=True)
-    doc["spec"] = spec_to_json(spec)
+    doc["spec"] = spec_to_json(spec, out)
     atomic_write_bytes(out / GENERATION_NAME, (json.dumps(doc, indent=1) + "\n").encode())
 
-    jobs = [SituationJob(k, s, spec, chash, cfg.name) for k, s in selected_situations(spec, cfg)]
+    jobs = [SituationJob(k, s, spec, chash, cfg.name) for k, s in selected_situations(spec, situations)]
     todo, skipped, bad = _pending(out, jobs, chash)
     n_pairs = sum(_pairs_of(job) for job in todo)
     stream = stream or sys.stderr
@@ -157,7 +158,7 @@ def generate(spec: GenerationSpec, out: str | Path, *, workers: int = 0, schedul
         print(f"bad shard {name}: labelling it again", file=stream)
 
     generated, failed, pairs_done = 0, [], 0
-    bar = Progress(n_pairs, "pairs", stream=stream) if progress else None
+    bar = Progress(n_pairs, "pairs planned", stream=stream) if progress else None
     results = _serial(todo, bar) if workers == 0 and not scheduler else _dask(todo, workers, scheduler)
     try:
         for job, result in results:
@@ -170,7 +171,7 @@ def generate(spec: GenerationSpec, out: str | Path, *, workers: int = 0, schedul
             pairs_done += len(arrays["label"])
             if bar is not None:
                 if workers or scheduler:
-                    bar.update(len(arrays["label"]))
+                    bar.update(meta["sampling"]["pairs_planned"])
                 bar.update(0, note=f"situations {generated + len(failed)}/{len(todo)}")
     finally:
         if bar is not None:
@@ -180,6 +181,6 @@ def generate(spec: GenerationSpec, out: str | Path, *, workers: int = 0, schedul
     seconds = time.perf_counter() - t0
     doc["runs"].append({"started": started, "seconds": seconds, "workers": workers, "scheduler": scheduler,
                         "selected": len(jobs), "skipped": skipped, "generated": generated, "pairs": pairs_done,
-                        "failed": [name for name, _ in failed], "redone": bad, "spec": spec_to_json(spec)})
+                        "failed": [name for name, _ in failed], "redone": bad, "spec": spec_to_json(spec, out)})
     atomic_write_bytes(out / GENERATION_NAME, (json.dumps(doc, indent=1) + "\n").encode())
     return GenerationReport(len(jobs), skipped, generated, bad, failed, pairs_done, seconds, index)

@@ -34,6 +34,7 @@ def summarise(shard) -> dict:
         "situation_hash": meta["situation_hash"], "scene": meta["scene"], "object": meta["object"],
         "table": meta["table"], "yaw": meta["start"][2], "m": meta["m"],
         "pairs_total": meta["sampling"]["pairs_total"], "labelled": int(len(a["label"])),
+        "planned": meta["sampling"]["pairs_planned"],
         "feasible": int(np.count_nonzero(a["label"] == 1)), "labels_digest": meta["labels_digest"],
         "seconds": meta["run"]["seconds"],
     }

@@ -111,6 +111,27 @@ def quiet_drake() -> None:
     logging.getLogger("drake").setLevel(logging.WARNING)
 
 
+ORDER_RULE = ("numpy default_rng([seed, int(situation_hash, 16) % 2**63]).permutation of the unordered pairs in"
+              " np.triu_indices(m, 1) order")
+
+
+def sampling_meta(spec: GenerationSpec, n_all: int, n: int, n_proven: int, n_possible: int | None,
+                  n_planned: int) -> dict:
+    """What was sampled, with its strata: ``stratum`` k of a labelled pair indexes ``strata``, each with how many
+    pairs it holds in all and how many of them were labelled (a uniform sample within the stratum)."""
+    common = {"mode": spec.sampling, "pairs_total": n_all, "pairs_labelled": n, "pairs_unlabelled": n_all - n,
+              "pairs_planned": n_planned, "max_pairs": spec.max_pairs, "seed": spec.seed}
+    if spec.sampling == "uniform":
+        return common | {"rule": f"{ORDER_RULE}, the first max_pairs planned in that order",
+                         "strata": [{"name": "all pairs", "total": n_all, "labelled": n}]}
+    return common | {"rule": f"start checks and prefilter on every pair; of the pairs they leave possible, in"
+                             f" {ORDER_RULE}, the first max_pairs planned in that order",
+                     "strata": [{"name": "proven infeasible (start checks, prefilter)", "total": n_proven,
+                                 "labelled": n_proven},
+                                {"name": "possible after the prefilter", "total": n_possible,
+                                 "labelled": n_planned}]}
+
+
 def label_situation(job: SituationJob, on_pair: Callable[[PairLabel], None] | None = None
                     ) -> tuple[dict, dict[str, np.ndarray]]:
     """(meta, arrays) of the situation's shard (see ``learning.data.shard``); ``on_pair`` sees every label."""
@@ -121,10 +142,28 @@ def label_situation(job: SituationJob, on_pair: Callable[[PairLabel], None] | No
     candidates = sample_grasp_candidates(s)
     raster = s.geometry.raster
     planner = CooperativePlanner(s, candidates, options=spec.planner_options())
-    pairs = pair_sample(candidates.m, spec.max_pairs, spec.seed, s.content_hash())
+    order = pair_sample(candidates.m, None, spec.seed, s.content_hash())  # every pair, in the seeded order
+    proven: list[tuple[int, int, str, str, float]] = []
+    if spec.sampling == "uniform":
+        to_plan = order[: spec.max_pairs] if spec.max_pairs is not None else order
+        possible_total = None
+    else:  # the cheap sound checks on every pair, then a sample of the pairs they leave possible
+        possible = []
+        for i, j in order:
+            t = time.perf_counter()
+            _, pre = planner.prefilter(int(i), int(j))
+            if pre.possible:
+                possible.append((i, j))
+            else:
+                proven.append((int(i), int(j), pre.reason, pre.detail, time.perf_counter() - t))
+        possible_total = len(possible)
+        to_plan = np.array(possible[: spec.max_pairs] if spec.max_pairs is not None else possible,
+                           dtype=np.int32).reshape(-1, 2)
     setup = time.perf_counter() - t0
 
-    n = len(pairs)
+    n = len(proven) + len(to_plan)
+    pairs = np.zeros((n, 2), dtype=np.int32)
+    stratum = np.zeros(n, dtype=np.int8)
     label = np.zeros(n, dtype=np.int8)
     reason = np.full(n, -1, dtype=np.int8)
     attempts = np.zeros(n, dtype=np.int8)
@@ -134,8 +173,15 @@ def label_situation(job: SituationJob, on_pair: Callable[[PairLabel], None] | No
     offsets = np.zeros(n + 1, dtype=np.int32)
     controls: list[np.ndarray] = []
     details: list[str] = []
-    for k, (i, j) in enumerate(pairs):
+    for k, (i, j, why, detail, seconds) in enumerate(proven):
+        pairs[k] = i, j
+        reason[k] = LABEL_REASONS.index(why)
+        timings[k, TIMING_NAMES.index("prefilter")] = timings[k, TIMING_NAMES.index("total")] = seconds
+        details.append(detail)
+    for k, (i, j) in enumerate(to_plan, start=len(proven)):
         lab = label_pair(planner, int(i), int(j))
+        pairs[k] = i, j
+        stratum[k] = 0 if spec.sampling == "uniform" else 1
         label[k] = 1 if lab.feasible else 0
         reason[k] = -1 if lab.feasible else LABEL_REASONS.index(lab.reason)
         attempts[k] = lab.plan.attempts
@@ -156,7 +202,7 @@ def label_situation(job: SituationJob, on_pair: Callable[[PairLabel], None] | No
         "candidates": candidates.configs.astype(float), "grasp_index": candidates.grasp_index.astype(np.int16),
         "sample_index": candidates.sample_index.astype(np.int16),
         "raster": np.asarray(raster.occupied, dtype=bool), "raster_origin": np.asarray(raster.origin, dtype=float),
-        "pairs": pairs, "label": label, "reason": reason, "attempts": attempts,
+        "pairs": pairs, "stratum": stratum, "label": label, "reason": reason, "attempts": attempts,
         "traj_offsets": offsets,
         "traj_control": np.concatenate(controls) if controls else np.zeros((0, 4, 7)),
         "traj_h": traj_h, "replay_time": replay_time, "timings": timings,
@@ -166,11 +212,7 @@ def label_situation(job: SituationJob, on_pair: Callable[[PairLabel], None] | No
         "planner_version": PLANNER_VERSION, "m": int(candidates.m), "candidates_rejected": candidates.rejected,
         "raster_resolution": float(raster.resolution), "reasons": list(LABEL_REASONS),
         "timing_names": list(TIMING_NAMES),
-        "sampling": {"pairs_total": n_all, "pairs_labelled": int(n), "pairs_unlabelled": n_all - int(n),
-                     "max_pairs": spec.max_pairs, "seed": spec.seed,
-                     "rule": "numpy default_rng([seed, int(situation_hash, 16) % 2**63]).permutation of the"
-                             " unordered pairs in np.triu_indices(m, 1) order, first max_pairs, planned in that"
-                             " order"},
+        "sampling": sampling_meta(spec, n_all, n, len(proven), possible_total, len(to_plan)),
         "settings": spec.label_settings(),
         "run": {"started": started, "seconds": time.perf_counter() - t0, "setup_seconds": setup,
                 "host": platform.node(), "pid": os.getpid(), "details": details},

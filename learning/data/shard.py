@@ -5,6 +5,7 @@ Arrays (m candidates, n labelled pairs in plan order, F feasible-or-replayed tra
 - ``candidates`` (m, 4) G = (x_r, y_r, x_g, y_g) [m] at the start pose; ``grasp_index``, ``sample_index`` (m,)
 - ``raster`` (ny, nx) bool occupancy (row 0 = lowest y), ``raster_origin`` (2,) [m] (resolution in the metadata)
 - ``pairs`` (n, 2) candidate rows (i < j); every other unordered pair is unlabelled
+- ``stratum`` (n,) int8 index into ``meta["sampling"]["strata"]``: the part of the pairs the label was drawn from
 - ``label`` (n,) int8: 1 feasible (planner + dense re-check + clean twin replay), 0 infeasible
 - ``reason`` (n,) int8 index into ``meta["reasons"]`` (-1 when feasible); ``attempts`` (n,) NLP attempts
 - ``traj_offsets`` (n + 1,) and ``traj_control`` (F, 4, 7): the chain the planner returned for pair k is
@@ -35,7 +36,7 @@ from runtime.config.reader import atomic_write_bytes
 from runtime.errors import CograspError
 from runtime.planning.bezier import Chain
 
-ARRAYS = ("candidates", "grasp_index", "sample_index", "raster", "raster_origin", "pairs", "label", "reason",
+ARRAYS = ("candidates", "grasp_index", "sample_index", "raster", "raster_origin", "pairs", "stratum", "label", "reason",
           "attempts", "traj_offsets", "traj_control", "traj_h", "replay_time", "timings")
 RUN_DEPENDENT = ("timings",)
 SUFFIX = ".npz"

@@ -10,6 +10,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import os
 from pathlib import Path
 from typing import NamedTuple
 
@@ -20,8 +21,9 @@ from runtime.errors import CograspError
 from runtime.planning.planner import PLANNER_VERSION, PlannerOptions
 from runtime.scene.situation import Situation
 
-SHARD_FORMAT = 1
+SHARD_FORMAT = 2
 SPLIT_MODES = ("train-val-test", "novel")
+SAMPLING_MODES = ("uniform", "after-prefilter")
 SPLIT_FRACTIONS = (0.7, 0.2, 0.1)
 NO_LIMIT = 1e9  # [s] a wall-clock budget that never runs out
 
@@ -34,7 +36,10 @@ class GenerationSpec(NamedTuple):
     """Attributes:
         dataset: path of the dataset config (YAML).
         seed: seeds the situation subset, the pair sample and plan order of every situation, and the split.
-        max_pairs: label at most this many unordered pairs per situation (seeded sample), None for all.
+        max_pairs: plan at most this many unordered pairs per situation (seeded sample), None for all.
+        sampling: ``uniform``: the pairs planned are a seeded sample of all pairs, the rest unlabelled.
+            ``after-prefilter``: every pair gets the start checks and the prefilter (sound, milliseconds); those
+            they prove infeasible are labelled so, and the pairs planned are a seeded sample of the others.
         situations: (start, stop) slice of the dataset's situation order, None for all.
         max_situations: then keep a seeded subset of at most this many, None for all.
         pair_time_limit, regions_time_limit, nlp_time_limit: [s] wall-clock budgets of the planner, None for none
@@ -46,6 +51,7 @@ class GenerationSpec(NamedTuple):
     dataset: str
     seed: int = 0
     max_pairs: int | None = None
+    sampling: str = "uniform"
     situations: tuple[int, int] | None = None
     max_situations: int | None = None
     pair_time_limit: float | None = None
@@ -56,7 +62,7 @@ class GenerationSpec(NamedTuple):
     def label_settings(self) -> dict:
         """The settings that decide a situation's labels: what the config hash covers. Not the situation subset
         (runs over different ranges may fill one folder) nor the split (made when the index is written)."""
-        d = {k: getattr(self, k) for k in ("seed", "max_pairs", "pair_time_limit", "regions_time_limit",
+        d = {k: getattr(self, k) for k in ("seed", "max_pairs", "sampling", "pair_time_limit", "regions_time_limit",
                                            "nlp_time_limit")}
         d["planner_version"] = PLANNER_VERSION
         d["shard_format"] = SHARD_FORMAT
@@ -78,10 +84,12 @@ class GenerationSpec(NamedTuple):
                              nlp=base.nlp._replace(time_limit=limit(self.nlp_time_limit)))
 
 
-def config_hash(spec: GenerationSpec, cfg: DatasetConfig) -> str:
-    """A hash of the label settings and of every situation of the dataset (geometry, start, goal)."""
+def config_hash(spec: GenerationSpec, cfg: DatasetConfig, situations: list[Situation] | None = None) -> str:
+    """A hash of the label settings and of every situation of the dataset (geometry, start, goal); pass
+    ``situations`` (all of them, in order) when you have them (building them costs ~40 ms each)."""
+    situations = list(cfg.situations()) if situations is None else situations
     payload = {"settings": spec.label_settings(), "dataset": cfg.name,
-               "situations": [s.content_hash() for s in cfg.situations()]}
+               "situations": [s.content_hash() for s in situations]}
     return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()[:16]
 
 
@@ -112,9 +120,9 @@ def selected_indices(spec: GenerationSpec, n: int) -> list[int]:
     return idx
 
 
-def selected_situations(spec: GenerationSpec, cfg: DatasetConfig) -> list[tuple[int, Situation]]:
-    idx = set(selected_indices(spec, len(cfg)))
-    return [(k, s) for k, s in enumerate(cfg.situations()) if k in idx]
+def selected_situations(spec: GenerationSpec, situations: list[Situation]) -> list[tuple[int, Situation]]:
+    """(index, situation) of the selected ones among all of the dataset's ``situations``."""
+    return [(k, situations[k]) for k in selected_indices(spec, len(situations))]
 
 
 def pair_sample(m: int, max_pairs: int | None, seed: int, situation_hash: str) -> np.ndarray:
@@ -137,15 +145,23 @@ def split_counts(n: int) -> tuple[int, int, int]:
     return n_train, n_val, n - n_train - n_val
 
 
-def spec_from_json(data: dict) -> GenerationSpec:
+def spec_from_json(data: dict, base: str | Path | None = None) -> GenerationSpec:
+    """The spec stored in ``generation.json``; a relative ``dataset`` path is relative to ``base`` (the folder)."""
     d = dict(data)
     if d.get("situations") is not None:
         d["situations"] = tuple(d["situations"])
+    if base is not None and d.get("dataset") and not Path(d["dataset"]).is_absolute():
+        near = (Path(base) / d["dataset"]).resolve()
+        # a folder copied away from its configs still finds them where it was made
+        d["dataset"] = str(near if near.is_file() or not d.get("dataset_abs") else d["dataset_abs"])
     return GenerationSpec(**{k: d[k] for k in GenerationSpec._fields if k in d})
 
 
-def spec_to_json(spec: GenerationSpec) -> dict:
+def spec_to_json(spec: GenerationSpec, base: str | Path) -> dict:
+    """The spec for ``generation.json`` in folder ``base``: the dataset path relative to it (the folder and the
+    configs may move together, e.g. in the repository) and, as a fallback, absolute."""
     d = spec._asdict()
-    d["dataset"] = str(Path(spec.dataset).resolve())
+    d["dataset"] = os.path.relpath(Path(spec.dataset).resolve(), Path(base).resolve())
+    d["dataset_abs"] = str(Path(spec.dataset).resolve())
     d["situations"] = list(spec.situations) if spec.situations else None
     return d

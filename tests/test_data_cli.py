@@ -1,0 +1,53 @@
+"""`cograsp data`: bad settings exit with a message that names what is wrong and what is allowed, before any
+labelling; a rerun into a folder made with other label settings is refused; the card needs a dataset folder."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from runtime.cli.main import main
+
+ROOT = Path(__file__).resolve().parents[1]
+LAB = str(ROOT / "configs/datasets/lab.yaml")
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--situations", "90:200"], "0 <= START < STOP <= 96"),
+    (["--situations", "x:3"], "must be integers"),
+    (["--max-pairs", "0"], "--max-pairs 0: must be at least 1"),
+    (["--workers", "-1"], "must be 0 (serial) or more"),
+])
+def test_bad_generate_settings_are_refused(tmp_path: Path, capsys, args, message):
+    assert main(["data", "generate", LAB, "--out", str(tmp_path / "d"), *args]) == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "d").exists(), "nothing was written"
+
+
+def test_a_rerun_with_other_label_settings_is_refused(tmp_path: Path, capsys):
+    out = tmp_path / "d"
+    out.mkdir()
+    (out / "generation.json").write_text(json.dumps({
+        "dataset_name": "lab", "config_hash": "0123456789abcdef",
+        "label_settings": {"seed": 0, "max_pairs": 50, "pair_time_limit": None, "regions_time_limit": None,
+                           "nlp_time_limit": None, "planner_version": "cograsp-planner-1", "shard_format": 1},
+        "runs": []}))
+    assert main(["data", "generate", LAB, "--out", str(out), "--max-pairs", "10", "--workers", "0"]) == 2
+    err = capsys.readouterr().err
+    assert "holds a dataset made with other settings" in err and "max_pairs: 50 there, 10 now" in err
+    assert not (out / "shards").exists()
+
+
+def test_card_of_a_folder_that_is_no_dataset(tmp_path: Path, capsys):
+    assert main(["data", "card", str(tmp_path)]) == 2
+    assert "not a dataset folder made by `cograsp data generate`" in capsys.readouterr().err
+
+
+def test_data_help_lists_the_subcommands(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["data", "--help"])
+    assert exc.value.code == 0
+    out = capsys.readouterr().out
+    assert "generate" in out and "audit" in out and "card" in out
