@@ -2,7 +2,8 @@
 LocalCluster of N worker processes on 127.0.0.1, in the same run; the labels must be identical.
 
 The tiny dataset is the tests' one: the lab scene, the lab bar on table_1, ``--yaws`` start yaws, ``--max-pairs``
-pairs each (seed 21). Prints labels per second of each and the speed-up of Dask over serial.
+pairs each (seed 21). Prints labels per second of each, CPU seconds per label, the longest situation (which bounds
+the parallel wall time) and the speed-up of Dask over serial.
 
     nice -n 15 .venv/bin/python bench/data_generation.py [--workers 2] [--yaws 4] [--max-pairs 3]
 """
@@ -44,13 +45,14 @@ def main() -> int:
             report = generate(spec, out, workers=workers, progress=False)
             wall = time.perf_counter() - t
             digests = {p.name: read_shard(p).labels_digest for p in shard_paths(out)}
-            core_s = sum(read_shard(p).meta["run"]["seconds"] for p in shard_paths(out))
-            rows.append((name, wall, report.pairs, core_s, digests))
+            runs = [read_shard(p).meta["run"] for p in shard_paths(out)]
+            core_s = sum(r.get("cpu_seconds", r["seconds"]) for r in runs)
+            rows.append((name, wall, report.pairs, core_s, digests, max(r["seconds"] for r in runs)))
         same = rows[0][4] == rows[1][4]
         print(f"{len(rows[0][4])} situations x {args.max_pairs} pairs (lab bar, seed {args.seed})")
-        print(f"{'run':<34} {'wall s':>8} {'labels/s':>9} {'core-s/label':>13}")
-        for name, wall, pairs, core_s, _ in rows:
-            print(f"{name:<34} {wall:8.1f} {pairs / wall:9.3f} {core_s / pairs:13.2f}")
+        print(f"{'run':<34} {'wall s':>8} {'labels/s':>9} {'CPU s/label':>12} {'longest situation s':>20}")
+        for name, wall, pairs, core_s, _, longest in rows:
+            print(f"{name:<34} {wall:8.1f} {pairs / wall:9.3f} {core_s / pairs:12.2f} {longest:20.1f}")
         print(f"speed-up of Dask over serial: {rows[0][1] / rows[1][1]:.2f}x; identical labels: {same}")
         return 0 if same else 1
 

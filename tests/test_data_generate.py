@@ -220,3 +220,30 @@ def test_after_prefilter_sampling_labels_every_proof_and_plans_a_sample_of_the_r
             assert mine[tuple(p)] == r
             checked += 1
     assert checked >= 1
+
+
+@pytest.mark.slow
+def test_ctrl_c_stops_a_dask_run_and_its_workers(tiny: Path, tmp_path: Path):
+    psutil = pytest.importorskip("psutil")
+    out = tmp_path / "interrupted"
+    cmd = [*_cograsp(), "data", "generate", str(tiny), "--out", str(out), "--workers", "2",
+           "--max-pairs", str(MAX_PAIRS), "--seed", str(SEED), "--quiet"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        parent = psutil.Process(proc.pid)
+        deadline = time.monotonic() + 120
+        while len(parent.children(recursive=True)) < 2 and time.monotonic() < deadline:  # the workers are up
+            time.sleep(0.2)
+        time.sleep(3.0)
+        children = parent.children(recursive=True)
+        assert len(children) >= 2
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 130, err
+    assert "the same command resumes" in err
+    gone, alive = psutil.wait_procs(children, timeout=20)
+    assert not alive, f"worker processes left running: {alive}"

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -68,6 +69,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     c.add_argument("folder")
     c.add_argument("--out", help="card path (default FOLDER/card.md); plots go to a folder beside it")
     c.add_argument("--cores", type=int, default=64, help="cluster size for the extrapolated time (default 64)")
+    c.add_argument("--note", help="a paragraph under the title: why the set was subsampled, what it is for")
     c.set_defaults(func=run_card)
 
 
@@ -95,7 +97,11 @@ def run_generate(args: argparse.Namespace) -> int:
     from learning.data.generate import generate
 
     spec = _spec(args)
-    report = generate(spec, args.out, workers=args.workers, scheduler=args.scheduler, progress=not args.quiet)
+    try:
+        report = generate(spec, args.out, workers=args.workers, scheduler=args.scheduler, progress=not args.quiet)
+    except KeyboardInterrupt:
+        print(f"\ninterrupted: finished shards stay in {args.out}; the same command resumes", file=sys.stderr)
+        return 130
     rows = report.index.rows
     feasible = sum(r["feasible"] for r in rows)
     labelled = sum(r["labelled"] for r in rows)
@@ -121,7 +127,7 @@ def run_audit(args: argparse.Namespace) -> int:
 def run_card(args: argparse.Namespace) -> int:
     from learning.data.card import write_card
 
-    path, bad = write_card(args.folder, args.out, cores=args.cores)
+    path, bad = write_card(args.folder, args.out, cores=args.cores, note=args.note)
     print(f"wrote {path}")
     for e in bad:
         print(f"  bad shard (not read as data): {e}")

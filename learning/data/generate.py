@@ -13,7 +13,9 @@ from __future__ import annotations
 
 import json
 import logging
+import signal
 import sys
+import threading
 import time
 from collections.abc import Iterator
 from datetime import UTC, datetime
@@ -112,21 +114,40 @@ def local_cluster(workers: int):
 
 def _dask(jobs: list[SituationJob], workers: int, scheduler: str | None
           ) -> Iterator[tuple[SituationJob, object]]:
-    from distributed import Client, as_completed
+    """Results as they complete. Ctrl-C (SIGINT) cancels what is pending and stops the cluster: the client would
+    otherwise swallow the interrupt and carry on."""
+    from distributed import Client, wait
 
+    stop = threading.Event()
+    old_handler = None
+    if threading.current_thread() is threading.main_thread():
+        old_handler = signal.signal(signal.SIGINT, lambda *_: stop.set())
     cluster = None if scheduler else local_cluster(workers)
     client = Client(scheduler) if scheduler else Client(cluster)
+    pending: set = set()
     try:
         futures = {client.submit(label_situation, job, pure=False, key=f"label-{job.index}-{job.config_hash}"): job
                    for job in jobs}
-        for future in as_completed(futures):
-            job = futures[future]
+        pending = set(futures)
+        while pending:
+            if stop.is_set():
+                raise KeyboardInterrupt
             try:
-                yield job, future.result()
-            except Exception as exc:  # noqa: BLE001
-                log.error("labelling %s failed on a worker: %s", job.situation.name, exc)
-                yield job, exc
+                done, pending = wait(pending, timeout=0.5, return_when="FIRST_COMPLETED")
+            except TimeoutError:
+                continue
+            for future in done:
+                job = futures[future]
+                try:
+                    yield job, future.result()
+                except Exception as exc:  # noqa: BLE001
+                    log.error("labelling %s failed on a worker: %s", job.situation.name, exc)
+                    yield job, exc
     finally:
+        if old_handler is not None:
+            signal.signal(signal.SIGINT, old_handler)
+        if pending:
+            client.cancel(list(pending))
         client.close()
         if cluster is not None:
             cluster.close()

@@ -137,7 +137,7 @@ def label_situation(job: SituationJob, on_pair: Callable[[PairLabel], None] | No
     """(meta, arrays) of the situation's shard (see ``learning.data.shard``); ``on_pair`` sees every label."""
     quiet_drake()
     started = datetime.now(UTC).isoformat(timespec="seconds")
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), time.process_time()
     s, spec = job.situation, job.spec
     candidates = sample_grasp_candidates(s)
     raster = s.geometry.raster
@@ -214,7 +214,9 @@ def label_situation(job: SituationJob, on_pair: Callable[[PairLabel], None] | No
         "timing_names": list(TIMING_NAMES),
         "sampling": sampling_meta(spec, n_all, n, len(proven), possible_total, len(to_plan)),
         "settings": spec.label_settings(),
-        "run": {"started": started, "seconds": time.perf_counter() - t0, "setup_seconds": setup,
+        # wall seconds, and the CPU seconds of this process (what a core costs, whatever else the machine runs)
+        "run": {"started": started, "seconds": time.perf_counter() - t0, "cpu_seconds": time.process_time() - cpu0,
+                "setup_seconds": setup,
                 "host": platform.node(), "pid": os.getpid(), "details": details},
     }
     return meta, arrays
