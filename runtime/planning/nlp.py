@@ -37,7 +37,7 @@ class NlpOptions(NamedTuple):
     polish: bool = False             # second solve with the full cost (slow: off until it is made fast)
     time_limit: float = 5.0          # [s] per solve (IPOPT honours it; SNOPT stops at its iteration limits)
     major_iterations: int = 300
-    minor_iterations: int = 10000
+    minor_iterations: int = 4000
     solver: str = "snopt"            # or "ipopt"
 
 

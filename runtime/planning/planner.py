@@ -38,7 +38,7 @@ from runtime.scene.situation import Situation
 
 log = logging.getLogger(__name__)
 
-PLANNER_VERSION = "cograsp-planner-1"
+PLANNER_VERSION = "cograsp-planner-2"  # bump whenever verdicts can change
 MAX_BASE_GROWTH_PER_PAIR = 30   # Iris calls one pair may make (a few ms each)
 MAX_OBJECT_GROWTH_PER_PAIR = 8  # IrisZo calls one pair may make (about 0.5 s each); regions are kept for later pairs
 MAX_GROWN_PER_PATH = 24      # regions one corridor may add before the pair is given up
