@@ -22,6 +22,7 @@ venv: $(BIN)/.installed-$(subst ,,$(EXTRAS))
 demo: venv
 	$(BIN)/cograsp candidates configs/tasks/default.yaml --out $(OUT)/candidates.npz
 	$(BIN)/cograsp scene show configs/tasks/default.yaml --out $(OUT)/scene.png
+	$(BIN)/cograsp rank configs/tasks/default.yaml --model models/ce_synthetic.onnx --out $(OUT)/rank.png
 	$(BIN)/cograsp plan configs/tasks/default.yaml --first-feasible 20 --out $(OUT)/plan.png
 
 test: venv
