@@ -31,3 +31,8 @@ class GeometryError(CograspError, ValueError):
 class ModelError(CograspError, ValueError):
     """A ranking model or its inputs cannot be used: metadata or input names that do not match, m < 2, NaN inputs,
     a map of the wrong size. The message says what was found and what is expected."""
+
+
+class TimingError(CograspError, ValueError):
+    """A path or move that cannot be timed: non-finite points, limits that are zero, negative or NaN, a rate out of
+    range. The message names the input and says what is allowed."""
