@@ -1,0 +1,123 @@
+"""Path-following timing: limits, rest at both ends, deviation from the path, bad input."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from runtime.errors import TimingError
+from runtime.planning.bezier import Chain
+from runtime.timing.limits import BASE_AXES, axis_limits, limit_usage
+from runtime.timing.path import ChainPath
+from runtime.timing.path_following import time_path
+
+RATE = 50.0
+DEVIATION_BOUND = 1e-3   # [m] the planner re-check's length tolerance, far inside the 3 cm footprint margin
+
+
+def formation_chain(segments: int = 12, h: float = 0.25) -> Chain:
+    """An arc of the object (radius 2 m, a third of a turn, turning with it) with both bases rigidly beside it,
+    at rest at both ends (smoothstep in time), as C1 Hermite -> Bezier segments."""
+    T = segments * h
+    offsets = np.array([[0.0, 0.8], [0.0, -0.8]])
+
+    def state(t):
+        u = t / T
+        w, dw = 3 * u**2 - 2 * u**3, (6 * u - 6 * u**2) / T
+        a, da = w * 2.0 * math.pi / 3.0, dw * 2.0 * math.pi / 3.0
+        p = np.array([2.0 * math.sin(a), 2.0 - 2.0 * math.cos(a)])
+        dp = np.array([2.0 * math.cos(a), 2.0 * math.sin(a)]) * da
+        rot = np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
+        drot = np.array([[-math.sin(a), -math.cos(a)], [math.cos(a), -math.sin(a)]]) * da
+        q = np.concatenate([p + rot @ offsets[0], p + rot @ offsets[1], p, [a]])
+        dq = np.concatenate([dp + drot @ offsets[0], dp + drot @ offsets[1], dp, [da]])
+        return q, dq
+
+    C = np.zeros((segments, 4, 7))
+    for k in range(segments):
+        q0, v0 = state(k * h)
+        q1, v1 = state((k + 1) * h)
+        C[k] = [q0, q0 + h * v0 / 3, q1 - h * v1 / 3, q1]
+    return Chain(C, h)
+
+
+LIMITS = axis_limits([1.3] * 4 + [math.inf] * 3, [1.0] * 4 + [math.inf] * 3, [5.0] * 4 + [math.inf] * 3, 7)
+
+
+@pytest.fixture(scope="module")
+def timed():
+    return time_path(formation_chain(), LIMITS, rate=RATE)
+
+
+def test_every_sample_within_90_percent_of_velocity_and_acceleration(timed):
+    dt = 1.0 / RATE
+    assert np.allclose(np.diff(timed.times), dt)
+    v = np.abs(np.diff(timed.q[:, list(BASE_AXES)], axis=0)) / dt
+    a = np.abs(np.diff(timed.q[:, list(BASE_AXES)], n=2, axis=0)) / dt**2
+    assert v.max() <= 0.9 * 1.3 + 1e-9
+    assert a.max() <= 0.9 * 1.0 + 1e-9
+    # and it uses a fair share of them: not a trivially slow timing
+    assert v.max() > 0.5 * 1.3 or a.max() > 0.5 * 1.0
+    assert timed.figures.usage == limit_usage(timed.q, dt, LIMITS)
+
+
+def test_starts_and_ends_at_rest_on_the_path_ends(timed):
+    chain = formation_chain()
+    path = ChainPath(chain)
+    assert np.allclose(timed.q[0], path.at(0.0).q[0])
+    assert np.allclose(timed.q[-1], path.at(path.length).q[0])
+    assert np.allclose(timed.dq[0], 0.0) and np.allclose(timed.dq[-1], 0.0)
+    assert np.abs(timed.q[-1] - timed.q[-2]).max() * RATE < 0.05  # it arrives slowly, not with a jump
+    assert np.all(np.diff(timed.s) >= -1e-12)
+
+
+def test_deviation_from_the_planner_path_below_bound(timed):
+    dev = timed.figures.deviation
+    assert 0.0 < dev.position < DEVIATION_BOUND
+    assert dev.yaw < 1e-3
+    # the formation stays rigid: bases keep their 0.8 m offsets from the object
+    for k in range(2):
+        d = np.linalg.norm(timed.q[:, 2 * k:2 * k + 2] - timed.q[:, 4:6], axis=1)
+        assert np.allclose(d, 0.8, atol=1e-3)
+
+
+def test_velocities_match_the_positions(timed):
+    mid = 0.5 * (timed.dq[1:] + timed.dq[:-1])
+    fd = np.diff(timed.q, axis=0) * RATE
+    assert np.abs(mid - fd)[:, list(BASE_AXES)].max() < 0.02
+
+
+def test_bad_input_gives_clear_errors():
+    chain = formation_chain()
+    bad = chain.control_points.copy()
+    bad[3, 2, 5] = np.nan
+    with pytest.raises(TimingError, match=r"control_points\[3, 2, 5\].*not finite"):
+        time_path(Chain(bad, chain.h), LIMITS)
+    with pytest.raises(TimingError, match=r"max_velocity\[1\]: 0 is not allowed \(must be > 0"):
+        axis_limits([1.3, 0.0, 1.3, 1.3, math.inf, math.inf, math.inf], 1.0, 5.0, 7)
+    with pytest.raises(TimingError, match=r"max_jerk\[0\]: nan"):
+        axis_limits(1.3, 1.0, float("nan"), 7)
+    with pytest.raises(TimingError, match=r"chain.h"):
+        time_path(Chain(chain.control_points, 0.0), LIMITS)
+    with pytest.raises(TimingError, match=r"rate: 0 Hz"):
+        time_path(chain, LIMITS, rate=0.0)
+    with pytest.raises(TimingError, match=r"limits: 4 axes given for a path with 7"):
+        time_path(chain, axis_limits(1.3, 1.0, 5.0, 4))
+
+
+@pytest.mark.slow
+def test_planned_default_pair_is_timed_within_limits():
+    from runtime.config.tasks import load_task
+    from runtime.planning.planner import CooperativePlanner
+    from runtime.timing.limits import formation_limits
+
+    situation = load_task("configs/tasks/default.yaml").situation
+    plan = CooperativePlanner(situation).plan_pair(42, 116)
+    assert plan.feasible
+    limits = formation_limits(situation.robots)
+    timed = time_path(plan.chain, limits)
+    assert timed.figures.usage.velocity <= 0.9 + 1e-9 and timed.figures.usage.acceleration <= 0.9 + 1e-9
+    assert timed.figures.deviation.position < DEVIATION_BOUND
+    assert np.allclose(timed.q[-1], plan.chain.at(plan.chain.duration)[0])
