@@ -1,0 +1,106 @@
+"""Timing benchmark (issue H): duration of cograsp's Ruckig path-following timing against Drake's Toppra.
+
+Plans the default pair (42, 116) of configs/tasks/default.yaml, then times the same path both ways with the same
+limits (90 % of the Dingo-O's 1.3 m/s and 1.0 m/s^2 on both bases' x and y; the object's axes free): Toppra with
+velocity and acceleration limits only (no jerk limit), on Drake's own grid; cograsp's timing with a 1-DoF Ruckig
+on the path parameter (jerk-limited in s), at 50 Hz. Prints durations, their ratio (goal <= 1.3), compute times
+(median of ``--repeats``), limit usage of both (finite differences at 50 Hz) and the deviation from the path.
+
+    .venv/bin/python bench/timing.py [--repeats 5] [--task configs/tasks/default.yaml] [--pair 42 116]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+
+def toppra_duration(chain, limits, usage: float, rate: float):
+    """(duration [s], compute [s], positions (n, 7) at ``rate``) of Drake's Toppra on the chain's path."""
+    from pydrake.multibody.optimization import CalcGridPointsOptions, Toppra
+    from pydrake.multibody.plant import MultibodyPlant
+    from pydrake.multibody.tree import PrismaticJoint, SpatialInertia, UnitInertia
+    from pydrake.trajectories import PiecewisePolynomial
+
+    from runtime.timing.path import ChainPath
+
+    path = ChainPath(chain)
+    t0 = time.perf_counter()
+    breaks = np.arange(len(path.C) + 1) * path.h
+    ends = path.at(breaks)
+    traj = PiecewisePolynomial.CubicHermite(breaks, ends.q.T, ends.dq.T)  # exact: each segment is a cubic
+    plant = MultibodyPlant(0.0)   # one prismatic joint per axis of q: Toppra's joint limits act on q directly
+    parent = plant.world_body()
+    for k in range(path.dofs):
+        body = plant.AddRigidBody(f"axis{k}", SpatialInertia(1.0, np.zeros(3), UnitInertia(1, 1, 1)))
+        plant.AddJoint(PrismaticJoint(f"q{k}", parent.body_frame(), body.body_frame(), [1.0, 0.0, 0.0]))
+        parent = body
+    plant.Finalize()
+    options = CalcGridPointsOptions()
+    options.max_err, options.max_iter, options.max_seg_length, options.min_points = 1e-3, 100, 0.05, 200
+    grid = Toppra.CalcGridPoints(traj, options)
+    toppra = Toppra(traj, plant, grid)
+    big = 1e6  # Toppra needs finite limits: the object's axes get a bound that never binds
+    v = np.where(np.isfinite(limits.velocity), usage * limits.velocity, big)
+    a = np.where(np.isfinite(limits.acceleration), usage * limits.acceleration, big)
+    toppra.AddJointVelocityLimit(-v, v)
+    toppra.AddJointAccelerationLimit(-a, a)
+    s_of_t = toppra.SolvePathParameterization()
+    compute = time.perf_counter() - t0
+    if s_of_t is None:
+        raise RuntimeError("Toppra found no parameterisation")
+    times = np.arange(0.0, s_of_t.end_time() + 1e-9, 1.0 / rate)
+    s = np.clip([s_of_t.value(t)[0, 0] for t in times], 0.0, path.length)
+    return s_of_t.end_time(), compute, path.at(s).q
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--task", default=str(ROOT / "configs/tasks/default.yaml"))
+    ap.add_argument("--pair", type=int, nargs=2, default=(42, 116))
+    ap.add_argument("--repeats", type=int, default=5)
+    args = ap.parse_args(argv)
+
+    from runtime.config.tasks import load_task
+    from runtime.planning.planner import CooperativePlanner
+    from runtime.timing.limits import USAGE, formation_limits, limit_usage
+    from runtime.timing.path_following import time_path
+
+    situation = load_task(args.task).situation
+    plan = CooperativePlanner(situation).plan_pair(*args.pair)
+    if not plan.feasible:
+        print(f"pair {tuple(args.pair)} is infeasible ({plan.reason}); pick another", file=sys.stderr)
+        return 1
+    limits = formation_limits(situation.robots)
+    rate = 50.0
+    print(f"path: pair {tuple(args.pair)}, {plan.chain.segments} segments, nominal {plan.chain.duration:.2f} s")
+
+    ours = [time_path(plan.chain, limits, rate=rate) for _ in range(args.repeats)]
+    tops = [toppra_duration(plan.chain, limits, USAGE, rate) for _ in range(args.repeats)]
+    r, (t_dur, _, t_q) = ours[-1], tops[-1]
+    t_use = limit_usage(t_q, 1.0 / rate, limits)
+    f = r.figures
+    print(f"ruckig path-following: duration {f.duration:.2f} s, compute median "
+          f"{statistics.median(o.figures.compute_time for o in ours) * 1e3:.1f} ms, attempts {f.attempts}, "
+          f"usage v {f.usage.velocity:.3f} a {f.usage.acceleration:.3f} jerk {f.usage.jerk:.2f}, "
+          f"max deviation {f.deviation.position * 1e3:.4f} mm (bases {f.deviation.per_point[0] * 1e3:.4f}, "
+          f"{f.deviation.per_point[1] * 1e3:.4f}; object {f.deviation.per_point[2] * 1e3:.4f}), "
+          f"yaw {f.deviation.yaw:.2e} rad")
+    print(f"drake toppra (no jerk limit): duration {t_dur:.2f} s, compute median "
+          f"{statistics.median(c for _, c, _ in tops) * 1e3:.1f} ms, usage v {t_use.velocity:.3f} "
+          f"a {t_use.acceleration:.3f} jerk {t_use.jerk:.2f}")
+    ratio = f.duration / t_dur
+    print(f"duration ratio ruckig / toppra: {ratio:.2f} (goal <= 1.3: {'met' if ratio <= 1.3 else 'NOT met'})")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
