@@ -58,3 +58,39 @@ class ChainPath:
         """Points at ``per_segment`` parameters per segment (segment starts), plus the path's end."""
         s = np.concatenate([np.arange(len(self.C) * per_segment) * (self.h / per_segment), [self.length]])
         return self.at(s)
+
+
+class ArcPath:
+    """The same path by (weighted) arc length sigma: q'(sigma) has unit weighted norm, so q''(sigma) is the path's
+    curvature alone. The planner's nominal timing (how fast its chain runs along the path) no longer looks like
+    curvature to the speed bound, which it does in q''(s).
+
+    ``weights`` (D,) scale each axis in the length (the object's yaw counts as an arc at ``weights[6]`` metres).
+    """
+
+    def __init__(self, path: ChainPath, weights: np.ndarray, per_segment: int = 200):
+        self.path = path
+        self.w = np.asarray(weights, dtype=float)
+        pts = path.grid(per_segment)
+        speed = np.linalg.norm(pts.dq * self.w, axis=1)  # d sigma / ds
+        sigma = np.concatenate([[0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1]) * np.diff(pts.s))])
+        self.s_table, self.sigma_table = pts.s, sigma
+        self.length = float(sigma[-1])
+
+    def s_of(self, sigma: np.ndarray) -> np.ndarray:
+        """Chain parameter s at arc lengths sigma (n,)."""
+        return np.interp(sigma, self.sigma_table, self.s_table)
+
+    def at(self, sigma: np.ndarray, eps: float = 1e-6) -> tuple[PathPoints, np.ndarray]:
+        """Points with derivatives by sigma, and a mask (n,) of the points where the chain stands still (ds/dsigma
+        undefined: their derivatives are NaN)."""
+        sigma = np.atleast_1d(np.asarray(sigma, dtype=float))
+        p = self.path.at(self.s_of(sigma))
+        speed = np.linalg.norm(p.dq * self.w, axis=1)
+        still = speed < eps
+        sp = np.where(still, 1.0, speed)[:, None]
+        accel = (((p.dq * self.w) * (p.ddq * self.w)).sum(axis=1) / sp[:, 0])[:, None]  # d speed / ds
+        dq = p.dq / sp
+        ddq = (p.ddq - p.dq * accel / sp) / sp**2
+        dq[still], ddq[still] = np.nan, np.nan
+        return PathPoints(sigma, p.q, dq, ddq, p.dddq), still
