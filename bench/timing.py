@@ -4,7 +4,9 @@ Plans the default pair (42, 116) of configs/tasks/default.yaml, then times the s
 limits (90 % of the Dingo-O's 1.3 m/s and 1.0 m/s^2 on both bases' x and y; the object's axes free): Toppra with
 velocity and acceleration limits only (no jerk limit), on Drake's own grid; cograsp's timing with a 1-DoF Ruckig
 on the path parameter (jerk-limited in s), at 50 Hz. Prints durations, their ratio (goal <= 1.3), compute times
-(median of ``--repeats``), limit usage of both (finite differences at 50 Hz) and the deviation from the path.
+(median of ``--repeats``), limit usage of both (finite differences at 50 Hz) and the deviation from the path; and,
+since Toppra meets its limits at its grid points only, Toppra again with limits lowered until its 50 Hz output
+passes the same finite-difference check as cograsp's.
 
     .venv/bin/python bench/timing.py [--repeats 5] [--task configs/tasks/default.yaml] [--pair 42 116]
 """
@@ -99,6 +101,22 @@ def main(argv=None) -> int:
           f"a {t_use.acceleration:.3f} jerk {t_use.jerk:.2f}")
     ratio = f.duration / t_dur
     print(f"duration ratio ruckig / toppra: {ratio:.2f} (goal <= 1.3: {'met' if ratio <= 1.3 else 'NOT met'})")
+    # Toppra meets its limits at its grid points only: lower them until its 50 Hz output passes the same check
+    share, checked = USAGE, None
+    for _ in range(8):
+        dur, _, q = toppra_duration(plan.chain, limits, share, rate)
+        use = limit_usage(q, 1.0 / rate, limits)
+        worst = max(use.velocity, use.acceleration)
+        if worst <= USAGE:
+            checked = dur
+            break
+        share *= 0.98 * USAGE / worst
+    if checked is None:
+        print("drake toppra, limits lowered: no run passed the 50 Hz check in 8 tries")
+    else:
+        print(f"drake toppra, limits lowered to {share:.3f} so its 50 Hz output stays within {USAGE:.0%}: duration "
+              f"{checked:.2f} s, usage v {use.velocity:.3f} a {use.acceleration:.3f}; ratio ruckig / this "
+              f"{f.duration / checked:.2f}")
     return 0
 
 
