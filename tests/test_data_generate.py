@@ -1,5 +1,5 @@
 """Dataset generation end to end on a tiny dataset (the lab scene, the lab bar on table_1, 3 yaws, 3 pairs each,
-seed 21: a sample in which every stage runs, with one feasible pair that replays clean, in about a minute):
+seed 5: a sample in which every stage runs, with one feasible pair that replays clean, in about a minute):
 a `cograsp data generate` process killed by SIGKILL part-way resumes to shards identical to an uninterrupted run;
 a Dask LocalCluster on 127.0.0.1 with 2 worker processes gives the serial labels; the card reports a damaged
 shard by name and counts only intact ones; the audit re-checks what the labels claim."""
@@ -36,7 +36,7 @@ yaws: 3
 goal: nearest_room_across
 """
 MAX_PAIRS = 3
-SEED = 21
+SEED = 5   # a sample with a feasible label, replay failures, proofs and start-check rejections (planner 2)
 
 
 @pytest.fixture(scope="module")
@@ -201,7 +201,7 @@ def test_the_audit_rechecks_feasible_labels_and_replans_infeasible_ones(serial_r
 def test_after_prefilter_sampling_labels_every_proof_and_plans_a_sample_of_the_rest(tiny: Path, serial_run: Path,
                                                                                      tmp_path: Path):
     out = tmp_path / "prefilter"
-    spec = GenerationSpec(str(tiny), seed=SEED, max_pairs=1, sampling="after-prefilter", situations=(1, 2))
+    spec = GenerationSpec(str(tiny), seed=SEED, max_pairs=1, sampling="after-prefilter", situations=(2, 3))
     report = generate(spec, out, workers=0, progress=False)
     assert report.generated == 1
     (path,) = shard_paths(out)
