@@ -11,7 +11,6 @@ An e-stop on ``cograsp/<fleet>/estop`` latches ``platform/emergency_stop`` until
 from __future__ import annotations
 
 import logging
-import math
 import threading
 import time
 from typing import Any
@@ -23,6 +22,7 @@ from runtime.bus.deploy import DeployConfig
 from runtime.bus.limits import (  # noqa: F401  (re-exported: the rules live in runtime.bus)
     BaseTwist,
     MocapPose,
+    TwistLimiter,
     clamp_twist,
     pose_loop,
     validate_base_setpoint,
@@ -45,8 +45,7 @@ class DingoDriver(Driver):
         self.setpoint: Any = None
         self.pose: MocapPose | None = None
         self.estopped = False
-        self._previous = BaseTwist(0.0, 0.0, 0.0)
-        self._t_previous = math.nan
+        self._limiter = TwistLimiter(self.cfg)
         self._stop_repeats = 0
         self._cmd_lock = threading.Lock()
 
@@ -69,15 +68,8 @@ class DingoDriver(Driver):
     def send_twist(self, vx: float, vy: float, wz: float, *, limit_accel: bool = True) -> BaseTwist:
         """Publish a body-frame twist on ``cmd_vel`` after clamping; returns what was actually sent."""
         with self._cmd_lock:
-            now = time.monotonic()
-            cmd = BaseTwist(float(vx), float(vy), float(wz))
-            if limit_accel:
-                dt = now - self._t_previous if self._t_previous == self._t_previous else 1.0 / self.cfg.rate
-                sent = clamp_twist(cmd, self._previous, min(dt, 2.0 / self.cfg.rate), self.cfg)
-            else:  # a stop is sent as is: the base's own controller ramps it down
-                sent = BaseTwist(cmd.vx, cmd.vy, cmd.wz, False)
+            sent = self._limiter.limit(BaseTwist(float(vx), float(vy), float(wz)), time.monotonic(), limit_accel)
             self._cmd_vel.put(m.twist_stamped(time.time_ns(), sent.vx, sent.vy, sent.wz))
-            self._previous, self._t_previous = sent, now
             self._record_sent((sent.vx, sent.vy, sent.wz), sent.clamped)
             return sent
 

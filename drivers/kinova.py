@@ -24,6 +24,7 @@ from runtime.bus.limits import (  # noqa: F401  (re-exported: the rules live in 
     ArmTwist,
     clamp_arm_twist,
     clamp_gripper,
+    pose_moved,
     validate_arm_setpoint,
 )
 from runtime.bus.limits import quaternion_to_euler_deg as _quaternion_to_euler_deg
@@ -174,9 +175,7 @@ class KinovaDriver(Driver):
                 pos = (p.position.x, p.position.y, p.position.z)
                 quat = (p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w)
                 target = pos + _quaternion_to_euler_deg(quat)
-                last = self._last_pose
-                if last is None or max(abs(a - b) for a, b in zip(target[:3], last[:3])) > POSE_RESEND or max(
-                        abs(a - b) for a, b in zip(target[3:], last[3:])) > math.degrees(POSE_RESEND):
+                if pose_moved(target, self._last_pose, POSE_RESEND):
                     self.send_pose(pos, quat)
             g = msg.gripper
             if not math.isnan(g) and not abs(min(1.0, max(0.0, g)) - self._last_gripper) < GRIPPER_RESEND:

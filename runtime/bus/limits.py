@@ -11,6 +11,7 @@ from typing import Any, NamedTuple
 
 from runtime.bus import messages as m
 from runtime.bus.deploy import ArmDriverConfig, BaseDriverConfig
+from runtime.geometry.transforms import wrap_angle
 
 
 class BaseTwist(NamedTuple):
@@ -37,11 +38,6 @@ class ArmTwist(NamedTuple):
     clamped: bool = False
 
 
-def wrap_angle(a: float) -> float:
-    """``a`` [rad] in [-pi, pi)."""
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
-
-
 def _limit(value: float, bound: float) -> float:
     return max(-bound, min(bound, value))
 
@@ -57,6 +53,34 @@ def clamp_twist(cmd: BaseTwist, previous: BaseTwist, dt: float, cfg: BaseDriverC
         out.append(v)
     clamped = any(abs(a - b) > 1e-12 for a, b in zip(out, (cmd.vx, cmd.vy, cmd.wz)))
     return BaseTwist(out[0], out[1], out[2], clamped)
+
+
+class TwistLimiter:
+    """Clamps successive base twists: speed per axis, and acceleration against the twist sent before."""
+
+    def __init__(self, cfg: BaseDriverConfig):
+        self.cfg = cfg
+        self.previous = BaseTwist(0.0, 0.0, 0.0)
+        self._t_previous = math.nan
+
+    def limit(self, cmd: BaseTwist, now: float, limit_accel: bool = True) -> BaseTwist:
+        """What to send for ``cmd`` at monotonic time ``now`` [s]; a stop (``limit_accel`` False) goes as is."""
+        if limit_accel:
+            dt = now - self._t_previous if self._t_previous == self._t_previous else 1.0 / self.cfg.rate
+            sent = clamp_twist(cmd, self.previous, min(dt, 2.0 / self.cfg.rate), self.cfg)
+        else:  # the base's own controller ramps it down
+            sent = BaseTwist(cmd.vx, cmd.vy, cmd.wz, False)
+        self.previous, self._t_previous = sent, now
+        return sent
+
+
+def pose_moved(target: tuple[float, ...], last: tuple[float, ...] | None, tolerance: float) -> bool:
+    """Whether a reach-pose target (x, y, z [m], three Euler angles [deg]) differs from ``last`` by more than
+    ``tolerance`` ([m] in position, [rad] in angle); True when there is no last target."""
+    if last is None:
+        return True
+    return (max(abs(a - b) for a, b in zip(target[:3], last[:3])) > tolerance
+            or max(abs(a - b) for a, b in zip(target[3:], last[3:])) > math.degrees(tolerance))
 
 
 def pose_loop(setpoint: Any, pose: MocapPose, cfg: BaseDriverConfig) -> BaseTwist:

@@ -62,16 +62,7 @@ def move(start, target, limits: AxisLimits, start_velocity=None, rate: float = 5
     inp.current_acceleration = [0.0] * dofs
     inp.target_position = _vector("target", target, dofs)
     inp.target_velocity, inp.target_acceleration = [0.0] * dofs, [0.0] * dofs
-    scaled = limits.scaled(usage)
-    inp.max_velocity, inp.max_acceleration, inp.max_jerk = (a.tolist() for a in scaled)
-    traj = ruckig.Trajectory(dofs)
-    try:
-        ruckig.Ruckig(dofs).calculate(inp, traj)
-    except ruckig.RuckigError as exc:
-        raise TimingError(f"move: Ruckig could not time it: {exc}") from exc
-    times, q, dq = _sample(traj, dofs, rate)
-    return TimedMove(times, q, dq, float(traj.duration), limit_usage(q, 1.0 / rate, limits),
-                     time.perf_counter() - t0)
+    return _solve(inp, limits, usage, rate, "move", t0)
 
 
 def stop(position, velocity, limits: AxisLimits, rate: float = 50.0, usage: float = USAGE) -> TimedMove:
@@ -87,13 +78,19 @@ def stop(position, velocity, limits: AxisLimits, rate: float = 50.0, usage: floa
     inp.current_velocity = _vector("velocity", velocity, dofs)
     inp.current_acceleration = [0.0] * dofs
     inp.target_velocity, inp.target_acceleration = [0.0] * dofs, [0.0] * dofs
-    scaled = limits.scaled(usage)
-    inp.max_velocity, inp.max_acceleration, inp.max_jerk = (a.tolist() for a in scaled)
+    return _solve(inp, limits, usage, rate, "stop", t0)
+
+
+def _solve(inp: ruckig.InputParameter, limits: AxisLimits, usage: float, rate: float, what: str,
+           t0: float) -> TimedMove:
+    """Ruckig's offline trajectory for ``inp`` within ``usage`` of ``limits``, sampled at ``rate`` [Hz]."""
+    dofs = limits.dofs
+    inp.max_velocity, inp.max_acceleration, inp.max_jerk = (a.tolist() for a in limits.scaled(usage))
     traj = ruckig.Trajectory(dofs)
     try:
         ruckig.Ruckig(dofs).calculate(inp, traj)
     except ruckig.RuckigError as exc:
-        raise TimingError(f"stop: Ruckig could not time it: {exc}") from exc
+        raise TimingError(f"{what}: Ruckig could not time it: {exc}") from exc
     times, q, dq = _sample(traj, dofs, rate)
     return TimedMove(times, q, dq, float(traj.duration), limit_usage(q, 1.0 / rate, limits),
                      time.perf_counter() - t0)

@@ -33,7 +33,13 @@ import zenoh
 from runtime.bus import messages as m
 from runtime.bus.deploy import DeployConfig
 from runtime.bus.keys import Keys
-from runtime.bus.limits import clamp_arm_twist, clamp_gripper, quaternion_to_euler_deg, validate_arm_setpoint
+from runtime.bus.limits import (
+    clamp_arm_twist,
+    clamp_gripper,
+    pose_moved,
+    quaternion_to_euler_deg,
+    validate_arm_setpoint,
+)
 from sim_twin import gen3lite
 from sim_twin.arm_ik import ArmIk
 from sim_twin.backends.device import TwinDevice
@@ -128,9 +134,7 @@ class TwinArm(TwinDevice):
                 pos = (p.position.x, p.position.y, p.position.z)
                 quat = (p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w)
                 target = pos + quaternion_to_euler_deg(quat)
-                last = self._last_pose
-                if last is None or max(abs(a - b) for a, b in zip(target[:3], last[:3])) > POSE_RESEND or max(
-                        abs(a - b) for a, b in zip(target[3:], last[3:])) > math.degrees(POSE_RESEND):
+                if pose_moved(target, self._last_pose, POSE_RESEND):
                     self.goal, self.twist = (np.array(pos), quaternion_matrix(quat)), None
                     self._last_pose = target
                     self._record_sent(target, False)

@@ -26,7 +26,7 @@ import zenoh
 from runtime.bus import messages as m
 from runtime.bus.deploy import DeployConfig
 from runtime.bus.keys import Keys
-from runtime.bus.limits import BaseTwist, MocapPose, clamp_twist, pose_loop, validate_base_setpoint
+from runtime.bus.limits import BaseTwist, MocapPose, TwistLimiter, pose_loop, validate_base_setpoint
 from runtime.bus.pubsub import SETPOINT
 from sim_twin.backends.device import TwinDevice
 from sim_twin.world import BASE_FORCE, RobotHandles
@@ -49,8 +49,7 @@ class TwinBase(TwinDevice):
         self.setpoint: Any = None
         self.pose: MocapPose | None = None
         self.estopped = False
-        self._previous = BaseTwist(0.0, 0.0, 0.0)
-        self._t_previous = math.nan
+        self._limiter = TwistLimiter(self.cfg)
         self._stop_repeats = 0
         self._cmd = BaseTwist(0.0, 0.0, 0.0)   # the controller's newest command ...
         self._t_cmd = -math.inf                # ... and when it arrived (monotonic [s])
@@ -68,14 +67,8 @@ class TwinBase(TwinDevice):
         """"Publish" a body-frame twist after clamping (to the controller and the twin's cmd_vel key)."""
         with self.lock:
             now = time.monotonic()
-            cmd = BaseTwist(float(vx), float(vy), float(wz))
-            if limit_accel:
-                dt = now - self._t_previous if self._t_previous == self._t_previous else 1.0 / self.cfg.rate
-                sent = clamp_twist(cmd, self._previous, min(dt, 2.0 / self.cfg.rate), self.cfg)
-            else:
-                sent = BaseTwist(cmd.vx, cmd.vy, cmd.wz, False)
+            sent = self._limiter.limit(BaseTwist(float(vx), float(vy), float(wz)), now, limit_accel)
             self._cmd_vel.put(m.twist_stamped(time.time_ns(), sent.vx, sent.vy, sent.wz))
-            self._previous, self._t_previous = sent, now
             self._cmd, self._t_cmd = sent, now
             self.commands += 1
             self._record_sent((sent.vx, sent.vy, sent.wz), sent.clamped)
