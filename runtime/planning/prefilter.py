@@ -145,7 +145,8 @@ class FormationGrid:
 
     def _at_nominal_places(self, field: DistanceField, formation: PairFormation, robot: int,
                            layers: np.ndarray) -> np.ndarray:
-        """(len(layers), ny, nx): ``field`` at robot ``robot``'s nominal places (see ``nominal_places``)."""
+        """(len(layers), ny, nx): ``field`` at robot ``robot``'s nominal place ``x_o + R(yaw) p_object_base``
+        with the object at each cell centre of each layer."""
         offsets = rotate_points(formation.p_object_base[robot][None, :], self.yaw0 + layers * CELL_YAW)[:, 0]
         return lookup_on_grid(field, self.centers[0, 0], CELL_XY, (self.ny, self.nx), offsets)
 
@@ -162,11 +163,6 @@ class FormationGrid:
         slack = (formation.formation_radius[robot] + self.cell_reach + np.linalg.norm(p_b) * (CELL_YAW / 2)
                  + self.base_field.error)
         return self._at_nominal_places(self.base_field, formation, robot, layers) <= slack
-
-    def nominal_places(self, formation: PairFormation, robot: int, layers: np.ndarray) -> np.ndarray:
-        """(len(layers), ny, nx, 2) [m]: robot ``robot``'s nominal place with the object at each cell centre."""
-        offsets = rotate_points(formation.p_object_base[robot][None, :], self.yaw0 + layers * CELL_YAW)[:, 0]
-        return self.centers[None, :, :, :] + offsets[:, None, None, :]
 
     def check(self, formation: PairFormation, want_path: bool = True) -> PrefilterResult:
         """The prefilter for one pair (see the module docstring)."""
