@@ -1,0 +1,9 @@
+"""Errors of the mission runtime."""
+
+from __future__ import annotations
+
+from runtime.errors import CograspError
+
+
+class MissionError(CograspError, RuntimeError):
+    """The mission cannot go on (with the reason and, where one exists, the option to change)."""
