@@ -1,10 +1,10 @@
 """Inverse kinematics of the Gen3-lite for a grasp at the fixed grasp height, by PyBullet IK on a private arm model.
 
 The grasp element is a vertical cylinder, so the gripper may turn about it: the tool's approach axis (z) and its
-closing axis (y) are horizontal, its x axis points down, and its yaw is ours to choose. We aim the approach so
-that the wrist stays ``WRIST_DISTANCE`` from the joint-1 axis where it can (a comfortable elbow across the whole
-reach band) and straight out from the axis when the grasp is farther. Every solution is checked with the numpy
-forward kinematics: a target the arm cannot reach comes back with its residual, never clamped silently.
+closing axis (y) are horizontal, its x axis points down, and its yaw is ours to choose
+(``runtime.mission.arm_poses.grasp_tool_rotation``, the one definition the mission sends too). Every solution is
+checked with the numpy forward kinematics: a target the arm cannot reach comes back with its residual, never
+clamped silently.
 """
 
 from __future__ import annotations
@@ -16,10 +16,10 @@ from typing import NamedTuple
 
 import numpy as np
 
+from runtime.mission.arm_poses import grasp_tool_rotation, matrix_quaternion
 from sim_twin import gen3lite
 from sim_twin.robot_urdf import arm_urdf
 
-WRIST_DISTANCE = 0.40     # [m] preferred horizontal distance of the wrist from the joint-1 axis
 POSITION_TOL = 0.005      # [m] a solution farther than this from its target is "out of reach"
 ANGLE_TOL = math.radians(3.0)
 #: seed postures (joints 2..5) and whether joint 1 faces the target (False) or away from it (True); found by a
@@ -31,6 +31,7 @@ SEEDS = (
     (False, (-1.5, -2.2, 0.0, -1.2)),
     (True, (0.8, -1.2, math.pi / 2, 1.2)),
 )
+JOINT1_MARGIN = math.radians(10.0)  # joint 1 kept this far inside its limits over a trajectory, where it can be
 OUTER_ITERATIONS = 8  # PyBullet IK calls, each from the previous answer
 
 class IkResult(NamedTuple):
@@ -49,36 +50,11 @@ class IkResult(NamedTuple):
         return self.position_error <= POSITION_TOL and self.angle_error <= ANGLE_TOL
 
 
-def grasp_tool_rotation(p_arm_grasp: np.ndarray) -> np.ndarray:
-    """(3, 3) ``R_arm_tool`` for a grasp at ``p_arm_grasp`` (3,) [m] in the arm base frame (see module docstring)."""
-    x, y = float(p_arm_grasp[0]), float(p_arm_grasp[1])
-    r = math.hypot(x, y)
-    bearing = math.atan2(y, x)
-    L = gen3lite.DH[5].d
-    # angle between the approach and the radial direction that puts the wrist WRIST_DISTANCE from the axis
-    c = (r * r + L * L - WRIST_DISTANCE ** 2) / (2.0 * r * L) if r > 1e-9 else 1.0
-    psi = bearing + math.acos(min(max(c, -1.0), 1.0))
-    c, s = math.cos(psi), math.sin(psi)
-    # columns: x down, y (closing) horizontal, z (approach) horizontal; x = y cross z
-    return np.array([[0.0, -s, c], [0.0, c, s], [-1.0, 0.0, 0.0]])
-
-
 def angle_between(Ra: np.ndarray, Rb: np.ndarray) -> float:
     """Rotation angle [rad] of ``Ra^T Rb``."""
     c = (np.trace(Ra.T @ Rb) - 1.0) / 2.0
     return float(math.acos(min(max(c, -1.0), 1.0)))
 
-
-def _quaternion(R: np.ndarray) -> tuple[float, float, float, float]:
-    """(x, y, z, w) of a rotation matrix."""
-    w = math.sqrt(max(0.0, 1.0 + R[0, 0] + R[1, 1] + R[2, 2])) / 2.0
-    x = math.sqrt(max(0.0, 1.0 + R[0, 0] - R[1, 1] - R[2, 2])) / 2.0
-    y = math.sqrt(max(0.0, 1.0 - R[0, 0] + R[1, 1] - R[2, 2])) / 2.0
-    z = math.sqrt(max(0.0, 1.0 - R[0, 0] - R[1, 1] + R[2, 2])) / 2.0
-    x = math.copysign(x, R[2, 1] - R[1, 2])
-    y = math.copysign(y, R[0, 2] - R[2, 0])
-    z = math.copysign(z, R[1, 0] - R[0, 1])
-    return x, y, z, w
 
 
 class ArmIk:
@@ -123,7 +99,7 @@ class ArmIk:
         until the residual stops shrinking. Joint angles are kept within the limits."""
         q = np.asarray(q_seed, dtype=float)
         target = [float(v) for v in p_arm_target]
-        quat = _quaternion(R_arm_tool)
+        quat = [float(v) for v in matrix_quaternion(R_arm_tool)]
         best: IkResult | None = None
         for _ in range(OUTER_ITERATIONS):
             rest = [float(v) for v in q]
@@ -145,18 +121,26 @@ class ArmIk:
         assert best is not None
         return best
 
-    def solve_grasp(self, p_arm_grasp: np.ndarray, q_seed: np.ndarray | None = None) -> IkResult:
+    def solve_grasp(self, p_arm_grasp: np.ndarray, q_seed: np.ndarray | None = None,
+                    n_arm_out: np.ndarray | None = None, turn: tuple[float, float] = (0.0, 0.0)) -> IkResult:
         """IK for a grasp at ``p_arm_grasp`` (3,) [m] (arm base frame) with the tool orientation of
-        :func:`grasp_tool_rotation`: from ``q_seed`` when given (warm start along a trajectory), else from each of
-        :meth:`seeds_for`. The best answer comes back either way; check ``ok``."""
+        ``runtime.mission.arm_poses.grasp_tool_rotation`` (``n_arm_out`` (2,): the object's outward normal at the
+        grasp, arm frame, or None): from ``q_seed`` when given (warm start along a trajectory), else from each of
+        :meth:`seeds_for`, preferring a posture whose joint 1 stays ``JOINT1_MARGIN`` inside its limits while the
+        grasp's bearing turns by ``turn`` (min, max) [rad] from here (what is still to come of a trajectory). The
+        best answer comes back either way; check ``ok``."""
         p_arm_grasp = np.asarray(p_arm_grasp, dtype=float)
-        R = grasp_tool_rotation(p_arm_grasp)
+        R = grasp_tool_rotation(p_arm_grasp, n_arm_out)
         if q_seed is not None:
             return self.solve(p_arm_grasp, R, np.asarray(q_seed, dtype=float))
-        # cold start: of the postures that reach, the one whose wrist stays highest (an elbow-down posture would
-        # sweep the forearm through a table the grasp lies over); else the closest miss
+        # cold start: of the postures that reach, those with joint 1 well inside its range (a carry turns the
+        # bearing; at the limit the arm would have to swing round), of those the one whose wrist stays highest
+        # (an elbow-down posture would sweep the forearm through a table the grasp lies over); else the closest miss
         answers = [self.solve(p_arm_grasp, R, seed) for seed in self.seeds_for(p_arm_grasp)]
         reached = [a for a in answers if a.ok]
+        lim = gen3lite.JOINT_LIMITS[0] - JOINT1_MARGIN
+        roomy = [a for a in reached if a.q[0] + turn[0] >= -lim and a.q[0] + turn[1] <= lim]
+        reached = roomy or reached
         if reached:
             return max(reached, key=lambda a: lowest_wrist_point(a.q))
         return min(answers, key=lambda a: a.position_error + a.angle_error)

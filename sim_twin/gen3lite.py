@@ -16,6 +16,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from runtime.mission.arm_poses import WRIST_TO_TOOL
+
 
 class DhRow(NamedTuple):
     """One classical DH row: alpha [rad], a [m], d [m], theta offset [rad]."""
@@ -34,7 +36,7 @@ DH: tuple[DhRow, ...] = (
     DhRow(PI / 2, 0.0, 0.020, PI / 2),   # elbow
     DhRow(PI / 2, 0.0, 0.245, PI / 2),   # forearm: 140 + 105 mm
     DhRow(PI / 2, 0.0, 0.057, PI),       # wrist: 2 x 28.5 mm
-    DhRow(0.0, 0.0, 0.235, PI / 2),      # wrist to tool: 105 mm + 130 mm gripper
+    DhRow(0.0, 0.0, WRIST_TO_TOOL, PI / 2),  # wrist to tool: 105 mm + 130 mm gripper
 )
 #: joint ranges [rad] (spec: +-154.1, +-150.1, +-150.1, +-148.98, +-144.97, +-148.98 degrees)
 JOINT_LIMITS = np.radians([154.1, 150.1, 150.1, 148.98, 144.97, 148.98])

@@ -6,13 +6,15 @@ planned centres and the arms the PyBullet IK answer (``sim_twin.arm_ik``) for th
 object pose at grasp height; between ticks the joint targets are interpolated and the physics steps at
 ``physics_hz``. The object is not driven: two hinge grasps (``TwinWorld.grasp``) carry it.
 
-Reported (first occurrence of each kind and pair of bodies), checked after every physics step unless noted:
-``base_obstacle``, ``arm_table``, ``arm_wall``, ``object_wall``, ``object_table``, ``robot_robot``,
-``base_object``, ``arm_object`` (an arm link touching the object, or a gripper touching it farther than
-``GRASP_ALLOWANCE`` from its own grasp point: control ticks), ``out_of_reach`` (the IK residual exceeds
-``arm_ik.POSITION_TOL`` or ``ANGLE_TOL``: the command is reported, not clamped; control ticks),
-``base_speed`` (a planned base speed above the configured limit: control ticks) and ``outside_map`` (a base
-footprint or the object leaves the map bounds: control ticks). A replay is clean when nothing is reported.
+Reported (first occurrence of each kind and pair of bodies; kinds and classifier shared with the live twin in
+``sim_twin.contacts``), checked after every physics step unless noted: ``base_obstacle``, ``arm_table``,
+``arm_wall``, ``object_wall``, ``object_table``, ``robot_robot``, ``base_object``, ``arm_object`` (an arm link
+touching the object, or a gripper touching it farther than ``GRASP_ALLOWANCE`` from its own grasp point: control
+ticks), ``out_of_reach`` (the IK residual exceeds ``arm_ik.POSITION_TOL`` or ``ANGLE_TOL``: the command is
+reported, not clamped; control ticks), ``base_speed`` (a planned base speed above the configured limit: control
+ticks) and ``outside_map`` (a base footprint or the object leaves the map bounds: control ticks). A replay is clean
+when nothing is reported. The grippers turn about their handles as ``runtime.mission.arm_poses`` says: palm away
+from the object where the wrist allows, as the mission commands them.
 """
 
 from __future__ import annotations
@@ -24,41 +26,24 @@ from typing import NamedTuple
 
 import numpy as np
 
-from runtime.geometry.transforms import Pose2
+from runtime.geometry.transforms import Pose2, rotation
+from runtime.mission.arm_poses import outward_normals
 from runtime.scene.situation import Situation
 from sim_twin.arm_ik import ArmIk
+from sim_twin.contacts import (
+    CONTACT_DEPTH_TOL,
+    GRASP_ALLOWANCE,
+    KINDS,
+    Contact,
+    ContactLog,
+    gripper_object_contacts,
+    step_contacts,
+)
 from sim_twin.world import ARM_TORQUE, BASE_FORCE, PHYSICS_HZ, TwinWorld
 
 CONTROL_HZ = 60.0          # arm IK and base targets; the Dingo-O's own controller runs at 50 Hz
-CONTACT_DEPTH_TOL = 1e-5   # [m] penetration that counts as a contact: the solver stops a base at a wall within
-                           # a fraction of a millimetre, so any real touch counts (near pairs report distance > 0)
-GRASP_ALLOWANCE = 0.08     # [m] a gripper may touch the object this close to its own grasp point (as candidates)
-KINDS = ("base_obstacle", "arm_table", "arm_wall", "object_wall", "object_table", "robot_robot", "base_object",
-         "arm_object", "out_of_reach", "base_speed", "outside_map")
-
-
-class Contact(NamedTuple):
-    """One thing that should not happen.
-
-    Attributes:
-        time: [s] along the trajectory.
-        kind: one of ``KINDS``.
-        body_a, body_b: names (``robot1.link_4``, ``wall_2``, ``object``, ``object.grasp_3``, ``map_bounds``).
-        position: (3,) world point of the contact [m] (the grasp target for ``out_of_reach``).
-        amount: penetration [m], IK residual [m], speed [m/s] or distance outside the map [m].
-    """
-
-    time: float
-    kind: str
-    body_a: str
-    body_b: str
-    position: tuple[float, float, float]
-    amount: float
-
-    def describe(self) -> str:
-        x, y, z = self.position
-        return (f"t = {self.time:6.3f} s  {self.kind:<13} {self.body_a} - {self.body_b}"
-                f"  at ({x:.3f}, {y:.3f}, {z:.3f})  amount {self.amount:.4f}")
+__all__ = ["CONTACT_DEPTH_TOL", "CONTROL_HZ", "GRASP_ALLOWANCE", "KINDS", "Contact", "ReplayReport", "replay",
+           "grasp_indices_of"]
 
 
 class ReplayReport(NamedTuple):
@@ -111,19 +96,14 @@ def grasp_indices_of(situation: Situation, p_object_grasp: np.ndarray) -> tuple[
     return out[0], out[1]
 
 
-class _Recorder:
+class _Recorder(ContactLog):
     def __init__(self, stop_at_first: bool):
-        self.events: dict[tuple[str, str, str], Contact] = {}
+        super().__init__()
         self.stop_at_first = stop_at_first
-
-    def add(self, t, kind, a, b, position, amount) -> None:
-        key = (kind, a, b)
-        if key not in self.events:
-            self.events[key] = Contact(float(t), kind, a, b, tuple(float(v) for v in position), float(amount))
 
     @property
     def stop(self) -> bool:
-        return self.stop_at_first and bool(self.events)
+        return self.stop_at_first and bool(self.first)
 
 
 def replay(situation: Situation, trajectory, grasp_indices: tuple[int, int], *,
@@ -153,22 +133,27 @@ def _replay(world: TwinWorld, trajectory, grasp_indices, control_hz, duration, s
     rec = _Recorder(stop_at_first)
     ik = ArmIk()
     p_object_grasp = obj.grasp_points[list(grasp_indices)]
+    n_object_out = outward_normals(obj)[list(grasp_indices)]
     R_base = np.array([[math.cos(base_cfg.yaw), -math.sin(base_cfg.yaw)],
                        [math.sin(base_cfg.yaw), math.cos(base_cfg.yaw)]])
     half = 0.5 * np.array(base_cfg.footprint)
     lower, upper = situation.scene.lower, situation.scene.upper
 
-    def targets(t: float, q_seed: list[np.ndarray | None]) -> tuple[np.ndarray, list[np.ndarray]]:
+    def targets(t: float, q_seed: list[np.ndarray | None], turns=((0.0, 0.0), (0.0, 0.0))
+                ) -> tuple[np.ndarray, list[np.ndarray]]:
         """Planned configuration at t and the arm joint targets; reports what the arms cannot reach."""
         q = np.asarray(trajectory.at(np.array([t]))[0], dtype=float)
-        p_grasp = Pose2(q[4], q[5], q[6]).apply(p_object_grasp)
+        T = Pose2(q[4], q[5], q[6])
+        p_grasp = T.apply(p_object_grasp)
+        n_grasp = n_object_out @ rotation(T.yaw).T
         arms = []
         for r in range(2):
             p_arm, _ = world.arm_base_in_world(q[2 * r:2 * r + 2])
             rel = np.r_[R_base.T @ (p_grasp[r] - p_arm[:2]), obj.grasp_height - p_arm[2]]
-            res = ik.solve_grasp(rel, q_seed[r])
+            n_arm = R_base.T @ n_grasp[r]
+            res = ik.solve_grasp(rel, q_seed[r], n_arm, turns[r])
             if not res.ok and q_seed[r] is not None:
-                res = min(res, ik.solve_grasp(rel), key=lambda x: x.position_error + x.angle_error)
+                res = min(res, ik.solve_grasp(rel, None, n_arm), key=lambda x: x.position_error + x.angle_error)
             if not res.ok:
                 rec.add(t, "out_of_reach", f"robot{r + 1}.tool", f"object.grasp_{grasp_indices[r]}",
                         (*p_grasp[r], obj.grasp_height), res.position_error)
@@ -176,7 +161,7 @@ def _replay(world: TwinWorld, trajectory, grasp_indices, control_hz, duration, s
         return q, arms
 
     t0_wall = time.perf_counter()
-    q_now, arms_now = targets(0.0, [None, None])
+    q_now, arms_now = targets(0.0, [None, None], _bearing_turns(world, trajectory, p_object_grasp, T_end))
     for r, robot in enumerate(world.robots):
         world.set_robot(robot, q_now[2 * r:2 * r + 2], arms_now[r])
     world.set_object(q_now[4], q_now[5], q_now[6])
@@ -190,7 +175,6 @@ def _replay(world: TwinWorld, trajectory, grasp_indices, control_hz, duration, s
     forces = [BASE_FORCE, BASE_FORCE] + [ARM_TORQUE] * 6
     steps = 0
     max_grasp_error = 0.0
-    names = world.names
     robot_of = {robot.body: robot for robot in world.robots}
     for k in range(n_ticks):
         t_k = k * control_dt
@@ -212,12 +196,8 @@ def _replay(world: TwinWorld, trajectory, grasp_indices, control_hz, duration, s
             pb.stepSimulation(physicsClientId=cid)
             steps += 1
             t = t_k + a * control_dt
-            for c in pb.getContactPoints(physicsClientId=cid):
-                if c[8] > -CONTACT_DEPTH_TOL:
-                    continue
-                kind, na, nb = _classify(world, robot_of, c[1], c[3], c[2], c[4])
-                if kind:
-                    rec.add(t, kind, na, nb, c[5], -c[8])
+            for kind, na, nb, pos, depth, _, _ in step_contacts(world, robot_of):
+                rec.add(t, kind, na, nb, pos, depth)
             if frame_every and steps % frame_every == 0:
                 on_frame(world, t)
             if rec.stop:
@@ -228,12 +208,8 @@ def _replay(world: TwinWorld, trajectory, grasp_indices, control_hz, duration, s
             p_tool = np.array(p.getLinkState(robot.body, robot.tool)[4])
             p_elem = np.array(p.getLinkState(world.object, world.grasp_links[grasp_indices[r]])[4])
             max_grasp_error = max(max_grasp_error, float(np.linalg.norm(p_tool - p_elem)))
-            for link in robot.gripper_links:
-                for c in p.getClosestPoints(robot.body, world.object, 0.0, link):
-                    if c[8] > -CONTACT_DEPTH_TOL:
-                        continue
-                    if np.linalg.norm(np.array(c[5]) - p_elem) > GRASP_ALLOWANCE:
-                        rec.add(t_next, "arm_object", names[(robot.body, link)], world.name(c[2], c[4]), c[5], -c[8])
+            for na, nb, pos, depth in gripper_object_contacts(world, robot, [p_elem]):
+                rec.add(t_next, "arm_object", na, nb, pos, depth)
             xy = np.array([p.getJointState(robot.body, robot.base_x)[0], p.getJointState(robot.body, robot.base_y)[0]])
             corners = xy + np.array([[sx, sy] for sx in (-1, 1) for sy in (-1, 1)]) * half @ R_base.T
             out = max(float(np.max(lower - corners)), float(np.max(corners - upper)))
@@ -247,8 +223,26 @@ def _replay(world: TwinWorld, trajectory, grasp_indices, control_hz, duration, s
             break
     wall = time.perf_counter() - t0_wall
     ik.close()
-    events = sorted(rec.events.values(), key=lambda e: e.time)
+    events = rec.events()
     return ReplayReport(not events, events, min(steps * world.dt, T_end), steps, control_dt, wall, max_grasp_error)
+
+
+def _bearing_turns(world: TwinWorld, trajectory, p_object_grasp: np.ndarray, T_end: float
+                   ) -> tuple[tuple[float, float], tuple[float, float]]:
+    """Per robot, (min, max) change [rad] of its grasp point's bearing from its arm base over the trajectory
+    (sampled at 20 Hz): the cold-start IK keeps joint 1 clear of its limits over it."""
+    t = np.linspace(0.0, T_end, max(2, int(math.ceil(T_end * 20.0)) + 1))
+    q = np.asarray(trajectory.at(t), dtype=float)
+    c, s = np.cos(q[:, 6]), np.sin(q[:, 6])
+    yaw = world.situation.robots.base.yaw
+    out = []
+    for r in range(2):
+        gx = q[:, 4] + c * p_object_grasp[r, 0] - s * p_object_grasp[r, 1]
+        gy = q[:, 5] + s * p_object_grasp[r, 0] + c * p_object_grasp[r, 1]
+        arm = np.array([world.arm_base_in_world(q[k, 2 * r:2 * r + 2])[0][:2] for k in range(len(t))])
+        b = np.unwrap(np.arctan2(gy - arm[:, 1], gx - arm[:, 0]) - yaw)
+        out.append((float(np.min(b - b[0])), float(np.max(b - b[0]))))
+    return out[0], out[1]
 
 
 def _object_aabb(world: TwinWorld) -> tuple[np.ndarray, np.ndarray]:
@@ -259,36 +253,3 @@ def _object_aabb(world: TwinWorld) -> tuple[np.ndarray, np.ndarray]:
         los.append(lo)
         his.append(hi)
     return np.min(los, axis=0), np.max(his, axis=0)
-
-
-def _classify(world: TwinWorld, robot_of: dict, body_a: int, link_a: int, body_b: int, link_b: int
-              ) -> tuple[str | None, str, str]:
-    """(kind or None when allowed, name a, name b) of a contact; the robot or object comes first."""
-    kinds = world.obstacle_kind
-    na, nb = world.name(body_a, link_a), world.name(body_b, link_b)
-    if body_a in kinds and body_b not in kinds:
-        body_a, link_a, body_b, link_b, na, nb = body_b, link_b, body_a, link_a, nb, na
-    if body_b in kinds:
-        if body_a in kinds:
-            return None, na, nb
-        kind = kinds[body_b]
-        if body_a == world.object:
-            return f"object_{kind}", na, nb
-        if body_a in robot_of:
-            robot = robot_of[body_a]
-            if link_a == robot.base_y:  # the base box is the base_y joint's child link
-                return "base_obstacle", na, nb
-            return f"arm_{kind}", na, nb
-        return None, na, nb
-    if body_a in robot_of and body_b in robot_of:
-        if body_a == body_b:
-            return None, na, nb  # self-contact is not modelled
-        return "robot_robot", na, nb
-    if world.object in (body_a, body_b):
-        if body_a == world.object:
-            body_a, link_a, body_b, link_b, na, nb = body_b, link_b, body_a, link_a, nb, na
-        robot = robot_of.get(body_a)
-        if robot is None:
-            return None, na, nb
-        return ("base_object" if link_a == robot.base_y else "arm_object"), na, nb
-    return None, na, nb

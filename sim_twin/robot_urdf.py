@@ -5,10 +5,12 @@ no meshes. Link frames: ``link_i`` is DH frame i-1 turned by q_i about its z axi
 ``link_i`` is the constant part of DH row i (``gen3lite.fixed_part``); ``tool`` is DH frame 6.
 
 Modelling choices (ours, documented in docs/twin.md):
-- the base is an axis-aligned box of the configured footprint from ``CHASSIS_BOTTOM`` to ``CHASSIS_TOP``, driven
-  in world x and y by two prismatic joints, at the configured constant world yaw (the twin has no wheels);
-- the arm base sits on the chassis top at the base centre (``ARM_MOUNT``), its zero facing the base's +x, so the
-  candidates' reach band, measured from the base centre, is measured from the arm's joint-1 axis;
+- the base is an axis-aligned box of the configured footprint from ``CHASSIS_BOTTOM`` to the mounting plate
+  (the z of ``RobotsConfig.arm_mount``), driven in world x and y by two prismatic joints, at the configured
+  constant world yaw (the twin has no wheels);
+- the arm base sits at ``RobotsConfig.arm_mount`` (by default on the chassis top at the base centre), its zero
+  facing the base's +x, so the candidates' reach band, measured from the base centre, is measured from the arm's
+  joint-1 axis;
 - the gripper is a palm box and two finger boxes on prismatic joints along the tool y axis (the closing axis).
 """
 
@@ -20,9 +22,7 @@ import numpy as np
 
 from sim_twin import gen3lite
 
-CHASSIS_BOTTOM = 0.03  # [m] ground clearance of the Dingo-O body
-CHASSIS_TOP = 0.13     # [m] top plate, where the arm is mounted
-ARM_MOUNT = (0.0, 0.0)  # [m] arm base in the base frame (x forward, y left)
+CHASSIS_BOTTOM = 0.03  # [m] ground clearance of the Dingo-O body (its top is the arm's mounting plate)
 ARM_RADII = (0.045, 0.040, 0.035, 0.035, 0.030, 0.030)  # [m] of the link cylinders, joint 1..6
 PALM = (0.05, 0.08, 0.075)  # [m] palm box (tool x: vertical when grasping, tool y: closing, tool z: approach)
 FINGER = (0.03, 0.012, 0.065)  # [m] finger box, same axes
@@ -102,11 +102,12 @@ def _arm_link_shapes(i: int) -> str:
     return "".join(shapes)
 
 
-def robot_urdf(name: str, footprint: tuple[float, float], yaw: float) -> str:
+def robot_urdf(name: str, footprint: tuple[float, float], yaw: float, mount: tuple[float, float, float]) -> str:
     """URDF of one robot: world anchor -> base_x -> base_y -> base (box) -> arm_base -> link_1..6 -> tool, palm,
-    fingers. ``footprint`` (length, width) [m]; ``yaw`` the base's constant world yaw [rad]."""
+    fingers. ``footprint`` (length, width) [m]; ``yaw`` the base's constant world yaw [rad]; ``mount`` (3,) [m]
+    the arm base in the base frame (``RobotsConfig.arm_mount``; its z is the chassis top)."""
     length, width = footprint
-    h = CHASSIS_TOP - CHASSIS_BOTTOM
+    h = mount[2] - CHASSIS_BOTTOM
     parts = [f'<?xml version="1.0"?><robot name="{name}">']
     parts.append(f'<link name="anchor">{_inertial(0.0)}</link>')
     parts.append(f'<link name="carriage">{_inertial(1.0)}</link>')
@@ -127,7 +128,7 @@ def robot_urdf(name: str, footprint: tuple[float, float], yaw: float) -> str:
                  + _shape('<cylinder radius="0.05" length="0.02"/>', (0, 0, 0.01), (0, 0, 0), "0.2 0.2 0.2 1")
                  + '</link>')
     parts.append('<joint name="arm_mount" type="fixed"><parent link="base"/><child link="arm_base"/>'
-                 f'{_origin((ARM_MOUNT[0], ARM_MOUNT[1], CHASSIS_TOP))}</joint>')
+                 f'{_origin(tuple(mount))}</joint>')
     parent = "arm_base"
     origin = np.eye(4)
     for i in range(1, 7):

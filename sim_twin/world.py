@@ -13,19 +13,20 @@ Every (body, link) has a name for reports: ``wall_1``, ``table_1``, ``object``, 
 
 from __future__ import annotations
 
-import math
 import os
 import tempfile
 from typing import NamedTuple
 
 import numpy as np
 
+from runtime.config.objects import HANDLE_LENGTH, HANDLE_RADIUS
+from runtime.mission.arm_poses import arm_base_in_world
 from runtime.scene.situation import Situation
 from sim_twin.robot_urdf import GRIPPER_LINKS, joint_indices, robot_urdf
 
 PHYSICS_HZ = 240.0
-GRASP_ELEMENT_RADIUS = 0.015  # [m] the handle the fingers close on
-GRASP_ELEMENT_HEIGHT = 0.08   # [m] centred on the grasp height
+GRASP_ELEMENT_RADIUS = HANDLE_RADIUS  # [m] the handle the fingers close on
+GRASP_ELEMENT_HEIGHT = HANDLE_LENGTH  # [m] centred on the grasp height
 OBJECT_DENSITY = 400.0        # [kg/m^3] a light panel (plywood-like); the two arms carry it
 HINGE_HALF_LENGTH = 0.02      # [m] the two point constraints of a grasp sit this far above and below its centre
 GRASP_MAX_FORCE = 500.0       # [N] per point constraint
@@ -145,7 +146,8 @@ class TwinWorld:
 
     def _build_robot(self, k: int, folder: str) -> RobotHandles:
         base = self.situation.robots.base
-        path = _write_urdf(robot_urdf(f"robot{k}", base.footprint, base.yaw), f"robot{k}.urdf", folder)
+        urdf = robot_urdf(f"robot{k}", base.footprint, base.yaw, self.situation.robots.arm_mount)
+        path = _write_urdf(urdf, f"robot{k}.urdf", folder)
         body = self.p.loadURDF(path, useFixedBase=True)
         idx = joint_indices(self.p, body)
         link_names = {}
@@ -198,12 +200,8 @@ class TwinWorld:
 
     def arm_base_in_world(self, p_world_base: np.ndarray) -> tuple[np.ndarray, float]:
         """(position (3,) [m], yaw [rad]) of a robot's arm base frame for a base centre (2,) [m]."""
-        from sim_twin.robot_urdf import ARM_MOUNT, CHASSIS_TOP
-
         yaw = self.situation.robots.base.yaw
-        c, s = math.cos(yaw), math.sin(yaw)
-        mx, my = ARM_MOUNT
-        return np.array([p_world_base[0] + c * mx - s * my, p_world_base[1] + s * mx + c * my, CHASSIS_TOP]), yaw
+        return arm_base_in_world(p_world_base, yaw, self.situation.robots.arm_mount), yaw
 
     def close(self) -> None:
         if self.p is not None:

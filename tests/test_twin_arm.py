@@ -12,9 +12,13 @@ import pytest
 
 pybullet = pytest.importorskip("pybullet")
 
+from runtime.config.robots import DEFAULT_ARM_MOUNT as ARM_MOUNT  # noqa: E402
+from runtime.mission.arm_poses import grasp_tool_rotation  # noqa: E402
 from sim_twin import gen3lite  # noqa: E402
-from sim_twin.arm_ik import ArmIk, grasp_tool_rotation  # noqa: E402
-from sim_twin.robot_urdf import ARM_MOUNT, CHASSIS_TOP, joint_indices, robot_urdf  # noqa: E402
+from sim_twin.arm_ik import ArmIk  # noqa: E402
+from sim_twin.robot_urdf import joint_indices, robot_urdf  # noqa: E402
+
+CHASSIS_TOP = ARM_MOUNT[2]
 
 GRASP_HEIGHT = 0.45  # [m] every shipped object
 
@@ -39,7 +43,7 @@ def robot():
     with tempfile.TemporaryDirectory() as tmp:
         path = os.path.join(tmp, "r.urdf")
         with open(path, "w") as f:
-            f.write(robot_urdf("r", (0.686, 0.517), 0.0))
+            f.write(robot_urdf("r", (0.686, 0.517), 0.0, ARM_MOUNT))
         body = p.loadURDF(path, useFixedBase=True)
     yield p, body, joint_indices(p, body)
     p.disconnect()

@@ -19,9 +19,11 @@ from runtime.bus.liveliness import AliveWatch, declare_token
 from runtime.bus.pubsub import ESTOP, SETPOINT, Publisher, Subscriber
 from runtime.bus.session import open_session
 from runtime.bus.stamps import Stamper
+from runtime.config.robots import DEFAULT_ARM_MOUNT
 from runtime.config.tasks import load_task
-from sim_twin.arm_ik import _quaternion, grasp_tool_rotation
-from sim_twin.robot_urdf import CHASSIS_TOP
+from runtime.mission.arm_poses import grasp_tool_rotation, matrix_quaternion
+
+CHASSIS_TOP = DEFAULT_ARM_MOUNT[2]
 
 TASK = "configs/tasks/default.yaml"  # bases start at the two candidates farthest apart: (2.253, 1.626), (0.747, 0.774)
 DEVICES = ("robot1/base", "robot1/arm", "robot2/base", "robot2/arm", "mocap")
@@ -104,7 +106,7 @@ class FakeRuntime:
         pub = self.pubs.get(key) or self.pubs.setdefault(key, Publisher(self.view.session, key, m.ARM_SETPOINT,
                                                                          SETPOINT))
         st = self.stamps.next()
-        q = _quaternion(grasp_tool_rotation(np.asarray(position)))
+        q = tuple(float(v) for v in matrix_quaternion(grasp_tool_rotation(np.asarray(position))))
         pub.put(m.arm_setpoint(st.seq, st.ns, m.MODE_POSE, position=position, quaternion_xyzw=q, gripper=gripper))
 
     def close(self):

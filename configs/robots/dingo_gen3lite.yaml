@@ -6,3 +6,6 @@ count: 2
 base: {footprint: [0.686, 0.517], yaw: 0.0, margin: 0.03, max_speed: 1.3, max_accel: 1.0}
 # reach band [m] of the arm from the base centre at grasp height; App. A: 60 samples on a 0.55 m circle.
 arm: {reach: [0.35, 0.70], sample_radius: 0.55, samples: 60}
+# the arm base frame in the base frame [m] (x forward, y left, z up from the floor): on the top plate at the base
+# centre, its zero along the base's x, so the reach band above is measured from joint 1's axis
+arm_mount: [0.0, 0.0, 0.13]

@@ -26,6 +26,13 @@ def _frozen(a) -> np.ndarray:
     return a
 
 
+#: the handle at every grasp point, which the gripper closes on: a vertical cylinder centred on the object's
+#: mid-plane, longer than the object is thick, so the object stands on its handles (the twin models it so; the
+#: lab's objects carry handles of this size)
+HANDLE_RADIUS = 0.015  # [m]
+HANDLE_LENGTH = 0.08   # [m]
+
+
 @dataclass(frozen=True, eq=False)
 class ObjectConfig:
     """A rigid object carried at a fixed height.
@@ -55,6 +62,12 @@ class ObjectConfig:
     def underside_height(self) -> float:
         """Height of the object's underside while carried [m]: it clears obstacles lower than this."""
         return self.grasp_height - 0.5 * self.thickness
+
+    @property
+    def rest_depth(self) -> float:
+        """Height [m] of the object frame (and of its grasp points) above a surface it rests on: it stands on its
+        handles (``HANDLE_LENGTH``) or on its underside, whichever reaches lower."""
+        return 0.5 * max(self.thickness, HANDLE_LENGTH)
 
     @property
     def area(self) -> float:

@@ -52,18 +52,31 @@ class ArmConfig:
     samples: int
 
 
+#: where the arm base sits on a Dingo-O: its top plate (0.13 m above the floor) at the base centre
+DEFAULT_ARM_MOUNT = (0.0, 0.0, 0.13)
+
+
 @dataclass(frozen=True)
 class RobotsConfig:
+    """Attributes:
+        name, count: the team.
+        base, arm: see :class:`BaseConfig`, :class:`ArmConfig`.
+        arm_mount: (x, y, z) [m] of the arm base frame in the base frame (x forward, y left, z up from the floor);
+            the planner reasons in the plane from the base centre and never reads it (not part of a situation's
+            content hash), the twin and the mission's arm targets do.
+    """
+
     name: str
     count: int
     base: BaseConfig
     arm: ArmConfig
     source: Path | None = None
+    arm_mount: tuple[float, float, float] = DEFAULT_ARM_MOUNT
 
 
 def parse_robots(data: dict, source: str | Path | None = None) -> RobotsConfig:
     f = Fields(data, source)
-    f.check_keys(["name", "count", "base", "arm"])
+    f.check_keys(["name", "count", "base", "arm"], ["arm_mount"])
     b = f.mapping("base")
     b.check_keys(["footprint", "yaw", "margin", "max_speed", "max_accel"])
     base = BaseConfig(
@@ -82,7 +95,11 @@ def parse_robots(data: dict, source: str | Path | None = None) -> RobotsConfig:
     if not reach[0] <= radius <= reach[1]:
         raise a.error(f"{radius:g} m is outside the reach band [{reach[0]:g}, {reach[1]:g}] m", "sample_radius")
     arm = ArmConfig(reach=reach, sample_radius=radius, samples=a.integer("samples", minimum=1))  # type: ignore[arg-type]
+    mount = f.vector("arm_mount", 3, DEFAULT_ARM_MOUNT, unit="m")
+    if not mount[2] > 0:
+        raise f.error(f"z (the mounting plate's height above the floor) must be > 0, got {mount[2]:g}", "arm_mount")
     return RobotsConfig(
+        arm_mount=tuple(float(v) for v in mount),  # type: ignore[arg-type]
         name=f.string("name"),
         count=f.integer("count", minimum=2),
         base=base,

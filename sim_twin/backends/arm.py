@@ -40,6 +40,7 @@ from runtime.bus.limits import (
     quaternion_to_euler_deg,
     validate_arm_setpoint,
 )
+from runtime.mission.arm_poses import quaternion_matrix
 from sim_twin import gen3lite
 from sim_twin.arm_ik import ArmIk
 from sim_twin.backends.device import TwinDevice
@@ -54,14 +55,6 @@ GRASP_TOLERANCE = 0.02        # [m] tool point to grasp-element centre when the 
 GRASP_TILT = math.radians(20.0)  # tool x axis from straight down
 FINGER_SPEED = 0.1            # [m/s] per finger (a full close in 0.5 s)
 FINGER_FORCE = 20.0           # [N]
-
-
-def quaternion_matrix(q) -> np.ndarray:
-    """(3, 3) rotation of an (x, y, z, w) quaternion (normalised here)."""
-    x, y, z, w = np.asarray(q, dtype=float) / np.linalg.norm(q)
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
 
 
 def rotation_about(axis_angle: np.ndarray) -> np.ndarray:

@@ -37,7 +37,6 @@ from sim_twin.arm_ik import ArmIk
 from sim_twin.backends.arm import TwinArm
 from sim_twin.backends.base import TwinBase
 from sim_twin.backends.mocap_model import MocapModel, MocapNoise
-from sim_twin.robot_urdf import CHASSIS_TOP
 from sim_twin.world import BASE_FORCE, PHYSICS_HZ, TwinWorld
 
 log = logging.getLogger(__name__)
@@ -233,7 +232,8 @@ class TwinServer:
         r = self.world.robots[k]
         x = p.getJointState(r.body, r.base_x)[0]
         y = p.getJointState(r.body, r.base_y)[0]
-        return np.array([x, y, CHASSIS_TOP]), np.array(m.yaw_quaternion(self.situation.robots.base.yaw))
+        robots = self.situation.robots
+        return np.array([x, y, robots.arm_mount[2]]), np.array(m.yaw_quaternion(robots.base.yaw))
 
     def mocap_frame(self) -> None:
         t_frame = time.monotonic()
