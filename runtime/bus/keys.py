@@ -14,6 +14,7 @@ key                                         payload                             
 ``estop``                                   std_msgs/Bool                          runtime, supervisor, a person
 ``twin/<robot>/base/cmd_vel``               geometry_msgs/TwistStamped (body)      twin only: its Dingo's cmd_vel
 ``twin/truth/<body>``                       cograsp_msgs/MocapBody                 twin only: true pose, no noise
+``twin/contacts``                           cograsp_msgs/TwinContact               twin only: each new collision
 ==========================================  =====================================  =================================
 
 The ``twin/...`` keys exist only when the twin runs (``cograsp twin serve``): a runtime never needs them; tests,
@@ -88,6 +89,11 @@ class Keys:
 
     def twin_truth(self, body: str) -> str:
         return f"{self.prefix}/twin/truth/{_segment(body, 'body')}"
+
+    @property
+    def twin_contacts(self) -> str:
+        """The first time each kind of contact and pair of bodies touches (``sim_twin.contacts``)."""
+        return f"{self.prefix}/twin/contacts"
 
     # liveliness
     @property

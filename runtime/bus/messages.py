@@ -24,6 +24,7 @@ DRIVER_STATUS = "cograsp_msgs/msg/DriverStatus"
 TWIST_STAMPED = "geometry_msgs/msg/TwistStamped"
 POSE_STAMPED = "geometry_msgs/msg/PoseStamped"
 BOOL = "std_msgs/msg/Bool"
+TWIN_CONTACT = "cograsp_msgs/msg/TwinContact"
 
 CUSTOM_MSGS: dict[str, str] = {
     BASE_SETPOINT: """\
@@ -76,6 +77,19 @@ bool runtime_alive
 float64[] sent          # the last command sent to the hardware, after clamping
 bool clamped            # whether clamping changed it
 string detail
+""",
+    TWIN_CONTACT: """\
+# A contact the twin counts as a collision (twin only): published once, the first time a kind and pair of bodies
+# touch (kinds: sim_twin.contacts.KINDS).
+std_msgs/Header header           # stamp: when the twin saw it; frame_id: world
+uint64 seq
+uint32 index                     # 1 for the first distinct contact since the twin went live, 2 for the next, ...
+float64 sim_time                 # [s] of simulated time since the twin went live
+string kind                      # e.g. arm_table, object_wall, robot_robot
+string body_a                    # e.g. robot1.link_4, object
+string body_b                    # e.g. table_1, object.grasp_3
+geometry_msgs/Point position     # world [m]
+float64 depth                    # penetration [m]
 """,
 }
 
@@ -196,6 +210,13 @@ def driver_status(seq: int, ns: int, driver: str, state: int, *, setpoint_seq=0,
     )
 
 
+def twin_contact(seq: int, ns: int, index: int, sim_time: float, kind: str, body_a: str, body_b: str, position,
+                 depth: float) -> Any:
+    x, y, z = (float(v) for v in position)
+    return Types[TWIN_CONTACT](header=header(ns), seq=seq, index=int(index), sim_time=float(sim_time), kind=kind,
+                               body_a=body_a, body_b=body_b, position=Point(x=x, y=y, z=z), depth=float(depth))
+
+
 def all_finite(*values: float) -> bool:
     return all(math.isfinite(v) for v in values)
 
@@ -207,6 +228,7 @@ _SAMPLES = {
     DRIVER_STATUS: lambda: driver_status(0, 0, "", STATE_IDLE),
     TWIST_STAMPED: lambda: twist_stamped(0, 0.0, 0.0, 0.0),
     BOOL: lambda: bool_msg(False),
+    TWIN_CONTACT: lambda: twin_contact(0, 0, 1, 0.0, "arm_table", "robot1.link_4", "table_1", (0.0, 0.0, 0.0), 0.0),
 }
 _warm: set[str] = set()
 

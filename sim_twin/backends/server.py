@@ -11,6 +11,15 @@ The loop steps the physics at ``physics_hz`` against the monotonic clock; the mo
 bases' pose loops (their ``rate``), the arms' control ticks (``arm_rate``) and the status messages
 (``status_rate``) fall on the physics steps nearest their own periods. A stall longer than ``RESYNC_STEPS``
 steps is not caught up in a burst: the clock moves on and the stall is counted.
+
+Contacts: after every physics step the solver's contact points are classified as the replay classifies them
+(``sim_twin.contacts``), and at every arm control tick the grippers are checked against the object by closest
+points (the solver ignores those pairs). Allowed, never reported: a gripper touching the object within
+``GRASP_ALLOWANCE`` of the grasp element it holds (or, holding none, of any element: it is closing on one); the
+object touching a table or the floor while no gripper holds it (resting before the grasp, dropped after a
+release) or while held but not yet lifted clear of its support since the grasp. Everything else is a collision:
+the first occurrence of each kind and pair of bodies is published on ``twin/contacts``
+(``cograsp_msgs/TwinContact``) and kept for :meth:`TwinServer.contacts`, with a count of the checks that saw it.
 """
 
 from __future__ import annotations
@@ -23,12 +32,13 @@ from collections import deque
 from typing import NamedTuple
 
 import numpy as np
+import zenoh
 
 from runtime.bus import messages as m
 from runtime.bus.deploy import DeployConfig
 from runtime.bus.keys import Keys
 from runtime.bus.liveliness import declare_token
-from runtime.bus.pubsub import SAMPLE, STATUS, Publisher
+from runtime.bus.pubsub import SAMPLE, STATUS, Publisher, QoS
 from runtime.bus.session import open_session
 from runtime.bus.stamps import Stamper
 from runtime.errors import CograspError
@@ -37,6 +47,7 @@ from sim_twin.arm_ik import ArmIk
 from sim_twin.backends.arm import TwinArm
 from sim_twin.backends.base import TwinBase
 from sim_twin.backends.mocap_model import MocapModel, MocapNoise
+from sim_twin.contacts import Contact, ContactLog, gripper_object_contacts, step_contacts
 from sim_twin.world import BASE_FORCE, PHYSICS_HZ, TwinWorld
 
 log = logging.getLogger(__name__)
@@ -46,6 +57,9 @@ ARM_RATE = 60.0                # [Hz] arm control ticks (IK), as the replay
 RESYNC_STEPS = 5               # a loop this many physics steps late moves its clock on instead of bursting
 START_CONTACT_TOL = 1e-4       # [m] penetration of a robot at the start that counts as a collision
 STATS_WINDOW = 60.0            # [s] of step times kept for the percentiles
+#: contact reports are rare and must not be dropped under load
+CONTACT = QoS(zenoh.Priority.DATA_HIGH, zenoh.CongestionControl.BLOCK, True)
+SUPPORTS = ("object_table", "object_floor")  # the object on a surface: allowed while it rests there
 
 
 class TwinServeError(CograspError, ValueError):
@@ -87,6 +101,8 @@ class LoopStats(NamedTuple):
         period: the physics period [s]; headroom = 1 - step_p99 / period.
         stalls: times the loop fell more than ``RESYNC_STEPS`` behind and moved its clock on.
         late_p99: how late the steps started after their due time, 99th percentile [s].
+        contact_p50, contact_p99: the contact monitor's share of the step work [s] (every step, arm-tick gripper
+            checks included).
     """
 
     duration: float
@@ -100,6 +116,8 @@ class LoopStats(NamedTuple):
     period: float
     stalls: int
     late_p99: float
+    contact_p50: float = 0.0
+    contact_p99: float = 0.0
 
     @property
     def headroom(self) -> float:
@@ -110,7 +128,8 @@ class LoopStats(NamedTuple):
                 f"base loops {self.base_rate:.1f} Hz, arm ticks {self.arm_rate:.1f} Hz; step p50 "
                 f"{1e3 * self.step_p50:.3f} ms, p99 {1e3 * self.step_p99:.3f} ms, max {1e3 * self.step_max:.2f} ms "
                 f"of {1e3 * self.period:.3f} ms (headroom {100 * self.headroom:.0f} %); start late p99 "
-                f"{1e3 * self.late_p99:.3f} ms; {self.stalls} stalls")
+                f"{1e3 * self.late_p99:.3f} ms; {self.stalls} stalls; contact monitor p50 "
+                f"{1e3 * self.contact_p50:.3f} ms, p99 {1e3 * self.contact_p99:.3f} ms per step")
 
 
 def default_bases(situation: Situation) -> tuple[tuple[float, float], tuple[float, float]]:
@@ -172,6 +191,8 @@ class TwinServer:
         w, p, pb = self.world, self.world.p, self.world.pb
         # nothing collides with the drawn floor of the replay world; here a placed object must land somewhere
         self.ground = p.createMultiBody(0.0, p.createCollisionShape(pb.GEOM_PLANE), -1, [0, 0, 0])
+        w.obstacle_kind[self.ground] = "floor"
+        w.names[(self.ground, -1)] = "floor"
         starts = self.options.bases or default_bases(self.situation)
         lo, hi = self.situation.scene.lower, self.situation.scene.upper
         res = self.ik.solve_grasp(np.array(HOME_TOOL))
@@ -209,6 +230,12 @@ class TwinServer:
         self._mocap_pubs = {b: self._publisher(keys.mocap_body(b), m.MOCAP_BODY, SAMPLE) for b in self.bodies}
         self._truth_pubs = {b: self._publisher(keys.twin_truth(b), m.MOCAP_BODY, SAMPLE) for b in self.bodies}
         self._mocap_status = self._publisher(keys.mocap_status, m.DRIVER_STATUS, STATUS)
+        self._contact_pub = self._publisher(keys.twin_contacts, m.TWIN_CONTACT, CONTACT)
+        self._contact_stamps = Stamper()
+        self._contact_log = ContactLog()
+        self._contact_lock = threading.Lock()
+        self._robot_of = {r.body: r for r in self.world.robots}
+        self._lifted = False
         self._mocap_stamps = {b: Stamper() for b in self.bodies}
         self._status_stamps = Stamper()
         self.frames = 0
@@ -271,6 +298,7 @@ class TwinServer:
         window = int(STATS_WINDOW * o.physics_hz)
         work: deque[float] = deque(maxlen=window)
         late: deque[float] = deque(maxlen=window)
+        monitor: deque[float] = deque(maxlen=window)
         step_max = 0.0
         stalls = 0
         arm_tick_t = 0.0
@@ -313,6 +341,9 @@ class TwinServer:
             for a in self.arms:
                 a.drive(fraction)
             pb.stepSimulation(physicsClientId=cid)
+            c0 = time.perf_counter()
+            self.check_contacts(t_sim + dt, grippers=arm_tick_t == t_sim)
+            monitor.append(time.perf_counter() - c0)
             if t_sim >= due["status"]:
                 self.publish_status()
                 due["status"] += periods["status"]
@@ -324,9 +355,56 @@ class TwinServer:
         wall = max(time.monotonic() - t_start, 1e-9)
         wk = np.array(work) if work else np.zeros(1)
         lt = np.array(late) if late else np.zeros(1)
+        mo = np.array(monitor) if monitor else np.zeros(1)
         return LoopStats(wall, k / wall, counts["mocap"] / wall, counts["base"] / wall, counts["arm"] / wall,
                          float(np.percentile(wk, 50)), float(np.percentile(wk, 99)), step_max, dt, stalls,
-                         float(np.percentile(lt, 99)))
+                         float(np.percentile(lt, 99)), float(np.percentile(mo, 50)), float(np.percentile(mo, 99)))
+
+    # -- contacts -------------------------------------------------------------------------------------------------
+    def check_contacts(self, t: float, grippers: bool = True) -> None:
+        """Classify the contacts of the last physics step at simulated time ``t`` [s] (the grippers against the
+        object too when ``grippers``) and report the new ones; see the module docstring."""
+        w = self.world
+        held = [a.grasped for a in self.arms]
+        holding = any(g is not None for g in held)
+        supported = False
+        for kind, na, nb, pos, depth, _, _ in step_contacts(w, self._robot_of):
+            if kind in SUPPORTS:
+                supported = True
+                if not (holding and self._lifted):
+                    continue
+            self._report(t, kind, na, nb, pos, depth)
+        # lifted: held and clear of every surface once since the grasp; a release ends it
+        self._lifted = holding and (self._lifted or not supported)
+        if not grippers:
+            return
+        p = w.p
+        elements = [np.array(p.getLinkState(w.object, link)[4]) for link in w.grasp_links]
+        for robot, g in zip(w.robots, held):
+            allowed = elements if g is None else [elements[g]]
+            for na, nb, pos, depth in gripper_object_contacts(w, robot, allowed):
+                self._report(t, "arm_object", na, nb, pos, depth)
+
+    def _report(self, t, kind, na, nb, pos, depth) -> None:
+        with self._contact_lock:
+            new = self._contact_log.add(t, kind, na, nb, pos, depth)
+            index = len(self._contact_log.first)
+        if new is None:
+            return
+        log.warning("contact %d: %s", index, new.describe())
+        st = self._contact_stamps.next()
+        self._contact_pub.put(m.twin_contact(st.seq, st.ns, index, new.time, new.kind, new.body_a, new.body_b,
+                                             new.position, new.amount))
+
+    def contacts(self) -> list[Contact]:
+        """The collisions reported so far: the first of each (kind, body_a, body_b), in time order."""
+        with self._contact_lock:
+            return self._contact_log.events()
+
+    def contact_counts(self) -> dict[tuple[str, str, str], int]:
+        """How many checks saw each (kind, body_a, body_b) reported so far."""
+        with self._contact_lock:
+            return dict(self._contact_log.count)
 
     def request_exit(self, *_args) -> None:
         self._closing.set()
