@@ -3,7 +3,8 @@
 devices at 50 Hz (bases on slow circles, arms on small twists, so the IK runs every tick).
 
 Baseline, measured in the same run: the same world stepped bare (physics and motor commands only, no bus, no IK).
-Prints the serve loop's step time against it and the mocap rate the runtime process received per body.
+Prints the serve loop's step time against it, the contact monitor's share of it, and the mocap rate the runtime
+process received per body.
 
     .venv/bin/python bench/twin_serve.py [--duration 10]
 """
@@ -128,6 +129,9 @@ def main() -> int:
     print(f"serve loop  {stats.describe()}")
     print(f"bare world  step p50 {1e3 * b50:.3f} ms, p99 {1e3 * b99:.3f} ms (physics and motor commands only)")
     print(f"ratio       serve step / bare step: p50 {stats.step_p50 / b50:.2f}x, p99 {stats.step_p99 / b99:.2f}x")
+    print(f"contacts    monitor (contacts each step, grippers each arm tick) p50 {1e3 * stats.contact_p50:.3f} ms,"
+          f" p99 {1e3 * stats.contact_p99:.3f} ms: {stats.contact_p50 / stats.step_p50:.1%} of the step at p50,"
+          f" {stats.contact_p99 / stats.period:.1%} of the period at p99")
     for body, (rate, invalid) in sorted(received.items()):
         print(f"runtime rx  {body}: {rate:.1f} Hz, {invalid} invalid")
     return 0

@@ -4,7 +4,8 @@ and report every contact that should not happen, with its time and the two bodie
 The trajectory gives q(t) = (x_r1, y_r1, x_r2, y_r2, x_o, y_o, yaw_o). At every control tick the bases get their
 planned centres and the arms the PyBullet IK answer (``sim_twin.arm_ik``) for their grasp point on the planned
 object pose at grasp height; between ticks the joint targets are interpolated and the physics steps at
-``physics_hz``. The object is not driven: two hinge grasps (``TwinWorld.grasp``) carry it.
+``physics_hz``. The object is not driven: two hinge grasps (``TwinWorld.grasp``) carry it, settled for
+``SETTLE`` at the start pose before the clock runs.
 
 Reported (first occurrence of each kind and pair of bodies; kinds and classifier shared with the live twin in
 ``sim_twin.contacts``), checked after every physics step unless noted: ``base_obstacle``, ``arm_table``,
@@ -29,6 +30,7 @@ import numpy as np
 from runtime.geometry.transforms import Pose2, rotation
 from runtime.mission.arm_poses import outward_normals
 from runtime.scene.situation import Situation
+from sim_twin import gen3lite
 from sim_twin.arm_ik import ArmIk
 from sim_twin.contacts import (
     CONTACT_DEPTH_TOL,
@@ -42,6 +44,7 @@ from sim_twin.contacts import (
 from sim_twin.world import ARM_TORQUE, BASE_FORCE, PHYSICS_HZ, TwinWorld
 
 CONTROL_HZ = 60.0          # arm IK and base targets; the Dingo-O's own controller runs at 50 Hz
+SETTLE = 0.25              # [s] of physics at the start pose before the replay's clock runs (not checked)
 __all__ = ["CONTACT_DEPTH_TOL", "CONTROL_HZ", "GRASP_ALLOWANCE", "KINDS", "Contact", "ReplayReport", "replay",
            "grasp_indices_of"]
 
@@ -153,7 +156,11 @@ def _replay(world: TwinWorld, trajectory, grasp_indices, control_hz, duration, s
             n_arm = R_base.T @ n_grasp[r]
             res = ik.solve_grasp(rel, q_seed[r], n_arm, turns[r])
             if not res.ok and q_seed[r] is not None:
-                res = min(res, ik.solve_grasp(rel, None, n_arm), key=lambda x: x.position_error + x.angle_error)
+                # another posture counts only if the joints get there within one tick at their speed limit: a
+                # jump (joint 1 swinging round from its limit) is not a motion the arm can make
+                cold = ik.solve_grasp(rel, None, n_arm)
+                if cold.ok and float(np.max(np.abs(cold.q - q_seed[r]))) <= 1.5 * gen3lite.JOINT_SPEED * control_dt:
+                    res = cold
             if not res.ok:
                 rec.add(t, "out_of_reach", f"robot{r + 1}.tool", f"object.grasp_{grasp_indices[r]}",
                         (*p_grasp[r], obj.grasp_height), res.position_error)
@@ -173,6 +180,15 @@ def _replay(world: TwinWorld, trajectory, grasp_indices, control_hz, duration, s
         for j in robot.fingers:
             p.setJointMotorControl2(robot.body, j, pb.POSITION_CONTROL, targetPosition=0.015, force=20.0)
     forces = [BASE_FORCE, BASE_FORCE] + [ARM_TORQUE] * 6
+    # the world starts teleported: let the held object settle into its grasps at the start pose before the clock
+    # runs (a heavy panel's far corner dips ~2 cm in the first 50 ms while the motors and hinges take its weight;
+    # lifted by real arms it never would); what stays bent after SETTLE is checked like everything else
+    for _ in range(int(round(SETTLE / world.dt))):
+        for r, robot in enumerate(world.robots):
+            pb.setJointMotorControlArray(robot.body, joints[r], pb.POSITION_CONTROL,
+                                         targetPositions=list(np.r_[q_now[2 * r:2 * r + 2], arms_now[r]]),
+                                         forces=forces, physicsClientId=cid)
+        pb.stepSimulation(physicsClientId=cid)
     steps = 0
     max_grasp_error = 0.0
     robot_of = {robot.body: robot for robot in world.robots}

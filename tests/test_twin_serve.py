@@ -21,7 +21,7 @@ from runtime.bus.session import open_session
 from runtime.bus.stamps import Stamper
 from runtime.config.robots import DEFAULT_ARM_MOUNT
 from runtime.config.tasks import load_task
-from runtime.mission.arm_poses import grasp_tool_rotation, matrix_quaternion
+from runtime.mission.arm_poses import grasp_heights, grasp_tool_rotation, matrix_quaternion
 
 CHASSIS_TOP = DEFAULT_ARM_MOUNT[2]
 
@@ -142,11 +142,11 @@ def test_tokens_status_and_mocap_like_the_lab(served):
                     for _, s in view.mocap["dingo1"][-100:] if s.seq in truth])
     assert len(err) > 50
     assert 0.0002 < float(np.std(err)) < 0.001
-    # the object rests on its table (on its grasp elements: 1 cm below grasp height) where the task puts it
+    # the object rests on its table (on its handles: 2 cm below grasp height) where the task puts it
     sit = load_task(TASK).situation
     p_obj = view.position("object")
     assert p_obj[:2] == pytest.approx(sit.T_world_object_start[:2], abs=0.005)
-    assert p_obj[2] == pytest.approx(0.44, abs=0.003)
+    assert p_obj[2] == pytest.approx(grasp_heights(sit).rest, abs=0.003)
 
 
 @pytest.mark.slow  # ~6 s: the reach from the home posture alone takes 2.9 s at the joints' speed limit
