@@ -21,14 +21,14 @@ def situation():
 
 def test_heights_of_the_default_task(situation):
     h = ap.grasp_heights(situation)
-    # table_1 is 0.40 m tall; the bar stands on its 6 cm handles: grasp points 3 cm above the table
-    assert h.rest == pytest.approx(0.43)
-    assert h.pre_grasp == pytest.approx(0.43 + ap.PRE_GRASP_CLEARANCE)
+    # table_1 is 0.40 m tall; the bar stands on its 8 cm handles: grasp points 4 cm above the table
+    assert h.rest == pytest.approx(0.44)
+    assert h.pre_grasp == pytest.approx(0.44 + ap.PRE_GRASP_CLEARANCE)
     assert h.carry == pytest.approx(situation.object.grasp_height)
     # room_a has no table: released at the lowest safe tool height, the bar falls onto its handles on the floor
     assert h.place_surface == "floor"
     assert h.place == pytest.approx(situation.robots.arm_mount[2] + ap.MIN_TOOL_HEIGHT)
-    assert h.drop == pytest.approx(h.place - 0.03)
+    assert h.drop == pytest.approx(h.place - 0.04)
 
 
 def test_a_goal_on_a_table_is_set_down_on_it(situation):
@@ -36,7 +36,7 @@ def test_a_goal_on_a_table_is_set_down_on_it(situation):
 
     table_2 = next(o for o in situation.scene.obstacles if o.name == "table_2")
     h = ap.grasp_heights(replace(situation, p_world_goal=table_2.center, goal_room=None))
-    assert (h.place_surface, h.place, h.drop) == ("table_2", pytest.approx(table_2.height + 0.03), 0.0)
+    assert (h.place_surface, h.place, h.drop) == ("table_2", pytest.approx(table_2.height + 0.04), 0.0)
 
 
 def test_tool_target_frames_and_orientation():

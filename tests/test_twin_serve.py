@@ -142,7 +142,7 @@ def test_tokens_status_and_mocap_like_the_lab(served):
                     for _, s in view.mocap["dingo1"][-100:] if s.seq in truth])
     assert len(err) > 50
     assert 0.0002 < float(np.std(err)) < 0.001
-    # the object rests on its table (on its handles: 2 cm below grasp height) where the task puts it
+    # the object rests on its table (on its handles: 1 cm below grasp height) where the task puts it
     sit = load_task(TASK).situation
     p_obj = view.position("object")
     assert p_obj[:2] == pytest.approx(sit.T_world_object_start[:2], abs=0.005)

@@ -28,12 +28,11 @@ def _frozen(a) -> np.ndarray:
 
 #: the handle at every grasp point, which the gripper closes on: a vertical cylinder centred on the object's
 #: mid-plane, longer than the object is thick, so the object stands on its handles (the twin models it so). Its
-#: length is a compromise: resting, the grasp point must sit high enough above the table for the palm (5 cm tall
-#: about the tool point) to clear it (3 cm: 5 mm); carried at grasp height, the handles' lower ends must clear
-#: the tables the planner lets the object pass over (2 cm below a 3-4 cm object's underside... here 2 cm above a
-#: table 5 cm below the grasp height; a sagging L-panel corner dips ~1 cm)
+#: length is a compromise, measured in the twin: resting, the grasp point must sit high enough above the table
+#: for the gripper to clear it (the wrist flange, 3 cm in radius about the approach axis: 1 cm at 8 cm; a 6 cm
+#: handle put it on the table); carried at grasp height, the handles' lower ends clear a table 5 cm below by 1 cm
 HANDLE_RADIUS = 0.015  # [m]
-HANDLE_LENGTH = 0.06   # [m]
+HANDLE_LENGTH = 0.08   # [m]
 
 
 @dataclass(frozen=True, eq=False)
