@@ -21,8 +21,9 @@ import numpy as np
 CONTACT_DEPTH_TOL = 1e-5   # [m] penetration that counts as a contact: the solver stops a base at a wall within
                            # a fraction of a millimetre, so any real touch counts (near pairs report distance > 0)
 GRASP_ALLOWANCE = 0.08     # [m] a gripper may touch the object this close to its grasp element (as candidates)
-KINDS = ("base_obstacle", "arm_table", "arm_wall", "arm_floor", "object_wall", "object_table", "object_floor",
-         "robot_robot", "base_object", "arm_object", "out_of_reach", "base_speed", "outside_map")
+# the replay's kinds first, in their order (dataset shards index label reasons by position), the live twin's after
+KINDS = ("base_obstacle", "arm_table", "arm_wall", "object_wall", "object_table", "robot_robot", "base_object",
+         "arm_object", "out_of_reach", "base_speed", "outside_map", "arm_floor", "object_floor")
 
 
 class Contact(NamedTuple):

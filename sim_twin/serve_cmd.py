@@ -72,6 +72,10 @@ def run(args: argparse.Namespace) -> int:
         print(f"twin down: {stats.describe()}", flush=True)
         for dev in (*server.bases, *server.arms):
             print(f"  {dev.name}: {dev.watchdog.stops} stops, {dev.rejected} payloads rejected", flush=True)
+        contacts = server.contacts()
+        print(f"  {len(contacts)} collisions reported on twin/contacts", flush=True)
+        for c in contacts:
+            print(f"    {c.describe()}", flush=True)
     finally:
         server.close()
     return 0
