@@ -12,6 +12,8 @@ key                                         payload                             
 ``mocap/body/<body>``                       cograsp_msgs/MocapBody                 mocap driver or twin
 ``mocap/status``                            cograsp_msgs/DriverStatus              mocap driver or twin
 ``estop``                                   std_msgs/Bool                          runtime, supervisor, a person
+``mission/state``                           std_msgs/String (JSON)                 runtime: each state change
+``mission/command``                         std_msgs/String                        a person: ``resume``, ``abort``
 ``twin/<robot>/base/cmd_vel``               geometry_msgs/TwistStamped (body)      twin only: its Dingo's cmd_vel
 ``twin/truth/<body>``                       cograsp_msgs/MocapBody                 twin only: true pose, no noise
 ==========================================  =====================================  =================================
@@ -81,6 +83,14 @@ class Keys:
     @property
     def estop(self) -> str:
         return f"{self.prefix}/estop"
+
+    @property
+    def mission_state(self) -> str:
+        return f"{self.prefix}/mission/state"
+
+    @property
+    def mission_command(self) -> str:
+        return f"{self.prefix}/mission/command"
 
     # the twin's own keys (not on the real system)
     def twin_cmd_vel(self, robot: str) -> str:

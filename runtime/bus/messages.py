@@ -24,6 +24,7 @@ DRIVER_STATUS = "cograsp_msgs/msg/DriverStatus"
 TWIST_STAMPED = "geometry_msgs/msg/TwistStamped"
 POSE_STAMPED = "geometry_msgs/msg/PoseStamped"
 BOOL = "std_msgs/msg/Bool"
+STRING = "std_msgs/msg/String"
 
 CUSTOM_MSGS: dict[str, str] = {
     BASE_SETPOINT: """\
@@ -176,6 +177,10 @@ def bool_msg(value: bool) -> Any:
     return Types[BOOL](data=bool(value))
 
 
+def string_msg(value: str) -> Any:
+    return Types[STRING](data=str(value))
+
+
 def mocap_body(seq: int, frame: int, ns: int, position, quaternion_xyzw, latency: float, valid: bool) -> Any:
     if not valid:
         # never a stale pose: an untracked body has no pose at all
@@ -207,6 +212,7 @@ _SAMPLES = {
     DRIVER_STATUS: lambda: driver_status(0, 0, "", STATE_IDLE),
     TWIST_STAMPED: lambda: twist_stamped(0, 0.0, 0.0, 0.0),
     BOOL: lambda: bool_msg(False),
+    STRING: lambda: string_msg(""),
 }
 _warm: set[str] = set()
 

@@ -19,7 +19,7 @@ ENTRY_POINT_GROUP = "cograsp.commands"
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from runtime.cli import bus_cmd, candidates_cmd, plan_cmd, rank_cmd, scene_cmd
+    from runtime.cli import bus_cmd, candidates_cmd, plan_cmd, rank_cmd, run_cmd, scene_cmd
 
     parser = argparse.ArgumentParser(
         prog="cograsp",
@@ -33,6 +33,7 @@ def build_parser() -> argparse.ArgumentParser:
     plan_cmd.register(sub)
     bus_cmd.register(sub)
     rank_cmd.register(sub)
+    run_cmd.register(sub)
     for ep in sorted(entry_points(group=ENTRY_POINT_GROUP), key=lambda e: e.name):
         ep.load()(sub)
     return parser

@@ -12,7 +12,7 @@ from pathlib import Path
 
 from runtime.config.reader import Where
 
-KINDS = ("objects", "robots", "scenes", "tasks", "datasets", "model", "deploy")
+KINDS = ("objects", "robots", "scenes", "tasks", "datasets", "model", "deploy", "mission")
 
 
 def project_configs_dir() -> Path:

@@ -1,0 +1,125 @@
+"""``cograsp run --deploy configs/deploy/lab.yaml TASK.yaml``: the mission on the robots (or on the twin)."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "run", help="run the mission: rank, verify, approach, grasp, transport, place (robots or twin)",
+        description="Waits for the motion capture and both robots' drivers, builds the situation from the live"
+        " poses (the task gives the scene, the object and the goal), ranks the grasp pairs with the ONNX model,"
+        " verifies them with the planner in rank order, then drives both robots through the mission over the bus."
+        " The supervisor stops both robots on stale mocap, a tracking error, a lost driver, an e-stop or an"
+        " exception; then the mission waits for 'cograsp mission resume' or 'cograsp mission abort'"
+        " (--on-stop abort ends it at once).")
+    p.add_argument("task", help="TASK.yaml (scene, object, goal)")
+    p.add_argument("--deploy", default="loopback", metavar="FILE",
+                   help="deployment config (configs/deploy/NAME.yaml or a bare NAME; default loopback)")
+    p.add_argument("--mission", default="default", metavar="FILE",
+                   help="mission config (configs/mission/NAME.yaml or a bare NAME; default default)")
+    p.add_argument("--model", default=None, help="ONNX model (default: the mission config's)")
+    p.add_argument("-k", "--top", type=int, default=None, help="ranked pairs to verify (default: the config's)")
+    p.add_argument("--on-stop", choices=("wait", "abort"), default="wait",
+                   help="after a supervisor stop: wait for a command (default) or abort")
+    p.add_argument("--object-body", default="object", help="mocap body of the object (default object)")
+    p.add_argument("--report", default=None, metavar="FILE.json", help="write the mission report here")
+    p.set_defaults(func=run)
+
+    m = sub.add_parser("mission", help="send a command to a running mission (resume after a stop, abort)")
+    m.add_argument("what", choices=("resume", "abort"))
+    m.add_argument("--deploy", default="loopback", metavar="FILE")
+    m.set_defaults(func=command)
+
+
+def run(args: argparse.Namespace) -> int:
+    import dataclasses
+    import json
+    import signal
+    from pathlib import Path
+
+    from runtime.bus.deploy import load_deploy
+    from runtime.config.reader import atomic_write_bytes
+    from runtime.config.tasks import load_task
+    from runtime.mission.config import load_mission
+    from runtime.mission.errors import MissionError
+    from runtime.mission.executive import MissionExecutive
+
+    situation = load_task(args.task).situation
+    deploy = load_deploy(args.deploy)
+    cfg = load_mission(args.mission)
+    if args.model:
+        if not Path(args.model).is_file():
+            raise MissionError(f"--model: {args.model} is not a file")
+        cfg = dataclasses.replace(cfg, model=Path(args.model).resolve())
+    if args.top is not None:
+        if args.top < 1:
+            raise MissionError(f"-k must be at least 1, got {args.top}")
+        cfg = dataclasses.replace(cfg, top_k=args.top)
+    ex = MissionExecutive(situation, deploy, cfg, on_stop=args.on_stop, object_body=args.object_body)
+
+    def abort(*_):
+        ex.command("abort")
+        if ex.streamer is not None:
+            ex.streamer.stop("interrupted (SIGINT/SIGTERM)")
+
+    signal.signal(signal.SIGTERM, abort)
+    signal.signal(signal.SIGINT, abort)
+    try:
+        report = ex.run()
+    finally:
+        ex.close()
+    print(describe(report), flush=True)
+    if args.report:
+        atomic_write_bytes(args.report, json.dumps(report.to_json(), indent=1, default=_plain).encode())
+        print(f"wrote {args.report}")
+    return 0 if report.outcome == "done" else 1
+
+
+def _plain(value):
+    import numpy as np
+
+    return np.asarray(value).tolist()
+
+
+def describe(report) -> str:
+    d = report.decision
+    lines = [f"mission {report.outcome}{': ' + report.reason if report.reason else ''}"]
+    if "m" in d:
+        lines.append(f"  m = {d['m']} candidates; {len(d.get('ranked', []))} ranked; {d.get('planner_calls', 0)} "
+                     f"planner calls")
+    if "chosen_rank" in d:
+        lines.append(f"  chosen pair {tuple(d['chosen_pair'])} (rank {d['chosen_rank']}), robots "
+                     f"{', '.join(d['robots'])}; decision {d['decision_latency_s']:.2f} s (ranking "
+                     f"{1e3 * d['ranking_s']:.0f} ms, planning {d['planning_s']:.2f} s, timing "
+                     f"{1e3 * d['timing_s']:.0f} ms)")
+    for t in report.transitions:
+        lines.append(f"  {t.state:<16} {t.duration:7.2f} s  {t.outcome}")
+    for s in report.stops:
+        lines.append(f"  STOP in {s['program']} at {s['tau']:.2f} s: {s['reason']}")
+    if report.goal:
+        g = report.goal
+        lines.append(f"  object {g['distance']:.3f} m from the goal ({g['goal_room'] or 'pose'}): "
+                     f"{'reached' if g['reached'] else 'NOT reached'}")
+    return "\n".join(lines)
+
+
+def command(args: argparse.Namespace) -> int:
+    import time
+
+    from runtime.bus import messages as m
+    from runtime.bus.deploy import load_deploy
+    from runtime.bus.keys import Keys
+    from runtime.bus.pubsub import ESTOP, Publisher
+    from runtime.bus.session import open_session
+
+    deploy = load_deploy(args.deploy)
+    with open_session(deploy) as s:
+        pub = Publisher(s, Keys(deploy.fleet).mission_command, m.STRING, ESTOP)
+        time.sleep(0.3)  # links to the peers
+        pub.put(m.string_msg(args.what))
+        time.sleep(0.1)
+        pub.close()
+    print(f"sent {args.what}")
+    return 0

@@ -1,0 +1,137 @@
+"""Mission config (``configs/mission/*.yaml``): model, how many ranked pairs to verify, motion limits, supervisor
+bounds and the timeout of every state."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+
+from runtime.config.reader import Fields, Where, load_yaml
+from runtime.config.resolve import resolve_name
+
+REPO_ROOT = Path(__file__).resolve().parents[2]
+
+# every state that moves or waits has a timeout [s]; see runtime/mission/executive.py for the states
+STATES_WITH_TIMEOUT = ("wait_for_system", "decide", "approach", "reach", "grasp", "lift", "transport", "place",
+                       "release", "retreat")
+
+
+@dataclass(frozen=True)
+class MotionLimits:
+    """Per-axis limits of the base motion of one phase: speed [m/s], acceleration [m/s^2], jerk [m/s^3]."""
+
+    max_speed: float
+    max_accel: float
+    max_jerk: float
+
+
+@dataclass(frozen=True)
+class ArmMotion:
+    """Attributes:
+        pre_grasp: the tool waits this far above the grasp point before it descends [m].
+        max_speed: tool speed of the mission's arm moves [m/s] (the driver clamps to its own limit too).
+        max_accel: tool acceleration [m/s^2]; max_jerk: [m/s^3].
+        close_time: how long the gripper is given to close or open [s].
+    """
+
+    pre_grasp: float = 0.08
+    max_speed: float = 0.2
+    max_accel: float = 0.4
+    max_jerk: float = 2.0
+    close_time: float = 1.0
+
+
+@dataclass(frozen=True)
+class SupervisorLimits:
+    """Attributes:
+        mocap_timeout: a body's pose older than this stops both robots [s].
+        base_tracking: a base farther than this from its setpoint stops both robots [m].
+        object_tracking: during transport, the object farther than this from its planned position [m].
+        check_rate: how often the supervisor looks [Hz].
+    """
+
+    mocap_timeout: float = 0.1
+    base_tracking: float = 0.15
+    object_tracking: float = 0.2
+    check_rate: float = 100.0
+
+
+@dataclass(frozen=True)
+class MissionConfig:
+    """Attributes:
+        model: the ONNX ranking model (a path; relative paths from the working directory, else the repository).
+        top_k: ranked pairs verified by the planner before the mission gives up.
+        rate: setpoint rate [Hz].
+        usage: share of every limit the timed motions may use.
+        approach, transport: base limits of those phases (the robots config caps them).
+        arm: arm motion settings.
+        supervisor: the stop conditions.
+        retreat: how far each base backs away from the placed object [m].
+        timeouts: state -> timeout [s] (``STATES_WITH_TIMEOUT``).
+    """
+
+    model: Path = REPO_ROOT / "models" / "ce_synthetic.onnx"
+    top_k: int = 20
+    rate: float = 50.0
+    usage: float = 0.9
+    approach: MotionLimits = MotionLimits(0.4, 0.5, 2.0)
+    transport: MotionLimits = MotionLimits(0.25, 0.25, 1.0)
+    arm: ArmMotion = ArmMotion()
+    supervisor: SupervisorLimits = SupervisorLimits()
+    retreat: float = 0.5
+    timeouts: dict[str, float] = field(default_factory=lambda: {
+        "wait_for_system": 20.0, "decide": 120.0, "approach": 60.0, "reach": 30.0, "grasp": 10.0, "lift": 15.0,
+        "transport": 180.0, "place": 15.0, "release": 10.0, "retreat": 30.0})
+    source: Path | None = None
+
+
+def _dataclass_from(cls, f: Fields, defaults):
+    names = [x.name for x in fields(cls)]
+    f.check_keys([], names)
+    values = {}
+    for name in names:
+        default = getattr(defaults, name)
+        values[name] = f.number(name, default, positive=True) if f.has(name) else default
+    return cls(**values)
+
+
+def parse_mission(data: dict, source: str | Path | None = None) -> MissionConfig:
+    f = Fields(data, source)
+    d = MissionConfig()
+    f.check_keys([], ["type", "model", "top_k", "rate", "usage", "approach", "transport", "arm", "supervisor",
+                      "retreat", "timeouts"])
+    if f.has("type"):
+        f.string("type", choices=["mission"])
+    model = d.model
+    if f.has("model"):
+        p = Path(f.string("model"))
+        model = p.resolve() if p.is_absolute() or p.exists() else REPO_ROOT / p
+        if not model.exists():
+            raise f.error(f"model file {f.string('model')!r} not found (looked in the working directory and in "
+                          f"{REPO_ROOT})", "model")
+    usage = f.number("usage", d.usage, positive=True)
+    if usage > 1.0:
+        raise f.error(f"must be in (0, 1], got {usage:g}", "usage")
+    rate = f.number("rate", d.rate, positive=True, unit="Hz")
+    if not 10.0 <= rate <= 500.0:
+        raise f.error(f"must be within [10, 500] Hz, got {rate:g}", "rate")
+    timeouts = dict(d.timeouts)
+    if f.has("timeouts"):
+        t = f.mapping("timeouts")
+        t.check_keys([], STATES_WITH_TIMEOUT)
+        for name in STATES_WITH_TIMEOUT:
+            if t.has(name):
+                timeouts[name] = t.number(name, positive=True, unit="s")
+    sub = {}
+    for name, cls in (("approach", MotionLimits), ("transport", MotionLimits), ("arm", ArmMotion),
+                      ("supervisor", SupervisorLimits)):
+        sub[name] = _dataclass_from(cls, f.mapping(name), getattr(d, name)) if f.has(name) else getattr(d, name)
+    return MissionConfig(model=model, top_k=f.integer("top_k", d.top_k, minimum=1), rate=rate, usage=usage,
+                         retreat=f.number("retreat", d.retreat, positive=True, unit="m"), timeouts=timeouts,
+                         source=Path(source) if source else None, **sub)
+
+
+def load_mission(name_or_path: str | Path = "default") -> MissionConfig:
+    """A mission config by name (``configs/mission/NAME.yaml``) or path."""
+    path = resolve_name("mission", str(name_or_path), Where(None, ""), "mission")
+    return parse_mission(load_yaml(path), path)

@@ -1,0 +1,444 @@
+"""The mission executive: an explicit state machine from live poses to a placed object.
+
+States, in order (each logged on entry with its outcome, each with a timeout from the mission config):
+
+    wait_for_system  the mocap and every driver alive, every mocap body tracked
+    situation        the situation from live poses: the object on the table under it, the robots where they are
+    candidates       grasp candidates (paper App. A)
+    ranking          every pair scored by the ONNX CE model, the top k kept
+    verify           the planner (App. B) on the ranked pairs, best first, until one is feasible; the transport
+                     path timed (Ruckig)
+    approach         each base to its grasp base position, one at a time
+    reach            both tools from home to above their grasp points
+    grasp            down to the grasp points, grippers closed
+    lift             both tools up to the carry height
+    transport        both bases along the verified path, the tools on their grasp points
+    place            both tools down to the rest height
+    release          grippers open
+    retreat          tools up and home, bases back from the object
+    done             the object's final pose checked against the goal
+
+Terminal outcomes: ``done``, ``failed`` (with the state and reason: nothing moves after a failure) and ``stopped``
+(the supervisor stopped the fleet and the mission was aborted instead of resumed). A safe exit from any state is
+the hold: the program clock freezes, bases stand at their setpoints, arms hold their tool targets. After a stop
+the executive reports why on ``mission/state`` and waits for ``resume`` or ``abort`` on ``mission/command`` (or
+aborts at once with ``on_stop="abort"``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import logging
+import math
+import threading
+import time
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from runtime.bus import messages as m
+from runtime.bus.deploy import DeployConfig
+from runtime.bus.pubsub import STATUS, Publisher, Subscriber
+from runtime.geometry.transforms import Pose2
+from runtime.mission import arm_poses, motions
+from runtime.mission.config import MissionConfig
+from runtime.mission.errors import MissionError
+from runtime.mission.live import LiveSystem
+from runtime.mission.streamer import Streamer
+from runtime.mission.supervisor import Supervisor
+from runtime.scene.situation import Situation
+
+log = logging.getLogger(__name__)
+
+STATES = ("wait_for_system", "situation", "candidates", "ranking", "verify", "approach", "reach", "grasp", "lift",
+          "transport", "place", "release", "retreat", "done")
+ON_STOP = ("wait", "abort")
+GOAL_TOLERANCE = 0.25  # [m] the object's final position from the goal that counts as delivered
+
+
+class Transition(NamedTuple):
+    """One state visited: name, entry (monotonic [s]), duration [s], outcome (``ok`` or the reason it ended)."""
+
+    state: str
+    t_enter: float
+    duration: float
+    outcome: str
+
+
+class MissionReport(NamedTuple):
+    """What the mission did. ``decision`` holds the pair search: m, ranked pairs, pairs tried, the chosen pair and
+    its rank, and the seconds of ranking, planning and timing; ``tracking`` the error statistics per phase."""
+
+    outcome: str
+    reason: str
+    transitions: list[Transition]
+    decision: dict[str, Any]
+    tracking: dict[str, Any]
+    stops: list[dict[str, Any]]
+    goal: dict[str, Any]
+
+    def to_json(self) -> dict[str, Any]:
+        d = self._asdict()
+        d["transitions"] = [t._asdict() for t in self.transitions]
+        return d
+
+
+class _Failed(Exception):
+    pass
+
+
+class _Aborted(Exception):
+    pass
+
+
+class MissionExecutive:
+    """Runs ``situation``'s mission (its scene, object and goal; the start comes from live poses) on ``deploy``.
+
+    Args:
+        on_stop: ``wait`` for a command after a supervisor stop, or ``abort`` the mission at once.
+        live: an open LiveSystem to use (the executive opens its own by default).
+    """
+
+    def __init__(self, situation: Situation, deploy: DeployConfig, cfg: MissionConfig, on_stop: str = "wait",
+                 object_body: str = "object", live: LiveSystem | None = None):
+        if on_stop not in ON_STOP:
+            raise MissionError(f"on_stop: {on_stop!r} is not allowed (allowed: {', '.join(ON_STOP)})")
+        if len(deploy.robots) != 2:
+            raise MissionError(f"{deploy.source}: robots: the mission drives two robots, the deploy config names "
+                               f"{len(deploy.robots)}")
+        if object_body not in deploy.mocap.bodies:
+            raise MissionError(f"object body {object_body!r} is not a mocap body of {deploy.source} (bodies: "
+                               f"{', '.join(deploy.mocap.bodies)})")
+        self.task_situation = situation
+        self.deploy = deploy
+        self.cfg = cfg
+        self.on_stop = on_stop
+        self.object_body = object_body
+        self.robots = tuple(r.name for r in deploy.robots)
+        self.base_body = {r.name: r.base.mocap_body for r in deploy.robots}
+        self.base_yaw = situation.robots.base.yaw
+        self.transitions: list[Transition] = []
+        self.decision: dict[str, Any] = {}
+        self.state = "init"
+        self._commands: list[str] = []
+        self._command = threading.Condition()
+        self._own_live = live is None
+        self.live = live or LiveSystem(deploy)
+        self.supervisor = Supervisor(self.live, cfg.supervisor, object_body)
+        self.streamer: Streamer | None = None
+        self._state_pub = Publisher(self.live.session, self.live.keys.mission_state, m.STRING, STATUS)
+        self._cmd_sub = Subscriber(self.live.session, self.live.keys.mission_command, m.STRING, self._on_command)
+        self.situation: Situation | None = None
+        self.result = None
+        self.timed = None
+
+    # -- commands ---------------------------------------------------------------------------------------------------
+    def _on_command(self, msg: Any, _key: str, _t: float) -> None:
+        self.command(msg.data.strip())
+
+    def command(self, what: str) -> None:
+        """``resume`` or ``abort`` (from the bus or in-process)."""
+        if what not in ("resume", "abort"):
+            log.warning("mission command %r ignored (allowed: resume, abort)", what)
+            return
+        with self._command:
+            self._commands.append(what)
+            self._command.notify_all()
+
+    def _publish_state(self, **extra) -> None:
+        body = {"state": self.state, **extra}
+        try:
+            self._state_pub.put(m.string_msg(json.dumps(body, default=float)))
+        except Exception:  # the report must not stop the mission
+            log.exception("mission state not published")
+
+    # -- states -----------------------------------------------------------------------------------------------------
+    def _enter(self, state: str) -> float:
+        self.state = state
+        log.info("state -> %s", state)
+        self._publish_state()
+        return time.monotonic()
+
+    def _leave(self, state: str, t0: float, outcome: str = "ok") -> None:
+        self.transitions.append(Transition(state, t0, time.monotonic() - t0, outcome))
+
+    def _timeout(self, state: str) -> float:
+        return self.cfg.timeouts.get(state, self.cfg.timeouts.get("decide", 120.0))
+
+    def run(self) -> MissionReport:
+        outcome, reason = "done", ""
+        t0 = time.monotonic()
+        state = "init"
+        try:
+            for state in STATES:
+                t0 = self._enter(state)
+                getattr(self, f"_{state}")()
+                self._leave(state, t0)
+        except _Failed as exc:
+            outcome, reason = "failed", f"{state}: {exc}"
+            self._leave(state, t0, str(exc))
+        except _Aborted as exc:
+            outcome, reason = "stopped", f"{state}: {exc}"
+            self._leave(state, t0, str(exc))
+        except Exception as exc:  # an exception anywhere stops both robots
+            log.exception("mission failed in %s", state)
+            if self.streamer is not None:
+                self.streamer.stop(f"exception in {state}: {exc!r}")
+            outcome, reason = "failed", f"{state}: exception {exc!r}"
+            self._leave(state, t0, repr(exc))
+        self.state = outcome
+        report = self._report(outcome, reason)
+        self.report = report
+        self._publish_state(reason=reason)
+        log.info("mission %s%s", outcome, f": {reason}" if reason else "")
+        return report
+
+    def _fail(self, why: str):
+        raise _Failed(why)
+
+    def _wait_for_system(self) -> None:
+        missing = self.live.wait_ready(self._timeout("wait_for_system"), self.cfg.supervisor.mocap_timeout)
+        if missing:
+            self._fail(f"not ready after {self._timeout('wait_for_system'):g} s: {'; '.join(missing)}")
+
+    def _situation(self) -> None:
+        obj = self.live.pose(self.object_body)
+        self.t_poses = obj.t_rx
+        T = Pose2(float(obj.position[0]), float(obj.position[1]), float(obj.yaw))
+        table = None
+        for o in self.task_situation.scene.obstacles:
+            if o.kind == "table":
+                d = np.array([T.x, T.y]) - np.array(o.center)
+                c, s = math.cos(o.yaw), math.sin(o.yaw)
+                u = np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1]])
+                if np.all(np.abs(u) <= 0.5 * np.array(o.size)):
+                    table = o.name
+        if table is None:
+            self._fail(f"the object at ({T.x:.2f}, {T.y:.2f}) stands on no table of scene "
+                       f"{self.task_situation.scene.name}")
+        self.situation = dataclasses.replace(self.task_situation, T_world_object_start=T, start_table=table)
+        self.p_bases_start = {r: self.live.pose(b).position[:2].copy() for r, b in self.base_body.items()}
+        h = arm_poses.grasp_heights(self.situation)
+        # the grasp points are where the capture system sees the object, not where the table config says
+        z = float(obj.position[2])
+        self.heights = h._replace(rest=z, pre_grasp=z + self.cfg.arm.pre_grasp)
+        self.decision["object_start"] = [T.x, T.y, T.yaw, float(obj.position[2])]
+        self.decision["table"] = table
+
+    def _candidates(self) -> None:
+        from runtime.grasping.candidates import sample_grasp_candidates
+
+        self.cands = sample_grasp_candidates(self.situation)
+        self.decision["m"] = int(self.cands.m)
+        if self.cands.m < 2:
+            self._fail(f"{self.cands.m} grasp candidates: no pair to rank")
+
+    def _ranking(self) -> None:
+        from runtime.ranking.onnx_ranker import OnnxGraspRanker
+        from runtime.ranking.sample import sample_from_situation
+
+        t = time.perf_counter()
+        ranker = OnnxGraspRanker(self.cfg.model)
+        t_load = time.perf_counter() - t
+        t = time.perf_counter()
+        ranked = ranker.rank(sample_from_situation(self.situation, self.cands), self.cfg.top_k)
+        self.ranked = ranked
+        self.decision.update(ranking_s=time.perf_counter() - t, model_load_s=t_load, model=str(self.cfg.model),
+                             ranked=[[int(i), int(j)] for i, j in ranked.pairs])
+
+    def _verify(self) -> None:
+        import pydrake.common  # noqa: F401  (pydrake sets its logger to INFO when imported)
+
+        logging.getLogger("drake").setLevel(logging.WARNING)
+        from runtime.planning.formation import check_start
+        from runtime.planning.planner import CooperativePlanner
+
+        planner = CooperativePlanner(self.situation, self.cands)
+        budget = time.monotonic() + self._timeout("verify")
+        t = time.perf_counter()
+        tried = []
+        chosen = None
+        for rank, (i, j) in enumerate(self.ranked.pairs, 1):
+            if time.monotonic() > budget:
+                break
+            i, j = int(i), int(j)
+            start = check_start(self.situation, self.cands, i, j)
+            if not start.ok:
+                tried.append({"rank": rank, "pair": [i, j], "verdict": "start", "s": 0.0})
+                continue
+            res = planner.plan_pair(i, j)
+            tried.append({"rank": rank, "pair": [i, j], "verdict": "feasible" if res.feasible else res.reason,
+                          "s": res.timings.get("total", math.nan)})
+            log.info("verify rank %d pair (%d, %d): %s (%.2f s)", rank, i, j,
+                     "feasible" if res.feasible else res.reason, res.timings.get("total", math.nan))
+            if res.feasible:
+                chosen = (rank, res)
+                break
+        self.decision.update(planning_s=time.perf_counter() - t, tried=tried, planner_calls=len(tried))
+        if chosen is None:
+            self._fail(f"no feasible pair among the top {len(self.ranked.pairs)} ranked pairs "
+                       f"({len(tried)} tried): nothing moved")
+        rank, res = chosen
+        self.result = res
+        p = self.cands.p_world_base[[res.i, res.j]]
+        # the robot nearer to candidate i takes it (the planner's robots are interchangeable)
+        r1, r2 = self.robots
+        straight = np.linalg.norm(self.p_bases_start[r1] - p[0]) + np.linalg.norm(self.p_bases_start[r2] - p[1])
+        swapped = np.linalg.norm(self.p_bases_start[r2] - p[0]) + np.linalg.norm(self.p_bases_start[r1] - p[1])
+        order = (r1, r2) if straight <= swapped else (r2, r1)
+        g = (int(self.cands.grasp_index[res.i]), int(self.cands.grasp_index[res.j]))
+        self.who = motions.Assignment(order, p.copy(), g, self.base_yaw)
+        t = time.perf_counter()
+        self.transport, self.timed = motions.transport_program(self.situation, res.chain, self.who, self.cfg)
+        self.decision.update(timing_s=time.perf_counter() - t, chosen_rank=rank, chosen_pair=[res.i, res.j],
+                             grasp_points=list(g), robots=list(order), transport_s=self.transport.duration,
+                             decision_latency_s=time.monotonic() - self.t_poses,
+                             usage=self.timed.figures.usage._asdict(),
+                             deviation=self.timed.figures.deviation._asdict())
+
+    # -- moving -----------------------------------------------------------------------------------------------------
+    def _stream(self, program, state: str) -> None:
+        """Run ``program``; a supervisor stop waits for a command (or aborts); a timeout fails the state."""
+        s = self.streamer
+        deadline = self._timeout(state)
+        s.load(program)
+        while not s.wait_done(deadline):
+            if s.stopped is not None:
+                self._handle_stop()
+                continue
+            s.stop(f"{state} timed out after {deadline:g} s")
+            self._fail(f"timed out after {deadline:g} s (program {program.name}, {program.duration:.1f} s)")
+
+    def _handle_stop(self) -> None:
+        ev = self.streamer.stopped
+        self._publish_state(stopped=ev.reason, program=ev.program, at=ev.tau)
+        if self.on_stop == "abort":
+            raise _Aborted(ev.reason)
+        log.warning("stopped: %s. Send 'resume' or 'abort' on %s (cograsp mission resume|abort)", ev.reason,
+                    self.live.keys.mission_command)
+        while True:
+            with self._command:
+                self._command.wait_for(lambda: bool(self._commands), timeout=0.5)
+                cmd = self._commands.pop(0) if self._commands else None
+            if cmd == "abort":
+                raise _Aborted(ev.reason)
+            if cmd == "resume":
+                why = self.streamer.resume()
+                if why is None:
+                    self._publish_state(resumed=ev.reason)
+                    return
+                log.warning("cannot resume yet: %s", why)
+                self._publish_state(stopped=ev.reason, blocked=why)
+
+    def _ensure_streamer(self) -> None:
+        if self.streamer is None:
+            self.streamer = Streamer(self.live, self.supervisor, self.cfg.rate, self.base_yaw)
+            self.streamer.start(self.p_bases_start)
+
+    def _approach(self) -> None:
+        self._ensure_streamer()
+        who = self.who
+        order = sorted(range(2), key=lambda k: -np.linalg.norm(self.p_bases_start[who.robots[k]] - who.p_world_base[k]))
+        here = {r: self.p_bases_start[r].copy() for r in who.robots}
+        for k in order:
+            r, other = who.robots[k], who.robots[1 - k]
+            prog = motions.approach_program(self.situation, r, here[r], who.p_world_base[k], self.cfg,
+                                            other=(other, here[other]))
+            self._stream(prog, "approach")
+            here[r] = who.p_world_base[k].copy()
+
+    def _tools(self, z: float, home: bool = False) -> dict[str, np.ndarray]:
+        T = self.situation.T_world_object_start if not hasattr(self, "T_end") else self.T_end
+        if home:
+            return {r: np.array(arm_poses.HOME_TOOL, dtype=float) for r in self.who.robots}
+        return {r: motions.tool_at(self.situation, self.who, k, T, z) for k, r in enumerate(self.who.robots)}
+
+    def _reach(self) -> None:
+        h = self.heights
+        prog = motions.arm_program("reach", self._tools(0, home=True), self._tools(h.pre_grasp), self.cfg,
+                                   gripper=0.0, cylindrical=True)
+        self._stream(prog, "reach")
+
+    def _grasp(self) -> None:
+        h = self.heights
+        self._stream(motions.arm_program("descend", self._tools(h.pre_grasp), self._tools(h.rest), self.cfg,
+                                         gripper=0.0), "grasp")
+        self._stream(motions.grip_program("close", self._tools(h.rest), 1.0, self.cfg), "grasp")
+        time.sleep(0.3)  # one status period, so the notes describe the closed gripper
+        for r in self.who.robots:
+            st = self.live.status(f"{r}/arm")
+            if st is not None and "closed on nothing" in st.detail:
+                self.streamer.stop(f"{r}: grasp failed")
+                self._fail(f"{r}: {st.detail}")
+
+    def _lift(self) -> None:
+        h = self.heights
+        self._stream(motions.arm_program("lift", self._tools(h.rest), self._tools(h.carry), self.cfg, gripper=1.0),
+                     "lift")
+
+    def _transport(self) -> None:
+        self._stream(self.transport, "transport")
+        q_end = self.timed.q[-1]
+        self.T_end = Pose2(float(q_end[4]), float(q_end[5]), float(q_end[6]))
+        self.who = self.who._replace(p_world_base=q_end[:4].reshape(2, 2).copy())
+
+    def _place(self) -> None:
+        h = self.heights
+        self._stream(motions.arm_program("place", self._tools(h.carry), self._tools(h.rest), self.cfg, gripper=1.0),
+                     "place")
+
+    def _release(self) -> None:
+        h = self.heights
+        self._stream(motions.grip_program("release", self._tools(h.rest), 0.0, self.cfg), "release")
+
+    def _retreat(self) -> None:
+        h = self.heights
+        self._stream(motions.arm_program("clear", self._tools(h.rest), self._tools(h.pre_grasp), self.cfg,
+                                         gripper=0.0), "retreat")
+        self._stream(motions.arm_program("home", self._tools(h.pre_grasp), self._tools(0, home=True), self.cfg,
+                                         gripper=0.0, cylindrical=True), "retreat")
+        self._stream(motions.retreat_program(self.situation, self.who, np.array([self.T_end.x, self.T_end.y]),
+                                             self.cfg, self.who.p_world_base), "retreat")
+
+    def _done(self) -> None:
+        obj = self.live.pose(self.object_body)
+        goal = np.array(self.situation.p_world_goal)
+        d = float(np.linalg.norm(obj.position[:2] - goal))
+        self.goal = {"object_final": [float(v) for v in obj.position], "object_final_yaw": obj.yaw,
+                     "goal": goal.tolist(), "goal_room": self.situation.goal_room, "distance": d,
+                     "reached": d <= GOAL_TOLERANCE}
+        if d > GOAL_TOLERANCE:
+            self._fail(f"the object ended {d:.2f} m from the goal (tolerance {GOAL_TOLERANCE} m)")
+
+    # -- the report -------------------------------------------------------------------------------------------------
+    def _report(self, outcome: str, reason: str) -> MissionReport:
+        tracking: dict[str, Any] = {}
+        stops = []
+        if self.streamer is not None:
+            by_phase: dict[str, list] = {}
+            for smp in self.streamer.tracking:
+                by_phase.setdefault(smp.program, []).append(smp)
+            for phase, samples in by_phase.items():
+                b = np.array([s.base for s in samples], dtype=float)
+                o = np.array([s.object for s in samples], dtype=float)
+                entry = {"ticks": len(samples), "base_max_m": float(np.nanmax(b)) if np.isfinite(b).any() else None,
+                         "base_p95_m": float(np.nanpercentile(b, 95)) if np.isfinite(b).any() else None}
+                if np.isfinite(o).any():
+                    entry.update(object_max_m=float(np.nanmax(o)), object_p95_m=float(np.nanpercentile(o, 95)))
+                tracking[phase] = entry
+            tracking["late_ticks"] = self.streamer.late_ticks
+            stops = [ev._asdict() for ev in self.streamer.stops]
+        return MissionReport(outcome, reason, list(self.transitions), dict(self.decision), tracking, stops,
+                             getattr(self, "goal", {}))
+
+    def close(self) -> None:
+        if self.streamer is not None:
+            self.streamer.close()
+        for h in (self._cmd_sub, self._state_pub):
+            try:
+                h.close()
+            except Exception:
+                pass
+        if self._own_live:
+            self.live.close()

@@ -1,0 +1,163 @@
+"""What the runtime hears on the bus: motion-capture poses, driver status, liveliness, e-stop.
+
+One Zenoh session (role ``runtime``) holds the runtime's liveliness token; subscribers keep the newest pose of
+every mocap body (with its arrival time), the newest status of every driver, and watch every driver's token.
+Everything is read under one lock, so the supervisor and the executive see one consistent picture.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections.abc import Callable
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from runtime.bus import messages as m
+from runtime.bus.deploy import DeployConfig
+from runtime.bus.keys import Keys
+from runtime.bus.liveliness import AliveWatch, declare_token
+from runtime.bus.pubsub import Subscriber
+from runtime.bus.session import open_session
+
+
+class BodyPose(NamedTuple):
+    """A mocap body's newest valid pose: position (3,) [m], yaw [rad], arrival (monotonic [s]); ``valid`` is False
+    when the newest sample said the body is not tracked (the pose is then the last valid one)."""
+
+    position: np.ndarray
+    yaw: float
+    t_rx: float
+    valid: bool
+
+    def age(self, now: float) -> float:
+        return now - self.t_rx
+
+
+class DriverState(NamedTuple):
+    """A driver's newest ``DriverStatus``: state name, detail, ``sent``, arrival (monotonic [s])."""
+
+    state: str
+    detail: str
+    sent: tuple[float, ...]
+    t_rx: float
+
+
+class LiveSystem:
+    """The runtime's view of the system. ``close()`` ends it (and with it the runtime's token)."""
+
+    def __init__(self, deploy: DeployConfig, role: str = "runtime",
+                 on_alive_change: Callable[[str, bool], None] | None = None):
+        self.deploy = deploy
+        self.keys = Keys(deploy.fleet)
+        self.lock = threading.Lock()
+        self.poses: dict[str, BodyPose] = {}
+        self.drivers: dict[str, DriverState] = {}
+        self.estop = False
+        self._on_alive_change = on_alive_change
+        self.session = open_session(deploy, role)
+        self._subs: list[Subscriber] = []
+        self.watches: dict[str, AliveWatch] = {}
+        try:
+            for body in deploy.mocap.bodies:
+                self._subs.append(Subscriber(self.session, self.keys.mocap_body(body), m.MOCAP_BODY,
+                                             self._on_mocap(body)))
+            for name in self.driver_names:
+                key = self.keys.mocap_status if name == "mocap" else (
+                    self.keys.base_status(name.split("/")[0]) if name.endswith("/base")
+                    else self.keys.arm_status(name.split("/")[0]))
+                self._subs.append(Subscriber(self.session, key, m.DRIVER_STATUS, self._on_status(name)))
+                self.watches[name] = AliveWatch(self.session, self.keys.alive_driver(name), self._alive(name))
+            self._subs.append(Subscriber(self.session, self.keys.estop, m.BOOL, self._on_estop))
+            self.token = declare_token(self.session, self.keys.alive_runtime)
+        except BaseException:
+            self.close()
+            raise
+
+    @property
+    def driver_names(self) -> list[str]:
+        names = ["mocap"]
+        for r in self.deploy.robots:
+            names += [f"{r.name}/base", f"{r.name}/arm"]
+        return names
+
+    # -- Zenoh's threads --------------------------------------------------------------------------------------------
+    def _on_mocap(self, body: str):
+        def handle(msg: Any, _key: str, t_rx: float) -> None:
+            with self.lock:
+                if msg.valid:
+                    p = msg.pose.pose
+                    self.poses[body] = BodyPose(np.array([p.position.x, p.position.y, p.position.z]),
+                                                m.quaternion_yaw(p.orientation), t_rx, True)
+                elif body in self.poses:
+                    self.poses[body] = self.poses[body]._replace(valid=False)
+        return handle
+
+    def _on_status(self, name: str):
+        def handle(msg: Any, _key: str, t_rx: float) -> None:
+            state = m.STATE_NAMES[msg.state] if msg.state < len(m.STATE_NAMES) else f"state {msg.state}"
+            with self.lock:
+                self.drivers[name] = DriverState(state, msg.detail, tuple(float(v) for v in msg.sent), t_rx)
+        return handle
+
+    def _alive(self, name: str):
+        def handle(alive: bool) -> None:
+            if self._on_alive_change is not None:
+                self._on_alive_change(name, alive)
+        return handle
+
+    def _on_estop(self, msg: Any, _key: str, _t_rx: float) -> None:
+        with self.lock:
+            self.estop = bool(msg.data)
+
+    # -- reading ----------------------------------------------------------------------------------------------------
+    def pose(self, body: str) -> BodyPose | None:
+        with self.lock:
+            return self.poses.get(body)
+
+    def status(self, driver: str) -> DriverState | None:
+        with self.lock:
+            return self.drivers.get(driver)
+
+    def alive(self, driver: str) -> bool:
+        return self.watches[driver].alive
+
+    def missing(self, now: float | None = None, max_age: float = math.inf) -> list[str]:
+        """What keeps the system from being ready: drivers without a token, mocap bodies without a fresh valid
+        pose (older than ``max_age`` [s])."""
+        now = time.monotonic() if now is None else now
+        out = [f"driver {n} not alive" for n in self.driver_names if not self.watches[n].alive]
+        with self.lock:
+            for body in self.deploy.mocap.bodies:
+                p = self.poses.get(body)
+                if p is None or not p.valid or p.age(now) > max_age:
+                    out.append(f"no fresh mocap pose of {body}")
+        return out
+
+    def wait_ready(self, timeout: float, max_age: float, poll: float = 0.02) -> list[str]:
+        """Block until nothing is missing or ``timeout`` [s]; returns what is still missing ([] when ready)."""
+        t_end = time.monotonic() + timeout
+        while True:
+            missing = self.missing(max_age=max_age)
+            if not missing or time.monotonic() >= t_end:
+                return missing
+            time.sleep(poll)
+
+    def close(self) -> None:
+        token = getattr(self, "token", None)
+        if token is not None:
+            token.undeclare()
+            self.token = None
+        for w in self.watches.values():
+            w.close()
+        self.watches.clear()
+        for s in self._subs:
+            s.close()
+        self._subs.clear()
+        if self.session is not None:
+            self.session.close()
+            self.session = None
+
+

@@ -1,0 +1,177 @@
+"""The programs of each phase, built from the situation, the chosen pair and its verified trajectory.
+
+- approach: one base at a time to its grasp base position (the other stands still), Ruckig-timed;
+- reach: both tools from home to above their grasp points, swinging about the arm's axis (cylindrical
+  coordinates r, bearing, z, one synchronised Ruckig move), so the path never crosses the arm's own column;
+- descend / lift / place: both tools straight up or down together;
+- grip: the gripper commands held for ``close_time``;
+- transport: the planner's chain timed by ``runtime.timing.path_following.time_path`` (one s(t) for the whole
+  formation), with each tool following its grasp point on the planned object pose;
+- retreat: both bases straight back from the object.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from runtime.geometry.transforms import Pose2
+from runtime.mission import arm_poses
+from runtime.mission.config import MissionConfig, MotionLimits
+from runtime.mission.errors import MissionError
+from runtime.mission.program import ArmTrack, BaseTrack, Program, hold_base
+from runtime.planning.bezier import Chain
+from runtime.scene.situation import Situation
+from runtime.timing.limits import BASE_AXES, axis_limits
+from runtime.timing.path_following import TimedPath, time_path
+from runtime.timing.point_to_point import move
+
+
+class Assignment(NamedTuple):
+    """Which robot does what: robot names in pair order, their grasp base positions (2, 2) [m], their grasp
+    point indices (2,) on the object, and the base yaw [rad]."""
+
+    robots: tuple[str, str]
+    p_world_base: np.ndarray
+    grasp_indices: tuple[int, int]
+    base_yaw: float
+
+
+def _limits(lim: MotionLimits, robots_max_speed: float, robots_max_accel: float, dofs: int):
+    return axis_limits(min(lim.max_speed, robots_max_speed), min(lim.max_accel, robots_max_accel), lim.max_jerk,
+                       dofs, allow_unlimited=False)
+
+
+def _resample(times: np.ndarray, q: np.ndarray, n: int) -> np.ndarray:
+    """q (len(times), D) padded to n samples by holding its last row."""
+    if len(q) >= n:
+        return q
+    return np.concatenate([q, np.repeat(q[-1:], n - len(q), axis=0)])
+
+
+def approach_program(situation: Situation, robot: str, p_from: np.ndarray, p_to: np.ndarray, cfg: MissionConfig,
+                     other: tuple[str, np.ndarray] | None = None) -> Program:
+    """``robot``'s base from ``p_from`` to ``p_to`` (2,); ``other`` = (name, position) stands still."""
+    base = situation.robots.base
+    lim = _limits(cfg.approach, base.max_speed, base.max_accel, 2)
+    mv = move(p_from, p_to, lim, rate=cfg.rate, usage=cfg.usage)
+    bases = {robot: BaseTrack(mv.q, mv.dq)}
+    if other is not None:
+        bases[other[0]] = hold_base(other[1], len(mv.q))
+    return Program(f"approach {robot}", cfg.rate, bases, {})
+
+
+def _cylindrical(p: np.ndarray) -> np.ndarray:
+    return np.array([math.hypot(p[0], p[1]), math.atan2(p[1], p[0]), p[2]])
+
+
+def _cartesian(c: np.ndarray) -> np.ndarray:
+    return np.stack([c[:, 0] * np.cos(c[:, 1]), c[:, 0] * np.sin(c[:, 1]), c[:, 2]], axis=1)
+
+
+def _arm_track(p: np.ndarray, gripper: float | np.ndarray = math.nan) -> ArmTrack:
+    quat = np.array([arm_poses.tool_target((0.0, 0.0), 0.0, (x, y, z + arm_poses.ARM_BASE_HEIGHT)).quat_arm_tool
+                     for x, y, z in p])
+    g = np.full(len(p), gripper, dtype=float) if np.ndim(gripper) == 0 else np.asarray(gripper, dtype=float)
+    return ArmTrack(p, quat, g)
+
+
+def arm_program(name: str, starts: dict[str, np.ndarray], goals: dict[str, np.ndarray], cfg: MissionConfig,
+                gripper: float = math.nan, cylindrical: bool = False) -> Program:
+    """Every arm in ``starts`` from its start to its goal tool position (3,) (arm base frame), synchronised:
+    straight lines, or arcs about the arm's axis when ``cylindrical``."""
+    robots = list(starts)
+    a = cfg.arm
+    if cylindrical:
+        s = np.concatenate([_cylindrical(starts[r]) for r in robots])
+        g = np.concatenate([_cylindrical(goals[r]) for r in robots])
+        for k in range(len(robots)):  # the short way round
+            g[3 * k + 1] = s[3 * k + 1] + math.remainder(g[3 * k + 1] - s[3 * k + 1], math.tau)
+        r_min = max(0.2, min(float(min(s[3 * k], g[3 * k])) for k in range(len(robots))))
+        per = np.array([a.max_speed, a.max_speed / r_min, a.max_speed])
+        lim = axis_limits(np.tile(per, len(robots)), np.tile(per * a.max_accel / a.max_speed, len(robots)),
+                          np.tile(per * a.max_jerk / a.max_speed, len(robots)), 3 * len(robots),
+                          allow_unlimited=False)
+    else:
+        s = np.concatenate([starts[r] for r in robots])
+        g = np.concatenate([goals[r] for r in robots])
+        lim = axis_limits(a.max_speed, a.max_accel, a.max_jerk, 3 * len(robots), allow_unlimited=False)
+    mv = move(s, g, lim, rate=cfg.rate, usage=cfg.usage)
+    arms = {}
+    for k, r in enumerate(robots):
+        q = mv.q[:, 3 * k: 3 * k + 3]
+        arms[r] = _arm_track(_cartesian(q) if cylindrical else q, gripper)
+    return Program(name, cfg.rate, {}, arms)
+
+
+def grip_program(name: str, tools: dict[str, np.ndarray], gripper: float, cfg: MissionConfig) -> Program:
+    """Every arm in ``tools`` holds its tool position (3,) while the gripper goes to ``gripper`` (0 open, 1
+    closed) for ``close_time``."""
+    n = max(2, int(round(cfg.arm.close_time * cfg.rate)) + 1)
+    arms = {r: _arm_track(np.repeat(np.asarray(p, dtype=float)[None], n, axis=0), gripper) for r, p in tools.items()}
+    return Program(name, cfg.rate, {}, arms)
+
+
+def transport_limits(situation: Situation, cfg: MissionConfig):
+    base = situation.robots.base
+    v, a, j = np.full(7, math.inf), np.full(7, math.inf), np.full(7, math.inf)
+    axes = list(BASE_AXES)
+    v[axes] = min(cfg.transport.max_speed, base.max_speed)
+    a[axes] = min(cfg.transport.max_accel, base.max_accel)
+    j[axes] = cfg.transport.max_jerk
+    return axis_limits(v, a, j, 7)
+
+
+def grasp_points_world(situation: Situation, q_object: np.ndarray, grasp_indices, z: float) -> np.ndarray:
+    """(n, 2, 3) the two grasp points along object poses q_object (n, 3) = (x, y, yaw), at height z [m]."""
+    g = situation.object.grasp_points[list(grasp_indices)]  # (2, 2) object frame
+    c, s = np.cos(q_object[:, 2]), np.sin(q_object[:, 2])
+    out = np.empty((len(q_object), 2, 3))
+    for k in range(2):
+        out[:, k, 0] = q_object[:, 0] + c * g[k, 0] - s * g[k, 1]
+        out[:, k, 1] = q_object[:, 1] + s * g[k, 0] + c * g[k, 1]
+        out[:, k, 2] = z
+    return out
+
+
+def transport_program(situation: Situation, chain: Chain, who: Assignment, cfg: MissionConfig
+                      ) -> tuple[Program, TimedPath]:
+    """Both bases along the planner's chain, each tool on its grasp point of the planned object pose."""
+    timed = time_path(chain, transport_limits(situation, cfg), rate=cfg.rate, usage=cfg.usage)
+    q, dq = timed.q, timed.dq
+    heights = arm_poses.grasp_heights(situation)
+    P = grasp_points_world(situation, q[:, 4:7], who.grasp_indices, heights.carry)
+    bases, arms = {}, {}
+    for k, r in enumerate(who.robots):
+        pb, vb = q[:, 2 * k: 2 * k + 2], dq[:, 2 * k: 2 * k + 2]
+        bases[r] = BaseTrack(pb, vb)
+        targets = [arm_poses.tool_target(pb[t], who.base_yaw, P[t, k]) for t in range(len(q))]
+        arms[r] = ArmTrack(np.array([t.p_arm_tool for t in targets]), np.array([t.quat_arm_tool for t in targets]),
+                           np.full(len(q), 1.0))
+    return Program("transport", cfg.rate, bases, arms, object_xy=q[:, 4:6].copy()), timed
+
+
+def retreat_program(situation: Situation, who: Assignment, p_object: np.ndarray, cfg: MissionConfig,
+                    p_bases: np.ndarray) -> Program:
+    """Both bases straight back from the object by ``cfg.retreat`` [m], together."""
+    base = situation.robots.base
+    lim = _limits(cfg.approach, base.max_speed, base.max_accel, 4)
+    goals = []
+    for k in range(2):
+        d = p_bases[k] - p_object[:2]
+        n = float(np.linalg.norm(d))
+        if n < 1e-6:
+            raise MissionError(f"retreat: {who.robots[k]} stands on the object's centre; no direction to back off")
+        goals.append(p_bases[k] + cfg.retreat * d / n)
+    mv = move(p_bases.reshape(-1), np.concatenate(goals), lim, rate=cfg.rate, usage=cfg.usage)
+    bases = {r: BaseTrack(mv.q[:, 2 * k: 2 * k + 2], mv.dq[:, 2 * k: 2 * k + 2]) for k, r in enumerate(who.robots)}
+    return Program("retreat", cfg.rate, bases, {})
+
+
+def tool_at(situation: Situation, who: Assignment, k: int, T_world_object: Pose2, z: float) -> np.ndarray:
+    """Robot k's tool position (3,) in its arm base frame at its grasp point on ``T_world_object``, height z."""
+    q_obj = np.array([[T_world_object.x, T_world_object.y, T_world_object.yaw]])
+    P = grasp_points_world(situation, q_obj, who.grasp_indices, z)[0, k]
+    return arm_poses.tool_target(who.p_world_base[k], who.base_yaw, P).p_arm_tool

@@ -1,0 +1,244 @@
+"""The setpoint streamer and its supervisor: one thread at the setpoint rate that checks, then publishes.
+
+Every tick the supervisor looks first (``supervisor.check``); a reason to stop freezes the program clock at once:
+every base is then commanded to its current setpoint with zero feed-forward velocity and every arm holds its tool
+target, so both robots stop together and the setpoints stay continuous (the bases were tracking those targets).
+Setpoints keep flowing while stopped, so the drivers hold actively instead of timing out. ``resume()`` ramps the
+program clock back to full speed over ``RESUME_RAMP`` seconds, so the velocity is continuous too.
+
+Devices the running program leaves out keep their last setpoint; before any program a base holds where motion
+capture saw it and an arm gets a zero twist (Kortex holds the arm where it is).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import threading
+import time
+from typing import NamedTuple
+
+import numpy as np
+
+from runtime.bus import messages as m
+from runtime.bus.pubsub import SETPOINT, Publisher
+from runtime.bus.stamps import Stamper
+from runtime.mission.live import LiveSystem
+from runtime.mission.program import Program, index_at
+from runtime.mission.supervisor import Supervisor
+
+log = logging.getLogger(__name__)
+
+RESUME_RAMP = 1.0  # [s] from a stop back to the program's full speed
+
+
+class StopEvent(NamedTuple):
+    """Why and when (monotonic [s]) the supervisor stopped the fleet, and in which program at what time [s]."""
+
+    reason: str
+    t: float
+    program: str
+    tau: float
+
+
+class TrackingSample(NamedTuple):
+    """One tick: time (monotonic [s]), program name, base tracking errors per robot [m], object error [m] (NaN
+    outside transport), and where mocap saw the bases (per robot (x, y) [m]) and the object (x, y, yaw)."""
+
+    t: float
+    program: str
+    base: tuple[float, ...]
+    object: float
+    base_xy: tuple[tuple[float, float], ...]
+    object_pose: tuple[float, float, float]
+
+
+class Streamer:
+    """Streams programs to the drivers of ``live.deploy`` at ``rate`` [Hz]; ``start()``, ``run(program)``,
+    ``close()``."""
+
+    def __init__(self, live: LiveSystem, supervisor: Supervisor, rate: float = 50.0, base_yaw: float = 0.0):
+        self.live = live
+        self.supervisor = supervisor
+        self.rate = rate
+        self.dt = 1.0 / rate
+        self.base_yaw = base_yaw
+        self.robots = [r.name for r in live.deploy.robots]
+        keys = live.keys
+        self._base_pubs = {r: Publisher(live.session, keys.base_setpoint(r), m.BASE_SETPOINT, SETPOINT)
+                           for r in self.robots}
+        self._arm_pubs = {r: Publisher(live.session, keys.arm_setpoint(r), m.ARM_SETPOINT, SETPOINT)
+                          for r in self.robots}
+        self._stamps = {(r, d): Stamper() for r in self.robots for d in ("base", "arm")}
+        self.lock = threading.Lock()
+        self.base_target: dict[str, np.ndarray] = {}        # last commanded position (2,) per robot
+        self.arm_target: dict[str, tuple | None] = dict.fromkeys(self.robots)  # (p, quat, gripper) or None
+        self.program: Program | None = None
+        self.tau = 0.0
+        self.scale = 1.0
+        self.target_scale = 1.0
+        self.stopped: StopEvent | None = None
+        self.stops: list[StopEvent] = []
+        self.tracking: list[TrackingSample] = []
+        self.errors: list[str] = []
+        self.ticks = 0
+        self.late_ticks = 0
+        self._done = threading.Event()
+        self._changed = threading.Condition(self.lock)
+        self._closing = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    # -- control from the executive ---------------------------------------------------------------------------------
+    def start(self, base_positions: dict[str, np.ndarray]) -> None:
+        """Begin streaming holds at ``base_positions`` (robot -> (2,) [m], e.g. the mocap poses)."""
+        with self.lock:
+            self.base_target = {r: np.asarray(base_positions[r], dtype=float).copy() for r in self.robots}
+        self._thread = threading.Thread(target=self._loop, name="setpoint-streamer", daemon=True)
+        self._thread.start()
+
+    def load(self, program: Program) -> None:
+        """Make ``program`` the running one, from its start."""
+        program.check()
+        with self.lock:
+            self.program, self.tau = program, 0.0
+            self._done.clear()
+        log.info("program %s: %.2f s", program.name, program.duration)
+
+    def wait_done(self, timeout: float) -> bool:
+        """Block until the program has run to its end (True), or ``timeout`` [s] of running time passed (stopped
+        time does not count), or the fleet is stopped, or the streamer closes (False)."""
+        budget = timeout
+        while budget > 0 and not self._closing.is_set():
+            t0 = time.monotonic()
+            if self._done.wait(min(0.05, budget)):
+                return True
+            if self.stopped is not None:
+                return False
+            budget -= time.monotonic() - t0
+        return self._done.is_set()
+
+    def wait_resumed(self, timeout: float | None = None) -> bool:
+        """Block while stopped; True once running again."""
+        with self._changed:
+            return self._changed.wait_for(lambda: self.stopped is None or self._closing.is_set(), timeout) and \
+                not self._closing.is_set()
+
+    def stop(self, reason: str) -> None:
+        """Freeze the fleet now (the supervisor calls this; so may anyone)."""
+        with self._changed:
+            if self.stopped is not None:
+                return
+            name = self.program.name if self.program else "-"
+            ev = StopEvent(reason, time.monotonic(), name, self.tau)
+            self.stopped = ev
+            self.stops.append(ev)
+            self.scale = self.target_scale = 0.0
+            self._changed.notify_all()
+        log.warning("STOP (%s at %.2f s): %s", ev.program, ev.tau, reason)
+        self._publish()  # the hold goes out now, not at the next tick
+
+    def resume(self) -> str | None:
+        """Resume after a stop if the supervisor sees nothing wrong; returns what still blocks it, or None."""
+        why = self.supervisor.blocking(self)
+        if why:
+            return why
+        with self._changed:
+            self.stopped = None
+            self.target_scale = 1.0
+            self._changed.notify_all()
+        log.warning("resumed")
+        return None
+
+    # -- the loop ---------------------------------------------------------------------------------------------------
+    def _loop(self) -> None:
+        t_next = time.monotonic()
+        while not self._closing.is_set():
+            delay = t_next - time.monotonic()
+            if delay > 0:
+                if self._closing.wait(delay):
+                    break
+            elif delay < -self.dt:
+                self.late_ticks += 1
+                t_next = time.monotonic()
+            t_next += self.dt
+            try:
+                self._tick()
+            except Exception as exc:  # an exception anywhere stops the fleet
+                log.exception("streamer tick failed")
+                self.errors.append(repr(exc))
+                self.stop(f"exception in the setpoint streamer: {exc!r}")
+
+    def _tick(self) -> None:
+        now = time.monotonic()
+        reason, sample = self.supervisor.check(self, now)
+        self.tracking.append(sample)
+        if reason is not None and self.stopped is None:
+            self.stop(reason)
+        with self.lock:
+            if self.scale < self.target_scale:
+                self.scale = min(self.target_scale, self.scale + self.dt / RESUME_RAMP)
+            p = self.program
+            if p is not None and not self._done.is_set():
+                self.tau += self.dt * self.scale
+                if self.tau >= p.duration:
+                    self.tau = p.duration
+        self._publish()
+        with self.lock:
+            if p is not None and self.tau >= p.duration and not self._done.is_set():
+                self._done.set()
+        self.ticks += 1
+
+    def setpoint_positions(self) -> dict[str, np.ndarray]:
+        """The base positions commanded now (robot -> (2,))."""
+        with self.lock:
+            return {r: v.copy() for r, v in self.base_target.items()}
+
+    def planned_object(self) -> np.ndarray | None:
+        with self.lock:
+            p = self.program
+            if p is None or p.object_xy is None:
+                return None
+            k, k1, f = index_at(p, self.tau)
+            return (1 - f) * p.object_xy[k] + f * p.object_xy[k1]
+
+    def _publish(self) -> None:
+        ns = time.time_ns()
+        with self.lock:
+            p, tau, scale = self.program, self.tau, self.scale
+            out = []
+            for r in self.robots:
+                v = np.zeros(2)
+                if p is not None and r in p.bases:
+                    k, k1, f = index_at(p, tau)
+                    tr = p.bases[r]
+                    self.base_target[r] = (1 - f) * tr.p[k] + f * tr.p[k1]
+                    v = ((1 - f) * tr.v[k] + f * tr.v[k1]) * scale
+                if p is not None and r in p.arms:
+                    k, k1, f = index_at(p, tau)
+                    tr = p.arms[r]
+                    q = tr.quat[k1] if f > 0.5 else tr.quat[k]
+                    g = tr.gripper[k1] if f > 0.5 else tr.gripper[k]
+                    prev = self.arm_target[r]
+                    if math.isnan(g) and prev is not None:
+                        g = prev[2]
+                    self.arm_target[r] = ((1 - f) * tr.p[k] + f * tr.p[k1], q, g)
+                out.append((r, self.base_target[r].copy(), v, self.arm_target[r]))
+        for r, xy, v, arm in out:
+            st = self._stamps[(r, "base")].next()
+            self._base_pubs[r].put(m.base_setpoint(st.seq, ns, xy[0], xy[1], self.base_yaw, v[0], v[1], 0.0))
+            st = self._stamps[(r, "arm")].next()
+            if arm is None:
+                self._arm_pubs[r].put(m.arm_setpoint(st.seq, ns, m.MODE_TWIST))
+            else:
+                pos, quat, g = arm
+                self._arm_pubs[r].put(m.arm_setpoint(st.seq, ns, m.MODE_POSE, position=tuple(pos),
+                                                     quaternion_xyzw=tuple(quat), gripper=g))
+
+    def close(self) -> None:
+        self._closing.set()
+        with self._changed:
+            self._changed.notify_all()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+        for pub in (*self._base_pubs.values(), *self._arm_pubs.values()):
+            pub.close()

@@ -1,0 +1,90 @@
+"""The safety supervisor: the reasons to stop both robots, checked at every setpoint tick.
+
+Stops on: an e-stop on the bus; a driver's liveliness token gone; a mocap body's pose older than
+``mocap_timeout`` or marked invalid; a base farther than ``base_tracking`` from its commanded position; during
+transport, the object farther than ``object_tracking`` from its planned position. (Exceptions are caught by the
+streamer and the executive, which stop too.) ``blocking`` says what still keeps a stopped fleet from resuming.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from runtime.mission.config import SupervisorLimits
+from runtime.mission.live import LiveSystem
+
+if TYPE_CHECKING:  # pragma: no cover
+    from runtime.mission.streamer import Streamer, TrackingSample
+
+
+class Supervisor:
+    """Checks ``live`` against ``limits``; ``bodies`` maps each robot to its mocap body and names the object's."""
+
+    def __init__(self, live: LiveSystem, limits: SupervisorLimits, object_body: str = "object"):
+        self.live = live
+        self.limits = limits
+        self.object_body = object_body
+        self.base_body = {r.name: r.base.mocap_body for r in live.deploy.robots}
+        self.check_object_tracking = True
+
+    def check(self, streamer: Streamer, now: float | None = None) -> tuple[str | None, TrackingSample]:
+        """(the first reason to stop or None, this tick's tracking errors)."""
+        from runtime.mission.streamer import TrackingSample
+
+        now = time.monotonic() if now is None else now
+        live, lim = self.live, self.limits
+        reason = None
+        if live.estop:
+            reason = "e-stop engaged on the bus"
+        for name in live.driver_names:
+            if reason is None and not live.alive(name):
+                reason = f"driver {name} lost (liveliness token gone)"
+        targets = streamer.setpoint_positions()
+        errors, seen = [], []
+        nan2 = (math.nan, math.nan)
+        for robot, body in self.base_body.items():
+            pose = live.pose(body)
+            if pose is None:
+                reason = reason or f"no mocap pose of {body} ({robot})"
+                errors.append(math.nan)
+                seen.append(nan2)
+                continue
+            seen.append((float(pose.position[0]), float(pose.position[1])))
+            if not pose.valid:
+                reason = reason or f"mocap of {body} ({robot}) invalid: the body is not tracked"
+            elif pose.age(now) > lim.mocap_timeout:
+                reason = reason or (f"mocap of {body} ({robot}) is {1e3 * pose.age(now):.0f} ms old "
+                                    f"(limit {1e3 * lim.mocap_timeout:.0f} ms)")
+            err = float(np.linalg.norm(pose.position[:2] - targets[robot])) if robot in targets else math.nan
+            errors.append(err)
+            if err > lim.base_tracking:
+                reason = reason or (f"{robot} tracking error {100 * err:.1f} cm (limit "
+                                    f"{100 * lim.base_tracking:.1f} cm)")
+        obj = live.pose(self.object_body)
+        obj_err = math.nan
+        obj_pose = (math.nan,) * 3 if obj is None else (float(obj.position[0]), float(obj.position[1]), obj.yaw)
+        if obj is None:
+            reason = reason or f"no mocap pose of {self.object_body}"
+        else:
+            if not obj.valid:
+                reason = reason or f"mocap of {self.object_body} invalid: the body is not tracked"
+            elif obj.age(now) > lim.mocap_timeout:
+                reason = reason or (f"mocap of {self.object_body} is {1e3 * obj.age(now):.0f} ms old "
+                                    f"(limit {1e3 * lim.mocap_timeout:.0f} ms)")
+            planned = streamer.planned_object()
+            if planned is not None:
+                obj_err = float(np.linalg.norm(obj.position[:2] - planned))
+                if self.check_object_tracking and obj_err > lim.object_tracking:
+                    reason = reason or (f"object tracking error {100 * obj_err:.1f} cm (limit "
+                                        f"{100 * lim.object_tracking:.1f} cm)")
+        program = streamer.program.name if streamer.program else "-"
+        return reason, TrackingSample(now, program, tuple(errors), obj_err, tuple(seen), obj_pose)
+
+    def blocking(self, streamer: Streamer) -> str | None:
+        """What keeps the fleet from resuming now, or None."""
+        reason, _ = self.check(streamer)
+        return reason
