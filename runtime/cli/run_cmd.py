@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -35,7 +36,6 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     import dataclasses
-    import json
     import signal
     from pathlib import Path
 
@@ -84,8 +84,16 @@ def _plain(value):
 
 
 def describe(report) -> str:
-    d = report.decision
-    lines = [f"mission {report.outcome}{': ' + report.reason if report.reason else ''}"]
+    """A few lines on a MissionReport."""
+    return describe_json(json.loads(json.dumps(report.to_json(), default=_plain)))
+
+
+def describe_json(report: dict) -> str:
+    """A few lines on a mission report as written to JSON."""
+    if not report:
+        return "mission: no report"
+    d = report["decision"]
+    lines = [f"mission {report['outcome']}{': ' + report['reason'] if report['reason'] else ''}"]
     if "m" in d:
         lines.append(f"  m = {d['m']} candidates; {len(d.get('ranked', []))} ranked; {d.get('planner_calls', 0)} "
                      f"planner calls")
@@ -94,12 +102,12 @@ def describe(report) -> str:
                      f"{', '.join(d['robots'])}; decision {d['decision_latency_s']:.2f} s (ranking "
                      f"{1e3 * d['ranking_s']:.0f} ms, planning {d['planning_s']:.2f} s, timing "
                      f"{1e3 * d['timing_s']:.0f} ms)")
-    for t in report.transitions:
-        lines.append(f"  {t.state:<16} {t.duration:7.2f} s  {t.outcome}")
-    for s in report.stops:
+    for t in report["transitions"]:
+        lines.append(f"  {t['state']:<16} {t['duration']:7.2f} s  {t['outcome']}")
+    for s in report["stops"]:
         lines.append(f"  STOP in {s['program']} at {s['tau']:.2f} s: {s['reason']}")
-    if report.goal:
-        g = report.goal
+    if report["goal"]:
+        g = report["goal"]
         lines.append(f"  object {g['distance']:.3f} m from the goal ({g['goal_room'] or 'pose'}): "
                      f"{'reached' if g['reached'] else 'NOT reached'}")
     return "\n".join(lines)

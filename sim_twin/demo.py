@@ -1,0 +1,209 @@
+"""The end-to-end demo: the twin and the runtime as separate processes on loopback, the whole mission, a report.
+
+``run_demo`` starts ``cograsp twin serve`` (the twin standing in for both robots' drivers and the motion capture)
+and ``cograsp run`` (the onboard runtime, unchanged), and listens itself as a third process: the twin's true poses
+(``twin/truth/<body>``), its contact reports (``twin/contacts``) and the mission's state changes
+(``mission/state``). When the mission ends it writes, under ``out``:
+
+- ``report.json``: the mission report (phase timings, chosen pair and rank, tracking errors, stops) with the
+  twin's view (contacts, where the object ended, the goal check on the true pose);
+- ``paths.png``: the executed paths from above, on the map;
+- ``run.gif``: the run from above (``gif_fps`` frames per second of mission time, sped up ``gif_speed`` times);
+- ``twin.log`` and ``runtime.log``: the two processes' output.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from runtime.bus import messages as m
+from runtime.bus.deploy import DeployConfig, load_deploy
+from runtime.bus.keys import Keys
+from runtime.bus.pubsub import Subscriber
+from runtime.bus.session import open_session
+from runtime.config.reader import atomic_write_bytes
+from runtime.config.tasks import load_task
+from runtime.errors import CograspError
+
+log = logging.getLogger(__name__)
+
+GOAL_TOLERANCE = 0.25  # [m] as the executive's
+
+
+class DemoError(CograspError, RuntimeError):
+    """The demo could not run (a process failed to start, the mission did not end in time)."""
+
+
+class DemoResult(NamedTuple):
+    """Attributes:
+        ok: the mission ended ``done``, the object's true pose is within the goal tolerance and the twin reported
+            no contact.
+        mission: the runtime's report (``report.json``'s ``mission``), or {} if it wrote none.
+        contacts: the twin's contact reports (dicts).
+        object_final: (x, y, yaw) true pose at the end; goal_distance [m].
+        files: what was written.
+    """
+
+    ok: bool
+    mission: dict[str, Any]
+    contacts: list[dict[str, Any]]
+    object_final: tuple[float, float, float]
+    goal_distance: float
+    files: dict[str, Path]
+
+
+class _Recorder:
+    """Collects the twin's true poses, its contacts and the mission's states (Zenoh's threads)."""
+
+    def __init__(self, session, keys: Keys, bodies: tuple[str, ...], every: float = 0.05):
+        self.lock = threading.Lock()
+        self.every = every
+        self.t0 = time.monotonic()
+        self.poses: dict[str, list[tuple[float, float, float, float]]] = {b: [] for b in bodies}
+        self.states: list[tuple[float, dict]] = []
+        self.contacts: list[dict] = []
+        self._last: dict[str, float] = {}
+        self._subs = [Subscriber(session, keys.twin_truth(b), m.MOCAP_BODY, self._pose(b)) for b in bodies]
+        self._subs.append(Subscriber(session, keys.mission_state, m.STRING, self._state))
+        contacts_key = getattr(keys, "twin_contacts", None)
+        if contacts_key is not None:
+            self._subs.append(Subscriber(session, contacts_key, m.TWIN_CONTACT, self._contact))
+
+    def _pose(self, body: str):
+        def handle(msg, _key, t_rx):
+            if t_rx - self._last.get(body, -1.0) < self.every:
+                return
+            self._last[body] = t_rx
+            p = msg.pose.pose
+            with self.lock:
+                self.poses[body].append((t_rx - self.t0, p.position.x, p.position.y, m.quaternion_yaw(p.orientation)))
+        return handle
+
+    def _state(self, msg, _key, t_rx):
+        try:
+            body = json.loads(msg.data)
+        except json.JSONDecodeError:
+            return
+        with self.lock:
+            self.states.append((t_rx - self.t0, body))
+
+    def _contact(self, msg, _key, t_rx):
+        with self.lock:
+            self.contacts.append({f: getattr(msg, f) for f in ("kind", "body_a", "body_b", "amount", "count")
+                                  if hasattr(msg, f)} | {"t": t_rx - self.t0})
+
+    def close(self) -> None:
+        for s in self._subs:
+            s.close()
+
+
+def _cograsp(*args: str) -> list[str]:
+    return [sys.executable, "-m", "runtime.cli.main", *args]
+
+
+def _stop(proc: subprocess.Popen, timeout: float = 10.0) -> None:
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(5.0)
+
+
+def run_demo(task: str | Path, out: str | Path, *, deploy: str = "loopback", mission: str = "default",
+             model: str | None = None, bases: tuple[float, float, float, float] | None = None,
+             timeout: float = 600.0, gif: bool = True, gif_fps: float = 4.0, gif_speed: float = 4.0,
+             twin_args: tuple[str, ...] = (), run_args: tuple[str, ...] = ()) -> DemoResult:
+    """Run the whole mission of ``task`` in the twin; see the module docstring."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    situation = load_task(task).situation
+    dep: DeployConfig = load_deploy(deploy)
+    keys = Keys(dep.fleet)
+    if bases is None:
+        bases = demo_bases(situation)
+    files = {"report": out / "report.json", "twin_log": out / "twin.log", "runtime_log": out / "runtime.log"}
+    mission_report = out / "mission.json"
+    twin_cmd = _cograsp("twin", "serve", str(task), "--deploy", deploy, "--bases", *map(str, bases), *twin_args)
+    run_cmd = _cograsp("-v", "run", str(task), "--deploy", deploy, "--mission", mission, "--on-stop", "abort",
+                       "--report", str(mission_report), *(("--model", model) if model else ()), *run_args)
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    session = open_session(dep)  # a tool on the bus: connects only
+    rec = _Recorder(session, keys, dep.mocap.bodies)
+    procs: list[subprocess.Popen] = []
+    try:
+        with open(files["twin_log"], "w") as twin_log, open(files["runtime_log"], "w") as run_log:
+            twin = subprocess.Popen(twin_cmd, stdout=twin_log, stderr=subprocess.STDOUT, env=env)
+            procs.append(twin)
+            _wait_for(lambda: rec.poses[dep.mocap.bodies[0]], 60.0, twin, "the twin to publish poses",
+                      files["twin_log"])
+            runtime = subprocess.Popen(run_cmd, stdout=run_log, stderr=subprocess.STDOUT, env=env)
+            procs.append(runtime)
+            t_end = time.monotonic() + timeout
+            while runtime.poll() is None:
+                if twin.poll() is not None:
+                    raise DemoError(f"the twin exited ({twin.returncode}) during the mission: see {files['twin_log']}")
+                if time.monotonic() > t_end:
+                    raise DemoError(f"the mission did not end within {timeout:g} s: see {files['runtime_log']}")
+                time.sleep(0.1)
+            time.sleep(0.5)  # the last poses and contacts
+    finally:
+        for p in reversed(procs):
+            _stop(p)
+        rec.close()
+        session.close()
+    mission_json = json.loads(mission_report.read_text()) if mission_report.exists() else {}
+    obj = rec.poses.get("object") or [(0.0, math.nan, math.nan, math.nan)]
+    final = tuple(float(v) for v in obj[-1][1:])
+    d = float(np.hypot(final[0] - situation.p_world_goal[0], final[1] - situation.p_world_goal[1]))
+    ok = mission_json.get("outcome") == "done" and d <= GOAL_TOLERANCE and not rec.contacts
+    body = {"ok": ok, "task": str(task), "mission": mission_json, "twin": {
+        "contacts": rec.contacts, "object_final": final, "goal": list(situation.p_world_goal),
+        "goal_distance": d, "goal_tolerance": GOAL_TOLERANCE, "bases_start": list(bases)},
+        "states": [{"t": t, **s} for t, s in rec.states]}
+    atomic_write_bytes(files["report"], json.dumps(body, indent=1, default=lambda v: np.asarray(v).tolist()).encode())
+    from runtime.viz.scene_plot import save_figure
+    from sim_twin.demo_plots import paths_figure, save_gif
+
+    files["paths"] = save_figure(paths_figure(situation, rec.poses, dep, rec.states), out / "paths.png")
+    if gif:
+        files["gif"] = save_gif(situation, rec.poses, dep, rec.states, out / "run.gif", fps=gif_fps, speed=gif_speed)
+    return DemoResult(ok, mission_json, rec.contacts, final, d, files)
+
+
+def _wait_for(cond, timeout: float, proc: subprocess.Popen, what: str, logfile: Path) -> None:
+    t_end = time.monotonic() + timeout
+    while not cond():
+        if proc.poll() is not None:
+            raise DemoError(f"waiting for {what}: the process exited ({proc.returncode}); see {logfile}:\n"
+                            + logfile.read_text()[-2000:])
+        if time.monotonic() > t_end:
+            raise DemoError(f"waiting for {what}: nothing after {timeout:g} s; see {logfile}")
+        time.sleep(0.05)
+
+
+def demo_bases(situation) -> tuple[float, float, float, float]:
+    """Where the robots start: free places near the start table (``runtime.mission.approach.parking_places``
+    when present), else the two candidates farthest apart."""
+    try:
+        from runtime.mission.approach import parking_places
+    except ImportError:
+        from sim_twin.backends.server import default_bases
+
+        (x1, y1), (x2, y2) = default_bases(situation)
+        return (x1, y1, x2, y2)
+    P = parking_places(situation, 2)
+    return (float(P[0, 0]), float(P[0, 1]), float(P[1, 0]), float(P[1, 1]))
