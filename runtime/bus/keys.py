@@ -16,6 +16,7 @@ key                                         payload                             
 ``mission/command``                         std_msgs/String                        a person: ``resume``, ``abort``
 ``twin/<robot>/base/cmd_vel``               geometry_msgs/TwistStamped (body)      twin only: its Dingo's cmd_vel
 ``twin/truth/<body>``                       cograsp_msgs/MocapBody                 twin only: true pose, no noise
+``twin/fault``                              std_msgs/String                        tests: faults to inject (twin)
 ==========================================  =====================================  =================================
 
 The ``twin/...`` keys exist only when the twin runs (``cograsp twin serve``): a runtime never needs them; tests,
@@ -98,6 +99,10 @@ class Keys:
 
     def twin_truth(self, body: str) -> str:
         return f"{self.prefix}/twin/truth/{_segment(body, 'body')}"
+
+    @property
+    def twin_fault(self) -> str:
+        return f"{self.prefix}/twin/fault"
 
     # liveliness
     @property

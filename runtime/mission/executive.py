@@ -235,51 +235,25 @@ class MissionExecutive:
             self._fail(f"{self.cands.m} grasp candidates: no pair to rank")
 
     def _ranking(self) -> None:
+        from runtime.mission.decide import pair_order
         from runtime.ranking.onnx_ranker import OnnxGraspRanker
-        from runtime.ranking.sample import sample_from_situation
 
         t = time.perf_counter()
         ranker = OnnxGraspRanker(self.cfg.model)
         t_load = time.perf_counter() - t
-        t = time.perf_counter()
-        ranked = ranker.rank(sample_from_situation(self.situation, self.cands), self.cfg.top_k)
-        self.ranked = ranked
-        self.decision.update(ranking_s=time.perf_counter() - t, model_load_s=t_load, model=str(self.cfg.model),
-                             ranked=[[int(i), int(j)] for i, j in ranked.pairs])
+        self.ranked, ranking_s = pair_order(self.situation, self.cands, self.cfg.top_k, "ranked", ranker)
+        self.decision.update(ranking_s=ranking_s, model_load_s=t_load, model=str(self.cfg.model),
+                             ranked=self.ranked.tolist())
 
     def _verify(self) -> None:
-        import pydrake.common  # noqa: F401  (pydrake sets its logger to INFO when imported)
+        from runtime.mission.decide import verify_in_order
 
-        logging.getLogger("drake").setLevel(logging.WARNING)
-        from runtime.planning.formation import check_start
-        from runtime.planning.planner import CooperativePlanner
-
-        planner = CooperativePlanner(self.situation, self.cands)
-        budget = time.monotonic() + self._timeout("verify")
-        t = time.perf_counter()
-        tried = []
-        chosen = None
-        for rank, (i, j) in enumerate(self.ranked.pairs, 1):
-            if time.monotonic() > budget:
-                break
-            i, j = int(i), int(j)
-            start = check_start(self.situation, self.cands, i, j)
-            if not start.ok:
-                tried.append({"rank": rank, "pair": [i, j], "verdict": "start", "s": 0.0})
-                continue
-            res = planner.plan_pair(i, j)
-            tried.append({"rank": rank, "pair": [i, j], "verdict": "feasible" if res.feasible else res.reason,
-                          "s": res.timings.get("total", math.nan)})
-            log.info("verify rank %d pair (%d, %d): %s (%.2f s)", rank, i, j,
-                     "feasible" if res.feasible else res.reason, res.timings.get("total", math.nan))
-            if res.feasible:
-                chosen = (rank, res)
-                break
-        self.decision.update(planning_s=time.perf_counter() - t, tried=tried, planner_calls=len(tried))
-        if chosen is None:
-            self._fail(f"no feasible pair among the top {len(self.ranked.pairs)} ranked pairs "
-                       f"({len(tried)} tried): nothing moved")
-        rank, res = chosen
+        res, rank, tried, planning_s = verify_in_order(self.situation, self.cands, self.ranked,
+                                                       deadline=time.monotonic() + self._timeout("verify"))
+        self.decision.update(planning_s=planning_s, tried=tried, planner_calls=len(tried))
+        if res is None:
+            self._fail(f"no feasible pair among the top {len(self.ranked)} ranked pairs ({len(tried)} tried): "
+                       "nothing moved")
         self.result = res
         p = self.cands.p_world_base[[res.i, res.j]]
         # the robot nearer to candidate i takes it (the planner's robots are interchangeable)

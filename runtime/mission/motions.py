@@ -17,6 +17,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from runtime.errors import TimingError
 from runtime.geometry.transforms import Pose2
 from runtime.mission import arm_poses
 from runtime.mission.config import MissionConfig, MotionLimits
@@ -139,7 +140,14 @@ def grasp_points_world(situation: Situation, q_object: np.ndarray, grasp_indices
 def transport_program(situation: Situation, chain: Chain, who: Assignment, cfg: MissionConfig
                       ) -> tuple[Program, TimedPath]:
     """Both bases along the planner's chain, each tool on its grasp point of the planned object pose."""
-    timed = time_path(chain, transport_limits(situation, cfg), rate=cfg.rate, usage=cfg.usage)
+    limits = transport_limits(situation, cfg)
+    for share in (1.0, 0.8, 0.6):  # a lower target share still keeps within cfg.usage of every limit
+        try:
+            timed = time_path(chain, limits, rate=cfg.rate, usage=cfg.usage * share)
+            break
+        except TimingError:
+            if share == 0.6:
+                raise
     q, dq = timed.q, timed.dq
     heights = arm_poses.grasp_heights(situation)
     P = grasp_points_world(situation, q[:, 4:7], who.grasp_indices, heights.carry)

@@ -1,6 +1,7 @@
-"""The setpoint streamer and its supervisor: one thread at the setpoint rate that checks, then publishes.
+"""The setpoint streamer and its supervisor: one thread publishes at the setpoint rate, one watches.
 
-Every tick the supervisor looks first (``supervisor.check``); a reason to stop freezes the program clock at once:
+The supervisor looks at its own rate (``supervisor.check``, 100 Hz by default, in a second thread); a reason to
+stop freezes the program clock at once and sends the holds without waiting for the next tick:
 every base is then commanded to its current setpoint with zero feed-forward velocity and every arm holds its tool
 target, so both robots stop together and the setpoints stay continuous (the bases were tracking those targets).
 Setpoints keep flowing while stopped, so the drivers hold actively instead of timing out. ``resume()`` ramps the
@@ -71,6 +72,7 @@ class Streamer:
                           for r in self.robots}
         self._stamps = {(r, d): Stamper() for r in self.robots for d in ("base", "arm")}
         self.lock = threading.Lock()
+        self._publishing = threading.Lock()  # one sender at a time keeps the sequence numbers in order
         self.base_target: dict[str, np.ndarray] = {}        # last commanded position (2,) per robot
         self.arm_target: dict[str, tuple | None] = dict.fromkeys(self.robots)  # (p, quat, gripper) or None
         self.program: Program | None = None
@@ -95,6 +97,8 @@ class Streamer:
             self.base_target = {r: np.asarray(base_positions[r], dtype=float).copy() for r in self.robots}
         self._thread = threading.Thread(target=self._loop, name="setpoint-streamer", daemon=True)
         self._thread.start()
+        self._watcher = threading.Thread(target=self._watch, name="supervisor", daemon=True)
+        self._watcher.start()
 
     def load(self, program: Program) -> None:
         """Make ``program`` the running one, from its start."""
@@ -168,12 +172,23 @@ class Streamer:
                 self.errors.append(repr(exc))
                 self.stop(f"exception in the setpoint streamer: {exc!r}")
 
+    def _watch(self) -> None:
+        """The supervisor's own loop, at its check rate (faster than the setpoints: a stop goes out at once)."""
+        period = 1.0 / self.supervisor.limits.check_rate
+        t_next = time.monotonic()
+        while not self._closing.wait(max(0.0, t_next - time.monotonic())):
+            t_next = max(t_next + period, time.monotonic())
+            try:
+                reason, sample = self.supervisor.check(self)
+                self.tracking.append(sample)
+            except Exception as exc:  # an exception anywhere stops the fleet
+                log.exception("supervisor check failed")
+                self.errors.append(repr(exc))
+                reason = f"exception in the supervisor: {exc!r}"
+            if reason is not None and self.stopped is None:
+                self.stop(reason)
+
     def _tick(self) -> None:
-        now = time.monotonic()
-        reason, sample = self.supervisor.check(self, now)
-        self.tracking.append(sample)
-        if reason is not None and self.stopped is None:
-            self.stop(reason)
         with self.lock:
             if self.scale < self.target_scale:
                 self.scale = min(self.target_scale, self.scale + self.dt / RESUME_RAMP)
@@ -202,6 +217,10 @@ class Streamer:
             return (1 - f) * p.object_xy[k] + f * p.object_xy[k1]
 
     def _publish(self) -> None:
+        with self._publishing:
+            self._publish_locked()
+
+    def _publish_locked(self) -> None:
         ns = time.time_ns()
         with self.lock:
             p, tau, scale = self.program, self.tau, self.scale
@@ -240,5 +259,6 @@ class Streamer:
             self._changed.notify_all()
         if self._thread is not None:
             self._thread.join(timeout=2.0)
+            self._watcher.join(timeout=2.0)
         for pub in (*self._base_pubs.values(), *self._arm_pubs.values()):
             pub.close()

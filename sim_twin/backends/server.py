@@ -36,6 +36,7 @@ from runtime.scene.situation import Situation
 from sim_twin.arm_ik import ArmIk
 from sim_twin.backends.arm import TwinArm
 from sim_twin.backends.base import TwinBase
+from sim_twin.backends.faults import TwinFaults
 from sim_twin.backends.mocap_model import MocapModel, MocapNoise
 from sim_twin.robot_urdf import CHASSIS_TOP
 from sim_twin.world import BASE_FORCE, PHYSICS_HZ, TwinWorld
@@ -213,9 +214,10 @@ class TwinServer:
         self._mocap_stamps = {b: Stamper() for b in self.bodies}
         self._status_stamps = Stamper()
         self.frames = 0
-        for dev in (*self.bases, *self.arms):
-            self._tokens.append(declare_token(s, keys.alive_driver(dev.name)))
+        self.device_tokens = {dev.name: declare_token(s, keys.alive_driver(dev.name))
+                              for dev in (*self.bases, *self.arms)}
         self._tokens.append(declare_token(s, keys.alive_driver("mocap")))
+        self.faults = TwinFaults(self)
 
     def _publisher(self, key: str, msgtype: str, qos) -> Publisher:
         pub = Publisher(self.session, key, msgtype, qos)
@@ -243,7 +245,10 @@ class TwinServer:
             po, qo, valid = self.mocap.observe(body, pos, quat)
             st = self._mocap_stamps[body].next()
             now = time.monotonic()
-            self._mocap_pubs[body].put(m.mocap_body(st.seq, self.frames, st.ns, po, qo, now - t_frame, valid))
+            if not self.faults.publishes(body):
+                valid = False  # the base's own loop loses it too; nothing goes on the bus
+            else:
+                self._mocap_pubs[body].put(m.mocap_body(st.seq, self.frames, st.ns, po, qo, now - t_frame, valid))
             self._truth_pubs[body].put(m.mocap_body(st.seq, self.frames, st.ns, pos, quat, 0.0, True))
             k = self._base_of_body.get(body)
             if k is not None:
@@ -252,7 +257,8 @@ class TwinServer:
 
     def publish_status(self) -> None:
         for dev in (*self.bases, *self.arms):
-            dev.publish_status()
+            if self.faults.publishes(dev.name):
+                dev.publish_status()
         st = self._status_stamps.next()
         self._mocap_status.put(m.driver_status(
             st.seq, st.ns, "mocap", m.STATE_ACTIVE,
@@ -339,9 +345,12 @@ class TwinServer:
                 dev.watchdog.stop("twin shutting down")
             except Exception:  # keep closing the rest
                 log.exception("%s: stop on close failed", dev.name)
-        for t in self._tokens:
+        if getattr(self, "faults", None) is not None:
+            self.faults.close()
+        for t in (*self._tokens, *getattr(self, "device_tokens", {}).values()):
             t.undeclare()
         self._tokens.clear()
+        getattr(self, "device_tokens", {}).clear()
         for dev in (*self.bases, *self.arms):
             dev.close()
         for pub in self._pubs:

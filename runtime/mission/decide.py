@@ -1,0 +1,98 @@
+"""The decision: rank the pairs of a situation, verify them with the planner in order until one is feasible."""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from runtime.grasping.candidates import GraspCandidates
+from runtime.scene.situation import Situation
+
+log = logging.getLogger(__name__)
+
+ORDERS = ("ranked", "random")
+
+
+class Decision(NamedTuple):
+    """Attributes:
+        result: the first feasible PlanResult, or None.
+        rank: its place in the order (1 = first), or 0.
+        tried: one dict per pair looked at (rank, pair, verdict, seconds).
+        ranking_s: ranking time [s] (0 for the random order); planning_s: planner time [s].
+        pairs: the order used, (k, 2).
+    """
+
+    result: Any
+    rank: int
+    tried: list[dict]
+    ranking_s: float
+    planning_s: float
+    pairs: np.ndarray
+
+    @property
+    def planner_calls(self) -> int:
+        return sum(1 for t in self.tried if t["verdict"] != "start")
+
+
+def pair_order(situation: Situation, candidates: GraspCandidates, k: int, order: str = "ranked", ranker=None,
+               seed: int = 0) -> tuple[np.ndarray, float]:
+    """(the first k pairs (k, 2) of ``order``, seconds spent ordering). ``ranked`` needs an OnnxGraspRanker;
+    ``random`` draws k unordered pairs uniformly without replacement (the baseline)."""
+    from runtime.mission.errors import MissionError
+
+    if order not in ORDERS:
+        raise MissionError(f"order: {order!r} is not allowed (allowed: {', '.join(ORDERS)})")
+    t = time.perf_counter()
+    if order == "ranked":
+        from runtime.ranking.sample import sample_from_situation
+
+        if ranker is None:
+            raise MissionError("order 'ranked' needs a ranker")
+        pairs = ranker.rank(sample_from_situation(situation, candidates), k).pairs
+    else:
+        iu, ju = np.triu_indices(candidates.m, 1)
+        rng = np.random.default_rng(seed)
+        pick = rng.choice(len(iu), size=min(k, len(iu)), replace=False)
+        pairs = np.stack([iu[pick], ju[pick]], axis=1)
+    return np.asarray(pairs, dtype=int), time.perf_counter() - t
+
+
+def verify_in_order(situation: Situation, candidates: GraspCandidates, pairs: np.ndarray, planner=None,
+                    deadline: float = math.inf) -> tuple[Any, int, list[dict], float]:
+    """Plan ``pairs`` in order until one is feasible or the monotonic ``deadline`` [s] passes; (result or None,
+    its rank, what was tried, planner seconds). Pairs whose start is already invalid are skipped unplanned."""
+    import pydrake.common  # noqa: F401  (pydrake sets its logger to INFO when imported)
+
+    logging.getLogger("drake").setLevel(logging.WARNING)
+    from runtime.planning.formation import check_start
+    from runtime.planning.planner import CooperativePlanner
+
+    planner = planner or CooperativePlanner(situation, candidates)
+    t = time.perf_counter()
+    tried = []
+    for rank, (i, j) in enumerate(pairs, 1):
+        if time.monotonic() > deadline:
+            break
+        i, j = int(i), int(j)
+        if not check_start(situation, candidates, i, j).ok:
+            tried.append({"rank": rank, "pair": [i, j], "verdict": "start", "s": 0.0})
+            continue
+        res = planner.plan_pair(i, j)
+        verdict = "feasible" if res.feasible else res.reason
+        tried.append({"rank": rank, "pair": [i, j], "verdict": verdict, "s": res.timings.get("total", math.nan)})
+        log.info("verify rank %d pair (%d, %d): %s (%.2f s)", rank, i, j, verdict, res.timings.get("total", 0.0))
+        if res.feasible:
+            return res, rank, tried, time.perf_counter() - t
+    return None, 0, tried, time.perf_counter() - t
+
+
+def decide(situation: Situation, candidates: GraspCandidates, k: int, order: str = "ranked", ranker=None,
+           planner=None, seed: int = 0, deadline: float = math.inf) -> Decision:
+    """Order the pairs, then verify them; see :func:`pair_order` and :func:`verify_in_order`."""
+    pairs, ranking_s = pair_order(situation, candidates, k, order, ranker, seed)
+    result, rank, tried, planning_s = verify_in_order(situation, candidates, pairs, planner, deadline)
+    return Decision(result, rank, tried, ranking_s if order == "ranked" else 0.0, planning_s, pairs)

@@ -1,0 +1,234 @@
+"""The mission end to end against the twin, over Zenoh on 127.0.0.1, with the twin and the runtime as separate
+processes: the demo, and the fault tests of issue H (mocap of the object lost mid-transport, a driver killed, no
+feasible pair among the top k)."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from runtime.bus import messages as m
+from runtime.bus.deploy import load_deploy
+from runtime.bus.keys import Keys
+from runtime.bus.pubsub import ESTOP, Publisher, Subscriber
+from runtime.bus.session import open_session
+from tests.bus_helpers import ROOT, Proc, deploy_file
+
+TASK = "configs/tasks/default.yaml"
+BLOCKED_TASK = str(ROOT / "tests/configs/tasks/lab_blocked.yaml")
+STOP_WITHIN = 0.150  # [s] issue H: both robots stop within 150 ms
+
+
+def cograsp(*args: str) -> list[str]:
+    return [str(Path(sys.executable).parent / "cograsp"), *args]
+
+
+class Watch:
+    """The test's side of the bus: mission states, setpoints to both bases, object mocap arrivals, twin truth."""
+
+    def __init__(self, deploy_path: Path):
+        self.deploy = load_deploy(deploy_path)
+        self.keys = k = Keys(self.deploy.fleet)
+        self.session = s = open_session(self.deploy)
+        self.states: list[tuple[float, dict]] = []
+        self.setpoints: dict[str, list] = {r.name: [] for r in self.deploy.robots}
+        self.arm_setpoints = 0
+        self.object_rx: list[float] = []
+        self.truth: dict[str, list] = {}
+        self.subs = [Subscriber(s, k.mission_state, m.STRING,
+                                lambda msg, _k, t: self.states.append((t, json.loads(msg.data)))),
+                     Subscriber(s, k.mocap_body("object"), m.MOCAP_BODY, lambda _m, _k, t: self.object_rx.append(t)),
+                     Subscriber(s, k.prefix + "/twin/truth/*", m.MOCAP_BODY, self._truth),
+                     Subscriber(s, k.prefix + "/*/arm/setpoint", m.ARM_SETPOINT, self._arm)]
+        for r in self.setpoints:
+            self.subs.append(Subscriber(s, k.base_setpoint(r), m.BASE_SETPOINT, self._base(r)))
+        self.fault_pub = Publisher(s, k.twin_fault, m.STRING, ESTOP)
+
+    def _base(self, robot):
+        return lambda msg, _k, t: self.setpoints[robot].append((t, msg.vx, msg.vy, msg.x, msg.y))
+
+    def _arm(self, _msg, _k, _t):
+        self.arm_setpoints += 1
+
+    def _truth(self, msg, key, t):
+        p = msg.pose.pose.position
+        self.truth.setdefault(key.rsplit("/", 1)[1], []).append((t, p.x, p.y))
+
+    def state_names(self) -> list[str]:
+        return [s.get("state") for _, s in self.states]
+
+    def wait_state(self, name: str, timeout: float, runtime: Proc) -> float:
+        t_end = time.monotonic() + timeout
+        while time.monotonic() < t_end:
+            for t, s in self.states:
+                if s.get("state") == name:
+                    return t
+            if runtime.p.poll() is not None:
+                break
+            time.sleep(0.02)
+        raise AssertionError(f"mission never reached {name!r} (states: {self.state_names()}); runtime output:\n"
+                             + runtime.output()[-3000:])
+
+    def moving(self, robot: str) -> bool:
+        sp = self.setpoints[robot]
+        return bool(sp) and math.hypot(sp[-1][1], sp[-1][2]) > 0.02
+
+    def first_hold_after(self, robot: str, t0: float) -> float:
+        """Arrival time of the first setpoint to ``robot`` after t0 with zero feed-forward velocity."""
+        for t, vx, vy, _x, _y in self.setpoints[robot]:
+            if t > t0 and vx == 0.0 and vy == 0.0:
+                return t
+        return math.inf
+
+    def speed(self, body: str, t_from: float, t_to: float) -> float:
+        """Largest true speed [m/s] of ``body`` between t_from and t_to (finite differences of the truth)."""
+        pts = [(t, x, y) for t, x, y in self.truth.get(body, []) if t_from <= t <= t_to]
+        best = 0.0
+        for (ta, xa, ya), (tb, xb, yb) in zip(pts, pts[5:]):  # ~40 ms apart at 120 Hz: mocap noise averages out
+            best = max(best, math.hypot(xb - xa, yb - ya) / max(tb - ta, 1e-6))
+        return best
+
+    def fault(self, command: str) -> float:
+        self.fault_pub.put(m.string_msg(command))
+        return time.monotonic()
+
+    def close(self):
+        for s in self.subs:
+            s.close()
+        self.fault_pub.close()
+        self.session.close()
+
+
+def start(tmp_path: Path, task: str, run_args: tuple[str, ...] = ()):
+    dep = deploy_file(tmp_path)
+    twin = Proc(cograsp("twin", "serve", task, "--deploy", str(dep)))
+    twin.wait_line("twin up", timeout=60)
+    watch = Watch(dep)
+    report = tmp_path / "mission.json"
+    runtime = Proc(cograsp("-v", "run", task, "--deploy", str(dep), "--on-stop", "abort", "--report", str(report),
+                           *run_args))
+    return twin, watch, runtime, report
+
+
+def finish(twin: Proc, watch: Watch, runtime: Proc, timeout: float) -> int:
+    try:
+        rc = runtime.p.wait(timeout)
+    finally:
+        runtime.kill()
+        twin.terminate(timeout=10)
+        watch.close()
+    return rc
+
+
+def test_demo_runs_the_whole_mission_and_the_object_reaches_the_goal_without_contact(tmp_path):
+    from sim_twin.demo import run_demo
+
+    dep = deploy_file(tmp_path)
+    r = run_demo(TASK, tmp_path / "demo", deploy=str(dep), gif=True)
+    mission = r.mission
+    assert mission["outcome"] == "done", (mission.get("reason"), (tmp_path / "demo/runtime.log").read_text()[-3000:])
+    states = [t["state"] for t in mission["transitions"]]
+    assert states == ["wait_for_system", "situation", "candidates", "ranking", "verify", "approach", "reach",
+                      "grasp", "lift", "transport", "place", "release", "retreat", "done"]
+    assert all(t["outcome"] == "ok" for t in mission["transitions"])
+    d = mission["decision"]
+    assert 1 <= d["chosen_rank"] <= d["planner_calls"] <= 20
+    assert d["m"] >= 2 and d["ranking_s"] > 0 and d["planning_s"] > 0
+    assert r.goal_distance <= 0.25, r.object_final
+    assert r.contacts == [], r.contacts
+    assert mission["tracking"]["transport"]["base_max_m"] < 0.15
+    assert mission["stops"] == []
+    for name in ("report", "paths", "gif"):
+        assert r.files[name].stat().st_size > 1000
+    assert r.ok
+
+
+def test_object_mocap_lost_mid_transport_stops_both_robots_within_150_ms(tmp_path):
+    twin, watch, runtime, report = start(tmp_path, TASK)
+    try:
+        t_transport = watch.wait_state("transport", 120, runtime)
+        while time.monotonic() < t_transport + 3.0:
+            time.sleep(0.05)
+        assert watch.moving("robot1") or watch.moving("robot2")
+        watch.fault("mocap_off object")
+        time.sleep(0.3)
+        t_last = max(watch.object_rx)
+        rc = runtime.p.wait(30)
+    finally:
+        rc = finish(twin, watch, runtime, 5)
+    rep = json.loads(report.read_text())
+    assert rc == 1 and rep["outcome"] == "stopped", rep["reason"]
+    assert "mocap of object" in rep["reason"] and rep["reason"].startswith("transport")
+    for robot in ("robot1", "robot2"):
+        latency = watch.first_hold_after(robot, t_last) - t_last
+        assert latency <= STOP_WITHIN, (robot, latency)
+    t_hold = max(watch.first_hold_after(r, t_last) for r in ("robot1", "robot2"))
+    for body in ("dingo1", "dingo2"):  # the bases brake within their acceleration limit and stand still
+        assert watch.speed(body, t_hold + 0.6, t_hold + 1.2) < 0.03, body
+
+
+def test_a_killed_driver_stops_the_other_robot(tmp_path):
+    twin, watch, runtime, report = start(tmp_path, TASK)
+    try:
+        watch.wait_state("approach", 120, runtime)
+        t_end = time.monotonic() + 20
+        while not (watch.moving("robot1") or watch.moving("robot2")) and time.monotonic() < t_end:
+            time.sleep(0.02)
+        time.sleep(0.5)
+        mover = "robot1" if watch.moving("robot1") else "robot2"
+        other = "robot2" if mover == "robot1" else "robot1"
+        t_kill = watch.fault(f"kill {other}/base")
+        rc = runtime.p.wait(30)
+    finally:
+        rc = finish(twin, watch, runtime, 5)
+    rep = json.loads(report.read_text())
+    assert rc == 1 and rep["outcome"] == "stopped"
+    assert f"driver {other}/base lost" in rep["reason"], rep["reason"]
+    assert watch.first_hold_after(mover, t_kill) - t_kill <= STOP_WITHIN
+    assert rep["stops"][0]["program"] == f"approach {mover}"
+
+
+def test_no_feasible_pair_among_the_top_k_reports_and_moves_nothing(tmp_path):
+    twin, watch, runtime, report = start(tmp_path, BLOCKED_TASK, ("-k", "5"))
+    rc = finish(twin, watch, runtime, 120)
+    rep = json.loads(report.read_text())
+    assert rc == 1 and rep["outcome"] == "failed"
+    assert "no feasible pair among the top 5 ranked pairs (5 tried): nothing moved" in rep["reason"]
+    assert rep["reason"].startswith("verify")
+    assert [t["verdict"] for t in rep["decision"]["tried"]] != []
+    assert all(v == [] for v in watch.setpoints.values()) and watch.arm_setpoints == 0
+    assert "approach" not in watch.state_names()
+    runtime_out = runtime.output()
+    assert "no feasible pair among the top 5" in runtime_out
+
+
+@pytest.mark.parametrize("bad, message", [
+    ({"top_k": 0}, "top_k: must be at least 1, got 0"),
+    ({"usage": 1.5}, "usage: must be in (0, 1], got 1.5"),
+    ({"rate": 5}, "rate: must be within [10, 500] Hz, got 5"),
+    ({"timeouts": {"transprot": 3}}, "timeouts.transprot: unknown key 'transprot' (allowed: wait_for_system"),
+    ({"speed": 1}, "speed: unknown key 'speed' (allowed: type, model, top_k"),
+    ({"model": "nowhere.onnx"}, "model: model file 'nowhere.onnx' not found"),
+])
+def test_mission_config_errors_name_the_field_and_the_allowed_values(tmp_path, bad, message):
+    from runtime.errors import ConfigError
+    from runtime.mission.config import parse_mission
+
+    with pytest.raises(ConfigError) as e:
+        parse_mission(bad, tmp_path / "m.yaml")
+    assert message in str(e.value)
+
+
+def test_shipped_mission_config_loads_and_matches_the_defaults():
+    from runtime.mission.config import MissionConfig, load_mission
+
+    cfg = load_mission("default")
+    d = MissionConfig()
+    assert cfg.model.name == "ce_synthetic.onnx" and cfg.model.exists()
+    assert (cfg.top_k, cfg.rate, cfg.usage, cfg.arm, cfg.supervisor, cfg.timeouts) == \
+        (d.top_k, d.rate, d.usage, d.arm, d.supervisor, d.timeouts)
