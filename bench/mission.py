@@ -1,0 +1,176 @@
+"""Mission benchmark (issue H): decision latency, ranked against random order, and transport success in the twin.
+
+For a seeded sample of situations (default: the 180 novel-object situations of the generalisation dataset, paper
+Sec. IV-C, plus the default lab task) it measures, per situation:
+
+* the decision as the executive makes it (``runtime.mission.decide``): candidates, ONNX ranking of every pair,
+  the planner on the top k in rank order until one is feasible, then the Ruckig timing of the transport path; the
+  latency from the situation to the timed transport setpoints, with ranking, planning and timing apart;
+* the same planner on k pairs in uniformly random order (the baseline): planner calls and time to the first
+  feasible pair; the ratios random / ranked are printed;
+* the chosen pair's timed transport replayed in the twin (``sim_twin.replay``: both robots, hinge grasps, every
+  contact reported): success = transported with no contact reported.
+
+A situation counts as solvable when either order found a feasible pair (no exhaustive labels exist yet: issue D).
+Both orders share one region cache per run (a temporary folder); the order that runs first alternates between
+situations so that neither profits from the other's regions more often.
+
+    .venv/bin/python bench/mission.py [--situations 60] [--k 20] [--seed 0] [--no-default]
+                                      [--out out/bench/mission.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import os
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+
+def _timed_replay(situation, timed, grasp_indices):
+    from sim_twin.replay import replay
+
+    class Sampled:
+        """The 50 Hz timed path as a trajectory (linear between setpoints)."""
+
+        duration = float(timed.times[-1])
+
+        def at(self, t):
+            t = np.atleast_1d(np.asarray(t, dtype=float))
+            return np.stack([np.interp(t, timed.times, timed.q[:, d]) for d in range(timed.q.shape[1])], axis=1)
+
+    return replay(situation, Sampled(), grasp_indices, stop_at_first=True)
+
+
+def one_situation(situation, ranker, k: int, seed: int, ranked_first: bool, mission_cfg) -> dict:
+    from runtime.grasping.candidates import sample_grasp_candidates
+    from runtime.mission.decide import decide
+    from runtime.mission.motions import transport_limits
+    from runtime.planning.planner import CooperativePlanner
+    from runtime.timing.path_following import time_path
+
+    row: dict = {"situation": situation.name}
+    t0 = time.perf_counter()
+    cands = sample_grasp_candidates(situation)
+    row["candidates_s"] = time.perf_counter() - t0
+    row["m"] = int(cands.m)
+    if cands.m < 2:
+        row["skipped"] = "fewer than 2 candidates"
+        return row
+    runs = {}
+    for order in (("ranked", "random") if ranked_first else ("random", "ranked")):
+        planner = CooperativePlanner(situation, cands)
+        t = time.perf_counter()
+        d = decide(situation, cands, k, order, ranker=ranker, planner=planner, seed=seed)
+        total = time.perf_counter() - t
+        entry = {"feasible": d.result is not None, "rank": d.rank, "planner_calls": d.planner_calls,
+                 "ranking_s": d.ranking_s, "planning_s": d.planning_s, "to_decision_s": total}
+        if d.result is not None and order == "ranked":
+            t = time.perf_counter()
+            timed = time_path(d.result.chain, transport_limits(situation, mission_cfg), rate=mission_cfg.rate,
+                              usage=mission_cfg.usage)
+            entry["timing_s"] = time.perf_counter() - t
+            entry["latency_s"] = row["candidates_s"] + total + entry["timing_s"]
+            g = (int(cands.grasp_index[d.result.i]), int(cands.grasp_index[d.result.j]))
+            rep = _timed_replay(situation, timed, g)
+            entry["replay_clean"] = rep.clean
+            entry["replay_first"] = rep.first.describe() if rep.first is not None else ""
+        runs[order] = entry
+    row.update(runs)
+    row["solvable"] = runs["ranked"]["feasible"] or runs["random"]["feasible"]
+    return row
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--dataset", default=str(ROOT / "configs/datasets/generalisation.yaml"))
+    ap.add_argument("--situations", type=int, default=60, help="seeded sample of the dataset (default 60)")
+    ap.add_argument("--k", type=int, default=20, help="pairs verified per order (default 20, as the mission)")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--model", default=str(ROOT / "models/ce_synthetic.onnx"))
+    ap.add_argument("--no-default", action="store_true", help="leave out the default lab task")
+    ap.add_argument("--out", default=str(ROOT / "out/bench/mission.json"))
+    args = ap.parse_args(argv)
+
+    import pydrake.common  # noqa: F401
+
+    logging.getLogger("drake").setLevel(logging.WARNING)
+    from runtime.config.datasets import load_dataset
+    from runtime.config.reader import atomic_write_bytes
+    from runtime.config.tasks import load_task
+    from runtime.mission.config import load_mission
+    from runtime.progress import Progress
+    from runtime.ranking.onnx_ranker import OnnxGraspRanker
+
+    ds = list(load_dataset(args.dataset).situations())
+    rng = np.random.default_rng(args.seed)
+    pick = sorted(rng.choice(len(ds), size=min(args.situations, len(ds)), replace=False).tolist())
+    situations = [ds[i] for i in pick]
+    if not args.no_default:
+        situations.insert(0, load_task(ROOT / "configs/tasks/default.yaml").situation)
+    ranker = OnnxGraspRanker(args.model)
+    cfg = load_mission("default")
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="cograsp-bench-mission-") as tmp:
+        os.environ["COGRASP_CACHE"] = tmp
+        with Progress(len(situations), "situations") as bar:
+            for n, s in enumerate(situations):
+                rows.append(one_situation(s, ranker, args.k, args.seed + n, n % 2 == 0, cfg))
+                atomic_write_bytes(args.out, json.dumps({"args": vars(args), "rows": rows}, indent=1,
+                                                        default=float).encode())
+                bar.update(1, note=f"{sum(r.get('solvable', False) for r in rows)} solvable")
+    report(rows, args)
+    return 0
+
+
+def _med(values):
+    values = [v for v in values if v is not None]
+    return statistics.median(values) if values else float("nan")
+
+
+def report(rows: list[dict], args) -> None:
+    rows = [r for r in rows if "skipped" not in r]
+    ranked = [r["ranked"] for r in rows]
+    rand = [r["random"] for r in rows]
+    dec = [r for r in ranked if r["feasible"]]
+    print(f"\n{len(rows)} situations, k = {args.k}, model {Path(args.model).name}; this machine, load "
+          f"{os.getloadavg()[0]:.1f}")
+    print("decision latency (situation -> timed transport), ranked order, over situations decided:")
+    for key in ("latency_s", "ranking_s", "planning_s", "timing_s"):
+        vals = [r[key] for r in dec]
+        p90 = np.percentile(vals, 90) if vals else float("nan")
+        print(f"  {key:<12} median {_med(vals):7.3f} s   p90 {p90:7.3f} s")
+    both = [(a, b) for a, b in zip(ranked, rand) if a["feasible"] and b["feasible"]]
+    print(f"ranked vs random order (same planner, k = {args.k}):")
+    print(f"  found a feasible pair: ranked {sum(r['feasible'] for r in ranked)}/{len(rows)}, random "
+          f"{sum(r['feasible'] for r in rand)}/{len(rows)}")
+    if both:
+        calls = _med([b["planner_calls"] for _, b in both]) / max(_med([a["planner_calls"] for a, _ in both]), 1e-9)
+        time_ratio = _med([b["to_decision_s"] for _, b in both]) / max(_med([a["to_decision_s"] for a, _ in both]),
+                                                                        1e-9)
+        ranked_calls = _med([a["planner_calls"] for a, _ in both])
+        random_calls = _med([b["planner_calls"] for _, b in both])
+        print(f"  where both found one ({len(both)}): planner calls to the first feasible, median ranked "
+              f"{ranked_calls:.0f} vs random {random_calls:.0f} (ratio {calls:.2f}); time to decision ratio "
+              f"random/ranked {time_ratio:.2f}")
+    solvable = [r for r in rows if r["solvable"]]
+    clean = [r for r in solvable if r["ranked"].get("replay_clean")]
+    print(f"transport in the twin (replay of the timed path): {len(clean)}/{len(solvable)} solvable situations "
+          f"transported with no contact ({100 * len(clean) / max(len(solvable), 1):.0f} %; goal >= 95 %)")
+    firsts = [r["ranked"]["replay_first"] for r in solvable if r["ranked"].get("replay_first")]
+    for f in firsts[:8]:
+        print(f"  first contact: {f}")
+
+
+if __name__ == "__main__":
+    sys.exit(main())
