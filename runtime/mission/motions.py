@@ -45,13 +45,6 @@ def _limits(lim: MotionLimits, robots_max_speed: float, robots_max_accel: float,
                        dofs, allow_unlimited=False)
 
 
-def _resample(times: np.ndarray, q: np.ndarray, n: int) -> np.ndarray:
-    """q (len(times), D) padded to n samples by holding its last row."""
-    if len(q) >= n:
-        return q
-    return np.concatenate([q, np.repeat(q[-1:], n - len(q), axis=0)])
-
-
 def approach_program(situation: Situation, robot: str, p_from: np.ndarray, p_to: np.ndarray, cfg: MissionConfig,
                      other: tuple[str, np.ndarray] | None = None) -> Program:
     """``robot``'s base from ``p_from`` to ``p_to`` (2,); ``other`` = (name, position) stands still."""
@@ -81,28 +74,31 @@ def _arm_track(p: np.ndarray, gripper: float | np.ndarray = math.nan) -> ArmTrac
 
 def arm_program(name: str, starts: dict[str, np.ndarray], goals: dict[str, np.ndarray], cfg: MissionConfig,
                 gripper: float = math.nan, cylindrical: bool = False) -> Program:
-    """Every arm in ``starts`` from its start to its goal tool position (3,) (arm base frame), synchronised:
-    straight lines, or arcs about the arm's axis when ``cylindrical``."""
+    """Every arm in ``starts`` from its start to its goal tool position (3,) (arm base frame), synchronised by
+    one progress u in [0, 1] timed by Ruckig: straight lines, or arcs about the arm's axis when ``cylindrical``
+    (r, bearing and z linear in u). The progress limits are the tool limits over the longest path's length per
+    unit u, so no tool goes faster than ``cfg.arm.max_speed`` (times the usage)."""
     robots = list(starts)
     a = cfg.arm
-    if cylindrical:
-        s = np.concatenate([_cylindrical(starts[r]) for r in robots])
-        g = np.concatenate([_cylindrical(goals[r]) for r in robots])
-        for k in range(len(robots)):  # the short way round
-            g[3 * k + 1] = s[3 * k + 1] + math.remainder(g[3 * k + 1] - s[3 * k + 1], math.tau)
-        r_min = max(0.2, min(float(min(s[3 * k], g[3 * k])) for k in range(len(robots))))
-        per = np.array([a.max_speed, a.max_speed / r_min, a.max_speed])
-        lim = axis_limits(np.tile(per, len(robots)), np.tile(per * a.max_accel / a.max_speed, len(robots)),
-                          np.tile(per * a.max_jerk / a.max_speed, len(robots)), 3 * len(robots),
-                          allow_unlimited=False)
-    else:
-        s = np.concatenate([starts[r] for r in robots])
-        g = np.concatenate([goals[r] for r in robots])
-        lim = axis_limits(a.max_speed, a.max_accel, a.max_jerk, 3 * len(robots), allow_unlimited=False)
-    mv = move(s, g, lim, rate=cfg.rate, usage=cfg.usage)
+    paths, lengths = {}, []
+    for r in robots:
+        s, g = np.asarray(starts[r], dtype=float), np.asarray(goals[r], dtype=float)
+        if cylindrical:
+            cs, cg = _cylindrical(s), _cylindrical(g)
+            cg[1] = cs[1] + math.remainder(cg[1] - cs[1], math.tau)  # the short way round
+            d = cg - cs
+            lengths.append(math.sqrt(d[0] ** 2 + (max(cs[0], cg[0]) * d[1]) ** 2 + d[2] ** 2))
+            paths[r] = (cs, d)
+        else:
+            lengths.append(float(np.linalg.norm(g - s)))
+            paths[r] = (s, g - s)
+    L = max(max(lengths), 1e-6)
+    lim = axis_limits(a.max_speed / L, a.max_accel / L, a.max_jerk / L, 1, allow_unlimited=False)
+    u = move([0.0], [1.0], lim, rate=cfg.rate, usage=cfg.usage).q[:, :1]
     arms = {}
-    for k, r in enumerate(robots):
-        q = mv.q[:, 3 * k: 3 * k + 3]
+    for r in robots:
+        base, delta = paths[r]
+        q = base[None] + u * delta[None]
         arms[r] = _arm_track(_cartesian(q) if cylindrical else q, gripper)
     return Program(name, cfg.rate, {}, arms)
 

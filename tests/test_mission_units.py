@@ -1,0 +1,230 @@
+"""Mission parts without the twin: programs, arm and transport motions, the supervisor's reasons, the streamer's
+stop / resume, the pair order. Fakes of the live system stand in for the bus where the bus is not the point."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+
+from runtime.config.tasks import load_task
+from runtime.mission import arm_poses, motions
+from runtime.mission.config import MissionConfig, SupervisorLimits
+from runtime.mission.errors import MissionError
+from runtime.mission.live import BodyPose
+from runtime.mission.program import ArmTrack, BaseTrack, Program, hold_base, index_at
+from runtime.mission.supervisor import Supervisor
+from runtime.planning.bezier import Chain
+from runtime.timing.limits import limit_usage
+
+TASK = "configs/tasks/default.yaml"
+
+
+@pytest.fixture(scope="module")
+def situation():
+    return load_task(TASK).situation
+
+
+# -- programs ---------------------------------------------------------------------------------------------------------
+def test_program_check_names_the_track_that_is_wrong():
+    good = hold_base((1.0, 2.0), 5)
+    with pytest.raises(MissionError, match="program p: robot2 base p has 3 samples, the program 5"):
+        Program("p", 50.0, {"robot1": good, "robot2": hold_base((0, 0), 3)}, {}).check()
+    bad = BaseTrack(good.p.copy(), good.v.copy())
+    bad.p[2, 0] = math.nan
+    with pytest.raises(MissionError, match="robot1 base p holds non-finite values"):
+        Program("p", 50.0, {"robot1": bad}, {}).check()
+
+
+def test_index_at_interpolates_and_clamps():
+    p = Program("p", 10.0, {"r": hold_base((0, 0), 11)}, {})
+    assert p.duration == pytest.approx(1.0)
+    assert index_at(p, 0.25) == (2, 3, pytest.approx(0.5))
+    assert index_at(p, 5.0)[:2] == (9, 10) and index_at(p, 5.0)[2] == pytest.approx(1.0)
+    assert index_at(p, -1.0) == (0, 1, 0.0)
+
+
+# -- arm motions ------------------------------------------------------------------------------------------------------
+def test_reach_swings_about_the_arm_axis_within_the_limits():
+    cfg = MissionConfig()
+    start = {"robot1": np.array(arm_poses.HOME_TOOL)}
+    goal = {"robot1": np.array([-0.40, 0.25, 0.35])}  # behind the base: a straight line would cross the column
+    prog = motions.arm_program("reach", start, goal, cfg, gripper=0.0, cylindrical=True)
+    p = prog.arms["robot1"].p
+    np.testing.assert_allclose(p[0], start["robot1"], atol=1e-9)
+    np.testing.assert_allclose(p[-1], goal["robot1"], atol=1e-6)
+    r = np.hypot(p[:, 0], p[:, 1])
+    assert r.min() >= min(np.hypot(*start["robot1"][:2]), np.hypot(*goal["robot1"][:2])) - 1e-6
+    speed = np.linalg.norm(np.diff(p, axis=0), axis=1) * cfg.rate
+    assert speed.max() <= cfg.arm.max_speed * 1.05  # the bearing axis is limited at the smallest radius
+    q = prog.arms["robot1"].quat
+    np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-9)
+    assert np.all(prog.arms["robot1"].gripper == 0.0)
+
+
+def test_straight_arm_move_is_timed_within_usage():
+    cfg = MissionConfig()
+    prog = motions.arm_program("lift", {"a": np.array([0.5, 0.0, 0.30])}, {"a": np.array([0.5, 0.0, 0.33])}, cfg)
+    p = prog.arms["a"].p
+    from runtime.timing.limits import axis_limits
+
+    lim = axis_limits(cfg.arm.max_speed, cfg.arm.max_accel, cfg.arm.max_jerk, 3, allow_unlimited=False)
+    u = limit_usage(p, 1.0 / cfg.rate, lim)
+    assert u.velocity <= cfg.usage + 0.02 and u.acceleration <= cfg.usage + 0.05
+    assert np.all(np.isnan(prog.arms["a"].gripper))  # a move leaves the gripper alone
+
+
+def test_tool_target_is_the_grasp_point_in_the_arm_frame():
+    # a base at (1, 2) turned by 90 deg: a point 0.5 m along world +y is 0.5 m along the arm's +x
+    t = arm_poses.tool_target((1.0, 2.0), math.pi / 2, (1.0, 2.5, 0.45))
+    np.testing.assert_allclose(t.p_arm_tool, [0.5, 0.0, 0.45 - arm_poses.ARM_BASE_HEIGHT], atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(t.quat_arm_tool), 1.0)
+
+
+def test_transport_moves_the_tools_with_their_grasp_points(situation):
+    """A formation translating rigidly (constant yaw): each tool target stays fixed in its arm frame, and the
+    bases follow the chain within the transport limits."""
+    cfg = MissionConfig()
+    T = situation.T_world_object_start
+    g = situation.object.grasp_points[[0, 2]]
+    p_grasp = T.apply(g)
+    bases = p_grasp + np.array([[0.0, -0.55], [0.0, -0.55]])
+    q0 = np.concatenate([bases.reshape(-1), [T.x, T.y, T.yaw]])
+    shift = np.array([1.0, 0.5, 1.0, 0.5, 1.0, 0.5, 0.0])
+    cps = np.stack([q0 + shift * f for f in (0.0, 1 / 3, 2 / 3, 1.0)])[None]
+    who = motions.Assignment(("robot1", "robot2"), bases, (0, 2), 0.0)
+    prog, timed = motions.transport_program(situation, Chain(cps, 4.0), who, cfg)
+    for k, r in enumerate(who.robots):
+        arm = prog.arms[r].p
+        assert np.ptp(arm, axis=0).max() < 1e-9
+        np.testing.assert_allclose(arm[0, :2], p_grasp[k] - bases[k], atol=1e-9)
+        np.testing.assert_allclose(prog.bases[r].p[-1], bases[k] + shift[:2], atol=1e-6)
+    assert timed.figures.usage.velocity <= cfg.usage + 1e-6
+    assert np.abs(timed.dq[:, :4]).max() <= cfg.transport.max_speed * cfg.usage * 1.01
+    np.testing.assert_allclose(prog.object_xy[-1], [T.x + 1.0, T.y + 0.5], atol=1e-6)
+
+
+def test_retreat_backs_away_from_the_object():
+    cfg = MissionConfig()
+    situation = load_task(TASK).situation
+    who = motions.Assignment(("robot1", "robot2"), np.array([[6.0, 1.2], [7.0, 1.2]]), (0, 2), 0.0)
+    prog = motions.retreat_program(situation, who, np.array([6.5, 1.2]), cfg, who.p_world_base)
+    np.testing.assert_allclose(prog.bases["robot1"].p[-1], [6.0 - cfg.retreat, 1.2], atol=1e-6)
+    np.testing.assert_allclose(prog.bases["robot2"].p[-1], [7.0 + cfg.retreat, 1.2], atol=1e-6)
+
+
+# -- the supervisor ---------------------------------------------------------------------------------------------------
+class FakeDeploy:
+    class R:
+        def __init__(self, name, body):
+            self.name = name
+            self.base = type("B", (), {"mocap_body": body})()
+
+    def __init__(self):
+        self.robots = (self.R("robot1", "dingo1"), self.R("robot2", "dingo2"))
+
+
+class FakeLive:
+    """The live system's reading side, set by the test."""
+
+    def __init__(self, now: float):
+        self.deploy = FakeDeploy()
+        self.estop = False
+        self.driver_names = ["mocap", "robot1/base", "robot1/arm", "robot2/base", "robot2/arm"]
+        self.alive_set = set(self.driver_names)
+        self.poses = {b: BodyPose(np.array([x, 1.0, 0.1]), 0.0, now, True)
+                      for b, x in (("dingo1", 1.0), ("dingo2", 2.0), ("object", 1.5))}
+
+    def alive(self, name):
+        return name in self.alive_set
+
+    def pose(self, body):
+        return self.poses.get(body)
+
+
+class FakeStreamer:
+    def __init__(self, planned=None):
+        self.program = None
+        self._planned = planned
+
+    def setpoint_positions(self):
+        return {"robot1": np.array([1.0, 1.0]), "robot2": np.array([2.0, 1.0])}
+
+    def planned_object(self):
+        return self._planned
+
+
+def test_supervisor_names_each_reason_to_stop():
+    now = time.monotonic()
+    live = FakeLive(now)
+    sup = Supervisor(live, SupervisorLimits())
+    assert sup.check(FakeStreamer(), now)[0] is None
+    live.poses["object"] = live.poses["object"]._replace(t_rx=now - 0.15)
+    assert sup.check(FakeStreamer(), now)[0] == "mocap of object is 150 ms old (limit 100 ms)"
+    live.poses["object"] = live.poses["object"]._replace(t_rx=now, valid=False)
+    assert sup.check(FakeStreamer(), now)[0] == "mocap of object invalid: the body is not tracked"
+    live.poses["object"] = live.poses["object"]._replace(valid=True)
+    live.poses["dingo2"] = live.poses["dingo2"]._replace(position=np.array([2.2, 1.0, 0.1]))
+    assert sup.check(FakeStreamer(), now)[0] == "robot2 tracking error 20.0 cm (limit 15.0 cm)"
+    live.poses["dingo2"] = live.poses["dingo2"]._replace(position=np.array([2.0, 1.0, 0.1]))
+    assert sup.check(FakeStreamer(planned=np.array([1.5, 1.3])), now)[0] == \
+        "object tracking error 30.0 cm (limit 20.0 cm)"
+    live.alive_set.discard("robot2/arm")
+    assert sup.check(FakeStreamer(), now)[0] == "driver robot2/arm lost (liveliness token gone)"
+    live.estop = True
+    assert sup.check(FakeStreamer(), now)[0] == "e-stop engaged on the bus"
+
+
+def test_supervisor_reports_tracking_and_positions_every_tick():
+    now = time.monotonic()
+    live = FakeLive(now)
+    live.poses["dingo1"] = live.poses["dingo1"]._replace(position=np.array([1.03, 1.04, 0.1]))
+    reason, sample = Supervisor(live, SupervisorLimits()).check(FakeStreamer(planned=np.array([1.5, 1.0])), now)
+    assert reason is None
+    assert sample.base[0] == pytest.approx(0.05) and sample.base[1] == pytest.approx(0.0)
+    assert sample.object == pytest.approx(0.0)
+    assert sample.base_xy[0] == pytest.approx((1.03, 1.04)) and sample.object_pose[:2] == pytest.approx((1.5, 1.0))
+
+
+# -- the pair order ---------------------------------------------------------------------------------------------------
+def test_random_order_is_seeded_and_unordered(situation):
+    from runtime.grasping.candidates import sample_grasp_candidates
+    from runtime.mission.decide import pair_order
+
+    cands = sample_grasp_candidates(situation)
+    a, _ = pair_order(situation, cands, 15, "random", seed=3)
+    b, _ = pair_order(situation, cands, 15, "random", seed=3)
+    np.testing.assert_array_equal(a, b)
+    assert a.shape == (15, 2) and np.all(a[:, 0] < a[:, 1]) and len({tuple(p) for p in a}) == 15
+    with pytest.raises(MissionError, match=r"order: 'best' is not allowed \(allowed: ranked, random\)"):
+        pair_order(situation, cands, 5, "best")
+
+
+def test_ranked_order_is_the_rankers(situation):
+    from runtime.grasping.candidates import sample_grasp_candidates
+    from runtime.mission.config import load_mission
+    from runtime.mission.decide import pair_order
+    from runtime.ranking.onnx_ranker import OnnxGraspRanker
+    from runtime.ranking.sample import sample_from_situation
+
+    cands = sample_grasp_candidates(situation)
+    ranker = OnnxGraspRanker(load_mission().model)
+    pairs, _ = pair_order(situation, cands, 7, "ranked", ranker)
+    np.testing.assert_array_equal(pairs, ranker.rank(sample_from_situation(situation, cands), 7).pairs)
+
+
+def test_executive_rejects_bad_arguments_before_touching_the_bus(situation):
+    from runtime.bus.deploy import load_deploy
+    from runtime.mission.executive import MissionExecutive
+
+    dep = load_deploy("loopback")
+    with pytest.raises(MissionError, match=r"on_stop: 'later' is not allowed \(allowed: wait, abort\)"):
+        MissionExecutive(situation, dep, MissionConfig(), on_stop="later")
+    with pytest.raises(MissionError, match=r"object body 'crate' is not a mocap body .*bodies: dingo1, dingo2, object"):
+        MissionExecutive(situation, dep, MissionConfig(), object_body="crate")
+
+
+def test_arm_track_fields_line_up():
+    assert ArmTrack._fields == ("p", "quat", "gripper") and BaseTrack._fields == ("p", "v")
