@@ -8,6 +8,9 @@ only when that lower bound exceeds a threshold are sound.
 
 from __future__ import annotations
 
+import hashlib
+import io
+import json
 import math
 import weakref
 from dataclasses import dataclass
@@ -116,10 +119,55 @@ def _grid(lower: np.ndarray, upper: np.ndarray, res: float) -> tuple[np.ndarray,
     return np.stack([gx, gy], axis=-1), np.array(lower, dtype=float)
 
 
+_BASE_FREE: dict[str, np.ndarray] = {}
+
+
 def _base_free(scene: SceneConfig, resolution: float) -> tuple[np.ndarray, np.ndarray]:
-    """((ny, nx) bool: a base centred on the cell centre is free, origin (2,))."""
+    """((ny, nx) bool: a base centred on the cell centre is free, origin (2,)). The raster costs about a second at
+    1 cm and depends on the scene and the base only: it is kept per process and on disk beside the regions."""
     centers, origin = _grid(scene.lower, scene.upper, resolution)
-    return scene_geometry(scene).base_free(centers.reshape(-1, 2)).reshape(centers.shape[:2]), origin
+    base = scene.robots.base
+    payload = {"v": 1, "bounds": scene.bounds, "resolution": resolution, "footprint": base.footprint,
+               "yaw": base.yaw, "margin": base.margin,
+               "obstacles": [(o.kind, o.center, o.size, o.yaw, o.height) for o in scene.obstacles]}
+    key = "basefree-" + hashlib.sha256(json.dumps(payload, sort_keys=True, default=float).encode()).hexdigest()[:16]
+    free = _BASE_FREE.get(key)
+    if free is None:
+        free = _load_raster(key, centers.shape[:2])
+    if free is None:
+        free = scene_geometry(scene).base_free(centers.reshape(-1, 2)).reshape(centers.shape[:2])
+        _save_raster(key, free)
+    _BASE_FREE[key] = free
+    return free, origin
+
+
+def _raster_path(key: str):
+    from runtime.planning.regions import cache_dir
+
+    return cache_dir().parent / "fields" / f"{key}.npz"
+
+
+def _load_raster(key: str, shape: tuple[int, int]) -> np.ndarray | None:
+    path = _raster_path(key)
+    if not path.is_file():
+        return None
+    try:
+        with np.load(path) as z:
+            bits = np.unpackbits(z["bits"])[: shape[0] * shape[1]]
+    except (OSError, ValueError, KeyError):
+        return None
+    return bits.reshape(shape).astype(bool) if bits.size == shape[0] * shape[1] else None
+
+
+def _save_raster(key: str, raster: np.ndarray) -> None:
+    from runtime.config.reader import atomic_write_bytes
+
+    buf = io.BytesIO()
+    np.savez_compressed(buf, bits=np.packbits(raster.reshape(-1)))
+    try:
+        atomic_write_bytes(_raster_path(key), buf.getvalue())
+    except OSError:  # a read-only cache only costs the recomputation
+        pass
 
 
 def _walls(scene: SceneConfig, height: float, resolution: float) -> tuple[np.ndarray, np.ndarray]:

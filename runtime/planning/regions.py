@@ -15,6 +15,7 @@ every new region to the cache.
 from __future__ import annotations
 
 import hashlib
+import io
 import json
 import logging
 import math
@@ -359,8 +360,44 @@ class RegionLibrary:
         self._A: list[np.ndarray] = []
         self._b: list[np.ndarray] = []
         self._adj = np.zeros((0, 0), dtype=bool)
-        for A, b in zip(regions.A, regions.b):
-            self._append(A, b)
+        # the intersection graph costs one LP per pair of regions (seconds for a few hundred): it is saved beside
+        # the regions and used when it matches them
+        cached = self._load_adjacency()
+        if cached is not None:
+            for A, b in zip(regions.A, regions.b):
+                for Ak, bk in self._copies(A, b):
+                    self._A.append(Ak)
+                    self._b.append(bk)
+            self._adj = cached
+        else:
+            for A, b in zip(regions.A, regions.b):
+                self._append(A, b)
+            self._save_adjacency()
+
+    @property
+    def _adjacency_path(self) -> Path | None:
+        return None if self.path is None else self.path.with_name(self.path.stem + "-graph.npy")
+
+    def _load_adjacency(self) -> np.ndarray | None:
+        p = self._adjacency_path
+        if p is None or not p.is_file():
+            return None
+        try:
+            adj = np.load(p)
+        except (OSError, ValueError):
+            return None
+        n = len(self.base.A) * (1 if self.yaw_axis is None else 3)
+        if adj.shape != (n, n) or adj.dtype != bool:
+            return None  # written for another set of regions (another process added one since)
+        return adj
+
+    def _save_adjacency(self) -> None:
+        p = self._adjacency_path
+        if p is None or not len(self._A):
+            return
+        buf = io.BytesIO()
+        np.save(buf, self._adj)
+        atomic_write_bytes(p, buf.getvalue())
 
     def __len__(self) -> int:
         return len(self._A)
@@ -393,6 +430,7 @@ class RegionLibrary:
         self._append(A, b)
         if self.path is not None:
             atomic_write_bytes(self.path, self.base.to_bytes())
+            self._save_adjacency()
 
     def region(self, k: int) -> tuple[np.ndarray, np.ndarray]:
         return self._A[k], self._b[k]

@@ -1,0 +1,53 @@
+"""The planner's disk caches give exactly what a fresh computation gives: the object regions' intersection graph
+and the base free-space raster."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from runtime.config.tasks import load_task
+
+
+def test_region_graph_from_disk_equals_the_recomputed_one(tmp_path, monkeypatch):
+    monkeypatch.setenv("COGRASP_CACHE", str(tmp_path))
+    from runtime.planning.regions import RegionLibrary, RegionSet
+
+    rng = np.random.default_rng(0)
+    A, b = [], []
+    for c in rng.uniform(0, 2, size=(6, 3)):  # boxes in (x, y, yaw), some overlapping
+        A.append(np.vstack([np.eye(3), -np.eye(3)]))
+        b.append(np.concatenate([c + 0.4, -(c - 0.4)]))
+    path = tmp_path / "lib.npz"
+    lib = RegionLibrary(RegionSet((), (), np.zeros((0, 3))), yaw_axis=2, path=path)
+    for Ak, bk, seed in zip(A, b, rng.uniform(size=(6, 3))):
+        lib.add(Ak, bk, seed)
+    graph = path.with_name("lib-graph.npy")
+    assert graph.is_file()
+    again = RegionLibrary(RegionSet((), (), np.zeros((0, 3))), yaw_axis=2, path=path)  # from the saved graph
+    np.testing.assert_array_equal(again._adj, lib._adj)
+    graph.unlink()
+    fresh = RegionLibrary(RegionSet((), (), np.zeros((0, 3))), yaw_axis=2, path=path)  # recomputed
+    np.testing.assert_array_equal(fresh._adj, lib._adj)
+    assert lib._adj.shape == (18, 18) and lib._adj.any(axis=1).all()
+    np.save(graph, np.zeros((5, 5), dtype=bool))  # a graph of another region set is ignored
+    stale = RegionLibrary(RegionSet((), (), np.zeros((0, 3))), yaw_axis=2, path=path)
+    np.testing.assert_array_equal(stale._adj, lib._adj)
+
+
+def test_base_free_raster_from_disk_equals_the_geometry(tmp_path, monkeypatch):
+    monkeypatch.setenv("COGRASP_CACHE", str(tmp_path))
+    from runtime.planning import fields
+
+    scene = load_task("configs/tasks/default.yaml").situation.scene
+    fields._BASE_FREE.clear()
+    free, origin = fields._base_free(scene, 0.05)
+    assert list((tmp_path / "fields").glob("basefree-*.npz"))
+    fields._BASE_FREE.clear()
+    again, _ = fields._base_free(scene, 0.05)  # from disk
+    np.testing.assert_array_equal(again, free)
+    centers, _ = fields._grid(scene.lower, scene.upper, 0.05)
+    from runtime.scene.world import scene_geometry
+
+    truth = scene_geometry(scene).base_free(centers.reshape(-1, 2)).reshape(centers.shape[:2])
+    np.testing.assert_array_equal(free, truth)
+    assert 0 < free.mean() < 1
