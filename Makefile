@@ -19,11 +19,9 @@ $(BIN)/.installed-$(subst ,,$(EXTRAS)): pyproject.toml
 
 venv: $(BIN)/.installed-$(subst ,,$(EXTRAS))
 
+# the whole mission in the twin: twin and runtime as separate processes on loopback, report in $(OUT)
 demo: venv
-	$(BIN)/cograsp candidates configs/tasks/default.yaml --out $(OUT)/candidates.npz
-	$(BIN)/cograsp scene show configs/tasks/default.yaml --out $(OUT)/scene.png
-	$(BIN)/cograsp rank configs/tasks/default.yaml --model models/ce_synthetic.onnx --out $(OUT)/rank.png
-	$(BIN)/cograsp plan configs/tasks/default.yaml --first-feasible 20 --out $(OUT)/plan.png
+	$(BIN)/cograsp demo configs/tasks/default.yaml --out $(OUT)
 
 test: venv
 	$(BIN)/python -m pytest -q -m "not slow"
