@@ -48,6 +48,7 @@ class Watch:
         for r in self.setpoints:
             self.subs.append(Subscriber(s, k.base_setpoint(r), m.BASE_SETPOINT, self._base(r)))
         self.fault_pub = Publisher(s, k.twin_fault, m.STRING, ESTOP)
+        self.command_pub = Publisher(s, k.mission_command, m.STRING, ESTOP)
 
     def _base(self, robot):
         return lambda msg, _k, t: self.setpoints[robot].append((t, msg.vx, msg.vy, msg.x, msg.y))
@@ -97,20 +98,36 @@ class Watch:
         self.fault_pub.put(m.string_msg(command))
         return time.monotonic()
 
+    def command(self, what: str) -> None:
+        self.command_pub.put(m.string_msg(what))
+
+    def wait_for(self, cond, timeout: float) -> dict:
+        """The first mission state message (dict) for which ``cond`` holds, waiting up to ``timeout`` [s]."""
+        t_end = time.monotonic() + timeout
+        seen = 0
+        while time.monotonic() < t_end:
+            for _, s in self.states[seen:]:
+                if cond(s):
+                    return s
+            seen = len(self.states)
+            time.sleep(0.02)
+        raise AssertionError(f"no such mission state in {timeout} s; states: {[s for _, s in self.states][-5:]}")
+
     def close(self):
         for s in self.subs:
             s.close()
         self.fault_pub.close()
+        self.command_pub.close()
         self.session.close()
 
 
-def start(tmp_path: Path, task: str, run_args: tuple[str, ...] = ()):
+def start(tmp_path: Path, task: str, run_args: tuple[str, ...] = (), on_stop: str = "abort"):
     dep = deploy_file(tmp_path)
     twin = Proc(cograsp("twin", "serve", task, "--deploy", str(dep)))
     twin.wait_line("twin up", timeout=60)
     watch = Watch(dep)
     report = tmp_path / "mission.json"
-    runtime = Proc(cograsp("-v", "run", task, "--deploy", str(dep), "--on-stop", "abort", "--report", str(report),
+    runtime = Proc(cograsp("-v", "run", task, "--deploy", str(dep), "--on-stop", on_stop, "--report", str(report),
                            *run_args))
     return twin, watch, runtime, report
 
@@ -148,28 +165,37 @@ def test_demo_runs_the_whole_mission_and_the_object_reaches_the_goal_without_con
     assert r.ok
 
 
-def test_object_mocap_lost_mid_transport_stops_both_robots_within_150_ms(tmp_path):
-    twin, watch, runtime, report = start(tmp_path, TASK)
+def test_object_mocap_lost_mid_transport_stops_both_robots_within_150_ms_and_the_mission_resumes(tmp_path):
+    twin, watch, runtime, report = start(tmp_path, TASK, on_stop="wait")
     try:
         t_transport = watch.wait_state("transport", 120, runtime)
         while time.monotonic() < t_transport + 3.0:
             time.sleep(0.05)
         assert watch.moving("robot1") or watch.moving("robot2")
         watch.fault("mocap_off object")
-        time.sleep(0.3)
+        stopped = watch.wait_for(lambda s: "stopped" in s, 5.0)
         t_last = max(watch.object_rx)
-        rc = runtime.p.wait(30)
+        assert "mocap of object" in stopped["stopped"] and stopped["state"] == "transport"
+        holds = {r: watch.first_hold_after(r, t_last) - t_last for r in ("robot1", "robot2")}
+        assert max(holds.values()) <= STOP_WITHIN, holds
+        t_hold = t_last + max(holds.values())
+        time.sleep(1.3)
+        for body in ("dingo1", "dingo2"):  # the bases brake within their acceleration limit and stand still
+            assert watch.speed(body, t_hold + 0.6, t_hold + 1.2) < 0.03, body
+        watch.command("resume")  # refused: the object is still not tracked
+        blocked = watch.wait_for(lambda s: "blocked" in s, 5.0)
+        assert "mocap of object" in blocked["blocked"]
+        watch.fault("mocap_on object")
+        time.sleep(0.3)
+        watch.command("resume")
+        watch.wait_for(lambda s: "resumed" in s, 5.0)
+        rc = runtime.p.wait(150)
     finally:
         rc = finish(twin, watch, runtime, 5)
     rep = json.loads(report.read_text())
-    assert rc == 1 and rep["outcome"] == "stopped", rep["reason"]
-    assert "mocap of object" in rep["reason"] and rep["reason"].startswith("transport")
-    for robot in ("robot1", "robot2"):
-        latency = watch.first_hold_after(robot, t_last) - t_last
-        assert latency <= STOP_WITHIN, (robot, latency)
-    t_hold = max(watch.first_hold_after(r, t_last) for r in ("robot1", "robot2"))
-    for body in ("dingo1", "dingo2"):  # the bases brake within their acceleration limit and stand still
-        assert watch.speed(body, t_hold + 0.6, t_hold + 1.2) < 0.03, body
+    assert rc == 0 and rep["outcome"] == "done", rep["reason"]
+    assert len(rep["stops"]) == 1 and rep["stops"][0]["program"] == "transport"
+    assert rep["goal"]["reached"]
 
 
 def test_a_killed_driver_stops_the_other_robot(tmp_path):
