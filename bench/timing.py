@@ -2,13 +2,15 @@
 
 Plans the default pair (42, 116) of configs/tasks/default.yaml, then times the same path both ways with the same
 limits (90 % of the Dingo-O's 1.3 m/s and 1.0 m/s^2 on both bases' x and y; the object's axes free): Toppra with
-velocity and acceleration limits only (no jerk limit), on Drake's own grid; cograsp's timing with a 1-DoF Ruckig
-on the path parameter (jerk-limited in s), at 50 Hz. Prints durations, their ratio (goal <= 1.3), compute times
+velocity and acceleration limits only (no jerk limit), on Drake's own grid; cograsp's timing (the chain smoothed
+within a tolerance, a jerk-limited speed profile, Ruckig from and to rest) at 50 Hz, jerk-limited on every axis.
+Prints durations, their ratio (goal <= 1.3), compute times
 (median of ``--repeats``), limit usage of both (finite differences at 50 Hz) and the deviation from the path; and,
 since Toppra meets its limits at its grid points only, Toppra again with limits lowered until its 50 Hz output
 passes the same finite-difference check as cograsp's.
 
     .venv/bin/python bench/timing.py [--repeats 5] [--task configs/tasks/default.yaml] [--pair 42 116]
+                                     [--tolerance 0.001]
 """
 
 from __future__ import annotations
@@ -69,6 +71,8 @@ def main(argv=None) -> int:
     ap.add_argument("--task", default=str(ROOT / "configs/tasks/default.yaml"))
     ap.add_argument("--pair", type=int, nargs=2, default=(42, 116))
     ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--tolerance", type=float, default=None,
+                    help="[m] smoothing tolerance of cograsp's timing (default: runtime.timing's, 1 mm)")
     args = ap.parse_args(argv)
 
     from runtime.config.tasks import load_task
@@ -85,11 +89,15 @@ def main(argv=None) -> int:
     rate = 50.0
     print(f"path: pair {tuple(args.pair)}, {plan.chain.segments} segments, nominal {plan.chain.duration:.2f} s")
 
-    ours = [time_path(plan.chain, limits, rate=rate) for _ in range(args.repeats)]
+    from runtime.timing.path_following import SMOOTHING_TOLERANCE
+    tolerance = SMOOTHING_TOLERANCE if args.tolerance is None else args.tolerance
+    ours = [time_path(plan.chain, limits, rate=rate, tolerance=tolerance) for _ in range(args.repeats)]
     tops = [toppra_duration(plan.chain, limits, USAGE, rate) for _ in range(args.repeats)]
     r, (t_dur, _, t_q) = ours[-1], tops[-1]
     t_use = limit_usage(t_q, 1.0 / rate, limits)
     f = r.figures
+    print(f"cograsp (smoothing tolerance {tolerance * 1e3:.2f} mm: fit {f.smoothing.position * 1e3:.3f} mm, "
+          f"formation bend {f.smoothing.formation * 1e3:.3f} mm, yaw {f.smoothing.yaw:.2e} rad)")
     print(f"ruckig path-following: duration {f.duration:.2f} s, compute median "
           f"{statistics.median(o.figures.compute_time for o in ours) * 1e3:.1f} ms, attempts {f.attempts}, "
           f"usage v {f.usage.velocity:.3f} a {f.usage.acceleration:.3f} jerk {f.usage.jerk:.2f}, "

@@ -11,10 +11,11 @@ from runtime.errors import TimingError
 from runtime.planning.bezier import Chain
 from runtime.timing.limits import BASE_AXES, axis_limits, limit_usage
 from runtime.timing.path import ChainPath
-from runtime.timing.path_following import time_path
+from runtime.timing.path_following import MAX_CHORD, SMOOTHING_TOLERANCE, rest_padded, time_path
 
 RATE = 50.0
-DEVIATION_BOUND = 1e-3   # [m] the planner re-check's length tolerance, far inside the 3 cm footprint margin
+# [m] the smoothing's tolerance (the planner re-check's 1 mm) plus the chords: far inside the 3 cm footprint margin
+DEVIATION_BOUND = SMOOTHING_TOLERANCE + MAX_CHORD
 
 
 def formation_chain(segments: int = 12, h: float = 0.25) -> Chain:
@@ -51,16 +52,19 @@ def timed():
     return time_path(formation_chain(), LIMITS, rate=RATE)
 
 
-def test_every_sample_within_90_percent_of_velocity_and_acceleration(timed):
+def test_every_sample_within_90_percent_of_velocity_acceleration_and_jerk(timed):
     dt = 1.0 / RATE
     assert np.allclose(np.diff(timed.times), dt)
-    v = np.abs(np.diff(timed.q[:, list(BASE_AXES)], axis=0)) / dt
-    a = np.abs(np.diff(timed.q[:, list(BASE_AXES)], n=2, axis=0)) / dt**2
+    q = rest_padded(timed.q)[:, list(BASE_AXES)]   # at rest before and after, as the robots are
+    v = np.abs(np.diff(q, axis=0)) / dt
+    a = np.abs(np.diff(q, n=2, axis=0)) / dt**2
+    j = np.abs(np.diff(q, n=3, axis=0)) / dt**3
     assert v.max() <= 0.9 * 1.3 + 1e-9
     assert a.max() <= 0.9 * 1.0 + 1e-9
+    assert j.max() <= 0.9 * 5.0 + 1e-9
     # and it uses a fair share of them: not a trivially slow timing
-    assert v.max() > 0.5 * 1.3 or a.max() > 0.5 * 1.0
-    assert timed.figures.usage == limit_usage(timed.q, dt, LIMITS)
+    assert v.max() > 0.5 * 1.3 or a.max() > 0.5 * 1.0 or j.max() > 0.5 * 5.0
+    assert timed.figures.usage == limit_usage(rest_padded(timed.q), dt, LIMITS)
 
 
 def test_starts_and_ends_at_rest_on_the_path_ends(timed):
@@ -75,12 +79,20 @@ def test_starts_and_ends_at_rest_on_the_path_ends(timed):
 
 def test_deviation_from_the_planner_path_below_bound(timed):
     dev = timed.figures.deviation
-    assert 0.0 < dev.position < DEVIATION_BOUND
-    assert dev.yaw < 1e-3
+    assert 0.0 < dev.position <= DEVIATION_BOUND
+    assert dev.yaw < 1.5e-3
+    assert timed.figures.smoothing.position <= SMOOTHING_TOLERANCE
     # the formation stays rigid: bases keep their 0.8 m offsets from the object
     for k in range(2):
         d = np.linalg.norm(timed.q[:, 2 * k:2 * k + 2] - timed.q[:, 4:6], axis=1)
-        assert np.allclose(d, 0.8, atol=1e-3)
+        assert np.allclose(d, 0.8, atol=2e-3)
+
+
+def test_path_that_cannot_be_smoothed_close_enough_fails_clearly():
+    with pytest.raises(TimingError, match=r"no smooth path within 0\.00 mm of the planner's path"):
+        time_path(formation_chain(), LIMITS, tolerance=1e-9)
+    with pytest.raises(TimingError, match=r"tolerance: 0\.1 m is not allowed"):
+        time_path(formation_chain(), LIMITS, tolerance=0.1)
 
 
 def test_velocities_match_the_positions(timed):
@@ -118,6 +130,6 @@ def test_planned_default_pair_is_timed_within_limits():
     assert plan.feasible
     limits = formation_limits(situation.robots)
     timed = time_path(plan.chain, limits)
-    assert timed.figures.usage.velocity <= 0.9 + 1e-9 and timed.figures.usage.acceleration <= 0.9 + 1e-9
-    assert timed.figures.deviation.position < DEVIATION_BOUND
+    assert max(timed.figures.usage) <= 0.9 + 1e-9
+    assert timed.figures.deviation.position <= DEVIATION_BOUND
     assert np.allclose(timed.q[-1], plan.chain.at(plan.chain.duration)[0])

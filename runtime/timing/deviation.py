@@ -1,7 +1,8 @@
 """How far a sampled motion strays from the path it follows, between its setpoints.
 
 A base that is handed setpoints at 50 Hz moves (at best) along the straight chord between two of them, while the
-planner verified the curved path in between: the deviation is the largest distance from the path to those chords.
+planner verified the curved path in between: the deviation is the largest distance of those chords (and of the
+setpoints themselves, which may lie off the path where it was smoothed) from the path.
 """
 
 from __future__ import annotations
@@ -28,23 +29,18 @@ class Deviation(NamedTuple):
     yaw: float
 
 
-def chord_deviation(path: ChainPath, s: np.ndarray, between: int = 8) -> Deviation:
-    """Deviation of ``path`` from the chords between setpoints at path parameters s (n,) (non-decreasing)."""
+def chord_deviation(path: ChainPath, s: np.ndarray, q: np.ndarray | None = None, between: int = 8) -> Deviation:
+    """Deviation of the chords between setpoints ``q`` (n, D) (default: the path's own points at s) from ``path``,
+    for setpoints that follow the path at parameters s (n,) (non-decreasing). Each chord point is compared with the
+    path point at the same parameter, which bounds its distance from the path from above."""
     s = np.asarray(s, dtype=float)
     if len(s) < 2 or path.dofs < 7:
         return Deviation(0.0, np.zeros(3), 0.0)
-    u = np.arange(1, between + 1) / (between + 1)
-    ends = path.at(s).q
-    inner = path.at((s[:-1, None] + u[None, :] * np.diff(s)[:, None]).ravel()).q.reshape(len(s) - 1, between, -1)
-    per_point = np.zeros(3)
-    for k, (ax, ay) in enumerate(POINT_AXES):
-        a = ends[:-1, [ax, ay]][:, None, :]
-        b = ends[1:, [ax, ay]][:, None, :]
-        p = inner[:, :, [ax, ay]]
-        ab = b - a
-        den = np.maximum((ab**2).sum(-1), 1e-18)
-        w = np.clip(((p - a) * ab).sum(-1) / den, 0.0, 1.0)
-        per_point[k] = np.linalg.norm(p - (a + w[..., None] * ab), axis=-1).max()
-    yaw_blend = ends[:-1, None, YAW_AXIS] + u[None, :] * np.diff(ends[:, YAW_AXIS])[:, None]
-    yaw = float(np.abs(inner[:, :, YAW_AXIS] - yaw_blend).max())
+    u = np.arange(0, between + 1) / (between + 1)
+    ends = path.at(s).q if q is None else np.asarray(q, dtype=float)
+    inner = path.at((s[:-1, None] + u[None, :] * np.diff(s)[:, None]).ravel()).q.reshape(len(s) - 1, between + 1, -1)
+    chords = ends[:-1, None, :] + u[None, :, None] * np.diff(ends, axis=0)[:, None, :]
+    gap = chords - inner
+    per_point = np.array([np.hypot(gap[..., ax], gap[..., ay]).max() for ax, ay in POINT_AXES])
+    yaw = float(np.abs(gap[..., YAW_AXIS]).max())
     return Deviation(float(per_point.max()), per_point, yaw)
