@@ -1,16 +1,16 @@
-"""Timing benchmark (issue H): duration of cograsp's Ruckig path-following timing against Drake's Toppra.
+"""Timing benchmark (issue H): duration of cograsp's path-following timing against Drake's Toppra.
 
 Plans the default pair (42, 116) of configs/tasks/default.yaml, then times the same path both ways with the same
 limits (90 % of the Dingo-O's 1.3 m/s and 1.0 m/s^2 on both bases' x and y; the object's axes free): Toppra with
 velocity and acceleration limits only (no jerk limit), on Drake's own grid; cograsp's timing (the chain smoothed
-within a tolerance, a jerk-limited speed profile, Ruckig from and to rest) at 50 Hz, jerk-limited on every axis.
-Prints durations, their ratio (goal <= 1.3), compute times
+within a tolerance, a jerk-limited speed profile, Ruckig from and to rest) at 50 Hz, jerk-limited on every axis:
+``time_verified`` (the loosest tolerance whose setpoints pass the planner's re-check) and ``time_path`` at its
+default tolerance. Prints durations, their ratio (goal <= 1.3), compute times
 (median of ``--repeats``), limit usage of both (finite differences at 50 Hz) and the deviation from the path; and,
 since Toppra meets its limits at its grid points only, Toppra again with limits lowered until its 50 Hz output
 passes the same finite-difference check as cograsp's.
 
     .venv/bin/python bench/timing.py [--repeats 5] [--task configs/tasks/default.yaml] [--pair 42 116]
-                                     [--tolerance 0.001]
 """
 
 from __future__ import annotations
@@ -66,19 +66,31 @@ def toppra_duration(chain, limits, usage: float, rate: float):
     return s_of_t.end_time(), compute, path.at(s).q
 
 
+def describe(name: str, runs, recheck_times=None) -> None:
+    """One line for a timing of ours: the last run's figures, the median compute time of all."""
+    f = runs[-1].figures
+    extra = "" if recheck_times is None else f", re-check median {statistics.median(recheck_times) * 1e3:.0f} ms"
+    print(f"{name}: duration {f.duration:.2f} s, compute median "
+          f"{statistics.median(o.figures.compute_time for o in runs) * 1e3:.0f} ms{extra}, attempts {f.attempts}, "
+          f"usage v {f.usage.velocity:.3f} a {f.usage.acceleration:.3f} jerk {f.usage.jerk:.3f}, "
+          f"max deviation {f.deviation.position * 1e3:.3f} mm (bases {f.deviation.per_point[0] * 1e3:.3f}, "
+          f"{f.deviation.per_point[1] * 1e3:.3f}; object {f.deviation.per_point[2] * 1e3:.3f}), "
+          f"yaw {f.deviation.yaw:.2e} rad; smooth path: fit {f.smoothing.position * 1e3:.3f} mm, formation bend "
+          f"{f.smoothing.formation * 1e3:.3f} mm")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--task", default=str(ROOT / "configs/tasks/default.yaml"))
     ap.add_argument("--pair", type=int, nargs=2, default=(42, 116))
     ap.add_argument("--repeats", type=int, default=5)
-    ap.add_argument("--tolerance", type=float, default=None,
-                    help="[m] smoothing tolerance of cograsp's timing (default: runtime.timing's, 1 mm)")
     args = ap.parse_args(argv)
 
     from runtime.config.tasks import load_task
     from runtime.planning.planner import CooperativePlanner
     from runtime.timing.limits import USAGE, formation_limits, limit_usage
-    from runtime.timing.path_following import time_path
+    from runtime.timing.path_following import SMOOTHING_TOLERANCE, time_path
+    from runtime.timing.verified import time_verified
 
     situation = load_task(args.task).situation
     plan = CooperativePlanner(situation).plan_pair(*args.pair)
@@ -89,26 +101,23 @@ def main(argv=None) -> int:
     rate = 50.0
     print(f"path: pair {tuple(args.pair)}, {plan.chain.segments} segments, nominal {plan.chain.duration:.2f} s")
 
-    from runtime.timing.path_following import SMOOTHING_TOLERANCE
-    tolerance = SMOOTHING_TOLERANCE if args.tolerance is None else args.tolerance
-    ours = [time_path(plan.chain, limits, rate=rate, tolerance=tolerance) for _ in range(args.repeats)]
+    verified = [time_verified(situation, plan.formation, plan.chain, limits, rate=rate) for _ in range(args.repeats)]
+    v = verified[-1]
+    plain = [time_path(plan.chain, limits, rate=rate) for _ in range(args.repeats)]
     tops = [toppra_duration(plan.chain, limits, USAGE, rate) for _ in range(args.repeats)]
-    r, (t_dur, _, t_q) = ours[-1], tops[-1]
+    t_dur, _, t_q = tops[-1]
     t_use = limit_usage(t_q, 1.0 / rate, limits)
-    f = r.figures
-    print(f"cograsp (smoothing tolerance {tolerance * 1e3:.2f} mm: fit {f.smoothing.position * 1e3:.3f} mm, "
-          f"formation bend {f.smoothing.formation * 1e3:.3f} mm, yaw {f.smoothing.yaw:.2e} rad)")
-    print(f"ruckig path-following: duration {f.duration:.2f} s, compute median "
-          f"{statistics.median(o.figures.compute_time for o in ours) * 1e3:.1f} ms, attempts {f.attempts}, "
-          f"usage v {f.usage.velocity:.3f} a {f.usage.acceleration:.3f} jerk {f.usage.jerk:.2f}, "
-          f"max deviation {f.deviation.position * 1e3:.4f} mm (bases {f.deviation.per_point[0] * 1e3:.4f}, "
-          f"{f.deviation.per_point[1] * 1e3:.4f}; object {f.deviation.per_point[2] * 1e3:.4f}), "
-          f"yaw {f.deviation.yaw:.2e} rad")
+    describe(f"cograsp time_verified (smoothing {v.tolerance * 1e3:.1f} mm, {v.tried} tried, re-check "
+             f"{'passed' if v.recheck.ok else 'FAILED'})", [o.timed for o in verified],
+             [o.recheck_time for o in verified])
+    describe(f"cograsp time_path (smoothing {SMOOTHING_TOLERANCE * 1e3:.1f} mm, no re-check)", plain)
     print(f"drake toppra (no jerk limit): duration {t_dur:.2f} s, compute median "
           f"{statistics.median(c for _, c, _ in tops) * 1e3:.1f} ms, usage v {t_use.velocity:.3f} "
           f"a {t_use.acceleration:.3f} jerk {t_use.jerk:.2f}")
+    f = v.timed.figures
     ratio = f.duration / t_dur
-    print(f"duration ratio ruckig / toppra: {ratio:.2f} (goal <= 1.3: {'met' if ratio <= 1.3 else 'NOT met'})")
+    print(f"duration ratio time_verified / toppra: {ratio:.2f} (goal <= 1.3: {'met' if ratio <= 1.3 else 'NOT met'});"
+          f" time_path / toppra: {plain[-1].figures.duration / t_dur:.2f}")
     # Toppra meets its limits at its grid points only: lower them until its 50 Hz output passes the same check
     share, checked = USAGE, None
     for _ in range(8):
@@ -123,7 +132,7 @@ def main(argv=None) -> int:
         print("drake toppra, limits lowered: no run passed the 50 Hz check in 8 tries")
     else:
         print(f"drake toppra, limits lowered to {share:.3f} so its 50 Hz output stays within {USAGE:.0%}: duration "
-              f"{checked:.2f} s, usage v {use.velocity:.3f} a {use.acceleration:.3f}; ratio ruckig / this "
+              f"{checked:.2f} s, usage v {use.velocity:.3f} a {use.acceleration:.3f}; ratio time_verified / this "
               f"{f.duration / checked:.2f}")
     return 0
 

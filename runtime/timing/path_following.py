@@ -30,7 +30,7 @@ from runtime.planning.bezier import Chain
 from runtime.timing.deviation import Deviation, chord_deviation
 from runtime.timing.limits import USAGE, AxisLimits, LimitUsage, limit_usage
 from runtime.timing.path import ArcPath, ChainPath
-from runtime.timing.profile import Scaling, speed_profile
+from runtime.timing.profile import Scaling, SpeedProgram, speed_profile
 from runtime.timing.smoothing import Fit, SmoothPath
 
 SMOOTHING_TOLERANCE = 1e-3    # [m] the smooth path's largest distance from the planner's (the re-check's tolerance)
@@ -118,7 +118,7 @@ def time_path(chain: Chain, limits: AxisLimits, rate: float = 50.0, usage: float
         raise TimingError(f"limits: {limits.dofs} axes given for a path with {path.dofs} (q has {path.dofs} axes)")
     arc = ArcPath(path, _weights(path.dofs))
     smooth = SmoothPath(arc, tolerance, SMOOTHING_YAW)
-    scaling = Scaling(speed_profile(smooth, limits.scaled(usage * PROFILE_SHARE)))
+    scaling = Scaling(speed_profile(SpeedProgram(smooth, limits.scaled(usage * PROFILE_SHARE))))
     dt = 1.0 / rate
     stretch = 1.0
     for attempt in range(1, MAX_ATTEMPTS + 1):

@@ -20,20 +20,26 @@ from typing import NamedTuple
 import numpy as np
 import ruckig
 import scipy.sparse as sp
-from scipy.interpolate import BPoly, CubicSpline
+from scipy.interpolate import CubicSpline
 from scipy.optimize import Bounds, LinearConstraint, milp
 
 from runtime.errors import TimingError
 from runtime.timing.limits import AxisLimits
 from runtime.timing.smoothing import SmoothPath
 
-GRID_STEP = 0.005     # [m] of arc length between grid points
-ITERATIONS = 2        # linear programs with the jerk limit after the one without
+PRE_STEP = 0.0025    # [m] of arc length between the points that estimate the speed for the grid
+TIME_STEP = 0.008     # [s] of motion between grid points, at a rough estimate of the speed (measured: at 0.012 s
+                      # the 50 Hz jerk broke the limit by up to 1.2x between grid points, at 0.008 s it did not)
+MIN_STEP, MAX_STEP = 0.001, 0.01   # [m] bounds on the grid's steps (the smooth path's knots are 20 mm apart)
+ITERATIONS = 2        # linear programs (the second, capped near the first's solution, is 1-6 % quicker)
 CAP_GROWTH = 1.3      # the next program's cap on b: this times the last solution
 REST_JERK = 0.5       # share of the sigma jerk (at the path's steepest axis) the profile assumes from rest, leaving
                       # Ruckig's joins (at the full share) room to reach its state without backing up
 SDOT_CAP = 30.0       # [1/s] bound where no limited axis moves
-JOIN = 0.03           # [m] of arc length at each end that Ruckig times (from and to rest)
+ENDS = (0, 1)         # the acceleration is bounded at both ends of each grid interval (at one end only, the 50 Hz
+                      # output broke the limits by a few per cent)
+JOIN = 0.03           # [m] of arc length at each end that Ruckig times (from and to rest) ...
+JOIN_TRIES = 4        # ... or twice, four or eight times that where the shorter join would leave the path
 
 
 class Profile(NamedTuple):
@@ -50,78 +56,116 @@ class Profile(NamedTuple):
     j_sigma: float
 
 
-def _duration(b: np.ndarray, step: float) -> float:
+def _duration(b: np.ndarray, steps: np.ndarray) -> float:
     root = np.sqrt(np.maximum(b, 0.0))
-    return float(np.sum(2.0 * step / np.maximum(root[1:] + root[:-1], 1e-12)))
+    return float(np.sum(2.0 * steps / np.maximum(root[1:] + root[:-1], 1e-12)))
 
 
-def speed_profile(path: SmoothPath, limits: AxisLimits) -> Profile:
-    """The profile on ``path`` within ``limits`` (already scaled to the share to use; inf = unlimited axis)."""
-    lim = np.isfinite(limits.velocity) & np.isfinite(limits.acceleration)
-    n_int = max(int(np.ceil(path.length / GRID_STEP)), 4)
-    sigma = np.linspace(0.0, path.length, n_int + 1)
-    step = float(sigma[1] - sigma[0])
-    p = path.at(sigma)
-    q1, q2, q3 = p.dq[:, lim], p.ddq[:, lim], p.dddq[:, lim]
+def _grid(path: SmoothPath, limits: AxisLimits, lim: np.ndarray) -> np.ndarray:
+    """Grid points (n,) along the path, about ``TIME_STEP`` of motion apart at a rough estimate of the speed there
+    (the slow, tight places get the fine steps their quickly changing curvature needs)."""
+    x = np.linspace(0.0, path.length, max(int(np.ceil(path.length / PRE_STEP)), 4) + 1)
+    p = path.at(x)
     V, A = limits.velocity[lim], limits.acceleration[lim]
     J = np.where(np.isfinite(limits.jerk[lim]), limits.jerk[lim], 1e9)
-    n, axes = len(sigma), int(lim.sum())
-
-    steep = np.maximum(np.abs(q1).max(axis=0), 1e-9)
-    a_sigma, j_sigma = float(np.min(A / steep)), float(np.min(J / steep))
     with np.errstate(divide="ignore"):
-        ub = np.where(np.abs(q1) > 1e-9, (V / np.abs(q1)) ** 2, np.inf).min(axis=1)
-        by_jerk = np.where(np.abs(q3) > 1e-9, (J / np.abs(q3)) ** (2.0 / 3.0), np.inf).min(axis=1)
-    # from rest with |sigma_dddot| <= j: sigma = j t^3 / 6, so b <= j^2 / 4 (6 sigma / j)^(4/3)
-    j_rest = REST_JERK * j_sigma
-    rest = j_rest**2 / 4.0 * (6.0 * np.minimum(sigma, path.length - sigma).clip(0.0) / j_rest) ** (4.0 / 3.0)
-    ub = np.minimum(np.minimum(ub, rest), SDOT_CAP**2)
-    ub[0] = ub[-1] = 0.0
+        speed = np.minimum.reduce([
+            np.where(np.abs(p.dq[:, lim]) > 1e-9, V / np.abs(p.dq[:, lim]), np.inf).min(axis=1),
+            np.where(np.abs(p.ddq[:, lim]) > 1e-9, np.sqrt(A / np.abs(p.ddq[:, lim])), np.inf).min(axis=1),
+            np.where(np.abs(p.dddq[:, lim]) > 1e-9, np.cbrt(J / np.abs(p.dddq[:, lim])), np.inf).min(axis=1),
+            np.full(len(x), SDOT_CAP)])
+    speed = np.minimum(speed, np.minimum(np.r_[speed[1:], speed[-1]], np.r_[speed[0], speed[:-1]]))
+    density = 1.0 / np.clip(TIME_STEP * speed, MIN_STEP, MAX_STEP)   # grid points per metre
+    count = np.r_[0.0, np.cumsum(0.5 * (density[1:] + density[:-1]) * np.diff(x))]
+    n = max(int(np.ceil(count[-1])), 4)
+    return np.interp(np.linspace(0.0, count[-1], n + 1), count, x)
 
-    # acceleration at both ends of each interval, with that interval's sigma_ddot = (b_k+1 - b_k) / (2 step)
-    k = np.arange(n - 1)
-    rows, cols, vals = [], [], []
-    for i in range(axes):
-        for at in (0, 1):
-            r = (2 * i + at) * (n - 1) + k
-            kk = k + at
+
+class SpeedProgram:
+    """The linear programs of one path and its limits on one grid; ``solve`` maximises b under a cap."""
+
+    def __init__(self, path: SmoothPath, limits: AxisLimits):
+        lim = np.isfinite(limits.velocity) & np.isfinite(limits.acceleration)
+        sigma = _grid(path, limits, lim)
+        h = np.diff(sigma)
+        p = path.at(sigma)
+        q1, q2, q3 = p.dq[:, lim], p.ddq[:, lim], p.dddq[:, lim]
+        V, A = limits.velocity[lim], limits.acceleration[lim]
+        J = np.where(np.isfinite(limits.jerk[lim]), limits.jerk[lim], 1e9)
+        n, axes = len(sigma), int(lim.sum())
+        steep = np.maximum(np.abs(q1).max(axis=0), 1e-9)
+        self.a_sigma, self.j_sigma = float(np.min(A / steep)), float(np.min(J / steep))
+        with np.errstate(divide="ignore"):
+            ub = np.where(np.abs(q1) > 1e-9, (V / np.abs(q1)) ** 2, np.inf).min(axis=1)
+            by_jerk = np.where(np.abs(q3) > 1e-9, (J / np.abs(q3)) ** (2.0 / 3.0), np.inf).min(axis=1)
+            by_turn = np.where(np.abs(q2) > 1e-9, A / np.abs(q2), np.inf).min(axis=1)  # q'' b alone within A
+        # from rest with |sigma_dddot| <= j: sigma = j t^3 / 6, so b <= j^2 / 4 (6 sigma / j)^(4/3)
+        j_rest = REST_JERK * self.j_sigma
+        rest = j_rest**2 / 4.0 * (6.0 * np.minimum(sigma, path.length - sigma).clip(0.0) / j_rest) ** (4.0 / 3.0)
+        ub = np.minimum(np.minimum(ub, rest), SDOT_CAP**2)
+        ub[0] = ub[-1] = 0.0
+
+        # acceleration at both ends of each interval, with that interval's sigma_ddot = (b_k+1 - b_k) / (2 h_k)
+        k = np.arange(n - 1)
+        rows, cols, vals = [], [], []
+        for i in range(axes):
+            for at in ENDS:
+                r = (len(ENDS) * i + at) * (n - 1) + k
+                kk = k + at
+                rows += [r, r, r]
+                cols += [kk, k + 1, k]
+                vals += [q2[kk, i], q1[kk, i] / (2 * h), -q1[kk, i] / (2 * h)]
+        n_acc = len(ENDS) * axes * (n - 1)
+        # jerk at interior points: b' by central differences, b'' by second differences (uneven steps h0, h1)
+        m = np.arange(1, n - 1)
+        h0, h1 = h[:-1], h[1:]
+        hs = h0 + h1
+        for i in range(axes):
+            r = n_acc + i * (n - 2) + (m - 1)
             rows += [r, r, r]
-            cols += [kk, k + 1, k]
-            vals += [q2[kk, i], q1[kk, i] / (2 * step), -q1[kk, i] / (2 * step)]
-    n_acc = 2 * axes * (n - 1)
-    # jerk at interior points: b' central, b'' second differences
-    m = np.arange(1, n - 1)
-    for i in range(axes):
-        r = n_acc + i * (n - 2) + (m - 1)
-        rows += [r, r, r]
-        cols += [m - 1, m, m + 1]
-        vals += [-0.75 * q2[m, i] / step + 0.5 * q1[m, i] / step**2,
-                 q3[m, i] - q1[m, i] / step**2,
-                 0.75 * q2[m, i] / step + 0.5 * q1[m, i] / step**2]
-    n_rows = n_acc + axes * (n - 2)
-    M = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n_rows, n))
-    a_rows = np.repeat(A, 2 * (n - 1))
-    cost = -np.ones(n)
+            cols += [m - 1, m, m + 1]
+            vals += [-1.5 * q2[m, i] / hs + q1[m, i] / (h0 * hs),
+                     q3[m, i] - q1[m, i] / hs * (1.0 / h0 + 1.0 / h1),
+                     1.5 * q2[m, i] / hs + q1[m, i] / (h1 * hs)]
+        shape = (n_acc + axes * (n - 2), n)
+        self.M = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=shape)
+        self.reach = abs(self.M)   # |M| @ cap: the most a row can reach with 0 <= b <= cap
+        self.a_rows = np.repeat(A, len(ENDS) * (n - 1))
+        self.J, self.axes = J, axes
+        self.cost = -np.r_[h[0], h[:-1] + h[1:], h[-1]]   # b weighted by the path length it stands for
+        self.sigma, self.h = sigma, h
+        self.top = np.minimum(ub, 1.5 * by_jerk)           # the cap never rises above this
+        self.first_cap = np.minimum(np.minimum(ub, by_jerk), by_turn)
 
-    free = milp(cost, constraints=[LinearConstraint(M[:n_acc], -a_rows, a_rows)], bounds=Bounds(0.0, ub))
-    if free.x is None:
-        raise TimingError(f"path: no speed profile within the velocity and acceleration limits ({free.message})")
-    b_va = np.clip(free.x, 0.0, ub)
-    cap = np.minimum(b_va, by_jerk)
-    best = None
-    for _ in range(ITERATIONS):
-        j_rows = np.repeat(J, n - 2) / np.tile(np.sqrt(np.maximum(cap[1:-1], 1e-12)), axes)
-        res = milp(cost, constraints=[LinearConstraint(M, np.r_[-a_rows, -j_rows], np.r_[a_rows, j_rows])],
-                   bounds=Bounds(0.0, cap))
-        if res.x is not None:
-            b = np.clip(res.x, 0.0, cap)
-            d = _duration(b, step)
-            if best is None or d < best[0]:
-                best = (d, b)
-            cap = np.minimum(np.minimum(b_va, 1.5 * by_jerk), CAP_GROWTH * b + 1e-5)
+    def solve(self, cap: np.ndarray) -> np.ndarray | None:
+        """The largest b <= cap within the limits, the jerk limit taken at sqrt(cap) (so met for any b <= cap)."""
+        n = len(self.sigma)
+        j_rows = np.repeat(self.J, n - 2) / np.tile(np.sqrt(np.maximum(cap[1:-1], 1e-12)), self.axes)
+        bound = np.r_[self.a_rows, j_rows]
+        live = self.reach @ cap > bound   # rows no b in [0, cap] can break are left out (about 1 in 8)
+        # HiGHS's presolve costs more than it saves on these banded programs (measured: ~25 % slower with it)
+        res = milp(self.cost, bounds=Bounds(0.0, cap), options={"presolve": False}, constraints=[
+            LinearConstraint(self.M[live], -bound[live], bound[live])])
+        return None if res.x is None else np.clip(res.x, 0.0, cap)
+
+    def profile(self, b: np.ndarray) -> Profile:
+        return Profile(self.sigma, b, _duration(b, self.h), self.a_sigma, self.j_sigma)
+
+
+def speed_profile(program: SpeedProgram, iterations: int = ITERATIONS) -> Profile:
+    """The quickest of ``iterations`` programs, each capped at CAP_GROWTH times the last solution."""
+    cap, best = program.first_cap, None
+    for _ in range(iterations):
+        b = program.solve(cap)
+        if b is not None:
+            candidate = program.profile(b)
+            if best is None or candidate.duration < best.duration:
+                best = candidate
+            cap = np.minimum(program.top, CAP_GROWTH * b + 1e-5)
     if best is None:
-        raise TimingError("path: no speed profile within the jerk limits (every linear program failed)")
-    return Profile(sigma, best[1], best[0], a_sigma, j_sigma)
+        raise TimingError("path: no speed profile within the velocity, acceleration and jerk limits (every linear "
+                          "program failed)")
+    return best
 
 
 class _Join(NamedTuple):
@@ -149,27 +193,63 @@ def _join(start: tuple[float, float, float], end: tuple[float, float, float], v_
     return _Join(traj, float(traj.duration))
 
 
+class _QuinticHermite:
+    """The C2 piecewise quintic through knots t (n,) with values, first and second derivatives (each (n,))."""
+
+    def __init__(self, t: np.ndarray, p: np.ndarray, v: np.ndarray, a: np.ndarray):
+        self.t = t
+        h = np.diff(t)
+        p0, p1, v0, v1, a0, a1 = p[:-1], p[1:], v[:-1] * h, v[1:] * h, a[:-1] * h**2, a[1:] * h**2
+        # coefficients of u^0..u^5 on u = (t - t_k) / h_k in [0, 1]
+        self.c = np.stack([p0, v0, 0.5 * a0,
+                           10 * (p1 - p0) - 6 * v0 - 4 * v1 - 1.5 * a0 + 0.5 * a1,
+                           -15 * (p1 - p0) + 8 * v0 + 7 * v1 + 1.5 * a0 - a1,
+                           6 * (p1 - p0) - 3 * v0 - 3 * v1 - 0.5 * a0 + 0.5 * a1], axis=1)
+        self.h = h
+
+    def __call__(self, t: np.ndarray, derivative: int = 0) -> np.ndarray:
+        k = np.clip(np.searchsorted(self.t, t, side="right") - 1, 0, len(self.h) - 1)
+        u = (t - self.t[k]) / self.h[k]
+        c = self.c[k]
+        if derivative == 0:
+            return ((((c[:, 5] * u + c[:, 4]) * u + c[:, 3]) * u + c[:, 2]) * u + c[:, 1]) * u + c[:, 0]
+        d = (((5 * c[:, 5] * u + 4 * c[:, 4]) * u + 3 * c[:, 3]) * u + 2 * c[:, 2]) * u + c[:, 1]
+        return d / self.h[k]
+
+
 class Scaling:
     """sigma(t) of a profile: Ruckig from rest, Hermite pieces through the grid, Ruckig to rest."""
 
     def __init__(self, profile: Profile):
         s, b = profile.sigma, profile.b
-        step = float(s[1] - s[0])
+        step = np.diff(s)
         root = np.sqrt(b)
         acc = 0.5 * CubicSpline(s, b)(s, 1)   # sigma_ddot = b' / 2, from a twice-differentiable b
-        ia = min(max(int(np.ceil(JOIN / step)), 1), len(s) // 3)
-        ib = len(s) - 1 - ia
-        v_max = float(root.max())
-        self.start = _join((0.0, 0.0, 0.0), (s[ia], root[ia], acc[ia]), float(root[:ia + 1].max()),
-                           profile.a_sigma, profile.j_sigma)
-        self.end = _join((s[ib], root[ib], acc[ib]), (s[-1], 0.0, 0.0), float(root[ib:].max()),
-                         profile.a_sigma, profile.j_sigma)
-        dt = 2.0 * step / np.maximum(root[ia + 1:ib + 1] + root[ia:ib], 1e-12)
+        a_s, j_s = profile.a_sigma, profile.j_sigma
+        error = None
+        for reach in JOIN * 2.0 ** np.arange(JOIN_TRIES):   # longer joins where a short one would leave the path
+            ia = min(max(int(np.searchsorted(s, reach)), 1), len(s) // 3)
+            try:
+                self.start = _join((0.0, 0.0, 0.0), (s[ia], root[ia], acc[ia]), float(root[:ia + 1].max()), a_s, j_s)
+                break
+            except TimingError as exc:
+                error = exc
+        else:
+            raise error
+        for reach in JOIN * 2.0 ** np.arange(JOIN_TRIES):
+            ib = max(min(int(np.searchsorted(s, s[-1] - reach)), len(s) - 2), ia + 1)
+            try:
+                self.end = _join((s[ib], root[ib], acc[ib]), (s[-1], 0.0, 0.0), float(root[ib:].max()), a_s, j_s)
+                break
+            except TimingError as exc:
+                error = exc
+        else:
+            raise error
+        dt = 2.0 * step[ia:ib] / np.maximum(root[ia + 1:ib + 1] + root[ia:ib], 1e-12)
         self.t_mid = np.r_[0.0, np.cumsum(dt)] + self.start.duration
-        self.mid = BPoly.from_derivatives(self.t_mid, np.c_[s[ia:ib + 1], root[ia:ib + 1], acc[ia:ib + 1]])
+        self.mid = _QuinticHermite(self.t_mid, s[ia:ib + 1], root[ia:ib + 1], acc[ia:ib + 1])
         self.length = float(s[-1])
         self.duration = float(self.t_mid[-1] + self.end.duration)
-        self.v_max = v_max
 
     def at(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(sigma, sigma_dot) at times t (n,) [s], clipped to [0, duration]."""

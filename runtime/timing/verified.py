@@ -1,0 +1,72 @@
+"""The timed transport path re-checked as the planner checks its own: nothing streams without passing it.
+
+``time_path`` smooths the planner's chain within a tolerance. How close is close enough depends on the scene (the
+bases keep a 30 mm margin from obstacles, the object none beyond the re-check's 1 mm tolerance), so instead of
+trusting a fixed bound this times the path at the loosest of ``TOLERANCES`` first (the quickest) and runs the
+planner's dense re-check (``runtime.planning.recheck``: collisions, map, reach band, formation radius, yaw window,
+start, goal, rest) on the setpoints themselves, joined by the C1 cubic through their positions and velocities.
+If it fails, the next, tighter tolerance is tried; if every one fails, TimingError names the violations.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import NamedTuple
+
+import numpy as np
+
+from runtime.errors import TimingError
+from runtime.planning.bezier import Chain
+from runtime.planning.formation import PairFormation
+from runtime.planning.recheck import RecheckResult, recheck
+from runtime.scene.situation import Situation
+from runtime.timing.limits import USAGE, AxisLimits
+from runtime.timing.path_following import TimedPath, time_path
+
+TOLERANCES = (2e-3, 1e-3, 0.5e-3)   # [m] smoothing tolerances tried, loosest (quickest) first
+
+
+class VerifiedTiming(NamedTuple):
+    """Attributes:
+        timed: the setpoints that passed.
+        recheck: the re-check they passed.
+        tolerance: [m] the smoothing tolerance they were timed at.
+        tried: tolerances tried (1 when the first passed).
+        recheck_time: [s] wall time of the re-checks.
+    """
+
+    timed: TimedPath
+    recheck: RecheckResult
+    tolerance: float
+    tried: int
+    recheck_time: float
+
+
+def setpoint_chain(timed: TimedPath) -> Chain:
+    """The C1 cubic chain (control points (n - 1, 4, D), one segment per setpoint interval) through the setpoints'
+    positions and velocities: what the re-check samples between them."""
+    q, dq = timed.q, timed.dq
+    h = float(timed.times[1] - timed.times[0])
+    return Chain(np.stack([q[:-1], q[:-1] + h * dq[:-1] / 3.0, q[1:] - h * dq[1:] / 3.0, q[1:]], axis=1), h)
+
+
+def time_verified(situation: Situation, formation: PairFormation, chain: Chain, limits: AxisLimits,
+                  rate: float = 50.0, usage: float = USAGE, tolerances=TOLERANCES) -> VerifiedTiming:
+    """Time the planner's ``chain`` for ``formation`` in ``situation`` (see ``time_path``) at the loosest smoothing
+    tolerance whose setpoints pass the planner's re-check."""
+    if len(tolerances) == 0:
+        raise TimingError("tolerances: none given (needs at least one smoothing tolerance [m])")
+    failures = []
+    spent = 0.0
+    for tried, tolerance in enumerate(tolerances, start=1):
+        timed = time_path(chain, limits, rate=rate, usage=usage, tolerance=tolerance)
+        if len(timed.times) < 2:
+            raise TimingError("path: the timed path has fewer than 2 setpoints")
+        t0 = time.perf_counter()
+        check = recheck(situation, formation, setpoint_chain(timed))
+        spent += time.perf_counter() - t0
+        if check.ok:
+            return VerifiedTiming(timed, check, float(tolerance), tried, spent)
+        first = check.first
+        failures.append(f"{tolerance * 1e3:.2f} mm: {first.kind} by {first.amount * 1e3:.2f} mm at {first.time:.2f} s")
+    raise TimingError("path: no timing passed the planner's re-check (" + "; ".join(failures) + ")")
