@@ -1,16 +1,16 @@
 """Timing benchmark (issue H): duration of cograsp's path-following timing against Drake's Toppra.
 
-Plans the default pair (42, 116) of configs/tasks/default.yaml, then times the same path both ways with the same
-limits (90 % of the Dingo-O's 1.3 m/s and 1.0 m/s^2 on both bases' x and y; the object's axes free): Toppra with
-velocity and acceleration limits only (no jerk limit), on Drake's own grid; cograsp's timing (the chain smoothed
-within a tolerance, a jerk-limited speed profile, Ruckig from and to rest) at 50 Hz, jerk-limited on every axis:
-``time_verified`` (the loosest tolerance whose setpoints pass the planner's re-check) and ``time_path`` at its
-default tolerance. Prints durations, their ratio (goal <= 1.3), compute times
-(median of ``--repeats``), limit usage of both (finite differences at 50 Hz) and the deviation from the path; and,
-since Toppra meets its limits at its grid points only, Toppra again with limits lowered until its 50 Hz output
-passes the same finite-difference check as cograsp's.
+Plans each of ``--paths`` (default: pair (42, 116) of configs/tasks/default.yaml and two pairs of bench_bar.yaml),
+then times the same path both ways with the same limits (90 % of the Dingo-O's 1.3 m/s and 1.0 m/s^2 on both
+bases' x and y; the object's axes free): Toppra with velocity and acceleration limits only (no jerk limit), on
+Drake's own grid; cograsp's timing (the chain smoothed within a tolerance, a jerk-limited speed profile, Ruckig
+from and to rest) at 50 Hz, jerk-limited on every axis: ``time_verified`` (the loosest tolerance whose setpoints
+pass the planner's re-check) and ``time_path`` at its default tolerance. Prints durations, their ratio (goal <=
+1.3), compute times (median of ``--repeats``), limit usage of both (finite differences at 50 Hz) and the deviation
+from the path; and, since Toppra meets its limits at its grid points only, Toppra again with limits lowered until
+its 50 Hz output passes the same finite-difference check as cograsp's.
 
-    .venv/bin/python bench/timing.py [--repeats 5] [--task configs/tasks/default.yaml] [--pair 42 116]
+    .venv/bin/python bench/timing.py [--repeats 5] [--paths default.yaml:42:116 bench_bar.yaml:31:71 ...]
 """
 
 from __future__ import annotations
@@ -25,6 +25,8 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+# the default task's first pair, and two pairs of the bar benchmark task (found feasible by a seeded search)
+PATHS = ("default.yaml:42:116", "bench_bar.yaml:31:71", "bench_bar.yaml:46:13")
 
 
 def toppra_duration(chain, limits, usage: float, rate: float):
@@ -81,10 +83,24 @@ def describe(name: str, runs, recheck_times=None) -> None:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--task", default=str(ROOT / "configs/tasks/default.yaml"))
-    ap.add_argument("--pair", type=int, nargs=2, default=(42, 116))
+    ap.add_argument("--paths", nargs="+", default=list(PATHS),
+                    help="TASK:I:J planner paths to time (task YAML under configs/tasks, candidate rows i and j)")
     ap.add_argument("--repeats", type=int, default=5)
     args = ap.parse_args(argv)
+    ratios = []
+    for spec in args.paths:
+        task, i, j = spec.rsplit(":", 2)
+        ratio = bench_path(ROOT / "configs/tasks" / task, (int(i), int(j)), args.repeats)
+        if ratio is None:
+            return 1
+        ratios.append(ratio)
+    print(f"duration ratios time_verified / toppra over {len(ratios)} paths: "
+          + ", ".join(f"{r:.2f}" for r in ratios) + f" (goal <= 1.3: {'met' if max(ratios) <= 1.3 else 'NOT met'})")
+    return 0
+
+
+def bench_path(task: Path, pair: tuple[int, int], repeats: int) -> float | None:
+    """Times one planned path every way; returns the ratio time_verified / Toppra (None: the pair is infeasible)."""
 
     from runtime.config.tasks import load_task
     from runtime.planning.planner import CooperativePlanner
@@ -92,19 +108,19 @@ def main(argv=None) -> int:
     from runtime.timing.path_following import SMOOTHING_TOLERANCE, time_path
     from runtime.timing.verified import time_verified
 
-    situation = load_task(args.task).situation
-    plan = CooperativePlanner(situation).plan_pair(*args.pair)
+    situation = load_task(task).situation
+    plan = CooperativePlanner(situation).plan_pair(*pair)
     if not plan.feasible:
-        print(f"pair {tuple(args.pair)} is infeasible ({plan.reason}); pick another", file=sys.stderr)
-        return 1
+        print(f"{task.name} pair {pair} is infeasible ({plan.reason}); pick another", file=sys.stderr)
+        return None
     limits = formation_limits(situation.robots)
     rate = 50.0
-    print(f"path: pair {tuple(args.pair)}, {plan.chain.segments} segments, nominal {plan.chain.duration:.2f} s")
+    print(f"path: {task.name} pair {pair}, {plan.chain.segments} segments, nominal {plan.chain.duration:.2f} s")
 
-    verified = [time_verified(situation, plan.formation, plan.chain, limits, rate=rate) for _ in range(args.repeats)]
+    verified = [time_verified(situation, plan.formation, plan.chain, limits, rate=rate) for _ in range(repeats)]
     v = verified[-1]
-    plain = [time_path(plan.chain, limits, rate=rate) for _ in range(args.repeats)]
-    tops = [toppra_duration(plan.chain, limits, USAGE, rate) for _ in range(args.repeats)]
+    plain = [time_path(plan.chain, limits, rate=rate) for _ in range(repeats)]
+    tops = [toppra_duration(plan.chain, limits, USAGE, rate) for _ in range(repeats)]
     t_dur, _, t_q = tops[-1]
     t_use = limit_usage(t_q, 1.0 / rate, limits)
     describe(f"cograsp time_verified (smoothing {v.tolerance * 1e3:.1f} mm, {v.tried} tried, re-check "
@@ -134,7 +150,7 @@ def main(argv=None) -> int:
         print(f"drake toppra, limits lowered to {share:.3f} so its 50 Hz output stays within {USAGE:.0%}: duration "
               f"{checked:.2f} s, usage v {use.velocity:.3f} a {use.acceleration:.3f}; ratio time_verified / this "
               f"{f.duration / checked:.2f}")
-    return 0
+    return ratio
 
 
 if __name__ == "__main__":

@@ -119,17 +119,63 @@ def test_bad_input_gives_clear_errors():
         time_path(chain, axis_limits(1.3, 1.0, 5.0, 4))
 
 
-@pytest.mark.slow
-def test_planned_default_pair_is_timed_within_limits():
+def test_setpoint_chain_passes_through_the_setpoints_with_their_velocities(timed):
+    from runtime.timing.verified import setpoint_chain
+
+    chain = setpoint_chain(timed)
+    assert chain.segments == len(timed.q) - 1 and np.isclose(chain.h, 1.0 / RATE)
+    assert np.allclose(chain.at(timed.times), timed.q)
+    t, _, dq, _ = chain.sample(2)   # both ends of every segment
+    assert np.allclose(dq[0::2], timed.dq[:-1]) and np.allclose(dq[1::2], timed.dq[1:])
+
+
+@pytest.fixture(scope="module")
+def default_plan():
     from runtime.config.tasks import load_task
     from runtime.planning.planner import CooperativePlanner
-    from runtime.timing.limits import formation_limits
 
     situation = load_task("configs/tasks/default.yaml").situation
     plan = CooperativePlanner(situation).plan_pair(42, 116)
     assert plan.feasible
+    return situation, plan
+
+
+@pytest.mark.slow
+def test_planned_default_pair_is_timed_within_limits(default_plan):
+    from runtime.timing.limits import formation_limits
+
+    situation, plan = default_plan
     limits = formation_limits(situation.robots)
     timed = time_path(plan.chain, limits)
     assert max(timed.figures.usage) <= 0.9 + 1e-9
     assert timed.figures.deviation.position <= DEVIATION_BOUND
     assert np.allclose(timed.q[-1], plan.chain.at(plan.chain.duration)[0])
+
+
+@pytest.mark.slow
+def test_verified_timing_passes_the_re_check_and_stays_within_1_3_of_toppra(default_plan):
+    from bench.timing import toppra_duration
+    from runtime.timing.limits import USAGE, formation_limits
+    from runtime.timing.verified import TOLERANCES, time_verified
+
+    situation, plan = default_plan
+    limits = formation_limits(situation.robots)
+    v = time_verified(situation, plan.formation, plan.chain, limits)
+    assert v.recheck.ok and v.tolerance in TOLERANCES
+    f = v.timed.figures
+    assert max(f.usage) <= USAGE + 1e-9
+    assert f.deviation.position <= v.tolerance + MAX_CHORD
+    toppra, _, _ = toppra_duration(plan.chain, limits, USAGE, 50.0)
+    assert f.duration <= 1.3 * toppra
+
+
+@pytest.mark.slow
+def test_verified_timing_fails_clearly_when_no_tolerance_passes_the_re_check(default_plan):
+    from runtime.timing.limits import formation_limits
+    from runtime.timing.verified import time_verified
+
+    situation, plan = default_plan
+    moved = plan.chain.control_points.copy()
+    moved[..., 4] += 0.05   # the object 5 cm off its start and goal: no smoothing can fix that
+    with pytest.raises(TimingError, match=r"no timing passed the planner's re-check \(2\.00 mm: start"):
+        time_verified(situation, plan.formation, Chain(moved, plan.chain.h), formation_limits(situation.robots))
