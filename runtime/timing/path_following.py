@@ -10,8 +10,8 @@ Both bases and the object follow the same path parameter, so the formation stays
    counterpart, as linear programs), at ``PROFILE_SHARE`` of ``usage`` for the 50 Hz sampling to spend.
 3. Sample: sigma(t) from the profile, with 1-DoF Ruckig trajectories from and to rest at the ends, at the output
    rate. The output is checked with finite differences at that rate, with the robots at rest before and after;
-   where a share of a limit is above ``usage`` the whole motion is slowed uniformly (velocity, acceleration and
-   jerk scale with the first, second and third power of the slow-down) and sampled again.
+   where a share of a limit is above ``usage`` (the profile's grid does not see between its points) the motion
+   is slowed down locally in time, smoothly over about a second, and sampled again.
 
 The setpoints' deviation from the planner's path (chords between setpoints included) is measured on the result;
 above the smoothing tolerance plus ``MAX_CHORD`` (or above ``MAX_YAW_DEVIATION``) the timing fails rather than
@@ -24,10 +24,11 @@ import time
 from typing import NamedTuple
 
 import numpy as np
+from scipy.ndimage import maximum_filter1d, uniform_filter1d
 
 from runtime.errors import TimingError
 from runtime.planning.bezier import Chain
-from runtime.timing.deviation import Deviation, chord_deviation
+from runtime.timing.deviation import Deviation, setpoint_deviation
 from runtime.timing.limits import USAGE, AxisLimits, LimitUsage, limit_usage
 from runtime.timing.path import ArcPath, ChainPath
 from runtime.timing.profile import Scaling, SpeedProgram, speed_profile
@@ -41,6 +42,9 @@ PROFILE_SHARE = 0.97          # share of ``usage`` the profile plans with
 MAX_ATTEMPTS = 6
 YAW_RADIUS = 0.5     # [m] the object's yaw counts as an arc this far out in the arc length
 REST_SAMPLES = 3     # resting setpoints assumed before and after the motion for the finite-difference check
+WARP_STEP = 1e-3     # [s] resolution of the slow-down's time map
+WARP_WIDTH = 0.4     # [s] a slow-down is full this far either side of a broken limit, and fades over as long again
+WARP_MARGIN = 1.01   # a slow-down asks for this much more than the excess
 
 
 class TimingFigures(NamedTuple):
@@ -49,7 +53,7 @@ class TimingFigures(NamedTuple):
         deviation: the path's distance from the chords between setpoints (position [m], yaw [rad]).
         usage: largest share of the velocity, acceleration and jerk limits (finite differences at the output rate).
         compute_time: wall time of the timing [s].
-        attempts: samplings tried (more than 1 when one broke ``usage`` and was redone uniformly slower).
+        attempts: samplings tried (more than 1 when one broke ``usage`` and was slowed down there).
         smoothing: how far the smooth path strays from the planner's (position, yaw, formation bend).
     """
 
@@ -98,11 +102,48 @@ def rest_padded(q: np.ndarray) -> np.ndarray:
     return np.vstack([np.repeat(q[:1], REST_SAMPLES, axis=0), q, np.repeat(q[-1:], REST_SAMPLES, axis=0)])
 
 
-def _slow_down(used: LimitUsage, usage: float) -> float:
-    """Time stretch (<= 1) that brings each finite-difference share within ``usage``, with a little to spare."""
-    f = min(1.0, usage / max(used.velocity, 1e-12), np.sqrt(usage / max(used.acceleration, 1e-12)),
-            np.cbrt(usage / max(used.jerk, 1e-12)))
-    return 0.995 * f if f < 1.0 else 1.0
+class _TimeWarp:
+    """A slow-down of a scaling's time tau, by a factor w(tau) >= 1 that rises smoothly around the places where the
+    sampled motion broke a limit: new time t(tau) = integral of w; velocity, acceleration and jerk there shrink by
+    about w, w^2 and w^3 (and w changes over a second or so, so its own rate adds little)."""
+
+    def __init__(self, duration: float):
+        self.tau = np.linspace(0.0, duration, max(int(np.ceil(duration / WARP_STEP)), 2) + 1)
+        self.w = np.ones(len(self.tau))
+
+    def slow(self, tau_at: np.ndarray, factor: np.ndarray) -> None:
+        """Slow down by ``factor`` (m,) around the original times ``tau_at`` (m,)."""
+        need = np.ones(len(self.tau))
+        k = np.clip(np.searchsorted(self.tau, tau_at), 0, len(self.tau) - 1)
+        np.maximum.at(need, k, factor)
+        width = max(int(round(WARP_WIDTH / (self.tau[1] - self.tau[0]))), 1)
+        need = maximum_filter1d(need, 2 * width + 1)
+        for _ in range(2):   # two box averages: w and its rate change continuously
+            need = uniform_filter1d(need, width + 1, mode="nearest")
+        self.w *= np.maximum(need, 1.0)
+
+    def times(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """(tau, w) at new times every dt, the last at the end (w scaled up a little so that it falls on a tick)."""
+        t = np.r_[0.0, np.cumsum(0.5 * (self.w[1:] + self.w[:-1]) * np.diff(self.tau))]
+        n = max(int(np.ceil(t[-1] / dt - 1e-9)), 1)
+        scale = n * dt / t[-1]
+        tau = np.interp(np.arange(n + 1) * dt, t * scale, self.tau)
+        return tau, np.interp(tau, self.tau, self.w) * scale
+
+
+def _needs(q: np.ndarray, dt: float, limits: AxisLimits, usage: float) -> np.ndarray:
+    """(n,) slow-down factor each setpoint of q (n, D) needs for the finite differences it is part of to fit
+    ``usage`` (velocity: the share; acceleration: its square root; jerk: its cube root), 1 where they fit."""
+    pad = rest_padded(q)
+    need = np.ones(len(pad))
+    for r, bound in ((1, limits.velocity), (2, limits.acceleration), (3, limits.jerk)):
+        finite = np.isfinite(bound)
+        share = (np.abs(np.diff(pad[:, finite], n=r, axis=0)) / dt**r / (usage * bound[finite])).max(axis=1)
+        f = np.maximum(share, 1.0) ** (1.0 / r)
+        for o in range(r + 1):   # a difference of order r spans r + 1 setpoints
+            need[o:o + len(f)] = np.maximum(need[o:o + len(f)], f)
+    need = need[REST_SAMPLES:REST_SAMPLES + len(q)]
+    return np.where(need > 1.0, need * WARP_MARGIN, 1.0)
 
 
 def time_path(chain: Chain, limits: AxisLimits, rate: float = 50.0, usage: float = USAGE,
@@ -120,25 +161,27 @@ def time_path(chain: Chain, limits: AxisLimits, rate: float = 50.0, usage: float
     smooth = SmoothPath(arc, tolerance, SMOOTHING_YAW)
     scaling = Scaling(speed_profile(SpeedProgram(smooth, limits.scaled(usage * PROFILE_SHARE))))
     dt = 1.0 / rate
-    stretch = 1.0
+    warp = _TimeWarp(scaling.duration)
     for attempt in range(1, MAX_ATTEMPTS + 1):
-        n = int(np.ceil(scaling.duration / (stretch * dt) - 1e-9))
-        stretch = scaling.duration / (n * dt)  # the last setpoint falls on the path's end
-        sigma, sigma_dot = scaling.at(np.arange(n + 1) * dt * stretch)
+        tau, w = warp.times(dt)
+        sigma, sigma_dot = scaling.at(tau)
+        sigma_dot = sigma_dot / w
         q = smooth.at(sigma).q
         used = limit_usage(rest_padded(q), dt, limits)
         if max(used) <= usage or attempt == MAX_ATTEMPTS:
             break
-        stretch *= _slow_down(used, usage)
+        need = _needs(q, dt, limits, usage)
+        bad = need > 1.0
+        warp.slow(tau[bad], need[bad])
     if max(used) > usage:
         raise TimingError(f"path: no scaling within {usage:.0%} of the limits after {MAX_ATTEMPTS} attempts "
                           f"(velocity {used.velocity:.2f}, acceleration {used.acceleration:.2f}, "
                           f"jerk {used.jerk:.2f} of the limits)")
     q[0], q[-1] = path.at(0.0).q[0], path.at(path.length).q[0]
     s = arc.s_of(sigma)
-    dq = smooth.at(sigma).dq * (sigma_dot * stretch)[:, None]
+    dq = smooth.at(sigma).dq * sigma_dot[:, None]
     dq[[0, -1]] = 0.0
-    deviation = chord_deviation(path, s, q)
+    deviation = setpoint_deviation(arc, sigma, q)
     if deviation.position > tolerance + MAX_CHORD or deviation.yaw > MAX_YAW_DEVIATION:
         allowed = (tolerance + MAX_CHORD) * 1e3
         raise TimingError(f"path: the timed setpoints stray {deviation.position * 1e3:.2f} mm and "

@@ -30,7 +30,8 @@ from runtime.timing.smoothing import SmoothPath
 PRE_STEP = 0.0025    # [m] of arc length between the points that estimate the speed for the grid
 TIME_STEP = 0.008     # [s] of motion between grid points, at a rough estimate of the speed (measured: at 0.012 s
                       # the 50 Hz jerk broke the limit by up to 1.2x between grid points, at 0.008 s it did not)
-MIN_STEP, MAX_STEP = 0.001, 0.01   # [m] bounds on the grid's steps (the smooth path's knots are 20 mm apart)
+MIN_STEP, MAX_STEP = 0.00025, 0.01   # [m] bounds on the grid's steps (the smooth path's knots are 20 mm apart)
+GRID_BRAKE = 0.5      # share of the sigma acceleration the grid's speed estimate brakes and speeds up at
 ITERATIONS = 2        # linear programs (the second, capped near the first's solution, is 1-6 % quicker)
 CAP_GROWTH = 1.3      # the next program's cap on b: this times the last solution
 REST_JERK = 0.5       # share of the sigma jerk (at the path's steepest axis) the profile assumes from rest, leaving
@@ -74,7 +75,12 @@ def _grid(path: SmoothPath, limits: AxisLimits, lim: np.ndarray) -> np.ndarray:
             np.where(np.abs(p.ddq[:, lim]) > 1e-9, np.sqrt(A / np.abs(p.ddq[:, lim])), np.inf).min(axis=1),
             np.where(np.abs(p.dddq[:, lim]) > 1e-9, np.cbrt(J / np.abs(p.dddq[:, lim])), np.inf).min(axis=1),
             np.full(len(x), SDOT_CAP)])
-    speed = np.minimum(speed, np.minimum(np.r_[speed[1:], speed[-1]], np.r_[speed[0], speed[:-1]]))
+    # near the ends it starts and stops at rest (the rest bound of ``SpeedProgram``), and it cannot be much faster
+    # just before or after a slow place than braking at a share of the acceleration allows
+    steep = np.maximum(np.abs(p.dq[:, lim]).max(axis=0), 1e-9)
+    j_rest = REST_JERK * float(np.min(J / steep))
+    speed = np.minimum(speed, np.sqrt(j_rest**2 / 4.0 * (6.0 * np.minimum(x, x[-1] - x) / j_rest) ** (4.0 / 3.0)))
+    speed = _braked(speed, np.diff(x), GRID_BRAKE * float(np.min(A / steep)))
     density = 1.0 / np.clip(TIME_STEP * speed, MIN_STEP, MAX_STEP)   # grid points per metre
     count = np.r_[0.0, np.cumsum(0.5 * (density[1:] + density[:-1]) * np.diff(x))]
     n = max(int(np.ceil(count[-1])), 4)
@@ -150,6 +156,16 @@ class SpeedProgram:
 
     def profile(self, b: np.ndarray) -> Profile:
         return Profile(self.sigma, b, _duration(b, self.h), self.a_sigma, self.j_sigma)
+
+
+def _braked(speed: np.ndarray, dx: np.ndarray, a: float) -> np.ndarray:
+    """speed (n,) lowered so that it changes no faster along the path than accelerating at ``a`` allows."""
+    out = speed.copy()
+    for k in range(1, len(out)):
+        out[k] = min(out[k], np.sqrt(out[k - 1] ** 2 + 2.0 * a * dx[k - 1]))
+    for k in range(len(out) - 2, -1, -1):
+        out[k] = min(out[k], np.sqrt(out[k + 1] ** 2 + 2.0 * a * dx[k]))
+    return out
 
 
 def speed_profile(program: SpeedProgram, iterations: int = ITERATIONS) -> Profile:

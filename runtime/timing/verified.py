@@ -4,7 +4,8 @@
 bases keep a 30 mm margin from obstacles, the object none beyond the re-check's 1 mm tolerance), so instead of
 trusting a fixed bound this times the path at the loosest of ``TOLERANCES`` first (the quickest) and runs the
 planner's dense re-check (``runtime.planning.recheck``: collisions, map, reach band, formation radius, yaw window,
-start, goal, rest) on the setpoints themselves, joined by the C1 cubic through their positions and velocities.
+start, goal, rest) on the setpoints themselves, joined by the C1 cubic through their positions and velocities
+(through every ``EVERY``-th of them where that stays within ``CHAIN_FIT`` of all).
 If it fails, the next, tighter tolerance is tried; if every one fails, TimingError names the violations.
 """
 
@@ -24,6 +25,8 @@ from runtime.timing.limits import USAGE, AxisLimits
 from runtime.timing.path_following import TimedPath, time_path
 
 TOLERANCES = (2e-3, 1e-3, 0.5e-3)   # [m] smoothing tolerances tried, loosest (quickest) first
+EVERY = 10           # setpoint intervals per segment of the chain the re-check samples (50 samples a segment) ...
+CHAIN_FIT = 1e-4     # [m] ... as long as that chain passes this close to every setpoint
 
 
 class VerifiedTiming(NamedTuple):
@@ -42,12 +45,29 @@ class VerifiedTiming(NamedTuple):
     recheck_time: float
 
 
-def setpoint_chain(timed: TimedPath) -> Chain:
-    """The C1 cubic chain (control points (n - 1, 4, D), one segment per setpoint interval) through the setpoints'
-    positions and velocities: what the re-check samples between them."""
+def setpoint_chain(timed: TimedPath, every: int = 1) -> Chain:
+    """The C1 cubic chain through every ``every``-th setpoint's position and velocity (segments of ``every``
+    setpoint intervals; the last setpoint repeated at rest until the count fits): what the re-check samples."""
     q, dq = timed.q, timed.dq
-    h = float(timed.times[1] - timed.times[0])
+    extra = (-(len(q) - 1)) % every
+    q = np.vstack([q, np.repeat(q[-1:], extra, axis=0)])
+    dq = np.vstack([dq, np.zeros((extra, dq.shape[1]))])
+    q, dq = q[::every], dq[::every]
+    h = float(timed.times[1] - timed.times[0]) * every
     return Chain(np.stack([q[:-1], q[:-1] + h * dq[:-1] / 3.0, q[1:] - h * dq[1:] / 3.0, q[1:]], axis=1), h)
+
+
+def _checked_chain(timed: TimedPath) -> Chain:
+    """The coarsest setpoint chain (``EVERY`` setpoints a segment, or fewer) that passes within ``CHAIN_FIT`` of
+    every setpoint: the re-check then samples the setpoints' own path, at a tenth of the cost of one segment per
+    setpoint."""
+    every = EVERY
+    while True:
+        chain = setpoint_chain(timed, every)
+        gap = chain.at(timed.times) - timed.q
+        if every == 1 or max(np.hypot(gap[:, a], gap[:, b]).max() for a, b in ((0, 1), (2, 3), (4, 5))) <= CHAIN_FIT:
+            return chain
+        every = max(every // 2, 1)
 
 
 def time_verified(situation: Situation, formation: PairFormation, chain: Chain, limits: AxisLimits,
@@ -63,7 +83,7 @@ def time_verified(situation: Situation, formation: PairFormation, chain: Chain, 
         if len(timed.times) < 2:
             raise TimingError("path: the timed path has fewer than 2 setpoints")
         t0 = time.perf_counter()
-        check = recheck(situation, formation, setpoint_chain(timed))
+        check = recheck(situation, formation, _checked_chain(timed))
         spent += time.perf_counter() - t0
         if check.ok:
             return VerifiedTiming(timed, check, float(tolerance), tried, spent)
