@@ -39,12 +39,12 @@ SMOOTHING_YAW = 1e-3          # [rad]
 MAX_CHORD = 0.5e-3            # [m] allowed on top of the smoothing for the chords between setpoints
 MAX_YAW_DEVIATION = 1.5e-3    # [rad] setpoints and chords from the planner's path
 PROFILE_SHARE = 0.97          # share of ``usage`` the profile plans with
-MAX_ATTEMPTS = 6
+MAX_ATTEMPTS = 12
 YAW_RADIUS = 0.5     # [m] the object's yaw counts as an arc this far out in the arc length
 REST_SAMPLES = 3     # resting setpoints assumed before and after the motion for the finite-difference check
 WARP_STEP = 1e-3     # [s] resolution of the slow-down's time map
 WARP_WIDTH = 0.4     # [s] a slow-down is full this far either side of a broken limit, and fades over as long again
-WARP_MARGIN = 1.01   # a slow-down asks for this much more than the excess
+WARP_MARGIN = 1.03   # a slow-down asks for this much more than the excess
 
 
 class TimingFigures(NamedTuple):

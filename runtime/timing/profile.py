@@ -28,8 +28,9 @@ from runtime.timing.limits import AxisLimits
 from runtime.timing.smoothing import SmoothPath
 
 PRE_STEP = 0.0025    # [m] of arc length between the points that estimate the speed for the grid
-TIME_STEP = 0.008     # [s] of motion between grid points, at a rough estimate of the speed (measured: at 0.012 s
-                      # the 50 Hz jerk broke the limit by up to 1.2x between grid points, at 0.008 s it did not)
+TIME_STEP = 0.016     # [s] of motion between grid points, at a rough estimate of the speed there (measured on the
+                      # bench paths: at 0.008 s 0-4 % quicker and 2-5x the compute; what the grid misses between
+                      # its points, the local slow-down of ``time_path`` takes up)
 MIN_STEP, MAX_STEP = 0.00025, 0.01   # [m] bounds on the grid's steps (the smooth path's knots are 20 mm apart)
 GRID_BRAKE = 0.5      # share of the sigma acceleration the grid's speed estimate brakes and speeds up at
 ITERATIONS = 2        # linear programs (the second, capped near the first's solution, is 1-6 % quicker)
