@@ -1,1 +1,2 @@
-"""Time parameterisation (issue H): planner paths and point-to-point moves become 50 Hz setpoints with Ruckig."""
+"""Time parameterisation (issue H): planner paths (smoothed, jerk-limited, re-checked) and point-to-point moves
+(Ruckig) become 50 Hz setpoints."""

@@ -4,7 +4,8 @@ Both bases and the object follow the same path parameter, so the formation stays
 
 1. Smooth (``runtime.timing.smoothing``): the planner's chain is only C1 (its curvature steps at every junction,
    which no finite speed can take with bounded jerk), so it is replaced by a quintic B-spline by arc length that
-   stays within ``SMOOTHING_TOLERANCE`` of it (bases and object, same-parameter distance; the ends exact).
+   stays within ``tolerance`` (default ``SMOOTHING_TOLERANCE``) of it (bases and object, same-parameter distance;
+   the ends exact). ``runtime.timing.verified.time_verified`` picks the tolerance by the planner's re-check.
 2. Profile (``runtime.timing.profile``): the fastest sigma_dot(sigma) within the velocity, acceleration and jerk
    limits of every axis (the exact per-axis constraints, |q'' sigma_dot^2 + q' sigma_ddot| <= A and its jerk
    counterpart, as linear programs), at ``PROFILE_SHARE`` of ``usage`` for the 50 Hz sampling to spend.

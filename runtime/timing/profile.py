@@ -6,11 +6,13 @@ With b(sigma) = sigma_dot^2 and q' = dq/dsigma (q'', q''' likewise) an axis move
 
 so the velocity and acceleration limits are linear in b on a grid (b' and b'' by differences), and the jerk limit
 is linear once sqrt(b) is fixed. ``speed_profile`` maximises b under all three as a short sequence of linear
-programs (HiGHS, through scipy): each bounds sqrt(b) by a cap that b may not exceed, so every solution meets the
-jerk limit it was given; the cap follows the last solution (x 1.3) and the quickest solution is kept. A start or a
-stop at rest is singular in b (sqrt(b) -> 0); there ``sample_profile`` joins the rest states to the profile with a
-1-DoF Ruckig trajectory on sigma (jerk-limited, time-optimal), and between the joins it interpolates sigma(t) by
-quintic Hermite pieces through the grid's (sigma, sigma_dot, sigma_ddot), so sigma_ddot is continuous.
+programs (``SpeedProgram``; HiGHS, through scipy): each takes sqrt(b) at a cap that b may not exceed, so every
+solution meets the jerk limit it was given; the cap follows the last solution (x 1.3) and the quickest solution is
+kept. The grid is graded by a rough estimate of the speed, so that its points lie about ``TIME_STEP`` of motion
+apart. A start or a stop at rest is singular in b (sqrt(b) -> 0); there ``Scaling`` joins the rest states to the
+profile with a 1-DoF Ruckig trajectory on sigma (jerk-limited, time-optimal), and between the joins it
+interpolates sigma(t) by quintic Hermite pieces through the grid's (sigma, sigma_dot, sigma_ddot), so sigma_ddot
+is continuous.
 """
 
 from __future__ import annotations
@@ -37,7 +39,7 @@ ITERATIONS = 2        # linear programs (the second, capped near the first's sol
 CAP_GROWTH = 1.3      # the next program's cap on b: this times the last solution
 REST_JERK = 0.5       # share of the sigma jerk (at the path's steepest axis) the profile assumes from rest, leaving
                       # Ruckig's joins (at the full share) room to reach its state without backing up
-SDOT_CAP = 30.0       # [1/s] bound where no limited axis moves
+SDOT_CAP = 30.0       # [m/s] bound on sigma_dot where no limited axis moves
 ENDS = (0, 1)         # the acceleration is bounded at both ends of each grid interval (at one end only, the 50 Hz
                       # output broke the limits by a few per cent)
 JOIN = 0.03           # [m] of arc length at each end that Ruckig times (from and to rest) ...
