@@ -95,6 +95,15 @@ def test_path_that_cannot_be_smoothed_close_enough_fails_clearly():
         time_path(formation_chain(), LIMITS, tolerance=0.1)
 
 
+def test_setpoints_farther_than_allowed_from_the_planner_path_are_not_streamed(monkeypatch):
+    import runtime.timing.path_following as pf
+
+    # the chords' allowance made negative: any measured deviation is then too far
+    monkeypatch.setattr(pf, "MAX_CHORD", -SMOOTHING_TOLERANCE)
+    with pytest.raises(TimingError, match=r"the timed setpoints stray .* mm .* from the planner's path"):
+        time_path(formation_chain(), LIMITS)
+
+
 def test_velocities_match_the_positions(timed):
     mid = 0.5 * (timed.dq[1:] + timed.dq[:-1])
     fd = np.diff(timed.q, axis=0) * RATE
