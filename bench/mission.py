@@ -57,7 +57,7 @@ def one_situation(situation, ranker, k: int, seed: int, ranked_first: bool, miss
     from runtime.mission.decide import decide
     from runtime.mission.motions import transport_limits
     from runtime.planning.planner import CooperativePlanner
-    from runtime.timing.path_following import time_path
+    from runtime.timing.verified import time_verified
 
     row: dict = {"situation": situation.name}
     t0 = time.perf_counter()
@@ -77,8 +77,9 @@ def one_situation(situation, ranker, k: int, seed: int, ranked_first: bool, miss
                  "ranking_s": d.ranking_s, "planning_s": d.planning_s, "to_decision_s": total}
         if d.result is not None and order == "ranked":
             t = time.perf_counter()
-            timed = time_path(d.result.chain, transport_limits(situation, mission_cfg), rate=mission_cfg.rate,
-                              usage=mission_cfg.usage)
+            timed = time_verified(situation, d.result.formation, d.result.chain,
+                                  transport_limits(situation, mission_cfg), rate=mission_cfg.rate,
+                                  usage=mission_cfg.usage).timed
             entry["timing_s"] = time.perf_counter() - t
             entry["latency_s"] = row["candidates_s"] + total + entry["timing_s"]
             g = (int(cands.grasp_index[d.result.i]), int(cands.grasp_index[d.result.j]))

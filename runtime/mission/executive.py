@@ -264,7 +264,8 @@ class MissionExecutive:
         g = (int(self.cands.grasp_index[res.i]), int(self.cands.grasp_index[res.j]))
         self.who = motions.Assignment(order, p.copy(), g, self.base_yaw)
         t = time.perf_counter()
-        self.transport, self.timed = motions.transport_program(self.situation, res.chain, self.who, self.cfg)
+        self.transport, self.timed = motions.transport_program(self.situation, res.chain, self.who, self.cfg,
+                                                               formation=res.formation)
         self.decision.update(timing_s=time.perf_counter() - t, chosen_rank=rank, chosen_pair=[res.i, res.j],
                              grasp_points=list(g), robots=list(order), transport_s=self.transport.duration,
                              decision_latency_s=time.monotonic() - self.t_poses,

@@ -17,7 +17,6 @@ from typing import NamedTuple
 
 import numpy as np
 
-from runtime.errors import TimingError
 from runtime.geometry.transforms import Pose2
 from runtime.mission import arm_poses
 from runtime.mission.config import MissionConfig, MotionLimits
@@ -28,6 +27,7 @@ from runtime.scene.situation import Situation
 from runtime.timing.limits import BASE_AXES, axis_limits
 from runtime.timing.path_following import TimedPath, time_path
 from runtime.timing.point_to_point import move
+from runtime.timing.verified import time_verified
 
 
 class Assignment(NamedTuple):
@@ -133,17 +133,17 @@ def grasp_points_world(situation: Situation, q_object: np.ndarray, grasp_indices
     return out
 
 
-def transport_program(situation: Situation, chain: Chain, who: Assignment, cfg: MissionConfig
+def transport_program(situation: Situation, chain: Chain, who: Assignment, cfg: MissionConfig, formation=None
                       ) -> tuple[Program, TimedPath]:
-    """Both bases along the planner's chain, each tool on its grasp point of the planned object pose."""
+    """Both bases along the planner's chain, each tool on its grasp point of the planned object pose.
+
+    With the pair's ``formation`` the setpoints are timed by ``time_verified``: they pass the planner's own dense
+    re-check before anything streams. Without it (tests of the frame maths) ``time_path`` alone."""
     limits = transport_limits(situation, cfg)
-    for share in (1.0, 0.8, 0.6):  # a lower target share still keeps within cfg.usage of every limit
-        try:
-            timed = time_path(chain, limits, rate=cfg.rate, usage=cfg.usage * share)
-            break
-        except TimingError:
-            if share == 0.6:
-                raise
+    if formation is not None:
+        timed = time_verified(situation, formation, chain, limits, rate=cfg.rate, usage=cfg.usage).timed
+    else:
+        timed = time_path(chain, limits, rate=cfg.rate, usage=cfg.usage)
     q, dq = timed.q, timed.dq
     heights = arm_poses.grasp_heights(situation)
     P = grasp_points_world(situation, q[:, 4:7], who.grasp_indices, heights.carry)
