@@ -1,0 +1,424 @@
+"""Approach and retreat paths for one base: single-base planning in R^2, timed with Ruckig.
+
+Before the cooperative transport each robot drives from where it stands to its grasp base position; after release
+it backs off. The base keeps its constant world yaw (DESIGN.md), so its configuration space is R^2 and it collides
+exactly where its centre lies in a C-space obstacle: obstacle (+) footprint grown by the margin. Obstacles are
+every obstacle of the scene (tables too), the object's convex pieces at its pose on the table, and the other
+robot standing still (its grown footprint (+) this one's).
+
+Planning: a straight Ruckig move (``runtime.timing.point_to_point.move``) when the straight segment is free;
+otherwise ``GcsTrajectoryOptimization`` over convex free regions (``approach_regions``) gives a smooth cubic path
+(path-continuous to second order where it can, first order otherwise) whose convex hulls lie in the regions, and
+``runtime.timing.path_following.time_path`` times it within 90 % of the limits.
+
+Check: every 50 Hz setpoint is tested against the exact C-space obstacles (no region margin) and the map bounds,
+and so is every chord between two consecutive setpoints (segment-polygon test): what a base fed those setpoints
+sweeps stays free. The plan reports the smallest clearance bound found.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import NamedTuple
+
+import numpy as np
+
+from runtime.errors import TimingError
+from runtime.geometry.convex import ConvexPolygon
+from runtime.geometry.transforms import Pose2
+from runtime.mission.errors import MissionError
+from runtime.scene.situation import Situation
+from runtime.scene.world import object_pieces_in_world
+from runtime.timing.limits import USAGE, AxisLimits, LimitUsage, axis_limits, base_limits, limit_usage
+
+RETREAT_DISTANCE = 0.6     # [m] how far a base backs off from the placed object
+PARKING_CLEARANCE = 0.8    # [m] gap between a parking base's footprint and the table, the object, the other base
+PARKING_STEP = 0.05        # [m] grid of parking candidates
+JERK_ATTEMPTS = 4          # slower timings tried when the curvature makes the axis jerk exceed its share
+
+
+class ApproachError(MissionError):
+    """An approach cannot be planned: start or goal in collision, no path, bad limits. The message names the robot,
+    the point and what is in the way."""
+
+
+class PathCheck(NamedTuple):
+    """Attributes:
+        setpoints: how many timed setpoints were tested; chords: how many segments between consecutive ones.
+        clearance: smallest signed clearance bound [m] of a setpoint from the C-space obstacles and map bounds
+            (> 0 free; a lower bound on the distance, exact depth inside).
+        collisions: setpoints or chords found in collision (0 for every plan returned).
+    """
+
+    setpoints: int
+    chords: int
+    clearance: float
+    collisions: int
+
+
+class ApproachPlan(NamedTuple):
+    """A timed approach of one base.
+
+    Attributes:
+        times: (n,) [s] every 1 / rate from 0; p: (n, 2) positions [m]; v: (n, 2) velocities [m/s].
+        duration: [s]; length: path length [m] (sum of the chords).
+        compute_time: planning and timing [s]; method: "straight" (Ruckig move) or "gcs".
+        regions: convex regions the GCS used (0 for a straight move); grown: regions grown by Iris for it.
+        usage: largest share of the velocity, acceleration and jerk limits (finite differences at the rate).
+        check: the collision check of the timed setpoints and chords.
+    """
+
+    times: np.ndarray
+    p: np.ndarray
+    v: np.ndarray
+    duration: float
+    length: float
+    compute_time: float
+    method: str
+    regions: int
+    grown: int
+    usage: LimitUsage
+    check: PathCheck
+
+
+class Obstacle(NamedTuple):
+    """A C-space obstacle for one base centre, with the name used in messages."""
+
+    name: str
+    cspace: ConvexPolygon
+
+
+def approach_obstacles(situation: Situation, *, other_base=None, T_world_object: Pose2 | None = None,
+                       other_name: str = "the other robot") -> list[Obstacle]:
+    """Every C-space obstacle of one base: the scene's obstacles, the object's pieces at ``T_world_object``
+    (default: its start pose; ``situation.T_world_object_start``) and the other robot at ``other_base`` (2,)."""
+    geom = situation.geometry
+    clear = geom.base_clearance
+    out = [Obstacle(o.name, c) for o, c in zip(situation.scene.obstacles, geom.base_cspace_obstacles)]
+    T = situation.T_world_object_start if T_world_object is None else T_world_object
+    for k, piece in enumerate(object_pieces_in_world(situation.object, T)):
+        out.append(Obstacle(f"the object {situation.object.name!r}" + (f" (piece {k})" if k else ""),
+                            piece.minkowski_sum(clear)))
+    if other_base is not None:
+        p = _point("other_base", other_base)
+        out.append(Obstacle(f"{other_name} at ({p[0]:.3f}, {p[1]:.3f})",
+                            situation.robots.base.clearance_polygon(p).minkowski_sum(clear)))
+    return out
+
+
+def _point(name: str, value) -> np.ndarray:
+    p = np.asarray(value, dtype=float).reshape(-1)
+    if p.shape != (2,) or not np.isfinite(p).all():
+        raise ApproachError(f"{name}: needs a finite (x, y) position [m], got {np.asarray(value).tolist()}")
+    return p
+
+
+def _check_limits(limits: AxisLimits | None, situation: Situation) -> AxisLimits:
+    if limits is None:
+        return base_limits(situation.robots)
+    try:
+        checked = axis_limits(limits.velocity, limits.acceleration, limits.jerk, 2, allow_unlimited=False)
+    except TimingError as exc:
+        raise ApproachError(f"limits: {exc} (a base needs 2 axes, x and y, each finite and > 0)") from None
+    except (AttributeError, TypeError):
+        raise ApproachError("limits: needs an AxisLimits (velocity, acceleration, jerk) with 2 axes, e.g. "
+                            "runtime.timing.limits.base_limits(robots)") from None
+    return checked
+
+
+def _collision_report(situation: Situation, obstacles: list[Obstacle], p: np.ndarray) -> str | None:
+    """What a base at ``p`` overlaps and by how much, or None when it is free."""
+    lo, hi = situation.geometry.base_center_bounds
+    hits = []
+    out_of_map = float(np.max(np.r_[lo - p, p - hi]))
+    if out_of_map > 0:
+        hits.append(f"leaves the map by {out_of_map:.3f} m (centres within [{lo[0]:.3f}, {hi[0]:.3f}] x "
+                    f"[{lo[1]:.3f}, {hi[1]:.3f}])")
+    for ob in obstacles:
+        depth = -float(ob.cspace.signed_distance_bound(p)[0])
+        if depth >= 0:
+            hits.append(f"overlaps {ob.name} by {depth:.3f} m")
+    return "; ".join(hits) or None
+
+
+def check_path(situation: Situation, obstacles: list[Obstacle], p: np.ndarray) -> PathCheck:
+    """Test setpoints (n, 2) and the chords between consecutive ones against ``obstacles`` and the map."""
+    lo, hi = situation.geometry.base_center_bounds
+    clearance = np.min(np.c_[p - lo, hi - p], axis=1)
+    hit = clearance < 0
+    chord_hit = np.zeros(max(len(p) - 1, 0), dtype=bool)
+    for ob in obstacles:
+        clearance = np.minimum(clearance, ob.cspace.signed_distance_bound(p))
+        hit |= ob.cspace.contains(p)
+        if len(p) > 1:
+            chord_hit |= ob.cspace.intersects_segments(p[:-1], p[1:])
+    return PathCheck(len(p), len(chord_hit), float(clearance.min()), int(hit.sum() + chord_hit.sum()))
+
+
+def _straight_free(obstacles: list[Obstacle], p0: np.ndarray, p1: np.ndarray, margin: float) -> bool:
+    """Whether the segment p0 -> p1 keeps ``margin`` [m] from every obstacle (the map is convex: no test)."""
+    for ob in obstacles:
+        grown = ob.cspace.minkowski_sum(ConvexPolygon.box((0, 0), (2 * margin, 2 * margin)))
+        if grown.intersects_segments(p0[None], p1[None])[0]:
+            return False
+    return True
+
+
+def _gcs_chain(regions: list, p_start: np.ndarray, p_goal: np.ndarray, limits: AxisLimits, continuity: int):
+    """Control points (M, 4, 2) of GCS's cubic path through ``regions`` (HPolyhedra), or None."""
+    from pydrake.geometry.optimization import GraphOfConvexSetsOptions, Point
+    from pydrake.planning import GcsTrajectoryOptimization
+    from pydrake.solvers import ClarabelSolver
+
+    gcs = GcsTrajectoryOptimization(2)
+    main = gcs.AddRegions(regions, order=3)
+    source = gcs.AddRegions([Point(p_start)], order=0)
+    target = gcs.AddRegions([Point(p_goal)], order=0)
+    gcs.AddEdges(source, main)
+    gcs.AddEdges(main, target)
+    gcs.AddPathLengthCost()
+    gcs.AddTimeCost()
+    main.AddVelocityBounds(-USAGE * limits.velocity, USAGE * limits.velocity)
+    for order in range(1, continuity + 1):
+        gcs.AddPathContinuityConstraints(order)
+    options = GraphOfConvexSetsOptions()
+    options.solver = ClarabelSolver()  # Mosek is installed without a licence: name an open solver
+    options.max_rounded_paths = 10
+    traj, result = gcs.SolvePath(source, target, options)
+    if not result.is_success():
+        return None
+    segments = [traj.segment(k).control_points().T for k in range(traj.get_number_of_segments())]
+    cubic = [c for c in segments if c.shape == (4, 2)]
+    return np.array(cubic) if cubic else None
+
+
+def _time_chain(C: np.ndarray, limits: AxisLimits, rate: float):
+    """(times, p, v, usage) of the path through control points (M, 4, 2), within ``USAGE`` of every limit.
+
+    First ``time_path`` (speed bound that follows the curvature); where its online speed cap chatters and the
+    finite-difference jerk breaks its share, one offline 1-DoF Ruckig along the arc length with the path's
+    tightest bound as a constant speed cap (smooth, jerk-limited on the arc length), slowed until the axis jerk
+    from the curvature fits too."""
+    from runtime.planning.bezier import Chain
+    from runtime.timing.path_following import time_path
+
+    try:
+        timed = time_path(Chain(C, 1.0), limits, rate)
+        used = limit_usage(timed.q, 1.0 / rate, limits)
+        if used.jerk <= USAGE:
+            return timed.times, timed.q, timed.dq, used
+    except TimingError:
+        pass
+    scale = 1.0
+    for _ in range(JERK_ATTEMPTS):
+        times, q, dq = _time_uniform(C, limits.scaled(USAGE * scale), rate)
+        used = limit_usage(q, 1.0 / rate, limits)
+        if max(used) <= USAGE:
+            return times, q, dq, used
+        # the curvature's share of the jerk grows with the third power of the speed
+        scale *= min(0.9, (USAGE / max(used)) ** (1 / 3))
+    raise ApproachError(f"timing: the path's limit usage stays at {max(used):.2f} after {JERK_ATTEMPTS} slower "
+                        f"timings (allowed {USAGE:.2f}; velocity {used.velocity:.2f}, acceleration "
+                        f"{used.acceleration:.2f}, jerk {used.jerk:.2f})")
+
+
+def _time_uniform(C: np.ndarray, limits: AxisLimits, rate: float):
+    """(times, q, dq): one offline 1-DoF Ruckig on the chain parameter s in [0, M] with constant bounds, so that
+    every axis keeps |q_s s_dot| <= V, |q_ss| s_dot^2 <= (1 - ALPHA) A, |q_s s_ddot| <= ALPHA A and
+    |q_s s_dddot| <= J / 2 (the chain is C2 in s and evaluated exactly: no arc-length table, whose linear
+    interpolation shows up as jerk)."""
+    import ruckig
+
+    from runtime.planning.bezier import Chain
+    from runtime.timing.path import ChainPath
+    from runtime.timing.path_following import ALPHA, GRID
+
+    path = ChainPath(Chain(C, 1.0))
+    points = path.at(np.linspace(0.0, path.length, len(C) * GRID + 1))
+    d1 = np.maximum(np.abs(points.dq).max(axis=0), 1e-9)
+    d2 = np.maximum(np.abs(points.ddq).max(axis=0), 1e-12)
+    d3 = np.maximum(np.abs(points.dddq).max(axis=0), 1e-12)
+    v_cap = float(min(np.min(limits.velocity / d1), np.min(np.sqrt((1 - ALPHA) * limits.acceleration / d2)),
+                      np.min(np.cbrt(0.25 * limits.jerk / d3))))
+    a_cap = float(np.min(ALPHA * limits.acceleration / d1))
+    # what is left of the jerk after the q_sss s_dot^3 and 3 q_ss s_dot s_ddot terms
+    j_left = limits.jerk - d3 * v_cap**3 - 3 * d2 * v_cap * a_cap
+    j_cap = float(np.min(np.maximum(j_left, 0.05 * limits.jerk) / d1))
+    inp = ruckig.InputParameter(1)
+    inp.current_position, inp.current_velocity, inp.current_acceleration = [0.0], [0.0], [0.0]
+    inp.target_position, inp.target_velocity, inp.target_acceleration = [path.length], [0.0], [0.0]
+    inp.max_velocity, inp.max_acceleration, inp.max_jerk = [v_cap], [a_cap], [j_cap]
+    traj = ruckig.Trajectory(1)
+    try:
+        ruckig.Ruckig(1).calculate(inp, traj)
+    except ruckig.RuckigError as exc:
+        raise ApproachError(f"timing: Ruckig could not time the path: {exc}") from exc
+    times = np.arange(int(np.ceil(traj.duration * rate - 1e-9)) + 1) / rate
+    s, s_dot = np.zeros(len(times)), np.zeros(len(times))
+    for k, t in enumerate(times):
+        p, v, _ = traj.at_time(min(t, traj.duration))
+        s[k], s_dot[k] = p[0], v[0]
+    at = path.at(np.clip(s, 0.0, path.length))
+    return times, at.q, at.dq * s_dot[:, None]
+
+
+def plan_approach(situation: Situation, p_start, p_goal, *, other_base=None, limits: AxisLimits | None = None,
+                  rate: float = 50.0, T_world_object: Pose2 | None = None, robot: str = "robot",
+                  other_name: str = "the other robot") -> ApproachPlan:
+    """A collision-free, timed path of one base from rest at ``p_start`` (2,) [m] to rest at ``p_goal`` (2,) [m].
+
+    Args:
+        other_base: (2,) the other robot's base centre [m] (it stands still), or None.
+        limits: per-axis (x, y) limits [m/s, m/s^2, m/s^3]; default the robots config's (what the drivers clamp
+            to) with ``DEFAULT_BASE_JERK``. The timing uses 90 % of each.
+        rate: setpoint rate [Hz].
+        T_world_object: the object's pose (default its start pose on the table).
+        robot, other_name: names used in error messages.
+    Raises:
+        ApproachError: start or goal in collision (what it overlaps and by how much), no path, bad limits.
+    """
+    from runtime.mission.approach_regions import ApproachRegions, coarse_path
+    from runtime.timing.point_to_point import move
+
+    t0 = time.perf_counter()
+    p_start, p_goal = _point("p_start", p_start), _point("p_goal", p_goal)
+    limits = _check_limits(limits, situation)
+    if not np.isfinite(rate) or not 1.0 <= rate <= 1000.0:
+        raise ApproachError(f"rate: {rate:g} Hz is not allowed (must be within [1, 1000] Hz)")
+    obstacles = approach_obstacles(situation, other_base=other_base, T_world_object=T_world_object,
+                                   other_name=other_name)
+    base = situation.robots.base
+    for what, p in (("start", p_start), ("goal", p_goal)):
+        report = _collision_report(situation, obstacles, p)
+        if report:
+            raise ApproachError(f"{robot}: {what} ({p[0]:.3f}, {p[1]:.3f}) is in collision: the base (footprint "
+                                f"{base.footprint[0]:.3f} x {base.footprint[1]:.3f} m + {base.margin:.3f} m margin) "
+                                f"{report}")
+    n_regions = grown = 0
+    if _straight_free(obstacles, p_start, p_goal, 1e-3):
+        method = "straight"
+        timed = move(p_start, p_goal, limits, rate=rate)
+        times, p, v, used = timed.times, timed.q, timed.dq, timed.usage
+    else:
+        method = "gcs"
+        regions = ApproachRegions(situation.scene, [ob.cspace for ob in obstacles[len(situation.scene.obstacles):]])
+        C = None
+        if regions.connected(p_start, p_goal):
+            C = _solve(regions, p_start, p_goal, limits)
+        if C is None:
+            coarse = coarse_path(regions.builder, p_start, p_goal)
+            if coarse.points is None:
+                raise ApproachError(f"{robot}: no path from ({p_start[0]:.3f}, {p_start[1]:.3f}) to "
+                                    f"({p_goal[0]:.3f}, {p_goal[1]:.3f}): {coarse.reason}")
+            why = regions.grow_along(coarse.points)
+            if why:
+                raise ApproachError(f"{robot}: no path from ({p_start[0]:.3f}, {p_start[1]:.3f}) to "
+                                    f"({p_goal[0]:.3f}, {p_goal[1]:.3f}): {why}")
+            C = _solve(regions, p_start, p_goal, limits)
+        if C is None:
+            raise ApproachError(f"{robot}: no path from ({p_start[0]:.3f}, {p_start[1]:.3f}) to ({p_goal[0]:.3f}, "
+                                f"{p_goal[1]:.3f}): GCS found none through {len(regions.library)} free regions")
+        n_regions, grown = len(regions.library), regions.grown
+        times, p, v, used = _time_chain(C, limits, rate)
+    p[0], p[-1] = p_start, p_goal  # exact rest points (the timing ends there to round-off)
+    v[0], v[-1] = 0.0, 0.0
+    check = check_path(situation, obstacles, p)
+    if check.collisions:
+        raise ApproachError(f"{robot}: the timed {method} path has {check.collisions} setpoints or chords in "
+                            f"collision (clearance {check.clearance:.4f} m)")
+    length = float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum())
+    return ApproachPlan(times, p, v, float(times[-1]), length, time.perf_counter() - t0, method, n_regions, grown,
+                        used, check)
+
+
+def _solve(regions, p_start, p_goal, limits) -> np.ndarray | None:
+    polys = regions.polyhedra()
+    # second-order path continuity (continuous curvature, bounded jerk) where the regions allow it
+    return next((C for C in (_gcs_chain(polys, p_start, p_goal, limits, c) for c in (2, 1)) if C is not None), None)
+
+
+def retreat(situation: Situation, p_base, *, T_world_object: Pose2, other_base=None,
+            distance: float = RETREAT_DISTANCE, limits: AxisLimits | None = None, rate: float = 50.0,
+            robot: str = "robot") -> ApproachPlan:
+    """Back a base off from ``p_base`` (2,), away from the placed object at ``T_world_object``, by ``distance`` [m]
+    (directions turned up to 90 degrees from straight away, and shorter distances, are tried in a fixed order)."""
+    p_base = _point("p_base", p_base)
+    if not np.isfinite(distance) or distance <= 0:
+        raise ApproachError(f"distance: {distance:g} m is not allowed (must be > 0)")
+    centre = T_world_object.apply(situation.object.polygon).mean(axis=0)
+    away = p_base - centre
+    heading = math.atan2(away[1], away[0])
+    obstacles = approach_obstacles(situation, other_base=other_base, T_world_object=T_world_object)
+    last = "every target is in collision"
+    for scale in (1.0, 0.75, 0.5):
+        for turn in (0, 20, -20, 40, -40, 60, -60, 90, -90):
+            a = heading + math.radians(turn)
+            target = p_base + scale * distance * np.array([math.cos(a), math.sin(a)])
+            if _collision_report(situation, obstacles, target) is not None:
+                continue
+            try:
+                return plan_approach(situation, p_base, target, other_base=other_base, limits=limits, rate=rate,
+                                     T_world_object=T_world_object, robot=robot)
+            except ApproachError as exc:
+                last = str(exc)
+    raise ApproachError(f"{robot}: no retreat from ({p_base[0]:.3f}, {p_base[1]:.3f}) within {distance:.2f} m "
+                        f"({last})")
+
+
+def _footprints(situation: Situation, centres: np.ndarray) -> np.ndarray:
+    """(n, 4, 2) grown footprints at base centres (n, 2)."""
+    return situation.robots.base.clearance_polygon().vertices[None] + centres[:, None, :]
+
+
+def parking_places(situation: Situation, count: int = 2, clearance: float = PARKING_CLEARANCE,
+                   limits: AxisLimits | None = None) -> np.ndarray:
+    """(count, 2) free base positions [m] near the start table: each footprint (with margin) at least ``clearance``
+    [m] from the table, the object and the other places, as close to the table as that allows; from each an
+    approach exists to the nearest grasp base position (checked with ``plan_approach``, the other robots parked).
+    Deterministic: candidates on a fixed grid, ordered by their gap to the table, then by position."""
+    from runtime.geometry.convex import batch_distances
+    from runtime.grasping.candidates import sample_grasp_candidates
+
+    if not isinstance(count, int) or count < 1:
+        raise ApproachError(f"count: {count!r} is not allowed (must be an integer >= 1)")
+    if not np.isfinite(clearance) or clearance < 0:
+        raise ApproachError(f"clearance: {clearance:g} m is not allowed (must be >= 0)")
+    geom = situation.geometry
+    table = situation.scene.obstacle(situation.start_table).polygon if situation.start_table else None
+    near = [p.vertices for p in object_pieces_in_world(situation.object, situation.T_world_object_start)]
+    if table is not None:
+        near.append(table.vertices)
+    lo, hi = geom.base_center_bounds
+    xs = np.arange(lo[0], hi[0] + 1e-9, PARKING_STEP)
+    ys = np.arange(lo[1], hi[1] + 1e-9, PARKING_STEP)
+    grid = np.stack(np.meshgrid(xs, ys, indexing="ij"), -1).reshape(-1, 2)
+    obstacles = approach_obstacles(situation)
+    free = geom.base_free(grid)
+    for ob in obstacles:
+        free &= ~ob.cspace.contains(grid)
+    grid = grid[free]
+    feet = _footprints(situation, grid)
+    gap = np.min([batch_distances(feet, v) for v in near], axis=0)
+    ok = gap >= clearance
+    grid, gap = grid[ok], gap[ok]
+    order = np.lexsort((grid[:, 1], grid[:, 0], np.round(gap, 6)))
+    bases = sample_grasp_candidates(situation).p_world_base
+    chosen: list[np.ndarray] = []
+    for k in order:
+        p = grid[k]
+        if chosen and np.min(batch_distances(_footprints(situation, np.array(chosen)),
+                                             _footprints(situation, p[None])[0])) < clearance:
+            continue
+        if len(bases):
+            goal = bases[int(np.argmin(np.linalg.norm(bases - p, axis=1)))]
+            other = chosen[-1] if chosen else None
+            try:
+                plan_approach(situation, p, goal, other_base=other, limits=limits)
+            except ApproachError:
+                continue
+        chosen.append(p)
+        if len(chosen) == count:
+            return np.array(chosen)
+    raise ApproachError(f"parking_places: found {len(chosen)} of {count} free places keeping {clearance:.2f} m from "
+                        f"the table {situation.start_table!r}, the object and each other")
