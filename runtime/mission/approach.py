@@ -35,6 +35,7 @@ from runtime.timing.limits import USAGE, AxisLimits, LimitUsage, axis_limits, ba
 RETREAT_DISTANCE = 0.6     # [m] how far a base backs off from the placed object
 PARKING_CLEARANCE = 0.8    # [m] gap between a parking base's footprint and the table, the object, the other base
 PARKING_STEP = 0.05        # [m] grid of parking candidates
+ALPHAS = (0.3, 0.5, 0.7, 0.85)  # splits of the acceleration limit tried by the constant-bound timing
 JERK_ATTEMPTS = 4          # slower timings tried when the curvature makes the axis jerk exceed its share
 
 
@@ -194,20 +195,22 @@ def _gcs_chain(regions: list, p_start: np.ndarray, p_goal: np.ndarray, limits: A
 
 
 def _time_chain(C: np.ndarray, limits: AxisLimits, rate: float):
-    """(times, p, v, usage) of the path through control points (M, 4, 2), within ``USAGE`` of every limit.
+    """(times, p, v, usage) of the path through control points (M, 4, 2), within ``USAGE`` of every limit: the
+    quicker of two timings that pass the finite-difference check.
 
-    First ``time_path`` (speed bound that follows the curvature); where its online speed cap chatters and the
-    finite-difference jerk breaks its share, one offline 1-DoF Ruckig along the arc length with the path's
-    tightest bound as a constant speed cap (smooth, jerk-limited on the arc length), slowed until the axis jerk
-    from the curvature fits too."""
+    * ``time_path``: a speed bound that follows the curvature (its online speed cap can chatter and break the
+      jerk share, then it is not used);
+    * one offline 1-DoF Ruckig on the chain parameter with constant bounds (``_time_uniform``), slowed until the
+      axis jerk from the curvature fits too."""
     from runtime.planning.bezier import Chain
     from runtime.timing.path_following import time_path
 
+    found = []
     try:
         timed = time_path(Chain(C, 1.0), limits, rate)
         used = limit_usage(timed.q, 1.0 / rate, limits)
-        if used.jerk <= USAGE:
-            return timed.times, timed.q, timed.dq, used
+        if max(used) <= USAGE:
+            found.append((timed.times, timed.q, timed.dq, used))
     except TimingError:
         pass
     scale = 1.0
@@ -215,45 +218,54 @@ def _time_chain(C: np.ndarray, limits: AxisLimits, rate: float):
         times, q, dq = _time_uniform(C, limits.scaled(USAGE * scale), rate)
         used = limit_usage(q, 1.0 / rate, limits)
         if max(used) <= USAGE:
-            return times, q, dq, used
+            found.append((times, q, dq, used))
+            break
         # the curvature's share of the jerk grows with the third power of the speed
         scale *= min(0.9, (USAGE / max(used)) ** (1 / 3))
-    raise ApproachError(f"timing: the path's limit usage stays at {max(used):.2f} after {JERK_ATTEMPTS} slower "
-                        f"timings (allowed {USAGE:.2f}; velocity {used.velocity:.2f}, acceleration "
-                        f"{used.acceleration:.2f}, jerk {used.jerk:.2f})")
+    if not found:
+        raise ApproachError(f"timing: the path's limit usage stays at {max(used):.2f} after {JERK_ATTEMPTS} slower "
+                            f"timings (allowed {USAGE:.2f}; velocity {used.velocity:.2f}, acceleration "
+                            f"{used.acceleration:.2f}, jerk {used.jerk:.2f})")
+    return min(found, key=lambda f: f[0][-1])
 
 
 def _time_uniform(C: np.ndarray, limits: AxisLimits, rate: float):
     """(times, q, dq): one offline 1-DoF Ruckig on the chain parameter s in [0, M] with constant bounds, so that
-    every axis keeps |q_s s_dot| <= V, |q_ss| s_dot^2 <= (1 - ALPHA) A, |q_s s_ddot| <= ALPHA A and
-    |q_s s_dddot| <= J / 2 (the chain is C2 in s and evaluated exactly: no arc-length table, whose linear
-    interpolation shows up as jerk)."""
+    every axis keeps |q_s s_dot| <= V, |q_ss| s_dot^2 <= (1 - alpha) A, |q_s s_ddot| <= alpha A and
+    |q_s s_dddot| <= what the curvature terms leave of J, with the split alpha of ``ALPHAS`` that ends soonest.
+    The chain is C2 in s and evaluated exactly (no arc-length table, whose linear interpolation shows up as
+    jerk)."""
     import ruckig
 
     from runtime.planning.bezier import Chain
     from runtime.timing.path import ChainPath
-    from runtime.timing.path_following import ALPHA, GRID
+    from runtime.timing.path_following import GRID
 
     path = ChainPath(Chain(C, 1.0))
     points = path.at(np.linspace(0.0, path.length, len(C) * GRID + 1))
     d1 = np.maximum(np.abs(points.dq).max(axis=0), 1e-9)
     d2 = np.maximum(np.abs(points.ddq).max(axis=0), 1e-12)
     d3 = np.maximum(np.abs(points.dddq).max(axis=0), 1e-12)
-    v_cap = float(min(np.min(limits.velocity / d1), np.min(np.sqrt((1 - ALPHA) * limits.acceleration / d2)),
-                      np.min(np.cbrt(0.25 * limits.jerk / d3))))
-    a_cap = float(np.min(ALPHA * limits.acceleration / d1))
-    # what is left of the jerk after the q_sss s_dot^3 and 3 q_ss s_dot s_ddot terms
-    j_left = limits.jerk - d3 * v_cap**3 - 3 * d2 * v_cap * a_cap
-    j_cap = float(np.min(np.maximum(j_left, 0.05 * limits.jerk) / d1))
-    inp = ruckig.InputParameter(1)
-    inp.current_position, inp.current_velocity, inp.current_acceleration = [0.0], [0.0], [0.0]
-    inp.target_position, inp.target_velocity, inp.target_acceleration = [path.length], [0.0], [0.0]
-    inp.max_velocity, inp.max_acceleration, inp.max_jerk = [v_cap], [a_cap], [j_cap]
-    traj = ruckig.Trajectory(1)
-    try:
-        ruckig.Ruckig(1).calculate(inp, traj)
-    except ruckig.RuckigError as exc:
-        raise ApproachError(f"timing: Ruckig could not time the path: {exc}") from exc
+    best = None
+    for alpha in ALPHAS:  # the share of the acceleration left to s_ddot (the rest bounds the curvature term)
+        v_cap = float(min(np.min(limits.velocity / d1), np.min(np.sqrt((1 - alpha) * limits.acceleration / d2)),
+                          np.min(np.cbrt(0.25 * limits.jerk / d3))))
+        a_cap = float(np.min(alpha * limits.acceleration / d1))
+        # what is left of the jerk after the q_sss s_dot^3 and 3 q_ss s_dot s_ddot terms
+        j_left = limits.jerk - d3 * v_cap**3 - 3 * d2 * v_cap * a_cap
+        j_cap = float(np.min(np.maximum(j_left, 0.05 * limits.jerk) / d1))
+        inp = ruckig.InputParameter(1)
+        inp.current_position, inp.current_velocity, inp.current_acceleration = [0.0], [0.0], [0.0]
+        inp.target_position, inp.target_velocity, inp.target_acceleration = [path.length], [0.0], [0.0]
+        inp.max_velocity, inp.max_acceleration, inp.max_jerk = [v_cap], [a_cap], [j_cap]
+        traj = ruckig.Trajectory(1)
+        try:
+            ruckig.Ruckig(1).calculate(inp, traj)
+        except ruckig.RuckigError as exc:
+            raise ApproachError(f"timing: Ruckig could not time the path: {exc}") from exc
+        if best is None or traj.duration < best.duration:
+            best = traj
+    traj = best
     times = np.arange(int(np.ceil(traj.duration * rate - 1e-9)) + 1) / rate
     s, s_dot = np.zeros(len(times)), np.zeros(len(times))
     for k, t in enumerate(times):

@@ -1,0 +1,139 @@
+"""Approach benchmark (issue H, item 1): planning + timing of single-base approaches in the lab.
+
+For ``--pairs`` candidate pairs (i, j) of the default task (seeded sample of grasp configurations whose bases keep
+apart), both robots start at ``parking_places``: robot 1 drives to G_i with robot 2 parked, then robot 2 to G_j
+with robot 1 standing at G_i. Each approach is planned twice, in the same run:
+
+* cograsp: ``runtime.mission.approach.plan_approach`` (straight Ruckig move when the segment is free, else GCS over
+  cut Iris regions, timed with Ruckig within 90 % of the limits, every setpoint and chord checked);
+* baseline: Dijkstra on the same 2 cm grid of free base centres (the C-space of the same obstacles), shortcut by
+  line of sight, then one Ruckig point-to-point move per straight piece (stop at every corner), same limits.
+
+Prints compute time and duration per method (median, p90, max), their ratios, and the limit usage.
+
+    .venv/bin/python bench/approach.py [--pairs 20] [--seed 0] [--task configs/tasks/default.yaml]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+
+def grid_baseline(situation, p_start, p_goal, other_base, limits):
+    """(compute [s], duration [s], length [m], positions (n, 2)) of the grid path + stop-and-go Ruckig moves."""
+    from runtime.mission.approach import approach_obstacles, check_path
+    from runtime.mission.approach_regions import ApproachRegionBuilder, coarse_path
+    from runtime.timing.point_to_point import move
+
+    t0 = time.perf_counter()
+    obstacles = approach_obstacles(situation, other_base=other_base)
+    builder = ApproachRegionBuilder(situation.scene, [o.cspace for o in obstacles[len(situation.scene.obstacles):]])
+    path = coarse_path(builder, np.asarray(p_start, float), np.asarray(p_goal, float)).points
+    if path is None:
+        return None
+    polys = builder.obstacle_polygons
+
+    def visible(a, b):
+        return not any(p.intersects_segments(a[None], b[None])[0] for p in polys)
+
+    corners, k = [path[0]], 0
+    while k < len(path) - 1:  # greedy line of sight: the farthest path point still visible
+        nxt = k + 1
+        for m in range(len(path) - 1, k + 1, -1):
+            if visible(path[k], path[m]):
+                nxt = m
+                break
+        corners.append(path[nxt])
+        k = nxt
+    moves = [move(a, b, limits) for a, b in zip(corners[:-1], corners[1:])]
+    q = np.vstack([moves[0].q] + [m.q[1:] for m in moves[1:]])
+    compute = time.perf_counter() - t0
+    check = check_path(situation, obstacles, q)
+    assert check.collisions == 0, check
+    return compute, (len(q) - 1) / 50.0, float(np.linalg.norm(np.diff(q, axis=0), axis=1).sum()), q
+
+
+def pick_pairs(situation, count: int, seed: int) -> list[tuple[int, int]]:
+    from runtime.geometry.convex import batch_distances
+    from runtime.grasping.candidates import sample_grasp_candidates
+
+    cands = sample_grasp_candidates(situation)
+    clear = situation.robots.base.clearance_polygon().vertices
+    rng = np.random.default_rng(seed)
+    pairs: list[tuple[int, int]] = []
+    while len(pairs) < count:
+        i, j = (int(x) for x in rng.choice(cands.m, 2, replace=False))
+        pi, pj = cands.p_world_base[i], cands.p_world_base[j]
+        if cands.grasp_index[i] == cands.grasp_index[j]:
+            continue
+        if batch_distances((clear + pi)[None], clear + pj)[0] <= 0.0:  # footprints with margins must not touch
+            continue
+        pairs.append((i, j))
+    return pairs
+
+
+def summary(x) -> str:
+    x = np.asarray(x)
+    return f"median {np.median(x):.3f}  p90 {np.percentile(x, 90):.3f}  max {x.max():.3f}"
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--task", default=str(ROOT / "configs/tasks/default.yaml"))
+    ap.add_argument("--pairs", type=int, default=20)
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args(argv)
+
+    from runtime.config.tasks import load_task
+    from runtime.grasping.candidates import sample_grasp_candidates
+    from runtime.mission.approach import parking_places, plan_approach
+    from runtime.progress import Progress
+    from runtime.timing.limits import base_limits
+
+    situation = load_task(args.task).situation
+    limits = base_limits(situation.robots)
+    t0 = time.perf_counter()
+    parked = parking_places(situation)
+    t_parking = time.perf_counter() - t0
+    bases = sample_grasp_candidates(situation).p_world_base
+    rows = []
+    with Progress(2 * args.pairs, "approaches") as bar:
+        for i, j in pick_pairs(situation, args.pairs, args.seed):
+            for start, goal, other in ((parked[0], bases[i], parked[1]), (parked[1], bases[j], bases[i])):
+                plan = plan_approach(situation, start, goal, other_base=other, limits=limits)
+                base = grid_baseline(situation, start, goal, other, limits)
+                rows.append((plan, base))
+                bar.update(1, note=plan.method)
+    ours = [r[0] for r in rows]
+    base = [r[1] for r in rows if r[1] is not None]
+    print(f"task {args.task}: {len(rows)} approaches for {args.pairs} pairs (seed {args.seed}); parking places "
+          f"{np.round(parked, 3).tolist()} in {t_parking:.2f} s")
+    print(f"methods: {sum(p.method == 'gcs' for p in ours)} gcs, {sum(p.method == 'straight' for p in ours)} "
+          f"straight; regions grown in total {sum(p.grown for p in ours)}")
+    c_ours, c_base = [p.compute_time for p in ours], [b[0] for b in base]
+    d_ours, d_base = [p.duration for p in ours], [b[1] for b in base]
+    print(f"compute [s]  cograsp  {summary(c_ours)}   (first call {c_ours[0]:.3f})")
+    print(f"compute [s]  grid     {summary(c_base)}")
+    print(f"duration [s] cograsp  {summary(d_ours)}   total {sum(d_ours):.1f}")
+    print(f"duration [s] grid     {summary(d_base)}   total {sum(d_base):.1f}")
+    print(f"length [m]   cograsp  total {sum(p.length for p in ours):.1f}   grid total {sum(b[2] for b in base):.1f}")
+    print(f"ratio cograsp / grid: compute (medians) {statistics.median(c_ours) / statistics.median(c_base):.2f}, "
+          f"duration (totals) {sum(d_ours) / sum(d_base):.2f}")
+    use = np.array([tuple(p.usage) for p in ours])
+    print(f"limit usage (max over approaches) v {use[:, 0].max():.2f} a {use[:, 1].max():.2f} j {use[:, 2].max():.2f};"
+          f" smallest clearance {min(p.check.clearance for p in ours) * 1000:.1f} mm, collisions "
+          f"{sum(p.check.collisions for p in ours)}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
