@@ -58,7 +58,8 @@ def grid_baseline(situation, p_start, p_goal, other_base, limits):
     q = np.vstack([moves[0].q] + [m.q[1:] for m in moves[1:]])
     compute = time.perf_counter() - t0
     check = check_path(situation, obstacles, q)
-    assert check.collisions == 0, check
+    if check.collisions:  # the grid's first or last step (to the exact start or goal) clipped an obstacle
+        return None
     return compute, (len(q) - 1) / 50.0, float(np.linalg.norm(np.diff(q, axis=0), axis=1).sum()), q
 
 
@@ -113,25 +114,27 @@ def main(argv=None) -> int:
                 base = grid_baseline(situation, start, goal, other, limits)
                 rows.append((plan, base))
                 bar.update(1, note=plan.method)
-    ours = [r[0] for r in rows]
-    base = [r[1] for r in rows if r[1] is not None]
+    both = [r for r in rows if r[1] is not None]  # compared where the baseline found a collision-free path
+    ours, base = [r[0] for r in both], [r[1] for r in both]
+    all_ours = [r[0] for r in rows]
     print(f"task {args.task}: {len(rows)} approaches for {args.pairs} pairs (seed {args.seed}); parking places "
           f"{np.round(parked, 3).tolist()} in {t_parking:.2f} s")
-    print(f"methods: {sum(p.method == 'gcs' for p in ours)} gcs, {sum(p.method == 'straight' for p in ours)} "
-          f"straight; regions grown in total {sum(p.grown for p in ours)}")
+    print(f"methods: {sum(p.method == 'gcs' for p in all_ours)} gcs, "
+          f"{sum(p.method == 'straight' for p in all_ours)} straight; regions grown in total "
+          f"{sum(p.grown for p in all_ours)}; baseline collision-free on {len(both)} of {len(rows)}")
     c_ours, c_base = [p.compute_time for p in ours], [b[0] for b in base]
     d_ours, d_base = [p.duration for p in ours], [b[1] for b in base]
-    print(f"compute [s]  cograsp  {summary(c_ours)}   (first call {c_ours[0]:.3f})")
+    print(f"compute [s]  cograsp  {summary(c_ours)}   (first approach {all_ours[0].compute_time:.3f})")
     print(f"compute [s]  grid     {summary(c_base)}")
     print(f"duration [s] cograsp  {summary(d_ours)}   total {sum(d_ours):.1f}")
     print(f"duration [s] grid     {summary(d_base)}   total {sum(d_base):.1f}")
     print(f"length [m]   cograsp  total {sum(p.length for p in ours):.1f}   grid total {sum(b[2] for b in base):.1f}")
     print(f"ratio cograsp / grid: compute (medians) {statistics.median(c_ours) / statistics.median(c_base):.2f}, "
           f"duration (totals) {sum(d_ours) / sum(d_base):.2f}")
-    use = np.array([tuple(p.usage) for p in ours])
+    use = np.array([tuple(p.usage) for p in all_ours])
     print(f"limit usage (max over approaches) v {use[:, 0].max():.2f} a {use[:, 1].max():.2f} j {use[:, 2].max():.2f};"
-          f" smallest clearance {min(p.check.clearance for p in ours) * 1000:.1f} mm, collisions "
-          f"{sum(p.check.collisions for p in ours)}")
+          f" smallest clearance {min(p.check.clearance for p in all_ours) * 1000:.1f} mm, collisions "
+          f"{sum(p.check.collisions for p in all_ours)}")
     return 0
 
 

@@ -202,6 +202,7 @@ def _time_chain(C: np.ndarray, limits: AxisLimits, rate: float):
       jerk share, then it is not used);
     * one offline 1-DoF Ruckig on the chain parameter with constant bounds (``_time_uniform``), slowed until the
       axis jerk from the curvature fits too."""
+    from runtime.mission.approach_timing import time_arc
     from runtime.planning.bezier import Chain
     from runtime.timing.path_following import time_path
 
@@ -213,6 +214,17 @@ def _time_chain(C: np.ndarray, limits: AxisLimits, rate: float):
             found.append((timed.times, timed.q, timed.dq, used))
     except TimingError:
         pass
+    for alpha in (0.5, 0.3, 0.7):
+        scale = 1.0
+        for _ in range(JERK_ATTEMPTS):
+            timed = time_arc(C, limits.scaled(USAGE * scale), rate, alpha)
+            if timed is None:
+                break
+            used = limit_usage(timed[1], 1.0 / rate, limits)
+            if max(used) <= USAGE:
+                found.append((*timed, used))
+                break
+            scale *= min(0.95, (USAGE / max(used)) ** (1 / 3))
     scale = 1.0
     for _ in range(JERK_ATTEMPTS):
         times, q, dq = _time_uniform(C, limits.scaled(USAGE * scale), rate)
