@@ -178,3 +178,13 @@ def test_retreat_at_the_goal_pose(situation):
     plan = retreat(situation, p_base, T_world_object=T, distance=0.5)
     assert_collision_free(situation, plan.p, T_world_object=T)
     assert plan.p[-1][0] > p_base[0] or np.linalg.norm(plan.p[-1] - p_base) > 0.2
+
+
+def test_path_ending_at_rest_is_timed_quickly(situation):
+    # GCS ends this path with coinciding control points: the cubic's curvature is unbounded at the goal, which
+    # once collapsed a speed bound (a 150000 s timing after 140 s of compute)
+    p_start, p_goal, other = np.array([2.973, 0.638]), np.array([2.144, 1.76]), np.array([0.772, 1.245])
+    plan = plan_approach(situation, p_start, p_goal, other_base=other)
+    assert plan.duration < 10.0 and plan.compute_time < 10.0
+    assert_collision_free(situation, plan.p, other=other)
+    assert_timed_well(plan, p_start, p_goal, base_limits(situation.robots))

@@ -185,7 +185,7 @@ def _gcs_chain(regions: list, p_start: np.ndarray, p_goal: np.ndarray, limits: A
         gcs.AddPathContinuityConstraints(order)
     options = GraphOfConvexSetsOptions()
     options.solver = ClarabelSolver()  # Mosek is installed without a licence: name an open solver
-    options.max_rounded_paths = 10
+    options.max_rounded_paths = 3  # measured: 10 cost ~1.5x the time for the same paths in the lab
     traj, result = gcs.SolvePath(source, target, options)
     if not result.is_success():
         return None
@@ -196,12 +196,13 @@ def _gcs_chain(regions: list, p_start: np.ndarray, p_goal: np.ndarray, limits: A
 
 def _time_chain(C: np.ndarray, limits: AxisLimits, rate: float):
     """(times, p, v, usage) of the path through control points (M, 4, 2), within ``USAGE`` of every limit: the
-    quicker of two timings that pass the finite-difference check.
+    quickest of the timings that pass the finite-difference check at ``rate``.
 
-    * ``time_path``: a speed bound that follows the curvature (its online speed cap can chatter and break the
-      jerk share, then it is not used);
-    * one offline 1-DoF Ruckig on the chain parameter with constant bounds (``_time_uniform``), slowed until the
-      axis jerk from the curvature fits too."""
+    * ``runtime.timing.time_path``: a speed bound that follows the curvature (its online speed cap can chatter
+      and break the jerk share; then it is not used);
+    * ``approach_timing.time_arc``: piecewise offline Ruckig on the arc length, for three splits of the
+      acceleration limit, slowed until the axis jerk from the curvature fits;
+    * ``_time_uniform``: one offline Ruckig on the chain parameter with constant bounds (the fallback)."""
     from runtime.mission.approach_timing import time_arc
     from runtime.planning.bezier import Chain
     from runtime.timing.path_following import time_path

@@ -29,6 +29,8 @@ TABLE = 2000          # sigma -> s table points per chain segment
 PIECE = 0.08          # [m] arc length of one piece
 PATH_JERK = 0.4       # share of the jerk limit for q' s3
 CURVATURE_JERK = 0.3  # share of the jerk limit for q''' s1^3
+END_ZONE = 0.05       # [m] arc length at each end where the bound may be raised to the braking speed
+MAX_DURATION = 600.0  # [s] a timing longer than this is given up (a bound collapsed somewhere)
 RUN_SPREAD = 1.2      # pieces whose caps lie within this factor of the lowest in a run are timed as one
 
 
@@ -90,6 +92,12 @@ def time_arc(C: np.ndarray, limits: AxisLimits, rate: float, alpha: float = 0.5)
             np.min(np.sqrt((1 - alpha) * A / np.maximum(np.abs(k), 1e-12)), axis=1),
             np.min(np.cbrt(CURVATURE_JERK * J / np.maximum(d3, 1e-12)), axis=1)])
     a_s, j_s = alpha * A, PATH_JERK * J
+    # at an end whose last two control points coincide the chain stands still and the curvature of the cubic grows
+    # without bound over a vanishing length; the base brakes to rest there anyway: near the ends the bound is
+    # raised to the speed of braking at a_s (the finite-difference check of the output has the last word)
+    to_end = np.minimum(grid, arc.length - grid)
+    near = to_end < END_ZONE
+    bound[near] = np.maximum(bound[near], np.sqrt(a_s * np.maximum(to_end[near], grid[1])))
     n_pieces = max(int(math.ceil(arc.length / PIECE)), 1)
     cuts = np.linspace(0.0, arc.length, n_pieces + 1)
     piece_of = np.minimum(np.searchsorted(cuts, grid, side="right") - 1, n_pieces - 1)
@@ -125,6 +133,8 @@ def time_arc(C: np.ndarray, limits: AxisLimits, rate: float, alpha: float = 0.5)
             return None
         trajs.append(traj)
     starts = np.concatenate([[0.0], np.cumsum([tr.duration for tr in trajs])])
+    if starts[-1] > MAX_DURATION:
+        return None
     times = np.arange(int(math.ceil(starts[-1] * rate - 1e-9)) + 1) / rate
     sigma, sigma_dot = np.zeros(len(times)), np.zeros(len(times))
     which = np.minimum(np.searchsorted(starts, times, side="right") - 1, n_pieces - 1)
