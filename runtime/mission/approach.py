@@ -7,9 +7,10 @@ every obstacle of the scene (tables too), the object's convex pieces at its pose
 robot standing still (its grown footprint (+) this one's).
 
 Planning: a straight Ruckig move (``runtime.timing.point_to_point.move``) when the straight segment is free;
-otherwise ``GcsTrajectoryOptimization`` over convex free regions (``approach_regions``) gives a smooth cubic path
-(path-continuous to second order where it can, first order otherwise) whose convex hulls lie in the regions, and
-``runtime.timing.path_following.time_path`` times it within 90 % of the limits.
+otherwise ``GcsTrajectoryOptimization`` over convex free regions (``approach_regions``) gives (1) a smooth cubic
+path (path-continuous to second order where it can, first order otherwise) whose control points, so whole
+segments, lie in the regions, timed along its arc length within 90 % of the limits (``_time_chain``), and (2) the
+shortest polyline through the regions, timed stop-and-go by Ruckig moves; the one that ends sooner is used.
 
 Check: every 50 Hz setpoint is tested against the exact C-space obstacles (no region margin) and the map bounds,
 and so is every chord between two consecutive setpoints (segment-polygon test): what a base fed those setpoints
@@ -36,6 +37,7 @@ RETREAT_DISTANCE = 0.6     # [m] how far a base backs off from the placed object
 PARKING_CLEARANCE = 0.8    # [m] gap between a parking base's footprint and the table, the object, the other base
 PARKING_STEP = 0.05        # [m] grid of parking candidates
 ALPHAS = (0.3, 0.5, 0.7, 0.85)  # splits of the acceleration limit tried by the constant-bound timing
+ROUNDED_PATHS = 5          # GCS rounding tries (with 3, a 1.4 m approach took a 3.2 m detour; 10: no better)
 JERK_ATTEMPTS = 4          # slower timings tried when the curvature makes the axis jerk exceed its share
 
 
@@ -64,7 +66,9 @@ class ApproachPlan(NamedTuple):
     Attributes:
         times: (n,) [s] every 1 / rate from 0; p: (n, 2) positions [m]; v: (n, 2) velocities [m/s].
         duration: [s]; length: path length [m] (sum of the chords).
-        compute_time: planning and timing [s]; method: "straight" (Ruckig move) or "gcs".
+        compute_time: planning and timing [s]; method: "straight" (one Ruckig move), "gcs" (GCS's smooth cubic
+            path, timed along its arc length) or "gcs-polyline" (GCS's shortest polyline, one Ruckig move per
+            piece, at rest at each corner), whichever ends sooner.
         regions: convex regions the GCS used (0 for a straight move); grown: regions grown by Iris for it.
         usage: largest share of the velocity, acceleration and jerk limits (finite differences at the rate).
         check: the collision check of the timed setpoints and chords.
@@ -166,14 +170,15 @@ def _straight_free(obstacles: list[Obstacle], p0: np.ndarray, p1: np.ndarray, ma
     return True
 
 
-def _gcs_chain(regions: list, p_start: np.ndarray, p_goal: np.ndarray, limits: AxisLimits, continuity: int):
-    """Control points (M, 4, 2) of GCS's cubic path through ``regions`` (HPolyhedra), or None."""
+def _gcs_chain(regions: list, p_start: np.ndarray, p_goal: np.ndarray, limits: AxisLimits, continuity: int,
+               order: int = 3):
+    """Control points (M, order + 1, 2) of GCS's path of Bezier curves through ``regions`` (HPolyhedra), or None."""
     from pydrake.geometry.optimization import GraphOfConvexSetsOptions, Point
     from pydrake.planning import GcsTrajectoryOptimization
     from pydrake.solvers import ClarabelSolver
 
     gcs = GcsTrajectoryOptimization(2)
-    main = gcs.AddRegions(regions, order=3)
+    main = gcs.AddRegions(regions, order=order)
     source = gcs.AddRegions([Point(p_start)], order=0)
     target = gcs.AddRegions([Point(p_goal)], order=0)
     gcs.AddEdges(source, main)
@@ -185,13 +190,13 @@ def _gcs_chain(regions: list, p_start: np.ndarray, p_goal: np.ndarray, limits: A
         gcs.AddPathContinuityConstraints(order)
     options = GraphOfConvexSetsOptions()
     options.solver = ClarabelSolver()  # Mosek is installed without a licence: name an open solver
-    options.max_rounded_paths = 3  # measured: 10 cost ~1.5x the time for the same paths in the lab
+    options.max_rounded_paths = ROUNDED_PATHS
     traj, result = gcs.SolvePath(source, target, options)
     if not result.is_success():
         return None
     segments = [traj.segment(k).control_points().T for k in range(traj.get_number_of_segments())]
-    cubic = [c for c in segments if c.shape == (4, 2)]
-    return np.array(cubic) if cubic else None
+    kept = [c for c in segments if c.shape == (order + 1, 2)]
+    return np.array(kept) if kept else None
 
 
 def _time_chain(C: np.ndarray, limits: AxisLimits, rate: float):
@@ -328,10 +333,10 @@ def plan_approach(situation: Situation, p_start, p_goal, *, other_base=None, lim
     else:
         method = "gcs"
         regions = ApproachRegions(situation.scene, [ob.cspace for ob in obstacles[len(situation.scene.obstacles):]])
-        C = None
+        C = corners = None
         if regions.connected(p_start, p_goal):
-            C = _solve(regions, p_start, p_goal, limits)
-        if C is None:
+            C, corners = _solve(regions, p_start, p_goal, limits)
+        if C is None and corners is None:
             coarse = coarse_path(regions.builder, p_start, p_goal)
             if coarse.points is None:
                 raise ApproachError(f"{robot}: no path from ({p_start[0]:.3f}, {p_start[1]:.3f}) to "
@@ -340,12 +345,19 @@ def plan_approach(situation: Situation, p_start, p_goal, *, other_base=None, lim
             if why:
                 raise ApproachError(f"{robot}: no path from ({p_start[0]:.3f}, {p_start[1]:.3f}) to "
                                     f"({p_goal[0]:.3f}, {p_goal[1]:.3f}): {why}")
-            C = _solve(regions, p_start, p_goal, limits)
-        if C is None:
+            C, corners = _solve(regions, p_start, p_goal, limits)
+        if C is None and corners is None:
             raise ApproachError(f"{robot}: no path from ({p_start[0]:.3f}, {p_start[1]:.3f}) to ({p_goal[0]:.3f}, "
                                 f"{p_goal[1]:.3f}): GCS found none through {len(regions.library)} free regions")
         n_regions, grown = len(regions.library), regions.grown
-        times, p, v, used = _time_chain(C, limits, rate)
+        # the smooth path, or stop-and-go along the shortest polyline where that ends sooner (short approaches
+        # with one or two corners)
+        timings = []
+        if C is not None:
+            timings.append(("gcs", _time_chain(C, limits, rate)))
+        if corners is not None:
+            timings.append(("gcs-polyline", _time_polyline(corners, limits, rate)))
+        method, (times, p, v, used) = min(timings, key=lambda m: m[1][0][-1])
     p[0], p[-1] = p_start, p_goal  # exact rest points (the timing ends there to round-off)
     v[0], v[-1] = 0.0, 0.0
     check = check_path(situation, obstacles, p)
@@ -357,10 +369,41 @@ def plan_approach(situation: Situation, p_start, p_goal, *, other_base=None, lim
                         used, check)
 
 
-def _solve(regions, p_start, p_goal, limits) -> np.ndarray | None:
+def _solve(regions, p_start, p_goal, limits) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """(control points (M, 4, 2) of a smooth cubic path or None, corners (k, 2) of the shortest polyline or None)
+    through the regions."""
     polys = regions.polyhedra()
+    segments = _gcs_chain(polys, p_start, p_goal, limits, 0, order=1)
+    corners = None if segments is None else _corners(np.vstack([segments[:, 0], segments[-1:, 1]]))
     # second-order path continuity (continuous curvature, bounded jerk) where the regions allow it
-    return next((C for C in (_gcs_chain(polys, p_start, p_goal, limits, c) for c in (2, 1)) if C is not None), None)
+    C = next((C for C in (_gcs_chain(polys, p_start, p_goal, limits, c) for c in (2, 1)) if C is not None), None)
+    return C, corners
+
+
+def _corners(points: np.ndarray) -> np.ndarray:
+    """The polyline (n, 2) without repeated points and without points where it goes straight on."""
+    keep = [points[0]]
+    for k in range(1, len(points)):
+        if np.linalg.norm(points[k] - keep[-1]) > 1e-6:
+            keep.append(points[k])
+    out = [keep[0]]
+    for k in range(1, len(keep) - 1):
+        a, b = keep[k] - out[-1], keep[k + 1] - keep[k]
+        if abs(a[0] * b[1] - a[1] * b[0]) > 1e-6 * np.linalg.norm(a) * np.linalg.norm(b) or a @ b < 0:
+            out.append(keep[k])
+    out.append(keep[-1])
+    return np.array(out)
+
+
+def _time_polyline(corners: np.ndarray, limits: AxisLimits, rate: float):
+    """(times, p, v, usage): one Ruckig move per straight piece, at rest at every corner."""
+    from runtime.timing.point_to_point import move
+
+    moves = [move(a, b, limits, rate=rate) for a, b in zip(corners[:-1], corners[1:])]
+    q = np.vstack([moves[0].q] + [m.q[1:] for m in moves[1:]])
+    dq = np.vstack([moves[0].dq] + [m.dq[1:] for m in moves[1:]])
+    times = np.arange(len(q)) / rate
+    return times, q, dq, limit_usage(q, 1.0 / rate, limits)
 
 
 def retreat(situation: Situation, p_base, *, T_world_object: Pose2, other_base=None,
