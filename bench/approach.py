@@ -120,6 +120,7 @@ def main(argv=None) -> int:
     print(f"task {args.task}: {len(rows)} approaches for {args.pairs} pairs (seed {args.seed}); parking places "
           f"{np.round(parked, 3).tolist()} in {t_parking:.2f} s")
     print(f"methods: {sum(p.method == 'gcs' for p in all_ours)} gcs, "
+          f"{sum(p.method == 'gcs-polyline' for p in all_ours)} gcs-polyline, "
           f"{sum(p.method == 'straight' for p in all_ours)} straight; regions grown in total "
           f"{sum(p.grown for p in all_ours)}; baseline collision-free on {len(both)} of {len(rows)}")
     c_ours, c_base = [p.compute_time for p in ours], [b[0] for b in base]

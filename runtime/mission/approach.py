@@ -38,6 +38,8 @@ PARKING_CLEARANCE = 0.8    # [m] gap between a parking base's footprint and the 
 PARKING_STEP = 0.05        # [m] grid of parking candidates
 ALPHAS = (0.3, 0.5, 0.7, 0.85)  # splits of the acceleration limit tried by the constant-bound timing
 ROUNDED_PATHS = 5          # GCS rounding tries (with 3, a 1.4 m approach took a 3.2 m detour; 10: no better)
+SHORTCUT_MARGIN = 0.005     # [m] a shortcut of the polyline keeps this far from the C-space obstacles
+DETOUR = 1.3                # a polyline longer than this times the straight distance is checked on the grid
 JERK_ATTEMPTS = 4          # slower timings tried when the curvature makes the axis jerk exceed its share
 
 
@@ -171,8 +173,9 @@ def _straight_free(obstacles: list[Obstacle], p0: np.ndarray, p1: np.ndarray, ma
 
 
 def _gcs_chain(regions: list, p_start: np.ndarray, p_goal: np.ndarray, limits: AxisLimits, continuity: int,
-               order: int = 3):
-    """Control points (M, order + 1, 2) of GCS's path of Bezier curves through ``regions`` (HPolyhedra), or None."""
+               order: int = 3, sequence: list[int] | None = None):
+    """Control points (M, order + 1, 2) of GCS's path of Bezier curves through ``regions`` (HPolyhedra), or None.
+    With ``sequence`` (region indices from the start's to the goal's), the convex problem along those regions."""
     from pydrake.geometry.optimization import GraphOfConvexSetsOptions, Point
     from pydrake.planning import GcsTrajectoryOptimization
     from pydrake.solvers import ClarabelSolver
@@ -186,12 +189,17 @@ def _gcs_chain(regions: list, p_start: np.ndarray, p_goal: np.ndarray, limits: A
     gcs.AddPathLengthCost()
     gcs.AddTimeCost()
     main.AddVelocityBounds(-USAGE * limits.velocity, USAGE * limits.velocity)
-    for order in range(1, continuity + 1):
-        gcs.AddPathContinuityConstraints(order)
+    for derivative in range(1, continuity + 1):
+        gcs.AddPathContinuityConstraints(derivative)
     options = GraphOfConvexSetsOptions()
     options.solver = ClarabelSolver()  # Mosek is installed without a licence: name an open solver
     options.max_rounded_paths = ROUNDED_PATHS
-    traj, result = gcs.SolvePath(source, target, options)
+    if sequence is None:
+        traj, result = gcs.SolvePath(source, target, options)
+    else:
+        vertices = main.Vertices()
+        active = [source.Vertices()[0]] + [vertices[k] for k in sequence] + [target.Vertices()[0]]
+        traj, result = gcs.SolveConvexRestriction(active, options)
     if not result.is_success():
         return None
     segments = [traj.segment(k).control_points().T for k in range(traj.get_number_of_segments())]
@@ -336,6 +344,17 @@ def plan_approach(situation: Situation, p_start, p_goal, *, other_base=None, lim
         C = corners = None
         if regions.connected(p_start, p_goal):
             C, corners = _solve(regions, p_start, p_goal, limits)
+        direct = float(np.linalg.norm(p_goal - p_start))
+        if corners is not None and _polyline_length(corners) > DETOUR * direct:
+            # a long way round: if the grid knows a clearly shorter one, grow regions along it and solve again
+            coarse = coarse_path(regions.builder, p_start, p_goal)
+            if coarse.points is not None and _polyline_length(coarse.points) < 0.9 * _polyline_length(corners):
+                if not regions.grow_along(coarse.points):
+                    # GCS's rounding can miss the short way: solve along the regions that hold the grid path
+                    runs, _ = regions.library.runs(coarse.points)
+                    C2, corners2 = _solve(regions, p_start, p_goal, limits, [r[2] for r in runs])
+                    if corners2 is not None and _polyline_length(corners2) < _polyline_length(corners):
+                        C, corners = C2, corners2
         if C is None and corners is None:
             coarse = coarse_path(regions.builder, p_start, p_goal)
             if coarse.points is None:
@@ -356,6 +375,7 @@ def plan_approach(situation: Situation, p_start, p_goal, *, other_base=None, lim
         if C is not None:
             timings.append(("gcs", _time_chain(C, limits, rate)))
         if corners is not None:
+            corners = _shortcut(corners, obstacles)
             timings.append(("gcs-polyline", _time_polyline(corners, limits, rate)))
         method, (times, p, v, used) = min(timings, key=lambda m: m[1][0][-1])
     p[0], p[-1] = p_start, p_goal  # exact rest points (the timing ends there to round-off)
@@ -369,15 +389,21 @@ def plan_approach(situation: Situation, p_start, p_goal, *, other_base=None, lim
                         used, check)
 
 
-def _solve(regions, p_start, p_goal, limits) -> tuple[np.ndarray | None, np.ndarray | None]:
+def _solve(regions, p_start, p_goal, limits, sequence: list[int] | None = None
+           ) -> tuple[np.ndarray | None, np.ndarray | None]:
     """(control points (M, 4, 2) of a smooth cubic path or None, corners (k, 2) of the shortest polyline or None)
-    through the regions."""
+    through the regions (along ``sequence`` when given)."""
     polys = regions.polyhedra()
-    segments = _gcs_chain(polys, p_start, p_goal, limits, 0, order=1)
+    segments = _gcs_chain(polys, p_start, p_goal, limits, 0, order=1, sequence=sequence)
     corners = None if segments is None else _corners(np.vstack([segments[:, 0], segments[-1:, 1]]))
     # second-order path continuity (continuous curvature, bounded jerk) where the regions allow it
-    C = next((C for C in (_gcs_chain(polys, p_start, p_goal, limits, c) for c in (2, 1)) if C is not None), None)
+    C = next((C for C in (_gcs_chain(polys, p_start, p_goal, limits, c, sequence=sequence) for c in (2, 1))
+              if C is not None), None)
     return C, corners
+
+
+def _polyline_length(points: np.ndarray) -> float:
+    return float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum())
 
 
 def _corners(points: np.ndarray) -> np.ndarray:
@@ -392,6 +418,18 @@ def _corners(points: np.ndarray) -> np.ndarray:
         if abs(a[0] * b[1] - a[1] * b[0]) > 1e-6 * np.linalg.norm(a) * np.linalg.norm(b) or a @ b < 0:
             out.append(keep[k])
     out.append(keep[-1])
+    return np.array(out)
+
+
+def _shortcut(corners: np.ndarray, obstacles: list[Obstacle]) -> np.ndarray:
+    """The polyline with corners skipped where the straight segment past them keeps ``SHORTCUT_MARGIN`` from every
+    obstacle (GCS's polyline bends a little at every change of region; the base would stop at each bend)."""
+    out, k = [corners[0]], 0
+    while k < len(corners) - 1:
+        nxt = next((m for m in range(len(corners) - 1, k + 1, -1)
+                    if _straight_free(obstacles, corners[k], corners[m], SHORTCUT_MARGIN)), k + 1)
+        out.append(corners[nxt])
+        k = nxt
     return np.array(out)
 
 
