@@ -376,7 +376,7 @@ def plan_approach(situation: Situation, p_start, p_goal, *, other_base=None, lim
             timings.append(("gcs", _time_chain(C, limits, rate)))
         if corners is not None:
             corners = _shortcut(corners, obstacles)
-            timings.append(("gcs-polyline", _time_polyline(corners, limits, rate)))
+            timings.append(("gcs-polyline", _time_polyline(corners, limits, rate, situation, obstacles)))
         method, (times, p, v, used) = min(timings, key=lambda m: m[1][0][-1])
     p[0], p[-1] = p_start, p_goal  # exact rest points (the timing ends there to round-off)
     v[0], v[-1] = 0.0, 0.0
@@ -433,10 +433,21 @@ def _shortcut(corners: np.ndarray, obstacles: list[Obstacle]) -> np.ndarray:
     return np.array(out)
 
 
-def _time_polyline(corners: np.ndarray, limits: AxisLimits, rate: float):
-    """(times, p, v, usage): one Ruckig move per straight piece, at rest at every corner."""
+def _time_polyline(corners: np.ndarray, limits: AxisLimits, rate: float, situation: Situation,
+                   obstacles: list[Obstacle]):
+    """(times, p, v, usage) along the polyline: through its corners at speed where the check allows
+    (``approach_timing.time_corners``), else one Ruckig move per straight piece, at rest at every corner."""
+    from runtime.mission.approach_timing import time_corners
     from runtime.timing.point_to_point import move
 
+    def clear(points: np.ndarray) -> bool:
+        return check_path(situation, obstacles, points).collisions == 0
+
+    timed = time_corners(corners, limits.scaled(USAGE), rate, clear) if len(corners) > 2 else None
+    if timed is not None:
+        used = limit_usage(timed[1], 1.0 / rate, limits)
+        if max(used) <= USAGE + 1e-6:
+            return (*timed, used)
     moves = [move(a, b, limits, rate=rate) for a, b in zip(corners[:-1], corners[1:])]
     q = np.vstack([moves[0].q] + [m.q[1:] for m in moves[1:]])
     dq = np.vstack([moves[0].dq] + [m.dq[1:] for m in moves[1:]])

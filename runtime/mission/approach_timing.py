@@ -147,3 +147,74 @@ def time_arc(C: np.ndarray, limits: AxisLimits, rate: float, alpha: float = 0.5)
     q = arc.path.at(arc.s_of(sigma)).q
     tangent = arc.derivatives(sigma, third=False)[0]
     return times, q, tangent * sigma_dot[:, None]
+
+
+CORNER_SPEED = 0.6    # share of the speed limit tried at a corner of a polyline, before halving
+CORNER_TRIES = 6      # halvings of a corner speed before the base stops there
+CHECK_RATE = 200.0    # [Hz] the pieces are checked against the obstacles at this rate (and the chords between)
+
+
+def time_corners(corners: np.ndarray, limits: AxisLimits, rate: float, is_clear) -> tuple | None:
+    """(times, q, dq) through the polyline's corners (k, 2) without stopping where it can: one 2-DoF offline Ruckig
+    per piece from (corner, velocity, zero acceleration) to the next, the velocity at a corner along the bisector
+    of its two pieces. Ruckig cuts the corner inwards, towards what the polyline wraps around, so every piece is
+    checked with ``is_clear(points (n, 2)) -> bool`` at ``CHECK_RATE`` and the speeds at its ends are halved
+    until it passes (at rest both ends a piece is a straight line: phase synchronisation). ``limits`` are those the
+    caller allows. None when a piece cannot be timed."""
+    k = len(corners)
+    d = np.diff(corners, axis=0)
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    speed = np.zeros(k)
+    bisector = np.zeros((k, 2))
+    for c in range(1, k - 1):
+        b = d[c - 1] + d[c]
+        cos_turn = float(d[c - 1] @ d[c])
+        if np.linalg.norm(b) > 1e-6 and cos_turn > 0.0:  # turns beyond 90 degrees stop
+            bisector[c] = b / np.linalg.norm(b)
+            # per-axis speed limit along the bisector, scaled down with the turn
+            speed[c] = CORNER_SPEED * cos_turn * float(np.min(limits.velocity / np.maximum(np.abs(bisector[c]),
+                                                                                        1e-9)))
+    tries = np.zeros(k, dtype=int)
+    while True:
+        trajs = [_piece(corners[c], speed[c] * bisector[c], corners[c + 1], speed[c + 1] * bisector[c + 1], limits)
+                 for c in range(k - 1)]
+        if any(t is None for t in trajs):
+            return None
+        bad = [c for c, t in enumerate(trajs) if not is_clear(_sample_piece(t, CHECK_RATE))]
+        if not bad:
+            break
+        if any(speed[c] == 0 and speed[c + 1] == 0 for c in bad):
+            return None  # a straight piece from rest to rest collides: the polyline itself is not free
+        for c in bad:
+            for end in (c, c + 1):
+                if speed[end] > 0:
+                    tries[end] += 1
+                    speed[end] = 0.0 if tries[end] >= CORNER_TRIES else 0.5 * speed[end]
+    starts = np.concatenate([[0.0], np.cumsum([t.duration for t in trajs])])
+    times = np.arange(int(math.ceil(starts[-1] * rate - 1e-9)) + 1) / rate
+    which = np.minimum(np.searchsorted(starts, times, side="right") - 1, len(trajs) - 1)
+    q, dq = np.zeros((len(times), 2)), np.zeros((len(times), 2))
+    for i, (t, c) in enumerate(zip(times, which)):
+        p, v, _ = trajs[c].at_time(min(t - starts[c], trajs[c].duration))
+        q[i], dq[i] = p, v
+    return times, q, dq
+
+
+def _piece(p0, v0, p1, v1, limits: AxisLimits):
+    inp = ruckig.InputParameter(2)
+    inp.current_position, inp.current_velocity, inp.current_acceleration = list(p0), list(v0), [0.0, 0.0]
+    inp.target_position, inp.target_velocity, inp.target_acceleration = list(p1), list(v1), [0.0, 0.0]
+    inp.max_velocity, inp.max_acceleration, inp.max_jerk = (x.tolist() for x in limits)
+    if not np.any(v0) and not np.any(v1):
+        inp.synchronization = ruckig.Synchronization.Phase  # straight from rest to rest
+    traj = ruckig.Trajectory(2)
+    try:
+        ruckig.Ruckig(2).calculate(inp, traj)
+    except ruckig.RuckigError:
+        return None
+    return traj
+
+
+def _sample_piece(traj, rate: float) -> np.ndarray:
+    times = np.r_[np.arange(0.0, traj.duration, 1.0 / rate), traj.duration]
+    return np.array([traj.at_time(t)[0] for t in times])
