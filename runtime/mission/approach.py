@@ -10,7 +10,10 @@ Planning: a straight Ruckig move (``runtime.timing.point_to_point.move``) when t
 otherwise ``GcsTrajectoryOptimization`` over convex free regions (``approach_regions``) gives (1) a smooth cubic
 path (path-continuous to second order where it can, first order otherwise) whose control points, so whole
 segments, lie in the regions, timed along its arc length within 90 % of the limits (``_time_chain``), and (2) the
-shortest polyline through the regions, timed stop-and-go by Ruckig moves; the one that ends sooner is used.
+shortest polyline through the regions, shortcut by line of sight and timed by 2-DoF Ruckig pieces that pass its
+corners at speed where the dense check allows (stop-and-go otherwise); the one that ends sooner is used. Where
+the region graph does not join start and goal (the cover misses the lab passage), or GCS's rounding takes a long
+way round, a 2 cm grid path (Dijkstra) says where to grow Iris regions and which regions to solve along.
 
 Check: every 50 Hz setpoint is tested against the exact C-space obstacles (no region margin) and the map bounds,
 and so is every chord between two consecutive setpoints (segment-polygon test): what a base fed those setpoints
@@ -69,8 +72,9 @@ class ApproachPlan(NamedTuple):
         times: (n,) [s] every 1 / rate from 0; p: (n, 2) positions [m]; v: (n, 2) velocities [m/s].
         duration: [s]; length: path length [m] (sum of the chords).
         compute_time: planning and timing [s]; method: "straight" (one Ruckig move), "gcs" (GCS's smooth cubic
-            path, timed along its arc length) or "gcs-polyline" (GCS's shortest polyline, one Ruckig move per
-            piece, at rest at each corner), whichever ends sooner.
+            path, timed along its arc length) or "gcs-polyline" (GCS's shortest polyline, shortcut by line of
+            sight, one Ruckig piece per straight run, through the corners at speed where the check allows and at
+            rest where it does not), whichever ends sooner.
         regions: convex regions the GCS used (0 for a straight move); grown: regions grown by Iris for it.
         usage: largest share of the velocity, acceleration and jerk limits (finite differences at the rate).
         check: the collision check of the timed setpoints and chords.

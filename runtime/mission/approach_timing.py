@@ -1,4 +1,5 @@
-"""Time a base's C2 cubic path (from GCS) within the limits: 1-DoF Ruckig on its arc length, piece by piece.
+"""Timing of a base's approach path: ``time_arc`` for GCS's C2 cubic path (1-DoF Ruckig on its arc length, piece
+by piece) and ``time_corners`` for its polyline (2-DoF Ruckig pieces through the corners, checked densely).
 
 The arc length sigma makes q' a unit tangent and q'' the curvature vector, so per axis
 
