@@ -106,13 +106,24 @@ def test_transport_moves_the_tools_with_their_grasp_points(situation):
     np.testing.assert_allclose(prog.object_xy[-1], [T.x + 1.0, T.y + 0.5], atol=1e-6)
 
 
-def test_retreat_backs_away_from_the_object():
+def test_approach_and_retreat_programs_drive_one_base_and_hold_the_other(situation):
+    from runtime.grasping.candidates import sample_grasp_candidates
+    from runtime.mission.approach import parking_places
+
     cfg = MissionConfig()
-    situation = load_task(TASK).situation
-    who = motions.Assignment(("robot1", "robot2"), np.array([[6.0, 1.2], [7.0, 1.2]]), (0, 2), 0.0)
-    prog = motions.retreat_program(situation, who, np.array([6.5, 1.2]), cfg, who.p_world_base)
-    np.testing.assert_allclose(prog.bases["robot1"].p[-1], [6.0 - cfg.retreat, 1.2], atol=1e-6)
-    np.testing.assert_allclose(prog.bases["robot2"].p[-1], [7.0 + cfg.retreat, 1.2], atol=1e-6)
+    cands = sample_grasp_candidates(situation)
+    park = parking_places(situation, 2)
+    goal = cands.p_world_base[0]
+    prog, plan = motions.approach_program(situation, "robot1", park[0], goal, cfg, other=("robot2", park[1]))
+    np.testing.assert_allclose(prog.bases["robot1"].p[[0, -1]], [park[0], goal], atol=1e-6)
+    assert np.ptp(prog.bases["robot2"].p, axis=0).max() == 0.0 and np.all(prog.bases["robot2"].v == 0)
+    assert np.abs(prog.bases["robot1"].v).max() <= cfg.approach.max_speed * cfg.usage * 1.01
+    assert plan.check.collisions == 0
+    back, _ = motions.retreat_program(situation, "robot1", goal, situation.T_world_object_start, cfg,
+                                      ("robot2", park[1]))
+    p_end = back.bases["robot1"].p[-1]
+    T = situation.T_world_object_start
+    assert np.linalg.norm(p_end - [T.x, T.y]) > np.linalg.norm(goal - [T.x, T.y])
 
 
 # -- the supervisor ---------------------------------------------------------------------------------------------------

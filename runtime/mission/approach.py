@@ -43,6 +43,7 @@ ALPHAS = (0.3, 0.5, 0.7, 0.85)  # splits of the acceleration limit tried by the 
 ROUNDED_PATHS = 5          # GCS rounding tries (with 3, a 1.4 m approach took a 3.2 m detour; 10: no better)
 SHORTCUT_MARGIN = 0.005     # [m] a shortcut of the polyline keeps this far from the C-space obstacles
 DETOUR = 1.3                # a polyline longer than this times the straight distance is checked on the grid
+BOUND_GRID = 40             # path points per chain segment where the uniform timing's bounds are taken
 JERK_ATTEMPTS = 4          # slower timings tried when the curvature makes the axis jerk exceed its share
 
 
@@ -269,10 +270,8 @@ def _time_uniform(C: np.ndarray, limits: AxisLimits, rate: float):
 
     from runtime.planning.bezier import Chain
     from runtime.timing.path import ChainPath
-    from runtime.timing.path_following import GRID
-
     path = ChainPath(Chain(C, 1.0))
-    points = path.at(np.linspace(0.0, path.length, len(C) * GRID + 1))
+    points = path.at(np.linspace(0.0, path.length, len(C) * BOUND_GRID + 1))
     d1 = np.maximum(np.abs(points.dq).max(axis=0), 1e-9)
     d2 = np.maximum(np.abs(points.ddq).max(axis=0), 1e-12)
     d3 = np.maximum(np.abs(points.dddq).max(axis=0), 1e-12)

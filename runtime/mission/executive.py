@@ -8,14 +8,14 @@ States, in order (each logged on entry with its outcome, each with a timeout fro
     ranking          every pair scored by the ONNX CE model, the top k kept
     verify           the planner (App. B) on the ranked pairs, best first, until one is feasible; the transport
                      path timed (Ruckig)
-    approach         each base to its grasp base position, one at a time
+    approach         each base to its grasp base position, one at a time, around everything else
     reach            both tools from home to above their grasp points
     grasp            down to the grasp points, grippers closed
     lift             both tools up to the carry height
     transport        both bases along the verified path, the tools on their grasp points
     place            both tools down to the rest height
     release          grippers open
-    retreat          tools up and home, bases back from the object
+    retreat          tools up and home, each base backs away from the object
     done             the object's final pose checked against the goal
 
 Terminal outcomes: ``done``, ``failed`` (with the state and reason: nothing moves after a failure) and ``stopped``
@@ -316,12 +316,17 @@ class MissionExecutive:
         who = self.who
         order = sorted(range(2), key=lambda k: -np.linalg.norm(self.p_bases_start[who.robots[k]] - who.p_world_base[k]))
         here = {r: self.p_bases_start[r].copy() for r in who.robots}
+        plans = []
         for k in order:
             r, other = who.robots[k], who.robots[1 - k]
-            prog = motions.approach_program(self.situation, r, here[r], who.p_world_base[k], self.cfg,
-                                            other=(other, here[other]))
+            prog, plan = motions.approach_program(self.situation, r, here[r], who.p_world_base[k], self.cfg,
+                                                  other=(other, here[other]),
+                                                  T_world_object=self.situation.T_world_object_start)
+            plans.append({"robot": r, "method": plan.method, "length_m": plan.length, "duration_s": plan.duration,
+                          "compute_s": plan.compute_time})
             self._stream(prog, "approach")
             here[r] = who.p_world_base[k].copy()
+        self.decision["approach"] = plans
 
     def _tools(self, z: float, home: bool = False) -> dict[str, np.ndarray]:
         T = self.situation.T_world_object_start if not hasattr(self, "T_end") else self.T_end
@@ -373,8 +378,12 @@ class MissionExecutive:
                                          gripper=0.0), "retreat")
         self._stream(motions.arm_program("home", self._tools(h.pre_grasp), self._tools(0, home=True), self.cfg,
                                          gripper=0.0, cylindrical=True), "retreat")
-        self._stream(motions.retreat_program(self.situation, self.who, np.array([self.T_end.x, self.T_end.y]),
-                                             self.cfg, self.who.p_world_base), "retreat")
+        here = {r: self.who.p_world_base[k].copy() for k, r in enumerate(self.who.robots)}
+        for k, r in enumerate(self.who.robots):
+            other = self.who.robots[1 - k]
+            prog, _ = motions.retreat_program(self.situation, r, here[r], self.T_end, self.cfg, (other, here[other]))
+            self._stream(prog, "retreat")
+            here[r] = prog.bases[r].p[-1].copy()
 
     def _done(self) -> None:
         obj = self.live.pose(self.object_body)

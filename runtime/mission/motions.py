@@ -1,13 +1,14 @@
 """The programs of each phase, built from the situation, the chosen pair and its verified trajectory.
 
-- approach: one base at a time to its grasp base position (the other stands still), Ruckig-timed;
+- approach: one base at a time to its grasp base position around the obstacles, the object and the other robot
+  standing still (GCS in the R^2 regions, Ruckig: ``runtime.mission.approach``);
 - reach: both tools from home to above their grasp points, swinging about the arm's axis (cylindrical
   coordinates r, bearing, z, one synchronised Ruckig move), so the path never crosses the arm's own column;
 - descend / lift / place: both tools straight up or down together;
 - grip: the gripper commands held for ``close_time``;
 - transport: the planner's chain timed by ``runtime.timing.path_following.time_path`` (one s(t) for the whole
   formation), with each tool following its grasp point on the planned object pose;
-- retreat: both bases straight back from the object.
+- retreat: each base backs away from the placed object, one at a time.
 """
 
 from __future__ import annotations
@@ -20,7 +21,6 @@ import numpy as np
 from runtime.geometry.transforms import Pose2
 from runtime.mission import arm_poses
 from runtime.mission.config import MissionConfig, MotionLimits
-from runtime.mission.errors import MissionError
 from runtime.mission.program import ArmTrack, BaseTrack, Program, hold_base
 from runtime.planning.bezier import Chain
 from runtime.scene.situation import Situation
@@ -45,16 +45,26 @@ def _limits(lim: MotionLimits, robots_max_speed: float, robots_max_accel: float,
                        dofs, allow_unlimited=False)
 
 
-def approach_program(situation: Situation, robot: str, p_from: np.ndarray, p_to: np.ndarray, cfg: MissionConfig,
-                     other: tuple[str, np.ndarray] | None = None) -> Program:
-    """``robot``'s base from ``p_from`` to ``p_to`` (2,); ``other`` = (name, position) stands still."""
+def base_limits(situation: Situation, lim: MotionLimits, dofs: int = 2):
+    """Per-axis limits of one phase's base motion, capped by the robots config."""
     base = situation.robots.base
-    lim = _limits(cfg.approach, base.max_speed, base.max_accel, 2)
-    mv = move(p_from, p_to, lim, rate=cfg.rate, usage=cfg.usage)
-    bases = {robot: BaseTrack(mv.q, mv.dq)}
+    return _limits(lim, base.max_speed, base.max_accel, dofs)
+
+
+def approach_program(situation: Situation, robot: str, p_from: np.ndarray, p_to: np.ndarray, cfg: MissionConfig,
+                     other: tuple[str, np.ndarray] | None = None, T_world_object: Pose2 | None = None
+                     ) -> tuple[Program, object]:
+    """``robot``'s base from ``p_from`` to ``p_to`` (2,) around the scene, the object and ``other`` = (name,
+    position) standing still (``runtime.mission.approach.plan_approach``: GCS in the R^2 regions, Ruckig)."""
+    from runtime.mission.approach import plan_approach
+
+    plan = plan_approach(situation, p_from, p_to, other_base=None if other is None else other[1],
+                         limits=base_limits(situation, cfg.approach), rate=cfg.rate, T_world_object=T_world_object,
+                         robot=robot, other_name=other[0] if other else "the other robot")
+    bases = {robot: BaseTrack(plan.p, plan.v)}
     if other is not None:
-        bases[other[0]] = hold_base(other[1], len(mv.q))
-    return Program(f"approach {robot}", cfg.rate, bases, {})
+        bases[other[0]] = hold_base(other[1], len(plan.p))
+    return Program(f"approach {robot}", cfg.rate, bases, {}), plan
 
 
 def _cylindrical(p: np.ndarray) -> np.ndarray:
@@ -157,21 +167,16 @@ def transport_program(situation: Situation, chain: Chain, who: Assignment, cfg: 
     return Program("transport", cfg.rate, bases, arms, object_xy=q[:, 4:6].copy()), timed
 
 
-def retreat_program(situation: Situation, who: Assignment, p_object: np.ndarray, cfg: MissionConfig,
-                    p_bases: np.ndarray) -> Program:
-    """Both bases straight back from the object by ``cfg.retreat`` [m], together."""
-    base = situation.robots.base
-    lim = _limits(cfg.approach, base.max_speed, base.max_accel, 4)
-    goals = []
-    for k in range(2):
-        d = p_bases[k] - p_object[:2]
-        n = float(np.linalg.norm(d))
-        if n < 1e-6:
-            raise MissionError(f"retreat: {who.robots[k]} stands on the object's centre; no direction to back off")
-        goals.append(p_bases[k] + cfg.retreat * d / n)
-    mv = move(p_bases.reshape(-1), np.concatenate(goals), lim, rate=cfg.rate, usage=cfg.usage)
-    bases = {r: BaseTrack(mv.q[:, 2 * k: 2 * k + 2], mv.dq[:, 2 * k: 2 * k + 2]) for k, r in enumerate(who.robots)}
-    return Program("retreat", cfg.rate, bases, {})
+def retreat_program(situation: Situation, robot: str, p_base: np.ndarray, T_world_object: Pose2,
+                    cfg: MissionConfig, other: tuple[str, np.ndarray]) -> tuple[Program, object]:
+    """``robot``'s base backs ``cfg.retreat`` [m] away from the placed object (``runtime.mission.approach.retreat``:
+    directions turned away from straight back and shorter distances tried in a fixed order), ``other`` standing."""
+    from runtime.mission.approach import retreat
+
+    plan = retreat(situation, p_base, T_world_object=T_world_object, other_base=other[1], distance=cfg.retreat,
+                   limits=base_limits(situation, cfg.approach), rate=cfg.rate, robot=robot)
+    bases = {robot: BaseTrack(plan.p, plan.v), other[0]: hold_base(other[1], len(plan.p))}
+    return Program(f"retreat {robot}", cfg.rate, bases, {}), plan
 
 
 def tool_at(situation: Situation, who: Assignment, k: int, T_world_object: Pose2, z: float) -> np.ndarray:
