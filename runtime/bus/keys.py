@@ -12,9 +12,12 @@ key                                         payload                             
 ``mocap/body/<body>``                       cograsp_msgs/MocapBody                 mocap driver or twin
 ``mocap/status``                            cograsp_msgs/DriverStatus              mocap driver or twin
 ``estop``                                   std_msgs/Bool                          runtime, supervisor, a person
+``mission/state``                           std_msgs/String (JSON)                 runtime: each state change
+``mission/command``                         std_msgs/String                        a person: ``resume``, ``abort``
 ``twin/<robot>/base/cmd_vel``               geometry_msgs/TwistStamped (body)      twin only: its Dingo's cmd_vel
 ``twin/truth/<body>``                       cograsp_msgs/MocapBody                 twin only: true pose, no noise
 ``twin/contacts``                           cograsp_msgs/TwinContact               twin only: each new collision
+``twin/fault``                              std_msgs/String                        tests: faults to inject (twin)
 ==========================================  =====================================  =================================
 
 The ``twin/...`` keys exist only when the twin runs (``cograsp twin serve``): a runtime never needs them; tests,
@@ -83,6 +86,14 @@ class Keys:
     def estop(self) -> str:
         return f"{self.prefix}/estop"
 
+    @property
+    def mission_state(self) -> str:
+        return f"{self.prefix}/mission/state"
+
+    @property
+    def mission_command(self) -> str:
+        return f"{self.prefix}/mission/command"
+
     # the twin's own keys (not on the real system)
     def twin_cmd_vel(self, robot: str) -> str:
         return f"{self.prefix}/twin/{_segment(robot, 'robot')}/base/cmd_vel"
@@ -94,6 +105,10 @@ class Keys:
     def twin_contacts(self) -> str:
         """The first time each kind of contact and pair of bodies touches (``sim_twin.contacts``)."""
         return f"{self.prefix}/twin/contacts"
+
+    @property
+    def twin_fault(self) -> str:
+        return f"{self.prefix}/twin/fault"
 
     # liveliness
     @property

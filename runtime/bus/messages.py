@@ -25,6 +25,7 @@ TWIST_STAMPED = "geometry_msgs/msg/TwistStamped"
 POSE_STAMPED = "geometry_msgs/msg/PoseStamped"
 BOOL = "std_msgs/msg/Bool"
 TWIN_CONTACT = "cograsp_msgs/msg/TwinContact"
+STRING = "std_msgs/msg/String"
 
 CUSTOM_MSGS: dict[str, str] = {
     BASE_SETPOINT: """\
@@ -190,6 +191,10 @@ def bool_msg(value: bool) -> Any:
     return Types[BOOL](data=bool(value))
 
 
+def string_msg(value: str) -> Any:
+    return Types[STRING](data=str(value))
+
+
 def mocap_body(seq: int, frame: int, ns: int, position, quaternion_xyzw, latency: float, valid: bool) -> Any:
     if not valid:
         # never a stale pose: an untracked body has no pose at all
@@ -229,6 +234,7 @@ _SAMPLES = {
     TWIST_STAMPED: lambda: twist_stamped(0, 0.0, 0.0, 0.0),
     BOOL: lambda: bool_msg(False),
     TWIN_CONTACT: lambda: twin_contact(0, 0, 1, 0.0, "arm_table", "robot1.link_4", "table_1", (0.0, 0.0, 0.0), 0.0),
+    STRING: lambda: string_msg(""),
 }
 _warm: set[str] = set()
 

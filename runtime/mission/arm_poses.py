@@ -31,6 +31,7 @@ from typing import NamedTuple
 import numpy as np
 
 from runtime.config.objects import ObjectConfig
+from runtime.config.robots import DEFAULT_ARM_MOUNT
 from runtime.geometry.transforms import Pose2
 from runtime.scene.situation import Situation
 
@@ -44,6 +45,11 @@ PRE_GRASP_CLEARANCE = 0.08   # [m] above rest: the fingers (1.5 cm below the too
 #: [m] above the mounting plate: the lowest tool height used. Measured on the twin's arm model at 0.45-0.65 m: at
 #: 0.06 m every posture keeps its links 2.9 cm or more off the chassis; at 0.03 m the forward ones touch it
 MIN_TOOL_HEIGHT = 0.07
+#: the arms' home tool point (arm base frame [m]): 0.35 m in front of the base, above grasp height (the twin
+#: starts its arms there)
+HOME_TOOL = (0.35, 0.0, 0.45)
+#: the default mount's height [m] (``RobotsConfig.arm_mount`` is the one to read when a situation is at hand)
+ARM_BASE_HEIGHT = DEFAULT_ARM_MOUNT[2]
 
 
 class ToolTarget(NamedTuple):
@@ -153,11 +159,12 @@ def to_arm_frame(p_world_base: np.ndarray, base_yaw: float, p_world: np.ndarray,
     return np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1], d[2]])
 
 
-def tool_target(p_world_base: np.ndarray, base_yaw: float, p_world_grasp: np.ndarray, *, mount,
-                n_world_out: np.ndarray | None = None) -> ToolTarget:
+def tool_target(p_world_base: np.ndarray, base_yaw: float, p_world_grasp: np.ndarray, *,
+                mount=DEFAULT_ARM_MOUNT, n_world_out: np.ndarray | None = None) -> ToolTarget:
     """The reach-pose target (arm base frame) that puts the tool on a grasp point ``p_world_grasp`` (3,) [m] from
     a base at ``p_world_base`` (2,) [m] with yaw ``base_yaw`` [rad]; ``n_world_out`` (2,): the object's outward
-    normal there (world), which turns the palm away from the object; ``mount``: ``RobotsConfig.arm_mount``."""
+    normal there (world), which turns the palm away from the object (None: blind to the object, the wrist
+``WRIST_DISTANCE`` from the axis); ``mount``: ``RobotsConfig.arm_mount``."""
     p_arm = to_arm_frame(p_world_base, base_yaw, p_world_grasp, mount)
     n_arm = None
     if n_world_out is not None:

@@ -1,7 +1,9 @@
 """How far a sampled motion strays from the path it follows, between its setpoints.
 
 A base that is handed setpoints at 50 Hz moves (at best) along the straight chord between two of them, while the
-planner verified the curved path in between: the deviation is the largest distance from the path to those chords.
+planner verified the curved path in between: the deviation is the largest distance from the path to those chords
+(``chord_deviation``), and, for setpoints on a smoothed path, of the setpoints and their chords from the planner's
+path (``setpoint_deviation``).
 """
 
 from __future__ import annotations
@@ -10,7 +12,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from runtime.timing.path import ChainPath
+from runtime.timing.path import ArcPath, ChainPath
 
 POINT_AXES = ((0, 1), (2, 3), (4, 5))   # base 1, base 2 and object (x, y) in q
 YAW_AXIS = 6
@@ -47,4 +49,25 @@ def chord_deviation(path: ChainPath, s: np.ndarray, between: int = 8) -> Deviati
         per_point[k] = np.linalg.norm(p - (a + w[..., None] * ab), axis=-1).max()
     yaw_blend = ends[:-1, None, YAW_AXIS] + u[None, :] * np.diff(ends[:, YAW_AXIS])[:, None]
     yaw = float(np.abs(inner[:, :, YAW_AXIS] - yaw_blend).max())
+    return Deviation(float(per_point.max()), per_point, yaw)
+
+
+def setpoint_deviation(arc: ArcPath, sigma: np.ndarray, q: np.ndarray, between: int = 8) -> Deviation:
+    """Deviation from the planner's path (``arc``: by its arc length) of setpoints ``q`` (n, D) that follow it at
+    arc lengths sigma (n,) (non-decreasing) but may lie off it (a smoothed path): each setpoint, and each point
+    of the chords between them, against the path point at the same arc length. That distance bounds the distance
+    to the path from above."""
+    sigma = np.asarray(sigma, dtype=float)
+    q = np.asarray(q, dtype=float)
+    if len(sigma) < 2 or q.shape[1] < 7:
+        return Deviation(0.0, np.zeros(3), 0.0)
+    u = np.arange(0, between + 1) / (between + 1)
+    at = (sigma[:-1, None] + u[None, :] * np.diff(sigma)[:, None]).ravel()
+    path_q = arc.path.at(arc.s_of(at)).q.reshape(len(sigma) - 1, between + 1, -1)
+    chords = q[:-1, None, :] + u[None, :, None] * np.diff(q, axis=0)[:, None, :]
+    gap = chords - path_q
+    per_point = np.array([np.hypot(gap[..., ax], gap[..., ay]).max() for ax, ay in POINT_AXES])
+    last = q[-1] - arc.path.at(arc.s_of(sigma[-1:])).q[0]
+    per_point = np.maximum(per_point, [np.hypot(last[ax], last[ay]) for ax, ay in POINT_AXES])
+    yaw = float(max(np.abs(gap[..., YAW_AXIS]).max(), abs(last[YAW_AXIS])))
     return Deviation(float(per_point.max()), per_point, yaw)
