@@ -19,6 +19,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--check", nargs="*", default=None, help="TASK.yaml or DATASET.yaml files for the real checks")
     p.add_argument("--affinity-in-numpy", action="store_true",
                    help="leave the m x m affinity product to the ranker's numpy (default: computed in the graph)")
+    p.add_argument("--training-graph", action="store_true",
+                   help="export the training model's ops as they are (default: the fused inference graph of"
+                   " export/fused_graph.py, the same function in fewer ops)")
     p.set_defaults(func=run)
 
 
@@ -47,7 +50,7 @@ def run(args: argparse.Namespace) -> int:
 
     checks = args.check if args.check is not None else ["configs/tasks/default.yaml", "configs/datasets/training.yaml"]
     r = export_checkpoint(args.checkpoint, args.out, real_situations(checks),
-                          affinity_in_graph=not args.affinity_in_numpy)
+                          affinity_in_graph=not args.affinity_in_numpy, fused=not args.training_graph)
     print(f"wrote {r.path} ({r.bytes / 1e6:.2f} MB); {r.checks} parity checks, max |A_onnx - A_torch| ="
           f" {r.max_abs_diff:.2e}")
     return 0

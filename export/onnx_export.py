@@ -3,8 +3,9 @@
 Graph inputs (batch of one, from :func:`runtime.ranking.features.build_inputs`): ``map`` (1, 1, H, W), ``vertices``
 (1, n, 6), ``candidates`` (1, m, 10) in canonical order. Outputs: ``center`` (m, d) and ``context`` (m, d) unit
 embeddings; with ``affinity_in_graph`` (the default: it ranked faster than the product in numpy, whose
-multithreaded BLAS call was slow on a loaded machine, bench/ranking.py) also ``affinity`` (m, m). The metadata
-carries everything the ranker needs.
+multithreaded BLAS call was slow on a loaded machine, bench/ranking.py) also ``affinity`` (m, m). By default the
+graph is the inference rewrite of :mod:`export.fused_graph` (same weights, same function, a quarter of the ops).
+The metadata carries everything the ranker needs.
 
 The export checks itself before it writes: onnxruntime against torch on random inputs and real situations, max
 abs difference <= ``TOLERANCE`` on the affinities and the same top-k pairs in the same order, else ExportError.
@@ -22,6 +23,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from export.fused_graph import FusedEmbeddingGraph
 from runtime.config.reader import atomic_write_bytes
 from runtime.errors import CograspError
 from runtime.ranking.affinity import affinity_matrix, top_pairs
@@ -62,8 +64,10 @@ class ExportResult(NamedTuple):
     bytes: int
 
 
-def to_onnx_bytes(model: nn.Module, H: int, W: int, affinity_in_graph: bool = False) -> bytes:
-    graph = EmbeddingGraph(model, affinity_in_graph).eval()
+def to_onnx_bytes(model: nn.Module, H: int, W: int, affinity_in_graph: bool = False, fused: bool = True) -> bytes:
+    """ONNX of the model for one situation; ``fused``: the inference rewrite of :mod:`export.fused_graph` (the
+    same function in fewer ops), else the training model's ops as they are."""
+    graph = (FusedEmbeddingGraph if fused else EmbeddingGraph)(model, affinity_in_graph).eval()
     example = (torch.zeros(1, 1, H, W), torch.randn(1, 5, len(VERTEX_FEATURES)),
                torch.randn(1, 7, len(CANDIDATE_FEATURES)))
     outputs = ["center", "context"] + (["affinity"] if affinity_in_graph else [])
@@ -92,7 +96,7 @@ def with_metadata(onnx_bytes: bytes, meta: dict[str, str]) -> bytes:
     return proto.SerializeToString()
 
 
-def metadata_of(state: dict, checkpoint_sha: str, affinity_in_graph: bool) -> dict[str, str]:
+def metadata_of(state: dict, checkpoint_sha: str, affinity_in_graph: bool, fused: bool = True) -> dict[str, str]:
     cfg = state["config"]
     return {
         "format": MODEL_FORMAT,
@@ -111,6 +115,7 @@ def metadata_of(state: dict, checkpoint_sha: str, affinity_in_graph: bool) -> di
         "code_version": state["code_version"],
         "config_name": cfg["name"],
         "affinity_in_graph": "1" if affinity_in_graph else "0",
+        "graph": "fused" if fused else "training",
     }
 
 
@@ -139,8 +144,10 @@ def random_inputs(rng: np.random.Generator, H: int, W: int, n: int, m: int):
 
 
 def export_checkpoint(checkpoint: str | Path, out: str | Path, samples=(), *, affinity_in_graph: bool = True,
-                      seed: int = 0) -> ExportResult:
-    """Export, verify on random inputs (m = 2 ... 400) and on ``samples`` (SituationSample), then write ``out``."""
+                      fused: bool = True, seed: int = 0) -> ExportResult:
+    """Export, verify on random inputs (m = 2 ... 400) and on ``samples`` (SituationSample), then write ``out``.
+
+    ``fused``: the inference rewrite (:mod:`export.fused_graph`, the default), else the training model's ops."""
     import onnxruntime as ort
 
     from learning.train.trainer import load_checkpoint, normalisation_of
@@ -149,7 +156,8 @@ def export_checkpoint(checkpoint: str | Path, out: str | Path, samples=(), *, af
     sha = hashlib.sha256(checkpoint.read_bytes()).hexdigest()
     model, state = load_checkpoint(checkpoint)
     H, W = state["canvas"]["shape"]
-    data = with_metadata(to_onnx_bytes(model, H, W, affinity_in_graph), metadata_of(state, sha, affinity_in_graph))
+    data = with_metadata(to_onnx_bytes(model, H, W, affinity_in_graph, fused),
+                         metadata_of(state, sha, affinity_in_graph, fused))
     session = ort.InferenceSession(data, providers=["CPUExecutionProvider"])
     graph = EmbeddingGraph(model, affinity_in_graph).eval()
     rng = np.random.default_rng(seed)

@@ -50,25 +50,41 @@ def pair_scores(A: np.ndarray) -> np.ndarray:
     return np.maximum(A, A.T)
 
 
-def top_pairs(A: np.ndarray, k: int, forbidden: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+def top_pairs(A: np.ndarray, k: int, forbidden: np.ndarray | None = None,
+              order: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The k best unordered pairs (i < j) by ``max(A_ij, A_ji)``, skipping ``forbidden`` (m, m) bool pairs.
 
-    Returns (pairs (k', 2), scores (k',)) with k' = min(k, number of allowed pairs); ties by (i, j)."""
+    ``order`` (m,): row r of ``A`` (and of ``forbidden``) is candidate ``order[r]`` of the caller, who gets pairs in
+    its own indices (identity when None): the model's canonical-order matrix needs no m x m permutation.
+    Returns (pairs (k', 2), scores (k',)) with k' = min(k, number of allowed pairs); ties by (i, j) in the
+    caller's indices.
+
+    Exact, without sorting the m (m - 1) / 2 pairs: the rows whose best allowed pair reaches the k-th best row
+    maximum hold every pair that scores at least the k-th best pair, so only those rows are searched.
+    """
+    A = np.asarray(A)
     m = len(A)
-    i, j = np.triu_indices(m, k=1)
-    s = pair_scores(A)[i, j]
+    k = int(k)
+    if k <= 0 or m < 2:
+        return np.zeros((0, 2), dtype=int), np.zeros(0, dtype=A.dtype)
+    S = np.maximum(A, A.T)
+    S[np.tri(m, dtype=bool)] = -np.inf  # the lower triangle and the diagonal: each unordered pair once
     if forbidden is not None:
-        keep = ~forbidden[i, j]
-        i, j, s = i[keep], j[keep], s[keep]
-    k = min(int(k), len(s))
-    if k <= 0:
-        return np.zeros((0, 2), dtype=int), np.zeros(0, dtype=np.float32)
-    if k < len(s):
-        part = np.argpartition(-s, k - 1)[:k]
-    else:
-        part = np.arange(len(s))
-    part = part[np.lexsort((j[part], i[part], -s[part]))]
-    return np.stack([i[part], j[part]], axis=1), s[part]
+        np.copyto(S, -np.inf, where=np.asarray(forbidden, dtype=bool))
+    row_best = S.max(axis=1)
+    floor = np.partition(row_best, m - k)[m - k] if k < m else row_best.min()
+    rows = np.flatnonzero(row_best >= floor)
+    sub = S[rows].ravel()
+    kk = min(k, len(sub))
+    kth = np.partition(sub, len(sub) - kk)[len(sub) - kk]
+    hit = np.flatnonzero((sub >= kth) & (sub > -np.inf))
+    a, b = rows[hit // m], hit % m
+    if order is not None:
+        order = np.asarray(order)
+        a, b = order[a], order[b]
+    i, j, s = np.minimum(a, b), np.maximum(a, b), sub[hit]
+    best = np.lexsort((j, i, -s))[:k]
+    return np.stack([i[best], j[best]], axis=1).astype(int), s[best]
 
 
 def tuple_affinity(E_center: np.ndarray, E_context: np.ndarray, center: int, partners) -> float:

@@ -161,11 +161,16 @@ def fit_normalisation(samples) -> Normalisation:
     return Normalisation(v.mean(0), np.maximum(v.std(0), 1e-3), c.mean(0), np.maximum(c.std(0), 1e-3))
 
 
-def same_grasp_mask(configs: np.ndarray) -> np.ndarray:
-    """(m, m) bool: candidates i, j grip the same grasp point (two grippers cannot share one); diagonal True."""
+def grasp_ids(configs: np.ndarray) -> np.ndarray:
+    """(m,) int: one id per grasp point (equal after rounding to ``SAME_GRASP_TOLERANCE``), in input order."""
     g = np.round(np.asarray(configs, dtype=float)[:, 2:] / SAME_GRASP_TOLERANCE)
     _, ids = np.unique(g, axis=0, return_inverse=True)
-    ids = ids.reshape(-1)
+    return ids.reshape(-1)
+
+
+def same_grasp_mask(configs: np.ndarray) -> np.ndarray:
+    """(m, m) bool: candidates i, j grip the same grasp point (two grippers cannot share one); diagonal True."""
+    ids = grasp_ids(configs)
     return ids[:, None] == ids[None, :]
 
 

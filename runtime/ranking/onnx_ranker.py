@@ -23,6 +23,7 @@ from runtime.ranking.features import (
     ModelInputs,
     Normalisation,
     build_inputs,
+    grasp_ids,
     map_canvas,
     same_grasp_mask,
 )
@@ -111,8 +112,8 @@ class OnnxGraspRanker:
             self._canvas = {key: map_canvas(sample.raster)}
         return build_inputs(sample, self.info.normalisation, self._canvas[key])
 
-    def run(self, x: ModelInputs) -> Embeddings:
-        """Embeddings of model inputs, rows back in the caller's order."""
+    def run(self, x: ModelInputs, canonical: bool = False) -> Embeddings:
+        """Embeddings of model inputs, rows back in the caller's order (``canonical``: left in ``x.order``)."""
         if x.map.shape[2:] != CANVAS_SHAPE:
             raise ModelError(f"map input is {x.map.shape[2]} x {x.map.shape[3]} cells, the model takes"
                              f" {CANVAS_SHAPE[0]} x {CANVAS_SHAPE[1]}")
@@ -120,6 +121,8 @@ class OnnxGraspRanker:
             if not np.all(np.isfinite(a)):
                 raise ModelError(f"{name} input holds NaN or infinite values")
         out = self.session.run(self._outputs, {"map": x.map, "vertices": x.vertices, "candidates": x.candidates})
+        if canonical:
+            return Embeddings(out[0], out[1], out[2] if len(out) > 2 else None)
         inv = np.empty(len(x.order), dtype=int)
         inv[x.order] = np.arange(len(x.order))
         A = out[2][np.ix_(inv, inv)] if len(out) > 2 else None
@@ -133,11 +136,18 @@ class OnnxGraspRanker:
     def rank(self, what, k: int = 5, *, with_affinity: bool = False) -> RankedPairs:
         """The k best unordered pairs of a Situation (its App. A candidates) or a SituationSample."""
         sample = self._sample(what)
-        E = self.run(self.inputs(sample))
+        x = self.inputs(sample)
+        # stay in the model's canonical order: top_pairs maps the k pairs back, not the (m, m) matrix
+        E = self.run(x, canonical=True)
         A = E.affinity if E.affinity is not None else affinity_matrix(E.center, E.context)
-        pairs, scores = top_pairs(A, k, same_grasp_mask(sample.configs))
+        ids = grasp_ids(sample.configs)[x.order]
+        pairs, scores = top_pairs(A, k, ids[:, None] == ids[None, :], order=x.order)
         prob = 1.0 / (1.0 + np.exp(-scores / self.info.tau))
-        return RankedPairs(pairs, scores, prob, A if with_affinity else None)
+        if not with_affinity:
+            return RankedPairs(pairs, scores, prob, None)
+        inv = np.empty(len(x.order), dtype=int)
+        inv[x.order] = np.arange(len(x.order))
+        return RankedPairs(pairs, scores, prob, A[np.ix_(inv, inv)])
 
     def rank_tuples(self, what, n_robots: int, k: int = 5, max_expansions: int = 200_000) -> RankedTuples:
         """The k best N-robot tuples (Sec. III-D) by a bounded best-first search."""
