@@ -1,10 +1,16 @@
 """Ranking latency and memory of the onboard ranker (onnxruntime) against torch eager, same inputs, same run.
 
 For m = 50, 150, 450, 1000 candidates on the default task's map and object (candidates placed around its grasp
-points; collisions are not filtered, this times the model): the full rank call (features, inference, affinity,
-top-k) with onnxruntime; inference and top-k with the affinity product in numpy or inside the graph; and torch
-eager on the same inputs (product in torch, same top-k). One thread each. Then the peak resident memory of a
-process that loaded the ONNX model and ranked, against one that imported torch and loaded the checkpoint.
+points; collisions are not filtered, this times the model), one thread each, the calls interleaved:
+
+- rank() now: the whole onboard call (features, canvas cached, inference, top-5) with ``--model``;
+- rank() before: the same call as it was before the fused export: the training graph's ops (``export
+  --training-graph``), the (m, m) affinity permuted back to input order, a partition of all m (m - 1) / 2 pairs;
+- the fused graph with the product in numpy instead of in the graph (inference + top-5);
+- torch eager: the training model on the same inputs, the product in torch, the same top-5.
+
+Then the peak resident memory of a process that loaded the ONNX model and ranked, against one that imported torch
+and loaded the checkpoint.
 
     .venv/bin/python bench/ranking.py --model models/ce_synthetic.onnx --checkpoint models/ce_synthetic.pt
 """
@@ -40,14 +46,28 @@ def candidates_for(situation, m: int) -> np.ndarray:
     return np.array(rows[:m])
 
 
-def median_ms(fn, repeats: int) -> float:
-    fn()
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
+def median_ms(fns: dict, repeats: int) -> dict[str, float]:
+    """Median [ms] of each function, the calls interleaved so that load changes hit every column alike."""
+    times: dict[str, list[float]] = {name: [] for name in fns}
+    for fn in fns.values():
         fn()
-        times.append(time.perf_counter() - t0)
-    return 1e3 * statistics.median(times)
+    for _ in range(repeats):
+        for name, fn in fns.items():
+            t0 = time.perf_counter()
+            fn()
+            times[name].append(time.perf_counter() - t0)
+    return {name: 1e3 * statistics.median(t) for name, t in times.items()}
+
+
+def top_pairs_before(A: np.ndarray, k: int, forbidden: np.ndarray) -> np.ndarray:
+    """The top-k as the ranker did it before: every upper-triangle pair gathered, then a partition of them all."""
+    i, j = np.triu_indices(len(A), k=1)
+    s = np.maximum(A, A.T)[i, j]
+    keep = ~forbidden[i, j]
+    i, j, s = i[keep], j[keep], s[keep]
+    part = np.argpartition(-s, k - 1)[:k]
+    part = part[np.lexsort((j[part], i[part], -s[part]))]
+    return np.stack([i[part], j[part]], axis=1)
 
 
 RSS_ONNX = """
@@ -94,7 +114,7 @@ def main() -> int:
     from learning.train.trainer import load_checkpoint
     from runtime.config.tasks import load_task
     from runtime.ranking.affinity import affinity_matrix, top_pairs
-    from runtime.ranking.features import same_grasp_mask
+    from runtime.ranking.features import build_inputs, same_grasp_mask
     from runtime.ranking.onnx_ranker import OnnxGraspRanker
     from runtime.ranking.sample import SituationSample, sample_from_situation
 
@@ -104,31 +124,36 @@ def main() -> int:
     ranker = OnnxGraspRanker(args.model, threads=1)
     model, _ = load_checkpoint(args.checkpoint)
     graph = EmbeddingGraph(model).eval()
+    opts = ort.SessionOptions()
+    opts.intra_op_num_threads = 1
+    opts.inter_op_num_threads = 1
     with tempfile.TemporaryDirectory() as tmp:
+        before = export_checkpoint(args.checkpoint, Path(tmp) / "t.onnx", fused=False).path
         no_a = export_checkpoint(args.checkpoint, Path(tmp) / "e.onnx", affinity_in_graph=False).path
-        in_graph = export_checkpoint(args.checkpoint, Path(tmp) / "a.onnx", affinity_in_graph=True).path
-        opts = ort.SessionOptions()
-        opts.intra_op_num_threads = 1
+        sess_before = ort.InferenceSession(str(before), opts, providers=["CPUExecutionProvider"])
         sess_e = ort.InferenceSession(str(no_a), opts, providers=["CPUExecutionProvider"])
-        sess_a = ort.InferenceSession(str(in_graph), opts, providers=["CPUExecutionProvider"])
 
     print(f"ranking latency, median of {args.repeats} [ms], one thread (onnxruntime {ort.__version__}, torch"
-          f" {torch.__version__})")
-    print(f"{'m':>5} {'rank() ort':>11} {'ort+numpy A':>12} {'ort A in graph':>15} {'torch eager':>12}"
-          f" {'torch / ort A in graph':>23}")
+          f" {torch.__version__}), top-5")
+    print(f"{'m':>5} {'rank() now':>11} {'rank() before':>14} {'fused, A in numpy':>18} {'torch eager':>12}"
+          f" {'before / now':>13} {'torch / now':>12}")
     for m in SIZES:
         s = SituationSample(base.raster, base.p_world_vertices, candidates_for(situation, m), base.p_world_goal)
         x = ranker.inputs(s)
         feeds = {"map": x.map, "vertices": x.vertices, "candidates": x.candidates}
         same = same_grasp_mask(s.configs[x.order])
-        t_rank = median_ms(lambda s=s: ranker.rank(s, 5), args.repeats)
+        canvas = x.map[0, 0]
+
+        def rank_before(s=s, canvas=canvas):
+            xb = build_inputs(s, ranker.info.normalisation, canvas)
+            A = sess_before.run(["affinity"], {"map": xb.map, "vertices": xb.vertices, "candidates": xb.candidates})[0]
+            inv = np.empty(len(xb.order), dtype=int)
+            inv[xb.order] = np.arange(len(xb.order))
+            return top_pairs_before(A[np.ix_(inv, inv)], 5, same_grasp_mask(s.configs))
 
         def ort_numpy(feeds=feeds, same=same):
             E_c, E_x = sess_e.run(["center", "context"], feeds)
             return top_pairs(affinity_matrix(E_c, E_x), 5, same)
-
-        def ort_graph(feeds=feeds, same=same):
-            return top_pairs(sess_a.run(["affinity"], feeds)[0], 5, same)
 
         tensors = tuple(torch.from_numpy(a) for a in x[:3])
 
@@ -138,10 +163,11 @@ def main() -> int:
                 A = E_c @ E_x.T
             return top_pairs(A.numpy(), 5, same)
 
-        t_np = median_ms(ort_numpy, args.repeats)
-        t_gr = median_ms(ort_graph, args.repeats)
-        t_torch = median_ms(torch_eager, args.repeats)
-        print(f"{m:>5} {t_rank:>11.2f} {t_np:>12.2f} {t_gr:>15.2f} {t_torch:>12.2f} {t_torch / t_gr:>22.2f}x")
+        assert np.array_equal(ranker.rank(s, 5).pairs, rank_before()), "the ranker now and before disagree"
+        t = median_ms({"now": lambda s=s: ranker.rank(s, 5), "before": rank_before, "numpy": ort_numpy,
+                       "torch": torch_eager}, args.repeats)
+        print(f"{m:>5} {t['now']:>11.2f} {t['before']:>14.2f} {t['numpy']:>18.2f} {t['torch']:>12.2f}"
+              f" {t['before'] / t['now']:>12.2f}x {t['torch'] / t['now']:>11.2f}x")
 
     rss_onnx = peak_rss_mb(RSS_ONNX, args.model)
     rss_torch = peak_rss_mb(RSS_TORCH, args.checkpoint)

@@ -50,41 +50,64 @@ def pair_scores(A: np.ndarray) -> np.ndarray:
     return np.maximum(A, A.T)
 
 
-def top_pairs(A: np.ndarray, k: int, forbidden: np.ndarray | None = None,
-              order: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """The k best unordered pairs (i < j) by ``max(A_ij, A_ji)``, skipping ``forbidden`` (m, m) bool pairs.
+def top_pairs(A: np.ndarray, k: int, forbidden: np.ndarray | None = None, order: np.ndarray | None = None,
+              groups: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The k best unordered pairs (i < j) by ``max(A_ij, A_ji)``, skipping ``forbidden`` (m, m) bool pairs (either
+    way round) and pairs within one of ``groups`` (m,) (ids, e.g. the grasp point; rows of a group need not be
+    adjacent).
 
-    ``order`` (m,): row r of ``A`` (and of ``forbidden``) is candidate ``order[r]`` of the caller, who gets pairs in
-    its own indices (identity when None): the model's canonical-order matrix needs no m x m permutation.
-    Returns (pairs (k', 2), scores (k',)) with k' = min(k, number of allowed pairs); ties by (i, j) in the
-    caller's indices.
+    ``order`` (m,): row r of ``A`` (and of ``forbidden``, ``groups``) is candidate ``order[r]`` of the caller, who
+    gets pairs in its own indices (identity when None): the model's canonical-order matrix needs no m x m
+    permutation. Returns (pairs (k', 2), scores (k',)) with k' = min(k, number of allowed pairs); ties by (i, j)
+    in the caller's indices.
 
-    Exact, without sorting the m (m - 1) / 2 pairs: the rows whose best allowed pair reaches the k-th best row
-    maximum hold every pair that scores at least the k-th best pair, so only those rows are searched.
+    Exact, without sorting the m (m - 1) / 2 pairs: the score matrix is symmetric, so a pair is the best of at most
+    two rows and the 2k rows with the best row maxima hold k pairs at least as good as the worst of those maxima;
+    every pair that good has its lower row among them, so only those rows are searched.
     """
     A = np.asarray(A)
     m = len(A)
     k = int(k)
     if k <= 0 or m < 2:
         return np.zeros((0, 2), dtype=int), np.zeros(0, dtype=A.dtype)
-    S = np.maximum(A, A.T)
-    S[np.tri(m, dtype=bool)] = -np.inf  # the lower triangle and the diagonal: each unordered pair once
+    M = np.array(A, copy=True)  # A with -inf at every pair not allowed, both ways round
+    np.fill_diagonal(M, -np.inf)  # a candidate never pairs with itself
+    if groups is not None:
+        _forbid_within_groups(M, np.asarray(groups))
     if forbidden is not None:
-        np.copyto(S, -np.inf, where=np.asarray(forbidden, dtype=bool))
-    row_best = S.max(axis=1)
-    floor = np.partition(row_best, m - k)[m - k] if k < m else row_best.min()
+        forbidden = np.asarray(forbidden, dtype=bool)
+        np.copyto(M, -np.inf, where=forbidden | forbidden.T)
+    # each row's best pair, max(A_ij, A_ji) over j, without forming max(A, A^T): row and column maxima of M
+    row_best = np.maximum(M.max(axis=1), M.max(axis=0))
+    r = min(2 * k, m)
+    floor = np.partition(row_best, m - r)[m - r]
     rows = np.flatnonzero(row_best >= floor)
-    sub = S[rows].ravel()
-    kk = min(k, len(sub))
-    kth = np.partition(sub, len(sub) - kk)[len(sub) - kk]
-    hit = np.flatnonzero((sub >= kth) & (sub > -np.inf))
+    sub = np.maximum(M[rows], M[:, rows].T)  # (rows, m) pair scores of those rows
+    sub[np.arange(m)[None, :] <= rows[:, None]] = -np.inf  # each pair once, in the row of its lower index
+    flat = sub.ravel()
+    kk = min(k, len(flat))
+    kth = np.partition(flat, len(flat) - kk)[len(flat) - kk]
+    hit = np.flatnonzero((flat >= kth) & (flat > -np.inf))
     a, b = rows[hit // m], hit % m
     if order is not None:
         order = np.asarray(order)
         a, b = order[a], order[b]
-    i, j, s = np.minimum(a, b), np.maximum(a, b), sub[hit]
+    i, j, s = np.minimum(a, b), np.maximum(a, b), flat[hit]
     best = np.lexsort((j, i, -s))[:k]
     return np.stack([i[best], j[best]], axis=1).astype(int), s[best]
+
+
+def _forbid_within_groups(S: np.ndarray, groups: np.ndarray) -> None:
+    """Set S (m, m) to -inf where row and column share a group: diagonal blocks when each group's rows are adjacent (the
+    canonical order sorts candidates by their grasp point's angle), else an (m, m) comparison."""
+    starts = np.flatnonzero(np.r_[True, groups[1:] != groups[:-1]])
+    if len(starts) != len(np.unique(groups)):
+        np.copyto(S, -np.inf, where=groups[:, None] == groups[None, :])
+        return
+    ends = np.r_[starts[1:], len(groups)]
+    for a, b in zip(starts.tolist(), ends.tolist()):
+        if b - a > 1:
+            S[a:b, a:b] = -np.inf
 
 
 def tuple_affinity(E_center: np.ndarray, E_context: np.ndarray, center: int, partners) -> float:

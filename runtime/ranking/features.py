@@ -163,8 +163,14 @@ def fit_normalisation(samples) -> Normalisation:
 
 def grasp_ids(configs: np.ndarray) -> np.ndarray:
     """(m,) int: one id per grasp point (equal after rounding to ``SAME_GRASP_TOLERANCE``), in input order."""
-    g = np.round(np.asarray(configs, dtype=float)[:, 2:] / SAME_GRASP_TOLERANCE)
-    _, ids = np.unique(g, axis=0, return_inverse=True)
+    g = np.round(np.asarray(configs, dtype=float)[:, 2:] / SAME_GRASP_TOLERANCE).astype(np.int64)
+    if len(g) == 0:
+        return np.zeros(0, dtype=np.int64)
+    g -= g.min(axis=0)
+    if g.max(initial=0) < 2**31:  # one int64 key per point: a 1-D unique is much faster than a row-wise one
+        _, ids = np.unique(g[:, 0] << 32 | g[:, 1], return_inverse=True)
+    else:
+        _, ids = np.unique(g, axis=0, return_inverse=True)
     return ids.reshape(-1)
 
 

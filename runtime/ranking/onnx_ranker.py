@@ -140,8 +140,7 @@ class OnnxGraspRanker:
         # stay in the model's canonical order: top_pairs maps the k pairs back, not the (m, m) matrix
         E = self.run(x, canonical=True)
         A = E.affinity if E.affinity is not None else affinity_matrix(E.center, E.context)
-        ids = grasp_ids(sample.configs)[x.order]
-        pairs, scores = top_pairs(A, k, ids[:, None] == ids[None, :], order=x.order)
+        pairs, scores = top_pairs(A, k, order=x.order, groups=grasp_ids(sample.configs)[x.order])
         prob = 1.0 / (1.0 + np.exp(-scores / self.info.tau))
         if not with_affinity:
             return RankedPairs(pairs, scores, prob, None)
