@@ -10,9 +10,11 @@ points; collisions are not filtered, this times the model), one thread each, the
 - torch eager: the training model on the same inputs, the product in torch, the same top-5.
 
 Then the peak resident memory of a process that loaded the ONNX model and ranked, against one that imported torch
-and loaded the checkpoint.
+and loaded the checkpoint. ``--profile`` instead prints where onnxruntime's time goes (its profiler's per-node
+kernel times, grouped by the part of the model) at m = 450 and 1000, for the training graph and the fused one.
 
     .venv/bin/python bench/ranking.py --model models/ce_synthetic.onnx --checkpoint models/ce_synthetic.pt
+    .venv/bin/python bench/ranking.py --profile
 """
 
 from __future__ import annotations
@@ -70,6 +72,76 @@ def top_pairs_before(A: np.ndarray, k: int, forbidden: np.ndarray) -> np.ndarray
     return np.stack([i[part], j[part]], axis=1)
 
 
+PARTS = (("/situation/map", "map encoder"), ("/situation/vertices", "vertex set encoder"),
+         ("/situation/candidates", "candidate set encoder (Bi-GRU over m)"),
+         ("/context/gru", "context Bi-GRU over m"), ("/center", "candidate heads, final MLPs"),
+         ("/context", "candidate heads, final MLPs"))
+
+
+def part_of(node: str) -> str:
+    for key, part in PARTS:
+        if key in node:
+            return part
+    return "affinity product, outputs"
+
+
+def profile(model: bytes | str, feeds: dict, runs: int, prefix: str) -> tuple[float, dict, dict]:
+    """(model_run [ms], kernel time by model part [ms], by op type [ms]), means over ``runs`` after a warm-up."""
+    import json
+
+    import onnxruntime as ort
+
+    opts = ort.SessionOptions()
+    opts.intra_op_num_threads = 1
+    opts.inter_op_num_threads = 1
+    opts.enable_profiling = True
+    opts.profile_file_prefix = prefix
+    sess = ort.InferenceSession(model, opts, providers=["CPUExecutionProvider"])
+    for _ in range(3):
+        sess.run(None, feeds)
+    sess.end_profiling()
+    sess = ort.InferenceSession(model, opts, providers=["CPUExecutionProvider"])
+    for _ in range(runs):
+        sess.run(None, feeds)
+    events = json.loads(Path(sess.end_profiling()).read_text())
+    n = sum(1 for e in events if e.get("cat") == "Session" and e["name"] == "model_run")
+    run_ms = sum(e["dur"] for e in events if e.get("cat") == "Session" and e["name"] == "model_run") / n / 1e3
+    parts: dict[str, float] = {}
+    ops: dict[str, float] = {}
+    for e in events:
+        if e.get("cat") == "Node" and e["name"].endswith("_kernel_time"):
+            part = part_of(e["name"])
+            parts[part] = parts.get(part, 0.0) + e["dur"] / n / 1e3
+            ops[e["args"]["op_name"]] = ops.get(e["args"]["op_name"], 0.0) + e["dur"] / n / 1e3
+    return run_ms, parts, ops
+
+
+def print_profiles(args) -> int:
+    from export.onnx_export import export_checkpoint
+    from runtime.config.tasks import load_task
+    from runtime.ranking.onnx_ranker import OnnxGraspRanker
+    from runtime.ranking.sample import SituationSample, sample_from_situation
+
+    situation = load_task(ROOT / "configs/tasks/default.yaml").situation
+    base = sample_from_situation(situation)
+    ranker = OnnxGraspRanker(args.model, threads=1)
+    with tempfile.TemporaryDirectory() as tmp:
+        training = export_checkpoint(args.checkpoint, Path(tmp) / "t.onnx", fused=False).path.read_bytes()
+        for m in (450, 1000):
+            s = SituationSample(base.raster, base.p_world_vertices, candidates_for(situation, m), base.p_world_goal)
+            x = ranker.inputs(s)
+            feeds = {"map": x.map, "vertices": x.vertices, "candidates": x.candidates}
+            for name, model in (("training graph", training), ("fused graph", str(args.model))):
+                run_ms, parts, ops = profile(model, feeds, args.repeats, str(Path(tmp) / "p"))
+                total = sum(parts.values())
+                print(f"m = {m}, {name}: model_run {run_ms:.2f} ms, kernels {total:.2f} ms")
+                for part, ms in sorted(parts.items(), key=lambda kv: -kv[1]):
+                    print(f"    {part:<40} {ms:6.2f} ms {100 * ms / total:5.1f} %")
+                top = sorted(ops.items(), key=lambda kv: -kv[1])[:6]
+                print("    ops: " + ", ".join(f"{op} {100 * ms / total:.0f} %" for op, ms in top))
+    return 0
+
+
 RSS_ONNX = """
 import sys
 from runtime.config.tasks import load_task
@@ -105,7 +177,10 @@ def main() -> int:
     parser.add_argument("--model", default=str(ROOT / "models/ce_synthetic.onnx"))
     parser.add_argument("--checkpoint", default=str(ROOT / "models/ce_synthetic.pt"))
     parser.add_argument("--repeats", type=int, default=15)
+    parser.add_argument("--profile", action="store_true", help="per-node onnxruntime profile instead of latencies")
     args = parser.parse_args()
+    if args.profile:
+        return print_profiles(args)
 
     import onnxruntime as ort
     import torch

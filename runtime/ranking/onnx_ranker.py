@@ -87,8 +87,10 @@ class OnnxGraspRanker:
         if not self.path.is_file():
             raise ModelError(f"{self.path}: model file not found")
         opts = ort.SessionOptions()
+        # one thread: the GRUs are sequential, and two threads ranked slower than one on a shared 2-core box
         opts.intra_op_num_threads = threads
         opts.inter_op_num_threads = 1
+        opts.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
         opts.log_severity_level = 3
         try:
             self.session = ort.InferenceSession(str(self.path), opts, providers=["CPUExecutionProvider"])
