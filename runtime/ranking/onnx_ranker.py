@@ -153,8 +153,12 @@ class OnnxGraspRanker:
     def rank_tuples(self, what, n_robots: int, k: int = 5, max_expansions: int = 200_000) -> RankedTuples:
         """The k best N-robot tuples (Sec. III-D) by a bounded best-first search."""
         sample = self._sample(what)
-        E = self.run(self.inputs(sample))
-        return top_tuples(E.center, E.context, n_robots, k, same_grasp_mask(sample.configs), max_expansions)
+        x = self.inputs(sample)
+        E = self.run(x, canonical=True)  # the search needs the embeddings only: no (m, m) permutation
+        inv = np.empty(len(x.order), dtype=int)
+        inv[x.order] = np.arange(len(x.order))
+        return top_tuples(E.center[inv], E.context[inv], n_robots, k, same_grasp_mask(sample.configs),
+                          max_expansions)
 
     @staticmethod
     def _sample(what) -> SituationSample:
