@@ -6,7 +6,7 @@ points; collisions are not filtered, this times the model), one thread each, the
 - rank() now: the whole onboard call (features, canvas cached, inference, top-5) with ``--model``;
 - rank() before: the same call as it was before the fused export: the training graph's ops (``export
   --training-graph``), the (m, m) affinity permuted back to input order, a partition of all m (m - 1) / 2 pairs;
-- the fused graph with the product in numpy instead of in the graph (inference + top-5);
+- the fused graph alone, inference + top-5, with the product in the graph (as shipped) or in numpy;
 - torch eager: the training model on the same inputs, the product in torch, the same top-5.
 
 Then the peak resident memory of a process that loaded the ONNX model and ranked, against one that imported torch
@@ -20,12 +20,16 @@ kernel times, grouped by the part of the model) at m = 450 and 1000, for the tra
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
+
+# one thread each, numpy's BLAS too: its idle worker threads spin after a product and slowed the next calls here
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np
 
@@ -48,15 +52,18 @@ def candidates_for(situation, m: int) -> np.ndarray:
     return np.array(rows[:m])
 
 
-def median_ms(fns: dict, repeats: int) -> dict[str, float]:
-    """Median [ms] of each function, the calls interleaved so that load changes hit every column alike."""
-    times: dict[str, list[float]] = {name: [] for name in fns}
+def median_ms(fns: dict, repeats: int, seed: int = 0) -> dict[str, float]:
+    """Median [ms] of each function. The calls are interleaved, so that load changes hit every column alike, in a
+    new random order each round, so that no column always runs right after the one that evicted its caches."""
+    rng = np.random.default_rng(seed)
+    names = list(fns)
+    times: dict[str, list[float]] = {name: [] for name in names}
     for fn in fns.values():
         fn()
     for _ in range(repeats):
-        for name, fn in fns.items():
+        for name in rng.permutation(names):
             t0 = time.perf_counter()
-            fn()
+            fns[name]()
             times[name].append(time.perf_counter() - t0)
     return {name: 1e3 * statistics.median(t) for name, t in times.items()}
 
@@ -210,8 +217,8 @@ def main() -> int:
 
     print(f"ranking latency, median of {args.repeats} [ms], one thread (onnxruntime {ort.__version__}, torch"
           f" {torch.__version__}), top-5")
-    print(f"{'m':>5} {'rank() now':>11} {'rank() before':>14} {'fused, A in numpy':>18} {'torch eager':>12}"
-          f" {'before / now':>13} {'torch / now':>12}")
+    print(f"{'m':>5} {'rank() now':>11} {'rank() before':>14} {'fused, A in graph':>18} {'fused, A in numpy':>18}"
+          f" {'torch eager':>12} {'before / now':>13} {'torch / now':>12}")
     for m in SIZES:
         s = SituationSample(base.raster, base.p_world_vertices, candidates_for(situation, m), base.p_world_goal)
         x = ranker.inputs(s)
@@ -226,6 +233,9 @@ def main() -> int:
             inv[xb.order] = np.arange(len(xb.order))
             return top_pairs_before(A[np.ix_(inv, inv)], 5, same_grasp_mask(s.configs))
 
+        def ort_graph(feeds=feeds, same=same):
+            return top_pairs(ranker.session.run(["affinity"], feeds)[0], 5, same)
+
         def ort_numpy(feeds=feeds, same=same):
             E_c, E_x = sess_e.run(["center", "context"], feeds)
             return top_pairs(affinity_matrix(E_c, E_x), 5, same)
@@ -239,9 +249,10 @@ def main() -> int:
             return top_pairs(A.numpy(), 5, same)
 
         assert np.array_equal(ranker.rank(s, 5).pairs, rank_before()), "the ranker now and before disagree"
-        t = median_ms({"now": lambda s=s: ranker.rank(s, 5), "before": rank_before, "numpy": ort_numpy,
-                       "torch": torch_eager}, args.repeats)
-        print(f"{m:>5} {t['now']:>11.2f} {t['before']:>14.2f} {t['numpy']:>18.2f} {t['torch']:>12.2f}"
+        t = median_ms({"now": lambda s=s: ranker.rank(s, 5), "before": rank_before, "graph": ort_graph,
+                       "numpy": ort_numpy, "torch": torch_eager}, args.repeats)
+        print(f"{m:>5} {t['now']:>11.2f} {t['before']:>14.2f} {t['graph']:>18.2f} {t['numpy']:>18.2f}"
+              f" {t['torch']:>12.2f}"
               f" {t['before'] / t['now']:>12.2f}x {t['torch'] / t['now']:>11.2f}x")
 
     rss_onnx = peak_rss_mb(RSS_ONNX, args.model)
