@@ -29,12 +29,14 @@ class MotionLimits:
 class ArmMotion:
     """Attributes:
         pre_grasp: the tool waits this far above the grasp point before it descends [m].
+        lift: the object is carried at least this far above where it rested [m].
         max_speed: tool speed of the mission's arm moves [m/s] (the driver clamps to its own limit too).
         max_accel: tool acceleration [m/s^2]; max_jerk: [m/s^3].
         close_time: how long the gripper is given to close or open [s].
     """
 
     pre_grasp: float = 0.08
+    lift: float = 0.05
     max_speed: float = 0.2
     max_accel: float = 0.4
     max_jerk: float = 2.0

@@ -222,7 +222,10 @@ class MissionExecutive:
         h = arm_poses.grasp_heights(self.situation)
         # the grasp points are where the capture system sees the object, not where the table config says
         z = float(obj.position[2])
-        self.heights = h._replace(rest=z, pre_grasp=z + self.cfg.arm.pre_grasp)
+        # lifted at least ``arm.lift`` clear of the table: the planner's grasp height may be just above it (the
+        # object then clears every obstacle the planner let it pass over, and the table by more)
+        self.heights = h._replace(rest=z, pre_grasp=z + self.cfg.arm.pre_grasp,
+                                  carry=max(h.carry, z + self.cfg.arm.lift))
         self.decision["object_start"] = [T.x, T.y, T.yaw, float(obj.position[2])]
         self.decision["table"] = table
 
@@ -265,7 +268,7 @@ class MissionExecutive:
         self.who = motions.Assignment(order, p.copy(), g, self.base_yaw)
         t = time.perf_counter()
         self.transport, self.timed = motions.transport_program(self.situation, res.chain, self.who, self.cfg,
-                                                               formation=res.formation)
+                                                               formation=res.formation, carry=self.heights.carry)
         self.decision.update(timing_s=time.perf_counter() - t, chosen_rank=rank, chosen_pair=[res.i, res.j],
                              grasp_points=list(g), robots=list(order), transport_s=self.transport.duration,
                              decision_latency_s=time.monotonic() - self.t_poses,
@@ -328,6 +331,10 @@ class MissionExecutive:
             here[r] = who.p_world_base[k].copy()
         self.decision["approach"] = plans
 
+    def _normals(self) -> dict[str, np.ndarray]:
+        T = self.situation.T_world_object_start if not hasattr(self, "T_end") else self.T_end
+        return {r: motions.normal_at(self.situation, self.who, k, T) for k, r in enumerate(self.who.robots)}
+
     def _tools(self, z: float, home: bool = False) -> dict[str, np.ndarray]:
         T = self.situation.T_world_object_start if not hasattr(self, "T_end") else self.T_end
         if home:
@@ -337,14 +344,15 @@ class MissionExecutive:
     def _reach(self) -> None:
         h = self.heights
         prog = motions.arm_program("reach", self._tools(0, home=True), self._tools(h.pre_grasp), self.cfg,
-                                   gripper=0.0, cylindrical=True)
+                                   gripper=0.0, cylindrical=True, normals=self._normals())
         self._stream(prog, "reach")
 
     def _grasp(self) -> None:
         h = self.heights
+        n = self._normals()
         self._stream(motions.arm_program("descend", self._tools(h.pre_grasp), self._tools(h.rest), self.cfg,
-                                         gripper=0.0), "grasp")
-        self._stream(motions.grip_program("close", self._tools(h.rest), 1.0, self.cfg), "grasp")
+                                         gripper=0.0, normals=n), "grasp")
+        self._stream(motions.grip_program("close", self._tools(h.rest), 1.0, self.cfg, normals=n), "grasp")
         time.sleep(0.3)  # one status period, so the notes describe the closed gripper
         for r in self.who.robots:
             st = self.live.status(f"{r}/arm")
@@ -354,8 +362,8 @@ class MissionExecutive:
 
     def _lift(self) -> None:
         h = self.heights
-        self._stream(motions.arm_program("lift", self._tools(h.rest), self._tools(h.carry), self.cfg, gripper=1.0),
-                     "lift")
+        self._stream(motions.arm_program("lift", self._tools(h.rest), self._tools(h.carry), self.cfg, gripper=1.0,
+                                         normals=self._normals()), "lift")
 
     def _transport(self) -> None:
         self._stream(self.transport, "transport")
@@ -365,19 +373,21 @@ class MissionExecutive:
 
     def _place(self) -> None:
         h = self.heights
-        self._stream(motions.arm_program("place", self._tools(h.carry), self._tools(h.rest), self.cfg, gripper=1.0),
-                     "place")
+        self._stream(motions.arm_program("place", self._tools(h.carry), self._tools(h.place), self.cfg, gripper=1.0,
+                                         normals=self._normals()), "place")
 
     def _release(self) -> None:
         h = self.heights
-        self._stream(motions.grip_program("release", self._tools(h.rest), 0.0, self.cfg), "release")
+        self._stream(motions.grip_program("release", self._tools(h.place), 0.0, self.cfg, normals=self._normals()),
+                     "release")
 
     def _retreat(self) -> None:
         h = self.heights
-        self._stream(motions.arm_program("clear", self._tools(h.rest), self._tools(h.pre_grasp), self.cfg,
-                                         gripper=0.0), "retreat")
+        n = self._normals()
+        self._stream(motions.arm_program("clear", self._tools(h.place), self._tools(h.pre_grasp), self.cfg,
+                                         gripper=0.0, normals=n), "retreat")
         self._stream(motions.arm_program("home", self._tools(h.pre_grasp), self._tools(0, home=True), self.cfg,
-                                         gripper=0.0, cylindrical=True), "retreat")
+                                         gripper=0.0, cylindrical=True, normals=n), "retreat")
         here = {r: self.who.p_world_base[k].copy() for k, r in enumerate(self.who.robots)}
         for k, r in enumerate(self.who.robots):
             other = self.who.robots[1 - k]

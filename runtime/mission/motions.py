@@ -75,15 +75,17 @@ def _cartesian(c: np.ndarray) -> np.ndarray:
     return np.stack([c[:, 0] * np.cos(c[:, 1]), c[:, 0] * np.sin(c[:, 1]), c[:, 2]], axis=1)
 
 
-def _arm_track(p: np.ndarray, gripper: float | np.ndarray = math.nan) -> ArmTrack:
-    quat = np.array([arm_poses.tool_target((0.0, 0.0), 0.0, (x, y, z + arm_poses.ARM_BASE_HEIGHT)).quat_arm_tool
-                     for x, y, z in p])
+def _arm_track(p: np.ndarray, gripper: float | np.ndarray = math.nan, n_arm: np.ndarray | None = None) -> ArmTrack:
+    """Tool positions p (n, 3) with the grasp orientation at each (palm turned off the object when its outward
+    normal ``n_arm`` (2,), arm base frame, is given)."""
+    quat = np.array([arm_poses.matrix_quaternion(arm_poses.grasp_tool_rotation(x, n_arm)) for x in p])
     g = np.full(len(p), gripper, dtype=float) if np.ndim(gripper) == 0 else np.asarray(gripper, dtype=float)
     return ArmTrack(p, quat, g)
 
 
 def arm_program(name: str, starts: dict[str, np.ndarray], goals: dict[str, np.ndarray], cfg: MissionConfig,
-                gripper: float = math.nan, cylindrical: bool = False) -> Program:
+                gripper: float = math.nan, cylindrical: bool = False,
+                normals: dict[str, np.ndarray] | None = None) -> Program:
     """Every arm in ``starts`` from its start to its goal tool position (3,) (arm base frame), synchronised by
     one progress u in [0, 1] timed by Ruckig: straight lines, or arcs about the arm's axis when ``cylindrical``
     (r, bearing and z linear in u). The progress limits are the tool limits over the longest path's length per
@@ -109,15 +111,17 @@ def arm_program(name: str, starts: dict[str, np.ndarray], goals: dict[str, np.nd
     for r in robots:
         base, delta = paths[r]
         q = base[None] + u * delta[None]
-        arms[r] = _arm_track(_cartesian(q) if cylindrical else q, gripper)
+        arms[r] = _arm_track(_cartesian(q) if cylindrical else q, gripper, (normals or {}).get(r))
     return Program(name, cfg.rate, {}, arms)
 
 
-def grip_program(name: str, tools: dict[str, np.ndarray], gripper: float, cfg: MissionConfig) -> Program:
+def grip_program(name: str, tools: dict[str, np.ndarray], gripper: float, cfg: MissionConfig,
+                 normals: dict[str, np.ndarray] | None = None) -> Program:
     """Every arm in ``tools`` holds its tool position (3,) while the gripper goes to ``gripper`` (0 open, 1
     closed) for ``close_time``."""
     n = max(2, int(round(cfg.arm.close_time * cfg.rate)) + 1)
-    arms = {r: _arm_track(np.repeat(np.asarray(p, dtype=float)[None], n, axis=0), gripper) for r, p in tools.items()}
+    arms = {r: _arm_track(np.repeat(np.asarray(p, dtype=float)[None], n, axis=0), gripper, (normals or {}).get(r))
+            for r, p in tools.items()}
     return Program(name, cfg.rate, {}, arms)
 
 
@@ -143,8 +147,8 @@ def grasp_points_world(situation: Situation, q_object: np.ndarray, grasp_indices
     return out
 
 
-def transport_program(situation: Situation, chain: Chain, who: Assignment, cfg: MissionConfig, formation=None
-                      ) -> tuple[Program, TimedPath]:
+def transport_program(situation: Situation, chain: Chain, who: Assignment, cfg: MissionConfig, formation=None,
+                      carry: float | None = None) -> tuple[Program, TimedPath]:
     """Both bases along the planner's chain, each tool on its grasp point of the planned object pose.
 
     With the pair's ``formation`` the setpoints are timed by ``time_verified``: they pass the planner's own dense
@@ -155,13 +159,18 @@ def transport_program(situation: Situation, chain: Chain, who: Assignment, cfg: 
     else:
         timed = time_path(chain, limits, rate=cfg.rate, usage=cfg.usage)
     q, dq = timed.q, timed.dq
-    heights = arm_poses.grasp_heights(situation)
-    P = grasp_points_world(situation, q[:, 4:7], who.grasp_indices, heights.carry)
+    z = arm_poses.grasp_heights(situation).carry if carry is None else carry
+    P = grasp_points_world(situation, q[:, 4:7], who.grasp_indices, z)
+    n_obj = arm_poses.outward_normals(situation.object)[list(who.grasp_indices)]  # (2, 2) object frame
+    mount = situation.robots.arm_mount
     bases, arms = {}, {}
     for k, r in enumerate(who.robots):
         pb, vb = q[:, 2 * k: 2 * k + 2], dq[:, 2 * k: 2 * k + 2]
         bases[r] = BaseTrack(pb, vb)
-        targets = [arm_poses.tool_target(pb[t], who.base_yaw, P[t, k]) for t in range(len(q))]
+        c, sn = np.cos(q[:, 6]), np.sin(q[:, 6])
+        n_world = np.stack([c * n_obj[k, 0] - sn * n_obj[k, 1], sn * n_obj[k, 0] + c * n_obj[k, 1]], axis=1)
+        targets = [arm_poses.tool_target(pb[t], who.base_yaw, P[t, k], mount=mount, n_world_out=n_world[t])
+                   for t in range(len(q))]
         arms[r] = ArmTrack(np.array([t.p_arm_tool for t in targets]), np.array([t.quat_arm_tool for t in targets]),
                            np.full(len(q), 1.0))
     return Program("transport", cfg.rate, bases, arms, object_xy=q[:, 4:6].copy()), timed
@@ -183,4 +192,12 @@ def tool_at(situation: Situation, who: Assignment, k: int, T_world_object: Pose2
     """Robot k's tool position (3,) in its arm base frame at its grasp point on ``T_world_object``, height z."""
     q_obj = np.array([[T_world_object.x, T_world_object.y, T_world_object.yaw]])
     P = grasp_points_world(situation, q_obj, who.grasp_indices, z)[0, k]
-    return arm_poses.tool_target(who.p_world_base[k], who.base_yaw, P).p_arm_tool
+    return arm_poses.tool_target(who.p_world_base[k], who.base_yaw, P, mount=situation.robots.arm_mount).p_arm_tool
+
+
+def normal_at(situation: Situation, who: Assignment, k: int, T_world_object: Pose2) -> np.ndarray:
+    """Robot k's grasp point's outward normal (2,) on ``T_world_object``, in its arm base frame."""
+    n = arm_poses.outward_normals(situation.object)[who.grasp_indices[k]]
+    a = T_world_object.yaw - who.base_yaw
+    c, s = math.cos(a), math.sin(a)
+    return np.array([c * n[0] - s * n[1], s * n[0] + c * n[1]])
