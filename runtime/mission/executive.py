@@ -224,8 +224,11 @@ class MissionExecutive:
         z = float(obj.position[2])
         # lifted at least ``arm.lift`` clear of the table: the planner's grasp height may be just above it (the
         # object then clears every obstacle the planner let it pass over, and the table by more)
+        # with no table at the goal the object is released at the height it was picked from (where the arms were
+        # clear of everything at the grasp) and drops to the floor: lower, an arm's elbow can reach the floor
+        place = h.place if h.place_surface != "floor" else z
         self.heights = h._replace(rest=z, pre_grasp=z + self.cfg.arm.pre_grasp,
-                                  carry=max(h.carry, z + self.cfg.arm.lift))
+                                  carry=max(h.carry, z + self.cfg.arm.lift), place=place)
         self.decision["object_start"] = [T.x, T.y, T.yaw, float(obj.position[2])]
         self.decision["table"] = table
 

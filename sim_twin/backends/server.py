@@ -17,7 +17,9 @@ Contacts: after every physics step the solver's contact points are classified as
 points (the solver ignores those pairs). Allowed, never reported: a gripper touching the object within
 ``GRASP_ALLOWANCE`` of the grasp element it holds (or, holding none, of any element: it is closing on one); the
 object touching a table or the floor while no gripper holds it (resting before the grasp, dropped after a
-release) or while held but not yet lifted clear of its support since the grasp. Everything else is a collision:
+release) or while held but not yet lifted clear of its support since the grasp (clear: touching nothing, and
+``LIFT_CLEAR`` above where it was when the first gripper closed on it, so a bar that tilts as the first arm starts
+to lift is not yet clear). Everything else is a collision:
 the first occurrence of each kind and pair of bodies is published on ``twin/contacts``
 (``cograsp_msgs/TwinContact``) and kept for :meth:`TwinServer.contacts`, with a count of the checks that saw it.
 """
@@ -57,6 +59,7 @@ log = logging.getLogger(__name__)
 ARM_RATE = 60.0                # [Hz] arm control ticks (IK), as the replay
 RESYNC_STEPS = 5               # a loop this many physics steps late moves its clock on instead of bursting
 START_CONTACT_TOL = 1e-4       # [m] penetration of a robot at the start that counts as a collision
+LIFT_CLEAR = 0.01             # [m] the object counts as lifted clear of its support this far above where it was held
 STATS_WINDOW = 60.0            # [s] of step times kept for the percentiles
 #: contact reports are rare and must not be dropped under load
 CONTACT = QoS(zenoh.Priority.DATA_HIGH, zenoh.CongestionControl.BLOCK, True)
@@ -237,6 +240,7 @@ class TwinServer:
         self._contact_lock = threading.Lock()
         self._robot_of = {r.body: r for r in self.world.robots}
         self._lifted = False
+        self._z_held: float | None = None  # the object's height when a gripper first held it
         self._mocap_stamps = {b: Stamper() for b in self.bodies}
         self._status_stamps = Stamper()
         self.frames = 0
@@ -380,8 +384,13 @@ class TwinServer:
                 if not (holding and self._lifted):
                     continue
             self._report(t, kind, na, nb, pos, depth)
-        # lifted: held and clear of every surface once since the grasp; a release ends it
-        self._lifted = holding and (self._lifted or not supported)
+        # lifted: held, clear of every surface and LIFT_CLEAR up once since the grasp; a release ends it
+        z = w.p.getBasePositionAndOrientation(w.object)[0][2]
+        if not holding:
+            self._z_held = None
+        elif self._z_held is None:
+            self._z_held = z
+        self._lifted = holding and (self._lifted or (not supported and z > self._z_held + LIFT_CLEAR))
         if not grippers:
             return
         p = w.p
