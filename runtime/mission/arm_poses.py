@@ -40,7 +40,7 @@ from runtime.scene.situation import Situation
 WRIST_TO_TOOL = 0.235        # [m]
 WRIST_DISTANCE = 0.40        # [m] preferred horizontal distance of the wrist from joint 1's axis, no normal given
 WRIST_BAND = (0.11, 0.46)    # [m] horizontal wrist distances the arm reaches at grasp heights (measured, IK model)
-APPROACH_CONE = math.radians(45.0)  # approach at most this far from the inward normal: the palm stays off the object
+APPROACH_CONE = math.radians(30.0)  # approach at most this far from the inward normal: the palm stays off the object
 PRE_GRASP_CLEARANCE = 0.08   # [m] above rest: the fingers (1.5 cm below the tool point) clear the handle's top
 #: [m] above the mounting plate: the lowest tool height used. Measured on the twin's arm model at 0.45-0.65 m: at
 #: 0.06 m every posture keeps its links 2.9 cm or more off the chassis; at 0.03 m the forward ones touch it
