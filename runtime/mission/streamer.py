@@ -13,6 +13,7 @@ capture saw it and an arm gets a zero twist (Kortex holds the arm where it is).
 
 from __future__ import annotations
 
+import gc
 import logging
 import math
 import threading
@@ -31,6 +32,8 @@ from runtime.mission.supervisor import Supervisor
 log = logging.getLogger(__name__)
 
 RESUME_RAMP = 1.0  # [s] from a stop back to the program's full speed
+GC_PERIOD = 1.0    # [s] between collections of the young generations
+GC_FULL_PERIOD = 30.0
 
 
 class StopEvent(NamedTuple):
@@ -155,9 +158,21 @@ class Streamer:
 
     # -- the loop ---------------------------------------------------------------------------------------------------
     def _loop(self) -> None:
+        # the cyclic garbage collector's sweeps of the old generations pause every thread for tens of ms (a
+        # driver stops on setpoints 100 ms old): it runs here, in the slack between ticks, on what was made since
+        gc.collect()
+        gc.freeze()
+        gc.disable()
         t_next = time.monotonic()
+        gc_due, gc_full_due = t_next + GC_PERIOD, t_next + GC_FULL_PERIOD
         while not self._closing.is_set():
             delay = t_next - time.monotonic()
+            if delay > 0.004 and time.monotonic() >= gc_due:
+                full = time.monotonic() >= gc_full_due
+                gc.collect(2 if full else 1)
+                gc_due = time.monotonic() + GC_PERIOD
+                gc_full_due = time.monotonic() + GC_FULL_PERIOD if full else gc_full_due
+                delay = t_next - time.monotonic()
             if delay > 0:
                 if self._closing.wait(delay):
                     break
@@ -255,6 +270,8 @@ class Streamer:
 
     def close(self) -> None:
         self._closing.set()
+        gc.unfreeze()
+        gc.enable()
         with self._changed:
             self._changed.notify_all()
         if self._thread is not None:
