@@ -11,7 +11,9 @@ tick solves it by PyBullet IK (``sim_twin.arm_ik``, warm-started from the last a
 edge of the workspace the arm stops and the status says "target out of reach". A reach solves the goal once (the
 answer nearest the current joints: warm start, then the seed postures) and moves there in joint space, timed so
 that the tool keeps to the linear and angular speed limits and the joints to their speed limit; a goal the IK
-cannot reach (misses by more than 5 mm or 3 degrees) is not started. The joints are driven to each tick's answer,
+cannot reach (misses by more than 5 mm or 3 degrees) is not started, and neither is one whose IK answer is on
+another branch (a joint turned by more than ``POSTURE_JUMP`` for a target less than ``NEAR_TARGET`` away): the
+joint-space move there would sweep the arm through whatever is near (the real arm's planner would not). The joints are driven to each tick's answer,
 interpolated over the tick.
 
 Grasps: the fingers close at ``FINGER_SPEED``; when they reach the width of a grasp element (the command is at
@@ -49,6 +51,8 @@ from sim_twin.world import ARM_TORQUE, GRASP_ELEMENT_RADIUS, GRASP_MAX_FORCE, HI
 
 log = logging.getLogger(__name__)
 
+NEAR_TARGET = 0.05            # [m] a reach shorter than this ...
+POSTURE_JUMP = math.radians(45.0)  # ... that turns a joint by more than this is refused
 POSE_RESEND = 1e-3            # [m] and [rad], as drivers/kinova.py
 GRASP_CLOSED = 0.5            # gripper command at and above which the fingers close on a handle
 GRASP_TOLERANCE = 0.02        # [m] tool point to grasp-element centre when the fingers close
@@ -184,6 +188,16 @@ class TwinArm(TwinDevice):
                 self._missed(best.position_error)
                 return None
             res = min(reached, key=lambda a: float(np.max(np.abs(a.q - self.q_to))))
+        step = float(np.linalg.norm(p_goal - self.p_target))
+        swing = float(np.max(np.abs(res.q - self.q_to)))
+        if step < NEAR_TARGET and swing > POSTURE_JUMP:
+            # another IK branch for a nearby target: going there in joint space would sweep the arm through
+            # whatever is around it (the Kortex planner would not); the arm holds and the status says so
+            log.warning("%s: reach of %.1f cm refused: a %.0f deg posture change", self.name, 100 * step,
+                        math.degrees(swing))
+            self.reach_misses += 1
+            self.note = f"reach refused: a {math.degrees(swing):.0f} deg posture change for {100 * step:.1f} cm"
+            return None
         self._reached()
         angle = float(np.linalg.norm(rotation_vector(R_goal @ self.R_target.T)))
         T = max(float(np.linalg.norm(p_goal - self.p_target)) / self.cfg.max_linear_speed,
