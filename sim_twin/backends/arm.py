@@ -13,8 +13,8 @@ answer nearest the current joints: warm start, then the seed postures) and moves
 that the tool keeps to the linear and angular speed limits and the joints to their speed limit; a goal the IK
 cannot reach (misses by more than 5 mm or 3 degrees) is not started, and neither is one whose IK answer is on
 another branch (a joint turned by more than ``POSTURE_JUMP`` for a target less than ``NEAR_TARGET`` away): the
-joint-space move there would sweep the arm through whatever is near (the real arm's planner would not). The joints are driven to each tick's answer,
-interpolated over the tick.
+joint-space move there would sweep the arm through whatever is near (the real arm's planner would not). The
+joints are driven to each tick's answer, interpolated over the tick.
 
 Grasps: the fingers close at ``FINGER_SPEED``; when they reach the width of a grasp element (the command is at
 least ``GRASP_CLOSED``) and the tool point is within ``GRASP_TOLERANCE`` of a grasp element's centre, with the
