@@ -210,6 +210,9 @@ def test_base_follows_setpoints_and_stops_within_150_ms_of_the_last(served):
     _, view, _ = served
     rt = FakeRuntime(view)
     try:
+        # setpoints are refused until the twin has seen the runtime's token (under load that takes a while)
+        t_rt = time.monotonic()
+        assert wait_until(lambda: any(t > t_rt and st.runtime_alive for t, st in view.status["robot1/base"]), 10.0)
         x0, y0, _ = view.position("dingo1")
         v = 0.3  # [m/s] a ramp along +x, with its feed-forward
         t_start = time.monotonic()
