@@ -36,10 +36,10 @@ from runtime.bus.session import open_session
 from runtime.config.reader import atomic_write_bytes
 from runtime.config.tasks import load_task
 from runtime.errors import CograspError
+from runtime.mission.executive import GOAL_TOLERANCE
 
 log = logging.getLogger(__name__)
 
-GOAL_TOLERANCE = 0.25  # [m] as the executive's
 
 
 class DemoError(CograspError, RuntimeError):
@@ -77,9 +77,7 @@ class _Recorder:
         self._last: dict[str, float] = {}
         self._subs = [Subscriber(session, keys.twin_truth(b), m.MOCAP_BODY, self._pose(b)) for b in bodies]
         self._subs.append(Subscriber(session, keys.mission_state, m.STRING, self._state))
-        contacts_key = getattr(keys, "twin_contacts", None)
-        if contacts_key is not None:
-            self._subs.append(Subscriber(session, contacts_key, m.TWIN_CONTACT, self._contact))
+        self._subs.append(Subscriber(session, keys.twin_contacts, m.TWIN_CONTACT, self._contact))
 
     def _pose(self, body: str):
         def handle(msg, _key, t_rx):
@@ -101,8 +99,8 @@ class _Recorder:
 
     def _contact(self, msg, _key, t_rx):
         with self.lock:
-            self.contacts.append({f: getattr(msg, f) for f in ("kind", "body_a", "body_b", "amount", "count")
-                                  if hasattr(msg, f)} | {"t": t_rx - self.t0})
+            self.contacts.append({"kind": msg.kind, "body_a": msg.body_a, "body_b": msg.body_b,
+                                  "sim_time": msg.sim_time, "depth": msg.depth, "t": t_rx - self.t0})
 
     def close(self) -> None:
         for s in self._subs:
@@ -196,14 +194,8 @@ def _wait_for(cond, timeout: float, proc: subprocess.Popen, what: str, logfile: 
 
 
 def demo_bases(situation) -> tuple[float, float, float, float]:
-    """Where the robots start: free places near the start table (``runtime.mission.approach.parking_places``
-    when present), else the two candidates farthest apart."""
-    try:
-        from runtime.mission.approach import parking_places
-    except ImportError:
-        from sim_twin.backends.server import default_bases
+    """Where the robots start: free places near the start table (``runtime.mission.approach.parking_places``)."""
+    from runtime.mission.approach import parking_places
 
-        (x1, y1), (x2, y2) = default_bases(situation)
-        return (x1, y1, x2, y2)
     P = parking_places(situation, 2)
     return (float(P[0, 0]), float(P[0, 1]), float(P[1, 0]), float(P[1, 1]))

@@ -30,7 +30,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import logging
-import math
 import threading
 import time
 from typing import Any, NamedTuple
@@ -130,7 +129,6 @@ class MissionExecutive:
         self._state_pub = Publisher(self.live.session, self.live.keys.mission_state, m.STRING, STATUS)
         self._cmd_sub = Subscriber(self.live.session, self.live.keys.mission_command, m.STRING, self._on_command)
         self.situation: Situation | None = None
-        self.result = None
         self.timed = None
 
     # -- commands ---------------------------------------------------------------------------------------------------
@@ -206,18 +204,14 @@ class MissionExecutive:
         obj = self.live.pose(self.object_body)
         self.t_poses = obj.t_rx
         T = Pose2(float(obj.position[0]), float(obj.position[1]), float(obj.yaw))
-        table = None
-        for o in self.task_situation.scene.obstacles:
-            if o.kind == "table":
-                d = np.array([T.x, T.y]) - np.array(o.center)
-                c, s = math.cos(o.yaw), math.sin(o.yaw)
-                u = np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1]])
-                if np.all(np.abs(u) <= 0.5 * np.array(o.size)):
-                    table = o.name
+        p = np.array([[T.x, T.y]])
+        table = next((o.name for o in self.task_situation.scene.obstacles
+                      if o.kind == "table" and bool(o.polygon.contains(p)[0])), None)
         if table is None:
             self._fail(f"the object at ({T.x:.2f}, {T.y:.2f}) stands on no table of scene "
                        f"{self.task_situation.scene.name}")
         self.situation = dataclasses.replace(self.task_situation, T_world_object_start=T, start_table=table)
+        self.T_object = T  # where the arms find the object: its start pose, then the transport's end pose
         self.p_bases_start = {r: self.live.pose(b).position[:2].copy() for r, b in self.base_body.items()}
         h = arm_poses.grasp_heights(self.situation)
         # the grasp points are where the capture system sees the object, not where the table config says
@@ -260,7 +254,6 @@ class MissionExecutive:
         if res is None:
             self._fail(f"no feasible pair among the top {len(self.ranked)} ranked pairs ({len(tried)} tried): "
                        "nothing moved")
-        self.result = res
         p = self.cands.p_world_base[[res.i, res.j]]
         # the robot nearer to candidate i takes it (the planner's robots are interchangeable)
         r1, r2 = self.robots
@@ -335,18 +328,19 @@ class MissionExecutive:
         self.decision["approach"] = plans
 
     def _normals(self) -> dict[str, np.ndarray]:
-        T = self.situation.T_world_object_start if not hasattr(self, "T_end") else self.T_end
-        return {r: motions.normal_at(self.situation, self.who, k, T) for k, r in enumerate(self.who.robots)}
+        return {r: motions.normal_at(self.situation, self.who, k, self.T_object) for k, r in
+                enumerate(self.who.robots)}
 
-    def _tools(self, z: float, home: bool = False) -> dict[str, np.ndarray]:
-        T = self.situation.T_world_object_start if not hasattr(self, "T_end") else self.T_end
-        if home:
-            return {r: np.array(arm_poses.HOME_TOOL, dtype=float) for r in self.who.robots}
-        return {r: motions.tool_at(self.situation, self.who, k, T, z) for k, r in enumerate(self.who.robots)}
+    def _tools(self, z: float) -> dict[str, np.ndarray]:
+        return {r: motions.tool_at(self.situation, self.who, k, self.T_object, z) for k, r in
+                enumerate(self.who.robots)}
+
+    def _home(self) -> dict[str, np.ndarray]:
+        return {r: np.array(arm_poses.HOME_TOOL, dtype=float) for r in self.who.robots}
 
     def _reach(self) -> None:
         h = self.heights
-        prog = motions.arm_program("reach", self._tools(0, home=True), self._tools(h.pre_grasp), self.cfg,
+        prog = motions.arm_program("reach", self._home(), self._tools(h.pre_grasp), self.cfg,
                                    gripper=0.0, cylindrical=True, normals=self._normals())
         self._stream(prog, "reach")
 
@@ -371,7 +365,7 @@ class MissionExecutive:
     def _transport(self) -> None:
         self._stream(self.transport, "transport")
         q_end = self.timed.q[-1]
-        self.T_end = Pose2(float(q_end[4]), float(q_end[5]), float(q_end[6]))
+        self.T_object = Pose2(float(q_end[4]), float(q_end[5]), float(q_end[6]))
         self.who = self.who._replace(p_world_base=q_end[:4].reshape(2, 2).copy())
 
     def _place(self) -> None:
@@ -389,12 +383,12 @@ class MissionExecutive:
         n = self._normals()
         self._stream(motions.arm_program("clear", self._tools(h.place), self._tools(h.pre_grasp), self.cfg,
                                          gripper=0.0, normals=n), "retreat")
-        self._stream(motions.arm_program("home", self._tools(h.pre_grasp), self._tools(0, home=True), self.cfg,
+        self._stream(motions.arm_program("home", self._tools(h.pre_grasp), self._home(), self.cfg,
                                          gripper=0.0, cylindrical=True, normals=n), "retreat")
         here = {r: self.who.p_world_base[k].copy() for k, r in enumerate(self.who.robots)}
         for k, r in enumerate(self.who.robots):
             other = self.who.robots[1 - k]
-            prog, _ = motions.retreat_program(self.situation, r, here[r], self.T_end, self.cfg, (other, here[other]))
+            prog, _ = motions.retreat_program(self.situation, r, here[r], self.T_object, self.cfg, (other, here[other]))
             self._stream(prog, "retreat")
             here[r] = prog.bases[r].p[-1].copy()
 

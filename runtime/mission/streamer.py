@@ -13,7 +13,6 @@ capture saw it and an arm gets a zero twist (Kortex holds the arm where it is).
 
 from __future__ import annotations
 
-import gc
 import logging
 import math
 import threading
@@ -28,12 +27,11 @@ from runtime.bus.stamps import Stamper
 from runtime.mission.live import LiveSystem
 from runtime.mission.program import Program, index_at
 from runtime.mission.supervisor import Supervisor
+from runtime.slack_gc import SlackCollector
 
 log = logging.getLogger(__name__)
 
 RESUME_RAMP = 1.0  # [s] from a stop back to the program's full speed
-GC_PERIOD = 1.0    # [s] between collections of the young generations
-GC_FULL_PERIOD = 30.0
 
 
 class StopEvent(NamedTuple):
@@ -85,13 +83,13 @@ class Streamer:
         self.stopped: StopEvent | None = None
         self.stops: list[StopEvent] = []
         self.tracking: list[TrackingSample] = []
-        self.errors: list[str] = []
         self.ticks = 0
         self.late_ticks = 0
         self._done = threading.Event()
         self._changed = threading.Condition(self.lock)
         self._closing = threading.Event()
         self._thread: threading.Thread | None = None
+        self._collector = SlackCollector(min_slack=0.004)
 
     # -- control from the executive ---------------------------------------------------------------------------------
     def start(self, base_positions: dict[str, np.ndarray]) -> None:
@@ -124,12 +122,6 @@ class Streamer:
             budget -= time.monotonic() - t0
         return self._done.is_set()
 
-    def wait_resumed(self, timeout: float | None = None) -> bool:
-        """Block while stopped; True once running again."""
-        with self._changed:
-            return self._changed.wait_for(lambda: self.stopped is None or self._closing.is_set(), timeout) and \
-                not self._closing.is_set()
-
     def stop(self, reason: str) -> None:
         """Freeze the fleet now (the supervisor calls this; so may anyone)."""
         with self._changed:
@@ -158,20 +150,12 @@ class Streamer:
 
     # -- the loop ---------------------------------------------------------------------------------------------------
     def _loop(self) -> None:
-        # the cyclic garbage collector's sweeps of the old generations pause every thread for tens of ms (a
-        # driver stops on setpoints 100 ms old): it runs here, in the slack between ticks, on what was made since
-        gc.collect()
-        gc.freeze()
-        gc.disable()
+        # the collector's sweeps pause every thread for tens of ms (a driver stops on setpoints 100 ms old)
         t_next = time.monotonic()
-        gc_due, gc_full_due = t_next + GC_PERIOD, t_next + GC_FULL_PERIOD
+        self._collector.start(t_next)
         while not self._closing.is_set():
             delay = t_next - time.monotonic()
-            if delay > 0.004 and time.monotonic() >= gc_due:
-                full = time.monotonic() >= gc_full_due
-                gc.collect(2 if full else 1)
-                gc_due = time.monotonic() + GC_PERIOD
-                gc_full_due = time.monotonic() + GC_FULL_PERIOD if full else gc_full_due
+            if self._collector.collect(time.monotonic(), delay):
                 delay = t_next - time.monotonic()
             if delay > 0:
                 if self._closing.wait(delay):
@@ -184,7 +168,6 @@ class Streamer:
                 self._tick()
             except Exception as exc:  # an exception anywhere stops the fleet
                 log.exception("streamer tick failed")
-                self.errors.append(repr(exc))
                 self.stop(f"exception in the setpoint streamer: {exc!r}")
 
     def _watch(self) -> None:
@@ -198,7 +181,6 @@ class Streamer:
                 self.tracking.append(sample)
             except Exception as exc:  # an exception anywhere stops the fleet
                 log.exception("supervisor check failed")
-                self.errors.append(repr(exc))
                 reason = f"exception in the supervisor: {exc!r}"
             if reason is not None and self.stopped is None:
                 self.stop(reason)
@@ -270,12 +252,11 @@ class Streamer:
 
     def close(self) -> None:
         self._closing.set()
-        gc.unfreeze()
-        gc.enable()
         with self._changed:
             self._changed.notify_all()
         if self._thread is not None:
             self._thread.join(timeout=2.0)
             self._watcher.join(timeout=2.0)
+            self._collector.stop()
         for pub in (*self._base_pubs.values(), *self._arm_pubs.values()):
             pub.close()

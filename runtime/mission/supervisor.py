@@ -29,7 +29,6 @@ class Supervisor:
         self.limits = limits
         self.object_body = object_body
         self.base_body = {r.name: r.base.mocap_body for r in live.deploy.robots}
-        self.check_object_tracking = True
 
     def check(self, streamer: Streamer, now: float | None = None) -> tuple[str | None, TrackingSample]:
         """(the first reason to stop or None, this tick's tracking errors)."""
@@ -78,7 +77,7 @@ class Supervisor:
             planned = streamer.planned_object()
             if planned is not None:
                 obj_err = float(np.linalg.norm(obj.position[:2] - planned))
-                if self.check_object_tracking and obj_err > lim.object_tracking:
+                if obj_err > lim.object_tracking:
                     reason = reason or (f"object tracking error {100 * obj_err:.1f} cm (limit "
                                         f"{100 * lim.object_tracking:.1f} cm)")
         program = streamer.program.name if streamer.program else "-"

@@ -8,9 +8,7 @@ only when that lower bound exceeds a threshold are sound.
 
 from __future__ import annotations
 
-import hashlib
 import io
-import json
 import math
 import weakref
 from dataclasses import dataclass
@@ -18,7 +16,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.ndimage import distance_transform_edt
 
+from runtime.config.reader import atomic_write_bytes
 from runtime.config.scenes import SceneConfig
+from runtime.planning.regions import _hash, _scene_payload, cache_dir
 from runtime.scene.world import scene_geometry
 
 FIELD_RESOLUTION = 0.025  # [m]
@@ -127,10 +127,8 @@ def _base_free(scene: SceneConfig, resolution: float) -> tuple[np.ndarray, np.nd
     1 cm and depends on the scene and the base only: it is kept per process and on disk beside the regions."""
     centers, origin = _grid(scene.lower, scene.upper, resolution)
     base = scene.robots.base
-    payload = {"v": 1, "bounds": scene.bounds, "resolution": resolution, "footprint": base.footprint,
-               "yaw": base.yaw, "margin": base.margin,
-               "obstacles": [(o.kind, o.center, o.size, o.yaw, o.height) for o in scene.obstacles]}
-    key = "basefree-" + hashlib.sha256(json.dumps(payload, sort_keys=True, default=float).encode()).hexdigest()[:16]
+    key = "basefree-" + _hash({"v": 1, "scene": _scene_payload(scene), "resolution": resolution,
+                               "footprint": base.footprint, "yaw": base.yaw, "margin": base.margin})
     free = _BASE_FREE.get(key)
     if free is None:
         free = _load_raster(key, centers.shape[:2])
@@ -142,8 +140,6 @@ def _base_free(scene: SceneConfig, resolution: float) -> tuple[np.ndarray, np.nd
 
 
 def _raster_path(key: str):
-    from runtime.planning.regions import cache_dir
-
     return cache_dir().parent / "fields" / f"{key}.npz"
 
 
@@ -160,8 +156,6 @@ def _load_raster(key: str, shape: tuple[int, int]) -> np.ndarray | None:
 
 
 def _save_raster(key: str, raster: np.ndarray) -> None:
-    from runtime.config.reader import atomic_write_bytes
-
     buf = io.BytesIO()
     np.savez_compressed(buf, bits=np.packbits(raster.reshape(-1)))
     try:

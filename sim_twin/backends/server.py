@@ -26,7 +26,6 @@ the first occurrence of each kind and pair of bodies is published on ``twin/cont
 
 from __future__ import annotations
 
-import gc
 import logging
 import math
 import threading
@@ -47,6 +46,7 @@ from runtime.bus.stamps import Stamper
 from runtime.errors import CograspError
 from runtime.mission.arm_poses import HOME_TOOL
 from runtime.scene.situation import Situation
+from runtime.slack_gc import SlackCollector
 from sim_twin.arm_ik import ArmIk
 from sim_twin.backends.arm import TwinArm
 from sim_twin.backends.base import TwinBase
@@ -61,9 +61,6 @@ ARM_RATE = 60.0                # [Hz] arm control ticks (IK), as the replay
 RESYNC_STEPS = 5               # a loop this many physics steps late moves its clock on instead of bursting
 START_CONTACT_TOL = 1e-4       # [m] penetration of a robot at the start that counts as a collision
 LIFT_CLEAR = 0.01             # [m] the object counts as lifted clear of its support this far above where it was held
-GC_PERIOD = 1.0               # [s] of loop time between collections of the young generations
-GC_FULL_PERIOD = 30.0         # [s] between full collections (cycles made while serving)
-GC_SLACK = 0.002              # [s] a collection runs only when the next step is at least this far away
 STATS_WINDOW = 60.0            # [s] of step times kept for the percentiles
 #: contact reports are rare and must not be dropped under load
 CONTACT = QoS(zenoh.Priority.DATA_HIGH, zenoh.CongestionControl.BLOCK, True)
@@ -316,33 +313,24 @@ class TwinServer:
         t_start = time.monotonic()
         t0 = t_start
         t_end = math.inf if duration is None else t_start + duration
-        # Python's cyclic garbage collector stops the loop for tens of milliseconds when it sweeps the old
-        # generations (mocap older than 100 ms stops a runtime); it runs here in the slack between steps instead
-        gc_was_enabled = gc.isenabled()
-        gc.collect()
-        gc.freeze()
-        gc.disable()
+        # the collector's sweeps stall the loop past the 100 ms a runtime allows mocap: they run in its slack
+        collector = SlackCollector()
+        collector.start(0.0)
         try:
-            return self._loop(t_start, t0, t_end, dt, periods, due, counts, work, late, monitor, pb, cid)
+            return self._loop(t_start, t0, t_end, dt, periods, due, counts, work, late, monitor, pb, cid, collector)
         finally:
-            gc.unfreeze()
-            if gc_was_enabled:
-                gc.enable()
+            collector.stop()
 
-    def _loop(self, t_start, t0, t_end, dt, periods, due, counts, work, late, monitor, pb, cid) -> LoopStats:
+    def _loop(self, t_start, t0, t_end, dt, periods, due, counts, work, late, monitor, pb, cid,
+              collector: SlackCollector) -> LoopStats:
         step_max = 0.0
         stalls = 0
         arm_tick_t = 0.0
-        gc_due, gc_full_due = GC_PERIOD, GC_FULL_PERIOD
         k = 0
         while not self._closing.is_set():
             t_sim = k * dt
             delay = t0 + t_sim - time.monotonic()
-            if delay > GC_SLACK and t_sim >= gc_due:
-                full = t_sim >= gc_full_due  # the objects made before the loop are frozen: a full sweep is short
-                gc.collect(2 if full else 1)
-                gc_due = t_sim + GC_PERIOD
-                gc_full_due = t_sim + GC_FULL_PERIOD if full else gc_full_due
+            if collector.collect(t_sim, delay):
                 delay = t0 + t_sim - time.monotonic()
             if delay > 0:
                 if self._closing.wait(delay):
