@@ -19,8 +19,10 @@ from runtime.planning.prefilter import FormationGrid, configurations_along, obje
 RESAMPLE_STEP = 0.05                 # [m] between waypoints (yaw counts as its arc at the object's radius)
 RELAX_ITERATIONS = 25
 RELAX_STEPS = (0.02, 0.02, math.radians(2.0))
+RELAX_POINT_SPACING = 0.06           # [m] object boundary points whose clearance the relaxation raises
 CLEARANCE_CAP = 0.15                 # [m] more room than this earns nothing
 SMOOTHNESS = 2.0                     # weight of the pull towards the neighbours' midpoint [1/m]
+YAW_WINDOW_MARGIN = 0.01             # [rad] the corridor stays this far inside the formation's yaw window
 
 
 def resample(path: np.ndarray, rho: float, step: float = RESAMPLE_STEP) -> np.ndarray:
@@ -44,7 +46,8 @@ class CorridorRelaxer:
         self.grid = grid
         situation = grid.situation
         self.object_field = wall_clearance_field(situation.scene, situation.object.underside_height)
-        self.points = object_sample_points(situation)
+        # the object's clearance from the walls is reached on its boundary (inside a wall it is 0 either way)
+        self.points = object_sample_points(situation, RELAX_POINT_SPACING, interior=False)
 
     def clearance(self, formation: PairFormation, poses: np.ndarray) -> np.ndarray:
         """(n,) [m] smallest of: the object's clearance from the walls, each nominal base's clearance."""
@@ -71,7 +74,13 @@ class CorridorRelaxer:
         scale = np.array([1.0, 1.0, rho])
         fixed_yaw_goal = self.grid.situation.goal_yaw is not None
         window = formation.max_yaw_change
-        yaw_range = (formation.q0[6] - window, formation.q0[6] + window) if window < math.pi else None
+        yaw_range = None
+        if window < math.pi:
+            # cells reach half a layer past the window, and a cubic through poses on its edge overshoots it
+            margin = min(YAW_WINDOW_MARGIN, 0.5 * window)
+            yaw_range = (formation.q0[6] - window + margin, formation.q0[6] + window - margin)
+            last = len(poses) - 1 if self.grid.situation.goal_yaw is not None else len(poses)
+            poses[1:last, 2] = np.clip(poses[1:last, 2], *yaw_range)
         active = np.ones(len(poses) - 2, dtype=bool)
         for _ in range(RELAX_ITERATIONS):
             # only waypoints that moved, or whose neighbours moved, can still improve

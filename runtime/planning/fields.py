@@ -103,8 +103,8 @@ def _padded(field: DistanceField, pad: int) -> np.ndarray:
     """The field's values with ``pad`` cells of ``outside`` around them (kept per field, grown on demand)."""
     have = _PADDED.get(field)
     if have is None or have[0] < pad:
-        pad = max(pad, 8)
-        have = (pad, np.pad(field.values, pad, constant_values=field.outside))
+        grown = max(pad, 8)  # a little extra, so that the next call rarely pads again
+        have = (grown, np.pad(field.values, grown, constant_values=field.outside))
         _PADDED[field] = have
     p0, values = have
     return values[p0 - pad:values.shape[0] - (p0 - pad), p0 - pad:values.shape[1] - (p0 - pad)]
@@ -137,6 +137,11 @@ def _base_free(scene: SceneConfig, resolution: float) -> tuple[np.ndarray, np.nd
         _save_raster(key, free)
     _BASE_FREE[key] = free
     return free, origin
+
+
+def base_free_raster(scene: SceneConfig, resolution: float = FIELD_RESOLUTION) -> tuple[np.ndarray, np.ndarray]:
+    """((ny, nx) bool: a base centred on the cell centre is free, origin (2,) [m]) over the map."""
+    return _base_free(scene, resolution)
 
 
 def _raster_path(key: str):

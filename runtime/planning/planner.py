@@ -19,11 +19,11 @@ import numpy as np
 from runtime.errors import CograspError
 from runtime.grasping.candidates import GraspCandidates, sample_grasp_candidates
 from runtime.planning.bezier import Chain
-from runtime.planning.corridor import CorridorRelaxer
+from runtime.planning.corridor import CorridorRelaxer, resample
 from runtime.planning.fields import base_clear_places
 from runtime.planning.formation import PairFormation, check_start, pair_formation
 from runtime.planning.nlp import NlpOptions, SegmentRegions, solve_chain
-from runtime.planning.prefilter import FormationGrid, PrefilterResult, configurations_along
+from runtime.planning.prefilter import FormationGrid, PrefilterResult, configurations_along, turning_radius
 from runtime.planning.recheck import RecheckResult, recheck
 from runtime.planning.regions import (
     BaseRegionBuilder,
@@ -34,11 +34,12 @@ from runtime.planning.regions import (
     object_library_path,
 )
 from runtime.planning.rigid import rigid_chain
+from runtime.planning.shifted import BaseClearance, shift_bases, shifted_chain
 from runtime.scene.situation import Situation
 
 log = logging.getLogger(__name__)
 
-PLANNER_VERSION = "cograsp-planner-2"  # bump whenever verdicts can change
+PLANNER_VERSION = "cograsp-planner-3"  # bump whenever verdicts can change
 MAX_BASE_GROWTH_PER_PAIR = 30   # Iris calls one pair may make (a few ms each)
 MAX_OBJECT_GROWTH_PER_PAIR = 8  # IrisZo calls one pair may make (about 0.5 s each); regions are kept for later pairs
 MAX_GROWN_PER_PATH = 24      # regions one corridor may add before the pair is given up
@@ -46,6 +47,12 @@ MAX_INSERTED_POINTS = 20      # corridor points the region chain may insert
 MIN_GAP = 0.005                # [m] closer neighbours that share no region are given up
 MAX_POINTS_PER_SEGMENT = 8     # corridor points (5 cm apart) one Bezier segment may span
 BASE_SHIFT_FRACTION = 0.8    # warm-start bases move at most this fraction of their formation radius
+FINE_CELL_XY = 0.05           # [m] the fine prefilter's cells ...
+FINE_CELL_YAW = math.radians(5.0)
+FINE_FIELD_RESOLUTION = 0.0125  # [m] ... and distance fields
+FINE_OBJECT_SPACING = 0.06     # [m] object points tested against the walls (fewer points: still sound)
+MAX_BORROWED_TRIES = 4        # borrowed object paths that pass the lookup screen tried per pair
+MAX_OBJECT_PATHS = 64          # verified object paths kept per situation for borrowing
 BASE_PATH_CLEARANCE = 0.025  # [m] warm-start base paths keep this far from obstacles where the map allows
 
 #: every reason a pair can be called infeasible, and what it means
@@ -55,6 +62,8 @@ REASONS = {
     "bases_too_close": "the bases are closer than the planner's separation bound at the start",
     "goal_yaw_outside_window": "the goal yaw needs more turning than the formation allows",
     "no_corridor": "prefilter: no chain of possible formation cells joins start and goal (proof of infeasibility)",
+    "bases_blocked": "along the corridor a base stays inside an obstacle however it shifts within its formation"
+                     " radius, and no other pair's object path fits (the NLP is not tried)",
     "no_region_chain": "no chain of convex regions could be found along the corridor",
     "nlp_infeasible": "the NLP found no trajectory in any attempt",
     "recheck_failed": "every trajectory the NLP returned failed the dense re-check",
@@ -75,7 +84,10 @@ class PlannerOptions(NamedTuple):
     pair_time_limit: float = 30.0     # [s] for the whole pair: no region growth or NLP attempt starts later
     regions_time_limit: float = 15.0  # [s] for growing the regions one pair needs
     use_cache: bool = True            # regions on disk, shared by every planner of the same (scene, object)
-    direct: bool = True               # try the corridor itself, bases rigidly attached, before regions and NLP
+    direct: bool = True               # try the corridor itself (bases attached, then shifted) before regions, NLP
+    fine_prefilter: bool = True       # a finer (sound) prefilter before regions and the NLP
+    borrow_paths: bool = True         # the direct routes along other pairs' verified object paths
+    near_miss: float = 0.03           # [m] regions and the NLP only for pairs whose shifted bases came this close
 
 
 class PlanResult(NamedTuple):
@@ -120,6 +132,15 @@ class CooperativePlanner:
         return FormationGrid(self.situation)
 
     @cached_property
+    def fine_grid(self) -> FormationGrid:
+        """The prefilter at half the cell size and a finer field, for pairs the direct routes do not solve."""
+        return FormationGrid(self.situation, FINE_CELL_XY, FINE_CELL_YAW, FINE_FIELD_RESOLUTION, FINE_OBJECT_SPACING)
+
+    @cached_property
+    def base_push(self) -> BaseClearance:
+        return BaseClearance(self.situation)
+
+    @cached_property
     def relaxer(self) -> CorridorRelaxer:
         return CorridorRelaxer(self.grid)
 
@@ -156,8 +177,21 @@ class CooperativePlanner:
         formation = self.formation(i, j)
         return formation, self.grid.check(formation, want_path=want_path)
 
+    @cached_property
+    def object_paths(self) -> list[np.ndarray]:
+        """Object poses (n, 3) along the verified trajectories of this situation's pairs, newest last."""
+        return []
+
     def plan_pair(self, i: int, j: int) -> PlanResult:
         """Plan candidates ``i`` (robot 1) and ``j`` (robot 2); see :class:`PlanResult`."""
+        result = self._plan_pair(i, j)
+        if result.feasible and len(self.object_paths) < MAX_OBJECT_PATHS:
+            _, q, _, _ = result.chain.sample(4)
+            poses = q[:, 4:7]
+            self.object_paths.append(poses[np.r_[True, np.abs(np.diff(poses, axis=0)).max(axis=1) > 1e-9]])
+        return result
+
+    def _plan_pair(self, i: int, j: int) -> PlanResult:
         run = _Run(i, j)
         self._check_indices(i, j)
         formation, pre = self.prefilter(i, j, want_path=False)
@@ -168,6 +202,20 @@ class CooperativePlanner:
         run.lap("warm_path")
         corridor = self.relaxer.relax(formation, pre.warm_path)
         run.lap("corridor")
+        direct = self._direct(run, formation, corridor, self.options)
+        stuck = getattr(self, "_last_shift_clearance", 0.0)
+        direct = direct or self._borrowed(run, formation)
+        if direct is not None:
+            return direct
+        if self.options.fine_prefilter:
+            fine = self.fine_grid.check(formation, want_path=False)
+            run.lap("fine_prefilter")
+            if not fine.possible:
+                return run.done(False, fine.reason, f"fine prefilter: {fine.detail}", formation=formation)
+        if self.options.direct and stuck < -self.options.near_miss:
+            return run.done(False, "bases_blocked", f"with the bases shifted as far as the formation allows, a base"
+                            f" stays {-stuck:.3f} m inside an obstacle along the corridor (and no other pair's"
+                            " object path fits)", formation=formation)
         return self._solve_along(run, formation, corridor, self.options)
 
     def plan_along(self, i: int, j: int, object_poses: np.ndarray, solvers: tuple[str, ...] = ("snopt", "ipopt"),
@@ -188,21 +236,64 @@ class CooperativePlanner:
                                f"{np.round(formation.q0[4:7], 4).tolist()}")
         corridor = configurations_along(formation, poses[:, :2], poses[:, 2])
         starts = tuple((solver, False) for solver in solvers)
-        return self._solve_along(run, formation, corridor, options, starts)
+        return self._direct(run, formation, corridor, options) or self._solve_along(run, formation, corridor,
+                                                                                    options, starts)
+
+    def _direct(self, run: _Run, formation: PairFormation, corridor: np.ndarray, options: PlannerOptions,
+                laps: tuple[str, str] = ("direct", "shifted")) -> PlanResult | None:
+        """The corridor itself as a trajectory, without regions or the NLP: the bases attached rigidly, then
+        shifted off their formation places where those come near obstacles; the feasible result, or None."""
+        if not options.direct:
+            return None
+        # one segment per corridor step: the same pace as an NLP segment spanning MAX_POINTS_PER_SEGMENT steps
+        h = options.nlp.segment_duration / MAX_POINTS_PER_SEGMENT
+        poses = corridor[:, 4:7]
+        chain = rigid_chain(formation, poses, h)
+        check = recheck(self.situation, formation, chain, options.recheck_samples)
+        run.lap(laps[0])
+        if check.ok:
+            return run.done(True, "", f"the corridor with the bases attached rigidly, {chain.segments} segments",
+                            chain, formation, 0, check)
+        shifted = shift_bases(self.situation, formation, poses, self.base_push)
+        self._last_shift_clearance = float(shifted.clearance.min())
+        chain = shifted_chain(formation, poses, shifted.offsets, h)
+        check = recheck(self.situation, formation, chain, options.recheck_samples)
+        run.lap(laps[1])
+        if check.ok:
+            moved = float(np.linalg.norm(shifted.offsets, axis=2).max())
+            return run.done(True, "", f"the corridor with the bases shifted up to {moved:.3f} m off their formation"
+                            f" places, {chain.segments} segments", chain, formation, 0, check)
+        return None
+
+    def _borrowed(self, run: _Run, formation: PairFormation) -> PlanResult | None:
+        """The direct routes along the object paths of this situation's verified trajectories: a pair whose own
+        corridor fails often fits a path another pair took. Paths where a formation place is farther from free
+        base space than its formation radius are skipped at the cost of a lookup."""
+        if not self.options.direct or not self.options.borrow_paths:
+            return None
+        window = formation.max_yaw_change
+        rho = turning_radius(self.situation, formation)
+        tried = 0
+        for poses in reversed(self.object_paths):
+            if window < math.pi and np.abs(poses[:, 2] - formation.q0[6]).max() > window:
+                continue
+            corridor = configurations_along(formation, poses[:, :2], poses[:, 2])
+            if any((self.fine_grid.base_field.lookup(corridor[:, 2 * k:2 * k + 2])
+                    > formation.formation_radius[k]).any() for k in range(2)):
+                continue
+            tried += 1
+            result = self._direct(run, formation, resample(corridor, rho), self.options, laps=("borrowed",) * 2)
+            if result is not None:
+                return result._replace(detail=result.detail + " (along another pair's object path)")
+            if tried >= MAX_BORROWED_TRIES:
+                break
+        run.lap("borrowed")
+        return None
 
     def _solve_along(self, run: _Run, formation: PairFormation, corridor: np.ndarray, options: PlannerOptions,
                      starts: tuple[tuple[str, bool], ...] | None = None) -> PlanResult:
-        """The stages after the corridor: the rigid chain, regions, NLP attempts (solver, straightened start),
-        each trajectory re-checked."""
-        if options.direct:
-            # the relaxed corridor is a rigid-formation path: often it already passes the re-check as it is
-            # one segment per corridor step: the same pace as an NLP segment spanning MAX_POINTS_PER_SEGMENT steps
-            chain = rigid_chain(formation, corridor[:, 4:7], options.nlp.segment_duration / MAX_POINTS_PER_SEGMENT)
-            check = recheck(self.situation, formation, chain, options.recheck_samples)
-            run.lap("direct")
-            if check.ok:
-                return run.done(True, "", f"the corridor with the bases attached rigidly, {chain.segments} segments",
-                                chain, formation, 0, check)
+        """The stages after the direct routes: regions, NLP attempts (solver, straightened start), each trajectory
+        re-checked."""
         self._current_formation = formation
         pair_deadline = run.t0 + options.pair_time_limit
         self._budget = {"base": MAX_BASE_GROWTH_PER_PAIR, "object": MAX_OBJECT_GROWTH_PER_PAIR,

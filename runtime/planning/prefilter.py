@@ -29,6 +29,7 @@ from scipy.sparse.csgraph import dijkstra
 from runtime.geometry.polygon import points_in_polygon
 from runtime.geometry.transforms import rotate_points
 from runtime.planning.fields import (
+    FIELD_RESOLUTION,
     DistanceField,
     base_clearance,
     base_free_distance,
@@ -62,14 +63,18 @@ class PrefilterResult(NamedTuple):
     warm_path: np.ndarray | None
 
 
-def object_sample_points(situation: Situation, spacing: float = OBJECT_SAMPLE_SPACING) -> np.ndarray:
-    """(k, 2) points of the object (object frame): its boundary every ``spacing`` and an interior grid."""
+def object_sample_points(situation: Situation, spacing: float = OBJECT_SAMPLE_SPACING,
+                         interior: bool = True) -> np.ndarray:
+    """(k, 2) points of the object (object frame): its boundary every ``spacing`` and (``interior``) an interior
+    grid."""
     poly = situation.object.polygon
     pts = []
     for a, b in zip(poly, np.roll(poly, -1, axis=0)):
         n = max(1, int(math.ceil(np.linalg.norm(b - a) / spacing)))
         t = np.arange(n)[:, None] / n
         pts.append(a + t * (b - a))
+    if not interior:
+        return np.concatenate(pts)
     lo, hi = poly.min(axis=0), poly.max(axis=0)
     g = np.stack(np.meshgrid(np.arange(lo[0], hi[0], 2.5 * spacing), np.arange(lo[1], hi[1], 2.5 * spacing)),
                  -1).reshape(-1, 2)
@@ -80,46 +85,66 @@ def object_sample_points(situation: Situation, spacing: float = OBJECT_SAMPLE_SP
 class FormationGrid:
     """The per-situation part of the prefilter: cells, and which cells the object alone rules out."""
 
-    def __init__(self, situation: Situation):
+    def __init__(self, situation: Situation, cell_xy: float = CELL_XY, cell_yaw: float = CELL_YAW,
+                 field_resolution: float = FIELD_RESOLUTION, object_spacing: float = OBJECT_SAMPLE_SPACING):
         self.situation = situation
+        self.object_spacing = float(object_spacing)
+        self.cell_xy, self.cell_yaw = float(cell_xy), float(cell_yaw)
+        self.field_resolution = float(field_resolution)
         sc = situation.scene
-        self.nx = int(math.ceil((sc.upper[0] - sc.lower[0]) / CELL_XY))
-        self.ny = int(math.ceil((sc.upper[1] - sc.lower[1]) / CELL_XY))
-        xs = sc.lower[0] + (np.arange(self.nx) + 0.5) * CELL_XY
-        ys = sc.lower[1] + (np.arange(self.ny) + 0.5) * CELL_XY
+        self.nx = int(math.ceil((sc.upper[0] - sc.lower[0]) / self.cell_xy))
+        self.ny = int(math.ceil((sc.upper[1] - sc.lower[1]) / self.cell_xy))
+        xs = sc.lower[0] + (np.arange(self.nx) + 0.5) * self.cell_xy
+        ys = sc.lower[1] + (np.arange(self.ny) + 0.5) * self.cell_xy
         gx, gy = np.meshgrid(xs, ys)
         self.centers = np.stack([gx, gy], axis=-1)  # (ny, nx, 2)
-        self.n_half = int(round(math.pi / CELL_YAW))  # layers l = -n_half .. n_half - 1 cover a full turn
+        self.n_half = int(round(math.pi / self.cell_yaw))  # layers l = -n_half .. n_half - 1 cover a full turn
         self.yaw0 = situation.T_world_object_start.yaw
-        self.cell_reach = CELL_XY / math.sqrt(2.0)  # [m] farthest a cell centre is from a point of its cell
+        self.cell_reach = self.cell_xy / math.sqrt(2.0)  # [m] farthest a cell centre is from a point of its cell
 
     @cached_property
     def base_field(self) -> DistanceField:
-        return base_free_distance(self.situation.scene)
+        return base_free_distance(self.situation.scene, self.field_resolution)
 
     @cached_property
     def wall_field(self) -> DistanceField:
-        return wall_depth(self.situation.scene, self.situation.object.underside_height)
+        return wall_depth(self.situation.scene, self.situation.object.underside_height, self.field_resolution)
 
     def layer_yaws(self) -> np.ndarray:
         """(L,) absolute yaw [rad] of every layer (a full turn)."""
-        return self.yaw0 + np.arange(-self.n_half, self.n_half) * CELL_YAW
+        return self.yaw0 + np.arange(-self.n_half, self.n_half) * self.cell_yaw
 
-    @cached_property
+    @property
     def object_possible(self) -> np.ndarray:
         """(L, ny, nx) bool over a full turn: False where the object certainly hits a wall."""
-        pts = object_sample_points(self.situation)
-        rho = np.linalg.norm(pts, axis=1)
-        # a point moves at most this far between the cell centre pose and any pose in the cell
-        slack = self.cell_reach + rho * (CELL_YAW / 2) + self.wall_field.error
-        out = np.empty((2 * self.n_half, self.ny, self.nx), dtype=bool)
-        centers = self.centers.reshape(-1, 1, 2)
-        for k, yaw in enumerate(self.layer_yaws()):
-            c, s = math.cos(yaw), math.sin(yaw)
-            offsets = pts @ np.array([[c, s], [-s, c]])
-            depth = self.wall_field.lookup(centers + offsets[None, :, :])
-            out[k] = ~np.any(depth > slack[None, :], axis=1).reshape(self.ny, self.nx)
-        return out
+        return self.object_possible_layers(np.arange(2 * self.n_half))
+
+    def object_possible_layers(self, index: np.ndarray) -> np.ndarray:
+        """(len(index), ny, nx) bool for layer indices ``index`` (0 .. L - 1; layer l has yaw
+        ``yaw0 + (l - n_half) cell_yaw``), each computed on first use: pairs with a small yaw window need few."""
+        index = np.asarray(index, dtype=np.int64)
+        if not hasattr(self, "_object_layers"):
+            self._object_layers = np.zeros((2 * self.n_half, self.ny, self.nx), dtype=bool)
+            self._object_done = np.zeros(2 * self.n_half, dtype=bool)
+        todo = index[~self._object_done[index]]
+        if len(todo):
+            pts = self._object_points
+            rho = np.linalg.norm(pts, axis=1)
+            # a point moves at most this far between the cell centre pose and any pose in the cell
+            slack = self.cell_reach + rho * (self.cell_yaw / 2) + self.wall_field.error
+            for k in np.unique(todo):
+                yaw = self.yaw0 + (k - self.n_half) * self.cell_yaw
+                c, s = math.cos(yaw), math.sin(yaw)
+                offsets = pts @ np.array([[c, s], [-s, c]])
+                depth = lookup_on_grid(self.wall_field, self.centers[0, 0], self.cell_xy, (self.ny, self.nx), offsets)
+                self._object_layers[k] = ~np.any(depth > slack[:, None, None], axis=0)
+                self._object_done[k] = True
+        return self._object_layers[index]
+
+    @cached_property
+    def _object_points(self) -> np.ndarray:
+        """Object points tested against the walls: fewer points only weaken the test, so it stays sound."""
+        return object_sample_points(self.situation, self.object_spacing)
 
     @cached_property
     def object_clearance(self) -> np.ndarray:
@@ -147,20 +172,20 @@ class FormationGrid:
                            layers: np.ndarray) -> np.ndarray:
         """(len(layers), ny, nx): ``field`` at robot ``robot``'s nominal place ``x_o + R(yaw) p_object_base``
         with the object at each cell centre of each layer."""
-        offsets = rotate_points(formation.p_object_base[robot][None, :], self.yaw0 + layers * CELL_YAW)[:, 0]
-        return lookup_on_grid(field, self.centers[0, 0], CELL_XY, (self.ny, self.nx), offsets)
+        offsets = rotate_points(formation.p_object_base[robot][None, :], self.yaw0 + layers * self.cell_yaw)[:, 0]
+        return lookup_on_grid(field, self.centers[0, 0], self.cell_xy, (self.ny, self.nx), offsets)
 
     def cell_of(self, x: float, y: float) -> tuple[int, int]:
         sc = self.situation.scene
-        col = min(self.nx - 1, max(0, int((x - sc.lower[0]) // CELL_XY)))
-        row = min(self.ny - 1, max(0, int((y - sc.lower[1]) // CELL_XY)))
+        col = min(self.nx - 1, max(0, int((x - sc.lower[0]) // self.cell_xy)))
+        row = min(self.ny - 1, max(0, int((y - sc.lower[1]) // self.cell_xy)))
         return row, col
 
     def robot_possible(self, formation: PairFormation, robot: int, layers: np.ndarray) -> np.ndarray:
         """(len(layers), ny, nx) bool: False where robot ``robot``'s nominal place is certainly too far from free
         base space."""
         p_b = formation.p_object_base[robot]
-        slack = (formation.formation_radius[robot] + self.cell_reach + np.linalg.norm(p_b) * (CELL_YAW / 2)
+        slack = (formation.formation_radius[robot] + self.cell_reach + np.linalg.norm(p_b) * (self.cell_yaw / 2)
                  + self.base_field.error)
         return self._at_nominal_places(self.base_field, formation, robot, layers) <= slack
 
@@ -169,15 +194,15 @@ class FormationGrid:
         situation = self.situation
         window = formation.max_yaw_change
         full_turn = window >= math.pi - 1e-9
-        n = self.n_half if full_turn else min(self.n_half, int(math.floor(window / CELL_YAW + 0.5)))
+        n = self.n_half if full_turn else min(self.n_half, int(math.floor(window / self.cell_yaw + 0.5)))
         layers = np.arange(-self.n_half, self.n_half) if full_turn else np.arange(-n, n + 1)
         if situation.goal_yaw is not None:
             dyaw = (situation.goal_yaw - self.yaw0 + math.pi) % (2 * math.pi) - math.pi
-            if not full_turn and abs(dyaw) > window + CELL_YAW / 2:
+            if not full_turn and abs(dyaw) > window + self.cell_yaw / 2:
                 return PrefilterResult(False, "goal_yaw_outside_window",
                                        f"goal yaw needs a turn of {abs(dyaw):.2f} rad; the formation allows"
                                        f" {window:.2f}", None)
-        possible = self.object_possible[layers + self.n_half]
+        possible = self.object_possible_layers(layers + self.n_half)
         for robot in range(2):
             possible = possible & self.robot_possible(formation, robot, layers)
         start_layer = int(np.flatnonzero(layers == 0)[0])
@@ -234,7 +259,7 @@ class FormationGrid:
         if goal_yaw is None:
             return np.arange(len(layers))
         dyaw = (goal_yaw - self.yaw0 + math.pi) % (2 * math.pi) - math.pi
-        return np.array([int(np.argmin(np.abs(layers * CELL_YAW - dyaw)))])
+        return np.array([int(np.argmin(np.abs(layers * self.cell_yaw - dyaw)))])
 
     def _path(self, formation, mask, clearance, layers, start, goal_layers, goal_rc, full_turn) -> np.ndarray:
         """Shortest chain of cells in ``mask`` from ``start`` to a goal cell, as (n, 7) configurations; a step
@@ -264,7 +289,8 @@ class FormationGrid:
                     good = nb >= 0
                     src.append(np.flatnonzero(good))
                     dst.append(nb[good])
-                    step = math.sqrt((dr * CELL_XY) ** 2 + (dc * CELL_XY) ** 2 + (dl * CELL_YAW * rho) ** 2)
+                    step = math.sqrt((dr * self.cell_xy) ** 2 + (dc * self.cell_xy) ** 2
+                                     + (dl * self.cell_yaw * rho) ** 2)
                     w.append(step * 0.5 * (node_cost[np.flatnonzero(good)] + node_cost[nb[good]]))
         src, dst, w = np.concatenate(src), np.concatenate(dst), np.concatenate(w)
         graph = coo_matrix((w, (src, dst)), shape=(len(idx), len(idx))).tocsr()
@@ -283,7 +309,7 @@ class FormationGrid:
             yaw_steps = np.concatenate([[yaw_steps[0]], yaw_steps[0] + np.cumsum(
                 (np.diff(yaw_steps) + L / 2) % L - L / 2)])
         xy = self.centers[r[chain], c[chain]]
-        yaw = self.yaw0 + yaw_steps * CELL_YAW
+        yaw = self.yaw0 + yaw_steps * self.cell_yaw
         xy[0] = formation.q0[4:6]
         xy[-1] = self.situation.p_world_goal
         return configurations_along(formation, xy, yaw)

@@ -16,7 +16,6 @@ from runtime.geometry.convex import ConvexPolygon, batch_penetration
 from runtime.geometry.transforms import rotate_points
 from runtime.planning.bezier import Chain
 from runtime.planning.formation import PairFormation
-from runtime.planning.nlp import PairConstraints
 from runtime.scene.situation import Situation
 
 LENGTH_TOL = 1e-3   # [m]
@@ -88,12 +87,13 @@ def recheck(situation: Situation, formation: PairFormation, chain: Chain,
 
     # annulus and formation, as lengths
     r_min, r_max = formation.reach
-    val, _ = PairConstraints(formation).evaluate(q)
+    grasps = rotate_points(formation.p_object_grasp, yaw) + q[:, None, 4:6]   # (n, 2, 2) world
+    places = rotate_points(formation.p_object_base, yaw) + q[:, None, 4:6]
     for i in range(2):
-        dist = np.sqrt(val[:, i])
+        dist = np.linalg.norm(q[:, 2 * i:2 * i + 2] - grasps[:, i], axis=1)
         report(f"robot{i + 1}_reach", np.maximum(r_min - dist, 0) + np.maximum(dist - r_max, 0), LENGTH_TOL,
                f"robot {i + 1} outside its reach band [{r_min}, {r_max}] m")
-        form = np.sqrt(val[:, 2 + i])
+        form = np.linalg.norm(q[:, 2 * i:2 * i + 2] - places[:, i], axis=1)
         report(f"robot{i + 1}_formation", np.maximum(form - formation.formation_radius[i], 0), LENGTH_TOL,
                f"robot {i + 1} farther than {formation.formation_radius[i]:.3f} m from its formation place")
     if formation.max_yaw_change < np.pi:
