@@ -148,9 +148,10 @@ def _needs(q: np.ndarray, dt: float, limits: AxisLimits, usage: float) -> np.nda
 
 
 def time_path(chain: Chain, limits: AxisLimits, rate: float = 50.0, usage: float = USAGE,
-              tolerance: float = SMOOTHING_TOLERANCE) -> TimedPath:
+              tolerance: float = SMOOTHING_TOLERANCE, smoothing: str = "local") -> TimedPath:
     """Time the planner's ``chain`` (control points (M, 4, D)) within ``usage`` of ``limits`` (D axes), at ``rate``,
-    on a smooth path within ``tolerance`` [m] of the chain (setpoints within ``tolerance + MAX_CHORD`` of it)."""
+    on a smooth path within ``tolerance`` [m] of the chain (setpoints within ``tolerance + MAX_CHORD`` of it);
+    ``smoothing`` is how the tolerance is spent (``runtime.timing.smoothing.SMOOTHINGS``)."""
     t0 = time.perf_counter()
     _check_rate(rate, usage)
     if not np.isfinite(tolerance) or not 0.0 < tolerance <= 0.03:
@@ -159,7 +160,7 @@ def time_path(chain: Chain, limits: AxisLimits, rate: float = 50.0, usage: float
     if limits.dofs != path.dofs:
         raise TimingError(f"limits: {limits.dofs} axes given for a path with {path.dofs} (q has {path.dofs} axes)")
     arc = ArcPath(path, _weights(path.dofs))
-    smooth = SmoothPath(arc, tolerance, SMOOTHING_YAW)
+    smooth = SmoothPath(arc, tolerance, SMOOTHING_YAW, smoothing)
     scaling = Scaling(speed_profile(SpeedProgram(smooth, limits.scaled(usage * PROFILE_SHARE))))
     dt = 1.0 / rate
     warp = _TimeWarp(scaling.duration)

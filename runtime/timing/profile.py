@@ -42,6 +42,7 @@ REST_JERK = 0.5       # share of the sigma jerk (at the path's steepest axis) th
 SDOT_CAP = 30.0       # [m/s] bound on sigma_dot where no limited axis moves
 ENDS = (0, 1)         # the acceleration is bounded at both ends of each grid interval (at one end only, the 50 Hz
                       # output broke the limits by a few per cent)
+STALL_SPEED = 1e-4    # [m/s] sigma_dot at two neighbouring grid points below which a solution stops inside the path
 JOIN = 0.03           # [m] of arc length at each end that Ruckig times (from and to rest) ...
 JOIN_TRIES = 4        # ... or twice, four or eight times that where the shorter join would leave the path
 
@@ -173,17 +174,24 @@ def _braked(speed: np.ndarray, dx: np.ndarray, a: float) -> np.ndarray:
 
 def speed_profile(program: SpeedProgram, iterations: int = ITERATIONS) -> Profile:
     """The quickest of ``iterations`` programs, each capped at CAP_GROWTH times the last solution."""
-    cap, best = program.first_cap, None
+    cap, best, stalled = program.first_cap, None, None
     for _ in range(iterations):
         b = program.solve(cap)
         if b is not None:
-            candidate = program.profile(b)
-            if best is None or candidate.duration < best.duration:
-                best = candidate
+            root = np.sqrt(b)
+            # the programs maximise b, not 1 / sqrt(b): on a very tight path one may come back with b = 0 at two
+            # neighbouring points inside it (the motion would stop there for ever); such a solution is no profile
+            stop = np.flatnonzero(root[1:-2] + root[2:-1] < STALL_SPEED)
+            if len(stop):
+                stalled = float(program.sigma[stop[0] + 1])
+            else:
+                candidate = program.profile(b)
+                if best is None or candidate.duration < best.duration:
+                    best = candidate
             cap = np.minimum(program.top, CAP_GROWTH * b + 1e-5)
     if best is None:
-        raise TimingError("path: no speed profile within the velocity, acceleration and jerk limits (every linear "
-                          "program failed)")
+        why = "every linear program failed" if stalled is None else f"the speed falls to 0 at {stalled:.3f} m"
+        raise TimingError(f"path: no speed profile within the velocity, acceleration and jerk limits ({why})")
     return best
 
 

@@ -3,11 +3,23 @@
 The chain's cubic segments meet with equal velocity but not equal acceleration, so along the path the curvature
 steps at every junction and the axes' jerk there is unbounded at any speed. A penalised least-squares fit of a
 quintic B-spline to the path by (weighted) arc length sigma -- knots every ``KNOT`` m, a penalty on the third
-differences of the coefficients (the path's jerk by sigma) -- removes the steps. The penalty weight is the largest
-one (by bisection on a log scale) that keeps every point of the fit within ``tolerance`` of the planner's path at
-the same sigma (bases and object (x, y) [m], object yaw [rad]); the ends are held exactly. The same-parameter
-distance bounds the distance to the path from above, so the fit stays at least that close to what the planner
-verified.
+differences of the coefficients (the path's jerk by sigma) -- removes the steps. The ends are held exactly.
+
+Every sample of the fit stays within the tolerances of the planner's path at the same sigma: bases and object
+(x, y) within ``tolerance`` [m], object yaw within ``yaw_tolerance`` [rad], and (local smoothing) no base's offset
+from the object changed by more than ``FORMATION_SHARE`` of ``tolerance`` (the formation bends that little).
+The same-parameter distance bounds the distance to the path from above, so the fit stays at least that close to
+what the planner verified. Two ways to meet them (``smoothing``):
+
+* ``"local"`` (the default): each sample has its own weight in the fit. It starts from a very stiff spline (a large
+  penalty, equal weights) and raises the weights where a sample breaks a tolerance, and a little around it, until
+  none does. Each corner of the path then gets as much of the tolerance as it needs, and the straight stretches
+  between them stay stiff. On the bench's staircase-like bar path this makes the corners' radii several times
+  larger than with one weight for the whole path, and the jerk-limited timing about a third quicker.
+* ``"uniform"``: one weight for the whole path, the largest penalty (bisection on a log scale) that keeps every
+  sample within the position and yaw tolerances; the tightest corner sets how stiff the whole path may be. It is
+  also the fallback where the local re-weighting does not settle within ``LOCAL_ITERATIONS`` (then the bend is
+  measured, in ``fit``, but not bounded).
 """
 
 from __future__ import annotations
@@ -17,6 +29,7 @@ from typing import NamedTuple
 import numpy as np
 import scipy.sparse as sp
 from scipy.interpolate import BSpline
+from scipy.ndimage import maximum_filter1d
 from scipy.sparse.linalg import splu
 
 from runtime.errors import TimingError
@@ -26,8 +39,16 @@ DEGREE = 5
 KNOT = 0.02            # [m] of arc length between knots (halved, down to MIN_KNOT, if no fit is close enough)
 MIN_KNOT = 0.005       # [m]
 SAMPLE = 0.0025        # [m] of arc length between the path points fitted (and checked)
-LAMBDA_RANGE = (-8.0, 4.0)   # log10 of the penalty weights searched
+LAMBDA_RANGE = (-8.0, 4.0)   # log10 of the penalty weights searched ("uniform")
 BISECTIONS = 14
+FORMATION_SHARE = 0.6  # a base's offset from the object may change by this share of the tolerance (1.2 mm at 2 mm:
+                       # the most the uniform fit bent the formation on the bench paths)
+SMOOTHINGS = ("local", "uniform")
+LOCAL_LAMBDA = 7.0     # log10 of the penalty weight of the local fit, against a sample weight of 1 to start with
+                       # (measured on the bar path: 5 is 5 % slower, 9 no quicker)
+LOCAL_ITERATIONS = 60  # re-weightings at most (the bench paths settle after 25-35)
+LOCAL_AIM = 0.9        # a sample that breaks a tolerance has its weight raised as if to bring it to this share
+LOCAL_SPREAD = 9       # [samples] (22.5 mm) a raised weight also raises its neighbours' within this window
 POINT_AXES = ((0, 1), (2, 3), (4, 5))   # base 1, base 2 and object (x, y) in q
 YAW_AXIS = 6
 
@@ -44,78 +65,138 @@ class Fit(NamedTuple):
     formation: float
 
 
-def fit_error(q_fit: np.ndarray, q_path: np.ndarray) -> Fit:
-    """Distances between two (n, 7) formation paths at the same parameters."""
+def _errors(q_fit: np.ndarray, q_path: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per sample (each (n,)): position, yaw and formation-bend error of a fit (n, D) against the path (n, D)."""
     r = q_fit - q_path
     if r.shape[1] < 7:
-        return Fit(float(np.abs(r).max(initial=0.0)), 0.0, 0.0)
-    pos = max(float(np.hypot(r[:, ax], r[:, ay]).max()) for ax, ay in POINT_AXES)
-    form = max(float(np.hypot(r[:, 2 * i] - r[:, 4], r[:, 2 * i + 1] - r[:, 5]).max()) for i in range(2))
-    return Fit(pos, float(np.abs(r[:, YAW_AXIS]).max()), form)
+        zero = np.zeros(len(r))
+        return np.abs(r).max(axis=1), zero, zero
+    pos = np.max([np.hypot(r[:, ax], r[:, ay]) for ax, ay in POINT_AXES], axis=0)
+    bend = np.max([np.hypot(r[:, 2 * i] - r[:, 4], r[:, 2 * i + 1] - r[:, 5]) for i in range(2)], axis=0)
+    return pos, np.abs(r[:, YAW_AXIS]), bend
+
+
+def fit_error(q_fit: np.ndarray, q_path: np.ndarray) -> Fit:
+    """Distances between two (n, D) formation paths at the same parameters."""
+    pos, yaw, bend = _errors(q_fit, q_path)
+    return Fit(float(pos.max(initial=0.0)), float(yaw.max(initial=0.0)), float(bend.max(initial=0.0)))
+
+
+class _Tolerances(NamedTuple):
+    position: float
+    yaw: float
+    formation: float
+
+    def shares(self, q_fit: np.ndarray, q_path: np.ndarray) -> np.ndarray:
+        """(n,) the largest share of a tolerance each sample uses (above 1: broken)."""
+        pos, yaw, bend = _errors(q_fit, q_path)
+        return np.maximum.reduce([pos / self.position, yaw / self.yaw, bend / self.formation])
+
+
+class _SplineFit:
+    """The fitting problem on one knot spacing: samples y (n, D) at x (n,), quintic B-spline coefficients c."""
+
+    def __init__(self, x: np.ndarray, y: np.ndarray, knot: float):
+        L = x[-1]
+        inner = np.linspace(0.0, L, max(int(np.ceil(L / knot)), 1) + 1)
+        self.t = np.r_[[0.0] * DEGREE, inner, [L] * DEGREE]
+        n = len(self.t) - DEGREE - 1
+        self.B = BSpline.design_matrix(x, self.t, DEGREE).tocsr()
+        D = sp.diags([-1.0, 3.0, -3.0, 1.0], [0, 1, 2, 3], shape=(n - 3, n), dtype=float).tocsc()
+        self.DtD = (D.T @ D).tocsc()
+        self.BtB = (self.B.T @ self.B).tocsc()
+        self.y, self.n = y, n
+        self.free = np.arange(1, n - 1)
+
+    def solve(self, log_lam: float, w: np.ndarray | None = None) -> np.ndarray:
+        """Coefficients (n, D) minimising sum w |B c - y|^2 + 10^log_lam |third differences of c|^2, with the
+        end coefficients on the path's ends (a clamped spline starts and ends on them)."""
+        n, free, y = self.n, self.free, self.y
+        if w is None:
+            BtWB, BtWy = self.BtB, self.B.T @ y
+        else:
+            Bw = self.B.multiply(w[:, None]).tocsr()
+            BtWB, BtWy = (self.B.T @ Bw).tocsc(), Bw.T @ y
+        M = (BtWB + 10.0**log_lam * self.DtD).tocsc()
+        c = np.zeros((n, y.shape[1]))
+        c[0], c[-1] = y[0], y[-1]
+        rhs = BtWy[free] - M[free][:, [0, n - 1]] @ c[[0, n - 1]]
+        c[free] = splu(M[free][:, free].tocsc()).solve(rhs)
+        return c
+
+    def spline(self, c: np.ndarray) -> BSpline:
+        return BSpline(self.t, c, DEGREE)
+
+    def values(self, c: np.ndarray) -> np.ndarray:
+        return self.B @ c
+
+
+def _uniform(problem: _SplineFit, tol: _Tolerances) -> np.ndarray:
+    """The stiffest fit with one weight for all samples that keeps within the tolerances (the closest one is
+    known to)."""
+    lo, hi = LAMBDA_RANGE
+    c_lo = problem.solve(lo)
+    c_hi = problem.solve(hi)
+    if tol.shares(problem.values(c_hi), problem.y).max() <= 1.0:
+        return c_hi
+    for _ in range(BISECTIONS):
+        mid = 0.5 * (lo + hi)
+        c_mid = problem.solve(mid)
+        if tol.shares(problem.values(c_mid), problem.y).max() <= 1.0:
+            lo, c_lo = mid, c_mid
+        else:
+            hi = mid
+    return c_lo
+
+
+def _local(problem: _SplineFit, tol: _Tolerances) -> np.ndarray | None:
+    """The first fit of the re-weighting that keeps within the tolerances (weights only rise, so the first is the
+    stiffest of them), or None if none does within ``LOCAL_ITERATIONS``."""
+    w = np.ones(len(problem.y))
+    for _ in range(LOCAL_ITERATIONS):
+        c = problem.solve(LOCAL_LAMBDA, w)
+        share = tol.shares(problem.values(c), problem.y)
+        if share.max() <= 1.0:
+            return c
+        # the error of a lone sample falls about as 1 / weight: square the ratio so that it gets there quickly
+        w *= maximum_filter1d(np.maximum(share / LOCAL_AIM, 1.0), LOCAL_SPREAD) ** 2
+    return None
 
 
 class SmoothPath:
     """q(sigma) as a quintic B-spline over the arc length [0, L] of ``arc``; ``fit`` says how close it stays."""
 
-    def __init__(self, arc: ArcPath, tolerance: float, yaw_tolerance: float):
+    def __init__(self, arc: ArcPath, tolerance: float, yaw_tolerance: float, smoothing: str = "local"):
+        if smoothing not in SMOOTHINGS:
+            raise TimingError(f"smoothing: {smoothing!r} is not allowed (allowed: {', '.join(SMOOTHINGS)})")
         self.arc = arc
         self.length = arc.length
         L = arc.length
         x = np.linspace(0.0, L, max(int(np.ceil(L / SAMPLE)), 8) + 1)
         y = arc.path.at(arc.s_of(x)).q
+        # the uniform fit is the one before the local one existed: it never bounded the bend (and does not now)
+        bend = FORMATION_SHARE * tolerance if smoothing == "local" else np.inf
+        tol = _Tolerances(tolerance, yaw_tolerance, bend)
         knot = KNOT
         while True:
-            spline, fit = self._fit(x, y, knot, tolerance, yaw_tolerance)
-            if spline is not None or knot / 2 < MIN_KNOT:
+            problem = _SplineFit(x, y, knot)
+            c_closest = problem.solve(LAMBDA_RANGE[0])
+            closest = fit_error(problem.values(c_closest), y)
+            if tol.shares(problem.values(c_closest), y).max() <= 1.0 or knot / 2 < MIN_KNOT:
                 break
             knot /= 2
-        if spline is None:
+        if tol.shares(problem.values(c_closest), y).max() > 1.0:
             raise TimingError(f"path: no smooth path within {tolerance * 1e3:.2f} mm of the planner's path (the "
-                              f"closest fit, knots {knot * 1e3:.0f} mm apart, strays {fit.position * 1e3:.2f} mm, "
-                              f"yaw {fit.yaw:.2e} rad)")
-        self.spline = spline
+                              f"closest fit, knots {knot * 1e3:.0f} mm apart, strays {closest.position * 1e3:.2f} "
+                              f"mm, yaw {closest.yaw:.2e} rad, bends the formation {closest.formation * 1e3:.2f} mm)")
+        c = _local(problem, tol) if smoothing == "local" else None
+        self.smoothing = smoothing if c is not None else "uniform"
+        if c is None:
+            c = _uniform(problem, tol)
+        self.spline = problem.spline(c)
         self.knot = knot
-        self.fit = fit
-        self._d = [spline.derivative(r) for r in (1, 2, 3)]
-
-    @staticmethod
-    def _fit(x, y, knot, tolerance, yaw_tolerance):
-        """(spline, Fit) of the smoothest fit within the tolerances, or (None, Fit of the closest one)."""
-        L = x[-1]
-        inner = np.linspace(0.0, L, max(int(np.ceil(L / knot)), 1) + 1)
-        t = np.r_[[0.0] * DEGREE, inner, [L] * DEGREE]
-        n = len(t) - DEGREE - 1
-        B = BSpline.design_matrix(x, t, DEGREE).tocsc()
-        D = sp.diags([-1.0, 3.0, -3.0, 1.0], [0, 1, 2, 3], shape=(n - 3, n), dtype=float).tocsc()
-        BtB, DtD, Bty = (B.T @ B).tocsc(), (D.T @ D).tocsc(), B.T @ y
-        free = np.arange(1, n - 1)
-
-        def solve(log_lam):
-            M = (BtB + 10.0**log_lam * DtD).tocsc()
-            c = np.zeros((n, y.shape[1]))
-            c[0], c[-1] = y[0], y[-1]   # a clamped spline starts and ends on its end coefficients
-            rhs = Bty[free] - M[free][:, [0, n - 1]] @ c[[0, n - 1]]
-            c[free] = splu(M[free][:, free].tocsc()).solve(rhs)
-            return c, fit_error(B @ c, y)
-
-        def ok(f: Fit) -> bool:
-            return f.position <= tolerance and f.yaw <= yaw_tolerance
-
-        lo, hi = LAMBDA_RANGE
-        c_lo, f_lo = solve(lo)
-        if not ok(f_lo):
-            return None, f_lo
-        c_hi, f_hi = solve(hi)
-        if ok(f_hi):
-            return BSpline(t, c_hi, DEGREE), f_hi
-        for _ in range(BISECTIONS):
-            mid = 0.5 * (lo + hi)
-            c_mid, f_mid = solve(mid)
-            if ok(f_mid):
-                lo, c_lo, f_lo = mid, c_mid, f_mid
-            else:
-                hi = mid
-        return BSpline(t, c_lo, DEGREE), f_lo
+        self.fit = fit_error(problem.values(c), y)
+        self._d = [self.spline.derivative(r) for r in (1, 2, 3)]
 
     def at(self, sigma: np.ndarray) -> PathPoints:
         """q and its first three derivatives by sigma at sigma (n,), clipped to [0, L]."""

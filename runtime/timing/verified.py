@@ -22,7 +22,7 @@ from runtime.planning.formation import PairFormation
 from runtime.planning.recheck import RecheckResult, recheck
 from runtime.scene.situation import Situation
 from runtime.timing.limits import USAGE, AxisLimits
-from runtime.timing.path_following import TimedPath, time_path
+from runtime.timing.path_following import TimedPath, _check_rate, time_path
 
 TOLERANCES = (2e-3, 1e-3, 0.5e-3)   # [m] smoothing tolerances tried, loosest (quickest) first
 EVERY = 10           # setpoint intervals per segment of the chain the re-check samples (50 samples a segment) ...
@@ -71,15 +71,21 @@ def _checked_chain(timed: TimedPath) -> Chain:
 
 
 def time_verified(situation: Situation, formation: PairFormation, chain: Chain, limits: AxisLimits,
-                  rate: float = 50.0, usage: float = USAGE, tolerances=TOLERANCES) -> VerifiedTiming:
+                  rate: float = 50.0, usage: float = USAGE, tolerances=TOLERANCES,
+                  smoothing: str = "local") -> VerifiedTiming:
     """Time the planner's ``chain`` for ``formation`` in ``situation`` (see ``time_path``) at the loosest smoothing
     tolerance whose setpoints pass the planner's re-check."""
     if len(tolerances) == 0:
         raise TimingError("tolerances: none given (needs at least one smoothing tolerance [m])")
+    _check_rate(rate, usage)   # bad input fails at once, not once per tolerance
     failures = []
     spent = 0.0
     for tried, tolerance in enumerate(tolerances, start=1):
-        timed = time_path(chain, limits, rate=rate, usage=usage, tolerance=tolerance)
+        try:
+            timed = time_path(chain, limits, rate=rate, usage=usage, tolerance=tolerance, smoothing=smoothing)
+        except TimingError as exc:   # e.g. no smooth path that close, or no profile on it: try the next one
+            failures.append(f"{tolerance * 1e3:.2f} mm: {exc}")
+            continue
         if len(timed.times) < 2:
             raise TimingError("path: the timed path has fewer than 2 setpoints")
         t0 = time.perf_counter()
