@@ -174,7 +174,7 @@ def test_verified_timing_passes_the_re_check_and_stays_within_1_3_of_toppra(defa
     f = v.timed.figures
     assert max(f.usage) <= USAGE + 1e-9
     assert f.deviation.position <= v.tolerance + MAX_CHORD
-    toppra, _, _ = toppra_duration(plan.chain, limits, USAGE, 50.0)
+    toppra, *_ = toppra_duration(plan.chain, limits, USAGE, 50.0)
     assert f.duration <= 1.3 * toppra
 
 
