@@ -14,8 +14,10 @@ what the planner verified. Two ways to meet them (``smoothing``):
 * ``"local"`` (the default): each sample has its own weight in the fit. It starts from a very stiff spline (a large
   penalty, equal weights) and raises the weights where a sample breaks a tolerance, and a little around it, until
   none does. Each corner of the path then gets as much of the tolerance as it needs, and the straight stretches
-  between them stay stiff. On the bench's staircase-like bar path this makes the corners' radii several times
-  larger than with one weight for the whole path, and the jerk-limited timing about a third quicker.
+  between them stay stiff. On the bench's planner paths (staircases of corners of many sizes) the jerk-limited
+  timing is 1.2-1.7x quicker than with one weight for the whole path. It is not always quicker: where all corners
+  are alike, one weight suits them all, and the weights piled on a few samples pin the stiff spline there (a
+  synthetic staircase in the tests: 4 % slower).
 * ``"uniform"``: one weight for the whole path, the largest penalty (bisection on a log scale) that keeps every
   sample within the position and yaw tolerances; the tightest corner sets how stiff the whole path may be. It is
   also the fallback where the local re-weighting does not settle within ``LOCAL_ITERATIONS`` (then the bend is
@@ -38,7 +40,7 @@ from runtime.timing.path import ArcPath, PathPoints
 DEGREE = 5
 KNOT = 0.02            # [m] of arc length between knots (halved, down to MIN_KNOT, if no fit is close enough)
 MIN_KNOT = 0.005       # [m]
-SAMPLE = 0.0025        # [m] of arc length between the path points fitted (and checked)
+SAMPLE = 0.0025        # [m] of arc length between the path points fitted (checked there and halfway between)
 LAMBDA_RANGE = (-8.0, 4.0)   # log10 of the penalty weights searched ("uniform")
 BISECTIONS = 14
 FORMATION_SHARE = 0.6  # a base's offset from the object may change by this share of the tolerance (1.2 mm at 2 mm:
@@ -48,7 +50,7 @@ LOCAL_LAMBDA = 7.0     # log10 of the penalty weight of the local fit, against a
                        # (measured on the bar path: 5 is 5 % slower, 9 no quicker)
 LOCAL_ITERATIONS = 60  # re-weightings at most (the bench paths settle after 25-35)
 LOCAL_AIM = 0.9        # a sample that breaks a tolerance has its weight raised as if to bring it to this share
-LOCAL_SPREAD = 9       # [samples] (22.5 mm) a raised weight also raises its neighbours' within this window
+LOCAL_SPREAD = 9        # [samples] (22.5 mm) a raised weight also raises its neighbours' within this window
 POINT_AXES = ((0, 1), (2, 3), (4, 5))   # base 1, base 2 and object (x, y) in q
 YAW_AXIS = 6
 
@@ -94,14 +96,18 @@ class _Tolerances(NamedTuple):
 
 
 class _SplineFit:
-    """The fitting problem on one knot spacing: samples y (n, D) at x (n,), quintic B-spline coefficients c."""
+    """The fitting problem on one knot spacing: path samples y_check (2n - 1, D) at x_check (2n - 1,), the even
+    ones fitted (y (n, D) at x (n,)) by quintic B-spline coefficients c, the tolerances checked at all of them."""
 
-    def __init__(self, x: np.ndarray, y: np.ndarray, knot: float):
+    def __init__(self, x_check: np.ndarray, y_check: np.ndarray, knot: float):
+        x, y = x_check[0::2], y_check[0::2]
         L = x[-1]
         inner = np.linspace(0.0, L, max(int(np.ceil(L / knot)), 1) + 1)
         self.t = np.r_[[0.0] * DEGREE, inner, [L] * DEGREE]
         n = len(self.t) - DEGREE - 1
         self.B = BSpline.design_matrix(x, self.t, DEGREE).tocsr()
+        self.B_check = BSpline.design_matrix(x_check, self.t, DEGREE).tocsr()
+        self.y_check = y_check
         D = sp.diags([-1.0, 3.0, -3.0, 1.0], [0, 1, 2, 3], shape=(n - 3, n), dtype=float).tocsc()
         self.DtD = (D.T @ D).tocsc()
         self.BtB = (self.B.T @ self.B).tocsc()
@@ -127,22 +133,29 @@ class _SplineFit:
     def spline(self, c: np.ndarray) -> BSpline:
         return BSpline(self.t, c, DEGREE)
 
-    def values(self, c: np.ndarray) -> np.ndarray:
-        return self.B @ c
+    def shares(self, c: np.ndarray, tol: _Tolerances, halfway: bool = True) -> np.ndarray:
+        """(n,) the largest share of a tolerance at each sample (and halfway to its neighbours)."""
+        if not halfway:
+            return tol.shares(self.B @ c, self.y_check[0::2])
+        at = tol.shares(self.B_check @ c, self.y_check)
+        return np.maximum.reduce([at[0::2], np.r_[0.0, at[1::2]], np.r_[at[1::2], 0.0]])
+
+    def fit(self, c: np.ndarray) -> Fit:
+        return fit_error(self.B_check @ c, self.y_check)
 
 
 def _uniform(problem: _SplineFit, tol: _Tolerances) -> np.ndarray:
-    """The stiffest fit with one weight for all samples that keeps within the tolerances (the closest one is
-    known to)."""
+    """The stiffest fit with one weight for all samples that keeps within the tolerances at the fitted samples (the
+    closest one is known to); as the timing did before the local fit, so it is the benchmarks' baseline."""
     lo, hi = LAMBDA_RANGE
     c_lo = problem.solve(lo)
     c_hi = problem.solve(hi)
-    if tol.shares(problem.values(c_hi), problem.y).max() <= 1.0:
+    if problem.shares(c_hi, tol, halfway=False).max() <= 1.0:
         return c_hi
     for _ in range(BISECTIONS):
         mid = 0.5 * (lo + hi)
         c_mid = problem.solve(mid)
-        if tol.shares(problem.values(c_mid), problem.y).max() <= 1.0:
+        if problem.shares(c_mid, tol, halfway=False).max() <= 1.0:
             lo, c_lo = mid, c_mid
         else:
             hi = mid
@@ -155,7 +168,7 @@ def _local(problem: _SplineFit, tol: _Tolerances) -> np.ndarray | None:
     w = np.ones(len(problem.y))
     for _ in range(LOCAL_ITERATIONS):
         c = problem.solve(LOCAL_LAMBDA, w)
-        share = tol.shares(problem.values(c), problem.y)
+        share = problem.shares(c, tol)
         if share.max() <= 1.0:
             return c
         # the error of a lone sample falls about as 1 / weight: square the ratio so that it gets there quickly
@@ -172,20 +185,21 @@ class SmoothPath:
         self.arc = arc
         self.length = arc.length
         L = arc.length
-        x = np.linspace(0.0, L, max(int(np.ceil(L / SAMPLE)), 8) + 1)
-        y = arc.path.at(arc.s_of(x)).q
-        # the uniform fit is the one before the local one existed: it never bounded the bend (and does not now)
+        x_check = np.linspace(0.0, L, 2 * max(int(np.ceil(L / SAMPLE)), 8) + 1)
+        y_check = arc.path.at(arc.s_of(x_check)).q
+        # the uniform fit is the one before the local one existed: it never bounded the bend, nor checked halfway
         bend = FORMATION_SHARE * tolerance if smoothing == "local" else np.inf
         tol = _Tolerances(tolerance, yaw_tolerance, bend)
         knot = KNOT
         while True:
-            problem = _SplineFit(x, y, knot)
+            problem = _SplineFit(x_check, y_check, knot)
             c_closest = problem.solve(LAMBDA_RANGE[0])
-            closest = fit_error(problem.values(c_closest), y)
-            if tol.shares(problem.values(c_closest), y).max() <= 1.0 or knot / 2 < MIN_KNOT:
+            closest = problem.fit(c_closest)
+            near = problem.shares(c_closest, tol, halfway=smoothing == "local").max() <= 1.0
+            if near or knot / 2 < MIN_KNOT:
                 break
             knot /= 2
-        if tol.shares(problem.values(c_closest), y).max() > 1.0:
+        if not near:
             raise TimingError(f"path: no smooth path within {tolerance * 1e3:.2f} mm of the planner's path (the "
                               f"closest fit, knots {knot * 1e3:.0f} mm apart, strays {closest.position * 1e3:.2f} "
                               f"mm, yaw {closest.yaw:.2e} rad, bends the formation {closest.formation * 1e3:.2f} mm)")
@@ -195,7 +209,7 @@ class SmoothPath:
             c = _uniform(problem, tol)
         self.spline = problem.spline(c)
         self.knot = knot
-        self.fit = fit_error(problem.values(c), y)
+        self.fit = problem.fit(c)
         self._d = [self.spline.derivative(r) for r in (1, 2, 3)]
 
     def at(self, sigma: np.ndarray) -> PathPoints:
