@@ -49,6 +49,8 @@ SMOOTHINGS = ("local", "uniform")
 LOCAL_LAMBDA = 7.0     # log10 of the penalty weight of the local fit, against a sample weight of 1 to start with
                        # (measured on the bar path: 5 is 5 % slower, 9 no quicker)
 LOCAL_ITERATIONS = 60  # re-weightings at most (the bench paths settle after 25-35)
+LOCAL_GAIN = 2.0       # the weights rise as this power of the excess (the error of a lone sample falls about as
+                       # 1 / weight; 1 settles no more often on the bench paths and takes twice as long)
 LOCAL_AIM = 0.9        # a sample that breaks a tolerance has its weight raised as if to bring it to this share
 LOCAL_SPREAD = 9        # [samples] (22.5 mm) a raised weight also raises its neighbours' within this window
 POINT_AXES = ((0, 1), (2, 3), (4, 5))   # base 1, base 2 and object (x, y) in q
@@ -171,8 +173,7 @@ def _local(problem: _SplineFit, tol: _Tolerances) -> np.ndarray | None:
         share = problem.shares(c, tol)
         if share.max() <= 1.0:
             return c
-        # the error of a lone sample falls about as 1 / weight: square the ratio so that it gets there quickly
-        w *= maximum_filter1d(np.maximum(share / LOCAL_AIM, 1.0), LOCAL_SPREAD) ** 2
+        w *= maximum_filter1d(np.maximum(share / LOCAL_AIM, 1.0), LOCAL_SPREAD) ** LOCAL_GAIN
     return None
 
 
