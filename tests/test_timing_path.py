@@ -188,3 +188,25 @@ def test_verified_timing_fails_clearly_when_no_tolerance_passes_the_re_check(def
     moved[..., 4] += 0.05   # the object 5 cm off its start and goal: no smoothing can fix that
     with pytest.raises(TimingError, match=r"no timing passed the planner's re-check \(2\.00 mm: start"):
         time_verified(situation, plan.formation, Chain(moved, plan.chain.h), formation_limits(situation.robots))
+
+
+@pytest.mark.slow
+def test_verified_timing_of_the_bar_path_stays_within_1_3_of_toppra():
+    """The bench's slowest path before the local smoothing (1.59x): a staircase of corners of many sizes."""
+    from bench.timing import toppra_duration
+    from runtime.config.tasks import load_task
+    from runtime.planning.planner import CooperativePlanner
+    from runtime.timing.limits import USAGE, formation_limits
+    from runtime.timing.verified import time_verified
+
+    situation = load_task("configs/tasks/bench_bar.yaml").situation
+    plan = CooperativePlanner(situation).plan_pair(31, 71)
+    assert plan.feasible
+    limits = formation_limits(situation.robots)
+    v = time_verified(situation, plan.formation, plan.chain, limits)
+    assert v.recheck.ok
+    f = v.timed.figures
+    assert max(f.usage) <= USAGE + 1e-9
+    assert f.deviation.position <= v.tolerance + MAX_CHORD
+    toppra, *_ = toppra_duration(plan.chain, limits, USAGE, 50.0)
+    assert f.duration <= 1.3 * toppra

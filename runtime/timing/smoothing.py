@@ -20,8 +20,10 @@ what the planner verified. Two ways to meet them (``smoothing``):
   synthetic staircase in the tests: 4 % slower).
 * ``"uniform"``: one weight for the whole path, the largest penalty (bisection on a log scale) that keeps every
   sample within the position and yaw tolerances; the tightest corner sets how stiff the whole path may be. It is
-  also the fallback where the local re-weighting does not settle within ``LOCAL_ITERATIONS`` (then the bend is
-  measured, in ``fit``, but not bounded).
+  also the fallback where the local re-weighting does not settle (from any of ``LOCAL_LAMBDAS`` within
+  ``LOCAL_ITERATIONS``) or cannot (the closest fit breaks the local fit's tolerances halfway between samples or
+  in the bend): then it is exactly the smoothing as it was, which bounds the bend by none and checks the samples
+  only (``fit`` measures all).
 """
 
 from __future__ import annotations
@@ -46,9 +48,10 @@ BISECTIONS = 14
 FORMATION_SHARE = 0.6  # a base's offset from the object may change by this share of the tolerance (1.2 mm at 2 mm:
                        # the most the uniform fit bent the formation on the bench paths)
 SMOOTHINGS = ("local", "uniform")
-LOCAL_LAMBDA = 7.0     # log10 of the penalty weight of the local fit, against a sample weight of 1 to start with
-                       # (measured on the bar path: 5 is 5 % slower, 9 no quicker)
-LOCAL_ITERATIONS = 60  # re-weightings at most (the bench paths settle after 25-35)
+LOCAL_LAMBDAS = (7.0, -1.0)  # log10 of the penalty weight of the local fit, against a sample weight of 1 to start
+                       # with: the stiff start (on the bar path 5 is 5 % slower, 9 no quicker), and a soft one
+                       # where the stiff re-weighting does not settle (weights of 1e20 and more: the bar path at 1 mm)
+LOCAL_ITERATIONS = 40  # re-weightings at most from each start (the bench paths at 2 mm settle after 9-20)
 LOCAL_GAIN = 2.0       # the weights rise as this power of the excess (the error of a lone sample falls about as
                        # 1 / weight; 1 settles no more often on the bench paths and takes twice as long)
 LOCAL_AIM = 0.9        # a sample that breaks a tolerance has its weight raised as if to bring it to this share
@@ -166,14 +169,16 @@ def _uniform(problem: _SplineFit, tol: _Tolerances) -> np.ndarray:
 
 def _local(problem: _SplineFit, tol: _Tolerances) -> np.ndarray | None:
     """The first fit of the re-weighting that keeps within the tolerances (weights only rise, so the first is the
-    stiffest of them), or None if none does within ``LOCAL_ITERATIONS``."""
-    w = np.ones(len(problem.y))
-    for _ in range(LOCAL_ITERATIONS):
-        c = problem.solve(LOCAL_LAMBDA, w)
-        share = problem.shares(c, tol)
-        if share.max() <= 1.0:
-            return c
-        w *= maximum_filter1d(np.maximum(share / LOCAL_AIM, 1.0), LOCAL_SPREAD) ** LOCAL_GAIN
+    stiffest of them), from the stiffest start of ``LOCAL_LAMBDAS`` that gets there within ``LOCAL_ITERATIONS``;
+    None if none does."""
+    for log_lam in LOCAL_LAMBDAS:
+        w = np.ones(len(problem.y))
+        for _ in range(LOCAL_ITERATIONS):
+            c = problem.solve(log_lam, w)
+            share = problem.shares(c, tol)
+            if share.max() <= 1.0:
+                return c
+            w *= maximum_filter1d(np.maximum(share / LOCAL_AIM, 1.0), LOCAL_SPREAD) ** LOCAL_GAIN
     return None
 
 
@@ -189,25 +194,27 @@ class SmoothPath:
         x_check = np.linspace(0.0, L, 2 * max(int(np.ceil(L / SAMPLE)), 8) + 1)
         y_check = arc.path.at(arc.s_of(x_check)).q
         # the uniform fit is the one before the local one existed: it never bounded the bend, nor checked halfway
-        bend = FORMATION_SHARE * tolerance if smoothing == "local" else np.inf
-        tol = _Tolerances(tolerance, yaw_tolerance, bend)
+        uniform = _Tolerances(tolerance, yaw_tolerance, np.inf)
+        local = _Tolerances(tolerance, yaw_tolerance, FORMATION_SHARE * tolerance)
         knot = KNOT
         while True:
             problem = _SplineFit(x_check, y_check, knot)
             c_closest = problem.solve(LAMBDA_RANGE[0])
-            closest = problem.fit(c_closest)
-            near = problem.shares(c_closest, tol, halfway=smoothing == "local").max() <= 1.0
+            near = problem.shares(c_closest, uniform, halfway=False).max() <= 1.0
             if near or knot / 2 < MIN_KNOT:
                 break
             knot /= 2
         if not near:
+            closest = problem.fit(c_closest)
             raise TimingError(f"path: no smooth path within {tolerance * 1e3:.2f} mm of the planner's path (the "
                               f"closest fit, knots {knot * 1e3:.0f} mm apart, strays {closest.position * 1e3:.2f} "
-                              f"mm, yaw {closest.yaw:.2e} rad, bends the formation {closest.formation * 1e3:.2f} mm)")
-        c = _local(problem, tol) if smoothing == "local" else None
+                              f"mm, yaw {closest.yaw:.2e} rad)")
+        c = None
+        if smoothing == "local" and problem.shares(c_closest, local).max() <= 1.0:   # else no local fit can be
+            c = _local(problem, local)
         self.smoothing = smoothing if c is not None else "uniform"
         if c is None:
-            c = _uniform(problem, tol)
+            c = _uniform(problem, uniform)
         self.spline = problem.spline(c)
         self.knot = knot
         self.fit = problem.fit(c)
