@@ -75,7 +75,7 @@ def test_both_smoothings_are_timed_within_the_limits_and_the_corridor(arc):
         assert t.figures.deviation.position <= TOLERANCE + 0.5e-3
         durations[smoothing] = t.figures.duration
     # equal-sized corners favour one weight for the whole path: here the local fit's pinned corners are no quicker
-    # (measured 11.4 s against 11.0 s); on the bench's planner paths it is 1.6-1.7x quicker (docs/benchmarks.md)
+    # (measured 11.4 s against 11.0 s); on the bench's planner paths it is 1.1-1.7x quicker (docs/benchmarks.md)
     assert 0.8 < durations["local"] / durations["uniform"] < 1.2
 
 

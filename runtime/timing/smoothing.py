@@ -15,7 +15,7 @@ what the planner verified. Two ways to meet them (``smoothing``):
   penalty, equal weights) and raises the weights where a sample breaks a tolerance, and a little around it, until
   none does. Each corner of the path then gets as much of the tolerance as it needs, and the straight stretches
   between them stay stiff. On the bench's planner paths (staircases of corners of many sizes) the jerk-limited
-  timing is 1.2-1.7x quicker than with one weight for the whole path. It is not always quicker: where all corners
+  timing is 1.1-1.7x quicker than with one weight for the whole path. It is not always quicker: where all corners
   are alike, one weight suits them all, and the weights piled on a few samples pin the stiff spline there (a
   synthetic staircase in the tests: 4 % slower).
 * ``"uniform"``: one weight for the whole path, the largest penalty (bisection on a log scale) that keeps every
