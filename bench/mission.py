@@ -53,25 +53,13 @@ def _timed_replay(situation, timed, grasp_indices):
     return replay(situation, Sampled(), grasp_indices, stop_at_first=True)
 
 
-def _as_carried(situation, mission_cfg):
-    """The situation with the object held where the mission carries it: at least ``arm.lift`` above its rest
-    height (the planner's grasp height may be 1 cm above it; a higher carry clears every obstacle the planner let
-    the object pass over, and the start table by more)."""
-    import dataclasses
-
-    from runtime.mission.arm_poses import grasp_heights
-
-    h = grasp_heights(situation)
-    carry = max(h.carry, h.rest + mission_cfg.arm.lift)
-    return dataclasses.replace(situation, object=dataclasses.replace(situation.object, grasp_height=carry))
-
-
 def one_situation(situation, ranker, k: int, seed: int, ranked_first: bool, mission_cfg) -> dict:
     from runtime.grasping.candidates import sample_grasp_candidates
     from runtime.mission.decide import decide
     from runtime.mission.motions import transport_limits
     from runtime.planning.planner import CooperativePlanner
     from runtime.timing.verified import time_verified
+    from sim_twin.replay import as_carried
 
     row: dict = {"situation": situation.name}
     t0 = time.perf_counter()
@@ -97,7 +85,7 @@ def one_situation(situation, ranker, k: int, seed: int, ranked_first: bool, miss
             entry["timing_s"] = time.perf_counter() - t
             entry["latency_s"] = row["candidates_s"] + total + entry["timing_s"]
             g = (int(cands.grasp_index[d.result.i]), int(cands.grasp_index[d.result.j]))
-            rep = _timed_replay(_as_carried(situation, mission_cfg), timed, g)
+            rep = _timed_replay(as_carried(situation, mission_cfg.arm.lift), timed, g)
             entry["replay_clean"] = rep.clean
             entry["replay_first"] = rep.first.describe() if rep.first is not None else ""
         runs[order] = entry

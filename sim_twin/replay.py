@@ -20,6 +20,7 @@ from the object where the wrist allows, as the mission commands them.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Callable
@@ -28,7 +29,8 @@ from typing import NamedTuple
 import numpy as np
 
 from runtime.geometry.transforms import Pose2, rotation
-from runtime.mission.arm_poses import outward_normals
+from runtime.mission.arm_poses import grasp_heights, outward_normals
+from runtime.planning.bezier import Chain
 from runtime.scene.situation import Situation
 from sim_twin import gen3lite
 from sim_twin.arm_ik import ArmIk
@@ -84,6 +86,25 @@ class Trajectory:
 
     def at(self, t: np.ndarray) -> np.ndarray:  # pragma: no cover - protocol
         raise NotImplementedError
+
+
+def as_carried(situation: Situation, lift: float) -> Situation:
+    """The situation with the object held where the mission carries it: at least ``lift`` [m] above its rest
+    height (``runtime.mission.arm_poses.grasp_heights``; the mission's ``arm.lift``). A plan's transport starts
+    after the lift, so its replay should too: held at the rest height, the handles touch the object's own table."""
+    h = grasp_heights(situation)
+    carry = max(h.carry, h.rest + float(lift))
+    return dataclasses.replace(situation, object=dataclasses.replace(situation.object, grasp_height=carry))
+
+
+def within_speed(chain: Chain, max_speed: float, usage: float = 0.9, per_segment: int = 20) -> Chain:
+    """``chain`` slowed uniformly (longer segments) so that neither base exceeds ``usage * max_speed`` [m/s]:
+    the planner's segment time is only a parameter of the path (the mission re-times it), while the replay checks
+    the planned base speeds."""
+    _, _, dq, _ = chain.sample(per_segment)
+    fastest = max(float(np.linalg.norm(dq[:, 2 * r:2 * r + 2], axis=1).max()) for r in range(2))
+    limit = usage * max_speed
+    return chain if fastest <= limit else Chain(chain.control_points, chain.h * fastest / limit)
 
 
 def grasp_indices_of(situation: Situation, p_object_grasp: np.ndarray) -> tuple[int, int]:

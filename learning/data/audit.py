@@ -24,7 +24,7 @@ from typing import NamedTuple
 import numpy as np
 
 from learning.data.generate import GENERATION_NAME
-from learning.data.label import label_pair, quiet_drake, replay_quietly
+from learning.data.label import label_pair, quiet_drake, replay_inputs, replay_quietly
 from learning.data.shard import Shard, ShardError, read_shard, shard_paths
 from learning.data.spec import SpecError, spec_from_json
 from runtime.config.datasets import load_dataset
@@ -163,7 +163,7 @@ def audit(folder: str | Path, *, n_feasible: int = 20, n_infeasible: int = 20, n
         chain = sh.chain(k)
         formation = pair_formation(situation, candidates, i, j)
         check = recheck(situation, formation, chain, RECHECK_SAMPLES)
-        report = replay_quietly(situation, chain, grasp_indices_of(situation, formation.p_object_grasp))
+        report = replay_quietly(*replay_inputs(situation, chain), grasp_indices_of(situation, formation.p_object_grasp))
         feasible_rows.append({
             "shard": sh.path.name, "pair": [i, j], "candidates_match": same_candidates, "recheck_ok": check.ok,
             "recheck_first": check.first.kind if check.first else None, "replay_clean": report.clean,

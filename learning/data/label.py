@@ -22,16 +22,20 @@ from typing import NamedTuple
 
 import numpy as np
 
-from learning.data.spec import GenerationSpec, pair_sample
+from learning.data.spec import REPLAY_VERSION, GenerationSpec, pair_sample
 from runtime.grasping.candidates import sample_grasp_candidates
+from runtime.mission.config import MissionConfig
 from runtime.planning.planner import PLANNER_VERSION, REASONS, CooperativePlanner, PlanResult
 from runtime.scene.situation import Situation
 from sim_twin.replay import KINDS as REPLAY_KINDS
-from sim_twin.replay import grasp_indices_of, replay
+from sim_twin.replay import as_carried, grasp_indices_of, replay, within_speed
 
 #: every reason a label can carry, in code order (shard ``reason`` indexes this list)
 LABEL_REASONS = tuple(REASONS) + tuple(f"replay_{k}" for k in REPLAY_KINDS)
-TIMING_NAMES = ("prefilter", "corridor", "regions", "nlp", "recheck", "replay", "total")
+REPLAY_LIFT = MissionConfig().arm.lift     # [m] the mission lifts the object this far before it transports it
+REPLAY_SPEED_USAGE = 0.9                   # of the base speed limit, as the mission streams
+TIMING_NAMES = ("prefilter", "corridor", "regions", "nlp", "recheck", "replay", "total", "warm_path", "direct",
+                "shifted", "borrowed", "fine_prefilter")
 
 
 class SituationJob(NamedTuple):
@@ -74,7 +78,7 @@ def label_pair(planner: CooperativePlanner, i: int, j: int) -> PairLabel:
     t = time.perf_counter()
     situation = planner.situation
     grasps = grasp_indices_of(situation, plan.formation.p_object_grasp)
-    report = replay_quietly(situation, plan.chain, grasps, stop_at_first=True)
+    report = replay_quietly(*replay_inputs(situation, plan.chain), grasps, stop_at_first=True)
     seconds = time.perf_counter() - t
     if report.clean:
         return PairLabel(plan.i, plan.j, True, "", plan.detail, plan, float("nan"), seconds)
@@ -97,6 +101,13 @@ def native_stdout_silenced():
         os.dup2(saved, 1)
         os.close(saved)
         os.close(devnull)
+
+
+def replay_inputs(situation: Situation, chain) -> tuple[Situation, object]:
+    """(situation, chain) as a label's replay takes them: the object at the mission's carry height, the chain
+    slowed to the bases' speed limit (see ``sim_twin.replay.as_carried`` and ``within_speed``)."""
+    return (as_carried(situation, REPLAY_LIFT),
+            within_speed(chain, situation.robots.base.max_speed, REPLAY_SPEED_USAGE))
 
 
 def replay_quietly(situation: Situation, chain, grasps: tuple[int, int], **kwargs):
@@ -209,7 +220,8 @@ def label_situation(job: SituationJob, on_pair: Callable[[PairLabel], None] | No
     }
     n_all = candidates.m * (candidates.m - 1) // 2
     meta = situation_meta(job) | {
-        "planner_version": PLANNER_VERSION, "m": int(candidates.m), "candidates_rejected": candidates.rejected,
+        "planner_version": PLANNER_VERSION, "replay_version": REPLAY_VERSION, "m": int(candidates.m),
+        "candidates_rejected": candidates.rejected,
         "raster_resolution": float(raster.resolution), "reasons": list(LABEL_REASONS),
         "timing_names": list(TIMING_NAMES),
         "sampling": sampling_meta(spec, n_all, n, len(proven), possible_total, len(to_plan)),

@@ -19,6 +19,9 @@ import numpy as np
 from runtime.config.datasets import DatasetConfig, load_dataset
 from runtime.errors import CograspError
 from runtime.planning.planner import PLANNER_VERSION, PlannerOptions
+
+#: how a label's twin replay is run (learning/data/label.py: carry height, re-timing); bump when verdicts can change
+REPLAY_VERSION = "replay-2: carried at the mission's lift, slowed to 0.9 of the base speed limit"
 from runtime.scene.situation import Situation
 
 SHARD_FORMAT = 2
@@ -65,6 +68,7 @@ class GenerationSpec(NamedTuple):
         d = {k: getattr(self, k) for k in ("seed", "max_pairs", "sampling", "pair_time_limit", "regions_time_limit",
                                            "nlp_time_limit")}
         d["planner_version"] = PLANNER_VERSION
+        d["replay_version"] = REPLAY_VERSION
         d["shard_format"] = SHARD_FORMAT
         return d
 

@@ -62,12 +62,13 @@ REASONS = {
     "bases_too_close": "the bases are closer than the planner's separation bound at the start",
     "goal_yaw_outside_window": "the goal yaw needs more turning than the formation allows",
     "no_corridor": "prefilter: no chain of possible formation cells joins start and goal (proof of infeasibility)",
-    "bases_blocked": "along the corridor a base stays inside an obstacle however it shifts within its formation"
-                     " radius, and no other pair's object path fits (the NLP is not tried)",
     "no_region_chain": "no chain of convex regions could be found along the corridor",
     "nlp_infeasible": "the NLP found no trajectory in any attempt",
     "recheck_failed": "every trajectory the NLP returned failed the dense re-check",
     "time_limit": "the pair's time budget ran out",
+    # new reasons go last: dataset shards index reasons by position
+    "bases_blocked": "along the corridor a base stays inside an obstacle however it shifts within its formation"
+                     " radius, and no other pair's object path fits (the NLP is not tried)",
 }
 
 
