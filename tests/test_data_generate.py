@@ -1,5 +1,5 @@
 """Dataset generation end to end on a tiny dataset (the lab scene, the lab bar on table_1, 3 yaws, 3 pairs each,
-seed 5: a sample in which every stage runs, with one feasible pair that replays clean, in about a minute):
+seed 9: a sample in which every stage runs, with feasible pairs that replay clean, in about a minute):
 a `cograsp data generate` process killed by SIGKILL part-way resumes to shards identical to an uninterrupted run;
 a Dask LocalCluster on 127.0.0.1 with 2 worker processes gives the serial labels; the card reports a damaged
 shard by name and counts only intact ones; the audit re-checks what the labels claim."""
@@ -36,7 +36,7 @@ yaws: 3
 goal: nearest_room_across
 """
 MAX_PAIRS = 3
-SEED = 5   # a sample with a feasible label, replay failures, proofs and start-check rejections (planner 2)
+SEED = 9   # a sample with feasible labels, a non-proof verdict, proofs and start-check rejections (planner 3)
 
 
 @pytest.fixture(scope="module")
@@ -180,21 +180,25 @@ def test_the_card_reports_a_damaged_shard_by_name(serial_run: Path, tmp_path: Pa
 def test_the_audit_rechecks_feasible_labels_and_replans_infeasible_ones(serial_run: Path, tmp_path: Path):
     folder = tmp_path / "audited"
     shutil.copytree(serial_run, folder)
+    reasons = [r for p in shard_paths(folder) for r in read_shard(p).reasons()]
+    n_feasible = reasons.count("")
+    n_open = sum(r != "" and r not in PROOF_REASONS for r in reasons)
+    assert n_feasible >= 1 and n_open >= 1
     result = audit(folder, n_feasible=5, n_infeasible=2, n_proofs=1, factor=1.0, seed=0)
-    assert len(result.feasible) == 1  # all the feasible labels there are
-    row = result.feasible[0]
-    assert row["candidates_match"] and row["recheck_ok"] and row["replay_clean"] and row["clean"]
-    assert len(result.infeasible) == 3
+    assert len(result.feasible) == min(5, n_feasible)  # all the feasible labels there are
+    for row in result.feasible:
+        assert row["candidates_match"] and row["recheck_ok"] and row["replay_clean"] and row["clean"]
+    assert len(result.infeasible) == min(2, n_open) + 1
     assert sum(r["reason"] in PROOF_REASONS for r in result.infeasible) == 1
     for r in result.infeasible:
         if r["reason"] in PROOF_REASONS:  # proofs come back the same
             assert r["replanned"] == r["reason"] and not r["false_negative"]
     doc = json.loads((folder / "audit.json").read_text())
     k, n, lo, hi = doc["false_negative_rate"]["non_proof"]
-    assert n == 2 and 0.0 <= lo <= k / n <= hi <= 1.0
+    assert n == min(2, n_open) and 0.0 <= lo <= k / n <= hi <= 1.0
     assert 0.0 <= doc["false_negative_rate"]["all_estimated"] <= k / n
     card, _ = write_card(folder)
-    assert "feasible labels: **1 of 1**" in card.read_text()
+    assert f"feasible labels: **{min(5, n_feasible)} of {min(5, n_feasible)}**" in card.read_text()
 
 
 @pytest.mark.slow
@@ -247,3 +251,26 @@ def test_ctrl_c_stops_a_dask_run_and_its_workers(tiny: Path, tmp_path: Path):
     assert "the same command resumes" in err
     gone, alive = psutil.wait_procs(children, timeout=20)
     assert not alive, f"worker processes left running: {alive}"
+
+
+@pytest.mark.slow
+def test_the_evaluation_verifier_plans_and_replays_as_a_label_is_made(serial_run: Path):
+    """Strict top-k verifies unlabelled pairs with ``PlannerVerifier``: on labelled pairs, planned in the labels'
+    order, it must give the labels."""
+    from learning.evaluate.verify import PlannerVerifier
+    from learning.train.samples_io import load_samples
+
+    samples, _ = load_samples(serial_run)
+    verifier = PlannerVerifier(serial_run)
+    checked = 0
+    for s in samples:
+        sh = read_shard(serial_run / "shards" / s.meta["shard"])
+        for (i, j), r in zip(sh.arrays["pairs"].tolist(), sh.reasons()):
+            if r in PROOF_REASONS:
+                continue
+            assert verifier(s, i, j) == (r == ""), (s.meta["shard"], i, j, r)
+            checked += 1
+    assert checked >= 2 and verifier.calls == checked and verifier.feasible >= 1
+    i, j = sh.arrays["pairs"][-1].tolist()
+    verifier(samples[-1], j, i)  # (j, i) is (i, j): cached, not planned again
+    assert verifier.calls == checked + (sh.reasons()[-1] in PROOF_REASONS)

@@ -19,6 +19,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--data", required=True, help="the shards the model was trained on")
     p.add_argument("--novel", help="shards of novel objects (generalisation)")
     p.add_argument("--out", help="report folder (default: the run folder)")
+    p.add_argument("--labels-only", action="store_true",
+                   help="count ranked pairs without a label as infeasible instead of planning and replaying them")
     p.set_defaults(func=run)
 
 
@@ -32,7 +34,7 @@ def run(args: argparse.Namespace) -> int:
     command = "cograsp " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[0].endswith("cograsp") else (
         f"cograsp evaluate {args.run} --data {args.data}" + (f" --novel {args.novel}" if args.novel else "")
         + (f" --out {args.out}" if args.out else ""))
-    path, summary = evaluate_run(ckpt, args.data, args.novel, out, command=command)
+    path, summary = evaluate_run(ckpt, args.data, args.novel, out, command=command, verify=not args.labels_only)
     print(summary)
     print(f"wrote {path}")
     return 0

@@ -13,18 +13,26 @@ from learning.train.trainer import load_checkpoint, normalisation_of
 from runtime.errors import CograspError
 
 
+def _verifier(folder):
+    from learning.evaluate.verify import PlannerVerifier
+
+    return PlannerVerifier(folder)
+
+
 def _scored(model, state, samples):
     items = prepare(samples, normalisation_of(state))
     return embed_all(model, items)
 
 
-def evaluate_samples(model, state, samples):
-    """(rows, TopK all, TopK solvable, Classification) of samples."""
+def evaluate_samples(model, state, samples, verify=None):
+    """(rows, TopK all, TopK solvable, Classification) of samples; ``verify(sample, i, j)`` decides ranked pairs
+    without a label (``learning.evaluate.verify.PlannerVerifier``), else they count as infeasible."""
     alpha, tau = state["config"]["train"]["alpha"], state["config"]["train"]["tau"]
     emb = _scored(model, state, samples)
-    t_all, rows = topk_table(emb, samples, alpha)
-    solv = [k for k, s in enumerate(samples) if s.solvable]
-    t_solv, _ = topk_table([emb[k] for k in solv], [samples[k] for k in solv], alpha)
+    t_all, rows = topk_table(emb, samples, alpha, verify=verify)
+    # a situation is solvable when some label says so or the verifier found a feasible pair in a top-k list
+    solv = [k for k, (s, r) in enumerate(zip(samples, rows)) if s.solvable or r["model5"] or r["heur5"]]
+    t_solv, _ = topk_table([emb[k] for k in solv], [samples[k] for k in solv], alpha, verify=verify)
     table = M.pair_table(emb, samples, tau)
     return rows, t_all, t_solv, M.classification(table.labels, table.probabilities, state["f1_threshold"])
 
@@ -38,21 +46,30 @@ def test_samples(state: dict, samples) -> list:
     return chosen
 
 
-def evaluate_run(checkpoint: Path, data: str | Path, novel: str | Path | None, out: Path, *, command: str):
+def evaluate_run(checkpoint: Path, data: str | Path, novel: str | Path | None, out: Path, *, command: str,
+                 verify: bool = True):
+    """``verify``: plan (and replay) the ranked pairs the labels leave open, as strict top-k asks."""
     model, state = load_checkpoint(checkpoint)
     samples, dataset_id = load_samples(data)
     if dataset_id != state["dataset_id"]:
         raise CograspError(f"{data}: dataset {dataset_id} is not the one the checkpoint was trained on"
                            f" ({state['dataset_id']})")
-    rows, t_all, t_solv, cls = evaluate_samples(model, state, test_samples(state, samples))
+    verifier = _verifier(data) if verify else None
+    rows, t_all, t_solv, cls = evaluate_samples(model, state, test_samples(state, samples), verifier)
     novel_result = novel_cls = None
+    novel_verifier = None
     if novel is not None:
         n_samples, _ = load_samples(novel)
-        n_rows, n_all, n_solv, novel_cls = evaluate_samples(model, state, n_samples)
+        novel_verifier = _verifier(novel) if verify else None
+        n_rows, n_all, n_solv, novel_cls = evaluate_samples(model, state, n_samples, novel_verifier)
         novel_result = (n_rows, n_all, n_solv)
+    verified = [v for v in (verifier, novel_verifier) if v is not None]
+    verification = None if not verify else {
+        "calls": sum(v.calls for v in verified), "feasible": sum(v.feasible for v in verified),
+        "seconds": sum(v.seconds for v in verified)}
     path = write_report(out, run_name=checkpoint.parent.name, state=state, command=command,
                         test=(rows, t_all, t_solv), novel=novel_result, classification=cls,
-                        novel_classification=novel_cls)
+                        novel_classification=novel_cls, verification=verification)
     summary = (f"test ({t_all.n}, solvable {t_solv.n}): strict top-1/3/5 solvable "
                + "/".join(f"{t_solv.model[k]:.1f}" for k in (1, 3, 5))
                + f" %, AUC {100 * cls.auc:.2f} %")

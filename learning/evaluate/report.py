@@ -41,7 +41,8 @@ def topk_table(embeddings, samples, alpha: float, seed: int = 0, verify=None) ->
             ok, unk = M.topk_success(ranked[:k], s, None if verify is None else (lambda i, j, s=s: verify(s, i, j)))
             unknown += unk if k == max(KS) else 0
             row[f"model{k}"] = ok
-            row[f"heur{k}"] = M.topk_success(heur[:k], s)[0]
+            row[f"heur{k}"] = M.topk_success(heur[:k], s,
+                                             None if verify is None else (lambda i, j, s=s: verify(s, i, j)))[0]
             row[f"rand{k}"] = M.random_topk_probability(s, k)
             row[f"hit{k}"] = M.hit_at_k_in_list(E_c, E_x, s, k, alpha, rng)
         rows.append(row)
@@ -137,8 +138,11 @@ def fig_by_m(rows: list[dict], title: str) -> bytes:
 
 
 def write_report(out_dir: str | Path, *, run_name: str, state: dict, command: str, test, novel=None,
-                 classification: M.Classification, novel_classification: M.Classification | None = None) -> Path:
-    """``test`` and ``novel``: (rows, TopK all, TopK solvable) tuples. Writes report.md and the PNGs."""
+                 classification: M.Classification, novel_classification: M.Classification | None = None,
+                 verification: dict | None = None) -> Path:
+    """``test`` and ``novel``: (rows, TopK all, TopK solvable) tuples; ``verification``: what the planner
+    verifier did (calls, feasible, seconds), None when unlabelled pairs counted infeasible. Writes report.md and
+    the PNGs."""
     out = Path(out_dir)
     labels = ", ".join(state.get("labels", []))
     synthetic = "synthetic" in labels
@@ -172,7 +176,12 @@ def write_report(out_dir: str | Path, *, run_name: str, state: dict, command: st
         atomic_write_bytes(out / "fig9_novel.png", fig_by_m(rows_n, "novel objects"))
         parts += ["![Fig. 8 novel](fig8_novel.png)", "![Fig. 9 novel](fig9_novel.png)", ""]
     if t_all.unknown or (novel is not None and novel[1].unknown):
+        how = ("counted infeasible" if verification is None else
+               f"each planned and replayed as a label is made: {verification['calls']} pairs,"
+               f" {verification['feasible']} feasible, {verification['seconds']:.0f} s. The heuristic baseline's"
+               " pairs are verified the same way;"
+               " the random baseline is the exact expectation over the labelled pairs (unlabelled ones counted"
+               " infeasible), a lower bound")
         parts += [f"Top-5 pairs without a label: {t_all.unknown} (test)"
-                  + (f", {novel[1].unknown} (novel)" if novel is not None else "")
-                  + "; counted infeasible.", ""]
+                  + (f", {novel[1].unknown} (novel)" if novel is not None else "") + f"; {how}.", ""]
     return atomic_write_bytes(out / "report.md", "\n".join(parts).encode())

@@ -203,8 +203,7 @@ class CooperativePlanner:
         run.lap("warm_path")
         corridor = self.relaxer.relax(formation, pre.warm_path)
         run.lap("corridor")
-        direct = self._direct(run, formation, corridor, self.options)
-        stuck = getattr(self, "_last_shift_clearance", 0.0)
+        direct, stuck = self._direct(run, formation, corridor, self.options)
         direct = direct or self._borrowed(run, formation)
         if direct is not None:
             return direct
@@ -213,7 +212,7 @@ class CooperativePlanner:
             run.lap("fine_prefilter")
             if not fine.possible:
                 return run.done(False, fine.reason, f"fine prefilter: {fine.detail}", formation=formation)
-        if self.options.direct and stuck < -self.options.near_miss:
+        if stuck < -self.options.near_miss:
             return run.done(False, "bases_blocked", f"with the bases shifted as far as the formation allows, a base"
                             f" stays {-stuck:.3f} m inside an obstacle along the corridor (and no other pair's"
                             " object path fits)", formation=formation)
@@ -237,15 +236,16 @@ class CooperativePlanner:
                                f"{np.round(formation.q0[4:7], 4).tolist()}")
         corridor = configurations_along(formation, poses[:, :2], poses[:, 2])
         starts = tuple((solver, False) for solver in solvers)
-        return self._direct(run, formation, corridor, options) or self._solve_along(run, formation, corridor,
-                                                                                    options, starts)
+        return self._direct(run, formation, corridor, options)[0] or self._solve_along(run, formation, corridor,
+                                                                                       options, starts)
 
     def _direct(self, run: _Run, formation: PairFormation, corridor: np.ndarray, options: PlannerOptions,
-                laps: tuple[str, str] = ("direct", "shifted")) -> PlanResult | None:
+                laps: tuple[str, str] = ("direct", "shifted")) -> tuple[PlanResult | None, float]:
         """The corridor itself as a trajectory, without regions or the NLP: the bases attached rigidly, then
-        shifted off their formation places where those come near obstacles; the feasible result, or None."""
+        shifted off their formation places where those come near obstacles. (The feasible result or None, the
+        least base clearance [m] the shift reached along the corridor (inf when it did not run).)"""
         if not options.direct:
-            return None
+            return None, math.inf
         # one segment per corridor step: the same pace as an NLP segment spanning MAX_POINTS_PER_SEGMENT steps
         h = options.nlp.segment_duration / MAX_POINTS_PER_SEGMENT
         poses = corridor[:, 4:7]
@@ -254,17 +254,16 @@ class CooperativePlanner:
         run.lap(laps[0])
         if check.ok:
             return run.done(True, "", f"the corridor with the bases attached rigidly, {chain.segments} segments",
-                            chain, formation, 0, check)
+                            chain, formation, 0, check), math.inf
         shifted = shift_bases(self.situation, formation, poses, self.base_push)
-        self._last_shift_clearance = float(shifted.clearance.min())
         chain = shifted_chain(formation, poses, shifted.offsets, h)
         check = recheck(self.situation, formation, chain, options.recheck_samples)
         run.lap(laps[1])
         if check.ok:
             moved = float(np.linalg.norm(shifted.offsets, axis=2).max())
             return run.done(True, "", f"the corridor with the bases shifted up to {moved:.3f} m off their formation"
-                            f" places, {chain.segments} segments", chain, formation, 0, check)
-        return None
+                            f" places, {chain.segments} segments", chain, formation, 0, check), math.inf
+        return None, float(shifted.clearance.min())
 
     def _borrowed(self, run: _Run, formation: PairFormation) -> PlanResult | None:
         """The direct routes along the object paths of this situation's verified trajectories: a pair whose own
@@ -283,7 +282,7 @@ class CooperativePlanner:
                     > formation.formation_radius[k]).any() for k in range(2)):
                 continue
             tried += 1
-            result = self._direct(run, formation, resample(corridor, rho), self.options, laps=("borrowed",) * 2)
+            result, _ = self._direct(run, formation, resample(corridor, rho), self.options, laps=("borrowed",) * 2)
             if result is not None:
                 return result._replace(detail=result.detail + " (along another pair's object path)")
             if tried >= MAX_BORROWED_TRIES:
