@@ -88,7 +88,7 @@ class PlannerOptions(NamedTuple):
     direct: bool = True               # try the corridor itself (bases attached, then shifted) before regions, NLP
     fine_prefilter: bool = True       # a finer (sound) prefilter before regions and the NLP
     borrow_paths: bool = True         # the direct routes along other pairs' verified object paths
-    near_miss: float = 0.03           # [m] regions and the NLP only for pairs whose shifted bases came this close
+    near_miss: float = 0.01           # [m] regions and the NLP only for pairs whose shifted bases came this close
 
 
 class PlanResult(NamedTuple):
