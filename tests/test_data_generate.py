@@ -274,3 +274,23 @@ def test_the_evaluation_verifier_plans_and_replays_as_a_label_is_made(serial_run
     i, j = sh.arrays["pairs"][-1].tolist()
     verifier(samples[-1], j, i)  # (j, i) is (i, j): cached, not planned again
     assert verifier.calls == checked + (sh.reasons()[-1] in PROOF_REASONS)
+
+
+@pytest.mark.slow
+def test_training_reads_a_generated_dataset_with_its_labels_and_split(serial_run: Path):
+    from learning.train.samples_io import load_samples
+    from learning.train.trainer import dataset_split
+
+    samples, dataset_id = load_samples(serial_run)
+    index = json.loads((serial_run / "index.json").read_text())
+    assert len(samples) == index["situations"] == 3 and len(dataset_id) == 16
+    for s in samples:
+        sh = read_shard(serial_run / "shards" / s.meta["shard"])
+        np.testing.assert_allclose(s.configs, sh.arrays["candidates"])
+        (i, j), value = sh.arrays["pairs"][0], sh.arrays["label"][0]
+        assert s.labels[i, j] == s.labels[j, i] == value
+        assert (s.labels >= 0).sum() == 2 * sh.n_labelled           # every other pair unknown (-1)
+        row = next(r for r in index["rows"] if r["shard"] == s.meta["shard"])
+        assert s.meta["split"] == row["split"]
+    split = dataset_split(samples)
+    assert split is None or sorted(split.train + split.validation + split.test) == [0, 1, 2]

@@ -18,7 +18,7 @@ import numpy as np
 from runtime.config.reader import atomic_write_bytes
 from runtime.errors import CograspError
 from runtime.geometry.raster import OccupancyRaster
-from runtime.ranking.sample import SituationSample, labels_from_pairs
+from runtime.ranking.sample import SituationSample, labels_from_pairs, sample_from_situation
 
 SHARD_KEYS = ("raster_occupied", "raster_origin", "raster_resolution", "vertices", "configs", "goal", "pairs",
               "pair_labels", "meta")
@@ -57,12 +57,58 @@ def shard_paths(data_dir: str | Path) -> list[Path]:
     return paths
 
 
+def is_generated_dataset(data_dir: str | Path) -> bool:
+    """A folder made by ``cograsp data generate`` (issue D): ``generation.json`` and ``shards/``."""
+    d = Path(data_dir)
+    return (d / "generation.json").is_file() and (d / "shards").is_dir()
+
+
 def load_samples(data_dir: str | Path) -> tuple[list[SituationSample], str]:
-    """(samples in shard-name order, dataset id = sha256 over shard names and bytes, 16 hex digits)."""
+    """(samples in shard-name order, dataset id = sha256 over shard names and bytes, 16 hex digits). Reads a
+    generated dataset folder (see :func:`read_dataset_samples`) or a folder of sample shards."""
+    if is_generated_dataset(data_dir):
+        return read_dataset_samples(data_dir)
     h = hashlib.sha256()
     samples = []
     for p in shard_paths(data_dir):
         h.update(p.name.encode())
         h.update(hashlib.sha256(p.read_bytes()).digest())
         samples.append(read_sample(p))
+    return samples, h.hexdigest()[:16]
+
+
+def read_dataset_samples(data_dir: str | Path) -> tuple[list[SituationSample], str]:
+    """The samples of a generated dataset: each situation rebuilt from the dataset config recorded in
+    ``generation.json`` (its content hash must match the shard's), its sample made as the robots make it
+    (``runtime.ranking.sample.sample_from_situation``), the shard's labels on it (unlabelled pairs -1), and the
+    dataset index's split in ``meta["split"]``. Damaged shards are reported by name and left out."""
+    from learning.data.audit import dataset_situations, situation_of
+    from learning.data.index import load_index
+    from learning.data.shard import read_shard
+    from learning.data.shard import shard_paths as dataset_shard_paths
+
+    d = Path(data_dir)
+    index = load_index(d)
+    bad = {b["shard"] for b in index.get("bad_shards", [])}
+    split = {row["shard"]: row["split"] for row in index["rows"]}
+    situations = dataset_situations(d)
+    h = hashlib.sha256()
+    samples = []
+    for p in dataset_shard_paths(d):
+        if p.name in bad or p.name not in split:
+            continue
+        h.update(p.name.encode())
+        h.update(hashlib.sha256(p.read_bytes()).digest())
+        shard = read_shard(p)
+        situation = situation_of(situations, shard)
+        labels = labels_from_pairs(shard.m, shard.arrays["pairs"], shard.arrays["label"])
+        sample = sample_from_situation(situation, labels=labels)
+        if sample.configs.shape != shard.arrays["candidates"].shape or not np.allclose(
+                sample.configs, shard.arrays["candidates"], atol=1e-9):
+            raise CograspError(f"{p.name}: the candidates sampled for its situation are not the labelled ones"
+                               " (candidate sampling changed since the dataset was made)")
+        sample.meta.update(shard=p.name, split=split[p.name], dataset_index=int(shard.meta["index"]))
+        samples.append(sample)
+    if not samples:
+        raise CograspError(f"{d}: no intact shards listed in its index.json")
     return samples, h.hexdigest()[:16]

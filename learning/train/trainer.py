@@ -50,6 +50,19 @@ def split_indices(n: int, fractions: tuple[float, float, float], seed: int) -> S
                  sorted(perm[n_train + n_val:].tolist()))
 
 
+def dataset_split(samples) -> Split | None:
+    """The split a generated dataset's index assigned (``meta["split"]``: train / val / test per situation), or
+    None when the samples carry none."""
+    names = [s.meta.get("split") for s in samples]
+    if any(n not in ("train", "val", "test") for n in names):
+        return None
+    pick = {n: [k for k, v in enumerate(names) if v == n] for n in ("train", "val", "test")}
+    if not pick["train"] or not pick["val"]:
+        raise CograspError(f"the dataset's split has {len(pick['train'])} training and {len(pick['val'])}"
+                           " validation situations: both need at least one")
+    return Split(pick["train"], pick["val"], pick["test"])
+
+
 def code_version() -> str:
     root = Path(__file__).resolve().parents[2]
     try:
@@ -117,7 +130,8 @@ def train(cfg: ExperimentConfig, samples, dataset_id: str, out: str | Path, *, r
     t = cfg.train
     n_epochs = epochs or t.epochs
     set_determinism(t.seed, t.threads)
-    split = split_indices(len(samples), (t.split_train, t.split_validation, t.split_test), t.seed)
+    split = dataset_split(samples) or split_indices(len(samples), (t.split_train, t.split_validation, t.split_test),
+                                                    t.seed)
     train_samples = [samples[i] for i in split.train]
     if not any(s.solvable for s in train_samples):
         raise CograspError("the training split holds no feasible pair: nothing to learn")
