@@ -39,6 +39,7 @@ class NlpOptions(NamedTuple):
     major_iterations: int = 300
     minor_iterations: int = 4000
     solver: str = "snopt"            # or "ipopt"
+    formulation: str = "vectorised"  # or "per_segment": the first formulation, one dense callback per segment
 
 
 class NlpResult(NamedTuple):
@@ -114,23 +115,304 @@ def _autodiff_wrap(fun_value_jac, scalar: bool = False):
     return wrapped
 
 
-def solve_chain(formation: PairFormation, regions: list[SegmentRegions], warm: np.ndarray,
-                goal_xy: tuple[float, float], goal_yaw: float | None, options: NlpOptions = NlpOptions()) -> NlpResult:
-    """Solve for a chain of ``len(regions)`` segments from the warm-start control points (M, 4, 7)."""
-    from pydrake.solvers import IpoptSolver, MathematicalProgram, SnoptSolver, SolverOptions
+class ChainConstraints:
+    """The nonlinear rows of a whole chain, vectorised over every segment and sample, with an analytic sparse
+    Jacobian.
 
-    t_start = time.perf_counter()
+    Rows of segment k, at its samples s_n (n < S, s in [0, 1]), ordered (n, r) with the 5 rows
+    r of :class:`PairConstraints`. A row depends on the control points of its own segment only, and of those only
+    on the coordinates its configuration row uses (robot i and the object for reach and formation, both robots for
+    the separation) and only on the control points whose Bernstein weight at s_n is not zero: ``rows``, ``cols``
+    give that pattern within one segment's 28 variables (index 7 j + d of control point j, coordinate d)."""
+
+    #: coordinates of q each of the 5 rows depends on, in the order their derivatives are stored
+    DIMS = ((0, 1, 4, 5, 6), (2, 3, 4, 5, 6), (0, 1, 4, 5, 6), (2, 3, 4, 5, 6), (0, 1, 2, 3))
+
+    def __init__(self, formation: PairFormation, s: np.ndarray, h: float = 1.0):
+        self.pair = PairConstraints(formation)
+        self.s = np.asarray(s, dtype=float)
+        samples = self.samples = len(self.s)
+        self.B = basis(self.s, h)[0]  # (S, 4)
+        self.rows_per_segment = 5 * samples
+        self.lower = np.tile(self.pair.lower, samples)
+        self.upper = np.tile(self.pair.upper, samples)
+        f = formation
+        # rows 0..3: points whose distance from a robot's centre is bounded: grasp 1, grasp 2, base 1, base 2
+        self._points = np.array([f.p_object_grasp[0], f.p_object_grasp[1], f.p_object_base[0], f.p_object_base[1]])
+        self._robot_cols = np.array([[0, 1], [2, 3], [0, 1], [2, 3]])
+        self._box = np.asarray(f.base_box, dtype=float)
+        # the pattern: every (sample n, row r, derivative slot t of row r, control point j) with B[n, j] != 0
+        rows, cols, slot, weight = [], [], [], []
+        offsets = np.cumsum([0] + [len(d) for d in self.DIMS])
+        for n in range(samples):
+            for r, dims in enumerate(self.DIMS):
+                for t, d in enumerate(dims):
+                    for j in range(4):
+                        if self.B[n, j] != 0.0:
+                            rows.append(5 * n + r)
+                            cols.append(7 * j + d)
+                            slot.append(n * offsets[-1] + offsets[r] + t)
+                            weight.append(n * 4 + j)
+        self.rows, self.cols = np.array(rows), np.array(cols)
+        self._slot, self._weight = np.array(slot), np.array(weight)
+        self._slots_per_sample = int(offsets[-1])
+
+    @property
+    def nnz(self) -> int:
+        """Structural nonzeros of one segment's Jacobian (of 5 S x 28)."""
+        return len(self.rows)
+
+    def _derivatives(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Values (n, 5) and the derivatives along ``DIMS`` (n, 24) at configurations q (n, 7)."""
+        th = q[:, 6]
+        c, s = np.cos(th)[:, None], np.sin(th)[:, None]
+        P = self._points
+        Rp = np.stack([c * P[:, 0] - s * P[:, 1], s * P[:, 0] + c * P[:, 1]], axis=-1)  # (n, 4, 2)
+        e = q[:, self._robot_cols] - q[:, None, 4:6] - Rp                                 # (n, 4, 2)
+        val = np.empty((len(q), 5))
+        val[:, :4] = np.einsum("nkd,nkd->nk", e, e)
+        der = np.empty((len(q), 4, 5))
+        der[:, :, 0:2] = 2 * e
+        der[:, :, 2:4] = -2 * e
+        # d(R p)/dtheta = perp(R p) = (-(R p)_y, (R p)_x)
+        der[:, :, 4] = -2 * (e[:, :, 1] * Rp[:, :, 0] - e[:, :, 0] * Rp[:, :, 1])
+        # separation: the p-norm of the offset in footprint units (as in PairConstraints)
+        d = q[:, 0:2] - q[:, 2:4]
+        L, W = self._box
+        P8 = SEPARATION_POWER
+        u, v = d[:, 0] / L, d[:, 1] / W
+        norm = np.maximum((u**P8 + v**P8) ** (1.0 / P8), 1e-12)
+        val[:, 4] = norm
+        gx = (u / norm) ** (P8 - 1) / L
+        gy = (v / norm) ** (P8 - 1) / W
+        out = np.empty((len(q), self._slots_per_sample))
+        out[:, :20] = der.reshape(len(q), 20)
+        out[:, 20], out[:, 21], out[:, 22], out[:, 23] = gx, gy, -gx, -gy
+        return val, out
+
+    def evaluate(self, C: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Control points C (M, 4, 7) -> (values (M, 5 S), Jacobian nonzeros (M, nnz) at ``rows``, ``cols``)."""
+        M = len(C)
+        q = np.einsum("nj,mjd->mnd", self.B, C).reshape(M * self.samples, 7)
+        val, der = self._derivatives(q)
+        der = der.reshape(M, -1)
+        jac = der[:, self._slot] * self.B.ravel()[self._weight]
+        return val.reshape(M, -1), jac
+
+    def dense_jacobian(self, C: np.ndarray) -> np.ndarray:
+        """(M, 5 S, 28) per-segment Jacobians (for tests and the AutoDiff interface)."""
+        _, jac = self.evaluate(C)
+        out = np.zeros((len(C), self.rows_per_segment, 28))
+        out[:, self.rows, self.cols] = jac
+        return out
+
+
+class ChainMap(NamedTuple):
+    """Control points as an affine map of the free points: C.ravel() = T z + c0 (M 4 7,).
+
+    The linear equalities of the chain are met by construction: C_0^(0) = C_1^(0) = q0 (start at rest),
+    C_0^(k) = P_(k-1) (C0, 6e), C_1^(k) = 2 P_(k-1) - D_(k-1) (C1, 6f), C_2^(k) = D_k, C_3^(k) = P_k, and
+    C_2^(M-1) = P_(M-1) (rest at the goal). Free: P_0..P_(M-1) (blocks 0..M-1), D_0..D_(M-2) (blocks M..2M-2),
+    7 coordinates each: z (7 (2M - 1),)."""
+
+    T: object           # scipy.sparse.csr_matrix (28 M, nz)
+    c0: np.ndarray      # (28 M,)
+    segments: int
+
+    @property
+    def nz(self) -> int:
+        return self.T.shape[1]
+
+    @classmethod
+    def build(cls, M: int, q0: np.ndarray) -> ChainMap:
+        from scipy.sparse import csr_matrix, kron
+
+        Tb = np.zeros((4 * M, 2 * M - 1))   # point-level coefficients: rows (k, j), columns free blocks
+        cb = np.zeros(4 * M)                # 1 where the point is q0
+        P, D = (lambda k: k), (lambda k: M + k)
+        for k in range(M):
+            if k == 0:
+                cb[0] = cb[1] = 1.0
+            else:
+                Tb[4 * k, P(k - 1)] = 1.0
+                Tb[4 * k + 1, P(k - 1)] = 2.0
+                Tb[4 * k + 1, D(k - 1)] = -1.0
+            Tb[4 * k + 2, D(k) if k < M - 1 else P(k)] = 1.0
+            Tb[4 * k + 3, P(k)] = 1.0
+        T = csr_matrix(kron(csr_matrix(Tb), np.eye(7)))
+        return cls(T, np.kron(cb, np.asarray(q0, dtype=float)), M)
+
+    def control_points(self, z: np.ndarray) -> np.ndarray:
+        """(M, 4, 7) from z (nz,)."""
+        return (self.T @ z + self.c0).reshape(self.segments, 4, 7)
+
+    def free_points(self, C: np.ndarray) -> np.ndarray:
+        """z (nz,) read from control points (M, 4, 7): P_k = C_3^(k), D_k = C_2^(k) (the C1 neighbours follow)."""
+        M = self.segments
+        return np.concatenate([C[:, 3].ravel(), C[: M - 1, 2].ravel()])
+
+
+def _group_constraint(cons: ChainConstraints, chain: ChainMap, first: int, count: int):
+    """A Drake constraint on the free variables that segments ``first`` .. ``first + count - 1`` use: (function for
+    float and AutoDiffXd input, the free columns it takes, its sparsity pattern [(row, column)])."""
+    from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
+
+    R, nnz = cons.rows_per_segment, cons.nnz
+    rows = slice(28 * first, 28 * (first + count))
+    T_all = chain.T[rows]
+    columns = np.unique(T_all.indices)
+    T = T_all[:, columns].toarray()            # (28 count, n)
+    c = chain.c0[rows]
+    n = len(columns)
+    blocks = np.arange(count)[:, None]
+    # dC Jacobian (R count, 28 count): block-diagonal, flat positions of its nonzeros
+    flat = ((blocks * R + cons.rows[None, :]) * (28 * count) + blocks * 28 + cons.cols[None, :]).ravel()
+    eye = np.eye(n)
+
+    def fun(x):
+        if x.dtype != object:
+            return cons.evaluate((T @ np.asarray(x, dtype=float) + c).reshape(count, 4, 7))[0].ravel()
+        xv = ExtractValue(x).ravel()
+        val, jac = cons.evaluate((T @ xv + c).reshape(count, 4, 7))
+        JC = np.zeros(R * count * 28 * count)
+        JC[flat] = jac.reshape(count * nnz)
+        J = JC.reshape(R * count, 28 * count) @ T
+        dx = ExtractGradient(x)
+        # the solvers seed x with the identity; anything else gets the chain rule
+        if dx.shape != (n, n) or not np.array_equal(dx, eye):
+            J = J @ dx
+        return InitializeAutoDiff(val.ravel(), J).ravel()
+
+    pattern_C = np.zeros((R * count, 28 * count), dtype=bool)
+    pattern_C.flat[flat] = True
+    r, k = np.nonzero(pattern_C.astype(float) @ (T != 0).astype(float))
+    return fun, columns, list(zip(r.tolist(), k.tolist()))
+
+
+SEGMENTS_PER_CONSTRAINT = 2  # nonlinear rows of this many segments share one Python callback (measured best)
+
+
+def _unique_rows(A, lb: np.ndarray, ub: np.ndarray):
+    """Drop repeated rows of a sparse system lb <= A z <= ub (a junction point lies in the same region twice when
+    two segments share it): (A, lb, ub) with each distinct row once."""
+    from scipy.sparse import csr_matrix
+
+    A = csr_matrix(A)
+    A.sum_duplicates()
+    A.sort_indices()
+    seen: dict[tuple, int] = {}
+    keep = []
+    for r in range(A.shape[0]):
+        lo, hi = A.indptr[r], A.indptr[r + 1]
+        key = (A.indices[lo:hi].tobytes(), A.data[lo:hi].tobytes(), float(lb[r]), float(ub[r]))
+        if key not in seen:
+            seen[key] = r
+            keep.append(r)
+    keep = np.array(keep, dtype=int)
+    return A[keep], lb[keep], ub[keep]
+
+
+class _StartViolation(Exception):
+    """A row that does not depend on any free variable (it holds at q0 only) is violated: infeasible at once."""
+
+
+START_TOLERANCE = 1e-7  # rows fixed by q0 must hold to the solvers' feasibility tolerance
+
+
+def _region_matrix(regions: list[SegmentRegions]):
+    """(A (rows, 28 M) sparse, b) of every control point in its segment's regions."""
+    from scipy.sparse import csr_matrix
+
     M = len(regions)
-    h = options.segment_duration
-    prog = MathematicalProgram()
-    X = prog.NewContinuousVariables(M * 4 * 7, "c")
-    C = X.reshape(M, 4, 7)
-    q0 = formation.q0
+    index = np.arange(M * 28).reshape(M, 4, 7)
+    blocks, b_all = [], []
+    for k, reg in enumerate(regions):
+        for (A, b), dims in ((reg.robots[0], slice(0, 2)), (reg.robots[1], slice(2, 4)), (reg.object, slice(4, 7))):
+            for j in range(4):
+                blocks.append((A, index[k, j, dims]))
+                b_all.append(b)
+    rows = np.concatenate([np.repeat(np.arange(len(A)), A.shape[1]) for A, _ in blocks])
+    offsets = np.cumsum([0] + [len(A) for A, _ in blocks])[:-1]
+    rows = rows + np.repeat(offsets, [A.size for A, _ in blocks])
+    cols = np.concatenate([np.tile(idx, len(A)) for A, idx in blocks])
+    vals = np.concatenate([A.ravel() for A, _ in blocks])
+    b_all = np.concatenate(b_all)
+    return csr_matrix((vals, (rows, cols)), shape=(len(b_all), M * 28)), b_all
 
-    # linear: start at rest, continuity, goal at rest
-    prog.AddLinearEqualityConstraint(np.eye(7), q0, C[0, 0])
-    prog.AddLinearEqualityConstraint(np.eye(7), q0, C[0, 1])
+
+def _add_reduced(prog, z, chain: ChainMap, formation: PairFormation, regions: list[SegmentRegions], goal_xy,
+                 goal_yaw, options: NlpOptions) -> None:
+    """The feasibility program on the free points z: regions and the yaw window as sparse linear rows (repeats
+    dropped), the goal as bounds, and the nonlinear rows of every segment at its samples after s = 0 (the s = 0
+    sample of segment k is the s = 1 sample of segment k - 1; the chain's first is q0 itself)."""
+    from scipy.sparse import csr_matrix
+
+    M = chain.segments
+    q0 = formation.q0
+    T = chain.T
+    # regions
+    A, b = _region_matrix(regions)
+    Az = csr_matrix(A @ T)
+    bz = b - A @ chain.c0
+    lb, ub = np.full(len(bz), -np.inf), bz
+    # the yaw window on every control point
+    if formation.max_yaw_change < math.pi:
+        yaw_rows = np.arange(M * 4) * 7 + 6
+        Ty = T[yaw_rows]
+        Az = _vstack(Az, Ty)
+        lb = np.concatenate([lb, np.full(len(yaw_rows), q0[6] - formation.max_yaw_change) - chain.c0[yaw_rows]])
+        ub = np.concatenate([ub, np.full(len(yaw_rows), q0[6] + formation.max_yaw_change) - chain.c0[yaw_rows]])
+    # rows without free variables hold at q0 or make the problem infeasible at once
+    counts = np.diff(Az.indptr)
+    fixed = counts == 0
+    if np.any(lb[fixed] > START_TOLERANCE) or np.any(ub[fixed] < -START_TOLERANCE):
+        raise _StartViolation("the start lies outside its first segment's regions or the yaw window")
+    Az, lb, ub = Az[~fixed], lb[~fixed], ub[~fixed]
+    # a row on one variable with coefficient 1 is a bound
+    Az, lb, ub = _unique_rows(Az, lb, ub)
+    counts = np.diff(Az.indptr)
+    single = (counts == 1) & (Az.data[np.minimum(Az.indptr[:-1], len(Az.data) - 1)] == 1.0)
+    if single.any():
+        var = Az.indices[Az.indptr[:-1][single]]
+        prog.AddBoundingBoxConstraint(lb[single], ub[single], z[var])
+    general = ~single
+    prog.AddLinearConstraint(Az[general].tocsc(), lb[general], ub[general], z)
+    # the goal: bounds on the last junction point
+    last = 7 * (M - 1)
+    prog.AddBoundingBoxConstraint(np.asarray(goal_xy, dtype=float), np.asarray(goal_xy, dtype=float),
+                                  z[last + 4:last + 6])
+    if goal_yaw is not None:
+        prog.AddBoundingBoxConstraint(goal_yaw, goal_yaw, z[last + 6])
+    # nonlinear rows; q0's own rows are fixed: check them once
+    s_all = np.linspace(0.0, 1.0, options.samples)
+    pair = PairConstraints(formation)
+    v0 = pair.evaluate(q0[None, :])[0][0]
+    if np.any(v0 < pair.lower - START_TOLERANCE) or np.any(v0 > pair.upper + START_TOLERANCE):
+        raise _StartViolation("the start violates the reach annulus, the formation or the separation")
+    cons = ChainConstraints(formation, s_all[1:], options.segment_duration)
+    k = 0
+    while k < M:
+        g = min(SEGMENTS_PER_CONSTRAINT, M - k)
+        fun, columns, pattern = _group_constraint(cons, chain, k, g)
+        binding = prog.AddConstraint(fun, np.tile(cons.lower, g), np.tile(cons.upper, g), z[columns])
+        binding.evaluator().SetGradientSparsityPattern(pattern)
+        k += g
+
+
+def _vstack(A, B):
+    from scipy.sparse import csr_matrix, vstack
+
+    return csr_matrix(vstack([A, B]))
+
+
+def _add_linear_per_segment(prog, C, formation: PairFormation, regions: list[SegmentRegions], goal_xy,
+                            goal_yaw) -> None:
+    """The reference formulation's linear rows: one small constraint per condition and control point."""
+    M = len(regions)
+    q0 = formation.q0
     I7 = np.eye(7)
+    prog.AddLinearEqualityConstraint(I7, q0, C[0, 0])
+    prog.AddLinearEqualityConstraint(I7, q0, C[0, 1])
     for k in range(M - 1):
         prog.AddLinearEqualityConstraint(np.hstack([I7, -I7]), np.zeros(7), np.concatenate([C[k, 3], C[k + 1, 0]]))
         prog.AddLinearEqualityConstraint(np.hstack([I7, -I7, -I7, I7]), np.zeros(7),
@@ -139,8 +421,6 @@ def solve_chain(formation: PairFormation, regions: list[SegmentRegions], warm: n
     if goal_yaw is not None:
         prog.AddLinearEqualityConstraint(np.eye(1), np.array([goal_yaw]), C[M - 1, 3, 6:7])
     prog.AddLinearEqualityConstraint(np.hstack([I7, -I7]), np.zeros(7), np.concatenate([C[M - 1, 3], C[M - 1, 2]]))
-
-    # linear: regions and the yaw window
     for k, reg in enumerate(regions):
         for j in range(4):
             for i in range(2):
@@ -152,10 +432,12 @@ def solve_chain(formation: PairFormation, regions: list[SegmentRegions], warm: n
                 prog.AddBoundingBoxConstraint(q0[6] - formation.max_yaw_change, q0[6] + formation.max_yaw_change,
                                               C[k, j, 6])
 
-    # nonlinear: annulus, formation, separation at samples of every segment
+
+def _add_nonlinear_per_segment(prog, C, formation: PairFormation, options: NlpOptions) -> None:
+    """The reference formulation's nonlinear rows: one Python callback per segment, dense 28-column Jacobian."""
     cons = PairConstraints(formation)
     s = np.linspace(0.0, 1.0, options.samples)
-    B = basis(s, h)[0]
+    B = basis(s, options.segment_duration)[0]
     lb = np.tile(cons.lower, len(s))
     ub = np.tile(cons.upper, len(s))
 
@@ -167,15 +449,42 @@ def solve_chain(formation: PairFormation, regions: list[SegmentRegions], warm: n
         J = np.einsum("nrd,nj->nrjd", jq, B).reshape(len(s) * 5, 28)
         return val.ravel(), J
 
-    for k in range(M):
+    for k in range(len(C)):
         prog.AddConstraint(_autodiff_wrap(segment_constraint), lb, ub, C[k].ravel())
 
-    x0 = np.asarray(warm, dtype=float).ravel()
-    prog.SetInitialGuess(X, x0)
-    solver_name = options.solver
-    solver = SnoptSolver() if solver_name == "snopt" else IpoptSolver()
+
+FORMULATIONS = ("vectorised", "per_segment")
+
+
+def build_program(formation: PairFormation, regions: list[SegmentRegions], goal_xy: tuple[float, float],
+                  goal_yaw: float | None, options: NlpOptions = NlpOptions()):
+    """(MathematicalProgram, its variables, ChainMap or None) of the feasibility problem in ``options.formulation``:
+    "vectorised" on the free points z of a :class:`ChainMap`, "per_segment" on all control points (M 4 7,) with the
+    chain's equalities as constraints (the first formulation). Raises ``_StartViolation`` when q0 alone violates a
+    row (vectorised only; the other formulation finds out by solving)."""
+    from pydrake.solvers import MathematicalProgram
+
+    if options.formulation not in FORMULATIONS:
+        raise ValueError(f"NlpOptions.formulation: {options.formulation!r} is not one of {list(FORMULATIONS)}")
+    M = len(regions)
+    prog = MathematicalProgram()
+    if options.formulation == "vectorised":
+        chain = ChainMap.build(M, formation.q0)
+        z = prog.NewContinuousVariables(chain.nz, "z")
+        _add_reduced(prog, z, chain, formation, regions, goal_xy, goal_yaw, options)
+        return prog, z, chain
+    X = prog.NewContinuousVariables(M * 4 * 7, "c")
+    C = X.reshape(M, 4, 7)
+    _add_linear_per_segment(prog, C, formation, regions, goal_xy, goal_yaw)
+    _add_nonlinear_per_segment(prog, C, formation, options)
+    return prog, X, None
+
+
+def _solver_options(options: NlpOptions):
+    from pydrake.solvers import IpoptSolver, SnoptSolver, SolverOptions
+
     opts = SolverOptions()
-    if solver_name == "snopt":
+    if options.solver == "snopt":
         sid = SnoptSolver.id()
         opts.SetOption(sid, "Major iterations limit", options.major_iterations)
         opts.SetOption(sid, "Iterations limit", options.minor_iterations)
@@ -188,14 +497,48 @@ def solve_chain(formation: PairFormation, regions: list[SegmentRegions], warm: n
         opts.SetOption(iid, "print_level", 0)
         opts.SetOption(iid, "tol", 1e-7)
         opts.SetOption(iid, "constr_viol_tol", 1e-7)
-    result = solver.Solve(prog, x0, opts)
+    return opts
+
+
+def solve_chain(formation: PairFormation, regions: list[SegmentRegions], warm: np.ndarray,
+                goal_xy: tuple[float, float], goal_yaw: float | None, options: NlpOptions = NlpOptions()) -> NlpResult:
+    """Solve for a chain of ``len(regions)`` segments from the warm-start control points (M, 4, 7)."""
+    from pydrake.solvers import IpoptSolver, SnoptSolver
+
+    t_start = time.perf_counter()
+    M = len(regions)
+    h = options.segment_duration
+    solver_name = options.solver
+    try:
+        prog, X, chain = build_program(formation, regions, goal_xy, goal_yaw, options)
+    except _StartViolation as exc:
+        return NlpResult(False, None, solver_name, f"infeasible at the start: {exc}", time.perf_counter() - t_start)
+    warm = np.asarray(warm, dtype=float)
+    x0 = chain.free_points(warm) if chain is not None else warm.ravel()
+    prog.SetInitialGuess(X, x0)
+    solver = SnoptSolver() if solver_name == "snopt" else IpoptSolver()
+    result = solver.Solve(prog, x0, _solver_options(options))
     if not result.is_success():
         return NlpResult(False, None, solver_name, str(result.get_solution_result()), time.perf_counter() - t_start)
-    x_feas = result.GetSolution(X)
+    x = result.GetSolution(X)
+    C_feas = chain.control_points(x) if chain is not None else x.reshape(M, 4, 7)
     if not options.polish:
-        return NlpResult(True, Chain(x_feas.reshape(M, 4, 7), h), solver_name, "feasible",
-                         time.perf_counter() - t_start)
+        return NlpResult(True, Chain(C_feas, h), solver_name, "feasible", time.perf_counter() - t_start)
+    return _polish(formation, regions, C_feas, goal_xy, goal_yaw, options, t_start)
 
+
+def _polish(formation, regions, C_feas, goal_xy, goal_yaw, options, t_start) -> NlpResult:
+    """The full cost (L + V + S + w_F F) from a feasible chain, on the per-segment program."""
+    from pydrake.solvers import IpoptSolver, SnoptSolver
+
+    M = len(regions)
+    h = options.segment_duration
+    solver_name = options.solver
+    solver = SnoptSolver() if solver_name == "snopt" else IpoptSolver()
+    opts = _solver_options(options)
+    prog, X, _ = build_program(formation, regions, goal_xy, goal_yaw, options._replace(formulation="per_segment"))
+    C = X.reshape(M, 4, 7)
+    x_feas = C_feas.ravel()
     # full cost from the feasible solution: V and S exactly (quadratic), L and F by quadrature
     QV = quadratic_energy(h, 1)
     QS = quadratic_energy(h, 2)
