@@ -247,9 +247,12 @@ class ChainMap(NamedTuple):
         return (self.T @ z + self.c0).reshape(self.segments, 4, 7)
 
     def free_points(self, C: np.ndarray) -> np.ndarray:
-        """z (nz,) read from control points (M, 4, 7): P_k = C_3^(k), D_k = C_2^(k) (the C1 neighbours follow)."""
-        M = self.segments
-        return np.concatenate([C[:, 3].ravel(), C[: M - 1, 2].ravel()])
+        """z (nz,) whose chain is closest to control points C (M, 4, 7) in least squares: a warm start that breaks C1
+        continuity gets the nearest chain that keeps it (for chords of a path: Catmull-Rom tangents)."""
+        from scipy.sparse.linalg import spsolve
+
+        T = self.T.tocsc()
+        return spsolve((T.T @ T).tocsc(), T.T @ (np.asarray(C, dtype=float).ravel() - self.c0))
 
 
 def _group_constraint(cons: ChainConstraints, chain: ChainMap, first: int, count: int):

@@ -39,7 +39,8 @@ class NlpProblem(NamedTuple):
 
 def nlp_problem(planner, i: int, j: int) -> NlpProblem | None:
     """The NLP input of pair (i, j) of ``planner`` (a ``CooperativePlanner``; regions it grows stay in its
-    libraries, as in ``plan_pair``), or None when the pair ends before the NLP (prefilter, no region chain)."""
+    libraries, as in ``plan_pair``), or None when the pair ends before the NLP (prefilter, the rigid corridor,
+    no region chain)."""
     from runtime.planning.planner import _NoRegion
 
     t0 = time.perf_counter()
@@ -48,6 +49,16 @@ def nlp_problem(planner, i: int, j: int) -> NlpProblem | None:
         return None
     pre = planner.grid.check(formation, want_path=True)
     corridor = planner.relaxer.relax(formation, pre.warm_path)
+    if planner.options.direct:
+        # as plan_pair: a rigid corridor that passes the re-check never reaches the NLP
+        from runtime.planning.planner import MAX_POINTS_PER_SEGMENT
+        from runtime.planning.recheck import recheck
+        from runtime.planning.rigid import rigid_chain
+
+        h = planner.options.nlp.segment_duration / MAX_POINTS_PER_SEGMENT
+        chain = rigid_chain(formation, corridor[:, 4:7], h)
+        if recheck(planner.situation, formation, chain, planner.options.recheck_samples).ok:
+            return None
     # the same budget plan_pair gives the region stage
     from runtime.planning import planner as planner_module
 
