@@ -43,11 +43,22 @@ class NlpOptions(NamedTuple):
 
 
 class NlpResult(NamedTuple):
+    """Attributes:
+        success: the solver found a point of the chain program (the caller re-checks it).
+        chain: that chain, or None.
+        solver, status: who solved and how it ended.
+        seconds: building and solving [s].
+        infeasible: the attempt ended with the solver's own infeasibility exit (SNOPT: the linear rows are
+            infeasible or the nonlinear infeasibilities were minimised above zero; IPOPT: infeasibility detected),
+            or q0 alone violates a row; False for iteration limits and other failures.
+    """
+
     success: bool
     chain: Chain | None
     solver: str
     status: str
     seconds: float
+    infeasible: bool = False
 
 
 def _rot_apply(theta: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -515,14 +526,19 @@ def solve_chain(formation: PairFormation, regions: list[SegmentRegions], warm: n
     try:
         prog, X, chain = build_program(formation, regions, goal_xy, goal_yaw, options)
     except _StartViolation as exc:
-        return NlpResult(False, None, solver_name, f"infeasible at the start: {exc}", time.perf_counter() - t_start)
+        return NlpResult(False, None, solver_name, f"infeasible at the start: {exc}", time.perf_counter() - t_start,
+                         True)
     warm = np.asarray(warm, dtype=float)
     x0 = chain.free_points(warm) if chain is not None else warm.ravel()
     prog.SetInitialGuess(X, x0)
     solver = SnoptSolver() if solver_name == "snopt" else IpoptSolver()
     result = solver.Solve(prog, x0, _solver_options(options))
     if not result.is_success():
-        return NlpResult(False, None, solver_name, str(result.get_solution_result()), time.perf_counter() - t_start)
+        from pydrake.solvers import SolutionResult
+
+        code = result.get_solution_result()
+        return NlpResult(False, None, solver_name, str(code), time.perf_counter() - t_start,
+                         code == SolutionResult.kInfeasibleConstraints)
     x = result.GetSolution(X)
     C_feas = chain.control_points(x) if chain is not None else x.reshape(M, 4, 7)
     if not options.polish:

@@ -15,8 +15,9 @@ from typing import NamedTuple
 import numpy as np
 
 from runtime.config.reader import atomic_write_bytes
+from runtime.planning.bezier import Chain
 from runtime.planning.formation import PairFormation
-from runtime.planning.nlp import SegmentRegions
+from runtime.planning.nlp import NlpOptions, SegmentRegions, solve_chain
 
 
 class NlpProblem(NamedTuple):
@@ -121,3 +122,65 @@ def load_problems(path: Path) -> dict[tuple[int, int], NlpProblem]:
         out[(i, j)] = NlpProblem(formation, segments, data[f"{key}/warm"], (float(goal[0]), float(goal[1])),
                                  goal_yaw, float(goal[3]))
     return out
+
+
+#: the planner's NLP attempts in order: (solver, straightened warm start) (PlannerOptions.attempts = 3)
+PLANNER_ATTEMPTS = (("snopt", False), ("snopt", True), ("ipopt", False))
+
+
+class StageResult(NamedTuple):
+    """Attributes:
+        verdict: "feasible", "recheck_failed" or "nlp_infeasible" (the planner's reasons for this stage).
+        chain: the re-checked chain, or None.
+        attempts: NLP attempts made.
+        nlp_seconds, recheck_seconds: time in the solver calls and in the re-checks [s].
+        statuses: each attempt's solver and status.
+    """
+
+    verdict: str
+    chain: Chain | None
+    attempts: int
+    nlp_seconds: float
+    recheck_seconds: float
+    statuses: list[str]
+
+
+def straightened(warm: np.ndarray) -> np.ndarray:
+    """The second warm start (as the planner's): the same segment end points with zero tangents."""
+    out = np.array(warm, dtype=float)
+    out[:, 1] = out[:, 0]
+    out[:, 2] = out[:, 3]
+    return out
+
+
+def solve_stage(situation, problem: NlpProblem, options: NlpOptions = NlpOptions(),
+                attempts: tuple[tuple[str, bool], ...] = PLANNER_ATTEMPTS, recheck_samples: int = 50,
+                stop_when_infeasible: bool = False) -> StageResult:
+    """The planner's NLP stage on one problem: attempts in order, each solution re-checked, the first verified one
+    returned. With ``stop_when_infeasible``, an attempt that ends with the solver's own infeasibility exit
+    (``NlpResult.infeasible``) ends the stage: no later attempt is made."""
+    from runtime.planning.recheck import recheck
+
+    nlp_s = check_s = 0.0
+    statuses: list[str] = []
+    last_check = None
+    made = 0
+    for solver, straight in attempts:
+        made += 1
+        guess = straightened(problem.warm) if straight else problem.warm
+        res = solve_chain(problem.formation, problem.segments, guess, problem.goal_xy, problem.goal_yaw,
+                          options._replace(solver=solver))
+        nlp_s += res.seconds
+        statuses.append(f"{solver}{'/straightened' if straight else ''}: {res.status}")
+        if not res.success:
+            if stop_when_infeasible and res.infeasible:
+                break
+            continue
+        t = time.perf_counter()
+        last_check = recheck(situation, problem.formation, res.chain, recheck_samples)
+        check_s += time.perf_counter() - t
+        if last_check.ok:
+            return StageResult("feasible", res.chain, made, nlp_s, check_s, statuses)
+        statuses[-1] += " (re-check failed)"
+    verdict = "recheck_failed" if last_check is not None else "nlp_infeasible"
+    return StageResult(verdict, None, made, nlp_s, check_s, statuses)
