@@ -36,8 +36,11 @@ class NlpOptions(NamedTuple):
     segment_duration: float = 1.0    # [s] of every segment (time is re-parameterised later by Ruckig)
     polish: bool = False             # second solve with the full cost (slow: off until it is made fast)
     time_limit: float = 5.0          # [s] per solve (IPOPT honours it; SNOPT stops at its iteration limits)
-    major_iterations: int = 300
-    minor_iterations: int = 4000
+    # SNOPT's caps. Measured on the 68 NLP inputs of 600 seeded pairs (training bar and L-panel, both warm starts):
+    # every feasible solve took at most 7 major and 590 minor iterations; the failing ones 11-92 and 98-4000.
+    major_iterations: int = 30
+    minor_iterations: int = 2000     # SNOPT's "Iterations limit": minor iterations of the whole solve
+    ipopt_iterations: int = 300
     solver: str = "snopt"            # or "ipopt"
     formulation: str = "vectorised"  # or "per_segment": the first formulation, one dense callback per segment
 
@@ -59,6 +62,13 @@ class NlpResult(NamedTuple):
     status: str
     seconds: float
     infeasible: bool = False
+
+    @property
+    def hopeless(self) -> bool:
+        """The attempt failed by the solver's infeasibility exit or by using its whole iteration budget (a feasible
+        SNOPT solve used at most a quarter of either cap in the measurements behind ``NlpOptions``), rather than by
+        a numerical failure that another start might not meet."""
+        return not self.success and (self.infeasible or self.status == "SolutionResult.kIterationLimit")
 
 
 def _rot_apply(theta: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -506,7 +516,7 @@ def _solver_options(options: NlpOptions):
         opts.SetOption(sid, "Time limit", options.time_limit)  # honoured by SNOPT >= 7.7; iterations cap the rest
     else:
         iid = IpoptSolver.id()
-        opts.SetOption(iid, "max_iter", options.major_iterations)   # the cap that does not depend on load
+        opts.SetOption(iid, "max_iter", options.ipopt_iterations)   # the cap that does not depend on load
         opts.SetOption(iid, "max_cpu_time", options.time_limit)
         opts.SetOption(iid, "print_level", 0)
         opts.SetOption(iid, "tol", 1e-7)

@@ -1,0 +1,154 @@
+"""NLP stage benchmark (issue B): the first formulation against the vectorised one on the same NLP inputs.
+
+The NLP inputs (formation, segment regions, warm start) of a fixed list of pairs are built once, the way
+``CooperativePlanner.plan_pair`` builds them (prefilter, corridor, rigid corridor, regions: a fresh planner without
+the region cache, pairs in the listed order; ``runtime.planning.nlp_problem``), and saved to ``--problems`` for
+later runs. Then, in this one process and interleaved pair by pair, the planner's NLP stage (SNOPT, SNOPT from the
+straightened start, IPOPT; each solution re-checked; the first verified one wins) runs for
+
+* ``old``: the first formulation (``per_segment``: one dense Python callback per segment, every chain equality a
+  constraint) with its caps (SNOPT 300 major / 4000 minor iterations);
+* ``new, same attempts``: the vectorised formulation with the shipped ``NlpOptions``, all three attempts (what
+  ``plan_pair`` does today);
+* ``new, stop when hopeless``: the same, but a failed attempt that ended with the solver's infeasibility exit or its
+  iteration limit ends the stage (``solve_stage(..., stop_when_hopeless=True)``; needs a planner hook).
+
+It prints, per variant, the median NLP seconds to a verified trajectory and to an infeasible verdict, the ratios
+against ``old``, and whether the verdicts match ``old`` pair by pair (exit status 1 when they do not).
+
+    .venv/bin/python bench/nlp.py [--task configs/tasks/bench_bar.yaml] [--pairs I,J ...] [--problems FILE]
+                                  [--rebuild] [--out out/bench/nlp.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+#: the pairs of the training bar that reach the NLP (issue B's profile: 150 seeded pairs, one process, no cache)
+BAR_PAIRS = ((32, 39), (12, 66), (20, 78), (17, 61), (30, 52), (20, 69), (21, 70), (16, 67), (7, 47), (10, 78),
+             (30, 78), (12, 60), (4, 31), (29, 39), (30, 42), (7, 63), (21, 45), (22, 47), (8, 39), (30, 71),
+             (28, 71))
+OLD_CAPS = {"major_iterations": 300, "minor_iterations": 4000}
+
+
+def build_problems(task: str, pairs, path: Path) -> dict:
+    import logging
+
+    import pydrake.common  # noqa: F401
+
+    logging.getLogger("drake").setLevel(logging.WARNING)
+    from runtime.config.tasks import load_task
+    from runtime.planning.nlp_problem import nlp_problem, save_problems
+    from runtime.planning.planner import CooperativePlanner, PlannerOptions
+
+    with tempfile.TemporaryDirectory(prefix="cograsp-bench-nlp-") as tmp:
+        os.environ["COGRASP_CACHE"] = tmp
+        planner = CooperativePlanner(load_task(ROOT / task).situation, options=PlannerOptions(use_cache=False))
+        problems = {}
+        t = time.perf_counter()
+        for i, j in pairs:
+            p = nlp_problem(planner, i, j)
+            print(f"  inputs ({i}, {j}): {'does not reach the NLP' if p is None else f'{len(p.segments)} segments'}"
+                  f" ({p.seconds if p else 0.0:.2f} s)", flush=True)
+            if p is not None:
+                problems[(i, j)] = p
+    print(f"built {len(problems)} NLP inputs of {len(pairs)} pairs in {time.perf_counter() - t:.1f} s")
+    save_problems(path, problems)
+    return problems
+
+
+def _median(values) -> float:
+    values = list(values)
+    return statistics.median(values) if values else float("nan")
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--task", default="configs/tasks/bench_bar.yaml")
+    parser.add_argument("--pairs", nargs="+", help="I,J pairs (default: the training bar's list)")
+    parser.add_argument("--problems", type=Path, help="NLP inputs file (default out/bench/nlp-TASK.npz)")
+    parser.add_argument("--rebuild", action="store_true", help="build the NLP inputs even if the file exists")
+    parser.add_argument("--out", type=Path, default=ROOT / "out/bench/nlp.json")
+    args = parser.parse_args()
+    pairs = [tuple(int(v) for v in p.split(",")) for p in args.pairs] if args.pairs else list(BAR_PAIRS)
+    path = args.problems or ROOT / f"out/bench/nlp-{Path(args.task).stem}.npz"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    print(f"bench/nlp.py on {os.cpu_count()} CPUs, {time.strftime('%Y-%m-%d %H:%M')}, task {args.task}")
+
+    from runtime.config.tasks import load_task
+    from runtime.planning.nlp import NlpOptions
+    from runtime.planning.nlp_problem import load_problems, solve_stage
+
+    if args.rebuild or not path.is_file():
+        problems = build_problems(args.task, pairs, path)
+    else:
+        problems = load_problems(path)
+        print(f"loaded {len(problems)} NLP inputs from {path}")
+    problems = {k: problems[k] for k in pairs if k in problems}
+    situation = load_task(ROOT / args.task).situation
+
+    variants = {
+        "old": dict(options=NlpOptions(formulation="per_segment")._replace(**OLD_CAPS)),
+        "new, same attempts": dict(options=NlpOptions()),
+        "new, stop when hopeless": dict(options=NlpOptions(), stop_when_hopeless=True),
+    }
+    names = list(variants)
+    # warm both code paths (imports, first solver start) before timing
+    first = next(iter(problems.values()))
+    for v in variants.values():
+        solve_stage(situation, first, v["options"], attempts=(("snopt", False),))
+    rows = []
+    for n, (key, problem) in enumerate(problems.items()):
+        order = names if n % 2 == 0 else names[::-1]   # interleaved: load drift hits every variant alike
+        out = {}
+        for name in order:
+            v = variants[name]
+            r = solve_stage(situation, problem, v["options"], stop_when_hopeless=v.get("stop_when_hopeless", False))
+            out[name] = {"verdict": r.verdict, "nlp_s": r.nlp_seconds, "recheck_s": r.recheck_seconds,
+                         "attempts": r.attempts, "statuses": r.statuses}
+        rows.append({"pair": key, "segments": len(problem.segments), **out})
+        print(f"({key[0]:2d}, {key[1]:2d}) M={len(problem.segments):2d}  " + "  ".join(
+            f"{name}: {out[name]['verdict']} {out[name]['nlp_s']:.3f} s/{out[name]['attempts']}" for name in names),
+            flush=True)
+
+    summary = {}
+    for name in names:
+        feas = [r[name]["nlp_s"] for r in rows if r["old"]["verdict"] == "feasible"]
+        infeas = [r[name]["nlp_s"] for r in rows if r["old"]["verdict"] != "feasible"]
+        match = sum(r[name]["verdict"] == r["old"]["verdict"] for r in rows)
+        summary[name] = {"median_s_feasible": _median(feas), "median_s_infeasible": _median(infeas),
+                         "n_feasible": len(feas), "n_infeasible": len(infeas), "verdicts_match": match,
+                         "total_s": sum(r[name]["nlp_s"] for r in rows)}
+    base = summary["old"]
+    print(f"\nNLP stage on {len(rows)} pairs ({base['n_feasible']} verified feasible by old, {base['n_infeasible']}"
+          " not): median seconds in the solver calls")
+    for name in names:
+        s = summary[name]
+        s["ratio_feasible"] = base["median_s_feasible"] / s["median_s_feasible"]
+        s["ratio_infeasible"] = base["median_s_infeasible"] / s["median_s_infeasible"]
+        s["ratio_total"] = base["total_s"] / s["total_s"]
+        print(f"  {name:24s} to verified {s['median_s_feasible']:.3f} s ({s['ratio_feasible']:.2f}x),"
+              f" to infeasible {s['median_s_infeasible']:.3f} s ({s['ratio_infeasible']:.2f}x), total"
+              f" {s['total_s']:.1f} s ({s['ratio_total']:.2f}x); verdicts as old: {s['verdicts_match']}/{len(rows)}")
+    mismatches = [(r["pair"], {n: r[n]["verdict"] for n in names}) for r in rows
+                  if any(r[n]["verdict"] != r["old"]["verdict"] for n in names)]
+    for pair, verdicts in mismatches:
+        print(f"  verdicts differ for {pair}: {verdicts}")
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps({"task": args.task, "rows": rows, "summary": summary}, indent=1, default=float))
+    print(f"wrote {args.out}")
+    return 1 if mismatches else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
