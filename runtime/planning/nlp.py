@@ -36,8 +36,9 @@ class NlpOptions(NamedTuple):
     segment_duration: float = 1.0    # [s] of every segment (time is re-parameterised later by Ruckig)
     polish: bool = False             # second solve with the full cost (slow: off until it is made fast)
     time_limit: float = 5.0          # [s] per solve (IPOPT honours it; SNOPT stops at its iteration limits)
-    # SNOPT's caps. Measured on the 68 NLP inputs of 600 seeded pairs (training bar and L-panel, both warm starts):
-    # every feasible solve took at most 7 major and 590 minor iterations; the failing ones 11-92 and 98-4000.
+    # SNOPT's caps. Measured on the 68 NLP inputs of 600 seeded pairs (300 each of the training bar and the L-panel),
+    # both warm starts: the 120 feasible solves took at most 8 major and 370 minor iterations (and never entered
+    # elastic mode); the 16 failing ones 10-300 and 97-4000, none of them feasible from any start or solver.
     major_iterations: int = 30
     minor_iterations: int = 2000     # SNOPT's "Iterations limit": minor iterations of the whole solve
     ipopt_iterations: int = 300
@@ -343,8 +344,32 @@ class _StartViolation(Exception):
 START_TOLERANCE = 1e-7  # rows fixed by q0 must hold to the solvers' feasibility tolerance
 
 
+_IRREDUNDANT: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
+_IRREDUNDANT_MAX = 4096  # regions remembered (a few KB each); a situation uses a few hundred
+
+
+def irredundant(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The same polytope {x : A x <= b} without its redundant faces (Drake's ``HPolyhedron.ReduceInequalities``:
+    an LP per face), remembered by content: every region serves many control points and pairs. Grown regions
+    carry faces of their domain box and of far obstacles that never bind; about a third of the rows go."""
+    key = A.tobytes() + b.tobytes()
+    hit = _IRREDUNDANT.get(key)
+    if hit is None:
+        from pydrake.geometry.optimization import HPolyhedron
+
+        try:
+            reduced = HPolyhedron(A, b).ReduceInequalities()
+            hit = (np.array(reduced.A()), np.array(reduced.b()))
+        except RuntimeError:  # keep the region as it is if the LPs fail
+            hit = (A, b)
+        if len(_IRREDUNDANT) >= _IRREDUNDANT_MAX:
+            _IRREDUNDANT.clear()
+        _IRREDUNDANT[key] = hit
+    return hit
+
+
 def _region_matrix(regions: list[SegmentRegions]):
-    """(A (rows, 28 M) sparse, b) of every control point in its segment's regions."""
+    """(A (rows, 28 M) sparse, b) of every control point in its segment's regions (redundant faces dropped)."""
     from scipy.sparse import csr_matrix
 
     M = len(regions)
@@ -352,6 +377,7 @@ def _region_matrix(regions: list[SegmentRegions]):
     blocks, b_all = [], []
     for k, reg in enumerate(regions):
         for (A, b), dims in ((reg.robots[0], slice(0, 2)), (reg.robots[1], slice(2, 4)), (reg.object, slice(4, 7))):
+            A, b = irredundant(A, b)
             for j in range(4):
                 blocks.append((A, index[k, j, dims]))
                 b_all.append(b)
