@@ -214,3 +214,29 @@ def test_problems_round_trip_through_a_file(formation, tmp_path):
     for a, b in zip(loaded.segments, problem.segments):
         np.testing.assert_array_equal(a.object[0], b.object[0])
         np.testing.assert_array_equal(a.robots[1][1], b.robots[1][1])
+
+
+def test_irredundant_keeps_the_polytope_and_drops_faces():
+    from runtime.planning.nlp import irredundant
+
+    A, b = _box([0.0, 0.0], [1.0, 2.0])
+    A = np.vstack([A, [[np.sqrt(0.5), np.sqrt(0.5)]]])   # x + y <= 5: never binds in the box (x + y <= 3)
+    b = np.concatenate([b, [5.0 * np.sqrt(0.5)]])
+    A2, b2 = irredundant(A, b)
+    assert len(A2) == 4
+    pts = np.random.default_rng(7).uniform(-1.0, 3.0, size=(2000, 2))
+    np.testing.assert_array_equal(np.all(pts @ A.T <= b, axis=1), np.all(pts @ A2.T <= b2 + 1e-12, axis=1))
+    assert irredundant(A, b)[0] is A2      # remembered
+
+
+def test_the_stage_stops_after_a_hopeless_attempt(formation):
+    from runtime.planning.nlp_problem import solve_stage
+
+    problem = _translation_problem(formation, robot1_room=0.1)
+    attempts = (("snopt", False), ("snopt", True))
+    every = solve_stage(None, problem, attempts=attempts)
+    first = solve_stage(None, problem, attempts=attempts, stop_when_hopeless=True)
+    assert every.verdict == first.verdict == "nlp_infeasible"
+    assert (every.attempts, first.attempts) == (2, 1)
+    res = solve_chain(problem.formation, problem.segments, problem.warm, problem.goal_xy, problem.goal_yaw)
+    assert res.hopeless and not res.success
