@@ -14,7 +14,7 @@ straightened start, IPOPT; each solution re-checked; the first verified one wins
   iteration limit ends the stage (``solve_stage(..., stop_when_hopeless=True)``; needs a planner hook).
 
 It prints, per variant, the median NLP seconds to a verified trajectory and to an infeasible verdict, the ratios
-against ``old``, and whether the verdicts match ``old`` pair by pair (exit status 1 when they do not).
+against ``old``, and whether the verdicts match ``old`` pair by pair: feasible pairs lost (exit status 1) or gained.
 
     .venv/bin/python bench/nlp.py [--task configs/tasks/bench_bar.yaml] [--pairs I,J ...] [--problems FILE]
                                   [--rebuild] [--out out/bench/nlp.json]
@@ -126,8 +126,11 @@ def main() -> int:
         feas = [r[name]["nlp_s"] for r in rows if r["old"]["verdict"] == "feasible"]
         infeas = [r[name]["nlp_s"] for r in rows if r["old"]["verdict"] != "feasible"]
         match = sum(r[name]["verdict"] == r["old"]["verdict"] for r in rows)
+        lost = [r["pair"] for r in rows if r["old"]["verdict"] == "feasible" and r[name]["verdict"] != "feasible"]
+        gained = [r["pair"] for r in rows if r["old"]["verdict"] != "feasible" and r[name]["verdict"] == "feasible"]
         summary[name] = {"median_s_feasible": _median(feas), "median_s_infeasible": _median(infeas),
                          "n_feasible": len(feas), "n_infeasible": len(infeas), "verdicts_match": match,
+                         "feasible_lost": lost, "feasible_gained": gained,
                          "total_s": sum(r[name]["nlp_s"] for r in rows)}
     base = summary["old"]
     print(f"\nNLP stage on {len(rows)} pairs ({base['n_feasible']} verified feasible by old, {base['n_infeasible']}"
@@ -139,7 +142,8 @@ def main() -> int:
         s["ratio_total"] = base["total_s"] / s["total_s"]
         print(f"  {name:24s} to verified {s['median_s_feasible']:.3f} s ({s['ratio_feasible']:.2f}x),"
               f" to infeasible {s['median_s_infeasible']:.3f} s ({s['ratio_infeasible']:.2f}x), total"
-              f" {s['total_s']:.1f} s ({s['ratio_total']:.2f}x); verdicts as old: {s['verdicts_match']}/{len(rows)}")
+              f" {s['total_s']:.1f} s ({s['ratio_total']:.2f}x); verdicts as old: {s['verdicts_match']}/{len(rows)},"
+              f" feasible lost {len(s['feasible_lost'])}, gained {len(s['feasible_gained'])}")
     mismatches = [(r["pair"], {n: r[n]["verdict"] for n in names}) for r in rows
                   if any(r[n]["verdict"] != r["old"]["verdict"] for n in names)]
     for pair, verdicts in mismatches:
@@ -147,7 +151,8 @@ def main() -> int:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps({"task": args.task, "rows": rows, "summary": summary}, indent=1, default=float))
     print(f"wrote {args.out}")
-    return 1 if mismatches else 0
+    # a pair that only the new formulation verifies is a gain; one it loses fails the benchmark
+    return 1 if any(summary[name]["feasible_lost"] for name in names) else 0
 
 
 if __name__ == "__main__":
