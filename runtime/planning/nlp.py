@@ -7,6 +7,15 @@ reach annulus (6b, 6c), formation radius (6d) and a base-to-base separation. Cos
 
 Solve feasibility first (SNOPT), then the full cost from that solution; callers retry with other warm starts or
 IPOPT. Every solve has a time cap.
+
+Formulations (``NlpOptions.formulation``), the same constraints posed two ways:
+
+* "vectorised" (default): variables are the chain's free points (:class:`ChainMap`), so q(0) = q0, the rest
+  conditions and C0/C1 continuity hold by construction; the regions and the yaw window are one sparse linear
+  constraint without repeated rows or redundant faces, the goal a bound; the nonlinear rows of all samples are
+  evaluated at once (:class:`ChainConstraints`) with a declared sparse Jacobian, two segments per Drake callback.
+* "per_segment": the first formulation (every control point a variable, every equality a constraint, one dense
+  callback per segment), kept to measure against (bench/nlp.py).
 """
 
 from __future__ import annotations
