@@ -11,7 +11,8 @@ straightened start, IPOPT; each solution re-checked; the first verified one wins
 * ``new, same attempts``: the vectorised formulation with the shipped ``NlpOptions``, all three attempts (what
   ``plan_pair`` does today);
 * ``new, stop when hopeless``: the same, but a failed attempt that ended with the solver's infeasibility exit or its
-  iteration limit ends the stage (``solve_stage(..., stop_when_hopeless=True)``; needs a planner hook).
+  iteration limit ends the stage (``NlpOptions.stop_when_hopeless``, the default of ``solve_stage``; the planner's
+  own attempt loop needs a hook for it).
 
 It prints, per variant, the median NLP seconds to a verified trajectory and to an infeasible verdict, the ratios
 against ``old``, and whether the verdicts match ``old`` pair by pair: feasible pairs lost (exit status 1) or gained.
@@ -98,22 +99,21 @@ def main() -> int:
     situation = load_task(ROOT / args.task).situation
 
     variants = {
-        "old": dict(options=NlpOptions(formulation="per_segment")._replace(**OLD_CAPS)),
-        "new, same attempts": dict(options=NlpOptions()),
-        "new, stop when hopeless": dict(options=NlpOptions(), stop_when_hopeless=True),
+        "old": NlpOptions(formulation="per_segment", stop_when_hopeless=False)._replace(**OLD_CAPS),
+        "new, same attempts": NlpOptions(stop_when_hopeless=False),
+        "new, stop when hopeless": NlpOptions(),
     }
     names = list(variants)
     # warm both code paths (imports, first solver start) before timing
     first = next(iter(problems.values()))
     for v in variants.values():
-        solve_stage(situation, first, v["options"], attempts=(("snopt", False),))
+        solve_stage(situation, first, v, attempts=(("snopt", False),))
     rows = []
     for n, (key, problem) in enumerate(problems.items()):
         order = names if n % 2 == 0 else names[::-1]   # interleaved: load drift hits every variant alike
         out = {}
         for name in order:
-            v = variants[name]
-            r = solve_stage(situation, problem, v["options"], stop_when_hopeless=v.get("stop_when_hopeless", False))
+            r = solve_stage(situation, problem, variants[name])
             out[name] = {"verdict": r.verdict, "nlp_s": r.nlp_seconds, "recheck_s": r.recheck_seconds,
                          "attempts": r.attempts, "statuses": r.statuses}
         rows.append({"pair": key, "segments": len(problem.segments), **out})

@@ -234,8 +234,8 @@ def test_the_stage_stops_after_a_hopeless_attempt(formation):
 
     problem = _translation_problem(formation, robot1_room=0.1)
     attempts = (("snopt", False), ("snopt", True))
-    every = solve_stage(None, problem, attempts=attempts)
-    first = solve_stage(None, problem, attempts=attempts, stop_when_hopeless=True)
+    every = solve_stage(None, problem, NlpOptions(stop_when_hopeless=False), attempts=attempts)
+    first = solve_stage(None, problem, NlpOptions(), attempts=attempts)
     assert every.verdict == first.verdict == "nlp_infeasible"
     assert (every.attempts, first.attempts) == (2, 1)
     res = solve_chain(problem.formation, problem.segments, problem.warm, problem.goal_xy, problem.goal_yaw)

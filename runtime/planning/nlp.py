@@ -51,6 +51,9 @@ class NlpOptions(NamedTuple):
     major_iterations: int = 30
     minor_iterations: int = 2000     # SNOPT's "Iterations limit": minor iterations of the whole solve
     ipopt_iterations: int = 300
+    # end the NLP stage after a failed attempt that is NlpResult.hopeless (solve_stage; the planner's attempt loop
+    # needs a hook for it): measured, no such input was verified by a later start or solver
+    stop_when_hopeless: bool = True
     solver: str = "snopt"            # or "ipopt"
     formulation: str = "vectorised"  # or "per_segment": the first formulation, one dense callback per segment
 

@@ -154,11 +154,10 @@ def straightened(warm: np.ndarray) -> np.ndarray:
 
 
 def solve_stage(situation, problem: NlpProblem, options: NlpOptions = NlpOptions(),
-                attempts: tuple[tuple[str, bool], ...] = PLANNER_ATTEMPTS, recheck_samples: int = 50,
-                stop_when_hopeless: bool = False) -> StageResult:
+                attempts: tuple[tuple[str, bool], ...] = PLANNER_ATTEMPTS, recheck_samples: int = 50) -> StageResult:
     """The planner's NLP stage on one problem: attempts in order, each solution re-checked, the first verified one
-    returned. With ``stop_when_hopeless``, a failed attempt that ended with the solver's infeasibility exit or its
-    iteration limit (``NlpResult.hopeless``) ends the stage: no later attempt is made."""
+    returned. With ``options.stop_when_hopeless``, a failed attempt that ended with the solver's infeasibility exit
+    or its iteration limit (``NlpResult.hopeless``) ends the stage: no later attempt is made."""
     from runtime.planning.recheck import recheck
 
     nlp_s = check_s = 0.0
@@ -173,7 +172,7 @@ def solve_stage(situation, problem: NlpProblem, options: NlpOptions = NlpOptions
         nlp_s += res.seconds
         statuses.append(f"{solver}{'/straightened' if straight else ''}: {res.status}")
         if not res.success:
-            if stop_when_hopeless and res.hopeless:
+            if options.stop_when_hopeless and res.hopeless:
                 break
             continue
         t = time.perf_counter()
