@@ -294,32 +294,39 @@ def _group_constraint(cons: ChainConstraints, chain: ChainMap, first: int, count
     float and AutoDiffXd input, the free columns it takes, its sparsity pattern [(row, column)])."""
     from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
 
-    R, nnz = cons.rows_per_segment, cons.nnz
+    R = cons.rows_per_segment
+    S = cons.samples
     rows = slice(28 * first, 28 * (first + count))
     T_all = chain.T[rows]
     columns = np.unique(T_all.indices)
     T = T_all[:, columns].toarray()            # (28 count, n)
     c = chain.c0[rows]
     n = len(columns)
-    blocks = np.arange(count)[:, None]
-    # dC Jacobian (R count, 28 count): block-diagonal, flat positions of its nonzeros
-    flat = ((blocks * R + cons.rows[None, :]) * (28 * count) + blocks * 28 + cons.cols[None, :]).ravel()
+    N = count * S                              # configurations sampled by this group
+    # q at every sample as an affine map of x: q.ravel() = Qx x + qc, with dq/dx (N, 7, n)
+    Bq = np.kron(np.eye(count), np.kron(cons.B, np.eye(7)))   # (7 N, 28 count)
+    Qx, qc = Bq @ T, Bq @ c
+    dq_dx = Qx.reshape(N, 7, n)
+    slots = np.array([7 * r + d for r, dims in enumerate(cons.DIMS) for d in dims])  # (24,) into (5, 7)
     eye = np.eye(n)
 
     def fun(x):
         if x.dtype != object:
-            return cons.evaluate((T @ np.asarray(x, dtype=float) + c).reshape(count, 4, 7))[0].ravel()
+            return cons._derivatives((Qx @ np.asarray(x, dtype=float) + qc).reshape(N, 7))[0].ravel()
         xv = ExtractValue(x).ravel()
-        val, jac = cons.evaluate((T @ xv + c).reshape(count, 4, 7))
-        JC = np.zeros(R * count * 28 * count)
-        JC[flat] = jac.reshape(count * nnz)
-        J = JC.reshape(R * count, 28 * count) @ T
+        val, der = cons._derivatives((Qx @ xv + qc).reshape(N, 7))
+        dval_dq = np.zeros((N, 35))
+        dval_dq[:, slots] = der
+        J = np.matmul(dval_dq.reshape(N, 5, 7), dq_dx).reshape(N * 5, n)   # chain rule, sample by sample
         dx = ExtractGradient(x)
         # the solvers seed x with the identity; anything else gets the chain rule
         if dx.shape != (n, n) or not np.array_equal(dx, eye):
             J = J @ dx
         return InitializeAutoDiff(val.ravel(), J).ravel()
 
+    # the pattern: the segment pattern of ChainConstraints through the chain map
+    blocks = np.arange(count)[:, None]
+    flat = ((blocks * R + cons.rows[None, :]) * (28 * count) + blocks * 28 + cons.cols[None, :]).ravel()
     pattern_C = np.zeros((R * count, 28 * count), dtype=bool)
     pattern_C.flat[flat] = True
     r, k = np.nonzero(pattern_C.astype(float) @ (T != 0).astype(float))
