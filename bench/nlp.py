@@ -17,8 +17,8 @@ straightened start, IPOPT; each solution re-checked; the first verified one wins
 It prints, per variant, the median NLP seconds to a verified trajectory and to an infeasible verdict, the ratios
 against ``old``, and whether the verdicts match ``old`` pair by pair: feasible pairs lost (exit status 1) or gained.
 
-    .venv/bin/python bench/nlp.py [--task configs/tasks/bench_bar.yaml] [--pairs I,J ...] [--problems FILE]
-                                  [--rebuild] [--out out/bench/nlp.json]
+    .venv/bin/python bench/nlp.py [--task configs/tasks/bench_bar.yaml] [--pairs I,J ... | --sample N]
+                                  [--problems FILE] [--rebuild] [--out out/bench/nlp.json]
 """
 
 from __future__ import annotations
@@ -77,12 +77,26 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--task", default="configs/tasks/bench_bar.yaml")
     parser.add_argument("--pairs", nargs="+", help="I,J pairs (default: the training bar's list)")
+    parser.add_argument("--sample", type=int, help="instead of --pairs: the first N of the seeded shuffle of all"
+                        " unordered pairs (bench/planner.py's sample, seed 0); those that reach the NLP are kept")
     parser.add_argument("--problems", type=Path, help="NLP inputs file (default out/bench/nlp-TASK.npz)")
     parser.add_argument("--rebuild", action="store_true", help="build the NLP inputs even if the file exists")
     parser.add_argument("--out", type=Path, default=ROOT / "out/bench/nlp.json")
     args = parser.parse_args()
     pairs = [tuple(int(v) for v in p.split(",")) for p in args.pairs] if args.pairs else list(BAR_PAIRS)
-    path = args.problems or ROOT / f"out/bench/nlp-{Path(args.task).stem}.npz"
+    suffix = ""
+    if args.sample:
+        import random
+
+        from runtime.config.tasks import load_task as _load
+        from runtime.grasping.candidates import sample_grasp_candidates
+
+        m = sample_grasp_candidates(_load(ROOT / args.task).situation).m
+        pairs = [(i, j) for i in range(m) for j in range(i + 1, m)]
+        random.Random(0).shuffle(pairs)
+        pairs = pairs[: args.sample]
+        suffix = f"-sample{args.sample}"
+    path = args.problems or ROOT / f"out/bench/nlp-{Path(args.task).stem}{suffix}.npz"
     path.parent.mkdir(parents=True, exist_ok=True)
     print(f"bench/nlp.py on {os.cpu_count()} CPUs, {time.strftime('%Y-%m-%d %H:%M')}, task {args.task}")
 
