@@ -61,7 +61,7 @@ def _planner(task: str, direct: bool, generous: bool = False):
         if generous:
             options = options._replace(pair_time_limit=60.0, regions_time_limit=30.0,
                                        nlp=options.nlp._replace(time_limit=10.0, major_iterations=300,
-                                                                minor_iterations=20000))
+                                                                minor_iterations=20000, stop_when_hopeless=False))
         _PLANNERS[key] = CooperativePlanner(load_task(ROOT / task).situation, options=options)
     return _PLANNERS[key]
 
