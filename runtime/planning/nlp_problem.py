@@ -1,5 +1,6 @@
 """The NLP's input for one pair, built the way ``CooperativePlanner.plan_pair`` builds it (prefilter, warm path,
-corridor, region runs, segments), so the NLP stage can be timed and compared on its own (bench/nlp.py).
+corridor, direct routes, region runs, segments), so the NLP stage can be timed and compared on its own
+(bench/nlp.py).
 
 It follows the planner's stages by calling the planner's own methods; it does not decide verdicts itself. A pair
 the prefilter rejects or for which no region chain is found has no NLP input (None).
@@ -40,36 +41,39 @@ class NlpProblem(NamedTuple):
 
 def nlp_problem(planner, i: int, j: int) -> NlpProblem | None:
     """The NLP input of pair (i, j) of ``planner`` (a ``CooperativePlanner``; regions it grows stay in its
-    libraries, as in ``plan_pair``), or None when the pair ends before the NLP (prefilter, the rigid corridor,
-    no region chain)."""
-    from runtime.planning.planner import _NoRegion
+    libraries, as in ``plan_pair``), or None when the pair ends before the NLP (prefilter, a direct route, the fine
+    prefilter, blocked bases, no region chain). A pair a direct route verifies adds its object path to the planner's
+    borrowed paths, as ``plan_pair`` does; pairs the NLP would verify do not (nothing is solved here)."""
+    from runtime.planning import planner as planner_module
 
     t0 = time.perf_counter()
+    run = planner_module._Run(i, j)
     formation, pre = planner.prefilter(i, j, want_path=False)
     if not pre.possible:
         return None
     pre = planner.grid.check(formation, want_path=True)
     corridor = planner.relaxer.relax(formation, pre.warm_path)
-    if planner.options.direct:
-        # as plan_pair: a rigid corridor that passes the re-check never reaches the NLP
-        from runtime.planning.planner import MAX_POINTS_PER_SEGMENT
-        from runtime.planning.recheck import recheck
-        from runtime.planning.rigid import rigid_chain
-
-        h = planner.options.nlp.segment_duration / MAX_POINTS_PER_SEGMENT
-        chain = rigid_chain(formation, corridor[:, 4:7], h)
-        if recheck(planner.situation, formation, chain, planner.options.recheck_samples).ok:
-            return None
-    # the same budget plan_pair gives the region stage
-    from runtime.planning import planner as planner_module
-
+    # the stages of CooperativePlanner._plan_pair before regions and the NLP
+    direct, stuck = planner._direct(run, formation, corridor, planner.options)
+    direct = direct or planner._borrowed(run, formation)
+    if direct is not None:
+        if len(planner.object_paths) < planner_module.MAX_OBJECT_PATHS:
+            _, q, _, _ = direct.chain.sample(4)
+            poses = q[:, 4:7]
+            planner.object_paths.append(poses[np.r_[True, np.abs(np.diff(poses, axis=0)).max(axis=1) > 1e-9]])
+        return None
+    if planner.options.fine_prefilter and not planner.fine_grid.check(formation, want_path=False).possible:
+        return None
+    if stuck < -planner.options.near_miss:
+        return None
+    # the same budget _solve_along gives the region stage
     planner._current_formation = formation
     planner._budget = {"base": planner_module.MAX_BASE_GROWTH_PER_PAIR,
                        "object": planner_module.MAX_OBJECT_GROWTH_PER_PAIR,
                        "deadline": time.perf_counter() + planner.options.regions_time_limit}
     try:
         path, runs = planner._assign_regions(corridor)
-    except _NoRegion:
+    except planner_module._NoRegion:
         return None
     finally:
         planner._budget = None
