@@ -110,6 +110,9 @@ def main() -> int:
         problems = load_problems(path)
         print(f"loaded {len(problems)} NLP inputs from {path}")
     problems = {k: problems[k] for k in pairs if k in problems}
+    if not problems:
+        print("none of these pairs reaches the NLP: nothing to time")
+        return 0
     situation = load_task(ROOT / args.task).situation
 
     variants = {
