@@ -39,7 +39,7 @@ from runtime.scene.situation import Situation
 
 log = logging.getLogger(__name__)
 
-PLANNER_VERSION = "cograsp-planner-3"  # bump whenever verdicts can change
+PLANNER_VERSION = "cograsp-planner-4"  # bump whenever verdicts can change
 MAX_BASE_GROWTH_PER_PAIR = 30   # Iris calls one pair may make (a few ms each)
 MAX_OBJECT_GROWTH_PER_PAIR = 8  # IrisZo calls one pair may make (about 0.5 s each); regions are kept for later pairs
 MAX_GROWN_PER_PATH = 24      # regions one corridor may add before the pair is given up
@@ -328,6 +328,8 @@ class CooperativePlanner:
             nlp_time += res.seconds
             if not res.success:
                 log.debug("pair (%d, %d) attempt %d (%s): %s", run.i, run.j, attempts, solver, res.status)
+                if options.nlp.stop_when_hopeless and res.hopeless:
+                    break  # SNOPT went elastic or spent its budget: no later attempt verified such a pair
                 continue
             t = time.perf_counter()
             last_check = recheck(self.situation, formation, res.chain, options.recheck_samples)
