@@ -8,6 +8,7 @@ the shard's), keeps one planner per situation (regions in memory, as generation 
 
 from __future__ import annotations
 
+import json
 import time
 from pathlib import Path
 
@@ -21,8 +22,6 @@ class PlannerVerifier:
     """Plans (and replays) pairs the labels leave open; ``calls``, ``feasible`` and ``seconds`` say what it did."""
 
     def __init__(self, folder: str | Path):
-        import json
-
         self.folder = Path(folder)
         doc = json.loads((self.folder / "generation.json").read_text())
         self.spec = spec_from_json(doc["spec"], self.folder)

@@ -27,7 +27,7 @@ from typing import NamedTuple
 import numpy as np
 
 from runtime.planning.bezier import Chain, basis, quadratic_energy
-from runtime.planning.formation import SEPARATION_BOUND, SEPARATION_POWER, PairFormation
+from runtime.planning.formation import SEPARATION_BOUND, SEPARATION_POWER, PairFormation, separation_measure
 
 W_FORMATION = 20.0  # w_F of (6a)
 
@@ -92,6 +92,16 @@ def _rot_apply(theta: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray
     return Rp, dRp
 
 
+def _separation(d: np.ndarray, base_box: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(measure (n,), d/d(dx) (n,), d/d(dy) (n,)) of the base separation for offsets d (n, 2) = robot 1 - robot 2:
+    the p-norm of the offset in footprint units (``formation.separation_measure``; well scaled, unlike its p-th
+    power)."""
+    L, W = base_box
+    norm = np.maximum(separation_measure(d[:, 0], d[:, 1], base_box), 1e-12)
+    P = SEPARATION_POWER
+    return norm, (d[:, 0] / L / norm) ** (P - 1) / L, (d[:, 1] / W / norm) ** (P - 1) / W
+
+
 class PairConstraints:
     """Values and Jacobians of the nonlinear constraints at configurations q (n, 7): 5 rows per configuration:
     reach^2 of robot 1 and 2, formation distance^2 of robot 1 and 2, separation measure."""
@@ -118,15 +128,7 @@ class PairConstraints:
                 jac[:, row, 2 * i:2 * i + 2] = 2 * e
                 jac[:, row, 4:6] = -2 * e
                 jac[:, row, 6] = -2 * np.einsum("nd,nd->n", e, dRp)
-        # separation as a p-norm of the offset in footprint units (well scaled, unlike its p-th power)
-        d = q[:, 0:2] - q[:, 2:4]
-        L, W = self.f.base_box
-        P = SEPARATION_POWER
-        u, v = d[:, 0] / L, d[:, 1] / W
-        norm = np.maximum((u**P + v**P) ** (1.0 / P), 1e-12)
-        val[:, 4] = norm
-        gx = (u / norm) ** (P - 1) / L
-        gy = (v / norm) ** (P - 1) / W
+        val[:, 4], gx, gy = _separation(q[:, 0:2] - q[:, 2:4], self.f.base_box)
         jac[:, 4, 0], jac[:, 4, 1], jac[:, 4, 2], jac[:, 4, 3] = gx, gy, -gx, -gy
         return val, jac
 
@@ -210,15 +212,7 @@ class ChainConstraints:
         der[:, :, 2:4] = -2 * e
         # d(R p)/dtheta = perp(R p) = (-(R p)_y, (R p)_x)
         der[:, :, 4] = -2 * (e[:, :, 1] * Rp[:, :, 0] - e[:, :, 0] * Rp[:, :, 1])
-        # separation: the p-norm of the offset in footprint units (as in PairConstraints)
-        d = q[:, 0:2] - q[:, 2:4]
-        L, W = self._box
-        P8 = SEPARATION_POWER
-        u, v = d[:, 0] / L, d[:, 1] / W
-        norm = np.maximum((u**P8 + v**P8) ** (1.0 / P8), 1e-12)
-        val[:, 4] = norm
-        gx = (u / norm) ** (P8 - 1) / L
-        gy = (v / norm) ** (P8 - 1) / W
+        val[:, 4], gx, gy = _separation(q[:, 0:2] - q[:, 2:4], self._box)
         out = np.empty((len(q), self._slots_per_sample))
         out[:, :20] = der.reshape(len(q), 20)
         out[:, 20], out[:, 21], out[:, 22], out[:, 23] = gx, gy, -gx, -gy

@@ -126,6 +126,8 @@ class CooperativePlanner:
         self.situation = situation
         self.candidates = candidates if candidates is not None else sample_grasp_candidates(situation)
         self.options = options
+        #: object poses (n, 3) along the verified trajectories of this situation's pairs, newest last (borrowed)
+        self.object_paths: list[np.ndarray] = []
 
     # -- shared state ------------------------------------------------------------------------------------------
     @cached_property
@@ -177,11 +179,6 @@ class CooperativePlanner:
             return None, PrefilterResult(False, start.reason, start.detail, None)
         formation = self.formation(i, j)
         return formation, self.grid.check(formation, want_path=want_path)
-
-    @cached_property
-    def object_paths(self) -> list[np.ndarray]:
-        """Object poses (n, 3) along the verified trajectories of this situation's pairs, newest last."""
-        return []
 
     def plan_pair(self, i: int, j: int) -> PlanResult:
         """Plan candidates ``i`` (robot 1) and ``j`` (robot 2); see :class:`PlanResult`."""

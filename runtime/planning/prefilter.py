@@ -101,6 +101,9 @@ class FormationGrid:
         self.n_half = int(round(math.pi / self.cell_yaw))  # layers l = -n_half .. n_half - 1 cover a full turn
         self.yaw0 = situation.T_world_object_start.yaw
         self.cell_reach = self.cell_xy / math.sqrt(2.0)  # [m] farthest a cell centre is from a point of its cell
+        # object layers, filled on first use (object_possible_layers)
+        self._object_layers = np.zeros((2 * self.n_half, self.ny, self.nx), dtype=bool)
+        self._object_done = np.zeros(2 * self.n_half, dtype=bool)
 
     @cached_property
     def base_field(self) -> DistanceField:
@@ -123,9 +126,6 @@ class FormationGrid:
         """(len(index), ny, nx) bool for layer indices ``index`` (0 .. L - 1; layer l has yaw
         ``yaw0 + (l - n_half) cell_yaw``), each computed on first use: pairs with a small yaw window need few."""
         index = np.asarray(index, dtype=np.int64)
-        if not hasattr(self, "_object_layers"):
-            self._object_layers = np.zeros((2 * self.n_half, self.ny, self.nx), dtype=bool)
-            self._object_done = np.zeros(2 * self.n_half, dtype=bool)
         todo = index[~self._object_done[index]]
         if len(todo):
             pts = self._object_points

@@ -4,7 +4,7 @@ off it where the place comes too close to an obstacle.
 The rigid chain (``rigid.py``) keeps every base exactly at its formation place ``x_o + R(theta_o) p_object_base``.
 Near a wall or a table that place can collide while a spot a few centimetres away is free: 6d allows a base
 anywhere within its formation radius r_i of the place, and 6b/6c anywhere in the reach annulus of its grasp point.
-Here each base gets an offset o(t) from its place, found per corridor point by pushing the base up the exact
+Here each base gets an offset o(t) from its place, found per corridor point by pushing the base up the
 clearance gradient of the bases' configuration-space obstacles, smoothing the offsets along the corridor, and
 projecting them back into the formation disk and the reach annulus. The chain is the rigid chain plus a C1 cubic
 chain through the offsets, so continuity and the rest conditions hold exactly; the dense re-check decides the
@@ -59,7 +59,7 @@ class BaseClearance:
 class ShiftedBases(NamedTuple):
     """Attributes:
         offsets: (n, 2, 2) offset of each base from its formation place per corridor point [m].
-        clearance: (n, 2) base clearance after the push [m] (exact at the corridor points).
+        clearance: (n, 2) base clearance after the push at the corridor points [m] (raster lookup).
     """
 
     offsets: np.ndarray
