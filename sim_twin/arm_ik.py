@@ -33,6 +33,11 @@ SEEDS = (
 )
 JOINT1_MARGIN = math.radians(10.0)  # joint 1 kept this far inside its limits over a trajectory, where it can be
 OUTER_ITERATIONS = 8  # PyBullet IK calls, each from the previous answer
+#: damped least-squares steps on the numpy kinematics after PyBullet's answer: its null-space IK stalls 1-4 mm off
+#: targets well inside the band (measured at 0.36-0.42 m above the arm base), which read as "out of reach"
+REFINE_ITERATIONS = 30
+REFINE_DAMPING = 1e-3      # [m] Levenberg-Marquardt damping of the weighted 6D error
+ANGLE_WEIGHT = 0.1         # [m/rad] one radian of orientation error counts as 10 cm of position error
 
 class IkResult(NamedTuple):
     """Attributes:
@@ -119,6 +124,10 @@ class ArmIk:
             if best.position_error < 1e-4 and best.angle_error < 1e-3 or not improved:
                 break
         assert best is not None
+        if best.position_error >= 1e-4 or best.angle_error >= 1e-3:
+            refined = refine(best.q, np.asarray(p_arm_target, dtype=float), R_arm_tool)
+            if refined.position_error + refined.angle_error < best.position_error + best.angle_error:
+                best = refined
         return best
 
     def solve_grasp(self, p_arm_grasp: np.ndarray, q_seed: np.ndarray | None = None,
@@ -144,6 +153,58 @@ class ArmIk:
         if reached:
             return max(reached, key=lambda a: lowest_wrist_point(a.q))
         return min(answers, key=lambda a: a.position_error + a.angle_error)
+
+
+def rotation_log(R: np.ndarray) -> np.ndarray:
+    """(3,) rotation vector [rad] of the rotation matrix ``R`` (3, 3)."""
+    w = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    s = float(np.linalg.norm(w))
+    c = (np.trace(R) - 1.0) / 2.0
+    angle = math.atan2(s, c)
+    if s < 1e-9:
+        if c > 0.0:
+            return w
+        # half a turn: the axis is the column of R + I of largest norm
+        M = R + np.eye(3)
+        axis = M[:, int(np.argmax(np.linalg.norm(M, axis=0)))]
+        return math.pi * axis / np.linalg.norm(axis)
+    return w * (angle / s)
+
+
+def tool_jacobian(q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(``T_base_tool`` (4, 4), geometric Jacobian (6, 6): tool point velocity [m/s] over angular velocity
+    [rad/s], arm base frame) at joint angles ``q`` (6,) [rad]: joint i turns about z of DH frame i-1."""
+    frames = gen3lite.dh_frames(q)
+    T = frames[-1]
+    J = np.empty((6, gen3lite.N_JOINTS))
+    for i in range(gen3lite.N_JOINTS):
+        z, o = frames[i][:3, 2], frames[i][:3, 3]
+        J[:3, i] = np.cross(z, T[:3, 3] - o)
+        J[3:, i] = z
+    return T, J
+
+
+def refine(q: np.ndarray, p_arm_target: np.ndarray, R_arm_tool: np.ndarray,
+           iterations: int = REFINE_ITERATIONS) -> IkResult:
+    """Damped least-squares IK on the numpy kinematics from ``q`` (6,), the joints kept within their limits:
+    position [m] and orientation (``ANGLE_WEIGHT``) of the tool towards ``p_arm_target`` (3,), ``R_arm_tool``."""
+    q = np.asarray(q, dtype=float).copy()
+    weight = np.array([1.0, 1.0, 1.0, ANGLE_WEIGHT, ANGLE_WEIGHT, ANGLE_WEIGHT])
+    lam2 = REFINE_DAMPING ** 2
+    best: IkResult | None = None
+    for _ in range(iterations + 1):
+        T, J = tool_jacobian(q)
+        e = np.r_[p_arm_target - T[:3, 3], rotation_log(R_arm_tool @ T[:3, :3].T)]
+        res = IkResult(q.copy(), float(np.linalg.norm(e[:3])), float(np.linalg.norm(e[3:])))
+        if best is None or res.position_error + res.angle_error < best.position_error + best.angle_error:
+            best = res
+        if res.position_error < 1e-5 and res.angle_error < 1e-4:
+            break
+        Jw = J * weight[:, None]
+        dq = Jw.T @ np.linalg.solve(Jw @ Jw.T + lam2 * np.eye(6), e * weight)
+        q = np.clip(q + dq, -gen3lite.JOINT_LIMITS, gen3lite.JOINT_LIMITS)
+    assert best is not None
+    return best
 
 
 def lowest_wrist_point(q: np.ndarray) -> float:

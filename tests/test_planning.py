@@ -15,7 +15,14 @@ from shapely.geometry import Polygon, box
 from runtime.config.tasks import load_task
 from runtime.planning import regions as regions_module
 from runtime.planning.bezier import Chain, basis, quadratic_energy
-from runtime.planning.formation import check_start, footprint_clearance, pair_formation
+from runtime.planning.formation import (
+    BEARING_ALLOWANCE,
+    arm_posture_ranges,
+    choose_yaw_range,
+    check_start,
+    footprint_clearance,
+    pair_formation,
+)
 from runtime.planning.nlp import PairConstraints
 from runtime.planning.planner import REASONS, CooperativePlanner, PlannerError, PlannerOptions
 from runtime.planning.prefilter import configurations_along
@@ -250,8 +257,68 @@ def test_formation_of_the_feasible_pair(straight):
     np.testing.assert_allclose(f.p_object_base, [[0.865, 0.0], [-0.865, 0.0]], atol=1e-12)
     # bar ends: the footprint (0.746 x 0.577 with margin) is 0.55 - 0.373 = 0.177 m from the bar end at yaw 0;
     # over a full turn its corner (0.4715 m from its centre) comes closest: 0.55 - 0.4715 = 0.0785 m
-    assert f.max_yaw_change == pytest.approx(math.pi)
     np.testing.assert_allclose(f.formation_radius, 0.0785, atol=2e-3)
+    # the clearance allows a full turn; joint 1 does not. Robot 1 (grasp at bearing pi) reaches back over its
+    # shoulder (q1 = 0), robot 2 (bearing 0) faces its grasp: both follow 154.1 - 20 = 134.1 deg either way, and
+    # the pair keeps 5 deg more off each end for the bases' drift
+    assert f.max_yaw_change == pytest.approx(math.pi)
+    np.testing.assert_allclose(f.bearing_range, math.radians(134.1) * np.array([[-1, 1], [-1, 1]]), atol=1e-3)
+    np.testing.assert_allclose(f.yaw_range, np.array([-1, 1]) * (math.radians(134.1) - BEARING_ALLOWANCE), atol=1e-3)
+
+
+LIMIT, MARGIN = math.radians(154.1), math.radians(20.0)
+
+
+@pytest.mark.parametrize("bearing_deg, ranges_deg", [
+    (0.0, [(-134.1, 134.1)]),                        # facing only: reaching back would start at -180
+    (180.0, [(-134.1, 134.1)]),                      # reaching back only (q1 = 0)
+    (90.0, [(-224.1, 44.1), (-44.1, 224.1)]),        # q1 = 90 or -90
+    (-150.0, [(-134.1 - 30.0, 134.1 - 30.0)]),       # q1 = 30 (facing, q1 = -150, is past 134.1)
+    (120.0, [(-254.1, 14.1), (-74.1, 194.1)])])
+def test_arm_posture_ranges_by_hand(bearing_deg, ranges_deg):
+    """By hand: joint 1 at q1 follows a turn in [-134.1 - q1, 134.1 - q1] deg; q1 is the bearing (facing) or the
+    bearing -+ 180 (reaching back), and a posture counts only if q1 itself is within 134.1 deg."""
+    got = arm_posture_ranges(math.radians(bearing_deg), LIMIT, MARGIN)
+    np.testing.assert_allclose(np.degrees(got), ranges_deg, atol=0.05)
+    assert arm_posture_ranges(1.0, math.pi, 0.0) == [(-math.pi, math.pi)]
+
+
+def test_yaw_range_picks_postures_that_turn_together():
+    """Grasps at bearings 90 and -90 deg (robots at both ends of a bar lying along y): facing, each arm follows
+    only 44.1 deg one way; with one arm reaching back both follow 224.1 deg the same way (clipped to 180)."""
+    postures = [arm_posture_ranges(math.radians(b), LIMIT, MARGIN) for b in (90.0, -90.0)]
+    (lo, hi), bearing = choose_yaw_range(math.pi, postures)
+    assert hi - lo == pytest.approx(math.pi + math.radians(44.1) - BEARING_ALLOWANCE, abs=1e-6)
+    assert lo == pytest.approx(-math.pi)
+    np.testing.assert_allclose(np.degrees(bearing), [[-224.1, 44.1], [-224.1, 44.1]], atol=0.05)
+    # a fixed goal that needs +90 deg picks the other way round
+    (lo, hi), _ = choose_yaw_range(math.pi, postures, goal_turn=math.radians(90.0))
+    assert lo == pytest.approx(-math.radians(44.1) + BEARING_ALLOWANCE) and hi == pytest.approx(math.pi)
+    # the clearance window still bounds it
+    (lo, hi), _ = choose_yaw_range(0.5, postures)
+    assert (lo, hi) == pytest.approx((-0.5, 0.5))
+
+
+def test_recheck_rejects_a_carry_that_turns_past_joint_1(straight):
+    """The verified straight carry passes; the same chain turning the object (and both bases with it, rigidly)
+    by 3 rad about its centre keeps every geometric constraint the annulus and formation state, but each grasp's
+    bearing turns 3 rad: joint 1 cannot follow and the re-check says so."""
+    situation, planner, i, j = straight
+    f = pair_formation(situation, planner.candidates, i, j)
+    f = f._replace(yaw_range=(-math.pi, math.pi))  # leave only the bearing check to catch it
+    turns = np.linspace(0.0, 3.0, 5)
+    c0 = f.q0[4:6]
+    rows = []
+    for a in turns:
+        R = np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
+        rows.append(np.r_[c0 + R @ (f.q0[0:2] - c0), c0 + R @ (f.q0[2:4] - c0), c0, f.q0[6] + a])
+    rows = np.array(rows)
+    # a C1 chain through the poses: control points on the chords (zero end velocities)
+    C = np.stack([np.stack([rows[k], (2 * rows[k] + rows[k + 1]) / 3, (rows[k] + 2 * rows[k + 1]) / 3,
+                            rows[k + 1]]) for k in range(len(rows) - 1)])
+    check = recheck(situation, f, Chain(C, 1.0), 50)
+    kinds = {v.kind for v in check.violations}
+    assert {"robot1_bearing", "robot2_bearing"} <= kinds
 
 
 def test_a_pair_that_must_turn_the_object_is_feasible():

@@ -98,8 +98,10 @@ def test_corridor_stays_inside_the_yaw_window(situation):
     planner = CooperativePlanner(situation, options=OPTIONS)
     for i, j in ((6, 64), (38, 63)):
         formation, corridor = _corridor(planner, i, j)
-        assert formation.max_yaw_change < math.pi
-        assert np.abs(corridor[:, 6] - formation.q0[6]).max() < formation.max_yaw_change
+        lo, hi = formation.yaw_range
+        assert not formation.turns_freely
+        turn = corridor[:, 6] - formation.q0[6]
+        assert lo < turn.min() and turn.max() < hi
 
 
 def test_strided_lookup_on_a_fresh_field_with_a_small_pad():

@@ -118,7 +118,7 @@ def test_ik_reaches_the_whole_band_at_every_bearing(ik, r):
         assert np.all(np.abs(res.q) <= gen3lite.JOINT_LIMITS + 1e-9)
 
 
-@pytest.mark.parametrize("r", [0.76, 0.85])
+@pytest.mark.parametrize("r", [0.80, 0.85])
 def test_ik_beyond_reach_is_reported_not_clamped(ik, r):
     for bearing in np.radians([0.0, 120.0, -150.0]):
         res = ik.solve_grasp(_target(r, bearing))

@@ -9,3 +9,7 @@ arm: {reach: [0.35, 0.70], sample_radius: 0.55, samples: 60}
 # the arm base frame in the base frame [m] (x forward, y left, z up from the floor): on the top plate at the base
 # centre, its zero along the base's x, so the reach band above is measured from joint 1's axis
 arm_mount: [0.0, 0.0, 0.13]
+# joint 1 of the arm (limit, margin) [rad]: Gen3-lite +-154.1 deg, kept 20 deg inside (the IK's 10 deg and 10 deg for
+# the approach's offset from the grasp's bearing); the bases keep their yaw, so a carry may turn the object only as
+# far as joint 1 follows each grasp's bearing
+joint1: [2.6896, 0.3491]

@@ -54,6 +54,9 @@ class ArmConfig:
 
 #: where the arm base sits on a Dingo-O: its top plate (0.13 m above the floor) at the base centre
 DEFAULT_ARM_MOUNT = (0.0, 0.0, 0.13)
+#: the Gen3-lite's joint 1 range (+-154.1 deg) and the margin kept inside it [rad]: 10 deg the IK keeps clear of
+#: the limit, 10 deg for the approach's offset between the grasp's bearing and joint 1 (8 deg measured)
+DEFAULT_JOINT1 = (2.6896, 0.3491)
 
 
 @dataclass(frozen=True)
@@ -64,6 +67,10 @@ class RobotsConfig:
         arm_mount: (x, y, z) [m] of the arm base frame in the base frame (x forward, y left, z up from the floor);
             the planner reasons in the plane from the base centre and never reads it (not part of a situation's
             content hash), the twin and the mission's arm targets do.
+        joint1: (limit, margin) [rad] of the arm's joint 1, which turns the arm about its base: the bases keep
+            their yaw, so while the object turns each grasp's bearing from its arm turns with it, and joint 1
+            follows only within ``limit - margin`` (``runtime.planning.formation.bearing_window``). Not part of
+            a situation's content hash (a planner setting: ``PLANNER_VERSION`` covers it in labels).
     """
 
     name: str
@@ -72,11 +79,12 @@ class RobotsConfig:
     arm: ArmConfig
     source: Path | None = None
     arm_mount: tuple[float, float, float] = DEFAULT_ARM_MOUNT
+    joint1: tuple[float, float] = DEFAULT_JOINT1
 
 
 def parse_robots(data: dict, source: str | Path | None = None) -> RobotsConfig:
     f = Fields(data, source)
-    f.check_keys(["name", "count", "base", "arm"], ["arm_mount"])
+    f.check_keys(["name", "count", "base", "arm"], ["arm_mount", "joint1"])
     b = f.mapping("base")
     b.check_keys(["footprint", "yaw", "margin", "max_speed", "max_accel"])
     base = BaseConfig(
@@ -98,8 +106,13 @@ def parse_robots(data: dict, source: str | Path | None = None) -> RobotsConfig:
     mount = f.vector("arm_mount", 3, DEFAULT_ARM_MOUNT, unit="m")
     if not mount[2] > 0:
         raise f.error(f"z (the mounting plate's height above the floor) must be > 0, got {mount[2]:g}", "arm_mount")
+    joint1 = f.vector("joint1", 2, DEFAULT_JOINT1, unit="rad")
+    if not (0.0 < joint1[0] <= 3.1416 and 0.0 <= joint1[1] < joint1[0]):
+        raise f.error(f"needs 0 < limit <= pi and 0 <= margin < limit, got [{joint1[0]:g}, {joint1[1]:g}]",
+                      "joint1")
     return RobotsConfig(
         arm_mount=tuple(float(v) for v in mount),  # type: ignore[arg-type]
+        joint1=(float(joint1[0]), float(joint1[1])),
         name=f.string("name"),
         count=f.integer("count", minimum=2),
         base=base,

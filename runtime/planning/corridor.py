@@ -73,12 +73,12 @@ class CorridorRelaxer:
         stay = 13  # the zero step
         scale = np.array([1.0, 1.0, rho])
         fixed_yaw_goal = self.grid.situation.goal_yaw is not None
-        window = formation.max_yaw_change
+        lo, hi = formation.yaw_range
         yaw_range = None
-        if window < math.pi:
+        if not formation.turns_freely:
             # cells reach half a layer past the window, and a cubic through poses on its edge overshoots it
-            margin = min(YAW_WINDOW_MARGIN, 0.5 * window)
-            yaw_range = (formation.q0[6] - window + margin, formation.q0[6] + window - margin)
+            yaw_range = (formation.q0[6] + lo + min(YAW_WINDOW_MARGIN, -0.5 * lo),
+                         formation.q0[6] + hi - min(YAW_WINDOW_MARGIN, 0.5 * hi))
             last = len(poses) - 1 if self.grid.situation.goal_yaw is not None else len(poses)
             poses[1:last, 2] = np.clip(poses[1:last, 2], *yaw_range)
         active = np.ones(len(poses) - 2, dtype=bool)

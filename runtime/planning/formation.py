@@ -4,11 +4,13 @@ Configuration q (7,) = (x_r1, y_r1, x_r2, y_r2, x_o, y_o, theta_o) [m, m, m, m, 
 the object pose, world frame. The bases keep their world yaw while the object turns, so seen from the object a
 base footprint turns by the object's yaw change; the formation radius r_i (6d) is the footprint's clearance from
 the object over the relative yaws the pair may use, so a base anywhere within r_i of its nominal place is clear of
-the object.
+the object. For the same reason each grasp's bearing from its arm base turns with the object, and the arm's joint 1
+follows it only within its range: the pair's yaw range is where both hold (``choose_yaw_range``).
 """
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -26,6 +28,9 @@ MIN_FORMATION_RADIUS = 0.02  # [m] a base needs at least this much room around i
 MAX_FORMATION_RADIUS = 0.30  # [m] keeps the bases near their formation (the paper's intent for 6d)
 RELATIVE_YAW_SAMPLES = 72    # relative yaws at which the footprint-object clearance is tabulated
 SEPARATION_POWER = 8         # base-base separation as a smooth superellipse outside the two footprints
+#: [rad] of the bearing windows kept off the yaw window: a base's drift within its formation radius turns its
+#: grasp's bearing a little more than the object turns (the re-check measures the bearing itself)
+BEARING_ALLOWANCE = math.radians(5.0)
 
 
 class PairFormation(NamedTuple):
@@ -34,10 +39,16 @@ class PairFormation(NamedTuple):
         p_object_grasp: (2, 2) grasp point of each robot, object frame [m] (x_g bar of 6b, 6c).
         p_object_base: (2, 2) nominal base centre of each robot, object frame [m] (x_r bar of 6d).
         formation_radius: (2,) r_collision of each robot [m] (6d).
-        max_yaw_change: bound on |theta_o(t) - theta_o(0)| [rad] for which the formation radii hold.
+        max_yaw_change: bound on |theta_o(t) - theta_o(0)| [rad] for which the formation radii hold (the
+            footprints' clearance; ``yaw_range`` is what the planner uses).
         q0: (7,) start configuration.
         base_box: (2,) footprint plus margins of one base [m]: two bases overlap iff |dx| < L and |dy| < W.
         reach: (r_min, r_max) [m] (6b, 6c).
+        yaw_range: (lo, hi) [rad], lo <= 0 <= hi, the turn theta_o(t) - theta_o(0) the pair may use: the
+            clearance's window intersected with what both arms' joint 1 follows in the postures chosen for the
+            pair (``arm_posture_ranges``), within [-pi, pi]; (-pi, pi) turns freely.
+        bearing_range: (2, 2) per robot, (lo, hi) [rad] of b_k(t) - b_k(0), b_k the bearing of robot k's grasp
+            point from its arm base (``grasp_bearings``): what joint 1 follows in its chosen posture.
     """
 
     i: int
@@ -49,6 +60,13 @@ class PairFormation(NamedTuple):
     q0: np.ndarray
     base_box: np.ndarray
     reach: tuple[float, float]
+    yaw_range: tuple[float, float] = (-math.pi, math.pi)
+    bearing_range: np.ndarray = np.array([[-math.pi, math.pi], [-math.pi, math.pi]])
+
+    @property
+    def turns_freely(self) -> bool:
+        """No bound on the object's yaw."""
+        return self.yaw_range[0] <= -math.pi + 1e-9 and self.yaw_range[1] >= math.pi - 1e-9
 
 
 class StartCheck(NamedTuple):
@@ -89,6 +107,61 @@ def formation_radius(clearance: np.ndarray, relative_yaws: np.ndarray) -> tuple[
     return float(min(window_min, MAX_FORMATION_RADIUS)), float(max_yaw)
 
 
+def arm_posture_ranges(bearing: float, limit: float, margin: float) -> list[tuple[float, float]]:
+    """The turns (lo, hi) [rad] of a grasp's bearing from its arm base (``bearing`` [rad] at the start, base
+    frame) that joint 1 (range +-``limit``, kept ``margin`` inside it) follows, one per posture whose start is
+    inside the range: joint 1 facing the grasp (q1 = bearing) and turned away from it, the arm reaching back over
+    its shoulder (q1 = bearing -+ pi). (-pi, pi) when the joint turns all the way round."""
+    if limit >= math.pi and margin == 0.0:
+        return [(-math.pi, math.pi)]
+    room = limit - margin
+    b = math.remainder(bearing, math.tau)
+    out = []
+    for q1 in (b, b - math.copysign(math.pi, b)):
+        if abs(q1) <= room:
+            out.append((-room - q1, room - q1))
+    return out
+
+
+def choose_yaw_range(clearance_window: float, postures: list[list[tuple[float, float]]],
+                     goal_turn: float | None = None) -> tuple[tuple[float, float], np.ndarray]:
+    """(yaw_range, bearing_range (2, 2)) for a pair: over every combination of the two robots' postures
+    (``arm_posture_ranges``), the turn both follow (less ``BEARING_ALLOWANCE`` at a joint limit) within the
+    clearance's +-window and [-pi, pi]; the combination whose range holds ``goal_turn`` [rad] (a fixed goal yaw)
+    if any, then the widest, then the most even."""
+    best = None
+    for p1 in postures[0]:
+        for p2 in postures[1]:
+            lo, hi = -clearance_window, clearance_window
+            for a, b in (p1, p2):
+                lo = max(lo, a + BEARING_ALLOWANCE if a > -math.pi else a)
+                hi = min(hi, b - BEARING_ALLOWANCE if b < math.pi else b)
+            lo, hi = max(min(lo, 0.0), -math.pi), min(max(hi, 0.0), math.pi)
+            holds_goal = goal_turn is None or lo - 1e-9 <= goal_turn <= hi + 1e-9
+            key = (holds_goal, hi - lo, min(hi, -lo))
+            if best is None or key > best[0]:
+                best = (key, (float(lo), float(hi)), np.array([p1, p2], dtype=float))
+    assert best is not None
+    return best[1], best[2]
+
+
+def grasp_bearings(situation: Situation, q: np.ndarray, p_object_grasp: np.ndarray) -> np.ndarray:
+    """(n, 2) bearing [rad] of each robot's grasp point from its arm base, in the base frame, at configurations
+    ``q`` (n, 7); ``p_object_grasp`` (2, 2) object frame. Not unwrapped."""
+    q = np.atleast_2d(q)
+    robots = situation.robots
+    c0, s0 = math.cos(robots.base.yaw), math.sin(robots.base.yaw)
+    mount = np.array([c0 * robots.arm_mount[0] - s0 * robots.arm_mount[1],
+                      s0 * robots.arm_mount[0] + c0 * robots.arm_mount[1]])
+    c, s = np.cos(q[:, 6]), np.sin(q[:, 6])
+    out = np.empty((len(q), 2))
+    for k in range(2):
+        gx = q[:, 4] + c * p_object_grasp[k, 0] - s * p_object_grasp[k, 1]
+        gy = q[:, 5] + s * p_object_grasp[k, 0] + c * p_object_grasp[k, 1]
+        out[:, k] = np.arctan2(gy - q[:, 2 * k + 1] - mount[1], gx - q[:, 2 * k] - mount[0]) - robots.base.yaw
+    return out
+
+
 def pair_formation(situation: Situation, candidates: GraspCandidates, i: int, j: int) -> PairFormation:
     """The formation of candidates ``i`` (robot 1) and ``j`` (robot 2) at the start pose."""
     T0 = situation.T_world_object_start
@@ -103,10 +176,15 @@ def pair_formation(situation: Situation, candidates: GraspCandidates, i: int, j:
         windows.append(w)
     base = situation.robots.base
     q0 = np.concatenate([rows[0, :2], rows[1, :2], [T0.x, T0.y, T0.yaw]])
+    limit, margin = situation.robots.joint1
+    postures = [arm_posture_ranges(float(b), limit, margin) for b in grasp_bearings(situation, q0, p_grasp)[0]]
+    goal_turn = None if situation.goal_yaw is None else math.remainder(situation.goal_yaw - T0.yaw, math.tau)
+    yaw_range, bearing_range = choose_yaw_range(float(min(windows)), postures, goal_turn)
     return PairFormation(
         i=int(i), j=int(j), p_object_grasp=p_grasp, p_object_base=p_base, formation_radius=np.array(radii),
         max_yaw_change=float(min(windows)), q0=q0,
         base_box=np.array(base.footprint) + 2 * base.margin, reach=situation.robots.arm.reach,
+        yaw_range=yaw_range, bearing_range=bearing_range,
     )
 
 

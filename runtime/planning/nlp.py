@@ -20,7 +20,6 @@ Formulations (``NlpOptions.formulation``), the same constraints posed two ways:
 
 from __future__ import annotations
 
-import math
 import time
 from typing import NamedTuple
 
@@ -419,12 +418,12 @@ def _add_reduced(prog, z, chain: ChainMap, formation: PairFormation, regions: li
     bz = b - A @ chain.c0
     lb, ub = np.full(len(bz), -np.inf), bz
     # the yaw window on every control point
-    if formation.max_yaw_change < math.pi:
+    if not formation.turns_freely:
         yaw_rows = np.arange(M * 4) * 7 + 6
         Ty = T[yaw_rows]
         Az = _vstack(Az, Ty)
-        lb = np.concatenate([lb, np.full(len(yaw_rows), q0[6] - formation.max_yaw_change) - chain.c0[yaw_rows]])
-        ub = np.concatenate([ub, np.full(len(yaw_rows), q0[6] + formation.max_yaw_change) - chain.c0[yaw_rows]])
+        lb = np.concatenate([lb, np.full(len(yaw_rows), q0[6] + formation.yaw_range[0]) - chain.c0[yaw_rows]])
+        ub = np.concatenate([ub, np.full(len(yaw_rows), q0[6] + formation.yaw_range[1]) - chain.c0[yaw_rows]])
     # rows without free variables hold at q0 or make the problem infeasible at once
     counts = np.diff(Az.indptr)
     fixed = counts == 0
@@ -491,8 +490,8 @@ def _add_linear_per_segment(prog, C, formation: PairFormation, regions: list[Seg
                 prog.AddLinearConstraint(A, np.full(len(b), -np.inf), b, C[k, j, 2 * i:2 * i + 2])
             A, b = reg.object
             prog.AddLinearConstraint(A, np.full(len(b), -np.inf), b, C[k, j, 4:7])
-            if formation.max_yaw_change < math.pi:
-                prog.AddBoundingBoxConstraint(q0[6] - formation.max_yaw_change, q0[6] + formation.max_yaw_change,
+            if not formation.turns_freely:
+                prog.AddBoundingBoxConstraint(q0[6] + formation.yaw_range[0], q0[6] + formation.yaw_range[1],
                                               C[k, j, 6])
 
 

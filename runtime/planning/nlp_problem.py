@@ -92,7 +92,7 @@ def save_problems(path: Path, problems: dict[tuple[int, int], NlpProblem]) -> No
         f = p.formation
         arrays[f"{key}/formation"] = np.concatenate([
             [f.i, f.j], f.p_object_grasp.ravel(), f.p_object_base.ravel(), f.formation_radius, [f.max_yaw_change],
-            f.q0, f.base_box, f.reach])
+            f.q0, f.base_box, f.reach, f.yaw_range, f.bearing_range.ravel()])
         arrays[f"{key}/warm"] = p.warm
         arrays[f"{key}/goal"] = np.array([*p.goal_xy, np.nan if p.goal_yaw is None else p.goal_yaw, p.seconds])
         arrays[f"{key}/M"] = np.array(len(p.segments))
@@ -115,7 +115,9 @@ def load_problems(path: Path) -> dict[tuple[int, int], NlpProblem]:
         formation = PairFormation(
             i=int(v[0]), j=int(v[1]), p_object_grasp=v[2:6].reshape(2, 2), p_object_base=v[6:10].reshape(2, 2),
             formation_radius=v[10:12].copy(), max_yaw_change=float(v[12]), q0=v[13:20].copy(),
-            base_box=v[20:22].copy(), reach=(float(v[22]), float(v[23])))
+            base_box=v[20:22].copy(), reach=(float(v[22]), float(v[23])),
+            **({} if len(v) < 30 else {"yaw_range": (float(v[24]), float(v[25])),
+                                       "bearing_range": v[26:30].reshape(2, 2).copy()}))
         segments = []
         for k in range(int(data[f"{key}/M"])):
             r0, r1, o = ((data[f"{key}/{k}/{name}A"], data[f"{key}/{k}/{name}b"]) for name in ("r0", "r1", "o"))

@@ -39,7 +39,7 @@ from runtime.scene.situation import Situation
 
 log = logging.getLogger(__name__)
 
-PLANNER_VERSION = "cograsp-planner-4"  # bump whenever verdicts can change
+PLANNER_VERSION = "cograsp-planner-5"  # bump whenever verdicts can change
 MAX_BASE_GROWTH_PER_PAIR = 30   # Iris calls one pair may make (a few ms each)
 MAX_OBJECT_GROWTH_PER_PAIR = 8  # IrisZo calls one pair may make (about 0.5 s each); regions are kept for later pairs
 MAX_GROWN_PER_PATH = 24      # regions one corridor may add before the pair is given up
@@ -268,11 +268,12 @@ class CooperativePlanner:
         base space than its formation radius are skipped at the cost of a lookup."""
         if not self.options.direct or not self.options.borrow_paths:
             return None
-        window = formation.max_yaw_change
+        lo, hi = formation.yaw_range
         rho = turning_radius(self.situation, formation)
         tried = 0
         for poses in reversed(self.object_paths):
-            if window < math.pi and np.abs(poses[:, 2] - formation.q0[6]).max() > window:
+            turn = poses[:, 2] - formation.q0[6]
+            if not formation.turns_freely and (turn.min() < lo or turn.max() > hi):
                 continue
             corridor = configurations_along(formation, poses[:, :2], poses[:, 2])
             if any((self.fine_grid.base_field.lookup(corridor[:, 2 * k:2 * k + 2])

@@ -192,16 +192,18 @@ class FormationGrid:
     def check(self, formation: PairFormation, want_path: bool = True) -> PrefilterResult:
         """The prefilter for one pair (see the module docstring)."""
         situation = self.situation
-        window = formation.max_yaw_change
-        full_turn = window >= math.pi - 1e-9
-        n = self.n_half if full_turn else min(self.n_half, int(math.floor(window / self.cell_yaw + 0.5)))
-        layers = np.arange(-self.n_half, self.n_half) if full_turn else np.arange(-n, n + 1)
+        lo, hi = formation.yaw_range
+        full_turn = formation.turns_freely
+        # a layer is kept when its cell (+-half a layer) meets the range: sound
+        n_lo = min(self.n_half, int(math.floor(-lo / self.cell_yaw + 0.5)))
+        n_hi = min(self.n_half - 1, int(math.floor(hi / self.cell_yaw + 0.5)))
+        layers = np.arange(-self.n_half, self.n_half) if full_turn else np.arange(-n_lo, n_hi + 1)
         if situation.goal_yaw is not None:
             dyaw = (situation.goal_yaw - self.yaw0 + math.pi) % (2 * math.pi) - math.pi
-            if not full_turn and abs(dyaw) > window + self.cell_yaw / 2:
+            if not full_turn and not lo - self.cell_yaw / 2 <= dyaw <= hi + self.cell_yaw / 2:
                 return PrefilterResult(False, "goal_yaw_outside_window",
-                                       f"goal yaw needs a turn of {abs(dyaw):.2f} rad; the formation allows"
-                                       f" {window:.2f}", None)
+                                       f"goal yaw needs a turn of {dyaw:.2f} rad; the pair allows"
+                                       f" [{lo:.2f}, {hi:.2f}]", None)
         possible = self.object_possible_layers(layers + self.n_half)
         for robot in range(2):
             possible = possible & self.robot_possible(formation, robot, layers)

@@ -3,7 +3,8 @@
 At ``samples_per_segment`` points per segment (at least 50) it checks, with exact polygon geometry rather than the
 planner's regions and samples: bases (footprint + margin) inside the map, clear of every obstacle, of the object
 and of each other; the object clear of the walls and inside the map; reach annulus (6b, 6c); formation radius (6d);
-the yaw window; start, goal and rest conditions; C1 continuity at the junctions. Tolerances: 1 mm and 1e-3 rad.
+the yaw window; each grasp's bearing from its arm base within what joint 1 follows; start, goal and rest conditions;
+C1 continuity at the junctions. Tolerances: 1 mm and 1e-3 rad.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ import numpy as np
 from runtime.geometry.convex import ConvexPolygon, batch_penetration
 from runtime.geometry.transforms import rotate_points
 from runtime.planning.bezier import Chain
-from runtime.planning.formation import PairFormation
+from runtime.planning.formation import PairFormation, grasp_bearings
 from runtime.scene.situation import Situation
 
 LENGTH_TOL = 1e-3   # [m]
@@ -96,9 +97,19 @@ def recheck(situation: Situation, formation: PairFormation, chain: Chain,
         form = np.linalg.norm(q[:, 2 * i:2 * i + 2] - places[:, i], axis=1)
         report(f"robot{i + 1}_formation", np.maximum(form - formation.formation_radius[i], 0), LENGTH_TOL,
                f"robot {i + 1} farther than {formation.formation_radius[i]:.3f} m from its formation place")
-    if formation.max_yaw_change < np.pi:
-        report("yaw_window", np.maximum(np.abs(yaw - formation.q0[6]) - formation.max_yaw_change, 0), ANGLE_TOL,
-               "the object turns beyond the formation's yaw window")
+    lo, hi = formation.yaw_range
+    if not formation.turns_freely:
+        turn = yaw - formation.q0[6]
+        report("yaw_window", np.maximum(np.maximum(lo - turn, turn - hi), 0), ANGLE_TOL,
+               f"the object turns outside the pair's yaw range [{np.degrees(lo):.0f}, {np.degrees(hi):.0f}] deg")
+    bearings = np.unwrap(grasp_bearings(situation, q, formation.p_object_grasp), axis=0)
+    for i in range(2):
+        b_lo, b_hi = formation.bearing_range[i]
+        if b_lo > -np.pi or b_hi < np.pi:
+            turn = bearings[:, i] - bearings[0, i]
+            report(f"robot{i + 1}_bearing", np.maximum(np.maximum(b_lo - turn, turn - b_hi), 0), ANGLE_TOL,
+                   f"robot {i + 1}'s grasp turns outside what its arm's joint 1 follows"
+                   f" [{np.degrees(b_lo):.0f}, {np.degrees(b_hi):.0f}] deg")
 
     # boundary conditions and continuity
     C = chain.control_points
