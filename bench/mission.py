@@ -17,7 +17,11 @@ Both orders share one region cache per run (a temporary folder); the order that 
 situations so that neither profits from the other's regions more often.
 
     .venv/bin/python bench/mission.py [--situations 60] [--k 20] [--seed 0] [--no-default]
-                                      [--out out/bench/mission.json]
+                                      [--part K/N] [--out out/bench/mission.json]
+    .venv/bin/python bench/mission.py --report-from out/bench/mission_1.json out/bench/mission_2.json
+
+``--part K/N`` runs every N-th situation of the sample from the K-th (1-based), so that N processes share a
+sample; ``--report-from`` prints the report of the rows of several such runs together.
 """
 
 from __future__ import annotations
@@ -103,7 +107,23 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--model", default=str(ROOT / "models/ce_synthetic.onnx"))
     ap.add_argument("--no-default", action="store_true", help="leave out the default lab task")
     ap.add_argument("--out", default=str(ROOT / "out/bench/mission.json"))
+    ap.add_argument("--part", default="1/1", help="K/N: every N-th situation of the sample from the K-th")
+    ap.add_argument("--report-from", nargs="+", metavar="JSON", help="report the rows of earlier runs together")
     args = ap.parse_args(argv)
+    if args.report_from:
+        rows = []
+        for path in args.report_from:
+            doc = json.loads(Path(path).read_text())
+            rows += doc["rows"]
+            args.k, args.model = doc["args"]["k"], doc["args"]["model"]
+        report(rows, args)
+        return 0
+    try:
+        part, parts = (int(v) for v in args.part.split("/"))
+        if not 1 <= part <= parts:
+            raise ValueError
+    except ValueError:
+        ap.error(f"--part: expected K/N with 1 <= K <= N, got {args.part!r}")
 
     import pydrake.common  # noqa: F401
 
@@ -121,6 +141,7 @@ def main(argv: list[str] | None = None) -> int:
     situations = [ds[i] for i in pick]
     if not args.no_default:
         situations.insert(0, load_task(ROOT / "configs/tasks/default.yaml").situation)
+    situations = situations[part - 1::parts]
     ranker = OnnxGraspRanker(args.model)
     cfg = load_mission("default")
     rows = []

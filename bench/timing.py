@@ -13,8 +13,8 @@ grid points only, Toppra again with limits lowered until its 50 Hz output passes
 as cograsp's. Writes ``--plot``: speed, acceleration and jerk of the bases along ``--plot-path`` (the bar path),
 both smoothings and Toppra, as shares of the limits.
 
-    .venv/bin/python bench/timing.py [--repeats 5] [--paths default.yaml:42:116 bench_bar.yaml:31:71 ...]
-        [--plot out/bench_timing_bar.png] [--plot-path bench_bar.yaml:31:71]
+    .venv/bin/python bench/timing.py [--repeats 5] [--paths default.yaml:42:116 bench_bar.yaml:21:67 ...]
+        [--plot out/bench_timing_bar.png] [--plot-path bench_bar.yaml:21:67]
 """
 
 from __future__ import annotations
@@ -30,8 +30,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 # the default task's first pair, and two pairs of the bar benchmark task (found feasible by a seeded search)
-PATHS = ("default.yaml:42:116", "bench_bar.yaml:31:71", "bench_bar.yaml:46:13")
-PLOT_PATH = "bench_bar.yaml:31:71"
+PATHS = ("default.yaml:42:116", "bench_bar.yaml:21:67", "bench_bar.yaml:46:13")
+PLOT_PATH = "bench_bar.yaml:21:67"
 
 
 def toppra_duration(chain, limits, usage: float, rate: float):

@@ -192,7 +192,8 @@ def test_verified_timing_fails_clearly_when_no_tolerance_passes_the_re_check(def
 
 @pytest.mark.slow
 def test_verified_timing_of_the_bar_path_stays_within_1_3_of_toppra():
-    """The bench's slowest path before the local smoothing (1.59x): a staircase of corners of many sizes."""
+    """A bench path with corners of many sizes (bench_bar (21, 67); the old (31, 71), 1.59x before the local
+    smoothing, turns the bar further than joint 1 follows and is no longer feasible)."""
     from bench.timing import toppra_duration
     from runtime.config.tasks import load_task
     from runtime.planning.planner import CooperativePlanner
@@ -200,7 +201,7 @@ def test_verified_timing_of_the_bar_path_stays_within_1_3_of_toppra():
     from runtime.timing.verified import time_verified
 
     situation = load_task("configs/tasks/bench_bar.yaml").situation
-    plan = CooperativePlanner(situation).plan_pair(31, 71)
+    plan = CooperativePlanner(situation).plan_pair(21, 67)
     assert plan.feasible
     limits = formation_limits(situation.robots)
     v = time_verified(situation, plan.formation, plan.chain, limits)

@@ -5,10 +5,10 @@ With b(sigma) = sigma_dot^2 and q' = dq/dsigma (q'', q''' likewise) an axis move
     dq/dt = q' sqrt(b),   d^2q/dt^2 = q'' b + q' b' / 2,   d^3q/dt^3 = sqrt(b) (q''' b + 3/2 q'' b' + 1/2 q' b''),
 
 so the velocity and acceleration limits are linear in b on a grid (b' and b'' by differences), and the jerk limit
-is linear once sqrt(b) is fixed. ``speed_profile`` maximises b under all three as a short sequence of linear
-programs (``SpeedProgram``; HiGHS, through scipy): each takes sqrt(b) at a cap that b may not exceed, so every
-solution meets the jerk limit it was given; the cap follows the last solution (x 1.3) and the quickest solution is
-kept. The grid is graded by a rough estimate of the speed, so that its points lie about ``TIME_STEP`` of motion
+is linear once sqrt(b) is fixed. ``speed_profile`` maximises b under all three by linear programs
+(``SpeedProgram``; HiGHS, through scipy; ``ITERATIONS`` of them, one by default): each takes sqrt(b) at a cap that b
+may not exceed, so every solution meets the jerk limit it was given; the next cap follows the last solution (x 1.3)
+and the quickest solution is kept. The grid is graded by a rough estimate of the speed, so that its points lie about ``TIME_STEP`` of motion
 apart. A start or a stop at rest is singular in b (sqrt(b) -> 0); there ``Scaling`` joins the rest states to the
 profile with a 1-DoF Ruckig trajectory on sigma (jerk-limited, time-optimal), and between the joins it
 interpolates sigma(t) by quintic Hermite pieces through the grid's (sigma, sigma_dot, sigma_ddot), so sigma_ddot
@@ -30,12 +30,14 @@ from runtime.timing.limits import AxisLimits
 from runtime.timing.smoothing import SmoothPath
 
 PRE_STEP = 0.0025    # [m] of arc length between the points that estimate the speed for the grid
-TIME_STEP = 0.016     # [s] of motion between grid points, at a rough estimate of the speed there (measured on the
-                      # bench paths: at 0.008 s 0-4 % quicker and 2-5x the compute; what the grid misses between
-                      # its points, the local slow-down of ``time_path`` takes up)
+TIME_STEP = 0.024     # [s] of motion between grid points, at a rough estimate of the speed there (measured on 12
+                      # transports of the training set at the mission's limits: 0.016 s is 0-0.2 % quicker for 1.4x
+                      # the compute, 0.032 s 3-12 % slower; what the grid misses between its points, the local
+                      # slow-down of ``time_path`` takes up)
 MIN_STEP, MAX_STEP = 0.00025, 0.01   # [m] bounds on the grid's steps (the smooth path's knots are 20 mm apart)
 GRID_BRAKE = 0.5      # share of the sigma acceleration the grid's speed estimate brakes and speeds up at
-ITERATIONS = 2        # linear programs (the second, capped near the first's solution, is 1-6 % quicker)
+ITERATIONS = 1        # linear programs (a second, capped near the first's solution, is 0.4-1.6 % quicker for
+                      # twice the compute: measured on the same 12 transports)
 CAP_GROWTH = 1.3      # the next program's cap on b: this times the last solution
 REST_JERK = 0.5       # share of the sigma jerk (at the path's steepest axis) the profile assumes from rest, leaving
                       # Ruckig's joins (at the full share) room to reach its state without backing up
