@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 import os
 import tempfile
+from collections.abc import Callable
 from typing import NamedTuple
 
 import numpy as np
@@ -35,6 +36,9 @@ JOINT1_MARGIN = math.radians(10.0)  # joint 1 kept this far inside its limits ov
 OUTER_ITERATIONS = 8  # PyBullet IK calls, each from the previous answer
 #: damped least-squares steps on the numpy kinematics after PyBullet's answer: its null-space IK stalls 1-4 mm off
 #: targets well inside the band (measured at 0.36-0.42 m above the arm base), which read as "out of reach"
+RANDOM_RESTARTS = 24       # cold starts from seeded random postures when no seed posture gives what is wanted:
+#: the five seeds miss handles facing 60-120 degrees away from the arm, which 25-40 % of random starts reach
+RANDOM_SEED = 20261213
 REFINE_ITERATIONS = 30
 REFINE_DAMPING = 1e-3      # [m] Levenberg-Marquardt damping of the weighted 6D error
 ANGLE_WEIGHT = 0.1         # [m/rad] one radian of orientation error counts as 10 cm of position error
@@ -98,6 +102,21 @@ class ArmIk:
             out.append(np.array([q1, *rest, 0.0]))
         return out
 
+    def cold_answers(self, p_arm_target: np.ndarray, R_arm_tool: np.ndarray,
+                     wanted: Callable[[IkResult], bool] = lambda a: a.ok) -> list[IkResult]:
+        """Answers from each of :meth:`seeds_for`, then, while none is ``wanted``, from up to ``RANDOM_RESTARTS``
+        random postures (the same sequence on every call: deterministic)."""
+        answers = [self.solve(p_arm_target, R_arm_tool, seed) for seed in self.seeds_for(p_arm_target)]
+        if any(wanted(a) for a in answers):
+            return answers
+        rng = np.random.default_rng(RANDOM_SEED)
+        for _ in range(RANDOM_RESTARTS):
+            a = self.solve(p_arm_target, R_arm_tool, rng.uniform(-gen3lite.JOINT_LIMITS, gen3lite.JOINT_LIMITS))
+            answers.append(a)
+            if wanted(a):
+                break
+        return answers
+
     def solve(self, p_arm_target: np.ndarray, R_arm_tool: np.ndarray, q_seed: np.ndarray) -> IkResult:
         """Joint angles putting the tool at ``p_arm_target`` (3,) [m] with ``R_arm_tool`` (3, 3), from ``q_seed``:
         PyBullet's null-space IK (joint limits, rest pose = the current answer), restarted from its own answer
@@ -135,7 +154,7 @@ class ArmIk:
         """IK for a grasp at ``p_arm_grasp`` (3,) [m] (arm base frame) with the tool orientation of
         ``runtime.mission.arm_poses.grasp_tool_rotation`` (``n_arm_out`` (2,): the object's outward normal at the
         grasp, arm frame, or None): from ``q_seed`` when given (warm start along a trajectory), else from each of
-        :meth:`seeds_for`, preferring a posture whose joint 1 stays ``JOINT1_MARGIN`` inside its limits while the
+        :meth:`cold_answers`, preferring a posture whose joint 1 stays ``JOINT1_MARGIN`` inside its limits while the
         grasp's bearing turns by ``turn`` (min, max) [rad] from here (what is still to come of a trajectory). The
         best answer comes back either way; check ``ok``."""
         p_arm_grasp = np.asarray(p_arm_grasp, dtype=float)
@@ -145,10 +164,14 @@ class ArmIk:
         # cold start: of the postures that reach, those with joint 1 well inside its range (a carry turns the
         # bearing; at the limit the arm would have to swing round), of those the one whose wrist stays highest
         # (an elbow-down posture would sweep the forearm through a table the grasp lies over); else the closest miss
-        answers = [self.solve(p_arm_grasp, R, seed) for seed in self.seeds_for(p_arm_grasp)]
-        reached = [a for a in answers if a.ok]
         lim = gen3lite.JOINT_LIMITS[0] - JOINT1_MARGIN
-        roomy = [a for a in reached if a.q[0] + turn[0] >= -lim and a.q[0] + turn[1] <= lim]
+
+        def is_roomy(a: IkResult) -> bool:
+            return a.ok and a.q[0] + turn[0] >= -lim and a.q[0] + turn[1] <= lim
+
+        answers = self.cold_answers(p_arm_grasp, R, is_roomy)
+        reached = [a for a in answers if a.ok]
+        roomy = [a for a in reached if is_roomy(a)]
         reached = roomy or reached
         if reached:
             return max(reached, key=lambda a: lowest_wrist_point(a.q))

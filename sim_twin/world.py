@@ -32,6 +32,11 @@ HINGE_HALF_LENGTH = 0.02      # [m] the two point constraints of a grasp sit thi
 GRASP_MAX_FORCE = 500.0       # [N] per point constraint
 BASE_FORCE = 2000.0           # [N] base drive force bound
 ARM_TORQUE = 40.0             # [N m] arm joint torque bound
+#: PyBullet solver iterations per step. Two arms holding one object close a kinematic loop that the iterative solver
+#: settles only so far: a triangle held by two handles on one side rolls about them by 21.9 / 7.5 / 3.8 / 2.3 deg at
+#: 10 / 30 / 60 / 100 iterations (steady after 2 s; its tip 4 cm lower at 60), for a replay real-time factor of
+#: 13.1 / 8.3 / 7.1 / 6.2 (measured; the roll hardly depends on the object's weight: a solver effect, not a load)
+SOLVER_ITERATIONS = 60
 
 
 class RobotHandles(NamedTuple):
@@ -69,8 +74,7 @@ class TwinWorld:
         p = self.p
         p.setTimeStep(self.dt)
         p.setGravity(0.0, 0.0, -9.81)
-        # 10 solver iterations hold the grasps to 0.2 mm on the default task at a third of the default's cost
-        p.setPhysicsEngineParameter(numSolverIterations=10)
+        p.setPhysicsEngineParameter(numSolverIterations=SOLVER_ITERATIONS)
         if gui:
             p.configureDebugVisualizer(pybullet.COV_ENABLE_GUI, 0)
         self.names: dict[tuple[int, int], str] = {}

@@ -181,7 +181,7 @@ class TwinArm(TwinDevice):
         p_goal, R_goal = goal
         res = self.ik.solve(p_goal, R_goal, self.q_to)
         if not res.ok:
-            answers = [self.ik.solve(p_goal, R_goal, seed) for seed in self.ik.seeds_for(p_goal)]
+            answers = self.ik.cold_answers(p_goal, R_goal)
             reached = [a for a in answers if a.ok]
             if not reached:
                 best = min(answers + [res], key=lambda a: a.position_error)
