@@ -61,11 +61,13 @@ def one_situation(situation, ranker, k: int, seed: int, ranked_first: bool, miss
     from runtime.grasping.candidates import sample_grasp_candidates
     from runtime.mission.decide import decide
     from runtime.mission.motions import transport_limits
-    from runtime.planning.planner import CooperativePlanner
+    from runtime.planning.planner import CooperativePlanner, prepare_scene
     from runtime.timing.verified import time_verified
     from sim_twin.replay import as_carried
 
     row: dict = {"situation": situation.name}
+    # as the mission does while it waits for the system: scene-only fields before the poses are known
+    row["prepare_s"] = prepare_scene(situation)
     t0 = time.perf_counter()
     cands = sample_grasp_candidates(situation)
     row["candidates_s"] = time.perf_counter() - t0

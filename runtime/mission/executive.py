@@ -196,6 +196,10 @@ class MissionExecutive:
         raise _Failed(why)
 
     def _wait_for_system(self) -> None:
+        from runtime.planning.planner import prepare_scene
+
+        # what depends on the scene and the object's shape only is built before the poses come
+        self.decision["prepare_s"] = prepare_scene(self.task_situation)
         missing = self.live.wait_ready(self._timeout("wait_for_system"), self.cfg.supervisor.mocap_timeout)
         if missing:
             self._fail(f"not ready after {self._timeout('wait_for_system'):g} s: {'; '.join(missing)}")

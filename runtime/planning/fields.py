@@ -169,6 +169,27 @@ def _save_raster(key: str, raster: np.ndarray) -> None:
         pass
 
 
+_WALL_FIELDS: dict[tuple, DistanceField] = {}
+MAX_KEPT_WALL_FIELDS = 16   # per process: a mission or a dataset worker sees one or a few scenes
+
+
+def _wall_field(kind: str, scene: SceneConfig, height: float, resolution: float) -> DistanceField:
+    """``wall_depth`` or ``wall_clearance_field``, kept per process: they depend on the scene and the object's
+    underside only, and a mission decides over one scene again and again (0.1-0.3 s each, measured)."""
+    key = (kind, _hash({"scene": _scene_payload(scene), "height": height, "resolution": resolution}))
+    field = _WALL_FIELDS.get(key)
+    if field is None:
+        wall, origin = _walls(scene, height, resolution)
+        if kind == "depth":
+            field = DistanceField(distance_transform_edt(wall) * resolution, origin, resolution, outside=np.inf)
+        else:
+            field = DistanceField(distance_transform_edt(~wall) * resolution, origin, resolution, outside=0.0)
+        if len(_WALL_FIELDS) >= MAX_KEPT_WALL_FIELDS:
+            _WALL_FIELDS.pop(next(iter(_WALL_FIELDS)))
+        _WALL_FIELDS[key] = field
+    return field
+
+
 def _walls(scene: SceneConfig, height: float, resolution: float) -> tuple[np.ndarray, np.ndarray]:
     """((ny, nx) bool over the map grown by ``OUTSIDE_PAD``: inside an obstacle taller than ``height`` or outside
     the map, origin (2,))."""
@@ -208,11 +229,9 @@ def base_clearance(scene: SceneConfig, resolution: float = FIELD_RESOLUTION) -> 
 
 def wall_clearance_field(scene: SceneConfig, height: float, resolution: float = FIELD_RESOLUTION) -> DistanceField:
     """Distance [m] from a point to the nearest obstacle taller than ``height`` or to the map edge."""
-    wall, origin = _walls(scene, height, resolution)
-    return DistanceField(distance_transform_edt(~wall) * resolution, origin, resolution, outside=0.0)
+    return _wall_field("clearance", scene, height, resolution)
 
 
 def wall_depth(scene: SceneConfig, height: float, resolution: float = FIELD_RESOLUTION) -> DistanceField:
     """Depth [m] of a point inside the obstacles taller than ``height`` or outside the map (0 in free space)."""
-    wall, origin = _walls(scene, height, resolution)
-    return DistanceField(distance_transform_edt(wall) * resolution, origin, resolution, outside=np.inf)
+    return _wall_field("depth", scene, height, resolution)

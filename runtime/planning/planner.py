@@ -20,7 +20,13 @@ from runtime.errors import CograspError
 from runtime.grasping.candidates import GraspCandidates, sample_grasp_candidates
 from runtime.planning.bezier import Chain
 from runtime.planning.corridor import CorridorRelaxer, resample
-from runtime.planning.fields import base_clear_places
+from runtime.planning.fields import (
+    FIELD_RESOLUTION,
+    base_clear_places,
+    base_free_raster,
+    wall_clearance_field,
+    wall_depth,
+)
 from runtime.planning.formation import PairFormation, check_start, pair_formation
 from runtime.planning.nlp import NlpOptions, SegmentRegions, solve_chain
 from runtime.planning.prefilter import FormationGrid, PrefilterResult, configurations_along, turning_radius
@@ -34,7 +40,7 @@ from runtime.planning.regions import (
     object_library_path,
 )
 from runtime.planning.rigid import rigid_chain
-from runtime.planning.shifted import BaseClearance, shift_bases, shifted_chain
+from runtime.planning.shifted import RASTER_RESOLUTION, BaseClearance, shift_bases, shifted_chain
 from runtime.scene.situation import Situation
 
 log = logging.getLogger(__name__)
@@ -54,6 +60,7 @@ FINE_OBJECT_SPACING = 0.06     # [m] object points tested against the walls (few
 MAX_BORROWED_TRIES = 4        # borrowed object paths that pass the lookup screen tried per pair
 MAX_OBJECT_PATHS = 64          # verified object paths kept per situation for borrowing
 BASE_PATH_CLEARANCE = 0.025  # [m] warm-start base paths keep this far from obstacles where the map allows
+BASE_PATH_RESOLUTION = 0.01   # [m] of the raster those paths are found on
 
 #: every reason a pair can be called infeasible, and what it means
 REASONS = {
@@ -463,7 +470,7 @@ class CooperativePlanner:
 
     @cached_property
     def _base_places(self):
-        return base_clear_places(self.situation.scene, BASE_PATH_CLEARANCE, resolution=0.01)
+        return base_clear_places(self.situation.scene, BASE_PATH_CLEARANCE, resolution=BASE_PATH_RESOLUTION)
 
     def _free_base_points(self, pts: np.ndarray, reach: float) -> np.ndarray:
         """Move base path points that come closer than ``BASE_PATH_CLEARANCE`` to an obstacle towards the
@@ -572,6 +579,21 @@ def _straightened(warm: np.ndarray) -> np.ndarray:
     out[:, 1] = out[:, 0]
     out[:, 2] = out[:, 3]
     return out
+
+
+def prepare_scene(situation: Situation) -> float:
+    """Build, once per process, what the planner needs that depends only on the scene and the object's shape:
+    the wall fields of both prefilter grids and the base-free rasters (0.3-0.5 s on this machine). The mission
+    calls it while it waits for the system, before any live pose is known, so that a decision pays only for what
+    the poses change. Returns the seconds it took (about 0 once done)."""
+    t = time.perf_counter()
+    scene, height = situation.scene, situation.object.underside_height
+    for resolution in (FIELD_RESOLUTION, FINE_FIELD_RESOLUTION):
+        wall_depth(scene, height, resolution)
+    for resolution in sorted({FIELD_RESOLUTION, FINE_FIELD_RESOLUTION, RASTER_RESOLUTION, BASE_PATH_RESOLUTION}):
+        base_free_raster(scene, resolution)
+    wall_clearance_field(scene, height)
+    return time.perf_counter() - t
 
 
 def plan_pair(situation: Situation, i: int, j: int, options: PlannerOptions = PlannerOptions()) -> PlanResult:

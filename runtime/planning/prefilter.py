@@ -104,6 +104,9 @@ class FormationGrid:
         # object layers, filled on first use (object_possible_layers)
         self._object_layers = np.zeros((2 * self.n_half, self.ny, self.nx), dtype=bool)
         self._object_done = np.zeros(2 * self.n_half, dtype=bool)
+        # the object's wall clearance per layer, likewise (object_clearance_layers)
+        self._clearance_layers = np.zeros((2 * self.n_half, self.ny, self.nx))
+        self._clearance_done = np.zeros(2 * self.n_half, dtype=bool)
 
     @cached_property
     def base_field(self) -> DistanceField:
@@ -147,18 +150,28 @@ class FormationGrid:
         return object_sample_points(self.situation, self.object_spacing)
 
     @cached_property
-    def object_clearance(self) -> np.ndarray:
-        """(L, ny, nx) [m]: the object's clearance from the walls at the cell's centre pose (0 in collision):
-        the warm path prefers cells with room to spare."""
-        field = wall_clearance_field(self.situation.scene, self.situation.object.underside_height)
-        pts = object_sample_points(self.situation)
-        out = np.empty((2 * self.n_half, self.ny, self.nx))
-        centers = self.centers.reshape(-1, 1, 2)
-        for k, yaw in enumerate(self.layer_yaws()):
+    def _clearance_points(self) -> np.ndarray:
+        return object_sample_points(self.situation)
+
+    @cached_property
+    def _wall_clearance(self) -> DistanceField:
+        return wall_clearance_field(self.situation.scene, self.situation.object.underside_height)
+
+    def object_clearance_layers(self, index: np.ndarray) -> np.ndarray:
+        """(len(index), ny, nx) [m]: the object's clearance from the walls at the cell's centre pose (0 in
+        collision) for layer indices ``index``, each computed on first use: the warm path prefers cells with room
+        to spare."""
+        index = np.asarray(index, dtype=np.int64)
+        todo = index[~self._clearance_done[index]]
+        field = self._wall_clearance if len(todo) else None
+        for k in np.unique(todo):
+            yaw = self.yaw0 + (k - self.n_half) * self.cell_yaw
             c, s = math.cos(yaw), math.sin(yaw)
-            clear = field.lookup(centers + (pts @ np.array([[c, s], [-s, c]]))[None, :, :])
-            out[k] = clear.min(axis=1).reshape(self.ny, self.nx)
-        return out
+            offsets = self._clearance_points @ np.array([[c, s], [-s, c]])
+            clear = lookup_on_grid(field, self.centers[0, 0], self.cell_xy, (self.ny, self.nx), offsets)
+            self._clearance_layers[k] = clear.min(axis=0)
+            self._clearance_done[k] = True
+        return self._clearance_layers[index]
 
     @cached_property
     def base_clearance(self) -> DistanceField:
@@ -229,7 +242,7 @@ class FormationGrid:
                                    f" y={self.centers[rows[k], cols[k], 1]:.1f})",
                                    None)
         if want_path:
-            clearance = self.object_clearance[layers + self.n_half]
+            clearance = self.object_clearance_layers(layers + self.n_half)
             for robot in range(2):
                 clearance = np.minimum(clearance, self.robot_clearance(formation, robot, layers))
             mask = self._likely_cells(formation, layers, labels == start_label, full_turn,
@@ -244,7 +257,7 @@ class FormationGrid:
         """The cells the warm path should use: where the object at the cell centre is clear of the walls and each
         nominal base is within ``LIKELY_SHIFT`` of its formation radius from free space, if those cells still join
         start and goal; otherwise all possible cells."""
-        likely = possible & (self.object_clearance[layers + self.n_half] > 0)
+        likely = possible & (self.object_clearance_layers(layers + self.n_half) > 0)
         for robot in range(2):
             shift = self._at_nominal_places(self.base_field, formation, robot, layers)
             likely &= shift <= LIKELY_SHIFT * formation.formation_radius[robot]

@@ -8,11 +8,11 @@ so the velocity and acceleration limits are linear in b on a grid (b' and b'' by
 is linear once sqrt(b) is fixed. ``speed_profile`` maximises b under all three by linear programs
 (``SpeedProgram``; HiGHS, through scipy; ``ITERATIONS`` of them, one by default): each takes sqrt(b) at a cap that b
 may not exceed, so every solution meets the jerk limit it was given; the next cap follows the last solution (x 1.3)
-and the quickest solution is kept. The grid is graded by a rough estimate of the speed, so that its points lie about ``TIME_STEP`` of motion
-apart. A start or a stop at rest is singular in b (sqrt(b) -> 0); there ``Scaling`` joins the rest states to the
-profile with a 1-DoF Ruckig trajectory on sigma (jerk-limited, time-optimal), and between the joins it
-interpolates sigma(t) by quintic Hermite pieces through the grid's (sigma, sigma_dot, sigma_ddot), so sigma_ddot
-is continuous.
+and the quickest solution is kept. The grid is graded by a rough estimate of the speed, so that its points lie
+about ``TIME_STEP`` of motion apart. A start or a stop at rest is singular in b (sqrt(b) -> 0); there
+``Scaling`` joins the rest states to the profile with a 1-DoF Ruckig trajectory on sigma (jerk-limited,
+time-optimal), and between the joins it interpolates sigma(t) by quintic Hermite pieces through the grid's
+(sigma, sigma_dot, sigma_ddot), so sigma_ddot is continuous.
 """
 
 from __future__ import annotations
