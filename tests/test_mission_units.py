@@ -215,6 +215,7 @@ def test_random_order_is_seeded_and_unordered(situation):
 
 def test_ranked_order_is_the_rankers(situation):
     from runtime.grasping.candidates import sample_grasp_candidates
+    from runtime.planning.formation import check_start
     from runtime.mission.config import load_mission
     from runtime.mission.decide import pair_order
     from runtime.ranking.onnx_ranker import OnnxGraspRanker
@@ -223,7 +224,22 @@ def test_ranked_order_is_the_rankers(situation):
     cands = sample_grasp_candidates(situation)
     ranker = OnnxGraspRanker(load_mission().model)
     pairs, _ = pair_order(situation, cands, 7, "ranked", ranker)
-    np.testing.assert_array_equal(pairs, ranker.rank(sample_from_situation(situation, cands), 7).pairs)
+    # the ranker's order with the pairs the start checks reject passed over
+    full = ranker.rank(sample_from_situation(situation, cands), cands.m * (cands.m - 1) // 2).pairs
+    admissible = [tuple(int(v) for v in p) for p in full if check_start(situation, cands, int(p[0]), int(p[1])).ok]
+    assert len(admissible) < len(full)  # some top pairs are rejected at once: the test means something
+    assert [tuple(p) for p in pairs] == admissible[:7]
+
+
+def test_both_orders_pass_over_pairs_the_start_checks_reject(situation):
+    from runtime.grasping.candidates import sample_grasp_candidates
+    from runtime.planning.formation import check_start
+    from runtime.mission.decide import pair_order
+
+    cands = sample_grasp_candidates(situation)
+    pairs, _ = pair_order(situation, cands, 40, "random", seed=1)
+    assert len(pairs) == 40
+    assert all(check_start(situation, cands, int(i), int(j)).ok for i, j in pairs)
 
 
 def test_executive_rejects_bad_arguments_before_touching_the_bus(situation):

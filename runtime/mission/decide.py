@@ -40,25 +40,34 @@ class Decision(NamedTuple):
 
 def pair_order(situation: Situation, candidates: GraspCandidates, k: int, order: str = "ranked", ranker=None,
                seed: int = 0) -> tuple[np.ndarray, float]:
-    """(the first k pairs (k, 2) of ``order``, seconds spent ordering). ``ranked`` needs an OnnxGraspRanker;
-    ``random`` draws k unordered pairs uniformly without replacement (the baseline)."""
+    """(the first k pairs (k, 2) of ``order`` that pass the planner's start checks, seconds spent ordering).
+    ``ranked`` needs an OnnxGraspRanker; ``random`` is the uniform order of the unordered pairs (the baseline).
+    Pairs the start checks reject (both robots on one grasp point, bases overlapping or closer than the
+    separation bound: exact and instant) are passed over in either order, so that k counts planner calls."""
     from runtime.mission.errors import MissionError
+    from runtime.planning.formation import check_start
 
     if order not in ORDERS:
         raise MissionError(f"order: {order!r} is not allowed (allowed: {', '.join(ORDERS)})")
     t = time.perf_counter()
+    iu, ju = np.triu_indices(candidates.m, 1)
     if order == "ranked":
         from runtime.ranking.sample import sample_from_situation
 
         if ranker is None:
             raise MissionError("order 'ranked' needs a ranker")
-        pairs = ranker.rank(sample_from_situation(situation, candidates), k).pairs
+        pairs = ranker.rank(sample_from_situation(situation, candidates), len(iu)).pairs
     else:
-        iu, ju = np.triu_indices(candidates.m, 1)
         rng = np.random.default_rng(seed)
-        pick = rng.choice(len(iu), size=min(k, len(iu)), replace=False)
+        pick = rng.permutation(len(iu))
         pairs = np.stack([iu[pick], ju[pick]], axis=1)
-    return np.asarray(pairs, dtype=int), time.perf_counter() - t
+    kept = []
+    for i, j in np.asarray(pairs, dtype=int):
+        if len(kept) == k:
+            break
+        if check_start(situation, candidates, int(i), int(j)).ok:
+            kept.append((int(i), int(j)))
+    return np.array(kept, dtype=int).reshape(-1, 2), time.perf_counter() - t
 
 
 def verify_in_order(situation: Situation, candidates: GraspCandidates, pairs: np.ndarray, planner=None,
