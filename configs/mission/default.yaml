@@ -6,7 +6,7 @@ rate: 50.0                         # [Hz] setpoints to every driver
 usage: 0.9                         # share of each velocity / acceleration / jerk limit the timed motions use
 approach: {max_speed: 0.4, max_accel: 0.5, max_jerk: 2.0}     # one base to its grasp position [m/s, m/s^2, m/s^3]
 transport: {max_speed: 0.25, max_accel: 0.25, max_jerk: 1.0}  # both bases carrying the object
-arm: {pre_grasp: 0.08, lift: 0.05, max_speed: 0.2, max_accel: 0.4, max_jerk: 2.0, close_time: 1.0}
+arm: {pre_grasp: 0.08, lift: 0.08, max_speed: 0.2, max_accel: 0.4, max_jerk: 2.0, close_time: 1.0}
 supervisor: {mocap_timeout: 0.1, base_tracking: 0.15, object_tracking: 0.2, check_rate: 100.0}
 retreat: 0.5                       # [m] each base backs away from the placed object
 timeouts: {wait_for_system: 20.0, decide: 120.0, approach: 60.0, reach: 30.0, grasp: 10.0, lift: 15.0,
