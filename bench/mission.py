@@ -4,10 +4,12 @@ For a seeded sample of situations (default: the 180 novel-object situations of t
 Sec. IV-C, plus the default lab task) it measures, per situation:
 
 * the decision as the executive makes it (``runtime.mission.decide``): candidates, ONNX ranking of every pair,
-  the planner on the top k in rank order until one is feasible, then the Ruckig timing of the transport path; the
+  the planner in rank order until one is feasible or k pairs were searched past its start checks and prefilters
+  (those they prove infeasible, in ms, do not count; at most the mission's ``max_screened`` looked at), then the
+  Ruckig timing of the transport path; the
   latency from the situation to the timed transport setpoints, with ranking, planning and timing apart;
-* the same planner on k pairs in uniformly random order (the baseline): planner calls and time to the first
-  feasible pair; the ratios random / ranked are printed;
+* the same planner and rule on the pairs in uniformly random order (the baseline): planner calls and time to the
+  first feasible pair; the ratios random / ranked are printed;
 * the chosen pair's timed transport replayed in the twin (``sim_twin.replay``: both robots, hinge grasps, every
   contact reported) with the object carried where the mission carries it (``arm.lift`` above its rest height):
   success = transported with no contact reported.
@@ -79,9 +81,11 @@ def one_situation(situation, ranker, k: int, seed: int, ranked_first: bool, miss
     for order in (("ranked", "random") if ranked_first else ("random", "ranked")):
         planner = CooperativePlanner(situation, cands)
         t = time.perf_counter()
-        d = decide(situation, cands, k, order, ranker=ranker, planner=planner, seed=seed)
+        d = decide(situation, cands, k, order, ranker=ranker, planner=planner, seed=seed,
+                   max_screened=mission_cfg.max_screened)
         total = time.perf_counter() - t
         entry = {"feasible": d.result is not None, "rank": d.rank, "planner_calls": d.planner_calls,
+                 "planned": d.planned,
                  "ranking_s": d.ranking_s, "planning_s": d.planning_s, "to_decision_s": total}
         if d.result is not None and order == "ranked":
             t = time.perf_counter()

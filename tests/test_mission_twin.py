@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import sys
 import time
 from pathlib import Path
@@ -224,7 +225,10 @@ def test_no_feasible_pair_among_the_top_k_reports_and_moves_nothing(tmp_path):
     rc = finish(twin, watch, runtime, 120)
     rep = json.loads(report.read_text())
     assert rc == 1 and rep["outcome"] == "failed"
-    assert "no feasible pair among the top 5 ranked pairs (5 tried): nothing moved" in rep["reason"]
+    assert re.search(r"no feasible pair among the top 5 ranked pairs the prefilters leave possible \((\d+) searched,"
+                     r" (\d+) proved infeasible at once\): nothing moved", rep["reason"]), rep["reason"]
+    searched = int(re.search(r"\((\d+) searched", rep["reason"]).group(1))
+    assert searched <= 5 and rep["decision"]["planned"] == searched
     assert rep["reason"].startswith("verify")
     assert [t["verdict"] for t in rep["decision"]["tried"]] != []
     assert all(v == [] for v in watch.setpoints.values()) and watch.arm_setpoints == 0

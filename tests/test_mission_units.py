@@ -215,9 +215,9 @@ def test_random_order_is_seeded_and_unordered(situation):
 
 def test_ranked_order_is_the_rankers(situation):
     from runtime.grasping.candidates import sample_grasp_candidates
-    from runtime.planning.formation import check_start
     from runtime.mission.config import load_mission
     from runtime.mission.decide import pair_order
+    from runtime.planning.formation import check_start
     from runtime.ranking.onnx_ranker import OnnxGraspRanker
     from runtime.ranking.sample import sample_from_situation
 
@@ -233,8 +233,8 @@ def test_ranked_order_is_the_rankers(situation):
 
 def test_both_orders_pass_over_pairs_the_start_checks_reject(situation):
     from runtime.grasping.candidates import sample_grasp_candidates
-    from runtime.planning.formation import check_start
     from runtime.mission.decide import pair_order
+    from runtime.planning.formation import check_start
 
     cands = sample_grasp_candidates(situation)
     pairs, _ = pair_order(situation, cands, 40, "random", seed=1)

@@ -18,8 +18,8 @@ from runtime.planning.bezier import Chain, basis, quadratic_energy
 from runtime.planning.formation import (
     BEARING_ALLOWANCE,
     arm_posture_ranges,
-    choose_yaw_range,
     check_start,
+    choose_yaw_range,
     footprint_clearance,
     pair_formation,
 )

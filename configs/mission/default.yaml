@@ -1,7 +1,9 @@
 # The mission executive's settings (runtime/mission/config.py documents every key).
 type: mission
 model: models/ce_synthetic.onnx   # ONNX ranker (issue F)
-top_k: 20                          # ranked pairs verified by the planner, best first, before giving up
+top_k: 20                          # ranked pairs searched by the planner past its prefilters, best first, before
+                                   # giving up (pairs the start checks or prefilters prove infeasible do not count)
+max_screened: 400                  # ranked pairs looked at, at most
 rate: 50.0                         # [Hz] setpoints to every driver
 usage: 0.9                         # share of each velocity / acceleration / jerk limit the timed motions use
 approach: {max_speed: 0.4, max_accel: 0.5, max_jerk: 2.0}     # one base to its grasp position [m/s, m/s^2, m/s^3]

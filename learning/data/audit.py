@@ -31,13 +31,12 @@ from runtime.config.datasets import load_dataset
 from runtime.config.reader import atomic_write_bytes
 from runtime.grasping.candidates import sample_grasp_candidates
 from runtime.planning.formation import pair_formation
-from runtime.planning.planner import CooperativePlanner
+from runtime.planning.planner import PROOF_REASONS, CooperativePlanner
 from runtime.planning.recheck import recheck
 from runtime.scene.situation import Situation
 from sim_twin.replay import grasp_indices_of
 
 AUDIT_NAME = "audit.json"
-PROOF_REASONS = ("same_grasp_point", "bases_overlap", "bases_too_close", "goal_yaw_outside_window", "no_corridor")
 RECHECK_SAMPLES = 100
 
 

@@ -21,7 +21,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--mission", default="default", metavar="FILE",
                    help="mission config (configs/mission/NAME.yaml or a bare NAME; default default)")
     p.add_argument("--model", default=None, help="ONNX model (default: the mission config's)")
-    p.add_argument("-k", "--top", type=int, default=None, help="ranked pairs to verify (default: the config's)")
+    p.add_argument("-k", "--top", type=int, default=None,
+                   help="ranked pairs the planner searches past its prefilters (default: the config's top_k)")
     p.add_argument("--on-stop", choices=("wait", "abort"), default="wait",
                    help="after a supervisor stop: wait for a command (default) or abort")
     p.add_argument("--object-body", default="object", help="mocap body of the object (default object)")
@@ -56,7 +57,7 @@ def run(args: argparse.Namespace) -> int:
     if args.top is not None:
         if args.top < 1:
             raise MissionError(f"-k must be at least 1, got {args.top}")
-        cfg = dataclasses.replace(cfg, top_k=args.top)
+        cfg = dataclasses.replace(cfg, top_k=args.top, max_screened=max(cfg.max_screened, args.top))
     ex = MissionExecutive(situation, deploy, cfg, on_stop=args.on_stop, object_body=args.object_body)
 
     def abort(*_):

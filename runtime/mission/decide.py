@@ -37,6 +37,17 @@ class Decision(NamedTuple):
     def planner_calls(self) -> int:
         return sum(1 for t in self.tried if t["verdict"] != "start")
 
+    @property
+    def planned(self) -> int:
+        """Pairs the planner searched past its start checks and prefilters (what ``k`` bounds)."""
+        return planned_count(self.tried)
+
+
+def planned_count(tried: list[dict]) -> int:
+    from runtime.planning.planner import PROOF_REASONS
+
+    return sum(1 for t in tried if t["verdict"] != "start" and t["verdict"] not in PROOF_REASONS)
+
 
 def pair_order(situation: Situation, candidates: GraspCandidates, k: int, order: str = "ranked", ranker=None,
                seed: int = 0) -> tuple[np.ndarray, float]:
@@ -71,18 +82,22 @@ def pair_order(situation: Situation, candidates: GraspCandidates, k: int, order:
 
 
 def verify_in_order(situation: Situation, candidates: GraspCandidates, pairs: np.ndarray, planner=None,
-                    deadline: float = math.inf) -> tuple[Any, int, list[dict], float]:
-    """Plan ``pairs`` in order until one is feasible or the monotonic ``deadline`` [s] passes; (result or None,
-    its rank, what was tried, planner seconds). Pairs whose start is already invalid are skipped unplanned."""
+                    deadline: float = math.inf, max_planned: int | None = None
+                    ) -> tuple[Any, int, list[dict], float]:
+    """Plan ``pairs`` in order until one is feasible, ``max_planned`` pairs were searched past the planner's
+    start checks and sound prefilters (pairs those prove infeasible, in milliseconds, do not count), or the
+    monotonic ``deadline`` [s] passes; (result or None, its rank, what was tried, planner seconds). Pairs whose
+    start is already invalid are skipped unplanned."""
     import pydrake.common  # noqa: F401  (pydrake sets its logger to INFO when imported)
 
     logging.getLogger("drake").setLevel(logging.WARNING)
     from runtime.planning.formation import check_start
-    from runtime.planning.planner import CooperativePlanner
+    from runtime.planning.planner import PROOF_REASONS, CooperativePlanner
 
     planner = planner or CooperativePlanner(situation, candidates)
     t = time.perf_counter()
     tried = []
+    planned = 0
     for rank, (i, j) in enumerate(pairs, 1):
         if time.monotonic() > deadline:
             break
@@ -96,12 +111,19 @@ def verify_in_order(situation: Situation, candidates: GraspCandidates, pairs: np
         log.info("verify rank %d pair (%d, %d): %s (%.2f s)", rank, i, j, verdict, res.timings.get("total", 0.0))
         if res.feasible:
             return res, rank, tried, time.perf_counter() - t
+        if res.reason not in PROOF_REASONS:
+            planned += 1
+            if max_planned is not None and planned >= max_planned:
+                break
     return None, 0, tried, time.perf_counter() - t
 
 
 def decide(situation: Situation, candidates: GraspCandidates, k: int, order: str = "ranked", ranker=None,
-           planner=None, seed: int = 0, deadline: float = math.inf) -> Decision:
-    """Order the pairs, then verify them; see :func:`pair_order` and :func:`verify_in_order`."""
-    pairs, ranking_s = pair_order(situation, candidates, k, order, ranker, seed)
-    result, rank, tried, planning_s = verify_in_order(situation, candidates, pairs, planner, deadline)
+           planner=None, seed: int = 0, deadline: float = math.inf, max_screened: int | None = None) -> Decision:
+    """Order the pairs, then verify them until one is feasible or ``k`` were searched past the prefilters, looking
+    at ``max_screened`` pairs at most (default ``k``: every pair counts); see :func:`pair_order` and
+    :func:`verify_in_order`."""
+    pairs, ranking_s = pair_order(situation, candidates, max(k, max_screened or k), order, ranker, seed)
+    result, rank, tried, planning_s = verify_in_order(situation, candidates, pairs, planner, deadline,
+                                                      max_planned=k if max_screened else None)
     return Decision(result, rank, tried, ranking_s if order == "ranked" else 0.0, planning_s, pairs)

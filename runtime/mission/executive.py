@@ -245,19 +245,21 @@ class MissionExecutive:
         t = time.perf_counter()
         ranker = OnnxGraspRanker(self.cfg.model)
         t_load = time.perf_counter() - t
-        self.ranked, ranking_s = pair_order(self.situation, self.cands, self.cfg.top_k, "ranked", ranker)
+        self.ranked, ranking_s = pair_order(self.situation, self.cands, self.cfg.max_screened, "ranked", ranker)
         self.decision.update(ranking_s=ranking_s, model_load_s=t_load, model=str(self.cfg.model),
                              ranked=self.ranked.tolist())
 
     def _verify(self) -> None:
-        from runtime.mission.decide import verify_in_order
+        from runtime.mission.decide import planned_count, verify_in_order
 
         res, rank, tried, planning_s = verify_in_order(self.situation, self.cands, self.ranked,
-                                                       deadline=time.monotonic() + self._timeout("verify"))
-        self.decision.update(planning_s=planning_s, tried=tried, planner_calls=len(tried))
+                                                       deadline=time.monotonic() + self._timeout("verify"),
+                                                       max_planned=self.cfg.top_k)
+        planned = planned_count(tried)
+        self.decision.update(planning_s=planning_s, tried=tried, planner_calls=len(tried), planned=planned)
         if res is None:
-            self._fail(f"no feasible pair among the top {len(self.ranked)} ranked pairs ({len(tried)} tried): "
-                       "nothing moved")
+            self._fail(f"no feasible pair among the top {self.cfg.top_k} ranked pairs the prefilters leave possible"
+                       f" ({planned} searched, {len(tried) - planned} proved infeasible at once): nothing moved")
         p = self.cands.p_world_base[[res.i, res.j]]
         # the robot nearer to candidate i takes it (the planner's robots are interchangeable)
         r1, r2 = self.robots

@@ -46,6 +46,8 @@ from runtime.scene.situation import Situation
 log = logging.getLogger(__name__)
 
 PLANNER_VERSION = "cograsp-planner-5"  # bump whenever verdicts can change
+#: verdicts that prove a pair infeasible: the start checks and the sound prefilters (coarse and fine), in ms
+PROOF_REASONS = ("same_grasp_point", "bases_overlap", "bases_too_close", "goal_yaw_outside_window", "no_corridor")
 MAX_BASE_GROWTH_PER_PAIR = 30   # Iris calls one pair may make (a few ms each)
 MAX_OBJECT_GROWTH_PER_PAIR = 8  # IrisZo calls one pair may make (about 0.5 s each); regions are kept for later pairs
 MAX_GROWN_PER_PATH = 24      # regions one corridor may add before the pair is given up
