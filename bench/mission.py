@@ -59,6 +59,24 @@ def _timed_replay(situation, timed, grasp_indices):
     return replay(situation, Sampled(), grasp_indices, stop_at_first=True)
 
 
+def arm_postures(situation, formation) -> list[str]:
+    """Per robot, the arm posture the planner's yaw range counts on: joint 1 facing the grasp, or turned away
+    (reaching back over the shoulder; the mission's arm programs reach from home and end facing)."""
+    import math
+
+    from runtime.planning.formation import grasp_bearings
+
+    bearings = grasp_bearings(situation, formation.q0, formation.p_object_grasp)[0]
+    out = []
+    for (lo, hi), b in zip(formation.bearing_range, bearings):
+        if lo <= -math.pi and hi >= math.pi:
+            out.append("free")
+            continue
+        q1 = -(lo + hi) / 2.0
+        out.append("facing" if abs(math.remainder(q1 - b, math.tau)) < 1.0 else "away")
+    return out
+
+
 def one_situation(situation, ranker, k: int, seed: int, ranked_first: bool, mission_cfg) -> dict:
     from runtime.grasping.candidates import sample_grasp_candidates
     from runtime.mission.decide import decide
@@ -82,7 +100,7 @@ def one_situation(situation, ranker, k: int, seed: int, ranked_first: bool, miss
         planner = CooperativePlanner(situation, cands)
         t = time.perf_counter()
         d = decide(situation, cands, k, order, ranker=ranker, planner=planner, seed=seed,
-                   max_screened=mission_cfg.max_screened)
+                   max_screened=mission_cfg.max_screened, per_grasp_pair=mission_cfg.per_grasp_pair)
         total = time.perf_counter() - t
         entry = {"feasible": d.result is not None, "rank": d.rank, "planner_calls": d.planner_calls,
                  "planned": d.planned,
@@ -95,6 +113,8 @@ def one_situation(situation, ranker, k: int, seed: int, ranked_first: bool, miss
             entry["timing_s"] = time.perf_counter() - t
             entry["latency_s"] = row["candidates_s"] + total + entry["timing_s"]
             g = (int(cands.grasp_index[d.result.i]), int(cands.grasp_index[d.result.j]))
+            entry["pair"] = [int(d.result.i), int(d.result.j)]
+            entry["postures"] = arm_postures(situation, d.result.formation)
             rep = _timed_replay(as_carried(situation, mission_cfg.arm.lift), timed, g)
             entry["replay_clean"] = rep.clean
             entry["replay_first"] = rep.first.describe() if rep.first is not None else ""
@@ -115,6 +135,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default=str(ROOT / "out/bench/mission.json"))
     ap.add_argument("--part", default="1/1", help="K/N: every N-th situation of the sample from the K-th")
     ap.add_argument("--report-from", nargs="+", metavar="JSON", help="report the rows of earlier runs together")
+    ap.add_argument("--only", nargs="+", metavar="NAME", help="these situations of the dataset (by name) instead")
     args = ap.parse_args(argv)
     if args.report_from:
         rows = []
@@ -145,6 +166,12 @@ def main(argv: list[str] | None = None) -> int:
     rng = np.random.default_rng(args.seed)
     pick = sorted(rng.choice(len(ds), size=min(args.situations, len(ds)), replace=False).tolist())
     situations = [ds[i] for i in pick]
+    if args.only:
+        by_name = {s.name: s for s in ds}
+        unknown = [n for n in args.only if n not in by_name]
+        if unknown:
+            ap.error(f"--only: not in {args.dataset}: {', '.join(unknown)}")
+        situations = [by_name[n] for n in args.only]
     if not args.no_default:
         situations.insert(0, load_task(ROOT / "configs/tasks/default.yaml").situation)
     situations = situations[part - 1::parts]

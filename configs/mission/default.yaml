@@ -4,6 +4,7 @@ model: models/ce_synthetic.onnx   # ONNX ranker (issue F)
 top_k: 20                          # ranked pairs searched by the planner past its prefilters, best first, before
                                    # giving up (pairs the start checks or prefilters prove infeasible do not count)
 max_screened: 400                  # ranked pairs looked at, at most
+per_grasp_pair: 2                  # ranked pairs on the same two grasp points before every other two had a turn
 rate: 50.0                         # [Hz] setpoints to every driver
 usage: 0.9                         # share of each velocity / acceleration / jerk limit the timed motions use
 approach: {max_speed: 0.4, max_accel: 0.5, max_jerk: 2.0}     # one base to its grasp position [m/s, m/s^2, m/s^3]

@@ -67,6 +67,8 @@ class MissionConfig:
         top_k: ranked pairs searched by the planner past its start checks and sound prefilters before the
             mission gives up (pairs those prove infeasible, in milliseconds, do not count).
         max_screened: ranked pairs looked at, at most (those proved infeasible included).
+        per_grasp_pair: at most this many ranked pairs on the same two grasp points before every other two have
+            had their turn (``runtime.mission.decide.pair_order``).
         rate: setpoint rate [Hz].
         usage: share of every limit the timed motions may use.
         approach, transport: base limits of those phases (the robots config caps them).
@@ -79,6 +81,7 @@ class MissionConfig:
     model: Path = REPO_ROOT / "models" / "ce_synthetic.onnx"
     top_k: int = 20
     max_screened: int = 400
+    per_grasp_pair: int = 2
     rate: float = 50.0
     usage: float = 0.9
     approach: MotionLimits = MotionLimits(0.4, 0.5, 2.0)
@@ -105,8 +108,8 @@ def _dataclass_from(cls, f: Fields, defaults):
 def parse_mission(data: dict, source: str | Path | None = None) -> MissionConfig:
     f = Fields(data, source)
     d = MissionConfig()
-    f.check_keys([], ["type", "model", "top_k", "max_screened", "rate", "usage", "approach", "transport", "arm",
-                      "supervisor", "retreat", "timeouts"])
+    f.check_keys([], ["type", "model", "top_k", "max_screened", "per_grasp_pair", "rate", "usage", "approach",
+                      "transport", "arm", "supervisor", "retreat", "timeouts"])
     if f.has("type"):
         f.string("type", choices=["mission"])
     model = d.model
@@ -135,7 +138,9 @@ def parse_mission(data: dict, source: str | Path | None = None) -> MissionConfig
         sub[name] = _dataclass_from(cls, f.mapping(name), getattr(d, name)) if f.has(name) else getattr(d, name)
     top_k = f.integer("top_k", d.top_k, minimum=1)
     max_screened = f.integer("max_screened", max(d.max_screened, top_k), minimum=top_k)
-    return MissionConfig(model=model, top_k=top_k, max_screened=max_screened, rate=rate, usage=usage,
+    per_grasp_pair = f.integer("per_grasp_pair", d.per_grasp_pair, minimum=1)
+    return MissionConfig(model=model, top_k=top_k, max_screened=max_screened, per_grasp_pair=per_grasp_pair,
+                         rate=rate, usage=usage,
                          retreat=f.number("retreat", d.retreat, positive=True, unit="m"), timeouts=timeouts,
                          source=Path(source) if source else None, **sub)
 

@@ -50,11 +50,15 @@ def planned_count(tried: list[dict]) -> int:
 
 
 def pair_order(situation: Situation, candidates: GraspCandidates, k: int, order: str = "ranked", ranker=None,
-               seed: int = 0) -> tuple[np.ndarray, float]:
+               seed: int = 0, per_grasp_pair: int | None = None) -> tuple[np.ndarray, float]:
     """(the first k pairs (k, 2) of ``order`` that pass the planner's start checks, seconds spent ordering).
     ``ranked`` needs an OnnxGraspRanker; ``random`` is the uniform order of the unordered pairs (the baseline).
     Pairs the start checks reject (both robots on one grasp point, bases overlapping or closer than the
-    separation bound: exact and instant) are passed over in either order, so that k counts planner calls."""
+    separation bound: exact and instant) are passed over in either order, so that k counts planner calls.
+    ``per_grasp_pair``: at most this many pairs on the same two grasp points before every other two have had
+    their turn (the rest keep their order behind): the CE model's top pairs crowd on a few grasp points (7-11 of
+    105 in the first 400 on novel triangles), and where one of them cannot pass, its neighbours mostly cannot
+    either."""
     from runtime.mission.errors import MissionError
     from runtime.planning.formation import check_start
 
@@ -72,12 +76,23 @@ def pair_order(situation: Situation, candidates: GraspCandidates, k: int, order:
         rng = np.random.default_rng(seed)
         pick = rng.permutation(len(iu))
         pairs = np.stack([iu[pick], ju[pick]], axis=1)
-    kept = []
+    kept: list[tuple[int, int]] = []
+    deferred: list[tuple[int, int]] = []
+    seen: dict[tuple[int, int], int] = {}
+    g = candidates.grasp_index
     for i, j in np.asarray(pairs, dtype=int):
         if len(kept) == k:
             break
-        if check_start(situation, candidates, int(i), int(j)).ok:
-            kept.append((int(i), int(j)))
+        i, j = int(i), int(j)
+        if not check_start(situation, candidates, i, j).ok:
+            continue
+        key = (min(int(g[i]), int(g[j])), max(int(g[i]), int(g[j])))
+        seen[key] = seen.get(key, 0) + 1
+        if per_grasp_pair is not None and seen[key] > per_grasp_pair:
+            deferred.append((i, j))
+        else:
+            kept.append((i, j))
+    kept = (kept + deferred)[:k]
     return np.array(kept, dtype=int).reshape(-1, 2), time.perf_counter() - t
 
 
@@ -119,11 +134,13 @@ def verify_in_order(situation: Situation, candidates: GraspCandidates, pairs: np
 
 
 def decide(situation: Situation, candidates: GraspCandidates, k: int, order: str = "ranked", ranker=None,
-           planner=None, seed: int = 0, deadline: float = math.inf, max_screened: int | None = None) -> Decision:
+           planner=None, seed: int = 0, deadline: float = math.inf, max_screened: int | None = None,
+           per_grasp_pair: int | None = None) -> Decision:
     """Order the pairs, then verify them until one is feasible or ``k`` were searched past the prefilters, looking
     at ``max_screened`` pairs at most (default ``k``: every pair counts); see :func:`pair_order` and
     :func:`verify_in_order`."""
-    pairs, ranking_s = pair_order(situation, candidates, max(k, max_screened or k), order, ranker, seed)
+    pairs, ranking_s = pair_order(situation, candidates, max(k, max_screened or k), order, ranker, seed,
+                                  per_grasp_pair)
     result, rank, tried, planning_s = verify_in_order(situation, candidates, pairs, planner, deadline,
                                                       max_planned=k if max_screened else None)
     return Decision(result, rank, tried, ranking_s if order == "ranked" else 0.0, planning_s, pairs)

@@ -245,7 +245,8 @@ class MissionExecutive:
         t = time.perf_counter()
         ranker = OnnxGraspRanker(self.cfg.model)
         t_load = time.perf_counter() - t
-        self.ranked, ranking_s = pair_order(self.situation, self.cands, self.cfg.max_screened, "ranked", ranker)
+        self.ranked, ranking_s = pair_order(self.situation, self.cands, self.cfg.max_screened, "ranked", ranker,
+                                            per_grasp_pair=self.cfg.per_grasp_pair)
         self.decision.update(ranking_s=ranking_s, model_load_s=t_load, model=str(self.cfg.model),
                              ranked=self.ranked.tolist())
 
