@@ -242,6 +242,29 @@ def test_both_orders_pass_over_pairs_the_start_checks_reject(situation):
     assert all(check_start(situation, cands, int(i), int(j)).ok for i, j in pairs)
 
 
+def test_per_grasp_pair_defers_crowded_grasp_points_and_keeps_every_pair(situation):
+    """By hand on the random order: with a cap of 1, the first pairs cover distinct grasp-point pairs, and the
+    pairs held back follow in their own order; nothing is dropped or repeated."""
+    from runtime.grasping.candidates import sample_grasp_candidates
+    from runtime.mission.decide import pair_order
+
+    cands = sample_grasp_candidates(situation)
+    plain, _ = pair_order(situation, cands, cands.m * (cands.m - 1) // 2, "random", seed=2)
+    capped, _ = pair_order(situation, cands, 300, "random", seed=2, per_grasp_pair=1)
+    g = cands.grasp_index
+
+    def key(p):
+        return tuple(sorted((int(g[p[0]]), int(g[p[1]]))))
+
+    firsts, rest, seen = [], [], set()
+    for p in map(tuple, plain):
+        (rest if key(p) in seen else firsts).append(p)
+        seen.add(key(p))
+    assert [tuple(p) for p in capped] == (firsts + rest)[:300]
+    n = min(len(firsts), 300)
+    assert len({key(p) for p in capped[:n]}) == n and n < 300 < len(plain)
+
+
 def test_executive_rejects_bad_arguments_before_touching_the_bus(situation):
     from runtime.bus.deploy import load_deploy
     from runtime.mission.executive import MissionExecutive
