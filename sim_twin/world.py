@@ -37,6 +37,9 @@ ARM_TORQUE = 40.0             # [N m] arm joint torque bound
 #: 10 / 30 / 60 / 100 iterations (steady after 2 s; its tip 4 cm lower at 60), for a replay real-time factor of
 #: 13.1 / 8.3 / 7.1 / 6.2 (measured; the roll hardly depends on the object's weight: a solver effect, not a load)
 SOLVER_ITERATIONS = 60
+#: the live twin (``sim_twin.backends.server``) keeps real time with fewer: at 60, a CI demo run's mocap went
+#: 125 ms stale while the released object settled on the floor (many contacts), and the supervisor stopped it
+LIVE_SOLVER_ITERATIONS = 10
 
 
 class RobotHandles(NamedTuple):
@@ -63,7 +66,8 @@ def _write_urdf(text: str, name: str, folder: str) -> str:
 class TwinWorld:
     """A PyBullet world for ``situation`` (DIRECT unless ``gui``). ``close()`` disconnects it."""
 
-    def __init__(self, situation: Situation, gui: bool = False, physics_hz: float = PHYSICS_HZ):
+    def __init__(self, situation: Situation, gui: bool = False, physics_hz: float = PHYSICS_HZ,
+                 solver_iterations: int = SOLVER_ITERATIONS):
         import pybullet
         from pybullet_utils.bullet_client import BulletClient
 
@@ -74,7 +78,7 @@ class TwinWorld:
         p = self.p
         p.setTimeStep(self.dt)
         p.setGravity(0.0, 0.0, -9.81)
-        p.setPhysicsEngineParameter(numSolverIterations=SOLVER_ITERATIONS)
+        p.setPhysicsEngineParameter(numSolverIterations=int(solver_iterations))
         if gui:
             p.configureDebugVisualizer(pybullet.COV_ENABLE_GUI, 0)
         self.names: dict[tuple[int, int], str] = {}

@@ -53,7 +53,7 @@ from sim_twin.backends.base import TwinBase
 from sim_twin.backends.faults import TwinFaults
 from sim_twin.backends.mocap_model import MocapModel, MocapNoise
 from sim_twin.contacts import Contact, ContactLog, gripper_object_contacts, step_contacts
-from sim_twin.world import BASE_FORCE, PHYSICS_HZ, TwinWorld
+from sim_twin.world import BASE_FORCE, LIVE_SOLVER_ITERATIONS, PHYSICS_HZ, TwinWorld
 
 log = logging.getLogger(__name__)
 
@@ -83,6 +83,8 @@ class ServeOptions(NamedTuple):
             App. A) farthest apart.
         role: the Zenoh role in the deploy config (its listen endpoint in loopback).
         settle: physics time [s] run before going live, so the object comes to rest on its table.
+        solver_iterations: PyBullet solver iterations per step (``sim_twin.world.LIVE_SOLVER_ITERATIONS``: fewer
+            than a replay's, for real time; the held object droops more).
     """
 
     mocap_rate: float = 120.0
@@ -94,6 +96,7 @@ class ServeOptions(NamedTuple):
     bases: tuple[tuple[float, float], tuple[float, float]] | None = None
     role: str = "twin"
     settle: float = 0.5
+    solver_iterations: int = LIVE_SOLVER_ITERATIONS
 
 
 class LoopStats(NamedTuple):
@@ -182,7 +185,8 @@ class TwinServer:
         self.arms: list[TwinArm] = []
         self._pubs: list[Publisher] = []
         self._closing = threading.Event()
-        self.world = TwinWorld(situation, physics_hz=options.physics_hz)
+        self.world = TwinWorld(situation, physics_hz=options.physics_hz,
+                               solver_iterations=options.solver_iterations)
         self.ik = ArmIk()
         try:
             self._build()
