@@ -69,10 +69,13 @@ def angle_between(Ra: np.ndarray, Rb: np.ndarray) -> float:
 class ArmIk:
     """PyBullet IK of one Gen3-lite in its own DIRECT client (so the solver never moves the simulated robot)."""
 
-    def __init__(self):
+    def __init__(self, random_restarts: int = RANDOM_RESTARTS):
+        """``random_restarts``: cold starts from random postures after the seeds miss (``RANDOM_RESTARTS``;
+        the live twin passes 0: 24 more solves in its real-time loop stalled its mocap by 100 ms)."""
         import pybullet
         from pybullet_utils.bullet_client import BulletClient
 
+        self.random_restarts = int(random_restarts)
         self.p = BulletClient(connection_mode=pybullet.DIRECT)
         self._pb = pybullet
         with tempfile.TemporaryDirectory() as tmp:
@@ -104,13 +107,13 @@ class ArmIk:
 
     def cold_answers(self, p_arm_target: np.ndarray, R_arm_tool: np.ndarray,
                      wanted: Callable[[IkResult], bool] = lambda a: a.ok) -> list[IkResult]:
-        """Answers from each of :meth:`seeds_for`, then, while none is ``wanted``, from up to ``RANDOM_RESTARTS``
-        random postures (the same sequence on every call: deterministic)."""
+        """Answers from each of :meth:`seeds_for`, then, while none is ``wanted``, from up to
+        ``self.random_restarts`` random postures (the same sequence on every call: deterministic)."""
         answers = [self.solve(p_arm_target, R_arm_tool, seed) for seed in self.seeds_for(p_arm_target)]
         if any(wanted(a) for a in answers):
             return answers
         rng = np.random.default_rng(RANDOM_SEED)
-        for _ in range(RANDOM_RESTARTS):
+        for _ in range(self.random_restarts):
             a = self.solve(p_arm_target, R_arm_tool, rng.uniform(-gen3lite.JOINT_LIMITS, gen3lite.JOINT_LIMITS))
             answers.append(a)
             if wanted(a):
