@@ -218,13 +218,16 @@ def refine(q: np.ndarray, p_arm_target: np.ndarray, R_arm_tool: np.ndarray,
     weight = np.array([1.0, 1.0, 1.0, ANGLE_WEIGHT, ANGLE_WEIGHT, ANGLE_WEIGHT])
     lam2 = REFINE_DAMPING ** 2
     best: IkResult | None = None
+    stalled = 0
     for _ in range(iterations + 1):
         T, J = tool_jacobian(q)
         e = np.r_[p_arm_target - T[:3, 3], rotation_log(R_arm_tool @ T[:3, :3].T)]
         res = IkResult(q.copy(), float(np.linalg.norm(e[:3])), float(np.linalg.norm(e[3:])))
-        if best is None or res.position_error + res.angle_error < best.position_error + best.angle_error:
-            best = res
-        if res.position_error < 1e-5 and res.angle_error < 1e-4:
+        if best is None or res.position_error + res.angle_error < 0.99 * (best.position_error + best.angle_error):
+            best, stalled = res, 0
+        else:
+            stalled += 1  # out of reach or at a joint limit: a few steps that gain nothing end it
+        if res.position_error < 1e-5 and res.angle_error < 1e-4 or stalled >= 3:
             break
         Jw = J * weight[:, None]
         dq = Jw.T @ np.linalg.solve(Jw @ Jw.T + lam2 * np.eye(6), e * weight)
