@@ -69,13 +69,16 @@ def angle_between(Ra: np.ndarray, Rb: np.ndarray) -> float:
 class ArmIk:
     """PyBullet IK of one Gen3-lite in its own DIRECT client (so the solver never moves the simulated robot)."""
 
-    def __init__(self, random_restarts: int = RANDOM_RESTARTS):
-        """``random_restarts``: cold starts from random postures after the seeds miss (``RANDOM_RESTARTS``;
-        the live twin passes 0: 24 more solves in its real-time loop stalled its mocap by 100 ms)."""
+    def __init__(self, random_restarts: int = RANDOM_RESTARTS, refine_answers: bool = True):
+        """``random_restarts``: cold starts from random postures after the seeds miss (``RANDOM_RESTARTS``);
+        ``refine_answers``: the damped least-squares refinement after PyBullet's answer. The live twin passes
+        no restarts: its real-time loop shares two cores with the runtime, and a reach the seeds miss cost up to
+        225 ms with them (clean-clone CI runs saw the mocap 103-125 ms old; the runtime's limit is 100 ms)."""
         import pybullet
         from pybullet_utils.bullet_client import BulletClient
 
         self.random_restarts = int(random_restarts)
+        self.refine_answers = bool(refine_answers)
         self.p = BulletClient(connection_mode=pybullet.DIRECT)
         self._pb = pybullet
         with tempfile.TemporaryDirectory() as tmp:
@@ -146,7 +149,7 @@ class ArmIk:
             if best.position_error < 1e-4 and best.angle_error < 1e-3 or not improved:
                 break
         assert best is not None
-        if best.position_error >= 1e-4 or best.angle_error >= 1e-3:
+        if self.refine_answers and (best.position_error >= 1e-4 or best.angle_error >= 1e-3):
             refined = refine(best.q, np.asarray(p_arm_target, dtype=float), R_arm_tool)
             if refined.position_error + refined.angle_error < best.position_error + best.angle_error:
                 best = refined

@@ -110,6 +110,7 @@ class TwinArm(TwinDevice):
         self._last_pose: tuple[float, ...] | None = None
         self._close_decided = False
         self._plan: tuple | None = None   # (goal, q_start, q_goal, duration [s], elapsed [s]) of the running reach
+        self._missed_goal = None           # a goal the IK missed: not solved again every tick (real time)
         super().__init__(session, keys, f"{robot}/arm", keys.arm_status(robot), s.setpoint_timeout,
                          s.watchdog_period)
         self._subscribe(session, keys.arm_setpoint(robot), m.ARM_SETPOINT, self._on_setpoint,
@@ -161,8 +162,9 @@ class TwinArm(TwinDevice):
             else:  # at a joint limit or the edge of the workspace the arm stops, as the real one does
                 self._missed(res.position_error)
         elif goal is not None:
-            if self._plan is None or self._plan[0] is not goal:
+            if (self._plan is None or self._plan[0] is not goal) and goal is not self._missed_goal:
                 self._plan = self._plan_reach(goal)
+                self._missed_goal = goal if self._plan is None else None
             if self._plan is not None:
                 _, q_start, q_goal, T, t = self._plan
                 t = min(T, t + dt)

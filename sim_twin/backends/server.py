@@ -187,7 +187,7 @@ class TwinServer:
         self._closing = threading.Event()
         self.world = TwinWorld(situation, physics_hz=options.physics_hz,
                                solver_iterations=options.solver_iterations)
-        self.ik = ArmIk(random_restarts=0)  # the real-time loop cannot wait for 24 more solves
+        self.ik = ArmIk(random_restarts=0)  # real time first (see ArmIk)
         try:
             self._build()
             self._open_bus()
