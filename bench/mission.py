@@ -61,7 +61,7 @@ def _timed_replay(situation, timed, grasp_indices):
 
 def arm_postures(situation, formation) -> list[str]:
     """Per robot, the arm posture the planner's yaw range counts on: joint 1 facing the grasp, or turned away
-    (reaching back over the shoulder; the mission's arm programs reach from home and end facing)."""
+    (reaching back over the shoulder); the live arm takes the posture its IK reaches from its current joints."""
     import math
 
     from runtime.planning.formation import grasp_bearings

@@ -34,11 +34,12 @@ SEEDS = (
 )
 JOINT1_MARGIN = math.radians(10.0)  # joint 1 kept this far inside its limits over a trajectory, where it can be
 OUTER_ITERATIONS = 8  # PyBullet IK calls, each from the previous answer
+#: cold starts from seeded random postures when no seed posture gives what is wanted: the five seeds miss handles
+#: facing 60-120 degrees away from the arm, which 25-40 % of random starts reach
+RANDOM_RESTARTS = 24
+RANDOM_SEED = 20261213
 #: damped least-squares steps on the numpy kinematics after PyBullet's answer: its null-space IK stalls 1-4 mm off
 #: targets well inside the band (measured at 0.36-0.42 m above the arm base), which read as "out of reach"
-RANDOM_RESTARTS = 24       # cold starts from seeded random postures when no seed posture gives what is wanted:
-#: the five seeds miss handles facing 60-120 degrees away from the arm, which 25-40 % of random starts reach
-RANDOM_SEED = 20261213
 REFINE_ITERATIONS = 30
 REFINE_DAMPING = 1e-3      # [m] Levenberg-Marquardt damping of the weighted 6D error
 ANGLE_WEIGHT = 0.1         # [m/rad] one radian of orientation error counts as 10 cm of position error
@@ -69,16 +70,14 @@ def angle_between(Ra: np.ndarray, Rb: np.ndarray) -> float:
 class ArmIk:
     """PyBullet IK of one Gen3-lite in its own DIRECT client (so the solver never moves the simulated robot)."""
 
-    def __init__(self, random_restarts: int = RANDOM_RESTARTS, refine_answers: bool = True):
-        """``random_restarts``: cold starts from random postures after the seeds miss (``RANDOM_RESTARTS``);
-        ``refine_answers``: the damped least-squares refinement after PyBullet's answer. The live twin passes
-        no restarts: its real-time loop shares two cores with the runtime, and a reach the seeds miss cost up to
-        225 ms with them (clean-clone CI runs saw the mocap 103-125 ms old; the runtime's limit is 100 ms)."""
+    def __init__(self, random_restarts: int = RANDOM_RESTARTS):
+        """``random_restarts``: cold starts from random postures after the seeds miss (``RANDOM_RESTARTS``). The
+        live twin passes 0: its real-time loop shares two cores with the runtime, and an unreachable goal cost
+        225 ms with them."""
         import pybullet
         from pybullet_utils.bullet_client import BulletClient
 
         self.random_restarts = int(random_restarts)
-        self.refine_answers = bool(refine_answers)
         self.p = BulletClient(connection_mode=pybullet.DIRECT)
         self._pb = pybullet
         with tempfile.TemporaryDirectory() as tmp:
@@ -149,7 +148,7 @@ class ArmIk:
             if best.position_error < 1e-4 and best.angle_error < 1e-3 or not improved:
                 break
         assert best is not None
-        if self.refine_answers and (best.position_error >= 1e-4 or best.angle_error >= 1e-3):
+        if best.position_error >= 1e-4 or best.angle_error >= 1e-3:
             refined = refine(best.q, np.asarray(p_arm_target, dtype=float), R_arm_tool)
             if refined.position_error + refined.angle_error < best.position_error + best.angle_error:
                 best = refined

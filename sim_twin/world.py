@@ -37,8 +37,8 @@ ARM_TORQUE = 40.0             # [N m] arm joint torque bound
 #: 10 / 30 / 60 / 100 iterations (steady after 2 s; its tip 4 cm lower at 60), for a replay real-time factor of
 #: 13.1 / 8.3 / 7.1 / 6.2 (measured; the roll hardly depends on the object's weight: a solver effect, not a load)
 SOLVER_ITERATIONS = 60
-#: the live twin (``sim_twin.backends.server``) keeps real time with fewer: at 60, a CI demo run's mocap went
-#: 125 ms stale while the released object settled on the floor (many contacts), and the supervisor stopped it
+#: the live twin (``sim_twin.backends.server``) runs in real time on two cores shared with the runtime: it keeps
+#: the cheaper count it was measured with in the bus and serve benchmarks (its held object droops more)
 LIVE_SOLVER_ITERATIONS = 10
 
 

@@ -69,7 +69,7 @@ class RobotsConfig:
             content hash), the twin and the mission's arm targets do.
         joint1: (limit, margin) [rad] of the arm's joint 1, which turns the arm about its base: the bases keep
             their yaw, so while the object turns each grasp's bearing from its arm turns with it, and joint 1
-            follows only within ``limit - margin`` (``runtime.planning.formation.bearing_window``). Not part of
+            follows only within ``limit - margin`` (``runtime.planning.formation.arm_posture_ranges``). Not part of
             a situation's content hash (a planner setting: ``PLANNER_VERSION`` covers it in labels).
     """
 

@@ -31,7 +31,7 @@ class ArmMotion:
         pre_grasp: the tool waits this far above the grasp point before it descends [m].
         lift: the object is carried at least this far above where it rested [m]: one handle length, so that a
             panel drooping a few degrees in its grasps (the twin's two-arm loop settles 2-4 deg) keeps its unheld
-            handles off the table it started on (5 cm touched it on 2 of 16 novel-object transports).
+            handles off the table it started on (at 5 cm, 1 of 12 decided novel-object transports touched it).
         max_speed: tool speed of the mission's arm moves [m/s] (the driver clamps to its own limit too).
         max_accel: tool acceleration [m/s^2]; max_jerk: [m/s^3].
         close_time: how long the gripper is given to close or open [s].

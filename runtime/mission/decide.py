@@ -43,10 +43,15 @@ class Decision(NamedTuple):
         return planned_count(self.tried)
 
 
-def planned_count(tried: list[dict]) -> int:
+def is_search(verdict: str) -> bool:
+    """A verdict the planner reached past its start checks and sound prefilters (what ``k`` bounds)."""
     from runtime.planning.planner import PROOF_REASONS
 
-    return sum(1 for t in tried if t["verdict"] != "start" and t["verdict"] not in PROOF_REASONS)
+    return verdict != "start" and verdict not in PROOF_REASONS
+
+
+def planned_count(tried: list[dict]) -> int:
+    return sum(1 for t in tried if is_search(t["verdict"]))
 
 
 def pair_order(situation: Situation, candidates: GraspCandidates, k: int, order: str = "ranked", ranker=None,
@@ -107,7 +112,7 @@ def verify_in_order(situation: Situation, candidates: GraspCandidates, pairs: np
 
     logging.getLogger("drake").setLevel(logging.WARNING)
     from runtime.planning.formation import check_start
-    from runtime.planning.planner import PROOF_REASONS, CooperativePlanner
+    from runtime.planning.planner import CooperativePlanner
 
     planner = planner or CooperativePlanner(situation, candidates)
     t = time.perf_counter()
@@ -126,7 +131,7 @@ def verify_in_order(situation: Situation, candidates: GraspCandidates, pairs: np
         log.info("verify rank %d pair (%d, %d): %s (%.2f s)", rank, i, j, verdict, res.timings.get("total", 0.0))
         if res.feasible:
             return res, rank, tried, time.perf_counter() - t
-        if res.reason not in PROOF_REASONS:
+        if is_search(verdict):
             planned += 1
             if max_planned is not None and planned >= max_planned:
                 break

@@ -16,6 +16,7 @@ from typing import NamedTuple
 import numpy as np
 
 from runtime.geometry.convex import batch_distances
+from runtime.geometry.transforms import rotate_points
 from runtime.grasping.candidates import GraspCandidates
 from runtime.scene.situation import Situation
 
@@ -150,16 +151,10 @@ def grasp_bearings(situation: Situation, q: np.ndarray, p_object_grasp: np.ndarr
     ``q`` (n, 7); ``p_object_grasp`` (2, 2) object frame. Not unwrapped."""
     q = np.atleast_2d(q)
     robots = situation.robots
-    c0, s0 = math.cos(robots.base.yaw), math.sin(robots.base.yaw)
-    mount = np.array([c0 * robots.arm_mount[0] - s0 * robots.arm_mount[1],
-                      s0 * robots.arm_mount[0] + c0 * robots.arm_mount[1]])
-    c, s = np.cos(q[:, 6]), np.sin(q[:, 6])
-    out = np.empty((len(q), 2))
-    for k in range(2):
-        gx = q[:, 4] + c * p_object_grasp[k, 0] - s * p_object_grasp[k, 1]
-        gy = q[:, 5] + s * p_object_grasp[k, 0] + c * p_object_grasp[k, 1]
-        out[:, k] = np.arctan2(gy - q[:, 2 * k + 1] - mount[1], gx - q[:, 2 * k] - mount[0]) - robots.base.yaw
-    return out
+    mount = rotate_points(np.array(robots.arm_mount[:2])[None], np.array([robots.base.yaw]))[0, 0]
+    grasps = rotate_points(p_object_grasp, q[:, 6]) + q[:, None, 4:6]      # (n, 2, 2) world
+    d = grasps - q[:, :4].reshape(-1, 2, 2) - mount
+    return np.arctan2(d[..., 1], d[..., 0]) - robots.base.yaw
 
 
 def pair_formation(situation: Situation, candidates: GraspCandidates, i: int, j: int) -> PairFormation:

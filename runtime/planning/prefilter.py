@@ -116,10 +116,6 @@ class FormationGrid:
     def wall_field(self) -> DistanceField:
         return wall_depth(self.situation.scene, self.situation.object.underside_height, self.field_resolution)
 
-    def layer_yaws(self) -> np.ndarray:
-        """(L,) absolute yaw [rad] of every layer (a full turn)."""
-        return self.yaw0 + np.arange(-self.n_half, self.n_half) * self.cell_yaw
-
     @property
     def object_possible(self) -> np.ndarray:
         """(L, ny, nx) bool over a full turn: False where the object certainly hits a wall."""
@@ -136,10 +132,7 @@ class FormationGrid:
             # a point moves at most this far between the cell centre pose and any pose in the cell
             slack = self.cell_reach + rho * (self.cell_yaw / 2) + self.wall_field.error
             for k in np.unique(todo):
-                yaw = self.yaw0 + (k - self.n_half) * self.cell_yaw
-                c, s = math.cos(yaw), math.sin(yaw)
-                offsets = pts @ np.array([[c, s], [-s, c]])
-                depth = lookup_on_grid(self.wall_field, self.centers[0, 0], self.cell_xy, (self.ny, self.nx), offsets)
+                depth = self._object_lookup(self.wall_field, pts, k)
                 self._object_layers[k] = ~np.any(depth > slack[:, None, None], axis=0)
                 self._object_done[k] = True
         return self._object_layers[index]
@@ -162,16 +155,19 @@ class FormationGrid:
         collision) for layer indices ``index``, each computed on first use: the warm path prefers cells with room
         to spare."""
         index = np.asarray(index, dtype=np.int64)
-        todo = index[~self._clearance_done[index]]
-        field = self._wall_clearance if len(todo) else None
-        for k in np.unique(todo):
-            yaw = self.yaw0 + (k - self.n_half) * self.cell_yaw
-            c, s = math.cos(yaw), math.sin(yaw)
-            offsets = self._clearance_points @ np.array([[c, s], [-s, c]])
-            clear = lookup_on_grid(field, self.centers[0, 0], self.cell_xy, (self.ny, self.nx), offsets)
+        for k in np.unique(index[~self._clearance_done[index]]):
+            clear = self._object_lookup(self._wall_clearance, self._clearance_points, k)
             self._clearance_layers[k] = clear.min(axis=0)
             self._clearance_done[k] = True
         return self._clearance_layers[index]
+
+    def _object_lookup(self, field: DistanceField, points: np.ndarray, k: int) -> np.ndarray:
+        """(len(points), ny, nx): ``field`` at object points ``points`` (object frame) with the object at every
+        cell centre of layer index ``k`` (yaw ``yaw0 + (k - n_half) cell_yaw``)."""
+        yaw = self.yaw0 + (k - self.n_half) * self.cell_yaw
+        c, s = math.cos(yaw), math.sin(yaw)
+        offsets = points @ np.array([[c, s], [-s, c]])
+        return lookup_on_grid(field, self.centers[0, 0], self.cell_xy, (self.ny, self.nx), offsets)
 
     @cached_property
     def base_clearance(self) -> DistanceField:
