@@ -4,9 +4,11 @@ feasible pair among the top k)."""
 
 from __future__ import annotations
 
+import gc
 import json
 import math
 import re
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -33,6 +35,9 @@ class Watch:
     """The test's side of the bus: mission states, setpoints to both bases, object mocap arrivals, twin truth."""
 
     def __init__(self, deploy_path: Path):
+        # the test process holds the whole suite's objects: a full collection would pause the arrival stamps
+        gc.collect()
+        gc.freeze()
         self.deploy = load_deploy(deploy_path)
         self.keys = k = Keys(self.deploy.fleet)
         self.session = s = open_session(self.deploy)
@@ -120,6 +125,7 @@ class Watch:
         self.fault_pub.close()
         self.command_pub.close()
         self.session.close()
+        gc.unfreeze()
 
 
 def start(tmp_path: Path, task: str, run_args: tuple[str, ...] = (), on_stop: str = "abort"):
@@ -131,6 +137,16 @@ def start(tmp_path: Path, task: str, run_args: tuple[str, ...] = (), on_stop: st
     runtime = Proc(cograsp("-v", "run", task, "--deploy", str(dep), "--on-stop", on_stop, "--report", str(report),
                            *run_args))
     return twin, watch, runtime, report
+
+
+def wait_exit(runtime: Proc, watch: Watch, timeout: float) -> int:
+    """The runtime's exit code; on a hang, fails with its last states and output rather than a bare timeout."""
+    try:
+        return runtime.p.wait(timeout)
+    except subprocess.TimeoutExpired:
+        raise AssertionError(f"runtime still running after {timeout} s; last states: "
+                             f"{[s for _, s in watch.states][-5:]}; runtime output:\n"
+                             + runtime.output()[-4000:]) from None
 
 
 def finish(twin: Proc, watch: Watch, runtime: Proc, timeout: float) -> int:
@@ -190,7 +206,7 @@ def test_object_mocap_lost_mid_transport_stops_both_robots_within_150_ms_and_the
         time.sleep(0.3)
         watch.command("resume")
         watch.wait_for(lambda s: "resumed" in s, 5.0)
-        rc = runtime.p.wait(150)
+        rc = wait_exit(runtime, watch, 150)
     finally:
         rc = finish(twin, watch, runtime, 5)
     rep = json.loads(report.read_text())
@@ -210,7 +226,7 @@ def test_a_killed_driver_stops_the_other_robot(tmp_path):
         mover = "robot1" if watch.moving("robot1") else "robot2"
         other = "robot2" if mover == "robot1" else "robot1"
         t_kill = watch.fault(f"kill {other}/base")
-        rc = runtime.p.wait(30)
+        rc = wait_exit(runtime, watch, 30)
     finally:
         rc = finish(twin, watch, runtime, 5)
     rep = json.loads(report.read_text())

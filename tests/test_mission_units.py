@@ -188,6 +188,22 @@ def test_supervisor_names_each_reason_to_stop():
     assert sup.check(FakeStreamer(), now)[0] == "e-stop engaged on the bus"
 
 
+def test_supervisor_does_not_blame_mocap_for_its_own_pause_but_stops_at_the_next_look():
+    t0 = time.monotonic()
+    live = FakeLive(t0)
+    sup = Supervisor(live, SupervisorLimits())  # looks at 100 Hz, mocap limit 100 ms
+    assert sup.check(FakeStreamer(), t0)[0] is None
+    # the next look comes 150 ms late: this process was not running, so nothing could arrive meanwhile
+    assert sup.check(FakeStreamer(), t0 + 0.15)[0] is None
+    # one period on, the backlog would be in: a pose still that old is stale
+    assert sup.check(FakeStreamer(), t0 + 0.16)[0] == "mocap of dingo1 (robot1) is 160 ms old (limit 100 ms)"
+    # looks on time see the age as it grows and stop as soon as it passes the limit
+    live = FakeLive(t0)
+    sup = Supervisor(live, SupervisorLimits())
+    reasons = [sup.check(FakeStreamer(), t0 + 0.01 * k)[0] for k in range(12)]
+    assert reasons[:10] == [None] * 10 and reasons[11] == "mocap of dingo1 (robot1) is 110 ms old (limit 100 ms)"
+
+
 def test_supervisor_reports_tracking_and_positions_every_tick():
     now = time.monotonic()
     live = FakeLive(now)

@@ -1,13 +1,15 @@
 """The safety supervisor: the reasons to stop both robots, checked at every setpoint tick.
 
 Stops on: an e-stop on the bus; a driver's liveliness token gone; a mocap body's pose older than
-``mocap_timeout`` or marked invalid; a base farther than ``base_tracking`` from its commanded position; during
-transport, the object farther than ``object_tracking`` from its planned position. (Exceptions are caught by the
-streamer and the executive, which stop too.) ``blocking`` says what still keeps a stopped fleet from resuming.
+``mocap_timeout`` (measured while this process runs: see ``LATE_LOOK``) or marked invalid; a base farther than
+``base_tracking`` from its commanded position; during transport, the object farther than ``object_tracking`` from
+its planned position. (Exceptions are caught by the streamer and the executive, which stop too.) ``blocking`` says
+what still keeps a stopped fleet from resuming.
 """
 
 from __future__ import annotations
 
+import logging
 import math
 import time
 from typing import TYPE_CHECKING
@@ -17,8 +19,17 @@ import numpy as np
 from runtime.mission.config import SupervisorLimits
 from runtime.mission.live import LiveSystem
 
+log = logging.getLogger(__name__)
+
 if TYPE_CHECKING:  # pragma: no cover
     from runtime.mission.streamer import Streamer, TrackingSample
+
+
+#: [s] a look this long after the previous one means this process was not running meanwhile (its CPU or GIL taken,
+#: its VM paused): nothing could be received and timestamped in that gap, so the poses' ages are taken where the
+#: look was due, and the next look, after the backlog has arrived, judges them (at most one check period later
+#: than an on-time look would).
+LATE_LOOK = 0.03
 
 
 class Supervisor:
@@ -29,6 +40,8 @@ class Supervisor:
         self.limits = limits
         self.object_body = object_body
         self.base_body = {r.name: r.base.mocap_body for r in live.deploy.robots}
+        self._last_look: float | None = None
+        self.late_looks = 0  # looks that came late (see LATE_LOOK)
 
     def check(self, streamer: Streamer, now: float | None = None) -> tuple[str | None, TrackingSample]:
         """(the first reason to stop or None, this tick's tracking errors)."""
@@ -36,6 +49,14 @@ class Supervisor:
 
         now = time.monotonic() if now is None else now
         live, lim = self.live, self.limits
+        period = 1.0 / lim.check_rate
+        t_age = now  # where the poses' ages are taken
+        if self._last_look is not None and now - self._last_look > max(LATE_LOOK, 3.0 * period):
+            t_age = self._last_look + period
+            self.late_looks += 1
+            log.warning("supervisor looked %.0f ms after its last look: this process was paused; mocap ages are "
+                        "taken where the look was due", 1e3 * (now - self._last_look))
+        self._last_look = now if self._last_look is None else max(now, self._last_look)
         reason = None
         if live.estop:
             reason = "e-stop engaged on the bus"
@@ -55,8 +76,8 @@ class Supervisor:
             seen.append((float(pose.position[0]), float(pose.position[1])))
             if not pose.valid:
                 reason = reason or f"mocap of {body} ({robot}) invalid: the body is not tracked"
-            elif pose.age(now) > lim.mocap_timeout:
-                reason = reason or (f"mocap of {body} ({robot}) is {1e3 * pose.age(now):.0f} ms old "
+            elif pose.age(t_age) > lim.mocap_timeout:
+                reason = reason or (f"mocap of {body} ({robot}) is {1e3 * pose.age(t_age):.0f} ms old "
                                     f"(limit {1e3 * lim.mocap_timeout:.0f} ms)")
             err = float(np.linalg.norm(pose.position[:2] - targets[robot])) if robot in targets else math.nan
             errors.append(err)
@@ -71,8 +92,8 @@ class Supervisor:
         else:
             if not obj.valid:
                 reason = reason or f"mocap of {self.object_body} invalid: the body is not tracked"
-            elif obj.age(now) > lim.mocap_timeout:
-                reason = reason or (f"mocap of {self.object_body} is {1e3 * obj.age(now):.0f} ms old "
+            elif obj.age(t_age) > lim.mocap_timeout:
+                reason = reason or (f"mocap of {self.object_body} is {1e3 * obj.age(t_age):.0f} ms old "
                                     f"(limit {1e3 * lim.mocap_timeout:.0f} ms)")
             planned = streamer.planned_object()
             if planned is not None:

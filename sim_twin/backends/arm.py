@@ -54,6 +54,7 @@ log = logging.getLogger(__name__)
 NEAR_TARGET = 0.05            # [m] a reach shorter than this ...
 POSTURE_JUMP = math.radians(45.0)  # ... that turns a joint by more than this is refused
 POSE_RESEND = 1e-3            # [m] and [rad], as drivers/kinova.py
+SHORT_REACH = 0.05            # [s] reaches this short (a pose stream's steps) are logged at debug level
 GRASP_CLOSED = 0.5            # gripper command at and above which the fingers close on a handle
 GRASP_TOLERANCE = 0.02        # [m] tool point to grasp-element centre when the fingers close
 GRASP_TILT = math.radians(20.0)  # tool x axis from straight down
@@ -205,7 +206,9 @@ class TwinArm(TwinDevice):
         T = max(float(np.linalg.norm(p_goal - self.p_target)) / self.cfg.max_linear_speed,
                 angle / self.cfg.max_angular_speed, float(np.max(np.abs(res.q - self.q_to))) / gen3lite.JOINT_SPEED,
                 1e-6)
-        log.info("%s: reach of %.2f s to (%.3f, %.3f, %.3f)", self.name, T, *p_goal)
+        # a pose stream (lift, transport) moves the goal a little every setpoint: those reaches are not news
+        log.log(logging.INFO if T > SHORT_REACH else logging.DEBUG, "%s: reach of %.2f s to (%.3f, %.3f, %.3f)",
+                self.name, T, *p_goal)
         return goal, self.q_to.copy(), res.q, T, 0.0
 
     def _reached(self) -> None:

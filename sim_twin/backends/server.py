@@ -62,6 +62,7 @@ RESYNC_STEPS = 5               # a loop this many physics steps late moves its c
 START_CONTACT_TOL = 1e-4       # [m] penetration of a robot at the start that counts as a collision
 LIFT_CLEAR = 0.01             # [m] the object counts as lifted clear of its support this far above where it was held
 STATS_WINDOW = 60.0            # [s] of step times kept for the percentiles
+SLOW_STEP = 0.025              # [s] a physics step that took this long is logged with where its time went
 #: contact reports are rare and must not be dropped under load
 CONTACT = QoS(zenoh.Priority.DATA_HIGH, zenoh.CongestionControl.BLOCK, True)
 SUPPORTS = ("object_table", "object_floor")  # the object on a surface: allowed while it rests there
@@ -333,32 +334,44 @@ class TwinServer:
         k = 0
         while not self._closing.is_set():
             t_sim = k * dt
+            g0 = time.perf_counter()
             delay = t0 + t_sim - time.monotonic()
             if collector.collect(t_sim, delay):
                 delay = t0 + t_sim - time.monotonic()
+            g1 = time.perf_counter()
             if delay > 0:
                 if self._closing.wait(delay):
                     break
-            elif delay < -RESYNC_STEPS * dt:
+                g2 = time.perf_counter()
+                delay = t0 + t_sim - time.monotonic()
+            else:
+                g2 = g1
+            if delay < -RESYNC_STEPS * dt:
                 t0 -= delay
                 stalls += 1
+                log.warning("loop stall at t %.2f s: the step started %.0f ms late (collector %.1f ms, wait %.1f ms)",
+                            t_sim, -1e3 * delay, 1e3 * (g1 - g0), 1e3 * (g2 - g1))
             now = time.monotonic()
             if now >= t_end:
                 break
             late.append(max(0.0, now - (t0 + t_sim)))
             w0 = time.perf_counter()
+            marks = [w0]
             if t_sim >= due["mocap"]:
                 self.mocap_frame()
                 due["mocap"] += periods["mocap"]
                 counts["mocap"] += 1
+            marks.append(time.perf_counter())
             if t_sim >= due["base"]:
                 for b in self.bases:
                     b.step(now)
                 due["base"] += periods["base"]
                 counts["base"] += 1
+            marks.append(time.perf_counter())
             if t_sim >= due["arm"]:
                 for a in self.arms:
                     a.control(periods["arm"])
+                    marks.append(time.perf_counter())
                 arm_tick_t = t_sim
                 due["arm"] += periods["arm"]
                 counts["arm"] += 1
@@ -367,6 +380,7 @@ class TwinServer:
                 b.drive(now, dt)
             for a in self.arms:
                 a.drive(fraction)
+            c_physics = time.perf_counter()
             pb.stepSimulation(physicsClientId=cid)
             c0 = time.perf_counter()
             self.check_contacts(t_sim + dt, grippers=arm_tick_t == t_sim)
@@ -376,6 +390,8 @@ class TwinServer:
                 due["status"] += periods["status"]
                 counts["status"] += 1
             spent = time.perf_counter() - w0
+            if spent > SLOW_STEP:
+                self._log_slow_step(t_sim, spent, marks, c_physics, c0)
             work.append(spent)
             step_max = max(step_max, spent)
             k += 1
@@ -386,6 +402,16 @@ class TwinServer:
         return LoopStats(wall, k / wall, counts["mocap"] / wall, counts["base"] / wall, counts["arm"] / wall,
                          float(np.percentile(wk, 50)), float(np.percentile(wk, 99)), step_max, dt, stalls,
                          float(np.percentile(lt, 99)), float(np.percentile(mo, 50)), float(np.percentile(mo, 99)))
+
+    def _log_slow_step(self, t_sim: float, spent: float, marks: list[float], c_physics: float, c0: float) -> None:
+        """Say where a slow step's time went (a runtime stops on mocap 100 ms old: stalls must be traceable)."""
+        parts = {"mocap": marks[1] - marks[0], "bases": marks[2] - marks[1]}
+        for a, (t_a, t_b) in zip(self.arms, zip(marks[2:], marks[3:])):
+            parts[a.name] = t_b - t_a
+        parts["physics"] = c0 - c_physics
+        parts["contacts"] = spent - (c0 - marks[0])
+        log.warning("slow step at t %.2f s: %.0f ms (%s)", t_sim, 1e3 * spent,
+                    ", ".join(f"{k} {1e3 * v:.1f}" for k, v in parts.items() if v > 0.001))
 
     # -- contacts -------------------------------------------------------------------------------------------------
     def check_contacts(self, t: float, grippers: bool = True) -> None:
