@@ -188,20 +188,25 @@ def test_supervisor_names_each_reason_to_stop():
     assert sup.check(FakeStreamer(), now)[0] == "e-stop engaged on the bus"
 
 
-def test_supervisor_does_not_blame_mocap_for_its_own_pause_but_stops_at_the_next_look():
+def test_supervisor_counts_mocap_age_in_its_own_running_time():
     t0 = time.monotonic()
     live = FakeLive(t0)
     sup = Supervisor(live, SupervisorLimits())  # looks at 100 Hz, mocap limit 100 ms
     assert sup.check(FakeStreamer(), t0)[0] is None
-    # the next look comes 150 ms late: this process was not running, so nothing could arrive meanwhile
-    assert sup.check(FakeStreamer(), t0 + 0.15)[0] is None
-    # one period on, the backlog would be in: a pose still that old is stale
-    assert sup.check(FakeStreamer(), t0 + 0.16)[0] == "mocap of dingo1 (robot1) is 160 ms old (limit 100 ms)"
-    # looks on time see the age as it grows and stop as soon as it passes the limit
+    # the next look comes 150 ms late: this process was not running for 140 ms, nothing could arrive meanwhile
+    assert sup.check(FakeStreamer(), t0 + 0.15)[0] is None and sup.late_looks == 1
+    assert sup.running_age(t0, t0 + 0.15) == pytest.approx(0.01)
+    # the sender stays silent: the stop comes once 100 ms of running time have passed since the last pose
+    reasons = {k: sup.check(FakeStreamer(), t0 + 0.15 + 0.01 * k)[0] for k in range(1, 12)}
+    assert all(reasons[k] is None for k in range(1, 9))
+    assert reasons[11] == ("mocap of dingo1 (robot1) is 120 ms old (limit 100 ms, 260 ms with this process's "
+                           "pauses)")
+    # looks on time see the age as it is and stop as soon as it passes the limit
     live = FakeLive(t0)
     sup = Supervisor(live, SupervisorLimits())
     reasons = [sup.check(FakeStreamer(), t0 + 0.01 * k)[0] for k in range(12)]
     assert reasons[:10] == [None] * 10 and reasons[11] == "mocap of dingo1 (robot1) is 110 ms old (limit 100 ms)"
+    assert sup.late_looks == 0
 
 
 def test_supervisor_reports_tracking_and_positions_every_tick():

@@ -1,7 +1,7 @@
 """The safety supervisor: the reasons to stop both robots, checked at every setpoint tick.
 
 Stops on: an e-stop on the bus; a driver's liveliness token gone; a mocap body's pose older than
-``mocap_timeout`` (measured while this process runs: see ``LATE_LOOK``) or marked invalid; a base farther than
+``mocap_timeout`` (counted in the time this process ran: see ``LATE_LOOK``) or marked invalid; a base farther than
 ``base_tracking`` from its commanded position; during transport, the object farther than ``object_tracking`` from
 its planned position. (Exceptions are caught by the streamer and the executive, which stop too.) ``blocking`` says
 what still keeps a stopped fleet from resuming.
@@ -11,7 +11,9 @@ from __future__ import annotations
 
 import logging
 import math
+import threading
 import time
+from collections import deque
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -26,10 +28,11 @@ if TYPE_CHECKING:  # pragma: no cover
 
 
 #: [s] a look this long after the previous one means this process was not running meanwhile (its CPU or GIL taken,
-#: its VM paused): nothing could be received and timestamped in that gap, so the poses' ages are taken where the
-#: look was due, and the next look, after the backlog has arrived, judges them (at most one check period later
-#: than an on-time look would).
+#: its VM paused): nothing could be received and timestamped in that gap, and whoever sends to it may have been
+#: paused with it. Mocap ages are counted in the time this process ran: such pauses (past the look's due time) are
+#: left out, so a real loss is stopped at most the pause's length later, never a pause mistaken for one.
 LATE_LOOK = 0.03
+PAUSES_KEPT = 2.0  # [s] of pause history (a pose older than that is stale whatever the pauses)
 
 
 class Supervisor:
@@ -41,7 +44,22 @@ class Supervisor:
         self.object_body = object_body
         self.base_body = {r.name: r.base.mocap_body for r in live.deploy.robots}
         self._last_look: float | None = None
+        self._pauses: deque[tuple[float, float]] = deque()  # (from, to) monotonic [s] this process did not run
+        self._pause_lock = threading.Lock()
         self.late_looks = 0  # looks that came late (see LATE_LOOK)
+
+    def running_age(self, t_rx: float, now: float) -> float:
+        """Age [s] at ``now`` of a message received at ``t_rx``, less the pauses of this process since then."""
+        age = now - t_rx
+        with self._pause_lock:
+            for t_from, t_to in self._pauses:
+                age -= max(0.0, min(t_to, now) - max(t_from, t_rx))
+        return age
+
+    def _age_text(self, t_rx: float, now: float) -> str:
+        run, raw = self.running_age(t_rx, now), now - t_rx
+        paused = f", {1e3 * raw:.0f} ms with this process's pauses" if raw - run > 1e-3 else ""
+        return f"{1e3 * run:.0f} ms old (limit {1e3 * self.limits.mocap_timeout:.0f} ms{paused})"
 
     def check(self, streamer: Streamer, now: float | None = None) -> tuple[str | None, TrackingSample]:
         """(the first reason to stop or None, this tick's tracking errors)."""
@@ -50,13 +68,17 @@ class Supervisor:
         now = time.monotonic() if now is None else now
         live, lim = self.live, self.limits
         period = 1.0 / lim.check_rate
-        t_age = now  # where the poses' ages are taken
-        if self._last_look is not None and now - self._last_look > max(LATE_LOOK, 3.0 * period):
-            t_age = self._last_look + period
-            self.late_looks += 1
-            log.warning("supervisor looked %.0f ms after its last look: this process was paused; mocap ages are "
-                        "taken where the look was due", 1e3 * (now - self._last_look))
-        self._last_look = now if self._last_look is None else max(now, self._last_look)
+        with self._pause_lock:  # the watcher and a resume command both look
+            late = self._last_look is not None and now - self._last_look > max(LATE_LOOK, 3.0 * period)
+            if late:
+                self._pauses.append((self._last_look + period, now))
+                self.late_looks += 1
+            while self._pauses and self._pauses[0][1] < now - PAUSES_KEPT:
+                self._pauses.popleft()
+            last, self._last_look = self._last_look, now if self._last_look is None else max(now, self._last_look)
+        if late:
+            log.warning("supervisor looked %.0f ms after its last look: this process was paused; mocap ages leave "
+                        "the pause out", 1e3 * (now - last))
         reason = None
         if live.estop:
             reason = "e-stop engaged on the bus"
@@ -76,9 +98,8 @@ class Supervisor:
             seen.append((float(pose.position[0]), float(pose.position[1])))
             if not pose.valid:
                 reason = reason or f"mocap of {body} ({robot}) invalid: the body is not tracked"
-            elif pose.age(t_age) > lim.mocap_timeout:
-                reason = reason or (f"mocap of {body} ({robot}) is {1e3 * pose.age(t_age):.0f} ms old "
-                                    f"(limit {1e3 * lim.mocap_timeout:.0f} ms)")
+            elif self.running_age(pose.t_rx, now) > lim.mocap_timeout:
+                reason = reason or f"mocap of {body} ({robot}) is {self._age_text(pose.t_rx, now)}"
             err = float(np.linalg.norm(pose.position[:2] - targets[robot])) if robot in targets else math.nan
             errors.append(err)
             if err > lim.base_tracking:
@@ -92,9 +113,8 @@ class Supervisor:
         else:
             if not obj.valid:
                 reason = reason or f"mocap of {self.object_body} invalid: the body is not tracked"
-            elif obj.age(t_age) > lim.mocap_timeout:
-                reason = reason or (f"mocap of {self.object_body} is {1e3 * obj.age(t_age):.0f} ms old "
-                                    f"(limit {1e3 * lim.mocap_timeout:.0f} ms)")
+            elif self.running_age(obj.t_rx, now) > lim.mocap_timeout:
+                reason = reason or f"mocap of {self.object_body} is {self._age_text(obj.t_rx, now)}"
             planned = streamer.planned_object()
             if planned is not None:
                 obj_err = float(np.linalg.norm(obj.position[:2] - planned))
