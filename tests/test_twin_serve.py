@@ -4,6 +4,7 @@ process) on the other side, exactly as a runtime would meet the lab."""
 from __future__ import annotations
 
 import math
+import re
 import sys
 import time
 from pathlib import Path
@@ -335,3 +336,25 @@ def test_dropout_model_share_and_burst_length():
     assert lost == pytest.approx(0.2, abs=0.02)
     starts = sum(1 for a, b in zip(valid, valid[1:]) if a and not b)
     assert (len(valid) - sum(valid)) / starts == pytest.approx(5.0, rel=0.15)
+
+
+def test_a_slow_step_is_logged_with_where_its_time_went(tmp_path, caplog):
+    from sim_twin.backends.server import TwinServer
+
+    server = TwinServer(load_task(TASK).situation, load_deploy(deploy_file(tmp_path)))
+    try:
+        arm = server.arms[0]
+        control = arm.control
+
+        def slow_control(dt):  # an IK solve that takes 40 ms
+            time.sleep(0.04)
+            control(dt)
+
+        arm.control = slow_control
+        with caplog.at_level("WARNING", logger="sim_twin.backends.server"):
+            stats = server.run(duration=0.3)
+    finally:
+        server.close()
+    slow = [r.getMessage() for r in caplog.records if r.getMessage().startswith("slow step")]
+    assert slow and all(re.search(rf"{arm.name} 4\d\.\d", s) for s in slow), slow
+    assert stats.stalls >= 1 and any("loop stall" in r.getMessage() for r in caplog.records)

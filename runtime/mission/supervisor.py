@@ -69,13 +69,14 @@ class Supervisor:
         live, lim = self.live, self.limits
         period = 1.0 / lim.check_rate
         with self._pause_lock:  # the watcher and a resume command both look
-            late = self._last_look is not None and now - self._last_look > max(LATE_LOOK, 3.0 * period)
+            last = self._last_look
+            late = last is not None and now - last > max(LATE_LOOK, 3.0 * period)
             if late:
-                self._pauses.append((self._last_look + period, now))
+                self._pauses.append((last + period, now))
                 self.late_looks += 1
             while self._pauses and self._pauses[0][1] < now - PAUSES_KEPT:
                 self._pauses.popleft()
-            last, self._last_look = self._last_look, now if self._last_look is None else max(now, self._last_look)
+            self._last_look = now if last is None else max(now, last)
         if late:
             log.warning("supervisor looked %.0f ms after its last look: this process was paused; mocap ages leave "
                         "the pause out", 1e3 * (now - last))

@@ -356,22 +356,22 @@ class TwinServer:
                 break
             late.append(max(0.0, now - (t0 + t_sim)))
             w0 = time.perf_counter()
-            marks = [w0]
+            marks = [("start", w0)]  # (what ended, when): a slow step is logged with where its time went
             if t_sim >= due["mocap"]:
                 self.mocap_frame()
                 due["mocap"] += periods["mocap"]
                 counts["mocap"] += 1
-            marks.append(time.perf_counter())
+            marks.append(("mocap", time.perf_counter()))
             if t_sim >= due["base"]:
                 for b in self.bases:
                     b.step(now)
                 due["base"] += periods["base"]
                 counts["base"] += 1
-            marks.append(time.perf_counter())
+            marks.append(("bases", time.perf_counter()))
             if t_sim >= due["arm"]:
                 for a in self.arms:
                     a.control(periods["arm"])
-                    marks.append(time.perf_counter())
+                    marks.append((a.name, time.perf_counter()))
                 arm_tick_t = t_sim
                 due["arm"] += periods["arm"]
                 counts["arm"] += 1
@@ -380,18 +380,23 @@ class TwinServer:
                 b.drive(now, dt)
             for a in self.arms:
                 a.drive(fraction)
-            c_physics = time.perf_counter()
+            marks.append(("drive", time.perf_counter()))
             pb.stepSimulation(physicsClientId=cid)
             c0 = time.perf_counter()
+            marks.append(("physics", c0))
             self.check_contacts(t_sim + dt, grippers=arm_tick_t == t_sim)
             monitor.append(time.perf_counter() - c0)
             if t_sim >= due["status"]:
                 self.publish_status()
                 due["status"] += periods["status"]
                 counts["status"] += 1
-            spent = time.perf_counter() - w0
+            t_done = time.perf_counter()
+            spent = t_done - w0
             if spent > SLOW_STEP:
-                self._log_slow_step(t_sim, spent, marks, c_physics, c0)
+                marks.append(("contacts, status", t_done))
+                log.warning("slow step at t %.2f s: %.0f ms (%s)", t_sim, 1e3 * spent,
+                            ", ".join(f"{name} {1e3 * (t - t_prev):.1f}" for (_, t_prev), (name, t)
+                                      in zip(marks, marks[1:]) if t - t_prev > 0.001))
             work.append(spent)
             step_max = max(step_max, spent)
             k += 1
@@ -402,16 +407,6 @@ class TwinServer:
         return LoopStats(wall, k / wall, counts["mocap"] / wall, counts["base"] / wall, counts["arm"] / wall,
                          float(np.percentile(wk, 50)), float(np.percentile(wk, 99)), step_max, dt, stalls,
                          float(np.percentile(lt, 99)), float(np.percentile(mo, 50)), float(np.percentile(mo, 99)))
-
-    def _log_slow_step(self, t_sim: float, spent: float, marks: list[float], c_physics: float, c0: float) -> None:
-        """Say where a slow step's time went (a runtime stops on mocap 100 ms old: stalls must be traceable)."""
-        parts = {"mocap": marks[1] - marks[0], "bases": marks[2] - marks[1]}
-        for a, (t_a, t_b) in zip(self.arms, zip(marks[2:], marks[3:])):
-            parts[a.name] = t_b - t_a
-        parts["physics"] = c0 - c_physics
-        parts["contacts"] = spent - (c0 - marks[0])
-        log.warning("slow step at t %.2f s: %.0f ms (%s)", t_sim, 1e3 * spent,
-                    ", ".join(f"{k} {1e3 * v:.1f}" for k, v in parts.items() if v > 0.001))
 
     # -- contacts -------------------------------------------------------------------------------------------------
     def check_contacts(self, t: float, grippers: bool = True) -> None:
