@@ -5,16 +5,18 @@ sample of the unordered pairs and prints:
 
 * prefilter: median time per pair (the situation's grid built beforehand, its build time shown apart) and the share
   of the infeasible verdicts it (with the start checks) rejects at once;
-* audit of the prefilter: every pair it rejects is planned anyway along the object paths of verified trajectories of
-  the same situation (rigid chain, SNOPT, IPOPT); any success would prove it unsound;
+* audit of the prefilter: every pair it rejects (or a seeded sample of ``--prefilter-audit``) is planned anyway along
+  the object paths of verified trajectories of the same situation (rigid chain, SNOPT, IPOPT); any success would
+  prove it unsound;
 * NLP: median seconds to a verified trajectory and to an infeasible verdict, over the pairs that reached it;
 * labels per second over the sample with ``--workers`` processes, and the ratio against the baseline measured in
   the same run: the same pairs with the rigid corridor switched off (corridor -> regions -> NLP for every pair);
 * false-negative audit: ``--audit`` pairs called infeasible get 3 starts (their own corridor and two borrowed object
   paths) x 2 solvers with generous limits; the share found feasible (goal <= 2 %).
 
-    .venv/bin/python bench/planner.py [--tasks T.yaml ...] [--pairs 300] [--baseline-pairs 60] [--workers 2]
-                                      [--audit 200] [--seed 0] [--out out/bench/planner.json]
+    .venv/bin/python bench/planner.py [--tasks T.yaml ...] [--pairs 300 (0: all)] [--baseline-pairs 60]
+                                      [--workers 2] [--audit 200] [--prefilter-audit 200] [--seed 0]
+                                      [--out out/bench/planner.json]
 
 Every run uses fresh region caches in a temporary folder, so the figures include growing the regions.
 """
@@ -137,7 +139,7 @@ def bench_task(task: str, args, tmp: Path) -> dict:
     all_pairs = planner.all_pairs()
     pairs = list(all_pairs)
     random.Random(args.seed).shuffle(pairs)
-    pairs = pairs[: args.pairs]
+    pairs = pairs[: args.pairs or None]
     m = planner.candidates.m
     print(f"\n== {task}: m = {m}, {len(all_pairs)} unordered pairs, sample of {len(pairs)} (seed {args.seed})")
 
@@ -179,6 +181,8 @@ def bench_task(task: str, args, tmp: Path) -> dict:
 
     # audit of the prefilter's rejections (no_corridor; the start checks are definitions)
     proofs = [(r["i"], r["j"]) for r in infeasible if r["reason"] in ("no_corridor", "goal_yaw_outside_window")]
+    if args.prefilter_audit and len(proofs) > args.prefilter_audit:
+        proofs = rng.sample(proofs, args.prefilter_audit)
     audit_paths = rng.sample(feasible_paths, min(3, len(feasible_paths)))
     # false-negative audit of every other infeasible verdict the planner gives
     called = [(r["i"], r["j"]) for r in infeasible if r["reason"] not in START_CHECKS]
@@ -240,10 +244,13 @@ def _print(r: dict) -> None:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--tasks", nargs="+", default=list(DEFAULT_TASKS))
-    parser.add_argument("--pairs", type=int, default=300, help="seeded sample of unordered pairs per task")
+    parser.add_argument("--pairs", type=int, default=300,
+                        help="seeded sample of unordered pairs per task (0: all of them, as the goal is stated)")
     parser.add_argument("--baseline-pairs", type=int, default=60)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--audit", type=int, default=200, help="infeasible verdicts re-searched per task")
+    parser.add_argument("--prefilter-audit", type=int, default=200,
+                        help="prefilter rejections re-planned per task (a seeded sample; 0: all of them)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, default=ROOT / "out/bench/planner.json")
     args = parser.parse_args()

@@ -45,7 +45,7 @@ from runtime.scene.situation import Situation
 
 log = logging.getLogger(__name__)
 
-PLANNER_VERSION = "cograsp-planner-5"  # bump whenever verdicts can change
+PLANNER_VERSION = "cograsp-planner-6"  # bump whenever verdicts can change
 #: verdicts that prove a pair infeasible: the start checks and the sound prefilters (coarse and fine), in ms
 PROOF_REASONS = ("same_grasp_point", "bases_overlap", "bases_too_close", "goal_yaw_outside_window", "no_corridor")
 MAX_BASE_GROWTH_PER_PAIR = 30   # Iris calls one pair may make (a few ms each)
@@ -256,14 +256,14 @@ class CooperativePlanner:
         h = options.nlp.segment_duration / MAX_POINTS_PER_SEGMENT
         poses = corridor[:, 4:7]
         chain = rigid_chain(formation, poses, h)
-        check = recheck(self.situation, formation, chain, options.recheck_samples)
+        check = recheck(self.situation, formation, chain, options.recheck_samples, screen=True)
         run.lap(laps[0])
         if check.ok:
             return run.done(True, "", f"the corridor with the bases attached rigidly, {chain.segments} segments",
                             chain, formation, 0, check), math.inf
         shifted = shift_bases(self.situation, formation, poses, self.base_push)
         chain = shifted_chain(formation, poses, shifted.offsets, h)
-        check = recheck(self.situation, formation, chain, options.recheck_samples)
+        check = recheck(self.situation, formation, chain, options.recheck_samples, screen=True)
         run.lap(laps[1])
         if check.ok:
             moved = float(np.linalg.norm(shifted.offsets, axis=2).max())

@@ -5,6 +5,10 @@ planner's regions and samples: bases (footprint + margin) inside the map, clear 
 and of each other; the object clear of the walls and inside the map; reach annulus (6b, 6c); formation radius (6d);
 the yaw window; each grasp's bearing from its arm base within what joint 1 follows; start, goal and rest conditions;
 C1 continuity at the junctions. Tolerances: 1 mm and 1e-3 rad.
+
+``screen=True`` first runs the same checks at a subset of the dense samples (8 per segment for 50: every seventh);
+any violation there is a violation of the dense check, so the verdict is the same and a failing trajectory costs
+about a sixth. The planner screens the direct routes, most of which fail.
 """
 
 from __future__ import annotations
@@ -41,9 +45,26 @@ class RecheckResult(NamedTuple):
         return min(self.violations, key=lambda v: v.time) if self.violations else None
 
 
+def screen_samples(samples_per_segment: int) -> int:
+    """The most samples per segment, at most 10, that are all among ``samples_per_segment`` evenly spaced ones
+    (both ends included): (n - 1) must divide (samples_per_segment - 1)."""
+    return max(n for n in range(2, 11) if (samples_per_segment - 1) % (n - 1) == 0)
+
+
 def recheck(situation: Situation, formation: PairFormation, chain: Chain,
-            samples_per_segment: int = MIN_SAMPLES_PER_SEGMENT) -> RecheckResult:
+            samples_per_segment: int = MIN_SAMPLES_PER_SEGMENT, screen: bool = False) -> RecheckResult:
+    """Every constraint at ``samples_per_segment`` samples per segment (at least 50). ``screen``: check a subset
+    of those samples first and return its failure, which lists only the violations found there (see the module
+    docstring)."""
     samples_per_segment = max(samples_per_segment, MIN_SAMPLES_PER_SEGMENT)
+    if screen:
+        coarse = _check(situation, formation, chain, screen_samples(samples_per_segment))
+        if not coarse.ok:
+            return coarse
+    return _check(situation, formation, chain, samples_per_segment)
+
+
+def _check(situation: Situation, formation: PairFormation, chain: Chain, samples_per_segment: int) -> RecheckResult:
     t, q, dq, _ = chain.sample(samples_per_segment)
     violations: list[Violation] = []
 

@@ -41,7 +41,18 @@ BASE_MAX_REGIONS = 120
 OBJECT_REGION_REACH = np.array([1.5, 1.5, math.pi])  # half-size of the box an object region may grow in
 YAW_DOMAIN = (-math.pi - 0.6, math.pi + 0.6)  # [rad] object regions may overlap the yaw wrap
 REGIONS_VERSION = 3
+OBJECT_REGIONS_VERSION = 4            # object regions: IrisZo's options below
 VERIFY_SAMPLES = 1500                # uniform samples that check every IrisZo region
+# IrisZo's statistical test: at most OBJECT_EPSILON of a region's volume in (padded) collision, with OBJECT_PARTICLES
+# particles and at most OBJECT_PLANE_ROUNDS rounds of separating planes per iteration. Drake's defaults (0.01, 1000,
+# 20) cost 0.5-6 s a region here; these cost a quarter and gave the same verdicts on the bench pairs (docs/planner.md),
+# and every region still has to pass VERIFY_SAMPLES exact samples.
+OBJECT_EPSILON = 0.02
+OBJECT_PARTICLES = 500
+OBJECT_PLANE_ROUNDS = 8
+CUT_ROUNDS = 3       # sampled collisions of a region are cut off by planes and the region sampled again, this often
+CUT_STEPS = 20       # poses tested along the ray from the seed to a colliding sample
+CUT_GAP = 1e-3       # the plane stays this far before the first colliding pose on the ray
 JUMP_COST = 3  # a change of region between two intersecting regions that share no corridor point
 
 
@@ -214,7 +225,7 @@ def base_regions(scene: SceneConfig, use_cache: bool = True) -> RegionSet:
 
 
 def object_region_key(scene: SceneConfig, obj: ObjectConfig) -> str:
-    return "object-" + _hash({"v": REGIONS_VERSION, "scene": _scene_payload(scene), "polygon": obj.polygon.tolist(),
+    return "object-" + _hash({"v": OBJECT_REGIONS_VERSION, "scene": _scene_payload(scene), "polygon": obj.polygon.tolist(),
                               "underside": obj.underside_height, "thickness": obj.thickness,
                               "grasp_height": obj.grasp_height, "margin": REGION_MARGIN,
                               "reach": OBJECT_REGION_REACH.tolist(), "verify": VERIFY_SAMPLES})
@@ -285,6 +296,9 @@ class ObjectRegionBuilder:
         self.options = IrisZoOptions()
         self.options.sampled_iris_options.parallelism = Parallelism(1)
         self.options.sampled_iris_options.random_seed = 0
+        self.options.sampled_iris_options.max_iterations_separating_planes = OBJECT_PLANE_ROUNDS
+        #: grows that failed, by their exact input (IrisZo is deterministic, so a repeat would fail again)
+        self._failed: dict[bytes, str] = {}
 
     def is_free(self, q: np.ndarray) -> np.ndarray:
         """(n,) bool for object configurations (n, 3)."""
@@ -297,9 +311,9 @@ class ObjectRegionBuilder:
         overlaps = scene_geometry(self.scene).object_overlaps(self.object, q)
         return np.max(np.stack(list(overlaps.values())), axis=0) > tol
 
-    def sampled_collisions(self, A: np.ndarray, b: np.ndarray, samples: int = VERIFY_SAMPLES) -> int:
-        """How many of ``samples`` uniform samples of the region {A x <= b} truly collide (IrisZo may leave a small
-        fraction of its region inside the 1 cm padding; the exact test allows that, not a real overlap)."""
+    def colliding_samples(self, A: np.ndarray, b: np.ndarray, samples: int = VERIFY_SAMPLES) -> np.ndarray:
+        """(k, 3): those of ``samples`` uniform samples of the region {A x <= b} that truly collide (IrisZo may leave
+        a small fraction of its region inside the 1 cm padding; the exact test allows that, not a real overlap)."""
         from pydrake.common import RandomGenerator
         from pydrake.geometry.optimization import HPolyhedron
 
@@ -310,16 +324,60 @@ class ObjectRegionBuilder:
         for k in range(samples):
             x = region.UniformSample(rng, x, 3)
             pts[k] = x
-        return int(self.collides_exactly(pts).sum())
+        return pts[self.collides_exactly(pts)]
+
+    def sampled_collisions(self, A: np.ndarray, b: np.ndarray, samples: int = VERIFY_SAMPLES) -> int:
+        """How many of ``samples`` uniform samples of the region truly collide (see ``colliding_samples``)."""
+        return len(self.colliding_samples(A, b, samples))
+
+    def cut_off(self, A: np.ndarray, b: np.ndarray, seed: np.ndarray, bad: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray]:
+        """The region with colliding points ``bad`` (k, 3) cut off, nearest to the seed first: along the ray from the
+        seed to a point still inside, a plane normal to the ray just before the first colliding pose on it."""
+        s = np.linspace(0.0, 1.0, CUT_STEPS + 1)[1:]
+        rows, offsets = [A], [b]
+        for c in bad[np.argsort(np.linalg.norm(bad - seed, axis=1))]:
+            if np.any(np.concatenate(rows) @ c > np.concatenate(offsets) + 1e-12):
+                continue  # an earlier cut removed it
+            ray = c - seed
+            length = float(np.linalg.norm(ray))
+            if length < 1e-9:
+                raise RuntimeError(f"the object region's seed {np.round(seed, 3).tolist()} collides")
+            hit = s[int(np.argmax(self.collides_exactly(seed + s[:, None] * ray)))]
+            normal = ray / length
+            rows.append(normal[None])
+            offsets.append(np.array([normal @ (seed + hit * ray) - CUT_GAP]))
+        return np.concatenate(rows), np.concatenate(offsets)
 
     def grow(self, seed: np.ndarray, containment: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """An IrisZo region from ``seed`` (holding ``containment`` (k, 3) when given), checked by sampling: a region
-        with a sampled collision is given up (RuntimeError), since IrisZo's guarantee is only probabilistic."""
-        A, b = self._grow(seed, containment, 0.01, 1000)
-        hits = self.sampled_collisions(A, b)
-        if hits:
-            raise RuntimeError(f"the IrisZo region at {np.round(seed, 3).tolist()} has {hits} of {VERIFY_SAMPLES}"
-                               " samples in collision")
+        """An IrisZo region from ``seed`` (holding ``containment`` (k, 3) when given), checked by sampling, since
+        IrisZo's guarantee is only probabilistic: sampled collisions are cut off (``cut_off``) and the region sampled
+        again; a region that still has one after ``CUT_ROUNDS`` is given up (RuntimeError). The caller checks that
+        the containment points survived the cuts."""
+        seed = np.asarray(seed, dtype=float)
+        # a seed that failed alone fails with more points to contain as well (nearly always: the region is then
+        # grown under more constraints), so neither is tried again
+        keys = [seed.tobytes()]
+        if containment is not None:
+            keys.append(keys[0] + np.asarray(containment, dtype=float).tobytes())
+        for key in keys:
+            if key in self._failed:
+                raise RuntimeError(self._failed[key] + " (failed before)")
+        try:
+            A, b = self._grow(seed, containment, OBJECT_EPSILON, OBJECT_PARTICLES)
+            for _ in range(CUT_ROUNDS):
+                bad = self.colliding_samples(A, b)
+                if not len(bad):
+                    break
+                A, b = self.cut_off(A, b, seed, bad)
+            else:
+                hits = self.sampled_collisions(A, b)
+                if hits:
+                    raise RuntimeError(f"the IrisZo region at {np.round(seed, 3).tolist()} still has {hits} of"
+                                       f" {VERIFY_SAMPLES} samples in collision after {CUT_ROUNDS} rounds of cuts")
+        except RuntimeError as exc:
+            self._failed[keys[-1]] = str(exc)
+            raise
         return A, b
 
     def _grow(self, seed, containment, epsilon: float, particles: int) -> tuple[np.ndarray, np.ndarray]:
