@@ -225,7 +225,8 @@ def base_regions(scene: SceneConfig, use_cache: bool = True) -> RegionSet:
 
 
 def object_region_key(scene: SceneConfig, obj: ObjectConfig) -> str:
-    return "object-" + _hash({"v": OBJECT_REGIONS_VERSION, "scene": _scene_payload(scene), "polygon": obj.polygon.tolist(),
+    return "object-" + _hash({"v": OBJECT_REGIONS_VERSION, "scene": _scene_payload(scene),
+                              "polygon": obj.polygon.tolist(),
                               "underside": obj.underside_height, "thickness": obj.thickness,
                               "grasp_height": obj.grasp_height, "margin": REGION_MARGIN,
                               "reach": OBJECT_REGION_REACH.tolist(), "verify": VERIFY_SAMPLES})
