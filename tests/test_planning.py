@@ -13,6 +13,7 @@ from shapely import affinity
 from shapely.geometry import Polygon, box
 
 from runtime.config.tasks import load_task
+from runtime.geometry.convex import batch_penetration
 from runtime.planning import regions as regions_module
 from runtime.planning.bezier import Chain, basis, quadratic_energy
 from runtime.planning.formation import (
@@ -26,8 +27,9 @@ from runtime.planning.formation import (
 from runtime.planning.nlp import PairConstraints
 from runtime.planning.planner import REASONS, CooperativePlanner, PlannerError, PlannerOptions
 from runtime.planning.prefilter import configurations_along
-from runtime.planning.recheck import recheck
+from runtime.planning.recheck import cspace_depth, recheck, screen_samples
 from runtime.planning.rigid import rigid_chain
+from runtime.scene.world import scene_geometry
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 
@@ -220,6 +222,49 @@ def test_recheck_rejects_a_corrupted_trajectory(straight, feasible_result):
     bad[1, 1:3, 0:2] = table.center
     check = recheck(situation, formation, Chain(bad, chain.h))
     assert "base1_hits_table_1" in {v.kind for v in check.violations}
+
+
+def test_the_base_obstacle_depth_matches_the_footprint_penetration(straight):
+    """The re-check's base-obstacle depth (centre depth in the C-space obstacle) against the polygon SAT
+    penetration of the grown footprint, and against shapely for which footprints overlap at all."""
+    situation, *_ = straight
+    base = situation.robots.base
+    corners = base.clearance_polygon().vertices
+    rng = np.random.default_rng(3)
+    centres = rng.uniform(situation.scene.lower, situation.scene.upper, (4000, 2))
+    footprints = centres[:, None, :] + corners[None]
+    geometry = scene_geometry(situation.scene)
+    hits = 0
+    for o, cspace in zip(situation.scene.obstacles, geometry.base_cspace_obstacles):
+        fast = cspace_depth(cspace, centres)
+        hits += int((fast > 0).sum())
+        slow = batch_penetration(footprints, o.polygon.vertices)
+        assert np.allclose(fast, slow, atol=1e-9), o.name
+        wall = Polygon(o.polygon.vertices)
+        overlaps = np.array([wall.intersection(Polygon(fp)).area > 1e-9 for fp in footprints[:400]])
+        assert np.array_equal(fast[:400] > 1e-6, overlaps), o.name
+    assert hits > 100  # the samples do test overlaps, not only free space
+
+
+def test_the_screened_recheck_gives_the_dense_verdict(straight, feasible_result):
+    """The screen's samples are dense samples, so screening changes no verdict: a verified chain passes both ways,
+    and corrupted copies fail both ways."""
+    situation, planner, i, j = straight
+    chain, formation = feasible_result.chain, feasible_result.formation
+    assert screen_samples(50) == 8 and screen_samples(51) == 6 and screen_samples(53) == 5
+    dense_s, screen_s = np.linspace(0, 1, 50), np.linspace(0, 1, screen_samples(50))
+    assert all(np.isclose(dense_s, s).any() for s in screen_s)
+    assert recheck(situation, formation, chain, screen=True).ok and recheck(situation, formation, chain).ok
+    rng = np.random.default_rng(0)
+    for _ in range(6):
+        bad = chain.control_points.copy()
+        seg = rng.integers(1, chain.segments - 1)
+        bad[seg, 1:3, rng.integers(0, 6)] += rng.choice([-1, 1]) * rng.uniform(0.05, 0.4)
+        dense = recheck(situation, formation, Chain(bad, chain.h))
+        screened = recheck(situation, formation, Chain(bad, chain.h), screen=True)
+        assert screened.ok == dense.ok
+        if not dense.ok:
+            assert {v.kind for v in screened.violations} <= {v.kind for v in dense.violations}
 
 
 def test_base_regions_load_from_cache(straight, monkeypatch):

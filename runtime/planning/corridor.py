@@ -82,6 +82,9 @@ class CorridorRelaxer:
             last = len(poses) - 1 if self.grid.situation.goal_yaw is not None else len(poses)
             poses[1:last, 2] = np.clip(poses[1:last, 2], *yaw_range)
         active = np.ones(len(poses) - 2, dtype=bool)
+        # a waypoint's trials depend on its own pose only: their clearance is kept until the waypoint moves
+        known = np.zeros(len(poses) - 2, dtype=bool)
+        trial_clear = np.empty((len(poses) - 2, len(steps)))
         for _ in range(RELAX_ITERATIONS):
             # only waypoints that moved, or whose neighbours moved, can still improve
             idx = np.flatnonzero(active)
@@ -92,8 +95,13 @@ class CorridorRelaxer:
             trials = inner[:, None, :] + steps[None, :, :]             # (k, 27, 3)
             if yaw_range is not None:
                 trials[..., 2] = np.clip(trials[..., 2], *yaw_range)
-            clear = np.minimum(self.clearance(formation, trials.reshape(-1, 3)).reshape(trials.shape[:2]),
-                               CLEARANCE_CAP)
+            new = ~known[idx]
+            if new.any():
+                fresh = trials[new]
+                trial_clear[idx[new]] = np.minimum(
+                    self.clearance(formation, fresh.reshape(-1, 3)).reshape(fresh.shape[:2]), CLEARANCE_CAP)
+                known[idx[new]] = True
+            clear = trial_clear[idx]
             pull = np.linalg.norm((trials - mid[:, None, :]) * scale, axis=2)
             score = clear - SMOOTHNESS * pull**2
             best = np.argmax(score, axis=1)
@@ -101,6 +109,7 @@ class CorridorRelaxer:
             poses[idx + 1] = trials[np.arange(len(idx)), best]
             moved = np.zeros(len(active) + 2, dtype=bool)
             moved[idx + 1] = best != stay
+            known[idx[best != stay]] = False
             active = (moved[:-2] | moved[1:-1] | moved[2:])
         if not fixed_yaw_goal:
             # a free goal yaw: let the last pose turn as its neighbour does

@@ -22,6 +22,7 @@ from runtime.geometry.transforms import rotate_points
 from runtime.planning.bezier import Chain
 from runtime.planning.formation import PairFormation, grasp_bearings
 from runtime.scene.situation import Situation
+from runtime.scene.world import scene_geometry
 
 LENGTH_TOL = 1e-3   # [m]
 ANGLE_TOL = 1e-3    # [rad]
@@ -43,6 +44,14 @@ class RecheckResult(NamedTuple):
     @property
     def first(self) -> Violation | None:
         return min(self.violations, key=lambda v: v.time) if self.violations else None
+
+
+def cspace_depth(cspace: ConvexPolygon, p_world_base: np.ndarray) -> np.ndarray:
+    """(n,) [m] how deep each base footprint (centres (n, 2)) overlaps the obstacle whose configuration-space
+    obstacle is ``cspace`` (obstacle (+) grown footprint): the least translation that separates them is the centre's
+    depth inside ``cspace``, 0 outside. The same as ``batch_penetration`` of the footprints, at a fraction of the
+    cost (the bases keep their world yaw, so the footprint is one fixed box)."""
+    return np.maximum(-cspace.signed_distance_bound(p_world_base), 0.0)
 
 
 def screen_samples(samples_per_segment: int) -> int:
@@ -75,6 +84,7 @@ def _check(situation: Situation, formation: PairFormation, chain: Chain, samples
             violations.append(Violation(kind, float(t[k]), float(amount[k]), detail))
 
     scene = situation.scene
+    geometry = scene_geometry(scene)
     base = situation.robots.base
     half = 0.5 * np.array(base.footprint) + base.margin
     corners = ConvexPolygon.box((0, 0), 2 * half, base.yaw).vertices
@@ -82,12 +92,11 @@ def _check(situation: Situation, formation: PairFormation, chain: Chain, samples
 
     # bases: map bounds, obstacles, each other
     for i in range(2):
-        fp = footprints[i]
         box = (q[:, 2 * i:2 * i + 2] + corners.min(axis=0), q[:, 2 * i:2 * i + 2] + corners.max(axis=0))
         out = np.maximum(scene.lower - box[0], box[1] - scene.upper).max(axis=1)
         report(f"base{i + 1}_outside_map", np.maximum(out, 0.0), LENGTH_TOL, f"robot {i + 1} leaves the map")
-        for o in scene.obstacles:
-            report(f"base{i + 1}_hits_{o.name}", batch_penetration(fp, o.polygon.vertices, box), LENGTH_TOL,
+        for o, cspace in zip(scene.obstacles, geometry.base_cspace_obstacles):
+            report(f"base{i + 1}_hits_{o.name}", cspace_depth(cspace, q[:, 2 * i:2 * i + 2]), LENGTH_TOL,
                    f"robot {i + 1} footprint overlaps {o.kind} {o.name}")
     d = np.abs(q[:, 0:2] - q[:, 2:4])
     overlap = np.minimum(2 * half[0] - d[:, 0], 2 * half[1] - d[:, 1])

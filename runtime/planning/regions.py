@@ -395,10 +395,19 @@ class ObjectRegionBuilder:
         seed = np.asarray(seed, dtype=float)
         lo = np.maximum(self.lower, seed - OBJECT_REGION_REACH)
         hi = np.minimum(self.upper, seed + OBJECT_REGION_REACH)
-        region = IrisZo(self.checker, Hyperellipsoid.MakeHypersphere(1e-3, seed), HPolyhedron.MakeBox(lo, hi),
-                        options)
-        options.sampled_iris_options.containment_points = None
+        # IrisZo warns when its plane rounds run out before its statistical test passes; every region is sampled
+        # and cut against the exact geometry afterwards (grow), so that warning is not passed on
+        drake_log = logging.getLogger("drake")
+        level = drake_log.level
+        drake_log.setLevel(max(level, logging.ERROR))
+        try:
+            region = IrisZo(self.checker, Hyperellipsoid.MakeHypersphere(1e-3, seed), HPolyhedron.MakeBox(lo, hi),
+                            options)
+        finally:
+            drake_log.setLevel(level)
+            options.sampled_iris_options.containment_points = None
         return region.A().copy(), region.b().copy()
+
 
 def object_library_path(scene: SceneConfig, obj: ObjectConfig) -> Path:
     """The disk cache of object regions grown for (scene, object)."""
