@@ -34,6 +34,33 @@ def test_region_graph_from_disk_equals_the_recomputed_one(tmp_path, monkeypatch)
     np.testing.assert_array_equal(stale._adj, lib._adj)
 
 
+def test_libraries_of_two_processes_share_their_regions_through_the_file(tmp_path):
+    """Two libraries on one file (as in two workers): each takes in what the other saved, a save merges rather
+    than overwrites, and the intersection graph of the merged library equals a recomputed one."""
+    from runtime.planning.regions import RegionLibrary, RegionSet
+
+    def box(c):
+        return np.vstack([np.eye(3), -np.eye(3)]), np.concatenate([np.asarray(c) + 0.4, -(np.asarray(c) - 0.4)])
+
+    empty = RegionSet((), (), np.zeros((0, 3)))
+    path = tmp_path / "shared.npz"
+    first, second = (RegionLibrary(empty, yaw_axis=2, path=path) for _ in range(2))
+    first.add(*box([0.0, 0.0, 0.0]), np.zeros(3))
+    assert second.refresh() == 1 and second.refresh() == 0
+    assert second.contains(np.array([[0.1, 0.1, 0.1]])).any()
+    first.add(*box([0.5, 0.0, 0.0]), np.full(3, 0.5))
+    second.add(*box([5.0, 5.0, 0.0]), np.full(3, 5.0))     # merges the region first saved since its refresh
+    assert len(second.base) == 3
+    assert len(RegionSet.load(path)) == 3
+    assert first.refresh() == 1 and len(first.base) == 3
+    path.with_name("shared-graph.npy").unlink()
+    fresh = RegionLibrary(empty, yaw_axis=2, path=path)             # its graph recomputed
+    fresh_graph = {(tuple(fresh._b[a]), tuple(fresh._b[c])) for a, c in zip(*np.nonzero(fresh._adj))}
+    for lib in (first, second):
+        graph = {(tuple(lib._b[a]), tuple(lib._b[c])) for a, c in zip(*np.nonzero(lib._adj))}
+        assert graph == fresh_graph
+
+
 def test_base_free_raster_from_disk_equals_the_geometry(tmp_path, monkeypatch):
     monkeypatch.setenv("COGRASP_CACHE", str(tmp_path))
     from runtime.planning import fields

@@ -95,7 +95,7 @@ class PlannerOptions(NamedTuple):
     regions_time_limit: float = 15.0  # [s] for growing the regions one pair needs
     use_cache: bool = True            # regions on disk, shared by every planner of the same (scene, object)
     direct: bool = True               # try the corridor itself (bases attached, then shifted) before regions, NLP
-    fine_prefilter: bool = True       # a finer (sound) prefilter before regions and the NLP
+    fine_prefilter: bool = True       # a finer (sound) prefilter before the corridor and everything after it
     borrow_paths: bool = True         # the direct routes along other pairs' verified object paths
     near_miss: float = 0.01           # [m] regions and the NLP only for pairs whose shifted bases came this close
 
@@ -205,6 +205,13 @@ class CooperativePlanner:
         run.lap("prefilter")
         if not pre.possible:
             return run.done(False, pre.reason, pre.detail, formation=formation)
+        if self.options.fine_prefilter:
+            # before the corridor: a pair it rejects is infeasible, so no direct route could have solved it, and
+            # the rejected pairs skip the corridor and the direct routes (same verdicts, 5-7 % less work)
+            fine = self.fine_grid.check(formation, want_path=False)
+            run.lap("fine_prefilter")
+            if not fine.possible:
+                return run.done(False, fine.reason, f"fine prefilter: {fine.detail}", formation=formation)
         pre = self.grid.check(formation, want_path=True)
         run.lap("warm_path")
         corridor = self.relaxer.relax(formation, pre.warm_path)
@@ -213,11 +220,6 @@ class CooperativePlanner:
         direct = direct or self._borrowed(run, formation)
         if direct is not None:
             return direct
-        if self.options.fine_prefilter:
-            fine = self.fine_grid.check(formation, want_path=False)
-            run.lap("fine_prefilter")
-            if not fine.possible:
-                return run.done(False, fine.reason, f"fine prefilter: {fine.detail}", formation=formation)
         if stuck < -self.options.near_miss:
             return run.done(False, "bases_blocked", f"with the bases shifted as far as the formation allows, a base"
                             f" stays {-stuck:.3f} m inside an obstacle along the corridor (and no other pair's"
@@ -420,6 +422,8 @@ class CooperativePlanner:
             runs, t = library.runs(pts)
             if runs is not None:
                 return runs
+            if library.refresh():
+                continue  # another process saved regions of this (scene, object): look again before growing
             log.debug("%s regions: no region holds corridor point %d of %d %s", what, t, len(pts),
                       np.round(pts[t], 3))
             if t == 0:

@@ -14,12 +14,14 @@ every new region to the cache.
 
 from __future__ import annotations
 
+import fcntl
 import hashlib
 import io
 import json
 import logging
 import math
 import os
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -409,6 +411,27 @@ class ObjectRegionBuilder:
         return region.A().copy(), region.b().copy()
 
 
+def _file_stamp(path: Path) -> tuple[int, int]:
+    st = path.stat()
+    return st.st_mtime_ns, st.st_size
+
+
+def _region_key(A: np.ndarray, b: np.ndarray) -> bytes:
+    return hashlib.sha1(np.ascontiguousarray(A).tobytes() + np.ascontiguousarray(b).tobytes()).digest()
+
+
+@contextmanager
+def _file_lock(path: Path):
+    """An exclusive lock beside ``path`` for read-merge-write of a cache shared by processes."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path.with_name(path.name + ".lock"), "a+b") as f:
+        fcntl.flock(f.fileno(), fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(f.fileno(), fcntl.LOCK_UN)
+
+
 def object_library_path(scene: SceneConfig, obj: ObjectConfig) -> Path:
     """The disk cache of object regions grown for (scene, object)."""
     return cache_dir() / f"{object_region_key(scene, obj)}-grown.npz"
@@ -421,7 +444,9 @@ class RegionLibrary:
 
     def __init__(self, regions: RegionSet, yaw_axis: int | None = None, path: Path | None = None):
         self.path = path
+        self._stamp = None
         if path is not None and path.is_file():
+            self._stamp = _file_stamp(path)
             regions = RegionSet.load(path)
         self.base = regions
         self.yaw_axis = yaw_axis
@@ -494,11 +519,47 @@ class RegionLibrary:
             self._b.append(bk)
 
     def add(self, A: np.ndarray, b: np.ndarray, seed: np.ndarray) -> None:
-        self.base = self.base.with_region(A, b, seed)
-        self._append(A, b)
-        if self.path is not None:
+        """Add a region; with a path, merge in what other processes saved meanwhile and save the union."""
+        if self.path is None:
+            self.base = self.base.with_region(A, b, seed)
+            self._append(A, b)
+            return
+        with _file_lock(self.path):
+            self._merge_from_disk()
+            self.base = self.base.with_region(A, b, seed)
+            self._append(A, b)
             atomic_write_bytes(self.path, self.base.to_bytes())
+            self._stamp = _file_stamp(self.path)
             self._save_adjacency()
+
+    def refresh(self) -> int:
+        """Take in the regions other processes of the same (scene, object) saved since this library last read or
+        wrote its file (planners in parallel workers then grow each region once). Returns how many were added;
+        a stat call when nothing changed."""
+        if self.path is None or not self.path.is_file() or _file_stamp(self.path) == self._stamp:
+            return 0
+        with _file_lock(self.path):
+            return self._merge_from_disk()
+
+    def _merge_from_disk(self) -> int:
+        if not self.path.is_file():
+            return 0
+        stamp = _file_stamp(self.path)
+        if stamp == self._stamp:
+            return 0
+        try:
+            disk = RegionSet.load(self.path)
+        except (OSError, ValueError, KeyError):
+            return 0   # a damaged cache is overwritten by the next save
+        known = {_region_key(A, b) for A, b in zip(self.base.A, self.base.b)}
+        added = 0
+        for A, b, seed in zip(disk.A, disk.b, disk.seeds):
+            if _region_key(A, b) not in known:
+                self.base = self.base.with_region(A, b, seed)
+                self._append(A, b)
+                added += 1
+        self._stamp = stamp
+        return added
 
     def region(self, k: int) -> tuple[np.ndarray, np.ndarray]:
         return self._A[k], self._b[k]
