@@ -12,7 +12,6 @@ import math
 
 import numpy as np
 
-from runtime.geometry.transforms import rotate_points
 from runtime.planning.formation import PairFormation
 from runtime.planning.prefilter import FormationGrid, configurations_along, object_sample_points, turning_radius
 
@@ -41,23 +40,37 @@ class CorridorRelaxer:
     """Clearance of the formation at object poses, and the relaxation of a corridor."""
 
     def __init__(self, grid: FormationGrid):
-        from runtime.planning.fields import wall_clearance_field
+        from runtime.planning.fields import DistanceField, wall_clearance_field
 
         self.grid = grid
         situation = grid.situation
         self.object_field = wall_clearance_field(situation.scene, situation.object.underside_height)
         # the object's clearance from the walls is reached on its boundary (inside a wall it is 0 either way)
         self.points = object_sample_points(situation, RELAX_POINT_SPACING, interior=False)
+        # signed base room: clearance in free space minus the distance to free space, one field when the two
+        # share their cells (the same values as two lookups)
+        room, away = grid.base_clearance, grid.base_field
+        self.base_room = None
+        if (room.values.shape == away.values.shape and room.resolution == away.resolution
+                and np.array_equal(room.origin, away.origin)):
+            self.base_room = DistanceField(room.values - away.values, room.origin, room.resolution,
+                                           room.outside - away.outside)
 
     def clearance(self, formation: PairFormation, poses: np.ndarray) -> np.ndarray:
         """(n,) [m] smallest of: the object's clearance from the walls, each nominal base's clearance."""
-        points = rotate_points(self.points, poses[:, 2]) + poses[:, None, :2]
-        clear = self.object_field.lookup(points).min(axis=1)
-        bases = rotate_points(formation.p_object_base, poses[:, 2]) + poses[:, None, :2]
+        c, s = np.cos(poses[:, 2])[:, None], np.sin(poses[:, 2])[:, None]
+        px, py = self.points[None, :, 0], self.points[None, :, 1]
+        x = (c * px - s * py) + poses[:, 0, None]
+        y = (s * px + c * py) + poses[:, 1, None]
+        clear = self.object_field.lookup_xy(x, y).min(axis=1)
         for k in range(2):
-            nominal = bases[:, k]
+            bx, by = formation.p_object_base[k]
+            nx, ny = (c[:, 0] * bx - s[:, 0] * by) + poses[:, 0], (s[:, 0] * bx + c[:, 0] * by) + poses[:, 1]
             # signed: how far the base could stay from obstacles within its formation radius of the nominal place
-            signed = self.grid.base_clearance.lookup(nominal) - self.grid.base_field.lookup(nominal)
+            if self.base_room is not None:
+                signed = self.base_room.lookup_xy(nx, ny)
+            else:
+                signed = self.grid.base_clearance.lookup_xy(nx, ny) - self.grid.base_field.lookup_xy(nx, ny)
             clear = np.minimum(clear, signed + formation.formation_radius[k])
         return clear
 

@@ -60,8 +60,12 @@ class DistanceField:
     def lookup(self, points: np.ndarray) -> np.ndarray:
         """(...) values at points (..., 2) [m] (nearest cell)."""
         p = np.asarray(points, dtype=float)
-        col = np.floor((p[..., 0] - self.origin[0]) / self.resolution).astype(np.int64)
-        row = np.floor((p[..., 1] - self.origin[1]) / self.resolution).astype(np.int64)
+        return self.lookup_xy(p[..., 0], p[..., 1])
+
+    def lookup_xy(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """``lookup`` with the coordinates apart: x, y of any one shape [m] (saves stacking them)."""
+        col = np.floor((x - self.origin[0]) / self.resolution).astype(np.int64)
+        row = np.floor((y - self.origin[1]) / self.resolution).astype(np.int64)
         ny, nx = self.values.shape
         inside = (row >= 0) & (row < ny) & (col >= 0) & (col < nx)
         flat = np.clip(row, 0, ny - 1) * nx + np.clip(col, 0, nx - 1)

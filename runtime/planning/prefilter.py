@@ -284,19 +284,21 @@ class FormationGrid:
         shortfall = np.clip(1.0 - clearance.ravel()[idx] / CLEARANCE_WANTED, 0.0, 1.0)
         node_cost = 1.0 + CLEARANCE_PENALTY * shortfall
         rho = turning_radius(self.situation, formation)  # [m] makes a yaw step comparable to a step in x, y
+        # node ids on the grid padded by one cell on every side (-1: no node), the yaw layers wrapped around
+        # for a full turn: a neighbour's id is one lookup at a fixed offset from the cell's padded index
+        padded = np.full((L + 2, ny + 2, nx + 2), -1, dtype=np.int64)
+        padded[1:-1, 1:-1, 1:-1] = lookup.reshape(L, ny, nx)
+        if full_turn:
+            padded[0], padded[-1] = padded[-2], padded[1]
+        padded = padded.ravel()
+        at = np.ravel_multi_index((l + 1, r + 1, c + 1), (L + 2, ny + 2, nx + 2))
         src, dst, w = [], [], []
         for dl in (-1, 0, 1):
             for dr in (-1, 0, 1):
                 for dc in (-1, 0, 1):
                     if (dl, dr, dc) <= (0, 0, 0):
                         continue  # each undirected edge once
-                    l2 = l + dl
-                    if full_turn:
-                        l2 = l2 % L
-                    r2, c2 = r + dr, c + dc
-                    ok = (l2 >= 0) & (l2 < L) & (r2 >= 0) & (r2 < ny) & (c2 >= 0) & (c2 < nx)
-                    nb = np.full(len(idx), -1, dtype=np.int64)
-                    nb[ok] = lookup[np.ravel_multi_index((l2[ok], r2[ok], c2[ok]), mask.shape)]
+                    nb = padded[at + (dl * (ny + 2) + dr) * (nx + 2) + dc]
                     good = nb >= 0
                     src.append(np.flatnonzero(good))
                     dst.append(nb[good])
