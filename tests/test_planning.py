@@ -267,6 +267,65 @@ def test_the_screened_recheck_gives_the_dense_verdict(straight, feasible_result)
             assert {v.kind for v in screened.violations} <= {v.kind for v in dense.violations}
 
 
+def _collisions_by_brute_force(situation, chain, per_segment=50):
+    """{kind: (time of the first violation, its amount)} for the re-check's collision kinds, every sample tested
+    with polygon SAT (no broad phase, no C-space obstacles): the slow reference of the re-check."""
+    t, q, _, _ = chain.sample(per_segment)
+    corners = situation.robots.base.clearance_polygon().vertices
+    out = {}
+
+    def first(kind, amount):
+        bad = np.flatnonzero(amount > 1e-3)
+        if len(bad):
+            out[kind] = (float(t[bad[0]]), float(amount[bad[0]]))
+
+    for i in range(2):
+        footprints = q[:, None, 2 * i:2 * i + 2] + corners[None]
+        for o in situation.scene.obstacles:
+            first(f"base{i + 1}_hits_{o.name}", batch_penetration(footprints, o.polygon.vertices))
+        for piece in situation.object.convex_pieces:
+            c, s = np.cos(q[:, 6]), np.sin(q[:, 6])
+            world_piece = np.stack([c[:, None] * piece.vertices[None, :, 0] - s[:, None] * piece.vertices[None, :, 1],
+                                    s[:, None] * piece.vertices[None, :, 0] + c[:, None] * piece.vertices[None, :, 1]],
+                                   axis=-1) + q[:, None, 4:6]
+            depth = np.array([batch_penetration(footprints[k:k + 1], world_piece[k])[0] for k in range(len(t))])
+            first(f"base{i + 1}_hits_object", depth)
+    for name, depth in scene_geometry(situation.scene).object_overlaps(situation.object, q[:, 4:7]).items():
+        first("object_outside_map" if name == "bounds" else f"object_hits_{name}", depth)
+    return out
+
+
+def test_the_recheck_broad_phase_misses_no_collision(straight, feasible_result):
+    """The re-check's collision findings (first time and amount per kind) equal a brute-force SAT reference on the
+    verified chain and on corrupted copies that hit walls, tables and the object."""
+    situation, planner, i, j = straight
+    chain, formation = feasible_result.chain, feasible_result.formation
+    rng = np.random.default_rng(5)
+    q = chain.sample(50)[1]
+    mid = min(int(np.argmin(np.abs(q[:, 4] - 4.15) + np.abs(q[:, 5] - 2.3))) // 50, chain.segments - 2)
+    kinds_seen = set()
+    for trial in range(9):
+        bad = chain.control_points.copy()
+        if trial == 1:
+            bad[mid, 1:3, 5] -= 0.3                                          # the object into wall_1
+        elif trial == 2:
+            bad[1, 1:3, 0:2] = situation.scene.obstacle("table_1").center    # robot 1 onto the table
+        elif trial == 3:
+            bad[mid, 1:3, 2:4] = bad[mid, 1:3, 4:6]                          # robot 2 onto the object
+        elif trial:
+            for seg in rng.choice(np.arange(1, chain.segments - 1), 3, replace=False):
+                bad[seg, 1:3, rng.integers(0, 7)] += rng.choice([-1, 1]) * rng.uniform(0.1, 0.6)
+        corrupted = Chain(bad, chain.h)
+        reference = _collisions_by_brute_force(situation, corrupted)
+        found = {v.kind: (v.time, v.amount) for v in recheck(situation, formation, corrupted).violations
+                 if "hits" in v.kind or v.kind == "object_outside_map"}
+        assert found.keys() == reference.keys(), trial
+        for kind, (time, amount) in reference.items():
+            assert found[kind][0] == pytest.approx(time, abs=1e-9) and found[kind][1] == pytest.approx(amount, abs=1e-6)
+        kinds_seen |= set(found)
+    assert {"object_hits_wall_1", "base1_hits_table_1", "base2_hits_object"} <= kinds_seen
+
+
 def test_base_regions_load_from_cache(straight, monkeypatch):
     situation, planner, i, j = straight
     first = regions_module.base_regions(situation.scene)

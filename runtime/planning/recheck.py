@@ -27,6 +27,7 @@ from runtime.scene.world import scene_geometry
 LENGTH_TOL = 1e-3   # [m]
 ANGLE_TOL = 1e-3    # [rad]
 MIN_SAMPLES_PER_SEGMENT = 50
+_PAD = 1e-9         # [m] broad-phase boxes grown by this much against rounding
 
 
 class Violation(NamedTuple):
@@ -51,7 +52,15 @@ def cspace_depth(cspace: ConvexPolygon, p_world_base: np.ndarray) -> np.ndarray:
     obstacle is ``cspace`` (obstacle (+) grown footprint): the least translation that separates them is the centre's
     depth inside ``cspace``, 0 outside. The same as ``batch_penetration`` of the footprints, at a fraction of the
     cost (the bases keep their world yaw, so the footprint is one fixed box)."""
-    return np.maximum(-cspace.signed_distance_bound(p_world_base), 0.0)
+    p = np.asarray(p_world_base, dtype=float).reshape(-1, 2)
+    out = np.zeros(len(p))
+    lo, hi = cspace.vertices.min(axis=0), cspace.vertices.max(axis=0)
+    if np.any(p.min(axis=0) > hi) or np.any(p.max(axis=0) < lo):
+        return out  # the whole path passes outside its bounding box
+    near = np.flatnonzero((p[:, 0] >= lo[0]) & (p[:, 0] <= hi[0]) & (p[:, 1] >= lo[1]) & (p[:, 1] <= hi[1]))
+    if len(near):
+        out[near] = np.maximum(-cspace.signed_distance_bound(p[near]), 0.0)
+    return out
 
 
 def screen_samples(samples_per_segment: int) -> int:
@@ -90,31 +99,70 @@ def _check(situation: Situation, formation: PairFormation, chain: Chain, samples
     corners = ConvexPolygon.box((0, 0), 2 * half, base.yaw).vertices
     footprints = [q[:, None, 2 * i:2 * i + 2] + corners[None] for i in range(2)]
 
+    # broad phase: a segment stays inside the bounding box of its control points (Bezier), so samples of segments
+    # whose box cannot reach an obstacle are apart from it; only the others are tested (same values, 0 elsewhere)
+    C = chain.control_points
+    S = samples_per_segment
+    steps = np.arange(S)
+
+    def samples_of(segments: np.ndarray) -> np.ndarray:
+        return (segments[:, None] * S + steps[None, :]).ravel()
+
+    def segments_meeting(seg_lo: np.ndarray, seg_hi: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        return np.flatnonzero(np.all(seg_lo <= hi + _PAD, axis=1) & np.all(seg_hi >= lo - _PAD, axis=1))
+
     # bases: map bounds, obstacles, each other
     for i in range(2):
         box = (q[:, 2 * i:2 * i + 2] + corners.min(axis=0), q[:, 2 * i:2 * i + 2] + corners.max(axis=0))
         out = np.maximum(scene.lower - box[0], box[1] - scene.upper).max(axis=1)
         report(f"base{i + 1}_outside_map", np.maximum(out, 0.0), LENGTH_TOL, f"robot {i + 1} leaves the map")
+        seg_lo, seg_hi = C[:, :, 2 * i:2 * i + 2].min(axis=1), C[:, :, 2 * i:2 * i + 2].max(axis=1)
         for o, cspace in zip(scene.obstacles, geometry.base_cspace_obstacles):
-            report(f"base{i + 1}_hits_{o.name}", cspace_depth(cspace, q[:, 2 * i:2 * i + 2]), LENGTH_TOL,
+            segs = segments_meeting(seg_lo, seg_hi, cspace.vertices.min(axis=0), cspace.vertices.max(axis=0))
+            if not len(segs):
+                continue
+            idx = samples_of(segs)
+            depth = np.zeros(len(t))
+            depth[idx] = cspace_depth(cspace, q[idx, 2 * i:2 * i + 2])
+            report(f"base{i + 1}_hits_{o.name}", depth, LENGTH_TOL,
                    f"robot {i + 1} footprint overlaps {o.kind} {o.name}")
     d = np.abs(q[:, 0:2] - q[:, 2:4])
     overlap = np.minimum(2 * half[0] - d[:, 0], 2 * half[1] - d[:, 1])
     report("bases_collide", np.maximum(overlap, 0.0), LENGTH_TOL, "the two footprints overlap")
 
-    # object: walls and map, and against the bases
+    # object: walls and map (for samples of segments whose box, grown by the object's radius, leaves the map or
+    # meets a wall), and against the bases
+    obj = situation.object
     yaw = q[:, 6]
-    overlaps = situation.geometry.object_overlaps(situation.object, q[:, 4:7])
+    radius = float(np.linalg.norm(obj.polygon, axis=1).max())
+    seg_lo, seg_hi = C[:, :, 4:6].min(axis=1) - radius, C[:, :, 4:6].max(axis=1) + radius
+    risky = ~(np.all(seg_lo >= scene.lower, axis=1) & np.all(seg_hi <= scene.upper, axis=1))
+    for o in scene.obstacles_taller_than(obj.underside_height):
+        v = o.polygon.vertices
+        risky[segments_meeting(seg_lo, seg_hi, v.min(axis=0), v.max(axis=0))] = True
+    overlaps = {name: np.zeros(len(t)) for name in geometry.object_overlaps(obj, np.zeros((0, 3)))}
+    if risky.any():
+        idx = samples_of(np.flatnonzero(risky))
+        for name, depth in geometry.object_overlaps(obj, q[idx, 4:7]).items():
+            overlaps[name][idx] = depth
     report("object_outside_map", overlaps.pop("bounds"), LENGTH_TOL, "the object leaves the map")
     for name, depth in overlaps.items():
         report(f"object_hits_{name}", depth, LENGTH_TOL, f"the object hits {name}")
-    for piece in situation.object.convex_pieces:
+    reach = float(np.linalg.norm(corners, axis=1).max())   # footprint corners from the base centre
+    cos, sin = np.cos(yaw), np.sin(yaw)
+    for piece in obj.convex_pieces:
         for i in range(2):
-            # the footprint in the object's frame at each sample, against this (fixed) piece
-            rel = footprints[i] - q[:, None, 4:6]
-            local = np.einsum("nkd,ned->nke", rel, rotate_points(np.eye(2), yaw))  # R(yaw)^T applied to each
-            report(f"base{i + 1}_hits_object", batch_penetration(local, piece.vertices), LENGTH_TOL,
-                   f"robot {i + 1} footprint overlaps the object")
+            # the base centre in the object's frame: farther from the piece than the footprint's corners reach,
+            # the footprint is apart from it (the half-plane bound is at most the true distance)
+            rel = q[:, 2 * i:2 * i + 2] - q[:, 4:6]
+            centre = np.stack([cos * rel[:, 0] + sin * rel[:, 1], -sin * rel[:, 0] + cos * rel[:, 1]], axis=1)
+            near = np.flatnonzero(piece.signed_distance_bound(centre) <= reach + _PAD)
+            depth = np.zeros(len(t))
+            if len(near):
+                rel = footprints[i][near] - q[near, None, 4:6]
+                local = np.einsum("nkd,ned->nke", rel, rotate_points(np.eye(2), yaw[near]))  # R(yaw)^T applied
+                depth[near] = batch_penetration(local, piece.vertices)
+            report(f"base{i + 1}_hits_object", depth, LENGTH_TOL, f"robot {i + 1} footprint overlaps the object")
 
     # annulus and formation, as lengths
     r_min, r_max = formation.reach
@@ -142,7 +190,6 @@ def _check(situation: Situation, formation: PairFormation, chain: Chain, samples
                    f" [{np.degrees(b_lo):.0f}, {np.degrees(b_hi):.0f}] deg")
 
     # boundary conditions and continuity
-    C = chain.control_points
     end = len(t) - 1
     report("start", np.r_[np.abs(q[0] - formation.q0).max(), np.zeros(end)], LENGTH_TOL, "q(0) != q0")
     goal_err = np.zeros(len(t))
