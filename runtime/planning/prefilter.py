@@ -107,6 +107,8 @@ class FormationGrid:
         # the object's wall clearance per layer, likewise (object_clearance_layers)
         self._clearance_layers = np.zeros((2 * self.n_half, self.ny, self.nx))
         self._clearance_done = np.zeros(2 * self.n_half, dtype=bool)
+        # the components of the last pair checked, by its formation object
+        self._last_labels: tuple[PairFormation, np.ndarray] | None = None
 
     @cached_property
     def base_field(self) -> DistanceField:
@@ -213,15 +215,19 @@ class FormationGrid:
                 return PrefilterResult(False, "goal_yaw_outside_window",
                                        f"goal yaw needs a turn of {dyaw:.2f} rad; the pair allows"
                                        f" [{lo:.2f}, {hi:.2f}]", None)
-        possible = self.object_possible_layers(layers + self.n_half)
-        for robot in range(2):
-            possible = possible & self.robot_possible(formation, robot, layers)
         start_layer = int(np.flatnonzero(layers == 0)[0])
         r0, c0 = self.cell_of(formation.q0[4], formation.q0[5])
-        possible[start_layer, r0, c0] = True  # the start is feasible by construction
-        labels, _ = label(possible, structure=_NEIGHBOURS)
-        if full_turn:
-            labels = _merge_wrapped_labels(labels)
+        if self._last_labels is not None and self._last_labels[0] is formation:
+            labels = self._last_labels[1]  # the same pair again (first without, then with the warm path)
+        else:
+            possible = self.object_possible_layers(layers + self.n_half)
+            for robot in range(2):
+                possible = possible & self.robot_possible(formation, robot, layers)
+            possible[start_layer, r0, c0] = True  # the start is feasible by construction
+            labels, _ = label(possible, structure=_NEIGHBOURS)
+            if full_turn:
+                labels = _merge_wrapped_labels(labels)
+            self._last_labels = (formation, labels)
         start_label = labels[start_layer, r0, c0]
         gr, gc = self.cell_of(*situation.p_world_goal)
         goal_layers = self._goal_layers(layers)
