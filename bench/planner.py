@@ -113,6 +113,10 @@ def _chunks(items: list, n: int) -> list[list]:
 
 def _pool(workers: int, cache: Path) -> ProcessPoolExecutor:
     os.environ["COGRASP_CACHE"] = str(cache)   # inherited by the spawned workers
+    # one BLAS thread per worker, as dataset generation's Dask workers run (its nanny sets the same variables):
+    # with a worker per core, more threads only contend
+    for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(name, "1")
     return ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"))
 
 

@@ -453,6 +453,7 @@ class RegionLibrary:
         self._A: list[np.ndarray] = []
         self._b: list[np.ndarray] = []
         self._adj = np.zeros((0, 0), dtype=bool)
+        self._stacked: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         # the intersection graph costs one LP per pair of regions (seconds for a few hundred): it is saved beside
         # the regions and used when it matches them
         cached = self._load_adjacency()
@@ -569,7 +570,13 @@ class RegionLibrary:
         p = np.atleast_2d(points)
         if not self._A:
             return np.zeros((0, len(p)), dtype=bool)
-        return np.array([np.all(p @ A.T <= b + tol, axis=1) for A, b in zip(self._A, self._b)])
+        if self._stacked is None or len(self._stacked[2]) != len(self._A):
+            # all half-planes in one matrix: one product for every region (rebuilt after regions were added)
+            sizes = np.array([len(b) for b in self._b])
+            self._stacked = (np.vstack(self._A), np.concatenate(self._b), np.r_[0, np.cumsum(sizes)[:-1]])
+        A, b, starts = self._stacked
+        outside = np.logical_or.reduceat(p @ A.T > b + tol, starts, axis=1)   # (n, regions)
+        return ~outside.T
 
     def runs(self, points: np.ndarray) -> tuple[list[tuple[int, int, int]] | None, int]:
         """Cover a path with runs ``(first, last, region)``: every point of a run lies in its region, and a run
@@ -593,9 +600,17 @@ class RegionLibrary:
             cost = np.where(avail, after, INF)
             if t + 1 < n:
                 stay = np.where(inside[:, t + 1], cost, INF)
-                via = cost[:, None] + hop          # jump from a region holding t to one holding t + 1
-                jump_from = np.argmin(via, axis=0)
-                jump = np.where(inside[:, t + 1], via[jump_from, np.arange(K)], INF)
+                # jump from a region holding t to one holding t + 1: only the few regions with a finite cost can
+                # give a finite jump, so only their rows of the hop matrix are read (the same minima)
+                finite = np.flatnonzero(cost < INF)
+                if len(finite):
+                    via = cost[finite, None] + hop[finite]
+                    row = np.argmin(via, axis=0)
+                    jump_from = finite[row]
+                    jump = np.where(inside[:, t + 1], via[row, np.arange(K)], INF)
+                else:
+                    jump_from = np.zeros(K, dtype=np.int64)
+                    jump = np.full(K, INF)
                 use_jump = jump < stay
                 cost = np.where(use_jump, jump, stay)
                 if use_jump.any():
