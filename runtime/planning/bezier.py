@@ -54,14 +54,20 @@ class Chain(NamedTuple):
 
     def sample(self, per_segment: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(t, q, dq, ddq): ``per_segment`` samples per segment including both ends, shapes (n,), (n, D) x 3."""
+        t, q, dq = self.sample_motion(per_segment)
+        ddB = basis(np.linspace(0.0, 1.0, per_segment), self.h)[2]
+        C = self.control_points
+        return t, q, dq, np.einsum("nj,mjd->mnd", ddB, C).reshape(-1, C.shape[2])
+
+    def sample_motion(self, per_segment: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(t, q, dq) as ``sample`` gives them, without the accelerations."""
         s = np.linspace(0.0, 1.0, per_segment)
-        B, dB, ddB = basis(s, self.h)
+        B, dB, _ = basis(s, self.h)
         C = self.control_points
         q = np.einsum("nj,mjd->mnd", B, C).reshape(-1, C.shape[2])
         dq = np.einsum("nj,mjd->mnd", dB, C).reshape(-1, C.shape[2])
-        ddq = np.einsum("nj,mjd->mnd", ddB, C).reshape(-1, C.shape[2])
         t = (np.arange(self.segments)[:, None] + s[None, :]).ravel() * self.h
-        return t, q, dq, ddq
+        return t, q, dq
 
     def at(self, t: np.ndarray) -> np.ndarray:
         """(n, D) positions at times t (n,) [s]."""

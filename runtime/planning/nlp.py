@@ -46,9 +46,12 @@ class NlpOptions(NamedTuple):
     time_limit: float = 5.0          # [s] per solve (IPOPT honours it; SNOPT stops at its iteration limits)
     # SNOPT's caps. Measured on the 68 NLP inputs of 600 seeded pairs (300 each of the training bar and the L-panel),
     # both warm starts: the 120 feasible solves took at most 8 major and 370 minor iterations (and never entered
-    # elastic mode); the 16 failing ones 10-300 and 97-4000, none of them feasible from any start or solver.
-    major_iterations: int = 30
-    minor_iterations: int = 2000     # SNOPT's "Iterations limit": minor iterations of the whole solve
+    # elastic mode); the 16 failing ones 10-300 and 97-4000, none of them feasible from any start or solver. Planner 6
+    # lowered the caps from 30 / 2000: on the 75 NLP inputs of the first 1500 seeded pairs of each bench task, 20 /
+    # 1000 lost no verified pair and halved the median time to an infeasible verdict (0.66 -> 0.38 s on the bar,
+    # 0.60 -> 0.31 s on the L-panel; docs/benchmarks.md).
+    major_iterations: int = 20
+    minor_iterations: int = 1000     # SNOPT's "Iterations limit": minor iterations of the whole solve
     ipopt_iterations: int = 300
     # end the NLP stage after a failed attempt that is NlpResult.hopeless (solve_stage; the planner's attempt loop
     # needs a hook for it): measured, no such input was verified by a later start or solver

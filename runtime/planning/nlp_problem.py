@@ -51,6 +51,8 @@ def nlp_problem(planner, i: int, j: int) -> NlpProblem | None:
     formation, pre = planner.prefilter(i, j, want_path=False)
     if not pre.possible:
         return None
+    if planner.options.fine_prefilter and not planner.fine_grid.check(formation, want_path=False).possible:
+        return None
     pre = planner.grid.check(formation, want_path=True)
     corridor = planner.relaxer.relax(formation, pre.warm_path)
     # the stages of CooperativePlanner._plan_pair before regions and the NLP
@@ -61,8 +63,6 @@ def nlp_problem(planner, i: int, j: int) -> NlpProblem | None:
             _, q, _, _ = direct.chain.sample(4)
             poses = q[:, 4:7]
             planner.object_paths.append(poses[np.r_[True, np.abs(np.diff(poses, axis=0)).max(axis=1) > 1e-9]])
-        return None
-    if planner.options.fine_prefilter and not planner.fine_grid.check(formation, want_path=False).possible:
         return None
     if stuck < -planner.options.near_miss:
         return None

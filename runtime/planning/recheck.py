@@ -83,7 +83,7 @@ def recheck(situation: Situation, formation: PairFormation, chain: Chain,
 
 
 def _check(situation: Situation, formation: PairFormation, chain: Chain, samples_per_segment: int) -> RecheckResult:
-    t, q, dq, _ = chain.sample(samples_per_segment)
+    t, q, dq = chain.sample_motion(samples_per_segment)
     violations: list[Violation] = []
 
     def report(kind: str, amount: np.ndarray, tol: float, detail: str) -> None:
