@@ -411,6 +411,23 @@ class ObjectRegionBuilder:
         return region.A().copy(), region.b().copy()
 
 
+def _bounding_box(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(lower, upper) of the polytope {A x <= b}, grown by 1e-6 against the LP's tolerance; unbounded or failed
+    directions stay infinite (they only make the box test keep a pair for the exact LP)."""
+    from scipy.optimize import linprog
+
+    dim = A.shape[1]
+    lo, hi = np.full(dim, -np.inf), np.full(dim, np.inf)
+    for d in range(dim):
+        for sign, out in ((1.0, lo), (-1.0, hi)):
+            c = np.zeros(dim)
+            c[d] = sign
+            res = linprog(c, A_ub=A, b_ub=b, bounds=[(None, None)] * dim, method="highs")
+            if res.status == 0:
+                out[d] = res.x[d] - sign * 1e-6
+    return lo, hi
+
+
 def _file_stamp(path: Path) -> tuple[int, int]:
     st = path.stat()
     return st.st_mtime_ns, st.st_size
@@ -454,6 +471,8 @@ class RegionLibrary:
         self._b: list[np.ndarray] = []
         self._adj = np.zeros((0, 0), dtype=bool)
         self._stacked: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._boxes: list[tuple[np.ndarray, np.ndarray]] = []
+        self._boxes_stacked: np.ndarray | None = None
         # the intersection graph costs one LP per pair of regions (seconds for a few hundred): it is saved beside
         # the regions and used when it matches them
         cached = self._load_adjacency()
@@ -509,7 +528,16 @@ class RegionLibrary:
             row = np.zeros(n + 1, dtype=bool)
             row[n] = True
             new = HPolyhedron(Ak, bk)
-            for k in range(n):
+            # regions whose bounding boxes are apart do not intersect: the LP only for the others
+            lo, hi = _bounding_box(Ak, bk)
+            if n:
+                boxes = self._boxes_array()
+                candidates = np.flatnonzero(np.all(boxes[:, 0] <= hi, axis=1) & np.all(boxes[:, 1] >= lo, axis=1))
+            else:
+                candidates = np.zeros(0, dtype=np.int64)
+            self._boxes.append((lo, hi))
+            self._boxes_stacked = None
+            for k in candidates:
                 row[k] = not new.Intersection(HPolyhedron(self._A[k], self._b[k])).IsEmpty()
             adj = np.zeros((n + 1, n + 1), dtype=bool)
             adj[:n, :n] = self._adj
@@ -518,6 +546,15 @@ class RegionLibrary:
             self._adj = adj
             self._A.append(Ak)
             self._b.append(bk)
+
+    def _boxes_array(self) -> np.ndarray:
+        """(n, 2, dim) lower and upper corners of every stored region's bounding box, computed on first use."""
+        while len(self._boxes) < len(self._A):   # regions whose graph came from the cache
+            self._boxes.append(_bounding_box(self._A[len(self._boxes)], self._b[len(self._boxes)]))
+            self._boxes_stacked = None
+        if self._boxes_stacked is None or len(self._boxes_stacked) != len(self._boxes):
+            self._boxes_stacked = np.array([np.stack(box) for box in self._boxes])
+        return self._boxes_stacked
 
     def add(self, A: np.ndarray, b: np.ndarray, seed: np.ndarray) -> None:
         """Add a region; with a path, merge in what other processes saved meanwhile and save the union."""
