@@ -8,8 +8,16 @@ import numpy as np
 from runtime.config.tasks import load_task
 
 
+def box_region(c, half=0.4):
+    """A box region (A, b) in (x, y, yaw) centred at ``c``."""
+    c = np.asarray(c, dtype=float)
+    return np.vstack([np.eye(3), -np.eye(3)]), np.concatenate([c + half, -(c - half)])
+
+
 def test_region_graph_from_disk_equals_the_recomputed_one(tmp_path, monkeypatch):
     monkeypatch.setenv("COGRASP_CACHE", str(tmp_path))
+    from pydrake.geometry.optimization import HPolyhedron
+
     from runtime.planning.regions import RegionLibrary, RegionSet
 
     rng = np.random.default_rng(0)
@@ -32,6 +40,14 @@ def test_region_graph_from_disk_equals_the_recomputed_one(tmp_path, monkeypatch)
     np.save(graph, np.zeros((5, 5), dtype=bool))  # a graph of another region set is ignored
     stale = RegionLibrary(RegionSet((), (), np.zeros((0, 3))), yaw_axis=2, path=path)
     np.testing.assert_array_equal(stale._adj, lib._adj)
+    # the box test in front of the LP drops no edge: against one LP per pair of stored copies, also for a region
+    # added to a library whose graph came from the cache (its boxes computed then)
+    again.add(*box_region([1.0, 1.0, 2 * np.pi - 0.2]), np.zeros(3))
+    for library in (lib, again):
+        n = len(library._A)
+        brute = np.array([[not HPolyhedron(library._A[a], library._b[a]).Intersection(
+            HPolyhedron(library._A[c], library._b[c])).IsEmpty() for c in range(n)] for a in range(n)])
+        np.testing.assert_array_equal(library._adj, brute)
 
 
 def test_libraries_of_two_processes_share_their_regions_through_the_file(tmp_path):
@@ -39,17 +55,14 @@ def test_libraries_of_two_processes_share_their_regions_through_the_file(tmp_pat
     than overwrites, and the intersection graph of the merged library equals a recomputed one."""
     from runtime.planning.regions import RegionLibrary, RegionSet
 
-    def box(c):
-        return np.vstack([np.eye(3), -np.eye(3)]), np.concatenate([np.asarray(c) + 0.4, -(np.asarray(c) - 0.4)])
-
     empty = RegionSet((), (), np.zeros((0, 3)))
     path = tmp_path / "shared.npz"
     first, second = (RegionLibrary(empty, yaw_axis=2, path=path) for _ in range(2))
-    first.add(*box([0.0, 0.0, 0.0]), np.zeros(3))
+    first.add(*box_region([0.0, 0.0, 0.0]), np.zeros(3))
     assert second.refresh() == 1 and second.refresh() == 0
     assert second.contains(np.array([[0.1, 0.1, 0.1]])).any()
-    first.add(*box([0.5, 0.0, 0.0]), np.full(3, 0.5))
-    second.add(*box([5.0, 5.0, 0.0]), np.full(3, 5.0))     # merges the region first saved since its refresh
+    first.add(*box_region([0.5, 0.0, 0.0]), np.full(3, 0.5))
+    second.add(*box_region([5.0, 5.0, 0.0]), np.full(3, 5.0))     # merges the region first saved since its refresh
     assert len(second.base) == 3
     assert len(RegionSet.load(path)) == 3
     assert first.refresh() == 1 and len(first.base) == 3

@@ -52,15 +52,7 @@ def cspace_depth(cspace: ConvexPolygon, p_world_base: np.ndarray) -> np.ndarray:
     obstacle is ``cspace`` (obstacle (+) grown footprint): the least translation that separates them is the centre's
     depth inside ``cspace``, 0 outside. The same as ``batch_penetration`` of the footprints, at a fraction of the
     cost (the bases keep their world yaw, so the footprint is one fixed box)."""
-    p = np.asarray(p_world_base, dtype=float).reshape(-1, 2)
-    out = np.zeros(len(p))
-    lo, hi = cspace.vertices.min(axis=0), cspace.vertices.max(axis=0)
-    if np.any(p.min(axis=0) > hi) or np.any(p.max(axis=0) < lo):
-        return out  # the whole path passes outside its bounding box
-    near = np.flatnonzero((p[:, 0] >= lo[0]) & (p[:, 0] <= hi[0]) & (p[:, 1] >= lo[1]) & (p[:, 1] <= hi[1]))
-    if len(near):
-        out[near] = np.maximum(-cspace.signed_distance_bound(p[near]), 0.0)
-    return out
+    return np.maximum(-cspace.signed_distance_bound(p_world_base), 0.0)
 
 
 def screen_samples(samples_per_segment: int) -> int:
@@ -137,10 +129,11 @@ def _check(situation: Situation, formation: PairFormation, chain: Chain, samples
     radius = float(np.linalg.norm(obj.polygon, axis=1).max())
     seg_lo, seg_hi = C[:, :, 4:6].min(axis=1) - radius, C[:, :, 4:6].max(axis=1) + radius
     risky = ~(np.all(seg_lo >= scene.lower, axis=1) & np.all(seg_hi <= scene.upper, axis=1))
-    for o in scene.obstacles_taller_than(obj.underside_height):
+    walls = geometry.tall_obstacles(obj.underside_height)
+    for o in walls:
         v = o.polygon.vertices
         risky[segments_meeting(seg_lo, seg_hi, v.min(axis=0), v.max(axis=0))] = True
-    overlaps = {name: np.zeros(len(t)) for name in geometry.object_overlaps(obj, np.zeros((0, 3)))}
+    overlaps = {name: np.zeros(len(t)) for name in ["bounds"] + [o.name for o in walls]}   # object_overlaps' keys
     if risky.any():
         idx = samples_of(np.flatnonzero(risky))
         for name, depth in geometry.object_overlaps(obj, q[idx, 4:7]).items():

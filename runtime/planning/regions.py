@@ -515,21 +515,36 @@ class RegionLibrary:
     def __len__(self) -> int:
         return len(self._A)
 
+    @property
+    def _shifts(self) -> tuple[float, ...]:
+        """Yaw shifts of the stored copies of every region (the first copy is the region itself)."""
+        return (0.0,) if self.yaw_axis is None else (0.0, -2 * math.pi, 2 * math.pi)
+
     def _copies(self, A: np.ndarray, b: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
         if self.yaw_axis is None:
             return [(A, b)]
-        return [(A, b + A[:, self.yaw_axis] * s) for s in (0.0, -2 * math.pi, 2 * math.pi)]
+        return [(A, b + A[:, self.yaw_axis] * s) for s in self._shifts]
+
+    def _shifted_box(self, box: tuple[np.ndarray, np.ndarray], shift: float) -> tuple[np.ndarray, np.ndarray]:
+        """The bounding box of a copy: the region's box moved by the copy's yaw shift (A x <= b + A_yaw s holds
+        x - s e_yaw in the region)."""
+        if self.yaw_axis is None or shift == 0.0:
+            return box
+        move = np.zeros(len(box[0]))
+        move[self.yaw_axis] = shift
+        return box[0] + move, box[1] + move
 
     def _append(self, A: np.ndarray, b: np.ndarray) -> None:
         from pydrake.geometry.optimization import HPolyhedron
 
-        for Ak, bk in self._copies(A, b):
+        box = _bounding_box(A, b)   # once per region: its copies' boxes are shifted
+        for shift, (Ak, bk) in zip(self._shifts, self._copies(A, b)):
             n = len(self._A)
             row = np.zeros(n + 1, dtype=bool)
             row[n] = True
             new = HPolyhedron(Ak, bk)
             # regions whose bounding boxes are apart do not intersect: the LP only for the others
-            lo, hi = _bounding_box(Ak, bk)
+            lo, hi = self._shifted_box(box, shift)
             if n:
                 boxes = self._boxes_array()
                 candidates = np.flatnonzero(np.all(boxes[:, 0] <= hi, axis=1) & np.all(boxes[:, 1] >= lo, axis=1))
@@ -549,8 +564,12 @@ class RegionLibrary:
 
     def _boxes_array(self) -> np.ndarray:
         """(n, 2, dim) lower and upper corners of every stored region's bounding box, computed on first use."""
-        while len(self._boxes) < len(self._A):   # regions whose graph came from the cache
-            self._boxes.append(_bounding_box(self._A[len(self._boxes)], self._b[len(self._boxes)]))
+        m = len(self._shifts)
+        while len(self._boxes) < len(self._A):   # regions whose graph came from the cache: copies come in runs of m
+            k = len(self._boxes)
+            first = k - k % m
+            box = _bounding_box(self._A[first], self._b[first]) if k == first else self._boxes[first]
+            self._boxes.append(self._shifted_box(box, self._shifts[k % m]))
             self._boxes_stacked = None
         if self._boxes_stacked is None or len(self._boxes_stacked) != len(self._boxes):
             self._boxes_stacked = np.array([np.stack(box) for box in self._boxes])
