@@ -315,12 +315,14 @@ class TwinServer:
         work: deque[float] = deque(maxlen=window)
         late: deque[float] = deque(maxlen=window)
         monitor: deque[float] = deque(maxlen=window)
-        t_start = time.monotonic()
-        t0 = t_start
-        t_end = math.inf if duration is None else t_start + duration
         # the collector's sweeps stall the loop past the 100 ms a runtime allows mocap: they run in its slack
         collector = SlackCollector()
         collector.start(0.0)
+        # the clock starts after the collector's first full sweep (up to half a second in a large process), so
+        # that sweep is neither a stall of the first step nor part of ``duration``
+        t_start = time.monotonic()
+        t0 = t_start
+        t_end = math.inf if duration is None else t_start + duration
         try:
             return self._loop(t_start, t0, t_end, dt, periods, due, counts, work, late, monitor, pb, cid, collector)
         finally:
