@@ -577,3 +577,65 @@ def test_every_nlp_attempt_is_bounded_by_the_pair_time_limit(straight):
     result = capped.plan_pair(i, j)
     assert not result.feasible and result.reason == "time_limit" and result.attempts == 0
     assert result.timings.get("nlp", 0.0) == 0.0   # no solve started
+
+
+def test_no_base_region_holds_a_blocked_point(straight):
+    """``blocked_depth`` is what lets a pair stop at a base point inside an obstacle: no base region (the cover, and
+    regions grown with containment points) holds a point deeper than ``BLOCKED_DEPTH``, and such points are exactly
+    the non-free ones away from the boundary."""
+    situation, planner, i, j = straight
+    builder = planner.base_builder
+    regions = regions_module.base_regions(situation.scene)
+    grown = [builder.grow(p, np.stack([p, p + [0.1, 0.0]])) for p in [np.array([2.0, 1.0]), np.array([4.0, 1.5])]]
+    rng = np.random.default_rng(5)
+    pts = rng.uniform(situation.scene.lower - 0.2, situation.scene.upper + 0.2, size=(40000, 2))
+    depth = builder.blocked_depth(pts)
+    held = regions.contains(pts).any(axis=0)
+    for A, b in [g for g in grown if g is not None]:
+        held |= np.all(pts @ A.T <= b + 1e-9, axis=1)
+    blocked = depth > regions_module.BLOCKED_DEPTH
+    assert blocked.mean() > 0.1 and held.mean() > 0.3
+    assert not (held & blocked).any()
+    free = builder.is_free(pts)
+    assert not (free & blocked).any()
+    assert (free | blocked)[np.abs(depth) > 1e-4].all()
+    # the depth is the penetration [m]: at the centre of a grown wall, at least its depth in that wall
+    wall = builder.obstacle_polygons[0]
+    centre = wall.vertices.mean(axis=0)[None]
+    inside = -wall.signed_distance_bound(centre)[0]
+    assert inside > 0.05 and builder.blocked_depth(centre)[0] >= inside - 1e-12
+
+
+def test_object_margin_matches_its_probes(straight):
+    """``has_margin`` is true exactly when the pose and its 14 probes at the radius are free, and the corridor's
+    object poses are moved to poses that keep the margin."""
+    situation, planner, i, j = straight
+    builder = planner.object_builder
+    rng = np.random.default_rng(2)
+    q = rng.uniform(builder.lower, builder.upper, size=(400, 3))
+    r = regions_module.SEED_MARGIN
+    got = builder.has_margin(q)
+    directions = regions_module._MARGIN_DIRECTIONS
+    assert len(directions) == 14 and np.allclose(np.linalg.norm(directions, axis=1), 1.0)
+    expected = np.array([builder.is_free(p[None])[0] and builder.is_free(p + r * directions).all() for p in q])
+    np.testing.assert_array_equal(got, expected)
+    assert 0.05 < got.mean() < 0.95
+    # free poses within the margin of a wall, found by walking free poses towards collision
+    tight = []
+    for p in q[got]:
+        step = rng.normal(size=3)
+        step *= 0.004 / np.linalg.norm(step)
+        for _ in range(400):
+            if not builder.is_free((p + step)[None])[0]:
+                break
+            p = p + step
+        else:
+            continue
+        tight.append(p)
+        if len(tight) == 12:
+            break
+    tight = np.array(tight)
+    assert len(tight) >= 6 and builder.is_free(tight).all() and not builder.has_margin(tight).any()
+    moved = planner._free_object_poses(tight)
+    assert builder.has_margin(moved).all()
+    assert np.abs(moved - tight).max() <= 0.2 + 1e-12   # within the largest sampling box (0.1 m, 0.2 rad)

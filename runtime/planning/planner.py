@@ -32,6 +32,7 @@ from runtime.planning.nlp import NlpOptions, SegmentRegions, solve_chain
 from runtime.planning.prefilter import FormationGrid, PrefilterResult, configurations_along, turning_radius
 from runtime.planning.recheck import RecheckResult, recheck
 from runtime.planning.regions import (
+    BLOCKED_DEPTH,
     BaseRegionBuilder,
     ObjectRegionBuilder,
     RegionLibrary,
@@ -45,7 +46,7 @@ from runtime.scene.situation import Situation
 
 log = logging.getLogger(__name__)
 
-PLANNER_VERSION = "cograsp-planner-6"  # bump whenever verdicts can change
+PLANNER_VERSION = "cograsp-planner-7"  # bump whenever verdicts can change
 #: verdicts that prove a pair infeasible: the start checks and the sound prefilters (coarse and fine), in ms
 PROOF_REASONS = ("same_grasp_point", "bases_overlap", "bases_too_close", "goal_yaw_outside_window", "no_corridor")
 MAX_BASE_GROWTH_PER_PAIR = 30   # Iris calls one pair may make (a few ms each)
@@ -396,6 +397,7 @@ class CooperativePlanner:
         for k in range(2):
             reach = BASE_SHIFT_FRACTION * formation.formation_radius[k]
             path[1:, 2 * k:2 * k + 2] = self._free_base_points(path[1:, 2 * k:2 * k + 2], reach)  # the start stays
+        self._refuse_blocked_bases(path, "corridor point {t}")
         for _ in range(MAX_INSERTED_POINTS + 1):
             try:
                 runs = [self._sequence(self.base_library, path[:, 0:2], self._grow_base, "base"),
@@ -413,7 +415,19 @@ class CooperativePlanner:
         for k in range(2):
             reach = BASE_SHIFT_FRACTION * formation.formation_radius[k]
             mid[2 * k:2 * k + 2] = self._free_base_points(mid[None, 2 * k:2 * k + 2], reach)[0]
+        self._refuse_blocked_bases(mid[None], f"the point inserted between corridor points {t - 1} and {t}")
         return np.insert(path, t, mid, axis=0)
+
+    def _refuse_blocked_bases(self, path: np.ndarray, where: str) -> None:
+        """Raise ``_NoRegion`` if a base point of ``path`` (n, 7) lies in an obstacle, where no base region can hold
+        it: corridor points are only ever added, so no region chain could then be found (before this check, such
+        pairs inserted points beside the blocked one until the insertion budget ran out)."""
+        for k in range(2):
+            depth = self.base_builder.blocked_depth(path[:, 2 * k:2 * k + 2])
+            t = int(np.argmax(depth))
+            if depth[t] > BLOCKED_DEPTH:
+                raise _NoRegion(f"the base of robot {k + 1} at {where.format(t=t)} stays {depth[t]:.3f} m inside an"
+                                " obstacle, where no base region can hold it")
 
     def _sequence(self, library: RegionLibrary, pts: np.ndarray, grow, what: str) -> list[tuple[int, int, int]]:
         """Runs of regions along ``pts`` (see ``RegionLibrary.runs``), growing regions where the path leaves them;
@@ -494,19 +508,32 @@ class CooperativePlanner:
         return out
 
     def _free_object_poses(self, poses: np.ndarray) -> np.ndarray:
-        """Move object poses of the corridor that touch a wall to a free pose nearby (the corridor is only a
-        relaxation)."""
-        free = self.object_builder.is_free(poses)
+        """Move object poses of the corridor that touch a wall, or come within ``SEED_MARGIN`` of one in
+        configuration space, to the nearest of some sampled poses that keep that margin (the corridor is only a
+        relaxation, and its poses seed the object regions); a pose with no such sample nearby moves to the nearest
+        free one if it touched a wall."""
+        builder = self.object_builder
+        free = builder.is_free(poses)
+        roomy = builder.has_margin(poses)
         out = poses.copy()
         rng = np.random.default_rng(0)
-        for k in np.flatnonzero(~free):
+        for k in np.flatnonzero(~roomy):
+            fallback = None
             for scale in (0.02, 0.05, 0.1):
                 trial = poses[k] + rng.uniform(-1, 1, (64, 3)) * [scale, scale, scale * 2]
-                ok = self.object_builder.is_free(trial)
-                if ok.any():
-                    cand = trial[ok]
-                    out[k] = cand[np.argmin(np.linalg.norm(cand - poses[k], axis=1))]
+                ok = builder.is_free(trial)
+                cand = trial[ok][np.argsort(np.linalg.norm(trial[ok] - poses[k], axis=1), kind="stable")]
+                if fallback is None and not free[k] and len(cand):
+                    fallback = cand[0]
+                # the nearest free samples first: the margin test costs 15 checks a sample
+                found = next((c[int(np.argmax(m))] for c in np.array_split(cand, max(1, len(cand) // 8))
+                              if len(c) and (m := builder.has_margin(c)).any()), None)
+                if found is not None:
+                    out[k] = found
                     break
+            else:
+                if fallback is not None:
+                    out[k] = fallback
         return out
 
     def _segments(self, path: np.ndarray, runs: list[list[tuple[int, int, int]]]

@@ -40,6 +40,7 @@ BASE_REGION_MARGIN = 0.005           # [m] base regions keep this far from the g
 BASE_COVER_STEP = 0.05               # [m] grid of the base cover
 BASE_COVER_TARGET = 0.98             # fraction of free grid points to cover
 BASE_MAX_REGIONS = 120
+BLOCKED_DEPTH = 1e-5                 # [m] a base point this deep in a grown obstacle lies in no base region
 OBJECT_REGION_REACH = np.array([1.5, 1.5, math.pi])  # half-size of the box an object region may grow in
 YAW_DOMAIN = (-math.pi - 0.6, math.pi + 0.6)  # [rad] object regions may overlap the yaw wrap
 REGIONS_VERSION = 3
@@ -55,6 +56,10 @@ OBJECT_PLANE_ROUNDS = 8
 CUT_ROUNDS = 3       # sampled collisions of a region are cut off by planes and the region sampled again, this often
 CUT_STEPS = 20       # poses tested along the ray from the seed to a colliding sample
 CUT_GAP = 1e-3       # the plane stays this far before the first colliding pose on the ray
+SEED_MARGIN = 0.015  # [m, rad] seeds keep this far from collisions: more than IrisZo's margin (0.01)
+_MARGIN_DIRECTIONS = np.concatenate([np.vstack([np.eye(3), -np.eye(3)]),
+                                     np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)])
+                                     / math.sqrt(3.0)])
 JUMP_COST = 3  # a change of region between two intersecting regions that share no corridor point
 
 
@@ -144,6 +149,16 @@ class BaseRegionBuilder:
         for poly in self.obstacle_polygons:
             free &= poly.signed_distance_bound(p) > 0
         return free
+
+    def blocked_depth(self, points: np.ndarray) -> np.ndarray:
+        """(n,) [m]: how far base points (n, 2) lie inside a grown obstacle or outside the domain (<= 0: neither).
+        No base region holds a point deeper than ``BLOCKED_DEPTH``: every region meets no obstacle shrunk by a
+        micrometre and lies in the domain, so such a point can never join a region chain."""
+        p = np.atleast_2d(points)
+        depth = np.maximum(self.lo - p, p - self.hi).max(axis=1)
+        for poly in self.obstacle_polygons:
+            depth = np.maximum(depth, -poly.signed_distance_bound(p))
+        return depth
 
     def is_collision_free(self, A: np.ndarray, b: np.ndarray) -> bool:
         """Exact: the region {A x <= b} is not empty and meets no (grown) obstacle."""
@@ -307,6 +322,15 @@ class ObjectRegionBuilder:
         """(n,) bool for object configurations (n, 3)."""
         q = np.atleast_2d(q)
         return np.array(self.checker.CheckConfigsCollisionFree(list(q)), dtype=bool) if len(q) else np.zeros(0, bool)
+
+    def has_margin(self, q: np.ndarray, radius: float = SEED_MARGIN) -> np.ndarray:
+        """(n,) bool: object configurations (n, 3) that are free and stay free when moved by ``radius`` along each
+        axis and each diagonal of (x [m], y [m], yaw [rad]). IrisZo refuses a seed within its configuration-space
+        margin of a collision (after a costly first round), so seeds and corridor poses are kept this far."""
+        q = np.atleast_2d(q)
+        probes = q[:, None, :] + radius * _MARGIN_DIRECTIONS[None, :, :]
+        free = self.is_free(np.concatenate([q[:, None, :], probes], axis=1).reshape(-1, 3))
+        return free.reshape(len(q), -1).all(axis=1)
 
     def collides_exactly(self, q: np.ndarray, tol: float = 1e-4) -> np.ndarray:
         """(n,) bool: the object at poses (n, 3) overlaps a wall by more than ``tol`` [m] or leaves the map
