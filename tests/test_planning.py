@@ -620,6 +620,8 @@ def test_object_margin_matches_its_probes(straight):
     expected = np.array([builder.is_free(p[None])[0] and builder.is_free(p + r * directions).all() for p in q])
     np.testing.assert_array_equal(got, expected)
     assert 0.05 < got.mean() < 0.95
+    assert builder.has_margin(np.zeros((0, 3))).shape == (0,)
+    assert planner._free_object_poses(np.zeros((0, 3))).shape == (0, 3)
     # free poses within the margin of a wall, found by walking free poses towards collision
     tight = []
     for p in q[got]:

@@ -328,6 +328,8 @@ class ObjectRegionBuilder:
         axis and each diagonal of (x [m], y [m], yaw [rad]). IrisZo refuses a seed within its configuration-space
         margin of a collision (after a costly first round), so seeds and corridor poses are kept this far."""
         q = np.atleast_2d(q)
+        if not len(q):
+            return np.zeros(0, dtype=bool)
         probes = q[:, None, :] + radius * _MARGIN_DIRECTIONS[None, :, :]
         free = self.is_free(np.concatenate([q[:, None, :], probes], axis=1).reshape(-1, 3))
         return free.reshape(len(q), -1).all(axis=1)
