@@ -514,20 +514,17 @@ class CooperativePlanner:
         free one if it touched a wall."""
         builder = self.object_builder
         free = builder.is_free(poses)
-        roomy = builder.has_margin(poses)
         out = poses.copy()
         rng = np.random.default_rng(0)
-        for k in np.flatnonzero(~roomy):
+        for k in np.flatnonzero(~builder.has_margin(poses)):
             fallback = None
             for scale in (0.02, 0.05, 0.1):
                 trial = poses[k] + rng.uniform(-1, 1, (64, 3)) * [scale, scale, scale * 2]
-                ok = builder.is_free(trial)
-                cand = trial[ok][np.argsort(np.linalg.norm(trial[ok] - poses[k], axis=1), kind="stable")]
+                cand = trial[builder.is_free(trial)]
+                cand = cand[np.argsort(np.linalg.norm(cand - poses[k], axis=1), kind="stable")]   # nearest first
                 if fallback is None and not free[k] and len(cand):
                     fallback = cand[0]
-                # the nearest free samples first: the margin test costs 15 checks a sample
-                found = next((c[int(np.argmax(m))] for c in np.array_split(cand, max(1, len(cand) // 8))
-                              if len(c) and (m := builder.has_margin(c)).any()), None)
+                found = builder.nearest_with_margin(cand)
                 if found is not None:
                     out[k] = found
                     break

@@ -142,19 +142,18 @@ def _check(situation: Situation, formation: PairFormation, chain: Chain, samples
     for name, depth in overlaps.items():
         report(f"object_hits_{name}", depth, LENGTH_TOL, f"the object hits {name}")
     reach = float(np.linalg.norm(corners, axis=1).max())   # footprint corners from the base centre
-    cos, sin = np.cos(yaw), np.sin(yaw)
+    axes = rotate_points(np.eye(2), yaw)   # (n, 2, 2): the object's axes in the world; R(yaw)^T v = axes @ v
+    # each base centre in the object's frame
+    centres = [np.einsum("nd,ned->ne", q[:, 2 * i:2 * i + 2] - q[:, 4:6], axes) for i in range(2)]
     for piece in obj.convex_pieces:
         for i in range(2):
-            # the base centre in the object's frame: farther from the piece than the footprint's corners reach,
-            # the footprint is apart from it (the half-plane bound is at most the true distance)
-            rel = q[:, 2 * i:2 * i + 2] - q[:, 4:6]
-            centre = np.stack([cos * rel[:, 0] + sin * rel[:, 1], -sin * rel[:, 0] + cos * rel[:, 1]], axis=1)
-            near = np.flatnonzero(piece.signed_distance_bound(centre) <= reach + _PAD)
+            # farther from the piece than the footprint's corners reach, the footprint is apart from it (the
+            # half-plane bound is at most the true distance)
+            near = np.flatnonzero(piece.signed_distance_bound(centres[i]) <= reach + _PAD)
             depth = np.zeros(len(t))
             if len(near):
                 rel = footprints[i][near] - q[near, None, 4:6]
-                local = np.einsum("nkd,ned->nke", rel, rotate_points(np.eye(2), yaw[near]))  # R(yaw)^T applied
-                depth[near] = batch_penetration(local, piece.vertices)
+                depth[near] = batch_penetration(np.einsum("nkd,ned->nke", rel, axes[near]), piece.vertices)
             report(f"base{i + 1}_hits_object", depth, LENGTH_TOL, f"robot {i + 1} footprint overlaps the object")
 
     # annulus and formation, as lengths

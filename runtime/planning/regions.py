@@ -334,6 +334,15 @@ class ObjectRegionBuilder:
         free = self.is_free(np.concatenate([q[:, None, :], probes], axis=1).reshape(-1, 3))
         return free.reshape(len(q), -1).all(axis=1)
 
+    def nearest_with_margin(self, candidates: np.ndarray, radius: float = SEED_MARGIN) -> np.ndarray | None:
+        """The first of ``candidates`` (n, 3), nearest first, that ``has_margin``, or None. They are tested eight at a
+        time, since the test costs 15 collision checks a pose and the nearest usually pass."""
+        for chunk in np.array_split(candidates, max(1, len(candidates) // 8)):
+            ok = self.has_margin(chunk, radius)
+            if ok.any():
+                return chunk[int(np.argmax(ok))]
+        return None
+
     def collides_exactly(self, q: np.ndarray, tol: float = 1e-4) -> np.ndarray:
         """(n,) bool: the object at poses (n, 3) overlaps a wall by more than ``tol`` [m] or leaves the map
         (exact polygons, no padding; independent of Drake's checker)."""
@@ -577,7 +586,6 @@ class RegionLibrary:
             else:
                 candidates = np.zeros(0, dtype=np.int64)
             self._boxes.append((lo, hi))
-            self._boxes_stacked = None
             for k in candidates:
                 row[k] = not new.Intersection(HPolyhedron(self._A[k], self._b[k])).IsEmpty()
             adj = np.zeros((n + 1, n + 1), dtype=bool)
@@ -596,7 +604,7 @@ class RegionLibrary:
             first = k - k % m
             box = _bounding_box(self._A[first], self._b[first]) if k == first else self._boxes[first]
             self._boxes.append(self._shifted_box(box, self._shifts[k % m]))
-            self._boxes_stacked = None
+        # boxes are only ever appended: a stack of another length is stale
         if self._boxes_stacked is None or len(self._boxes_stacked) != len(self._boxes):
             self._boxes_stacked = np.array([np.stack(box) for box in self._boxes])
         return self._boxes_stacked
