@@ -114,12 +114,31 @@ def step_contacts(world, robot_of: dict) -> Iterator[tuple[str, str, str, tuple,
     """The solver contacts of the last physics step that count: (kind, name a, name b, world point (3,),
     penetration [m], body a, body b) with the robot or object first."""
     pb, cid = world.pb, world.p._client
+    confirmed: dict[tuple[int, int, int, int], tuple | None] = {}
     for c in pb.getContactPoints(physicsClientId=cid):
         if c[8] > -CONTACT_DEPTH_TOL:
             continue
         kind, na, nb = classify(world, robot_of, c[1], c[3], c[2], c[4])
-        if kind:
-            yield kind, na, nb, c[5], -c[8], c[1], c[2]
+        if not kind:
+            continue
+        key = (c[1], c[3], c[2], c[4])
+        if key not in confirmed:
+            confirmed[key] = _deepest_point(pb, cid, *key)
+        deepest = confirmed[key]
+        if deepest is not None:
+            yield kind, na, nb, deepest[5], -deepest[8], c[1], c[2]
+
+
+def _deepest_point(pb, cid: int, body_a: int, link_a: int, body_b: int, link_b: int) -> tuple | None:
+    """The closest-point query's deepest point between two links, or None when they do not penetrate.
+
+    Bullet keeps a pair's contact points from step to step and refreshes a kept point's distance along its old
+    normal: a point made where a corner slid past can read as penetrating millimetres after the bodies parted
+    (measured: -0.02 mm reported while the two were 6.6 mm apart, a false ``object_wall``). A fresh query
+    decides."""
+    points = pb.getClosestPoints(body_a, body_b, 0.0, link_a, link_b, physicsClientId=cid)
+    deepest = min(points, key=lambda c: c[8], default=None)
+    return deepest if deepest is not None and deepest[8] <= -CONTACT_DEPTH_TOL else None
 
 
 def gripper_object_contacts(world, robot, p_allowed: Sequence[np.ndarray]

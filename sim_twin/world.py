@@ -27,7 +27,10 @@ from sim_twin.robot_urdf import GRIPPER_LINKS, joint_indices, robot_urdf
 PHYSICS_HZ = 240.0
 GRASP_ELEMENT_RADIUS = HANDLE_RADIUS  # [m] the handle the fingers close on
 GRASP_ELEMENT_HEIGHT = HANDLE_LENGTH  # [m] centred on the grasp height
-OBJECT_DENSITY = 400.0        # [kg/m^3] a light panel (plywood-like); the two arms carry it
+#: [kg/m^3] foam board: the novel panels weigh 0.57-0.94 kg at 4 cm, what two Gen3-lite arms (0.5 kg payload each)
+#: can carry. At 400 (plywood-like, 7.6-12.6 kg) the arms' 40 N m joints gave way under the load: a held triangle's
+#: far handle sagged 59 mm (asymmetric panel 90 mm) against 6.4 (5.9) mm at 30, and touched its start table
+OBJECT_DENSITY = 30.0
 HINGE_HALF_LENGTH = 0.02      # [m] the two point constraints of a grasp sit this far above and below its centre
 GRASP_MAX_FORCE = 500.0       # [N] per point constraint
 BASE_FORCE = 2000.0           # [N] base drive force bound
@@ -35,7 +38,8 @@ ARM_TORQUE = 40.0             # [N m] arm joint torque bound
 #: PyBullet solver iterations per step. Two arms holding one object close a kinematic loop that the iterative solver
 #: settles only so far: a triangle held by two handles on one side rolls about them by 21.9 / 7.5 / 3.8 / 2.3 deg at
 #: 10 / 30 / 60 / 100 iterations (steady after 2 s; its tip 4 cm lower at 60), for a replay real-time factor of
-#: 13.1 / 8.3 / 7.1 / 6.2 (measured; the roll hardly depends on the object's weight: a solver effect, not a load)
+#: 13.1 / 8.3 / 7.1 / 6.2 (measured with a 400 kg/m^3 triangle; at 60 iterations the sag is mostly the load's:
+#: see OBJECT_DENSITY)
 SOLVER_ITERATIONS = 60
 #: the live twin (``sim_twin.backends.server``) runs in real time on two cores shared with the runtime: it keeps
 #: the cheaper count it was measured with in the bus and serve benchmarks (its held object droops more)
