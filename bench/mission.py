@@ -130,7 +130,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--situations", type=int, default=60, help="seeded sample of the dataset (default 60)")
     ap.add_argument("--k", type=int, default=20, help="pairs verified per order (default 20, as the mission)")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--model", default=str(ROOT / "models/ce_synthetic.onnx"))
+    ap.add_argument("--model", default=str(ROOT / "models/ce_planner.onnx"))
     ap.add_argument("--no-default", action="store_true", help="leave out the default lab task")
     ap.add_argument("--out", default=str(ROOT / "out/bench/mission.json"))
     ap.add_argument("--part", default="1/1", help="K/N: every N-th situation of the sample from the K-th")

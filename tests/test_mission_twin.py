@@ -275,6 +275,6 @@ def test_shipped_mission_config_loads_and_matches_the_defaults():
 
     cfg = load_mission("default")
     d = MissionConfig()
-    assert cfg.model.name == "ce_synthetic.onnx" and cfg.model.exists()
+    assert cfg.model.name == "ce_planner.onnx" and cfg.model.exists()
     assert (cfg.top_k, cfg.rate, cfg.usage, cfg.arm, cfg.supervisor, cfg.timeouts) == \
         (d.top_k, d.rate, d.usage, d.arm, d.supervisor, d.timeouts)

@@ -1,6 +1,6 @@
 # The mission executive's settings (runtime/mission/config.py documents every key).
 type: mission
-model: models/ce_synthetic.onnx   # ONNX ranker (issue F)
+model: models/ce_planner.onnx     # ONNX ranker (issue F): the CE model trained on planner labels
 top_k: 20                          # ranked pairs searched by the planner past its prefilters, best first, before
                                    # giving up (pairs the start checks or prefilters prove infeasible do not count)
 max_screened: 400                  # ranked pairs looked at, at most

@@ -78,7 +78,7 @@ class MissionConfig:
         timeouts: state -> timeout [s] (``STATES_WITH_TIMEOUT``).
     """
 
-    model: Path = REPO_ROOT / "models" / "ce_synthetic.onnx"
+    model: Path = REPO_ROOT / "models" / "ce_planner.onnx"
     top_k: int = 20
     max_screened: int = 400
     per_grasp_pair: int = 2
