@@ -513,16 +513,16 @@ class CooperativePlanner:
         relaxation, and its poses seed the object regions); a pose with no such sample nearby moves to the nearest
         free one if it touched a wall."""
         builder = self.object_builder
-        free = builder.is_free(poses)
         out = poses.copy()
         rng = np.random.default_rng(0)
-        for k in np.flatnonzero(~builder.has_margin(poses)):
+        lacking = np.flatnonzero(~builder.has_margin(poses))
+        for k, free in zip(lacking, builder.is_free(poses[lacking])):   # has_margin checked every pose; few lack it
             fallback = None
             for scale in (0.02, 0.05, 0.1):
                 trial = poses[k] + rng.uniform(-1, 1, (64, 3)) * [scale, scale, scale * 2]
                 cand = trial[builder.is_free(trial)]
                 cand = cand[np.argsort(np.linalg.norm(cand - poses[k], axis=1), kind="stable")]   # nearest first
-                if fallback is None and not free[k] and len(cand):
+                if fallback is None and not free and len(cand):
                     fallback = cand[0]
                 found = builder.nearest_with_margin(cand)
                 if found is not None:
