@@ -12,7 +12,15 @@ import pytest
 
 from learning.data.index import assign_splits, build_index
 from learning.data.shard import ShardError, read_shard, shard_name, shard_paths, write_shard
-from learning.data.spec import GenerationSpec, SpecError, pair_sample, parse_range, selected_indices, split_counts
+from learning.data.spec import (
+    GenerationSpec,
+    SpecError,
+    pair_sample,
+    parse_range,
+    selected_indices,
+    selected_situations,
+    split_counts,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -153,6 +161,24 @@ def test_situation_selection_and_errors():
         parse_range("90:100", 96)
     with pytest.raises(SpecError, match="expected START:STOP"):
         parse_range("7", 96)
+
+
+def test_exclude_leaves_out_another_folders_situations_before_the_subset(tmp_path: Path):
+    from runtime.config.datasets import load_dataset
+
+    spec = GenerationSpec(str(ROOT / "configs/datasets/lab.yaml"), seed=0, situations=(0, 12))
+    situations = list(load_dataset(spec.dataset).situations())
+    first = tmp_path / "first"
+    first.mkdir()
+    taken = [3, 4, 7]
+    (first / "index.json").write_text(json.dumps(
+        {"rows": [{"situation_hash": situations[k].content_hash()} for k in taken]}))
+    rest = [k for k, _ in selected_situations(spec._replace(exclude=(str(first),)), situations)]
+    assert rest == [k for k in range(12) if k not in taken]
+    sub = [k for k, _ in selected_situations(spec._replace(exclude=(str(first),), max_situations=4), situations)]
+    assert len(sub) == 4 and not set(sub) & set(taken) and set(sub) <= set(rest)
+    with pytest.raises(SpecError, match=r"exclude .*nowhere: not a generated dataset folder \(no index.json\)"):
+        selected_situations(spec._replace(exclude=(str(tmp_path / "nowhere"),)), situations)
 
 
 def test_shard_paths_ignore_temporary_files(tmp_path: Path):

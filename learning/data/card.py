@@ -199,6 +199,8 @@ def write_card(folder: str | Path, out: str | Path | None = None, cores: int = 6
         what = []
         if sel.get("situations"):
             what.append(f"situations {sel['situations'][0]}:{sel['situations'][1]}")
+        if sel.get("exclude"):
+            what.append("without the situations of " + ", ".join(f"`{Path(d).name}`" for d in sel["exclude"]))
         if sel.get("max_situations"):
             what.append(f"a seeded subset of {sel['max_situations']} (seed {sel['seed']})")
         L.append(f"- run {r['started']}: {r['generated']} labelled, {r['skipped']} skipped"

@@ -37,6 +37,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--situations", metavar="A:B", help="only situations A..B-1 of the dataset's order")
     g.add_argument("--max-situations", type=int, default=None, metavar="N",
                    help="a seeded subset of at most N of the (selected) situations")
+    g.add_argument("--exclude", action="append", default=[], metavar="DIR",
+                   help="leave out the situations already labelled in dataset folder DIR (repeatable), before"
+                   " the seeded subset: e.g. a second folder for a newer planner or twin with none of DIR's")
     g.add_argument("--seed", type=int, default=0, help="seeds situation subset, pair sample, plan order, split")
     g.add_argument("--split", default="train-val-test", choices=("train-val-test", "novel"),
                    help="70/20/10 by situation, or all situations in the novel-object set (generalisation)")
@@ -88,7 +91,8 @@ def _spec(args: argparse.Namespace):
     n = len(load_dataset(args.dataset))
     spec = GenerationSpec(args.dataset, seed=args.seed, max_pairs=args.max_pairs, sampling=args.sampling,
                           situations=parse_range(args.situations, n) if args.situations else None,
-                          max_situations=args.max_situations, split=args.split)
+                          max_situations=args.max_situations, split=args.split,
+                          exclude=tuple(str(d) for d in args.exclude))
     spec = spec._replace(pair_time_limit=args.pair_time_limit, regions_time_limit=args.regions_time_limit)
     return spec
 

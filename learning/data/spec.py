@@ -51,6 +51,8 @@ class GenerationSpec(NamedTuple):
             (the default): labels then depend only on the planner's count caps (regions grown per pair, NLP
             attempts and iterations), not on how loaded the machine is, so a rerun reproduces them exactly.
         split: ``train-val-test`` (70/20/10 by situation) or ``novel`` (every situation in the novel-object set).
+        exclude: dataset folders whose situations (matched by content hash) this run leaves out, before the
+            seeded subset is drawn: a second folder then holds none of the first one's situations.
     """
 
     dataset: str
@@ -63,6 +65,7 @@ class GenerationSpec(NamedTuple):
     regions_time_limit: float | None = None
     nlp_time_limit: float | None = None
     split: str = "train-val-test"
+    exclude: tuple[str, ...] = ()
 
     def label_settings(self) -> dict:
         """The settings that decide a situation's labels: what the config hash covers. Not the situation subset
@@ -114,12 +117,13 @@ def parse_range(text: str, n: int) -> tuple[int, int]:
     return a, b
 
 
-def selected_indices(spec: GenerationSpec, n: int) -> list[int]:
-    """Indices into the dataset's situation order that this run labels, ascending."""
+def selected_indices(spec: GenerationSpec, n: int, excluded: frozenset[int] = frozenset()) -> list[int]:
+    """Indices into the dataset's situation order that this run labels, ascending; ``excluded`` indices are left
+    out before the seeded subset is drawn."""
     a, b = spec.situations if spec.situations else (0, n)
     if not (0 <= a < b <= n):
         raise SpecError(f"situations {a}:{b} out of range (the dataset has {n} situations)")
-    idx = list(range(a, b))
+    idx = [k for k in range(a, b) if k not in excluded]
     if spec.max_situations is not None and spec.max_situations < len(idx):
         rng = np.random.default_rng([spec.seed, 1])
         idx = sorted(int(k) for k in rng.choice(idx, spec.max_situations, replace=False))
@@ -128,7 +132,20 @@ def selected_indices(spec: GenerationSpec, n: int) -> list[int]:
 
 def selected_situations(spec: GenerationSpec, situations: list[Situation]) -> list[tuple[int, Situation]]:
     """(index, situation) of the selected ones among all of the dataset's ``situations``."""
-    return [(k, situations[k]) for k in selected_indices(spec, len(situations))]
+    hashes = excluded_hashes(spec.exclude)
+    excluded = frozenset(k for k, s in enumerate(situations) if hashes and s.content_hash() in hashes)
+    return [(k, situations[k]) for k in selected_indices(spec, len(situations), excluded)]
+
+
+def excluded_hashes(folders: tuple[str, ...]) -> frozenset[str]:
+    """Content hashes of the situations labelled in each dataset folder (from its ``index.json``)."""
+    hashes: set[str] = set()
+    for folder in folders:
+        path = Path(folder) / "index.json"
+        if not path.is_file():
+            raise SpecError(f"exclude {folder}: not a generated dataset folder (no index.json)")
+        hashes.update(row["situation_hash"] for row in json.loads(path.read_text())["rows"])
+    return frozenset(hashes)
 
 
 def pair_sample(m: int, max_pairs: int | None, seed: int, situation_hash: str) -> np.ndarray:
@@ -156,6 +173,8 @@ def spec_from_json(data: dict, base: str | Path | None = None) -> GenerationSpec
     d = dict(data)
     if d.get("situations") is not None:
         d["situations"] = tuple(d["situations"])
+    if d.get("exclude") is not None:
+        d["exclude"] = tuple(d["exclude"])
     if base is not None and d.get("dataset") and not Path(d["dataset"]).is_absolute():
         near = (Path(base) / d["dataset"]).resolve()
         # a folder copied away from its configs still finds them where it was made
