@@ -6,6 +6,7 @@ shard by name and counts only intact ones; the audit re-checks what the labels c
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import shutil
@@ -294,3 +295,38 @@ def test_training_reads_a_generated_dataset_with_its_labels_and_split(serial_run
         assert s.meta["split"] == row["split"]
     split = dataset_split(samples)
     assert split is None or sorted(split.train + split.validation + split.test) == [0, 1, 2]
+
+
+@pytest.mark.slow
+def test_two_disjoint_folders_train_and_verify_as_one_dataset(serial_run: Path, tmp_path: Path):
+    """``--data A B``: the samples of both, each knowing its folder (the verifier plans in the right one), one id
+    for the pair of folders; a situation in both folders is refused."""
+    from learning.data.index import build_index
+    from learning.evaluate.verify import PlannerVerifier
+    from learning.train.samples_io import load_datasets, load_samples
+    from runtime.errors import CograspError
+
+    a, b = tmp_path / "a", tmp_path / "b"
+    for folder, keep in ((a, slice(0, 1)), (b, slice(1, None))):
+        shutil.copytree(serial_run, folder)
+        for p in shard_paths(folder)[:keep.start] + shard_paths(folder)[keep.stop or 99:]:
+            p.unlink()
+        build_index(folder, "train-val-test", SEED)
+    samples, dataset_id = load_datasets([a, b])
+    assert [s.meta["folder"] for s in samples] == [str(a)] + 2 * [str(b)]
+    assert sorted(s.meta["shard"] for s in samples) == sorted(p.name for p in shard_paths(serial_run))
+    ids = [load_samples(d)[1] for d in (a, b)]
+    assert dataset_id not in ids and load_datasets([b])[1] == ids[1]
+    assert load_datasets([b, a])[1] != dataset_id  # the order is part of the id
+    with pytest.raises(CograspError, match=r"is also in .*a: a situation may be in one folder only"):
+        load_datasets([a, serial_run])
+
+    verifier = PlannerVerifier(a, b)
+    s = samples[-1]
+    sh = read_shard(b / "shards" / s.meta["shard"])
+    k = next(k for k, r in enumerate(sh.reasons()) if r not in PROOF_REASONS)
+    i, j = sh.arrays["pairs"][k].tolist()
+    assert verifier(s, i, j) == (sh.reasons()[k] == "") and verifier.calls == 1
+    stray = dataclasses.replace(s, meta={**s.meta, "folder": str(tmp_path / "elsewhere")})
+    with pytest.raises(ValueError, match="is not one of the verifier's"):
+        verifier(stray, i, j)

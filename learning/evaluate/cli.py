@@ -16,7 +16,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         " --novel (novel objects, Table IV). Writes OUT/report.md and PNG figures (default: the run folder).",
     )
     p.add_argument("run", help="run folder (holds checkpoint.pt) or a checkpoint file")
-    p.add_argument("--data", required=True, help="the shards the model was trained on")
+    p.add_argument("--data", required=True, nargs="+", metavar="DIR",
+                   help="the folder(s) of shards the model was trained on, in the same order")
     p.add_argument("--novel", help="shards of novel objects (generalisation)")
     p.add_argument("--out", help="report folder (default: the run folder)")
     p.add_argument("--labels-only", action="store_true",
@@ -32,7 +33,7 @@ def run(args: argparse.Namespace) -> int:
         ckpt = ckpt / "checkpoint.pt"
     out = Path(args.out) if args.out else ckpt.parent
     command = "cograsp " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[0].endswith("cograsp") else (
-        f"cograsp evaluate {args.run} --data {args.data}" + (f" --novel {args.novel}" if args.novel else "")
+        f"cograsp evaluate {args.run} --data {' '.join(args.data)}" + (f" --novel {args.novel}" if args.novel else "")
         + (f" --out {args.out}" if args.out else ""))
     path, summary = evaluate_run(ckpt, args.data, args.novel, out, command=command, verify=not args.labels_only)
     print(summary)

@@ -8,15 +8,15 @@ from learning.evaluate import metrics as M
 from learning.evaluate.inference import embed_all
 from learning.evaluate.report import topk_table, write_report
 from learning.train.batching import prepare
-from learning.train.samples_io import load_samples
+from learning.train.samples_io import load_datasets
 from learning.train.trainer import load_checkpoint, normalisation_of
 from runtime.errors import CograspError
 
 
-def _verifier(folder):
+def _verifier(folders):
     from learning.evaluate.verify import PlannerVerifier
 
-    return PlannerVerifier(folder)
+    return PlannerVerifier(*folders)
 
 
 def _scored(model, state, samples):
@@ -46,21 +46,23 @@ def test_samples(state: dict, samples) -> list:
     return chosen
 
 
-def evaluate_run(checkpoint: Path, data: str | Path, novel: str | Path | None, out: Path, *, command: str,
+def evaluate_run(checkpoint: Path, data, novel: str | Path | None, out: Path, *, command: str,
                  verify: bool = True):
-    """``verify``: plan (and replay) the ranked pairs the labels leave open, as strict top-k asks."""
+    """``data``: the folder (or folders, in the training order) the checkpoint was trained on. ``verify``: plan
+    (and replay) the ranked pairs the labels leave open, as strict top-k asks."""
     model, state = load_checkpoint(checkpoint)
-    samples, dataset_id = load_samples(data)
+    data = [data] if isinstance(data, str | Path) else list(data)
+    samples, dataset_id = load_datasets(data)
     if dataset_id != state["dataset_id"]:
-        raise CograspError(f"{data}: dataset {dataset_id} is not the one the checkpoint was trained on"
-                           f" ({state['dataset_id']})")
+        raise CograspError(f"{' '.join(map(str, data))}: dataset {dataset_id} is not the one the checkpoint was"
+                           f" trained on ({state['dataset_id']}): pass the same folders in the same order")
     verifier = _verifier(data) if verify else None
     rows, t_all, t_solv, cls = evaluate_samples(model, state, test_samples(state, samples), verifier)
     novel_result = novel_cls = None
     novel_verifier = None
     if novel is not None:
-        n_samples, _ = load_samples(novel)
-        novel_verifier = _verifier(novel) if verify else None
+        n_samples, _ = load_datasets([novel])
+        novel_verifier = _verifier([novel]) if verify else None
         n_rows, n_all, n_solv, novel_cls = evaluate_samples(model, state, n_samples, novel_verifier)
         novel_result = (n_rows, n_all, n_solv)
     verified = [v for v in (verifier, novel_verifier) if v is not None]

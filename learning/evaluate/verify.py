@@ -1,9 +1,10 @@
 """Strict top-k needs a verdict for every ranked pair: the dataset's label where there is one, otherwise B's planner
 and C's twin replay, exactly as a label is made (``learning.data.label.label_pair``).
 
-``PlannerVerifier(folder)`` is the ``verify(sample, i, j) -> bool`` of ``learning.evaluate.report.topk_table``: it
-rebuilds each situation from the dataset config recorded in ``folder/generation.json`` (its content hash must match
-the shard's), keeps one planner per situation (regions in memory, as generation does) and caches verdicts.
+``PlannerVerifier(folder, ...)`` is the ``verify(sample, i, j) -> bool`` of ``learning.evaluate.report.topk_table``:
+it rebuilds each situation from the dataset config recorded in its folder's ``generation.json`` (the sample's
+``meta["folder"]``, else the first folder; its content hash must match the shard's), keeps one planner per
+situation (regions in memory, as generation does) and caches verdicts.
 """
 
 from __future__ import annotations
@@ -21,35 +22,42 @@ from learning.data.spec import spec_from_json
 class PlannerVerifier:
     """Plans (and replays) pairs the labels leave open; ``calls``, ``feasible`` and ``seconds`` say what it did."""
 
-    def __init__(self, folder: str | Path):
-        self.folder = Path(folder)
-        doc = json.loads((self.folder / "generation.json").read_text())
-        self.spec = spec_from_json(doc["spec"], self.folder)
-        self._situations = None
-        self._planners: dict[str, object] = {}
-        self._verdicts: dict[tuple[str, int, int], bool] = {}
+    def __init__(self, *folders: str | Path):
+        if not folders:
+            raise ValueError("PlannerVerifier needs at least one dataset folder")
+        self.folders = [Path(f) for f in folders]
+        self._specs = {str(f): spec_from_json(json.loads((f / "generation.json").read_text())["spec"], f)
+                       for f in self.folders}
+        self._situations: dict[str, list] = {}
+        self._planners: dict[tuple[str, str], object] = {}
+        self._verdicts: dict[tuple[str, str, int, int], bool] = {}
         self.calls = self.feasible = 0
         self.seconds = 0.0
 
-    def _planner(self, shard_name: str):
-        if shard_name not in self._planners:
+    def _planner(self, folder: Path, shard_name: str):
+        key = (str(folder), shard_name)
+        if key not in self._planners:
             from runtime.planning.planner import CooperativePlanner
 
             quiet_drake()
-            if self._situations is None:
-                self._situations = dataset_situations(self.folder)
-            shard = read_shard(self.folder / "shards" / shard_name)
-            situation = situation_of(self._situations, shard)
-            self._planners[shard_name] = CooperativePlanner(situation, options=self.spec.planner_options())
-        return self._planners[shard_name]
+            if key[0] not in self._situations:
+                self._situations[key[0]] = dataset_situations(folder)
+            shard = read_shard(folder / "shards" / shard_name)
+            situation = situation_of(self._situations[key[0]], shard)
+            self._planners[key] = CooperativePlanner(situation, options=self._specs[key[0]].planner_options())
+        return self._planners[key]
 
     def __call__(self, sample, i: int, j: int) -> bool:
         shard_name = str(sample.meta["shard"])
+        folder = Path(sample.meta.get("folder", self.folders[0]))
+        if str(folder) not in self._specs:
+            raise ValueError(f"{shard_name}: its folder {folder} is not one of the verifier's"
+                             f" ({', '.join(map(str, self.folders))})")
         i, j = min(i, j), max(i, j)
-        key = (shard_name, i, j)
+        key = (str(folder), shard_name, i, j)
         if key not in self._verdicts:
             t = time.perf_counter()
-            verdict = label_pair(self._planner(shard_name), i, j).feasible
+            verdict = label_pair(self._planner(folder, shard_name), i, j).feasible
             self.seconds += time.perf_counter() - t
             self.calls += 1
             self.feasible += verdict

@@ -11,6 +11,7 @@ from __future__ import annotations
 import hashlib
 import io
 import json
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -77,6 +78,31 @@ def load_samples(data_dir: str | Path) -> tuple[list[SituationSample], str]:
     return samples, h.hexdigest()[:16]
 
 
+def load_datasets(data_dirs: str | Path | Sequence[str | Path]) -> tuple[list[SituationSample], str]:
+    """The samples of one or more folders (each as :func:`load_samples` reads it, in the order given), each
+    sample's ``meta["folder"]`` the folder it came from. One folder keeps its own dataset id; several get a hash of
+    their ids in order. A situation (content hash, else shard name) in two folders is an error: its labels would
+    count twice and could fall in two splits."""
+    dirs = [data_dirs] if isinstance(data_dirs, str | Path) else list(data_dirs)
+    if not dirs:
+        raise CograspError("no dataset folder given")
+    samples, ids, seen = [], [], {}
+    for d in dirs:
+        part, dataset_id = load_samples(d)
+        for sample in part:
+            key = sample.meta.get("situation_hash") or sample.meta["shard"]
+            if key in seen:
+                raise CograspError(f"{d}: situation {sample.meta.get('situation', key)} is also in {seen[key]}:"
+                                   " a situation may be in one folder only (generate the second with --exclude)")
+            seen[key] = str(d)
+            sample.meta["folder"] = str(d)
+        samples += part
+        ids.append(dataset_id)
+    if len(ids) == 1:
+        return samples, ids[0]
+    return samples, hashlib.sha256("+".join(ids).encode()).hexdigest()[:16]
+
+
 def read_dataset_samples(data_dir: str | Path) -> tuple[list[SituationSample], str]:
     """The samples of a generated dataset: each situation rebuilt from the dataset config recorded in
     ``generation.json`` (its content hash must match the shard's), its sample made as the robots make it
@@ -107,7 +133,8 @@ def read_dataset_samples(data_dir: str | Path) -> tuple[list[SituationSample], s
                 sample.configs, shard.arrays["candidates"], atol=1e-9):
             raise CograspError(f"{p.name}: the candidates sampled for its situation are not the labelled ones"
                                " (candidate sampling changed since the dataset was made)")
-        sample.meta.update(shard=p.name, split=split[p.name], dataset_index=int(shard.meta["index"]))
+        sample.meta.update(shard=p.name, split=split[p.name], dataset_index=int(shard.meta["index"]),
+                           situation_hash=shard.meta["situation_hash"], situation=shard.meta["situation"])
         samples.append(sample)
     if not samples:
         raise CograspError(f"{d}: no intact shards listed in its index.json")
