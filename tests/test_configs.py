@@ -118,8 +118,12 @@ def test_names_fall_back_to_project_configs(tmp_path: Path):
 
 @pytest.mark.parametrize("path", sorted(CONFIGS.glob("*/*.yaml")), ids=lambda p: f"{p.parent.name}/{p.name}")
 def test_every_shipped_config_loads(path: Path):
+    from learning.model.config import load_experiment
+    from runtime.mission.config import load_mission
+
     loader = {"objects": load_object, "robots": load_robots, "scenes": load_scene, "tasks": load_task,
-              "datasets": load_dataset, "deploy": load_deploy}.get(path.parent.name)
+              "datasets": load_dataset, "deploy": load_deploy, "model": load_experiment,
+              "mission": load_mission}.get(path.parent.name)
     if loader is None:
         pytest.skip(f"{path.parent.name} configs belong to later issues")
     loaded = loader(path)

@@ -225,6 +225,14 @@ def test_after_prefilter_sampling_labels_every_proof_and_plans_a_sample_of_the_r
             assert mine[tuple(p)] == r
             checked += 1
     assert checked >= 1
+    # training's searched negatives: the planned stratum's infeasible pairs here, the non-proofs of uniform sampling
+    from learning.train.samples_io import searched_infeasible
+
+    planned_pair = sh.arrays["pairs"][sh.arrays["stratum"] == 1].tolist()
+    assert searched_infeasible(sh) == ([] if sh.reasons()[-1] == "" else planned_pair)
+    assert searched_infeasible(uniform) == [p for p, v, r in zip(uniform.arrays["pairs"].tolist(),
+                                                                 uniform.arrays["label"], uniform.reasons())
+                                            if v == 0 and r not in PROOF_REASONS]
 
 
 @pytest.mark.slow

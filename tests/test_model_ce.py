@@ -97,6 +97,30 @@ def test_loss_equals_per_sample_reference():
     assert loss == pytest.approx(_reference_loss(items, weights, model, 0.0615), rel=1e-4)
 
 
+def test_searched_first_negatives_take_the_searched_partners_before_the_others():
+    m = 12
+    labels = np.zeros((m, m), np.int8)
+    np.fill_diagonal(labels, -1)
+    for i, j in [(0, 1), (0, 2), (0, 3), (0, 4), (0, 5), (0, 6), (0, 7), (1, 2), (3, 4)]:
+        labels[i, j] = labels[j, i] = 1
+    labels[5, 9] = labels[9, 5] = -1  # unknown: never drawn
+    searched = np.zeros((m, m), bool)
+    for i, j in [(0, 8), (1, 9), (1, 10), (1, 11), (3, 11)]:
+        searched[i, j] = searched[j, i] = True
+    K = math.ceil(1.1 * 7)  # center 0 has 7 positives
+    for seed in range(20):
+        w_pos, w_neg = pair_weights(labels, 1.1, np.random.default_rng(seed), searched)
+        assert np.flatnonzero(w_neg[0]).tolist() == [8]  # one negative: its only searched partner
+        drawn1 = set(np.flatnonzero(w_neg[1]).tolist())   # 2 positives, 6 negatives: the 3 searched, 3 others
+        assert len(drawn1) == K - 2 and {9, 10, 11} <= drawn1
+        assert 11 in np.flatnonzero(w_neg[3])
+        for i in range(m):
+            assert np.all(labels[i][w_neg[i] > 0] == 0)  # labelled infeasible only
+            assert w_neg[i].sum() == pytest.approx(w_pos[i].sum())
+    uniform = [np.flatnonzero(pair_weights(labels, 1.1, np.random.default_rng(s))[1][0]).tolist() for s in range(20)]
+    assert any(u != [8] for u in uniform), "uniform draws ignore the searched mark"
+
+
 def test_negative_sampling_sizes():
     labels = np.array([[-1, 1, 1, 0, 0, 0], [1, -1, 0, 0, 0, -1], [1, 0, -1, 0, 0, 0],
                        [0, 0, 0, -1, 0, 0], [0, 0, 0, 0, -1, 0], [0, -1, 0, 0, 0, -1]], dtype=np.int8)
@@ -167,6 +191,9 @@ def test_config_errors_name_field_and_allowed_values(tmp_path):
         parse_experiment({"name": "x", "model": {}, "train": {"alpha": 0.5}}, "m.yaml")
     with pytest.raises(ConfigError, match=r"model\.map_weights: weights can only be loaded into resnet18"):
         parse_experiment({"name": "x", "model": {"map_weights": "w.pt"}, "train": {}}, "m.yaml")
+    with pytest.raises(ConfigError, match=r"train\.negatives: 'hard' is not allowed \(allowed: uniform,"
+                       r" searched_first\)"):
+        parse_experiment({"name": "x", "model": {}, "train": {"negatives": "hard"}}, "m.yaml")
 
 
 def test_paper_config_is_table_one():

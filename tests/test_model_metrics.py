@@ -78,3 +78,30 @@ def test_model_topk_and_in_list_hit():
     assert M.topk_success(pairs[:1], s)[0] == (tuple(pairs[0]) == (0, 2))
     hit = M.hit_at_k_in_list(E, E_x, s, 1, 1.1, np.random.default_rng(0))
     assert hit == 1.0  # centers 0 and 2 rank their one positive first
+
+
+def test_searched_ranking_by_hand():
+    """Two situations; scores are max(A_ij, A_ji) with A = E_c E_x^T. Situation 1: feasible (0, 1) scores 0.9,
+    searched infeasible (2, 3) 0.95 and (0, 2) 0.2, unknown pairs ignored however high; situation 2: feasible (0, 2)
+    0.5 above searched (1, 2) 0.4."""
+    raster = OccupancyRaster(np.zeros((4, 4), bool), np.zeros(2), 0.1)
+
+    def situation(scores: dict, feasible, searched):
+        m = 4
+        A = np.full((m, m), -1.0)
+        for (i, j), v in scores.items():
+            A[i, j] = v
+        # E_c = A, E_x = identity: A = E_c E_x^T exactly
+        labels = labels_from_pairs(m, np.array(feasible + searched, dtype=np.int32),
+                                   np.array([1] * len(feasible) + [0] * len(searched), dtype=np.int8))
+        s = SituationSample(raster, np.zeros((3, 2)), np.arange(16.0).reshape(4, 4), np.zeros(2), labels,
+                            {"searched_infeasible": [list(p) for p in searched]})
+        return (A, np.eye(m)), s
+
+    e1, s1 = situation({(0, 1): 0.9, (3, 2): 0.95, (0, 2): 0.2, (1, 3): 5.0}, [(0, 1)], [(2, 3), (0, 2)])
+    e2, s2 = situation({(2, 0): 0.5, (1, 2): 0.4}, [(0, 2)], [(1, 2)])
+    r = M.searched_ranking([e1, e2], [s1, s2])
+    # pooled: positives 0.9, 0.5; negatives 0.95, 0.2, 0.4: of 6 pairs the positive wins 0.9>0.2, 0.9>0.4,
+    # 0.5>0.2, 0.5>0.4
+    assert r.auc == pytest.approx(4 / 6)
+    assert r.top1 == pytest.approx(1 / 2) and r.situations == 2 and r.pairs == 5

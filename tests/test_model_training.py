@@ -91,3 +91,27 @@ def test_known_feasibility_rule_is_learned_within_a_minute(tmp_path):
     print(f"AUC {auc:.4f} after {seconds:.1f} s")
     assert auc > 0.95
     assert seconds < 60
+
+
+@pytest.mark.slow
+def test_evaluate_writes_a_report_on_a_generated_dataset(tmp_path):
+    """`cograsp evaluate` end to end on the shipped demo set (12 situations, uniform sampling), labels only:
+    Tables II and III, the searched-pair ranking, the figures; a folder given twice is refused."""
+    from pathlib import Path
+
+    from learning.evaluate.evaluator import evaluate_run
+    from learning.train.samples_io import load_datasets
+    from runtime.errors import CograspError
+
+    data = Path(__file__).resolve().parents[1] / "data" / "demo_training"
+    samples, dataset_id = load_datasets([data])
+    assert any(s.meta["searched_infeasible"] for s in samples)
+    r = train(tiny_config(epochs=1), samples, dataset_id, tmp_path / "run", quiet=True)
+    path, summary = evaluate_run(r.checkpoint, [data], None, tmp_path / "report", command="cograsp evaluate x",
+                                 verify=False)
+    text = path.read_text()
+    for part in ("Table II", "Table III", "Ranking among the searched pairs, test split", "fig8_test.png"):
+        assert part in text
+    assert (tmp_path / "report" / "fig9_test.png").is_file() and "searched pairs" in summary
+    with pytest.raises(CograspError, match="a situation may be in one folder only"):
+        evaluate_run(r.checkpoint, [data, data], None, tmp_path / "r2", command="x", verify=False)

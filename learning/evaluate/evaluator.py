@@ -25,8 +25,9 @@ def _scored(model, state, samples):
 
 
 def evaluate_samples(model, state, samples, verify=None):
-    """(rows, TopK all, TopK solvable, Classification) of samples; ``verify(sample, i, j)`` decides ranked pairs
-    without a label (``learning.evaluate.verify.PlannerVerifier``), else they count as infeasible."""
+    """(rows, TopK all, TopK solvable, Classification, SearchedRanking) of samples; ``verify(sample, i, j)``
+    decides ranked pairs without a label (``learning.evaluate.verify.PlannerVerifier``), else they count as
+    infeasible."""
     alpha, tau = state["config"]["train"]["alpha"], state["config"]["train"]["tau"]
     emb = _scored(model, state, samples)
     t_all, rows = topk_table(emb, samples, alpha, verify=verify)
@@ -34,7 +35,8 @@ def evaluate_samples(model, state, samples, verify=None):
     solv = [k for k, (s, r) in enumerate(zip(samples, rows)) if s.solvable or r["model5"] or r["heur5"]]
     t_solv, _ = topk_table([emb[k] for k in solv], [samples[k] for k in solv], alpha, verify=verify)
     table = M.pair_table(emb, samples, tau)
-    return rows, t_all, t_solv, M.classification(table.labels, table.probabilities, state["f1_threshold"])
+    return (rows, t_all, t_solv, M.classification(table.labels, table.probabilities, state["f1_threshold"]),
+            M.searched_ranking(emb, samples))
 
 
 def test_samples(state: dict, samples) -> list:
@@ -57,13 +59,13 @@ def evaluate_run(checkpoint: Path, data, novel: str | Path | None, out: Path, *,
         raise CograspError(f"{' '.join(map(str, data))}: dataset {dataset_id} is not the one the checkpoint was"
                            f" trained on ({state['dataset_id']}): pass the same folders in the same order")
     verifier = _verifier(data) if verify else None
-    rows, t_all, t_solv, cls = evaluate_samples(model, state, test_samples(state, samples), verifier)
-    novel_result = novel_cls = None
+    rows, t_all, t_solv, cls, searched = evaluate_samples(model, state, test_samples(state, samples), verifier)
+    novel_result = novel_cls = novel_searched = None
     novel_verifier = None
     if novel is not None:
         n_samples, _ = load_datasets([novel])
         novel_verifier = _verifier([novel]) if verify else None
-        n_rows, n_all, n_solv, novel_cls = evaluate_samples(model, state, n_samples, novel_verifier)
+        n_rows, n_all, n_solv, novel_cls, novel_searched = evaluate_samples(model, state, n_samples, novel_verifier)
         novel_result = (n_rows, n_all, n_solv)
     verified = [v for v in (verifier, novel_verifier) if v is not None]
     verification = None if not verify else {
@@ -71,10 +73,11 @@ def evaluate_run(checkpoint: Path, data, novel: str | Path | None, out: Path, *,
         "seconds": sum(v.seconds for v in verified)}
     path = write_report(out, run_name=checkpoint.parent.name, state=state, command=command,
                         test=(rows, t_all, t_solv), novel=novel_result, classification=cls,
-                        novel_classification=novel_cls, verification=verification)
+                        novel_classification=novel_cls, verification=verification,
+                        searched=(searched, novel_searched))
     summary = (f"test ({t_all.n}, solvable {t_solv.n}): strict top-1/3/5 solvable "
                + "/".join(f"{t_solv.model[k]:.1f}" for k in (1, 3, 5))
-               + f" %, AUC {100 * cls.auc:.2f} %")
+               + f" %, AUC {100 * cls.auc:.2f} % (searched pairs {100 * searched.auc:.2f} %)")
     if novel_result is not None:
         summary += ("; novel: top-1/3/5 solvable " + "/".join(f"{novel_result[2].model[k]:.1f}" for k in (1, 3, 5))
                     + f" %, AUC {100 * novel_cls.auc:.2f} %")

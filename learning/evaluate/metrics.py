@@ -185,3 +185,44 @@ def hit_at_k_in_list(E_c: np.ndarray, E_x: np.ndarray, s: SituationSample, k: in
 def success_rate(flags) -> float:
     flags = list(flags)
     return 100.0 * float(np.mean(flags)) if flags else float("nan")
+
+
+# -- ranking among the searched pairs (the mission's kind) ----------------------------------------------------------
+class SearchedRanking(NamedTuple):
+    """How the model orders the pairs the planner searched (feasible ones and ``meta["searched_infeasible"]``:
+    those the start checks and prefilter let through, which the mission counts against its k).
+
+    Attributes:
+        auc: ROC-AUC of feasible against searched infeasible pairs, pooled (NaN without both kinds).
+        top1: share of situations with a feasible searched pair whose best-scored searched pair is feasible.
+        situations: situations counted in ``top1``.
+        pairs: searched pairs pooled in ``auc``.
+    """
+
+    auc: float
+    top1: float
+    situations: int
+    pairs: int
+
+
+def searched_ranking(embeddings, samples: list[SituationSample]) -> SearchedRanking:
+    ys, scores, hits = [], [], []
+    for (E_c, E_x), s in zip(embeddings, samples):
+        if s.labels is None:
+            continue
+        S = pair_scores(affinity_matrix(E_c, E_x))
+        i, j = np.triu_indices(s.m, k=1)
+        pos = s.labels[i, j] == 1
+        neg = np.asarray(s.meta.get("searched_infeasible", []), dtype=int).reshape(-1, 2)
+        pi, pj = i[pos], j[pos]
+        ni, nj = np.minimum(neg[:, 0], neg[:, 1]), np.maximum(neg[:, 0], neg[:, 1])
+        y = np.r_[np.ones(len(pi), int), np.zeros(len(ni), int)]
+        sc = np.r_[S[pi, pj], S[ni, nj]]
+        ys.append(y)
+        scores.append(sc)
+        if len(pi):
+            hits.append(bool(y[int(np.argmax(sc))] == 1))
+    y = np.concatenate(ys) if ys else np.zeros(0, int)
+    sc = np.concatenate(scores) if scores else np.zeros(0)
+    auc = roc_auc(y, sc) if 0 < y.sum() < len(y) else float("nan")
+    return SearchedRanking(auc, float(np.mean(hits)) if hits else float("nan"), len(hits), len(y))

@@ -137,12 +137,22 @@ def fig_by_m(rows: list[dict], title: str) -> bytes:
     return _figure_png(fig)
 
 
+def _searched_md(r: M.SearchedRanking | None, where: str) -> list[str]:
+    if r is None or not r.pairs:
+        return []
+    return [f"Ranking among the searched pairs, {where} (the feasible ones and those the planner searched and"
+            " rejected; the mission counts these against its k, while the start checks and prefilter's proofs,"
+            f" most of Table III's negatives, cost it nothing): ROC-AUC {100 * r.auc:.2f} % over {r.pairs} pairs;"
+            f" the best-scored searched pair is feasible in {100 * r.top1:.1f} % of {r.situations} situations.",
+            ""]
+
+
 def write_report(out_dir: str | Path, *, run_name: str, state: dict, command: str, test, novel=None,
                  classification: M.Classification, novel_classification: M.Classification | None = None,
-                 verification: dict | None = None) -> Path:
+                 verification: dict | None = None, searched=(None, None)) -> Path:
     """``test`` and ``novel``: (rows, TopK all, TopK solvable) tuples; ``verification``: what the planner
-    verifier did (calls, feasible, seconds), None when unlabelled pairs counted infeasible. Writes report.md and
-    the PNGs."""
+    verifier did (calls, feasible, seconds), None when unlabelled pairs counted infeasible; ``searched``: the
+    (test, novel) ``SearchedRanking``, or None. Writes report.md and the PNGs."""
     out = Path(out_dir)
     labels = ", ".join(state.get("labels", []))
     synthetic = "synthetic" in labels
@@ -161,6 +171,7 @@ def write_report(out_dir: str | Path, *, run_name: str, state: dict, command: st
               "| accuracy % | precision % | recall % | F1 % | ROC-AUC % | threshold |", "|---|---|---|---|---|---|",
               f"| {100 * c.accuracy:.2f} | {100 * c.precision:.2f} | {100 * c.recall:.2f} | {100 * c.f1:.2f} |"
               f" {100 * c.auc:.2f} | {c.threshold:.3f} |", ""]
+    parts += _searched_md(searched[0], "test split")
     atomic_write_bytes(out / "fig8_test.png", fig_by_table_object(rows, "test"))
     atomic_write_bytes(out / "fig9_test.png", fig_by_m(rows, "test"))
     parts += ["![Fig. 8 test](fig8_test.png)", "![Fig. 9 test](fig9_test.png)", ""]
@@ -172,6 +183,7 @@ def write_report(out_dir: str | Path, *, run_name: str, state: dict, command: st
             parts += ["Novel objects, pair classification: "
                       f"accuracy {100 * c.accuracy:.2f} %, precision {100 * c.precision:.2f} %, recall"
                       f" {100 * c.recall:.2f} %, F1 {100 * c.f1:.2f} %, ROC-AUC {100 * c.auc:.2f} %.", ""]
+        parts += _searched_md(searched[1], "novel objects")
         atomic_write_bytes(out / "fig8_novel.png", fig_by_table_object(rows_n, "novel objects"))
         atomic_write_bytes(out / "fig9_novel.png", fig_by_m(rows_n, "novel objects"))
         parts += ["![Fig. 8 novel](fig8_novel.png)", "![Fig. 9 novel](fig9_novel.png)", ""]

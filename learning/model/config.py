@@ -9,6 +9,7 @@ from runtime.config.reader import Fields, load_yaml
 
 MAP_ENCODERS = ("small_cnn", "resnet18")
 OPTIMIZERS = ("adamw",)
+NEGATIVE_MODES = ("uniform", "searched_first")  # learning.train.loss (which imports torch; this module does not)
 
 
 @dataclass(frozen=True)
@@ -37,6 +38,7 @@ class TrainConfig:
     split_test: float = 0.1
     seed: int = 0
     threads: int = 1
+    negatives: str = "uniform"   # learning.train.loss.NEGATIVE_MODES
 
 
 @dataclass(frozen=True)
@@ -80,7 +82,7 @@ def parse_experiment(data: dict, source: str | Path | None = None) -> Experiment
     )
     t = f.mapping("train")
     t.check_keys([], ["batch_size", "epochs", "alpha", "tau", "optimizer", "learning_rate", "weight_decay",
-                      "scheduler", "split", "seed", "threads"])
+                      "scheduler", "split", "seed", "threads", "negatives"])
     dt = TrainConfig()
     alpha = t.number("alpha", dt.alpha, positive=True)
     if alpha < 1.0:
@@ -109,6 +111,7 @@ def parse_experiment(data: dict, source: str | Path | None = None) -> Experiment
         split_train=fr[0], split_validation=fr[1], split_test=fr[2],
         seed=t.integer("seed", dt.seed, minimum=0),
         threads=t.integer("threads", dt.threads, minimum=1),
+        negatives=t.string("negatives", dt.negatives, choices=NEGATIVE_MODES),
     )
     return ExperimentConfig(f.string("name"), model, train, str(source) if source else None)
 

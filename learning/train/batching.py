@@ -13,7 +13,8 @@ from runtime.ranking.sample import LABEL_UNKNOWN, SituationSample
 
 
 class Prepared(NamedTuple):
-    """One sample's model inputs, with labels (m, m) and same-grasp mask (m, m) in canonical order."""
+    """One sample's model inputs, with labels (m, m), same-grasp mask (m, m) and searched-infeasible mask (m, m)
+    (``meta["searched_infeasible"]``: pairs the planner searched and rejected) in canonical order."""
 
     sample: SituationSample
     map: np.ndarray  # (1, H, W)
@@ -22,6 +23,7 @@ class Prepared(NamedTuple):
     order: np.ndarray  # (m,)
     labels: np.ndarray  # (m, m) int8
     same_grasp: np.ndarray  # (m, m) bool
+    searched: np.ndarray  # (m, m) bool
 
     @property
     def m(self) -> int:
@@ -52,8 +54,17 @@ def prepare(samples, norm: Normalisation) -> list[Prepared]:
         labels = (np.full((s.m, s.m), LABEL_UNKNOWN, np.int8) if s.labels is None
                   else np.asarray(s.labels, np.int8)[np.ix_(x.order, x.order)])
         same = same_grasp_mask(np.asarray(s.configs)[x.order])
-        out.append(Prepared(s, x.map[0], x.vertices[0], x.candidates[0], x.order, labels, same))
+        out.append(Prepared(s, x.map[0], x.vertices[0], x.candidates[0], x.order, labels, same,
+                            searched_mask(s)[np.ix_(x.order, x.order)]))
     return out
+
+
+def searched_mask(s: SituationSample) -> np.ndarray:
+    """(m, m) bool, symmetric: the pairs listed in ``meta["searched_infeasible"]`` (input order)."""
+    mask = np.zeros((s.m, s.m), bool)
+    pairs = np.asarray(s.meta.get("searched_infeasible", []), dtype=int).reshape(-1, 2)
+    mask[pairs[:, 0], pairs[:, 1]] = mask[pairs[:, 1], pairs[:, 0]] = True
+    return mask
 
 
 def collate(items: list[Prepared]) -> Batch:

@@ -9,6 +9,13 @@ K = ceil(alpha * max_i |DC(i)|) (fewer when not enough infeasible partners exist
 
 Centers without a feasible partner add nothing (their negative weight is 0), as in eq. (5). Unknown labels are
 never drawn.
+
+``negatives="searched_first"`` (config ``train.negatives``; the paper's is ``uniform``) fills each center's
+negatives first with its *searched* infeasible partners (pairs the planner searched and rejected, not those the
+start checks or prefilter proved infeasible in milliseconds), drawn uniformly among them, then uniformly from the
+other infeasible ones; weights as above. The mission skips proven pairs without counting them, so its ranking is
+decided among the searched kind, which uniform draws almost never pick (0.7 % of the labelled negatives of
+``data/training_planner7``).
 """
 
 from __future__ import annotations
@@ -22,8 +29,10 @@ import torch.nn.functional as F
 from runtime.ranking.sample import LABEL_FEASIBLE, LABEL_INFEASIBLE
 
 
-def pair_weights(labels: np.ndarray, alpha: float, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    """(W_pos, W_neg), each (m, m) float32, for one situation's labels (m, m) (1 / 0 / -1)."""
+def pair_weights(labels: np.ndarray, alpha: float, rng: np.random.Generator, searched: np.ndarray | None = None
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """(W_pos, W_neg), each (m, m) float32, for one situation's labels (m, m) (1 / 0 / -1). ``searched`` (m, m)
+    bool marks the searched infeasible pairs to draw first (``negatives="searched_first"``), None for uniform."""
     m = len(labels)
     pos = labels == LABEL_FEASIBLE
     np.fill_diagonal(pos, False)
@@ -39,18 +48,28 @@ def pair_weights(labels: np.ndarray, alpha: float, rng: np.random.Generator) -> 
         pool = np.flatnonzero(labels[i] == LABEL_INFEASIBLE)
         pool = pool[pool != i]
         n = min(K - int(n_pos[i]), len(pool))
-        if n > 0:
+        if n <= 0:
+            continue
+        if searched is None:
             w_neg[i, rng.choice(pool, size=n, replace=False)] = n_pos[i] / n
+            continue
+        first = pool[searched[i, pool]]
+        rest = pool[~searched[i, pool]]
+        n_first = min(n, len(first))
+        w_neg[i, rng.choice(first, size=n_first, replace=False)] = n_pos[i] / n
+        if n > n_first:
+            w_neg[i, rng.choice(rest, size=n - n_first, replace=False)] = n_pos[i] / n
     return w_pos, w_neg
 
 
-def batch_weights(label_list, m: int, alpha: float, rng) -> tuple[torch.Tensor, torch.Tensor]:
-    """Padded (B, m, m) weights for a batch of label matrices."""
+def batch_weights(label_list, m: int, alpha: float, rng, searched_list=None) -> tuple[torch.Tensor, torch.Tensor]:
+    """Padded (B, m, m) weights for a batch of label matrices (and searched masks, for ``searched_first``)."""
     W_pos = np.zeros((len(label_list), m, m), np.float32)
     W_neg = np.zeros_like(W_pos)
     for b, labels in enumerate(label_list):
         k = len(labels)
-        W_pos[b, :k, :k], W_neg[b, :k, :k] = pair_weights(labels, alpha, rng)
+        searched = None if searched_list is None else searched_list[b]
+        W_pos[b, :k, :k], W_neg[b, :k, :k] = pair_weights(labels, alpha, rng, searched)
     return torch.from_numpy(W_pos), torch.from_numpy(W_neg)
 
 

@@ -103,11 +103,26 @@ def load_datasets(data_dirs: str | Path | Sequence[str | Path]) -> tuple[list[Si
     return samples, hashlib.sha256("+".join(ids).encode()).hexdigest()[:16]
 
 
+def searched_infeasible(shard) -> list[list[int]]:
+    """[i, j] of the shard's infeasible pairs that the planner searched: those the start checks and prefilter let
+    through (the mission counts these against its k; ``--sampling after-prefilter``: the second stratum; uniform
+    sampling: a reason that is not one of the planner's proofs)."""
+    from runtime.planning.planner import PROOF_REASONS
+
+    a = shard.arrays
+    if shard.meta["sampling"]["mode"] == "after-prefilter":
+        keep = (a["label"] == 0) & (a["stratum"] == 1)
+    else:
+        keep = (a["label"] == 0) & ~np.isin(np.array(shard.reasons(), dtype=object), PROOF_REASONS)
+    return a["pairs"][keep].astype(int).tolist()
+
+
 def read_dataset_samples(data_dir: str | Path) -> tuple[list[SituationSample], str]:
     """The samples of a generated dataset: each situation rebuilt from the dataset config recorded in
     ``generation.json`` (its content hash must match the shard's), its sample made as the robots make it
-    (``runtime.ranking.sample.sample_from_situation``), the shard's labels on it (unlabelled pairs -1), and the
-    dataset index's split in ``meta["split"]``. Damaged shards are reported by name and left out."""
+    (``runtime.ranking.sample.sample_from_situation``), the shard's labels on it (unlabelled pairs -1), the
+    dataset index's split in ``meta["split"]`` and the searched infeasible pairs in ``meta["searched_infeasible"]``
+    (:func:`searched_infeasible`). Damaged shards are reported by name and left out."""
     from learning.data.audit import dataset_situations, situation_of
     from learning.data.index import load_index
     from learning.data.shard import read_shard
@@ -134,7 +149,8 @@ def read_dataset_samples(data_dir: str | Path) -> tuple[list[SituationSample], s
             raise CograspError(f"{p.name}: the candidates sampled for its situation are not the labelled ones"
                                " (candidate sampling changed since the dataset was made)")
         sample.meta.update(shard=p.name, split=split[p.name], dataset_index=int(shard.meta["index"]),
-                           situation_hash=shard.meta["situation_hash"], situation=shard.meta["situation"])
+                           situation_hash=shard.meta["situation_hash"], situation=shard.meta["situation"],
+                           searched_infeasible=searched_infeasible(shard))
         samples.append(sample)
     if not samples:
         raise CograspError(f"{d}: no intact shards listed in its index.json")

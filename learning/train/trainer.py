@@ -87,10 +87,12 @@ def batches(items: list[Prepared], size: int, rng: np.random.Generator | None):
         yield [items[i] for i in idx[k:k + size]]
 
 
-def batch_loss(model: CEModel, items: list[Prepared], alpha: float, tau: float, rng) -> torch.Tensor:
+def batch_loss(model: CEModel, items: list[Prepared], alpha: float, tau: float, rng,
+               negatives: str = "uniform") -> torch.Tensor:
     b = collate(items)
     E_c, E_x = model(*b.inputs())
-    W_pos, W_neg = batch_weights([p.labels for p in items], b.candidates.shape[1], alpha, rng)
+    searched = [p.searched for p in items] if negatives == "searched_first" else None
+    W_pos, W_neg = batch_weights([p.labels for p in items], b.candidates.shape[1], alpha, rng, searched)
     return ce_loss(affinity(E_c, E_x), W_pos, W_neg, tau)
 
 
@@ -101,7 +103,8 @@ def evaluate_loss(model: CEModel, items: list[Prepared], cfg: ExperimentConfig) 
     with torch.no_grad():
         for chunk in batches(items, cfg.train.batch_size, None):
             w = sum(int((p.labels == 1).sum()) for p in chunk)
-            total += float(batch_loss(model, chunk, cfg.train.alpha, cfg.train.tau, rng)) * max(w, 1)
+            loss = batch_loss(model, chunk, cfg.train.alpha, cfg.train.tau, rng, cfg.train.negatives)
+            total += float(loss) * max(w, 1)
             n += max(w, 1)
     return total / max(n, 1)
 
@@ -179,7 +182,7 @@ def train(cfg: ExperimentConfig, samples, dataset_id: str, out: str | Path, *, r
                 rng = np.random.default_rng([t.seed, epoch])
                 losses = []
                 for chunk in batches(train_items, t.batch_size, rng):
-                    loss = batch_loss(model, chunk, t.alpha, t.tau, rng)
+                    loss = batch_loss(model, chunk, t.alpha, t.tau, rng, t.negatives)
                     opt.zero_grad()
                     loss.backward()
                     opt.step()
