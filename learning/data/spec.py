@@ -31,6 +31,7 @@ SPLIT_MODES = ("train-val-test", "novel")
 SAMPLING_MODES = ("uniform", "after-prefilter")
 SPLIT_FRACTIONS = (0.7, 0.2, 0.1)
 NO_LIMIT = 1e9  # [s] a wall-clock budget that never runs out
+PROJECT_DATASETS = Path(__file__).resolve().parents[2] / "configs" / "datasets"
 
 
 class SpecError(CograspError, ValueError):
@@ -177,8 +178,12 @@ def spec_from_json(data: dict, base: str | Path | None = None) -> GenerationSpec
         d["exclude"] = tuple(d["exclude"])
     if base is not None and d.get("dataset") and not Path(d["dataset"]).is_absolute():
         near = (Path(base) / d["dataset"]).resolve()
-        # a folder copied away from its configs still finds them where it was made
-        d["dataset"] = str(near if near.is_file() or not d.get("dataset_abs") else d["dataset_abs"])
+        # a folder copied away from its configs still finds them where it was made; one made from another checkout
+        # (a worktree since removed) finds the config of that name in this project (the situations' content
+        # hashes, checked against every shard, say whether it is the same)
+        here = PROJECT_DATASETS / Path(d["dataset"]).name
+        found = [p for p in (near, Path(d.get("dataset_abs") or near), here) if p.is_file()]
+        d["dataset"] = str(found[0] if found else near)
     return GenerationSpec(**{k: d[k] for k in GenerationSpec._fields if k in d})
 
 
