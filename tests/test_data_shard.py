@@ -186,3 +186,17 @@ def test_shard_paths_ignore_temporary_files(tmp_path: Path):
     write_shard(tmp_path / "shards" / shard_name(0, meta["situation_hash"]), meta, arrays)
     (tmp_path / "shards" / ".s00001-x.npz.abc.tmp").write_bytes(b"half")
     assert [p.name for p in shard_paths(tmp_path)] == [shard_name(0, meta["situation_hash"])]
+
+
+def test_a_folder_made_from_a_removed_checkout_finds_its_dataset_config_by_name(tmp_path: Path):
+    from learning.data.spec import PROJECT_DATASETS, spec_from_json
+
+    folder = tmp_path / "data" / "made_elsewhere"
+    folder.mkdir(parents=True)
+    stored = {"dataset": "../../../gone-worktree/configs/datasets/training.yaml",
+              "dataset_abs": "/nonexistent/gone-worktree/configs/datasets/training.yaml", "seed": 0}
+    assert spec_from_json(stored, folder).dataset == str(PROJECT_DATASETS / "training.yaml")
+    near = tmp_path / "configs" / "datasets" / "training.yaml"   # a config beside the folder still comes first
+    near.parent.mkdir(parents=True)
+    near.write_text("name: x\n")
+    assert spec_from_json(dict(stored, dataset="../../configs/datasets/training.yaml"), folder).dataset == str(near)
