@@ -78,6 +78,7 @@ def arm_postures(situation, formation) -> list[str]:
 
 
 def one_situation(situation, ranker, k: int, seed: int, ranked_first: bool, mission_cfg) -> dict:
+    from runtime.errors import TimingError
     from runtime.grasping.candidates import sample_grasp_candidates
     from runtime.mission.decide import decide
     from runtime.mission.motions import transport_limits
@@ -107,9 +108,14 @@ def one_situation(situation, ranker, k: int, seed: int, ranked_first: bool, miss
                  "ranking_s": d.ranking_s, "planning_s": d.planning_s, "to_decision_s": total}
         if d.result is not None and order == "ranked":
             t = time.perf_counter()
-            timed = time_verified(situation, d.result.formation, d.result.chain,
-                                  transport_limits(situation, mission_cfg), rate=mission_cfg.rate,
-                                  usage=mission_cfg.usage).timed
+            try:
+                timed = time_verified(situation, d.result.formation, d.result.chain,
+                                      transport_limits(situation, mission_cfg), rate=mission_cfg.rate,
+                                      usage=mission_cfg.usage).timed
+            except TimingError as exc:  # the mission stops safely with this reason: not transported
+                entry.update(timing_error=str(exc), replay_clean=False, replay_first="")
+                runs[order] = entry
+                continue
             entry["timing_s"] = time.perf_counter() - t
             entry["latency_s"] = row["candidates_s"] + total + entry["timing_s"]
             g = (int(cands.grasp_index[d.result.i]), int(cands.grasp_index[d.result.j]))
@@ -204,7 +210,7 @@ def report(rows: list[dict], args) -> None:
           f"{os.getloadavg()[0]:.1f}")
     print("decision latency (situation -> timed transport), ranked order, over situations decided:")
     for key in ("latency_s", "ranking_s", "planning_s", "timing_s"):
-        vals = [r[key] for r in dec]
+        vals = [r[key] for r in dec if key in r]
         p90 = np.percentile(vals, 90) if vals else float("nan")
         print(f"  {key:<12} median {_med(vals):7.3f} s   p90 {p90:7.3f} s")
     both = [(a, b) for a, b in zip(ranked, rand) if a["feasible"] and b["feasible"]]
@@ -224,6 +230,10 @@ def report(rows: list[dict], args) -> None:
     clean = [r for r in solvable if r["ranked"].get("replay_clean")]
     print(f"transport in the twin (replay of the timed path): {len(clean)}/{len(solvable)} solvable situations "
           f"transported with no contact ({100 * len(clean) / max(len(solvable), 1):.0f} %; goal >= 95 %)")
+    untimed = [r["situation"] for r in solvable if "timing_error" in r["ranked"]]
+    if untimed:
+        print(f"  decided but not timed within the planner's corridor ({len(untimed)}; the mission stops safely):"
+              f" {', '.join(untimed)}")
     firsts = [r["ranked"]["replay_first"] for r in solvable if r["ranked"].get("replay_first")]
     for f in firsts[:8]:
         print(f"  first contact: {f}")
