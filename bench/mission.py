@@ -107,6 +107,8 @@ def one_situation(situation, ranker, k: int, seed: int, ranked_first: bool, miss
                  "planned": d.planned,
                  "ranking_s": d.ranking_s, "planning_s": d.planning_s, "to_decision_s": total}
         if d.result is not None and order == "ranked":
+            entry["pair"] = [int(d.result.i), int(d.result.j)]
+            entry["postures"] = arm_postures(situation, d.result.formation)
             t = time.perf_counter()
             try:
                 timed = time_verified(situation, d.result.formation, d.result.chain,
@@ -114,16 +116,13 @@ def one_situation(situation, ranker, k: int, seed: int, ranked_first: bool, miss
                                       usage=mission_cfg.usage).timed
             except TimingError as exc:  # the mission stops safely with this reason: not transported
                 entry.update(timing_error=str(exc), replay_clean=False, replay_first="")
-                runs[order] = entry
-                continue
-            entry["timing_s"] = time.perf_counter() - t
-            entry["latency_s"] = row["candidates_s"] + total + entry["timing_s"]
-            g = (int(cands.grasp_index[d.result.i]), int(cands.grasp_index[d.result.j]))
-            entry["pair"] = [int(d.result.i), int(d.result.j)]
-            entry["postures"] = arm_postures(situation, d.result.formation)
-            rep = _timed_replay(as_carried(situation, mission_cfg.arm.lift), timed, g)
-            entry["replay_clean"] = rep.clean
-            entry["replay_first"] = rep.first.describe() if rep.first is not None else ""
+            else:
+                entry["timing_s"] = time.perf_counter() - t
+                entry["latency_s"] = row["candidates_s"] + total + entry["timing_s"]
+                g = (int(cands.grasp_index[d.result.i]), int(cands.grasp_index[d.result.j]))
+                rep = _timed_replay(as_carried(situation, mission_cfg.arm.lift), timed, g)
+                entry["replay_clean"] = rep.clean
+                entry["replay_first"] = rep.first.describe() if rep.first is not None else ""
         runs[order] = entry
     row.update(runs)
     row["solvable"] = runs["ranked"]["feasible"] or runs["random"]["feasible"]

@@ -9,7 +9,7 @@ from runtime.config.reader import Fields, load_yaml
 
 MAP_ENCODERS = ("small_cnn", "resnet18")
 OPTIMIZERS = ("adamw",)
-NEGATIVE_MODES = ("uniform", "searched_first")  # learning.train.loss (which imports torch; this module does not)
+NEGATIVE_MODES = ("uniform", "searched_first")  # how learning.train.loss.pair_weights draws negatives
 
 
 @dataclass(frozen=True)
@@ -38,7 +38,7 @@ class TrainConfig:
     split_test: float = 0.1
     seed: int = 0
     threads: int = 1
-    negatives: str = "uniform"   # learning.train.loss.NEGATIVE_MODES
+    negatives: str = "uniform"   # one of NEGATIVE_MODES
 
 
 @dataclass(frozen=True)
