@@ -5,9 +5,10 @@ Sec. IV-C, plus the default lab task) it measures, per situation:
 
 * the decision as the executive makes it (``runtime.mission.decide``): candidates, ONNX ranking of every pair,
   the planner in rank order until one is feasible or k pairs were searched past its start checks and prefilters
-  (those they prove infeasible, in ms, do not count; at most the mission's ``max_screened`` looked at), then the
-  Ruckig timing of the transport path; the
-  latency from the situation to the timed transport setpoints, with ranking, planning and timing apart;
+  (those they prove infeasible, in ms, do not count; at most the mission's ``max_screened`` looked at), each
+  feasible one's transport timed with Ruckig and re-checked (``time_verified``; a pair no timing keeps inside its
+  corridor is passed over, as the executive does); the latency from the situation to the timed transport
+  setpoints, with ranking, planning and timing apart;
 * the same planner and rule on the pairs in uniformly random order (the baseline): planner calls and time to the
   first feasible pair; the ratios random / ranked are printed;
 * the chosen pair's timed transport replayed in the twin (``sim_twin.replay``: both robots, hinge grasps, every
@@ -80,7 +81,7 @@ def arm_postures(situation, formation) -> list[str]:
 def one_situation(situation, ranker, k: int, seed: int, ranked_first: bool, mission_cfg) -> dict:
     from runtime.errors import TimingError
     from runtime.grasping.candidates import sample_grasp_candidates
-    from runtime.mission.decide import decide
+    from runtime.mission.decide import UNTIMED, decide
     from runtime.mission.motions import transport_limits
     from runtime.planning.planner import CooperativePlanner, prepare_scene
     from runtime.timing.verified import time_verified
@@ -97,32 +98,40 @@ def one_situation(situation, ranker, k: int, seed: int, ranked_first: bool, miss
         row["skipped"] = "fewer than 2 candidates"
         return row
     runs = {}
+    limits = transport_limits(situation, mission_cfg)
     for order in (("ranked", "random") if ranked_first else ("random", "ranked")):
         planner = CooperativePlanner(situation, cands)
+        timings = {}
+
+        def accept(res, timings=timings):
+            """As the executive: a feasible pair is the decision only if its transport can be timed inside its
+            corridor (``time_verified``); otherwise the next pair is planned."""
+            try:
+                timings[(res.i, res.j)] = time_verified(situation, res.formation, res.chain, limits,
+                                                        rate=mission_cfg.rate, usage=mission_cfg.usage).timed
+            except TimingError as exc:
+                return str(exc)
+            return None
+
         t = time.perf_counter()
         d = decide(situation, cands, k, order, ranker=ranker, planner=planner, seed=seed,
-                   max_screened=mission_cfg.max_screened, per_grasp_pair=mission_cfg.per_grasp_pair)
+                   max_screened=mission_cfg.max_screened, per_grasp_pair=mission_cfg.per_grasp_pair,
+                   accept=accept)
         total = time.perf_counter() - t
+        untimed = [t for t in d.tried if t["verdict"] == UNTIMED]
         entry = {"feasible": d.result is not None, "rank": d.rank, "planner_calls": d.planner_calls,
-                 "planned": d.planned,
-                 "ranking_s": d.ranking_s, "planning_s": d.planning_s, "to_decision_s": total}
+                 "planned": d.planned, "untimed": [{"pair": t["pair"], "rank": t["rank"], "why": t["why"]}
+                                                   for t in untimed],
+                 "ranking_s": d.ranking_s, "planning_s": d.planning_s, "timing_s": d.accept_s,
+                 "to_decision_s": total}
         if d.result is not None and order == "ranked":
             entry["pair"] = [int(d.result.i), int(d.result.j)]
             entry["postures"] = arm_postures(situation, d.result.formation)
-            t = time.perf_counter()
-            try:
-                timed = time_verified(situation, d.result.formation, d.result.chain,
-                                      transport_limits(situation, mission_cfg), rate=mission_cfg.rate,
-                                      usage=mission_cfg.usage).timed
-            except TimingError as exc:  # the mission stops safely with this reason: not transported
-                entry.update(timing_error=str(exc), replay_clean=False, replay_first="")
-            else:
-                entry["timing_s"] = time.perf_counter() - t
-                entry["latency_s"] = row["candidates_s"] + total + entry["timing_s"]
-                g = (int(cands.grasp_index[d.result.i]), int(cands.grasp_index[d.result.j]))
-                rep = _timed_replay(as_carried(situation, mission_cfg.arm.lift), timed, g)
-                entry["replay_clean"] = rep.clean
-                entry["replay_first"] = rep.first.describe() if rep.first is not None else ""
+            entry["latency_s"] = row["candidates_s"] + total
+            g = (int(cands.grasp_index[d.result.i]), int(cands.grasp_index[d.result.j]))
+            rep = _timed_replay(as_carried(situation, mission_cfg.arm.lift), timings[(d.result.i, d.result.j)], g)
+            entry["replay_clean"] = rep.clean
+            entry["replay_first"] = rep.first.describe() if rep.first is not None else ""
         runs[order] = entry
     row.update(runs)
     row["solvable"] = runs["ranked"]["feasible"] or runs["random"]["feasible"]
@@ -229,10 +238,17 @@ def report(rows: list[dict], args) -> None:
     clean = [r for r in solvable if r["ranked"].get("replay_clean")]
     print(f"transport in the twin (replay of the timed path): {len(clean)}/{len(solvable)} solvable situations "
           f"transported with no contact ({100 * len(clean) / max(len(solvable), 1):.0f} %; goal >= 95 %)")
-    untimed = [r["situation"] for r in solvable if "timing_error" in r["ranked"]]
+    untimed = [(r["situation"], u) for r in rows for u in r["ranked"].get("untimed", [])]
     if untimed:
-        print(f"  decided but not timed within the planner's corridor ({len(untimed)}; the mission stops safely):"
-              f" {', '.join(untimed)}")
+        print(f"  feasible pairs passed over, ranked order: no timing inside the planner's corridor ({len(untimed)};"
+              f" the next ranked pair was planned):")
+        for name, u in untimed[:8]:
+            print(f"    {name} rank {u['rank']} pair {tuple(u['pair'])}: {u['why'][:120]}")
+    # rows of runs before the accept (tenth session): the decided pair itself was not timed
+    stopped = [r["situation"] for r in solvable if "timing_error" in r["ranked"]]
+    if stopped:
+        print(f"  decided but not timed within the planner's corridor ({len(stopped)}; the mission stops safely):"
+              f" {', '.join(stopped)}")
     firsts = [r["ranked"]["replay_first"] for r in solvable if r["ranked"].get("replay_first")]
     for f in firsts[:8]:
         print(f"  first contact: {f}")

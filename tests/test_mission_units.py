@@ -286,6 +286,53 @@ def test_per_grasp_pair_defers_crowded_grasp_points_and_keeps_every_pair(situati
     assert len({key(p) for p in capped[:n]}) == n and n < 300 < len(plain)
 
 
+class _ScriptedPlanner:
+    """Stands in for CooperativePlanner: the verdict of each pair given, every call recorded."""
+
+    def __init__(self, verdicts: dict[tuple[int, int], str]):
+        self.verdicts, self.calls = verdicts, []
+
+    def plan_pair(self, i: int, j: int):
+        from runtime.planning.planner import PlanResult
+
+        self.calls.append((i, j))
+        reason = self.verdicts[(i, j)]
+        return PlanResult(i, j, reason == "", reason, "", None, None, {"total": 0.01}, 1)
+
+
+def test_verify_in_order_plans_on_past_a_feasible_pair_its_accept_turns_down(situation):
+    """A pair the planner verified but whose transport cannot be timed (the mission's accept) is not the
+    decision: it counts as searched and the next ranked pair is planned."""
+    from runtime.grasping.candidates import sample_grasp_candidates
+    from runtime.mission.decide import UNTIMED, accept_seconds, pair_order, planned_count, verify_in_order
+
+    cands = sample_grasp_candidates(situation)
+    pairs, _ = pair_order(situation, cands, 4, "random", seed=5)
+    a, b, c, d = (tuple(int(v) for v in p) for p in pairs)
+    planner = _ScriptedPlanner({a: "nlp_infeasible", b: "", c: "", d: ""})
+    turned_down = []
+
+    def accept(res):
+        if (res.i, res.j) == b:
+            turned_down.append(b)
+            return "path: the timed setpoints stray 1.20 mm"
+        return None
+
+    res, rank, tried, _ = verify_in_order(situation, cands, pairs, planner, accept=accept)
+    assert (res.i, res.j, rank) == (*c, 3) and turned_down == [b] and planner.calls == [a, b, c]
+    assert [t["verdict"] for t in tried] == ["nlp_infeasible", UNTIMED, "feasible"]
+    assert tried[1]["why"] == "path: the timed setpoints stray 1.20 mm" and "why" not in tried[2]
+    assert planned_count(tried) == 3 and all("accept_s" in t for t in tried[1:]) and "accept_s" not in tried[0]
+    assert accept_seconds(tried) >= 0.0
+    # the turned-down pair uses up the search budget like an infeasible one
+    res, rank, tried, _ = verify_in_order(situation, cands, pairs, _ScriptedPlanner(planner.verdicts),
+                                          max_planned=2, accept=accept)
+    assert res is None and rank == 0 and [t["verdict"] for t in tried] == ["nlp_infeasible", UNTIMED]
+    # without an accept the planner's verdict decides
+    res, rank, _, _ = verify_in_order(situation, cands, pairs, _ScriptedPlanner(planner.verdicts))
+    assert (res.i, res.j, rank) == (*b, 2)
+
+
 def test_executive_rejects_bad_arguments_before_touching_the_bus(situation):
     from runtime.bus.deploy import load_deploy
     from runtime.mission.executive import MissionExecutive

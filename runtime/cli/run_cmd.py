@@ -96,8 +96,9 @@ def describe_json(report: dict) -> str:
     d = report["decision"]
     lines = [f"mission {report['outcome']}{': ' + report['reason'] if report['reason'] else ''}"]
     if "m" in d:
+        untimed = f" ({d['untimed']} feasible but not timed inside their corridor)" if d.get("untimed") else ""
         lines.append(f"  m = {d['m']} candidates; {len(d.get('ranked', []))} ranked; {d.get('planner_calls', 0)} "
-                     f"planner calls")
+                     f"planner calls{untimed}")
     if "chosen_rank" in d:
         lines.append(f"  chosen pair {tuple(d['chosen_pair'])} (rank {d['chosen_rank']}), robots "
                      f"{', '.join(d['robots'])}; decision {d['decision_latency_s']:.2f} s (ranking "

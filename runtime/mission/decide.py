@@ -5,6 +5,7 @@ from __future__ import annotations
 import logging
 import math
 import time
+from collections.abc import Callable
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -15,14 +16,16 @@ from runtime.scene.situation import Situation
 log = logging.getLogger(__name__)
 
 ORDERS = ("ranked", "random")
+UNTIMED = "untimed"   # the verdict on a feasible pair its ``accept`` turned down (no timing stays in its corridor)
 
 
 class Decision(NamedTuple):
     """Attributes:
-        result: the first feasible PlanResult, or None.
+        result: the first feasible PlanResult its ``accept`` took, or None.
         rank: its place in the order (1 = first), or 0.
-        tried: one dict per pair looked at (rank, pair, verdict, seconds).
-        ranking_s: ranking time [s] (0 for the random order); planning_s: planner time [s].
+        tried: one dict per pair looked at (rank, pair, verdict, seconds; ``accept_s`` and, where turned down,
+            ``why`` for the feasible ones).
+        ranking_s: ranking time [s] (0 for the random order); planning_s: planner time [s], without ``accept``.
         pairs: the order used, (k, 2).
     """
 
@@ -36,6 +39,11 @@ class Decision(NamedTuple):
     @property
     def planner_calls(self) -> int:
         return sum(1 for t in self.tried if t["verdict"] != "start")
+
+    @property
+    def accept_s(self) -> float:
+        """Seconds ``accept`` took over every feasible pair (for the mission: timing them)."""
+        return accept_seconds(self.tried)
 
     @property
     def planned(self) -> int:
@@ -52,6 +60,10 @@ def is_search(verdict: str) -> bool:
 
 def planned_count(tried: list[dict]) -> int:
     return sum(1 for t in tried if is_search(t["verdict"]))
+
+
+def accept_seconds(tried: list[dict]) -> float:
+    return sum(t.get("accept_s", 0.0) for t in tried)
 
 
 def pair_order(situation: Situation, candidates: GraspCandidates, k: int, order: str = "ranked", ranker=None,
@@ -102,12 +114,16 @@ def pair_order(situation: Situation, candidates: GraspCandidates, k: int, order:
 
 
 def verify_in_order(situation: Situation, candidates: GraspCandidates, pairs: np.ndarray, planner=None,
-                    deadline: float = math.inf, max_planned: int | None = None
-                    ) -> tuple[Any, int, list[dict], float]:
-    """Plan ``pairs`` in order until one is feasible, ``max_planned`` pairs were searched past the planner's
-    start checks and sound prefilters (pairs those prove infeasible, in milliseconds, do not count), or the
-    monotonic ``deadline`` [s] passes; (result or None, its rank, what was tried, planner seconds). Pairs whose
-    start is already invalid are skipped unplanned."""
+                    deadline: float = math.inf, max_planned: int | None = None,
+                    accept: Callable[[Any], str | None] | None = None) -> tuple[Any, int, list[dict], float]:
+    """Plan ``pairs`` in order until one is feasible and ``accept``-ed, ``max_planned`` pairs were searched past
+    the planner's start checks and sound prefilters (pairs those prove infeasible, in milliseconds, do not count),
+    or the monotonic ``deadline`` [s] passes; (result or None, its rank, what was tried, planner seconds without
+    ``accept``'s). Pairs whose start is already invalid are skipped unplanned.
+
+    ``accept(result)`` -> None takes a feasible pair; a string turns it down with that reason (verdict
+    ``UNTIMED``; it counts as searched) and the next pair is planned. The mission times the transport there: a
+    path the planner verified may still have no timing whose setpoints pass the dense re-check."""
     import pydrake.common  # noqa: F401  (pydrake sets its logger to INFO when imported)
 
     logging.getLogger("drake").setLevel(logging.WARNING)
@@ -127,25 +143,34 @@ def verify_in_order(situation: Situation, candidates: GraspCandidates, pairs: np
             continue
         res = planner.plan_pair(i, j)
         verdict = "feasible" if res.feasible else res.reason
-        tried.append({"rank": rank, "pair": [i, j], "verdict": verdict, "s": res.timings.get("total", math.nan)})
-        log.info("verify rank %d pair (%d, %d): %s (%.2f s)", rank, i, j, verdict, res.timings.get("total", 0.0))
-        if res.feasible:
-            return res, rank, tried, time.perf_counter() - t
-        if is_search(verdict):
+        entry = {"rank": rank, "pair": [i, j], "verdict": verdict, "s": res.timings.get("total", math.nan)}
+        tried.append(entry)
+        if res.feasible and accept is not None:
+            t_accept = time.perf_counter()
+            why = accept(res)
+            entry["accept_s"] = time.perf_counter() - t_accept
+            if why is not None:
+                entry.update(verdict=UNTIMED, why=str(why))
+                log.warning("verify rank %d pair (%d, %d): feasible but turned down: %s", rank, i, j, why)
+        log.info("verify rank %d pair (%d, %d): %s (%.2f s)", rank, i, j, entry["verdict"],
+                 res.timings.get("total", 0.0))
+        if entry["verdict"] == "feasible":
+            return res, rank, tried, time.perf_counter() - t - accept_seconds(tried)
+        if is_search(entry["verdict"]):
             planned += 1
             if max_planned is not None and planned >= max_planned:
                 break
-    return None, 0, tried, time.perf_counter() - t
+    return None, 0, tried, time.perf_counter() - t - accept_seconds(tried)
 
 
 def decide(situation: Situation, candidates: GraspCandidates, k: int, order: str = "ranked", ranker=None,
            planner=None, seed: int = 0, deadline: float = math.inf, max_screened: int | None = None,
-           per_grasp_pair: int | None = None) -> Decision:
-    """Order the pairs, then verify them until one is feasible or ``k`` were searched past the prefilters, looking
-    at ``max_screened`` pairs at most (default ``k``: every pair counts); see :func:`pair_order` and
-    :func:`verify_in_order`."""
+           per_grasp_pair: int | None = None, accept: Callable[[Any], str | None] | None = None) -> Decision:
+    """Order the pairs, then verify them until one is feasible (and ``accept``-ed) or ``k`` were searched past the
+    prefilters, looking at ``max_screened`` pairs at most (default ``k``: every pair counts); see
+    :func:`pair_order` and :func:`verify_in_order`."""
     pairs, ranking_s = pair_order(situation, candidates, max(k, max_screened or k), order, ranker, seed,
                                   per_grasp_pair)
     result, rank, tried, planning_s = verify_in_order(situation, candidates, pairs, planner, deadline,
-                                                      max_planned=k if max_screened else None)
+                                                      max_planned=k if max_screened else None, accept=accept)
     return Decision(result, rank, tried, ranking_s if order == "ranked" else 0.0, planning_s, pairs)

@@ -251,16 +251,30 @@ class MissionExecutive:
                              ranked=self.ranked.tolist())
 
     def _verify(self) -> None:
-        from runtime.mission.decide import planned_count, verify_in_order
+        from runtime.mission.decide import UNTIMED, accept_seconds, planned_count, verify_in_order
 
         res, rank, tried, planning_s = verify_in_order(self.situation, self.cands, self.ranked,
                                                        deadline=time.monotonic() + self._timeout("verify"),
-                                                       max_planned=self.cfg.top_k)
+                                                       max_planned=self.cfg.top_k, accept=self._time_transport)
         planned = planned_count(tried)
-        self.decision.update(planning_s=planning_s, tried=tried, planner_calls=len(tried), planned=planned)
+        untimed = sum(1 for t in tried if t["verdict"] == UNTIMED)
+        self.decision.update(planning_s=planning_s, timing_s=accept_seconds(tried), tried=tried,
+                             planner_calls=len(tried), planned=planned, untimed=untimed)
         if res is None:
+            why = f", {untimed} of them feasible but not timed inside their corridor" if untimed else ""
             self._fail(f"no feasible pair among the top {self.cfg.top_k} ranked pairs the prefilters leave possible"
-                       f" ({planned} searched, {len(tried) - planned} proved infeasible at once): nothing moved")
+                       f" ({planned} searched{why}, {len(tried) - planned} proved infeasible at once): nothing moved")
+        self.decision.update(chosen_rank=rank, chosen_pair=[res.i, res.j], grasp_points=list(self.who.grasp_indices),
+                             robots=list(self.who.robots), transport_s=self.transport.duration,
+                             decision_latency_s=time.monotonic() - self.t_poses,
+                             usage=self.timed.figures.usage._asdict(),
+                             deviation=self.timed.figures.deviation._asdict())
+
+    def _time_transport(self, res) -> str | None:
+        """``verify_in_order``'s accept: the feasible pair's robots assigned and its transport timed (kept on
+        self), or why no timing passes the dense re-check (the next ranked pair is then planned)."""
+        from runtime.errors import TimingError
+
         p = self.cands.p_world_base[[res.i, res.j]]
         # the robot nearer to candidate i takes it (the planner's robots are interchangeable)
         r1, r2 = self.robots
@@ -268,15 +282,14 @@ class MissionExecutive:
         swapped = np.linalg.norm(self.p_bases_start[r2] - p[0]) + np.linalg.norm(self.p_bases_start[r1] - p[1])
         order = (r1, r2) if straight <= swapped else (r2, r1)
         g = (int(self.cands.grasp_index[res.i]), int(self.cands.grasp_index[res.j]))
-        self.who = motions.Assignment(order, p.copy(), g, self.base_yaw)
-        t = time.perf_counter()
-        self.transport, self.timed = motions.transport_program(self.situation, res.chain, self.who, self.cfg,
-                                                               formation=res.formation, carry=self.heights.carry)
-        self.decision.update(timing_s=time.perf_counter() - t, chosen_rank=rank, chosen_pair=[res.i, res.j],
-                             grasp_points=list(g), robots=list(order), transport_s=self.transport.duration,
-                             decision_latency_s=time.monotonic() - self.t_poses,
-                             usage=self.timed.figures.usage._asdict(),
-                             deviation=self.timed.figures.deviation._asdict())
+        who = motions.Assignment(order, p.copy(), g, self.base_yaw)
+        try:
+            transport, timed = motions.transport_program(self.situation, res.chain, who, self.cfg,
+                                                         formation=res.formation, carry=self.heights.carry)
+        except TimingError as exc:
+            return str(exc)
+        self.who, self.transport, self.timed = who, transport, timed
+        return None
 
     # -- moving -----------------------------------------------------------------------------------------------------
     def _stream(self, program, state: str) -> None:
