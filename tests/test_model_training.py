@@ -113,5 +113,10 @@ def test_evaluate_writes_a_report_on_a_generated_dataset(tmp_path):
     for part in ("Table II", "Table III", "Ranking among the searched pairs, test split", "fig8_test.png"):
         assert part in text
     assert (tmp_path / "report" / "fig9_test.png").is_file() and "searched pairs" in summary
+    assert text.startswith("# CE model evaluation: run\n")  # named by its run folder
+    shipped = tmp_path / "ce_demo.pt"  # a checkpoint file, as models/ce_planner.pt: named by its stem
+    shipped.write_bytes(r.checkpoint.read_bytes())
+    path, _ = evaluate_run(shipped, [data], None, tmp_path / "r1", command="x", verify=False)
+    assert path.read_text().startswith("# CE model evaluation: ce_demo\n")
     with pytest.raises(CograspError, match="a situation may be in one folder only"):
         evaluate_run(r.checkpoint, [data, data], None, tmp_path / "r2", command="x", verify=False)

@@ -71,7 +71,9 @@ def evaluate_run(checkpoint: Path, data, novel: str | Path | None, out: Path, *,
     verification = None if not verify else {
         "calls": sum(v.calls for v in verified), "feasible": sum(v.feasible for v in verified),
         "seconds": sum(v.seconds for v in verified)}
-    path = write_report(out, run_name=checkpoint.parent.name, state=state, command=command,
+    # a run folder's checkpoint.pt is named by its folder, a checkpoint file (models/ce_planner.pt) by its stem
+    run_name = checkpoint.parent.name if checkpoint.name == "checkpoint.pt" else checkpoint.stem
+    path = write_report(out, run_name=run_name, state=state, command=command,
                         test=(rows, t_all, t_solv), novel=novel_result, classification=cls,
                         novel_classification=novel_cls, verification=verification,
                         searched=(searched, novel_searched))
