@@ -136,7 +136,7 @@ def run_demo(task: str | Path, out: str | Path, *, deploy: str = "loopback", mis
     files = {"report": out / "report.json", "twin_log": out / "twin.log", "runtime_log": out / "runtime.log"}
     mission_report = out / "mission.json"
     twin_cmd = _cograsp("twin", "serve", str(task), "--deploy", deploy, "--bases", *map(str, bases), *twin_args)
-    run_cmd = _cograsp("-v", "run", str(task), "--deploy", deploy, "--mission", mission, "--on-stop", "abort",
+    run_cmd = _cograsp("-v", "run", str(task), "--deploy", deploy, "--mission", mission, "--on-stop", "resume-stale",
                        "--report", str(mission_report), *(("--model", model) if model else ()), *run_args)
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     session = open_session(dep)  # a tool on the bus: connects only

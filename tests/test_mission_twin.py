@@ -20,6 +20,7 @@ from runtime.bus.deploy import load_deploy
 from runtime.bus.keys import Keys
 from runtime.bus.pubsub import ESTOP, Publisher, Subscriber
 from runtime.bus.session import open_session
+from runtime.mission.executive import AUTO_RESUMES, STALE_MOCAP
 from tests.bus_helpers import ROOT, Proc, deploy_file
 
 TASK = "configs/tasks/default.yaml"
@@ -176,7 +177,8 @@ def test_demo_runs_the_whole_mission_and_the_object_reaches_the_goal_without_con
     assert r.goal_distance <= 0.25, r.object_final
     assert r.contacts == [], r.contacts
     assert mission["tracking"]["transport"]["base_max_m"] < 0.15
-    assert mission["stops"] == []
+    # the demo resumes by itself after a stale-mocap stop (a host pausing the twin's process); nothing else stops it
+    assert all(STALE_MOCAP in s["reason"] for s in mission["stops"]) and len(mission["stops"]) <= AUTO_RESUMES
     for name in ("report", "paths", "gif"):
         assert r.files[name].stat().st_size > 1000
     assert r.ok
@@ -213,6 +215,30 @@ def test_object_mocap_lost_mid_transport_stops_both_robots_within_150_ms_and_the
     assert rc == 0 and rep["outcome"] == "done", rep["reason"]
     assert len(rep["stops"]) == 1 and rep["stops"][0]["program"] == "transport"
     assert rep["goal"]["reached"]
+
+
+def test_resume_stale_resumes_by_itself_once_the_object_is_tracked_again(tmp_path):
+    """The demo's ``--on-stop resume-stale``: the stop on the stale object pose holds both robots, and the mission
+    goes on without a command once the pose is fresh again."""
+    twin, watch, runtime, report = start(tmp_path, TASK, on_stop="resume-stale")
+    try:
+        t_transport = watch.wait_state("transport", 120, runtime)
+        while time.monotonic() < t_transport + 2.0:
+            time.sleep(0.05)
+        watch.fault("mocap_off object")
+        stopped = watch.wait_for(lambda s: "stopped" in s, 5.0)
+        assert "mocap of object" in stopped["stopped"] and STALE_MOCAP in stopped["stopped"]
+        time.sleep(1.0)
+        assert "resumed" not in watch.states[-1][1]  # held while the object is not tracked
+        watch.fault("mocap_on object")
+        resumed = watch.wait_for(lambda s: "resumed" in s, 5.0)
+        assert resumed.get("auto") is True
+        rc = wait_exit(runtime, watch, 150)
+    finally:
+        rc = finish(twin, watch, runtime, 5)
+    rep = json.loads(report.read_text())
+    assert rc == 0 and rep["outcome"] == "done", rep["reason"]
+    assert rep["stops"][0]["program"] == "transport" and rep["goal"]["reached"]
 
 
 def test_a_killed_driver_stops_the_other_robot(tmp_path):

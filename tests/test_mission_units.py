@@ -338,7 +338,7 @@ def test_executive_rejects_bad_arguments_before_touching_the_bus(situation):
     from runtime.mission.executive import MissionExecutive
 
     dep = load_deploy("loopback")
-    with pytest.raises(MissionError, match=r"on_stop: 'later' is not allowed \(allowed: wait, abort\)"):
+    with pytest.raises(MissionError, match=r"on_stop: 'later' is not allowed \(allowed: wait, abort, resume-stale\)"):
         MissionExecutive(situation, dep, MissionConfig(), on_stop="later")
     with pytest.raises(MissionError, match=r"object body 'crate' is not a mocap body .*bodies: dingo1, dingo2, object"):
         MissionExecutive(situation, dep, MissionConfig(), object_body="crate")

@@ -23,8 +23,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--model", default=None, help="ONNX model (default: the mission config's)")
     p.add_argument("-k", "--top", type=int, default=None,
                    help="ranked pairs the planner searches past its prefilters (default: the config's top_k)")
-    p.add_argument("--on-stop", choices=("wait", "abort"), default="wait",
-                   help="after a supervisor stop: wait for a command (default) or abort")
+    p.add_argument("--on-stop", choices=("wait", "abort", "resume-stale"), default="wait",  # executive.ON_STOP
+                   help="after a supervisor stop: wait for a command (default), abort, or resume-stale: resume by"
+                        " itself after a stale-mocap stop once the poses are fresh (the twin demo), abort on others")
     p.add_argument("--object-body", default="object", help="mocap body of the object (default object)")
     p.add_argument("--report", default=None, metavar="FILE.json", help="write the mission report here")
     p.set_defaults(func=run)

@@ -22,7 +22,8 @@ Terminal outcomes: ``done``, ``failed`` (with the state and reason: nothing move
 (the supervisor stopped the fleet and the mission was aborted instead of resumed). A safe exit from any state is
 the hold: the program clock freezes, bases stand at their setpoints, arms hold their tool targets. After a stop
 the executive reports why on ``mission/state`` and waits for ``resume`` or ``abort`` on ``mission/command`` (or
-aborts at once with ``on_stop="abort"``).
+aborts at once with ``on_stop="abort"``; with ``on_stop="resume-stale"``, the twin demo's, a stop on a stale mocap
+pose resumes by itself once every pose is fresh again, at most ``AUTO_RESUMES`` times, and any other stop aborts).
 """
 
 from __future__ import annotations
@@ -52,7 +53,10 @@ log = logging.getLogger(__name__)
 
 STATES = ("wait_for_system", "situation", "candidates", "ranking", "verify", "approach", "reach", "grasp", "lift",
           "transport", "place", "release", "retreat", "done")
-ON_STOP = ("wait", "abort")
+ON_STOP = ("wait", "abort", "resume-stale")
+AUTO_RESUMES = 3        # stale-mocap stops ``resume-stale`` resumes by itself in one mission; the next one aborts
+RESUME_CLEAR_S = 0.5    # [s] the supervisor must see nothing wrong this long before ``resume-stale`` resumes
+STALE_MOCAP = " ms old (limit "  # in the supervisor's reason for a pose older than its limit, and only there
 GOAL_TOLERANCE = 0.25  # [m] the object's final position from the goal that counts as delivered
 
 
@@ -95,7 +99,9 @@ class MissionExecutive:
     """Runs ``situation``'s mission (its scene, object and goal; the start comes from live poses) on ``deploy``.
 
     Args:
-        on_stop: ``wait`` for a command after a supervisor stop, or ``abort`` the mission at once.
+        on_stop: ``wait`` for a command after a supervisor stop, ``abort`` the mission at once, or
+            ``resume-stale``: resume by itself after a stale-mocap stop once the poses are fresh (a host pausing the
+            twin's process; at most ``AUTO_RESUMES`` times), abort on any other.
         live: an open LiveSystem to use (the executive opens its own by default).
     """
 
@@ -113,6 +119,7 @@ class MissionExecutive:
         self.deploy = deploy
         self.cfg = cfg
         self.on_stop = on_stop
+        self.auto_resumes = 0
         self.object_body = object_body
         self.robots = tuple(r.name for r in deploy.robots)
         self.base_body = {r.name: r.base.mocap_body for r in deploy.robots}
@@ -307,7 +314,10 @@ class MissionExecutive:
     def _handle_stop(self) -> None:
         ev = self.streamer.stopped
         self._publish_state(stopped=ev.reason, program=ev.program, at=ev.tau)
-        if self.on_stop == "abort":
+        if self.on_stop == "resume-stale" and STALE_MOCAP in ev.reason and self.auto_resumes < AUTO_RESUMES:
+            self._resume_when_clear(ev)
+            return
+        if self.on_stop != "wait":
             raise _Aborted(ev.reason)
         log.warning("stopped: %s. Send 'resume' or 'abort' on %s (cograsp mission resume|abort)", ev.reason,
                     self.live.keys.mission_command)
@@ -324,6 +334,29 @@ class MissionExecutive:
                     return
                 log.warning("cannot resume yet: %s", why)
                 self._publish_state(stopped=ev.reason, blocked=why)
+
+    def _resume_when_clear(self, ev) -> None:
+        """``resume-stale``: resume once the supervisor has seen nothing wrong for ``RESUME_CLEAR_S``; abort if that
+        does not happen within the mocap wait's timeout or an ``abort`` command comes."""
+        self.auto_resumes += 1
+        log.warning("stopped: %s. Resuming by itself once every pose is fresh (%d of %d)", ev.reason,
+                    self.auto_resumes, AUTO_RESUMES)
+        deadline = time.monotonic() + self._timeout("wait_for_system")
+        clear_since = None
+        while time.monotonic() < deadline:
+            with self._command:
+                if "abort" in self._commands:
+                    raise _Aborted(ev.reason)
+            now = time.monotonic()
+            if self.supervisor.blocking(self.streamer) is None:
+                clear_since = now if clear_since is None else clear_since
+                if now - clear_since >= RESUME_CLEAR_S and self.streamer.resume() is None:
+                    self._publish_state(resumed=ev.reason, auto=True)
+                    return
+            else:
+                clear_since = None
+            time.sleep(0.05)
+        raise _Aborted(f"{ev.reason}; the poses were not fresh again within {self._timeout('wait_for_system'):g} s")
 
     def _ensure_streamer(self) -> None:
         if self.streamer is None:
