@@ -20,7 +20,8 @@ from runtime.bus.deploy import load_deploy
 from runtime.bus.keys import Keys
 from runtime.bus.pubsub import ESTOP, Publisher, Subscriber
 from runtime.bus.session import open_session
-from runtime.mission.executive import AUTO_RESUMES, STALE_MOCAP
+from runtime.mission.executive import AUTO_RESUMES
+from runtime.mission.supervisor import STALE_MOCAP
 from tests.bus_helpers import ROOT, Proc, deploy_file
 
 TASK = "configs/tasks/default.yaml"

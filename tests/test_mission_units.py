@@ -344,5 +344,15 @@ def test_executive_rejects_bad_arguments_before_touching_the_bus(situation):
         MissionExecutive(situation, dep, MissionConfig(), object_body="crate")
 
 
+def test_run_cli_offers_the_executives_on_stop_modes():
+    """run_cmd spells the modes out (importing the executive would slow every CLI call): they must stay the same."""
+    from runtime.cli.main import build_parser
+    from runtime.mission.executive import ON_STOP
+
+    run = build_parser()._subparsers._group_actions[0].choices["run"]
+    (on_stop,) = [a for a in run._actions if a.dest == "on_stop"]
+    assert tuple(on_stop.choices) == ON_STOP
+
+
 def test_arm_track_fields_line_up():
     assert ArmTrack._fields == ("p", "quat", "gripper") and BaseTrack._fields == ("p", "v")

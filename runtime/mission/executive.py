@@ -46,7 +46,7 @@ from runtime.mission.config import MissionConfig
 from runtime.mission.errors import MissionError
 from runtime.mission.live import LiveSystem
 from runtime.mission.streamer import Streamer
-from runtime.mission.supervisor import Supervisor
+from runtime.mission.supervisor import STALE_MOCAP, Supervisor
 from runtime.scene.situation import Situation
 
 log = logging.getLogger(__name__)
@@ -56,7 +56,6 @@ STATES = ("wait_for_system", "situation", "candidates", "ranking", "verify", "ap
 ON_STOP = ("wait", "abort", "resume-stale")
 AUTO_RESUMES = 3        # stale-mocap stops ``resume-stale`` resumes by itself in one mission; the next one aborts
 RESUME_CLEAR_S = 0.5    # [s] the supervisor must see nothing wrong this long before ``resume-stale`` resumes
-STALE_MOCAP = " ms old (limit "  # in the supervisor's reason for a pose older than its limit, and only there
 GOAL_TOLERANCE = 0.25  # [m] the object's final position from the goal that counts as delivered
 
 

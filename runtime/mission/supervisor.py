@@ -33,6 +33,7 @@ if TYPE_CHECKING:  # pragma: no cover
 #: left out, so a real loss is stopped at most the pause's length later, never a pause mistaken for one.
 LATE_LOOK = 0.03
 PAUSES_KEPT = 2.0  # [s] of pause history (a pose older than that is stale whatever the pauses)
+STALE_MOCAP = " ms old (limit "  # in a stop reason: a mocap pose older than its limit (and in no other reason)
 
 
 class Supervisor:
@@ -59,7 +60,7 @@ class Supervisor:
     def _age_text(self, t_rx: float, now: float) -> str:
         run, raw = self.running_age(t_rx, now), now - t_rx
         paused = f", {1e3 * raw:.0f} ms with this process's pauses" if raw - run > 1e-3 else ""
-        return f"{1e3 * run:.0f} ms old (limit {1e3 * self.limits.mocap_timeout:.0f} ms{paused})"
+        return f"{1e3 * run:.0f}{STALE_MOCAP}{1e3 * self.limits.mocap_timeout:.0f} ms{paused})"
 
     def check(self, streamer: Streamer, now: float | None = None) -> tuple[str | None, TrackingSample]:
         """(the first reason to stop or None, this tick's tracking errors)."""
