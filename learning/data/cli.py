@@ -1,4 +1,4 @@
-"""``cograsp data generate|audit|card``: registered as the entry point ``data = "learning.data.cli:register"``.
+"""``cograsp data generate|audit|card|mine``: registered as the entry point ``data = "learning.data.cli:register"``.
 
 Heavy imports (Drake, PyBullet, Dask, matplotlib) happen inside each ``func``.
 """
@@ -75,6 +75,26 @@ def register(sub: argparse._SubParsersAction) -> None:
     c.add_argument("--note", help="a paragraph under the title: why the set was subsampled, what it is for")
     c.set_defaults(func=run_card)
 
+    mn = data_sub.add_parser(
+        "mine", help="plan the pairs a CE model ranks highest among a dataset's unlabelled ones (hard pairs)",
+        description="For each situation of --data in --splits: the --top pairs the model ranks highest among the"
+        " pairs the folder left unlabelled (past the start checks), planned and replayed as `generate` labels a"
+        " pair. Writes an overlay folder that `cograsp train --data OUT` reads as --data with these labels added"
+        " (the same splits); a rerun into it resumes.")
+    mn.add_argument("model", help="exported CE model (.onnx) whose ranking picks the pairs")
+    mn.add_argument("--data", required=True, help="base dataset folder (made by `cograsp data generate`)")
+    mn.add_argument("--out", required=True, help="mined folder (created; a rerun into it resumes)")
+    mn.add_argument("--top", type=int, default=20, help="pairs planned per situation (default 20, the mission's k)")
+    mn.add_argument("--splits", nargs="+", default=["train", "validation"], metavar="SPLIT",
+                    help="which of the base's splits to mine (train, validation, test; default train validation:"
+                    " the test split stays as the base labelled it)")
+    mn.add_argument("--workers", type=int, default=None,
+                    help="local Dask worker processes (default: the CPU count); 0 mines in this process")
+    mn.add_argument("--max-situations", type=int, default=None, metavar="N",
+                    help="only the first N selected situations (in the base index's order)")
+    mn.add_argument("--quiet", action="store_true", help="no progress bar")
+    mn.set_defaults(func=run_mine)
+
 
 def _spec(args: argparse.Namespace):
     from learning.data.spec import GenerationSpec, SpecError, parse_range
@@ -116,6 +136,26 @@ def run_generate(args: argparse.Namespace) -> int:
     for bad in report.index.bad:
         print(f"  bad shard: {bad}")
     return 1 if report.failed or report.index.bad else 0
+
+
+def run_mine(args: argparse.Namespace) -> int:
+    from learning.data.mine import mine
+    from learning.data.spec import SpecError
+
+    workers = os.cpu_count() or 1 if args.workers is None else args.workers
+    if workers < 0:
+        raise SpecError(f"--workers {workers}: must be 0 (in this process) or more")
+    try:
+        report = mine(args.model, args.data, args.out, top=args.top, splits=tuple(args.splits), workers=workers,
+                      max_situations=args.max_situations, progress=not args.quiet)
+    except KeyboardInterrupt:
+        print(f"\ninterrupted: finished shards stay in {args.out}; the same command resumes", file=sys.stderr)
+        return 130
+    print(f"{args.out}: {report.mined} situations mined now ({report.pairs} pairs planned, {report.feasible}"
+          f" feasible, {report.seconds:.1f} s), {report.skipped} already there")
+    for name, why in report.failed:
+        print(f"  failed: {name}: {why}")
+    return 1 if report.failed else 0
 
 
 def run_audit(args: argparse.Namespace) -> int:

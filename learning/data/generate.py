@@ -112,9 +112,10 @@ def local_cluster(workers: int):
                         silence_logs=logging.WARNING)
 
 
-def _dask(jobs: list[SituationJob], workers: int, scheduler: str | None
-          ) -> Iterator[tuple[SituationJob, object]]:
-    """Results as they complete. Ctrl-C (SIGINT) cancels what is pending and stops the cluster: the client would
+def _dask(jobs: list, workers: int, scheduler: str | None, fn=label_situation, what: str = "label"
+          ) -> Iterator[tuple[object, object]]:
+    """``fn(job)`` of every job (``index``, ``config_hash`` and ``situation`` fields) on Dask workers, results as
+    they complete. Ctrl-C (SIGINT) cancels what is pending and stops the cluster: the client would
     otherwise swallow the interrupt and carry on."""
     from distributed import Client, wait
 
@@ -126,7 +127,7 @@ def _dask(jobs: list[SituationJob], workers: int, scheduler: str | None
     client = Client(scheduler) if scheduler else Client(cluster)
     pending: set = set()
     try:
-        futures = {client.submit(label_situation, job, pure=False, key=f"label-{job.index}-{job.config_hash}"): job
+        futures = {client.submit(fn, job, pure=False, key=f"{what}-{job.index}-{job.config_hash}"): job
                    for job in jobs}
         pending = set(futures)
         while pending:
@@ -141,7 +142,7 @@ def _dask(jobs: list[SituationJob], workers: int, scheduler: str | None
                 try:
                     yield job, future.result()
                 except Exception as exc:  # noqa: BLE001
-                    log.error("labelling %s failed on a worker: %s", job.situation.name, exc)
+                    log.error("%s %s failed on a worker: %s", what, job.situation.name, exc)
                     yield job, exc
     finally:
         if old_handler is not None:

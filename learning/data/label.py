@@ -172,53 +172,15 @@ def label_situation(job: SituationJob, on_pair: Callable[[PairLabel], None] | No
                            dtype=np.int32).reshape(-1, 2)
     setup = time.perf_counter() - t0
 
-    n = len(proven) + len(to_plan)
-    pairs = np.zeros((n, 2), dtype=np.int32)
-    stratum = np.zeros(n, dtype=np.int8)
-    label = np.zeros(n, dtype=np.int8)
-    reason = np.full(n, -1, dtype=np.int8)
-    attempts = np.zeros(n, dtype=np.int8)
-    timings = np.zeros((n, len(TIMING_NAMES)), dtype=np.float32)
-    replay_time = np.full(n, np.nan)
-    traj_h = np.full(n, np.nan)
-    offsets = np.zeros(n + 1, dtype=np.int32)
-    controls: list[np.ndarray] = []
-    details: list[str] = []
-    for k, (i, j, why, detail, seconds) in enumerate(proven):
-        pairs[k] = i, j
-        reason[k] = LABEL_REASONS.index(why)
-        timings[k, TIMING_NAMES.index("prefilter")] = timings[k, TIMING_NAMES.index("total")] = seconds
-        details.append(detail)
-    for k, (i, j) in enumerate(to_plan, start=len(proven)):
-        lab = label_pair(planner, int(i), int(j))
-        pairs[k] = i, j
-        stratum[k] = 0 if spec.sampling == "uniform" else 1
-        label[k] = 1 if lab.feasible else 0
-        reason[k] = -1 if lab.feasible else LABEL_REASONS.index(lab.reason)
-        attempts[k] = lab.plan.attempts
-        tm = dict(lab.plan.timings, replay=lab.replay_seconds)
-        tm["total"] = tm.get("total", 0.0) + lab.replay_seconds
-        timings[k] = [tm.get(name, 0.0) for name in TIMING_NAMES]
-        replay_time[k] = lab.replay_time
-        chain = lab.plan.chain
-        offsets[k + 1] = offsets[k] + (len(chain.control_points) if chain is not None else 0)
-        if chain is not None:
-            controls.append(np.asarray(chain.control_points, dtype=float))
-            traj_h[k] = chain.h
-        details.append(lab.detail)
+    planned = []
+    for i, j in to_plan:
+        planned.append(label_pair(planner, int(i), int(j)))
         if on_pair is not None:
-            on_pair(lab)
-
-    arrays = {
-        "candidates": candidates.configs.astype(float), "grasp_index": candidates.grasp_index.astype(np.int16),
-        "sample_index": candidates.sample_index.astype(np.int16),
-        "raster": np.asarray(raster.occupied, dtype=bool), "raster_origin": np.asarray(raster.origin, dtype=float),
-        "pairs": pairs, "stratum": stratum, "label": label, "reason": reason, "attempts": attempts,
-        "traj_offsets": offsets,
-        "traj_control": np.concatenate(controls) if controls else np.zeros((0, 4, 7)),
-        "traj_h": traj_h, "replay_time": replay_time, "timings": timings,
-    }
+            on_pair(planned[-1])
+    arrays = shard_arrays(candidates, raster, proven, planned, 0 if spec.sampling == "uniform" else 1)
     n_all = candidates.m * (candidates.m - 1) // 2
+    n = len(proven) + len(planned)
+    details = [p[3] for p in proven] + [lab.detail for lab in planned]
     meta = situation_meta(job) | {
         "planner_version": PLANNER_VERSION, "replay_version": REPLAY_VERSION, "m": int(candidates.m),
         "candidates_rejected": candidates.rejected,
@@ -232,3 +194,48 @@ def label_situation(job: SituationJob, on_pair: Callable[[PairLabel], None] | No
                 "host": platform.node(), "pid": os.getpid(), "details": details},
     }
     return meta, arrays
+
+
+def shard_arrays(candidates, raster, proven: list[tuple[int, int, str, str, float]], planned: list[PairLabel],
+                 planned_stratum: int) -> dict[str, np.ndarray]:
+    """A shard's arrays (``learning.data.shard``): the pairs ``proven`` infeasible by the cheap checks (i, j,
+    reason, detail, seconds; stratum 0) first, then the ``planned`` labels (stratum ``planned_stratum``)."""
+    n = len(proven) + len(planned)
+    pairs = np.zeros((n, 2), dtype=np.int32)
+    stratum = np.zeros(n, dtype=np.int8)
+    label = np.zeros(n, dtype=np.int8)
+    reason = np.full(n, -1, dtype=np.int8)
+    attempts = np.zeros(n, dtype=np.int8)
+    timings = np.zeros((n, len(TIMING_NAMES)), dtype=np.float32)
+    replay_time = np.full(n, np.nan)
+    traj_h = np.full(n, np.nan)
+    offsets = np.zeros(n + 1, dtype=np.int32)
+    controls: list[np.ndarray] = []
+    for k, (i, j, why, _detail, seconds) in enumerate(proven):
+        pairs[k] = i, j
+        reason[k] = LABEL_REASONS.index(why)
+        timings[k, TIMING_NAMES.index("prefilter")] = timings[k, TIMING_NAMES.index("total")] = seconds
+    for k, lab in enumerate(planned, start=len(proven)):
+        pairs[k] = lab.i, lab.j
+        stratum[k] = planned_stratum
+        label[k] = 1 if lab.feasible else 0
+        reason[k] = -1 if lab.feasible else LABEL_REASONS.index(lab.reason)
+        attempts[k] = lab.plan.attempts
+        tm = dict(lab.plan.timings, replay=lab.replay_seconds)
+        tm["total"] = tm.get("total", 0.0) + lab.replay_seconds
+        timings[k] = [tm.get(name, 0.0) for name in TIMING_NAMES]
+        replay_time[k] = lab.replay_time
+        chain = lab.plan.chain
+        offsets[k + 1] = offsets[k] + (len(chain.control_points) if chain is not None else 0)
+        if chain is not None:
+            controls.append(np.asarray(chain.control_points, dtype=float))
+            traj_h[k] = chain.h
+    return {
+        "candidates": candidates.configs.astype(float), "grasp_index": candidates.grasp_index.astype(np.int16),
+        "sample_index": candidates.sample_index.astype(np.int16),
+        "raster": np.asarray(raster.occupied, dtype=bool), "raster_origin": np.asarray(raster.origin, dtype=float),
+        "pairs": pairs, "stratum": stratum, "label": label, "reason": reason, "attempts": attempts,
+        "traj_offsets": offsets,
+        "traj_control": np.concatenate(controls) if controls else np.zeros((0, 4, 7)),
+        "traj_h": traj_h, "replay_time": replay_time, "timings": timings,
+    }

@@ -64,11 +64,62 @@ def is_generated_dataset(data_dir: str | Path) -> bool:
     return (d / "generation.json").is_file() and (d / "shards").is_dir()
 
 
+def is_mined_dataset(data_dir: str | Path) -> bool:
+    """A folder made by ``cograsp data mine`` (``learning.data.mine``): ``mined.json`` and ``shards/``."""
+    d = Path(data_dir)
+    return (d / "mined.json").is_file() and (d / "shards").is_dir()
+
+
+def read_mined_samples(data_dir: str | Path) -> tuple[list[SituationSample], str]:
+    """The base folder's samples with the mined labels of ``data_dir`` added (pairs the base left unlabelled),
+    the mined infeasible pairs among ``meta["searched_infeasible"]`` (the planner searched them) and
+    ``meta["mined"]`` (pairs, feasible); ``meta["folder"]`` stays the base (the verifier plans there). Dataset id:
+    a hash of the base's id and the mined shards."""
+    import dataclasses
+
+    from learning.data.mine import base_folder
+    from learning.data.shard import read_shard
+    from learning.data.shard import shard_paths as dataset_shard_paths
+
+    d = Path(data_dir)
+    base = base_folder(d)
+    samples, base_id = load_samples(base)
+    where = {s.meta["situation_hash"]: k for k, s in enumerate(samples)}
+    h = hashlib.sha256(base_id.encode())
+    for p in dataset_shard_paths(d):
+        shard = read_shard(p)
+        k = where.get(shard.meta["situation_hash"])
+        if k is None:
+            raise CograspError(f"{p}: its situation ({shard.meta.get('situation')}) is not among the intact shards of"
+                               f" its base {base}")
+        s = samples[k]
+        if s.configs.shape != shard.arrays["candidates"].shape or not np.allclose(
+                s.configs, shard.arrays["candidates"], atol=1e-9):
+            raise CograspError(f"{p}: its candidates are not the base's for {shard.meta.get('situation')}")
+        h.update(p.name.encode())
+        h.update(hashlib.sha256(p.read_bytes()).digest())
+        labels = s.labels.copy()
+        i, j = shard.arrays["pairs"].astype(int).T
+        free = labels[i, j] == -1
+        labels[i[free], j[free]] = labels[j[free], i[free]] = shard.arrays["label"][free]
+        bad = (shard.arrays["label"] == 0) & free
+        s.meta["searched_infeasible"] = list(s.meta.get("searched_infeasible", [])) + np.stack(
+            [i[bad], j[bad]], axis=1).tolist()
+        s.meta["mined"] = {"pairs": int(free.sum()), "feasible": int((shard.arrays["label"][free] == 1).sum())}
+        samples[k] = dataclasses.replace(s, labels=labels)
+    for s in samples:
+        s.meta["folder"] = str(base)
+    return samples, h.hexdigest()[:16]
+
+
 def load_samples(data_dir: str | Path) -> tuple[list[SituationSample], str]:
     """(samples in shard-name order, dataset id = sha256 over shard names and bytes, 16 hex digits). Reads a
-    generated dataset folder (see :func:`read_dataset_samples`) or a folder of sample shards."""
+    generated dataset folder (see :func:`read_dataset_samples`), a mined one (:func:`read_mined_samples`) or a
+    folder of sample shards."""
     if is_generated_dataset(data_dir):
         return read_dataset_samples(data_dir)
+    if is_mined_dataset(data_dir):
+        return read_mined_samples(data_dir)
     h = hashlib.sha256()
     samples = []
     for p in shard_paths(data_dir):
@@ -95,7 +146,7 @@ def load_datasets(data_dirs: str | Path | Sequence[str | Path]) -> tuple[list[Si
                 raise CograspError(f"{d}: situation {sample.meta.get('situation', key)} is also in {seen[key]}:"
                                    " a situation may be in one folder only (generate the second with --exclude)")
             seen[key] = str(d)
-            sample.meta["folder"] = str(d)
+            sample.meta.setdefault("folder", str(d))  # a mined folder's samples keep their base's
         samples += part
         ids.append(dataset_id)
     if len(ids) == 1:
