@@ -1,5 +1,6 @@
 """`cograsp data`: bad settings exit with a message that names what is wrong and what is allowed, before any
-labelling; a rerun into a folder made with other label settings is refused; the card needs a dataset folder."""
+labelling or mining; a rerun into a folder made with other label settings is refused; the card needs a dataset
+folder; mining needs a model, a dataset of this planner and an out folder of its own."""
 
 from __future__ import annotations
 
@@ -50,4 +51,47 @@ def test_data_help_lists_the_subcommands(capsys):
         main(["data", "--help"])
     assert exc.value.code == 0
     out = capsys.readouterr().out
-    assert "generate" in out and "audit" in out and "card" in out
+    assert "generate" in out and "audit" in out and "card" in out and "mine" in out
+
+
+MODEL = str(ROOT / "models/ce_planner.onnx")
+
+
+def _base_folder(tmp_path: Path, planner_version: str) -> Path:
+    base = tmp_path / "base"
+    base.mkdir(parents=True)
+    (base / "generation.json").write_text(json.dumps({
+        "dataset_name": "lab", "config_hash": "0123456789abcdef", "runs": [],
+        "label_settings": {"planner_version": planner_version, "replay_version": "replay-4"}}))
+    return base
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--top", "0"], "top: 0 pairs per situation; it must be >= 1"),
+    (["--splits", "train", "tset"], "splits: ['tset'] not allowed (allowed: train, val, test, novel)"),
+    (["--workers", "-1"], "--workers -1: must be 0 (in this process) or more"),
+])
+def test_bad_mine_settings_are_refused(tmp_path: Path, capsys, args, message):
+    from runtime.planning.planner import PLANNER_VERSION
+
+    base = _base_folder(tmp_path, PLANNER_VERSION)
+    assert main(["data", "mine", MODEL, "--data", str(base), "--out", str(tmp_path / "m"), *args]) == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "m").exists(), "nothing was written"
+
+
+def test_mine_needs_a_model_a_dataset_of_this_planner_and_an_out_of_its_own(tmp_path: Path, capsys):
+    from runtime.planning.planner import PLANNER_VERSION
+
+    out = str(tmp_path / "m")
+    assert main(["data", "mine", str(tmp_path / "no.onnx"), "--data", str(tmp_path), "--out", out]) == 2
+    assert "no.onnx is not a file (an exported CE model, .onnx)" in capsys.readouterr().err
+    assert main(["data", "mine", MODEL, "--data", str(tmp_path), "--out", out]) == 2
+    assert "no generation.json (mining needs a folder made by `cograsp data generate`)" in capsys.readouterr().err
+    old = _base_folder(tmp_path / "old", "cograsp-planner-1")
+    assert main(["data", "mine", MODEL, "--data", str(old), "--out", out]) == 2
+    assert f"labelled by cograsp-planner-1, this code plans with {PLANNER_VERSION}" in capsys.readouterr().err
+    base = _base_folder(tmp_path, PLANNER_VERSION)
+    assert main(["data", "mine", MODEL, "--data", str(base), "--out", str(base)]) == 2
+    assert "is the base folder: a mined folder is an overlay of its own" in capsys.readouterr().err
+    assert not Path(out).exists() and not (base / "shards").exists()

@@ -85,9 +85,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     mn.add_argument("--data", required=True, help="base dataset folder (made by `cograsp data generate`)")
     mn.add_argument("--out", required=True, help="mined folder (created; a rerun into it resumes)")
     mn.add_argument("--top", type=int, default=20, help="pairs planned per situation (default 20, the mission's k)")
-    mn.add_argument("--splits", nargs="+", default=["train", "validation"], metavar="SPLIT",
-                    help="which of the base's splits to mine (train, validation, test; default train validation:"
-                    " the test split stays as the base labelled it)")
+    mn.add_argument("--splits", nargs="+", default=["train"], metavar="SPLIT",
+                    help="which of the base index's splits to mine (train, val, test, novel; default train: the"
+                    " validation and test splits stay as the base labelled them, so model choice and reports"
+                    " compare with models trained on the base)")
     mn.add_argument("--workers", type=int, default=None,
                     help="local Dask worker processes (default: the CPU count); 0 mines in this process")
     mn.add_argument("--max-situations", type=int, default=None, metavar="N",

@@ -1,4 +1,4 @@
-"""Model-guided labels: plan the pairs a CE model ranks highest among a dataset's unlabelled ones.
+"""Model-guided labels ("mining"): plan the pairs a CE model ranks highest among a dataset's unlabelled ones.
 
 The mission verifies the ranker's top pairs in order, and its k is spent on the ones the planner rejects. A seeded
 label sample seldom holds those pairs: most of its labels are the prefilter's proofs and a few pairs planned at
@@ -7,7 +7,7 @@ the pairs that folder left unlabelled (past the start checks), exactly as ``cogr
 (planner, dense re-check, twin replay): the model's false positives become labelled hard negatives and its
 unlabelled true positives become labels.
 
-A mined folder is an overlay of its base: ``mined.json`` (base folder, model and its sha256, top, splits, runs) and
+A mined folder is an overlay of its base: ``mined.json`` (base folder, model and its sha256, top, runs) and
 ``shards/`` (one per mined situation, named as in the base; stratum 0 holds the mined pairs, ``meta["mined"]``
 their ranks). Training and evaluation read it as the base's samples with the mined labels added and the base's
 splits (``learning.train.samples_io``). Resumable like generation: a finished shard of the same settings is
@@ -45,8 +45,8 @@ from runtime.progress import Progress
 from runtime.scene.situation import Situation
 
 MINED_NAME = "mined.json"
-SPLITS = ("train", "validation", "test")
-DEFAULT_SPLITS = ("train", "validation")  # the test split stays as the base labelled it: reports compare on it
+SPLITS = ("train", "val", "test", "novel")   # as a dataset index names them
+DEFAULT_SPLITS = ("train",)  # validation and test stay as the base labelled them: model choice and reports compare
 
 
 class MineJob(NamedTuple):
@@ -140,7 +140,9 @@ def mine_situation(job: MineJob) -> tuple[dict, dict[str, np.ndarray]]:
     return meta, arrays
 
 
-def _settings(base: Path, model: Path, top: int, splits: tuple[str, ...]) -> tuple[dict, dict]:
+def _settings(base: Path, model: Path, top: int) -> tuple[dict, dict]:
+    """(what decides a situation's mined labels: the config hash covers it, not the splits or the subset; the
+    base's generation.json)"""
     gen_path = base / GENERATION_NAME
     if not gen_path.is_file():
         raise SpecError(f"--data {base}: no {GENERATION_NAME} (mining needs a folder made by `cograsp data generate`)")
@@ -150,7 +152,7 @@ def _settings(base: Path, model: Path, top: int, splits: tuple[str, ...]) -> tup
         raise SpecError(f"--data {base}: labelled by {base_planner}, this code plans with {PLANNER_VERSION}: mined"
                         " labels would come from another planner (regenerate the base first)")
     settings = {"base_config_hash": gen["config_hash"], "model_sha256": model_sha256(model), "top": top,
-                "splits": list(splits), "planner_version": PLANNER_VERSION, "replay_version": REPLAY_VERSION,
+                "planner_version": PLANNER_VERSION, "replay_version": REPLAY_VERSION,
                 "base_replay_version": gen["label_settings"].get("replay_version")}
     return settings, gen
 
@@ -196,7 +198,7 @@ def mine(model: str | Path, data: str | Path, out: str | Path, *, top: int = 20,
     bad_splits = [s for s in splits if s not in SPLITS]
     if bad_splits or not splits:
         raise SpecError(f"splits: {bad_splits or 'none'} not allowed (allowed: {', '.join(SPLITS)})")
-    settings, gen = _settings(base, model, top, tuple(splits))
+    settings, gen = _settings(base, model, top)
     chash = hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:16]
     if out.resolve() == base.resolve():
         raise SpecError(f"--out {out} is the base folder: a mined folder is an overlay of its own")
@@ -257,7 +259,8 @@ def mine(model: str | Path, data: str | Path, out: str | Path, *, top: int = 20,
         if bar is not None:
             bar.__exit__(None, None, None)
     seconds = time.perf_counter() - t0
-    doc["runs"].append({"started": started, "seconds": seconds, "workers": workers, "selected": len(rows),
+    doc["runs"].append({"started": started, "seconds": seconds, "workers": workers, "splits": list(splits),
+                        "max_situations": max_situations, "selected": len(rows),
                         "skipped": skipped, "mined": mined, "pairs": pairs, "feasible": feasible,
                         "failed": [name for name, _ in failed]})
     atomic_write_bytes(out / MINED_NAME, (json.dumps(doc, indent=1) + "\n").encode())
