@@ -95,3 +95,19 @@ def test_mine_needs_a_model_a_dataset_of_this_planner_and_an_out_of_its_own(tmp_
     assert main(["data", "mine", MODEL, "--data", str(base), "--out", str(base)]) == 2
     assert "is the base folder: a mined folder is an overlay of its own" in capsys.readouterr().err
     assert not Path(out).exists() and not (base / "shards").exists()
+
+
+def test_mining_chooses_the_best_ranked_pairs_the_base_left_unlabelled():
+    """An independent count: walk the ranking by hand."""
+    import numpy as np
+
+    from learning.data.mine import choose_pairs
+
+    ranked = np.array([[3, 1], [0, 1], [1, 3], [2, 0], [2, 3], [0, 3], [1, 2]])
+    labelled = np.array([[0, 1]])
+    start_ok = lambda i, j: (i, j) != (0, 2)  # noqa: E731  (a start check that rejects one pair)
+    got = choose_pairs(ranked, labelled, 4, 3, start_ok)
+    # (3, 1) first as (1, 3); (0, 1) labelled; (1, 3) again; (2, 0) fails its start check; then (2, 3), (0, 3)
+    assert got == [(1, 3, 1), (2, 3, 5), (0, 3, 6)]
+    assert choose_pairs(ranked, labelled, 4, 10, start_ok)[-1] == (1, 2, 7)
+    assert choose_pairs(ranked, np.zeros((0, 2), dtype=int), 4, 1, start_ok) == [(1, 3, 1)]

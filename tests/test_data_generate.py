@@ -338,3 +338,64 @@ def test_two_disjoint_folders_train_and_verify_as_one_dataset(serial_run: Path, 
     stray = dataclasses.replace(s, meta={**s.meta, "folder": str(tmp_path / "elsewhere")})
     with pytest.raises(ValueError, match="is not one of the verifier's"):
         verifier(stray, i, j)
+
+
+@pytest.mark.slow
+def test_mining_plans_the_models_best_unlabelled_pairs_into_an_overlay_training_reads(serial_run: Path,
+                                                                                        tmp_path: Path):
+    """`cograsp data mine`: the model's best-ranked pairs the base left unlabelled (recomputed here from the ranking
+    and the base's labels), planned and replayed as labels are made; the overlay reads as the base plus those
+    labels, in the base's split and folder, under its own dataset id; a rerun resumes; other settings are refused."""
+    from learning.data.mine import mine
+    from learning.data.spec import SpecError
+    from learning.evaluate.verify import PlannerVerifier
+    from learning.train.samples_io import load_datasets, load_samples
+    from runtime.planning.formation import check_start
+    from runtime.ranking.onnx_ranker import OnnxGraspRanker
+
+    model = Path(__file__).resolve().parents[1] / "models/ce_planner.onnx"
+    out = tmp_path / "mined"
+    report = mine(model, serial_run, out, top=2, splits=("train", "val", "test"), max_situations=1, progress=False)
+    assert (report.mined, report.pairs, report.skipped, report.failed) == (1, 2, 0, [])
+    (path,) = shard_paths(out)
+    mined = read_shard(path)
+    base = read_shard(serial_run / "shards" / path.name)
+    base_samples, base_id = load_samples(serial_run)
+    sample = next(s for s in base_samples if s.meta["shard"] == path.name)
+
+    # the pairs: by hand, from the full ranking
+    from learning.data.audit import dataset_situations, situation_of
+    from runtime.grasping.candidates import sample_grasp_candidates
+
+    situation = situation_of(dataset_situations(serial_run), base)
+    cands = sample_grasp_candidates(situation)
+    ranked = OnnxGraspRanker(model).rank(sample, sample.m * (sample.m - 1) // 2).pairs
+    expect = []
+    for i, j in (sorted(p) for p in ranked.tolist()):
+        if sample.labels[i, j] == -1 and check_start(situation, cands, i, j).ok and (i, j) not in expect:
+            expect.append((i, j))
+        if len(expect) == 2:
+            break
+    assert [tuple(p) for p in mined.arrays["pairs"].tolist()] == expect
+    assert len(mined.meta["mined"]["ranks"]) == 2 and mined.meta["mined"]["base_labelled"] == base.n_labelled
+    # the labels: as the verifier (planner + replay, like generation) decides them
+    verifier = PlannerVerifier(out)  # a mined folder verifies in its base
+    assert [verifier(sample, i, j) for i, j in expect] == [bool(v) for v in mined.arrays["label"]]
+
+    samples, dataset_id = load_datasets([out])
+    assert dataset_id == load_samples(out)[1] != base_id and len(samples) == len(base_samples)
+    got = next(s for s in samples if s.meta["shard"] == path.name)
+    assert got.meta["folder"] == str(serial_run.resolve()) and got.meta["split"] == sample.meta["split"]
+    for (i, j), v in zip(expect, mined.arrays["label"]):
+        assert got.labels[i, j] == got.labels[j, i] == v
+    assert (got.labels >= 0).sum() == (sample.labels >= 0).sum() + 4
+    infeasible = [list(p) for p, v in zip(expect, mined.arrays["label"]) if v == 0]
+    assert got.meta["searched_infeasible"] == sample.meta["searched_infeasible"] + infeasible
+    others = [s for s in samples if s.meta["shard"] != path.name]
+    assert all(np.array_equal(s.labels, b.labels) for s, b in zip(others, [b for b in base_samples
+                                                                           if b.meta["shard"] != path.name]))
+
+    again = mine(model, serial_run, out, top=2, splits=("train", "val", "test"), max_situations=1, progress=False)
+    assert (again.skipped, again.mined) == (1, 0)
+    with pytest.raises(SpecError, match="top: 2 there, 3 now"):
+        mine(model, serial_run, out, top=3, max_situations=1, progress=False)

@@ -3,8 +3,8 @@ and C's twin replay, exactly as a label is made (``learning.data.label.label_pai
 
 ``PlannerVerifier(folder, ...)`` is the ``verify(sample, i, j) -> bool`` of ``learning.evaluate.report.topk_table``:
 it rebuilds each situation from the dataset config recorded in its folder's ``generation.json`` (the sample's
-``meta["folder"]``, else the first folder; its content hash must match the shard's), keeps one planner per
-situation (regions in memory, as generation does) and caches verdicts.
+``meta["folder"]``, else the first folder; for a mined folder, its base's; its content hash must match the
+shard's), keeps one planner per situation (regions in memory, as generation does) and caches verdicts.
 """
 
 from __future__ import annotations
@@ -25,7 +25,11 @@ class PlannerVerifier:
     def __init__(self, *folders: str | Path):
         if not folders:
             raise ValueError("PlannerVerifier needs at least one dataset folder")
-        self.folders = [Path(f) for f in folders]
+        from learning.data.mine import base_folder
+        from learning.train.samples_io import is_mined_dataset
+
+        # a mined folder's situations are its base's (its samples carry the base as their folder)
+        self.folders = [base_folder(f) if is_mined_dataset(f) else Path(f) for f in folders]
         self._specs = {str(f): spec_from_json(json.loads((f / "generation.json").read_text())["spec"], f)
                        for f in self.folders}
         self._situations: dict[str, list] = {}
