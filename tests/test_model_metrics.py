@@ -40,6 +40,19 @@ def test_threshold_maximises_weighted_f1():
     assert t == pytest.approx(0.6)  # all right: 0.9, 0.6 feasible, 0.65 wrong; 0.9 alone is worse
 
 
+def test_threshold_by_the_feasible_class_f1_and_its_figures_by_hand():
+    # 2 feasible of 12: the weighted F1 is best predicting nothing feasible above 0.9; the feasible F1 at 0.5
+    y = np.array([1, 1] + [0] * 10)
+    prob = np.array([0.95, 0.5, 0.6, 0.3, 0.2, 0.1, 0.1, 0.1, 0.05, 0.05, 0.04, 0.03])
+    for t, (p, r) in {0.95: (1.0, 0.5), 0.6: (0.5, 0.5), 0.5: (2 / 3, 1.0), 0.3: (0.5, 1.0)}.items():
+        assert M.prf(y, (prob >= t).astype(int), "feasible") == pytest.approx((p, r, 2 * p * r / (p + r)))
+    assert M.choose_threshold(y, prob, "feasible") == pytest.approx(0.5)
+    c = M.classification(y, prob, 0.5, "feasible")
+    assert (c.accuracy, c.precision, c.recall, c.f1) == pytest.approx((11 / 12, 2 / 3, 1.0, 0.8))
+    with pytest.raises(ValueError, match=r"average: 'macro' is not allowed \(allowed: weighted, feasible\)"):
+        M.choose_threshold(y, prob, "macro")
+
+
 def _sample(m, feasible, configs=None):
     raster = OccupancyRaster(np.zeros((10, 10), bool), np.zeros(2), 0.1)
     if configs is None:  # every candidate on its own grasp point

@@ -71,7 +71,9 @@ def _ahead_behind(s):
 
 @pytest.mark.slow
 def test_known_feasibility_rule_is_learned_within_a_minute(tmp_path):
-    """A rule of the grasp points and the goal direction on 40 lab situations: held-out AUC > 0.95."""
+    """A rule of the grasp points and the goal direction on 40 lab situations: held-out AUC > 0.95 within a minute
+    of this process's CPU time (one torch thread), which other jobs on a loaded machine do not stretch as they
+    stretch the wall clock."""
     from learning.evaluate.inference import embed_all
     from learning.evaluate.metrics import pair_table, roc_auc
     from learning.train.batching import prepare
@@ -81,16 +83,16 @@ def test_known_feasibility_rule_is_learned_within_a_minute(tmp_path):
     fractions = (0.75, 0.125, 0.125)
     cfg = tiny_config(epochs=12, batch_size=2, learning_rate=3e-3, split_train=fractions[0],
                       split_validation=fractions[1], split_test=fractions[2])
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), time.process_time()
     r = train(cfg, samples, "rule", tmp_path / "run", quiet=True)
-    seconds = time.perf_counter() - t0
+    seconds, cpu_seconds = time.perf_counter() - t0, time.process_time() - cpu0
     model, state = load_checkpoint(r.checkpoint)
     test = [samples[i] for i in split_indices(len(samples), fractions, 0).test]
     table = pair_table(embed_all(model, prepare(test, normalisation_of(state))), test, cfg.train.tau)
     auc = roc_auc(table.labels, table.probabilities)
-    print(f"AUC {auc:.4f} after {seconds:.1f} s")
+    print(f"AUC {auc:.4f} after {cpu_seconds:.1f} CPU s ({seconds:.1f} s wall)")
     assert auc > 0.95
-    assert seconds < 60
+    assert cpu_seconds < 60
 
 
 @pytest.mark.slow
@@ -110,8 +112,11 @@ def test_evaluate_writes_a_report_on_a_generated_dataset(tmp_path):
     path, summary = evaluate_run(r.checkpoint, [data], None, tmp_path / "report", command="cograsp evaluate x",
                                  verify=False)
     text = path.read_text()
-    for part in ("Table II", "Table III", "Ranking among the searched pairs, test split", "fig8_test.png"):
+    for part in ("Table II", "Table III", "Ranking among the searched pairs, test split", "fig8_test.png",
+                 "| both classes, by support |", "| the feasible class alone |"):
         assert part in text
+    _, state = load_checkpoint(r.checkpoint)
+    assert 0.0 <= state["feasible_f1_threshold"] <= 1.0 and f"{state['feasible_f1_threshold']:.3f} |" in text
     assert (tmp_path / "report" / "fig9_test.png").is_file() and "searched pairs" in summary
     assert text.startswith("# CE model evaluation: run\n")  # named by its run folder
     shipped = tmp_path / "ce_demo.pt"  # a checkpoint file, as models/ce_planner.pt: named by its stem

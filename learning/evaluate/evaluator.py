@@ -24,10 +24,22 @@ def _scored(model, state, samples):
     return embed_all(model, items)
 
 
-def evaluate_samples(model, state, samples, verify=None):
-    """(rows, TopK all, TopK solvable, Classification, SearchedRanking) of samples; ``verify(sample, i, j)``
-    decides ranked pairs without a label (``learning.evaluate.verify.PlannerVerifier``), else they count as
-    infeasible."""
+def feasible_threshold(model, state, samples) -> float:
+    """The checkpoint's threshold by the feasible class's F1 on its validation split (``samples``: the data it was
+    trained on); chosen here for checkpoints made before the trainer recorded it."""
+    if state.get("feasible_f1_threshold") is not None:
+        return float(state["feasible_f1_threshold"])
+    keys = set(state["split"]["validation"])
+    val = [s for s in samples if str(s.meta.get("shard")) in keys]
+    table = M.pair_table(_scored(model, state, val), val, state["config"]["train"]["tau"])
+    return M.choose_threshold(table.labels, table.probabilities, "feasible")
+
+
+def evaluate_samples(model, state, samples, verify=None, feasible_at: float | None = None):
+    """(rows, TopK all, TopK solvable, Classification, SearchedRanking, Classification of the feasible class or
+    None) of samples; ``verify(sample, i, j)`` decides ranked pairs without a label
+    (``learning.evaluate.verify.PlannerVerifier``), else they count as infeasible. ``feasible_at``: the threshold
+    of the feasible-class figures (none without it)."""
     alpha, tau = state["config"]["train"]["alpha"], state["config"]["train"]["tau"]
     emb = _scored(model, state, samples)
     t_all, rows = topk_table(emb, samples, alpha, verify=verify)
@@ -35,8 +47,10 @@ def evaluate_samples(model, state, samples, verify=None):
     solv = [k for k, (s, r) in enumerate(zip(samples, rows)) if s.solvable or r["model5"] or r["heur5"]]
     t_solv, _ = topk_table([emb[k] for k in solv], [samples[k] for k in solv], alpha, verify=verify)
     table = M.pair_table(emb, samples, tau)
+    feasible = None if feasible_at is None else M.classification(table.labels, table.probabilities, feasible_at,
+                                                                 "feasible")
     return (rows, t_all, t_solv, M.classification(table.labels, table.probabilities, state["f1_threshold"]),
-            M.searched_ranking(emb, samples))
+            M.searched_ranking(emb, samples), feasible)
 
 
 def test_samples(state: dict, samples) -> list:
@@ -59,13 +73,16 @@ def evaluate_run(checkpoint: Path, data, novel: str | Path | None, out: Path, *,
         raise CograspError(f"{' '.join(map(str, data))}: dataset {dataset_id} is not the one the checkpoint was"
                            f" trained on ({state['dataset_id']}): pass the same folders in the same order")
     verifier = _verifier(data) if verify else None
-    rows, t_all, t_solv, cls, searched = evaluate_samples(model, state, test_samples(state, samples), verifier)
-    novel_result = novel_cls = novel_searched = None
+    at = feasible_threshold(model, state, samples)
+    rows, t_all, t_solv, cls, searched, cls_feasible = evaluate_samples(model, state, test_samples(state, samples),
+                                                                        verifier, at)
+    novel_result = novel_cls = novel_searched = novel_feasible = None
     novel_verifier = None
     if novel is not None:
         n_samples, _ = load_datasets([novel])
         novel_verifier = _verifier([novel]) if verify else None
-        n_rows, n_all, n_solv, novel_cls, novel_searched = evaluate_samples(model, state, n_samples, novel_verifier)
+        n_rows, n_all, n_solv, novel_cls, novel_searched, novel_feasible = evaluate_samples(
+            model, state, n_samples, novel_verifier, at)
         novel_result = (n_rows, n_all, n_solv)
     verified = [v for v in (verifier, novel_verifier) if v is not None]
     verification = None if not verify else {
@@ -76,6 +93,7 @@ def evaluate_run(checkpoint: Path, data, novel: str | Path | None, out: Path, *,
     path = write_report(out, run_name=run_name, state=state, command=command,
                         test=(rows, t_all, t_solv), novel=novel_result, classification=cls,
                         novel_classification=novel_cls, verification=verification,
+                        feasible=(cls_feasible, novel_feasible),
                         searched=(searched, novel_searched))
     summary = (f"test ({t_all.n}, solvable {t_solv.n}): strict top-1/3/5 solvable "
                + "/".join(f"{t_solv.model[k]:.1f}" for k in (1, 3, 5))

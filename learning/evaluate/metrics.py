@@ -93,8 +93,25 @@ def roc_auc(y: np.ndarray, score: np.ndarray) -> float:
     return float((ranks[y].sum() - n_pos * (n_pos + 1) / 2) / (n_pos * n_neg))
 
 
-def choose_threshold(y: np.ndarray, prob: np.ndarray) -> float:
-    """The probability threshold (predict feasible when prob >= t) with the best weighted F1 (ties: lowest t)."""
+#: how precision, recall and F1 are averaged: over both classes by support (the paper's Table III), or the feasible
+#: class alone (with 0.2 % feasible pairs the weighted F1 is the infeasible class's, and its best threshold predicts
+#: nothing feasible)
+AVERAGES = ("weighted", "feasible")
+
+
+def prf(y: np.ndarray, pred: np.ndarray, average: str = "weighted") -> tuple[float, float, float]:
+    """Precision, recall, F1 averaged as ``average`` says (one of ``AVERAGES``)."""
+    if average == "weighted":
+        return weighted_prf(y, pred)
+    if average == "feasible":
+        return _class_prf(np.asarray(y).astype(int), np.asarray(pred).astype(int), 1)
+    raise ValueError(f"average: {average!r} is not allowed (allowed: {', '.join(AVERAGES)})")
+
+
+def choose_threshold(y: np.ndarray, prob: np.ndarray, average: str = "weighted") -> float:
+    """The probability threshold (predict feasible when prob >= t) with the best F1 averaged as ``average`` says
+    (ties: lowest t)."""
+    prf(np.zeros(0), np.zeros(0), average)  # a bad ``average`` fails here, whatever the data
     y = np.asarray(y).astype(int)
     if len(y) == 0:
         return 0.5
@@ -103,15 +120,15 @@ def choose_threshold(y: np.ndarray, prob: np.ndarray) -> float:
         candidates = np.unique(np.quantile(prob, np.linspace(0, 1, 401)))
     best_t, best_f = 0.5, -1.0
     for t in candidates:
-        f = weighted_prf(y, (prob >= t).astype(int))[2]
+        f = prf(y, (prob >= t).astype(int), average)[2]
         if f > best_f + 1e-12:
             best_t, best_f = float(t), f
     return best_t
 
 
-def classification(y: np.ndarray, prob: np.ndarray, threshold: float) -> Classification:
+def classification(y: np.ndarray, prob: np.ndarray, threshold: float, average: str = "weighted") -> Classification:
     pred = (np.asarray(prob) >= threshold).astype(int)
-    p, r, f = weighted_prf(y, pred)
+    p, r, f = prf(y, pred, average)
     return Classification(float(np.mean(pred == np.asarray(y))) if len(y) else float("nan"), p, r, f,
                           roc_auc(y, prob), threshold)
 

@@ -147,12 +147,18 @@ def _searched_md(r: M.SearchedRanking | None, where: str) -> list[str]:
             ""]
 
 
+def _classification_row(name: str, c: M.Classification) -> str:
+    return (f"| {name} | {100 * c.accuracy:.2f} | {100 * c.precision:.2f} | {100 * c.recall:.2f} | {100 * c.f1:.2f} |"
+            f" {100 * c.auc:.2f} | {c.threshold:.3f} |")
+
+
 def write_report(out_dir: str | Path, *, run_name: str, state: dict, command: str, test, novel=None,
                  classification: M.Classification, novel_classification: M.Classification | None = None,
-                 verification: dict | None = None, searched=(None, None)) -> Path:
+                 verification: dict | None = None, searched=(None, None), feasible=(None, None)) -> Path:
     """``test`` and ``novel``: (rows, TopK all, TopK solvable) tuples; ``verification``: what the planner
     verifier did (calls, feasible, seconds), None when unlabelled pairs counted infeasible; ``searched``: the
-    (test, novel) ``SearchedRanking``, or None. Writes report.md and the PNGs."""
+    (test, novel) ``SearchedRanking``, or None; ``feasible``: the (test, novel) figures of the feasible class
+    alone, or None. Writes report.md and the PNGs."""
     out = Path(out_dir)
     labels = ", ".join(state.get("labels", []))
     synthetic = "synthetic" in labels
@@ -167,10 +173,14 @@ def write_report(out_dir: str | Path, *, run_name: str, state: dict, command: st
     rows, t_all, t_solv = test
     parts += [_topk_md(f"Table II: top-k success, test split ({t_all.n} situations)", t_all, t_solv), ""]
     c = classification
-    parts += ["**Table III: pair classification, test split** (weighted over both classes, as the paper)", "",
-              "| accuracy % | precision % | recall % | F1 % | ROC-AUC % | threshold |", "|---|---|---|---|---|---|",
-              f"| {100 * c.accuracy:.2f} | {100 * c.precision:.2f} | {100 * c.recall:.2f} | {100 * c.f1:.2f} |"
-              f" {100 * c.auc:.2f} | {c.threshold:.3f} |", ""]
+    parts += ["**Table III: pair classification, test split** (first row weighted over both classes, as the paper)",
+              "", "| averaged over | accuracy % | precision % | recall % | F1 % | ROC-AUC % | threshold |",
+              "|---|---|---|---|---|---|---|", _classification_row("both classes, by support", c)]
+    if feasible[0] is not None:
+        parts += [_classification_row("the feasible class alone", feasible[0])]
+    parts += ["", "Each threshold is the one whose F1, averaged the same way, was best on the validation split."
+              " With few feasible pairs the weighted F1 is the infeasible class's: its threshold can sit where"
+              " almost nothing is predicted feasible, so the second row is the one to read.", ""]
     parts += _searched_md(searched[0], "test split")
     atomic_write_bytes(out / "fig8_test.png", fig_by_table_object(rows, "test"))
     atomic_write_bytes(out / "fig9_test.png", fig_by_m(rows, "test"))
@@ -182,7 +192,11 @@ def write_report(out_dir: str | Path, *, run_name: str, state: dict, command: st
             c = novel_classification
             parts += ["Novel objects, pair classification: "
                       f"accuracy {100 * c.accuracy:.2f} %, precision {100 * c.precision:.2f} %, recall"
-                      f" {100 * c.recall:.2f} %, F1 {100 * c.f1:.2f} %, ROC-AUC {100 * c.auc:.2f} %.", ""]
+                      f" {100 * c.recall:.2f} %, F1 {100 * c.f1:.2f} %, ROC-AUC {100 * c.auc:.2f} %"
+                      + ("." if feasible[1] is None else
+                         f"; the feasible class alone: precision {100 * feasible[1].precision:.2f} %, recall"
+                         f" {100 * feasible[1].recall:.2f} %, F1 {100 * feasible[1].f1:.2f} %"
+                         f" (threshold {feasible[1].threshold:.3f})."), ""]
         parts += _searched_md(searched[1], "novel objects")
         atomic_write_bytes(out / "fig8_novel.png", fig_by_table_object(rows_n, "novel objects"))
         atomic_write_bytes(out / "fig9_novel.png", fig_by_m(rows_n, "novel objects"))

@@ -209,8 +209,10 @@ def train(cfg: ExperimentConfig, samples, dataset_id: str, out: str | Path, *, r
 
     val_scores = pair_table(embed_all(model, val_items), [p.sample for p in val_items], cfg.train.tau)
     threshold = choose_threshold(val_scores.labels, val_scores.probabilities)
+    feasible_threshold = choose_threshold(val_scores.labels, val_scores.probabilities, "feasible")
     ckpt = save(out / "checkpoint.pt", dict(meta, state_dict=model.state_dict(), history=history,
                                             epoch=best[1], best_validation_loss=best[0], f1_threshold=threshold,
+                                            feasible_f1_threshold=feasible_threshold,
                                             train_seconds=seconds, epochs_run=len(history)))
     return TrainResult(ckpt, len(history), best[1], best[0], seconds, threshold)
 
