@@ -169,7 +169,7 @@ def write_report(out_dir: str | Path, *, run_name: str, state: dict, command: st
     parts += [f"Command: `{command}`", "",
               f"Checkpoint: dataset `{state['dataset_id']}`, code `{state['code_version']}`, epoch"
               f" {state['epoch']} of {state.get('epochs_run')}, training {state.get('train_seconds', 0):.0f} s,"
-              f" F1 threshold {state['f1_threshold']:.3f} (chosen on validation), labels: {labels}.", ""]
+              f" weighted-F1 threshold {state['f1_threshold']:.3f} (chosen on validation), labels: {labels}.", ""]
     rows, t_all, t_solv = test
     parts += [_topk_md(f"Table II: top-k success, test split ({t_all.n} situations)", t_all, t_solv), ""]
     c = classification
