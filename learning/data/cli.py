@@ -143,7 +143,7 @@ def run_mine(args: argparse.Namespace) -> int:
     from learning.data.mine import mine
     from learning.data.spec import SpecError
 
-    workers = os.cpu_count() or 1 if args.workers is None else args.workers
+    workers = (os.cpu_count() or 1) if args.workers is None else args.workers
     if workers < 0:
         raise SpecError(f"--workers {workers}: must be 0 (in this process) or more")
     try:

@@ -112,7 +112,7 @@ def local_cluster(workers: int):
                         silence_logs=logging.WARNING)
 
 
-def _dask(jobs: list, workers: int, scheduler: str | None, fn=label_situation, what: str = "label"
+def dask_results(jobs: list, workers: int, scheduler: str | None, fn=label_situation, what: str = "label"
           ) -> Iterator[tuple[object, object]]:
     """``fn(job)`` of every job (``index``, ``config_hash`` and ``situation`` fields) on Dask workers, results as
     they complete. Ctrl-C (SIGINT) cancels what is pending and stops the cluster: the client would
@@ -181,7 +181,7 @@ def generate(spec: GenerationSpec, out: str | Path, *, workers: int = 0, schedul
 
     generated, failed, pairs_done = 0, [], 0
     bar = Progress(n_pairs, "pairs planned", stream=stream) if progress else None
-    results = _serial(todo, bar) if workers == 0 and not scheduler else _dask(todo, workers, scheduler)
+    results = _serial(todo, bar) if workers == 0 and not scheduler else dask_results(todo, workers, scheduler)
     try:
         for job, result in results:
             if isinstance(result, Exception):

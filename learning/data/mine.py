@@ -27,7 +27,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from learning.data.generate import GENERATION_NAME, _dask
+from learning.data.generate import GENERATION_NAME, dask_results
 from learning.data.index import load_index
 from learning.data.label import (
     LABEL_REASONS,
@@ -114,13 +114,13 @@ def mine_situation(job: MineJob) -> tuple[dict, dict[str, np.ndarray]]:
     candidates = sample_grasp_candidates(s)
     planner = CooperativePlanner(s, candidates, options=job.planner_options)
     m = candidates.m
-    ranked = OnnxGraspRanker(job.model_path).rank(sample_from_situation(s, candidates), m * (m - 1) // 2).pairs
+    n_all = m * (m - 1) // 2
+    ranked = OnnxGraspRanker(job.model_path).rank(sample_from_situation(s, candidates), n_all).pairs
     chosen = choose_pairs(ranked, job.labelled, m, job.top,
                           lambda i, j: check_start(s, candidates, i, j).ok)
     setup = time.perf_counter() - t0
     planned = [label_pair(planner, i, j) for i, j, _ in chosen]
     arrays = shard_arrays(candidates, s.geometry.raster, [], planned, 0)
-    n_all = m * (m - 1) // 2
     meta = situation_meta(job) | {
         "planner_version": PLANNER_VERSION, "replay_version": REPLAY_VERSION, "m": int(m),
         "candidates_rejected": candidates.rejected,
@@ -155,7 +155,6 @@ def _settings(base: Path, model: Path, top: int) -> tuple[dict, dict]:
                 "planner_version": PLANNER_VERSION, "replay_version": REPLAY_VERSION,
                 "base_replay_version": gen["label_settings"].get("replay_version")}
     return settings, gen
-
 
 
 def _check_mined_file(out: Path, base: Path, model: Path, settings: dict, chash: str) -> dict:
@@ -242,7 +241,7 @@ def mine(model: str | Path, data: str | Path, out: str | Path, *, top: int = 20,
             except Exception as exc:  # noqa: BLE001  (one situation's failure must not lose the others)
                 yield job, exc
 
-    results = serial() if workers == 0 else _dask(jobs, workers, None, fn=mine_situation, what="mine")
+    results = serial() if workers == 0 else dask_results(jobs, workers, None, fn=mine_situation, what="mine")
     try:
         for job, result in results:
             if isinstance(result, Exception):
