@@ -103,6 +103,17 @@ def _serial(jobs: list[SituationJob], bar: Progress | None) -> Iterator[tuple[Si
             yield job, exc
 
 
+def succeeded(results: Iterator[tuple[object, object]], failed: list[tuple[str, str]]
+              ) -> Iterator[tuple[object, object]]:
+    """The (job, result) pairs whose job did not raise; each one that did adds (situation name, error) to
+    ``failed``."""
+    for job, result in results:
+        if isinstance(result, Exception):
+            failed.append((job.situation.name, f"{type(result).__name__}: {result}"))
+        else:
+            yield job, result
+
+
 def local_cluster(workers: int):
     """A Dask LocalCluster of ``workers`` single-threaded processes, every socket on 127.0.0.1, no dashboard."""
     from distributed import LocalCluster
@@ -183,11 +194,7 @@ def generate(spec: GenerationSpec, out: str | Path, *, workers: int = 0, schedul
     bar = Progress(n_pairs, "pairs planned", stream=stream) if progress else None
     results = _serial(todo, bar) if workers == 0 and not scheduler else dask_results(todo, workers, scheduler)
     try:
-        for job, result in results:
-            if isinstance(result, Exception):
-                failed.append((job.situation.name, f"{type(result).__name__}: {result}"))
-                continue
-            meta, arrays = result
+        for job, (meta, arrays) in succeeded(results, failed):
             write_shard(out / "shards" / shard_name(job.index, meta["situation_hash"]), meta, arrays)
             generated += 1
             pairs_done += len(arrays["label"])

@@ -27,7 +27,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from learning.data.generate import GENERATION_NAME, dask_results
+from learning.data.generate import GENERATION_NAME, dask_results, succeeded
 from learning.data.index import load_index
 from learning.data.label import (
     LABEL_REASONS,
@@ -243,11 +243,7 @@ def mine(model: str | Path, data: str | Path, out: str | Path, *, top: int = 20,
 
     results = serial() if workers == 0 else dask_results(jobs, workers, None, fn=mine_situation, what="mine")
     try:
-        for job, result in results:
-            if isinstance(result, Exception):
-                failed.append((job.situation.name, f"{type(result).__name__}: {result}"))
-                continue
-            meta, arrays = result
+        for job, (meta, arrays) in succeeded(results, failed):
             write_shard(out / "shards" / job.shard, meta, arrays)
             mined += 1
             pairs += len(arrays["label"])
