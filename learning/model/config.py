@@ -10,6 +10,7 @@ from runtime.config.reader import Fields, load_yaml
 MAP_ENCODERS = ("small_cnn", "resnet18")
 OPTIMIZERS = ("adamw",)
 NEGATIVE_MODES = ("uniform", "searched_first")  # how learning.train.loss.pair_weights draws negatives
+AUGMENTATIONS = ("none", "mirror_y")  # learning.train.augment: each training situation as it is or mirrored
 
 
 @dataclass(frozen=True)
@@ -39,6 +40,7 @@ class TrainConfig:
     seed: int = 0
     threads: int = 1
     negatives: str = "uniform"   # one of NEGATIVE_MODES
+    augment: str = "none"        # one of AUGMENTATIONS
 
 
 @dataclass(frozen=True)
@@ -82,7 +84,7 @@ def parse_experiment(data: dict, source: str | Path | None = None) -> Experiment
     )
     t = f.mapping("train")
     t.check_keys([], ["batch_size", "epochs", "alpha", "tau", "optimizer", "learning_rate", "weight_decay",
-                      "scheduler", "split", "seed", "threads", "negatives"])
+                      "scheduler", "split", "seed", "threads", "negatives", "augment"])
     dt = TrainConfig()
     alpha = t.number("alpha", dt.alpha, positive=True)
     if alpha < 1.0:
@@ -112,6 +114,7 @@ def parse_experiment(data: dict, source: str | Path | None = None) -> Experiment
         seed=t.integer("seed", dt.seed, minimum=0),
         threads=t.integer("threads", dt.threads, minimum=1),
         negatives=t.string("negatives", dt.negatives, choices=NEGATIVE_MODES),
+        augment=t.string("augment", dt.augment, choices=AUGMENTATIONS),
     )
     return ExperimentConfig(f.string("name"), model, train, str(source) if source else None)
 

@@ -21,6 +21,7 @@ import torch
 
 from learning.model.ce_model import CEModel, affinity
 from learning.model.config import ExperimentConfig
+from learning.train.augment import mirror_y
 from learning.train.batching import Prepared, collate, prepare
 from learning.train.loss import batch_weights, ce_loss
 from runtime.config.reader import atomic_write_bytes
@@ -142,6 +143,9 @@ def train(cfg: ExperimentConfig, samples, dataset_id: str, out: str | Path, *, r
     items = prepare(samples, norm)
     train_items = [items[i] for i in split.train]
     val_items = [items[i] for i in split.validation]
+    # mirror_y: each epoch takes each training situation as it is or mirrored, a coin toss apiece (validation and
+    # test stay as they are)
+    mirrored = prepare([mirror_y(samples[i]) for i in split.train], norm) if t.augment == "mirror_y" else None
 
     model = CEModel(cfg.model)
     params = [p for p in model.parameters() if p.requires_grad]
@@ -181,7 +185,11 @@ def train(cfg: ExperimentConfig, samples, dataset_id: str, out: str | Path, *, r
                 model.train()
                 rng = np.random.default_rng([t.seed, epoch])
                 losses = []
-                for chunk in batches(train_items, t.batch_size, rng):
+                epoch_items = train_items
+                if mirrored is not None:
+                    coins = np.random.default_rng([t.seed, epoch, 1]).random(len(train_items)) < 0.5
+                    epoch_items = [m if c else o for o, m, c in zip(train_items, mirrored, coins)]
+                for chunk in batches(epoch_items, t.batch_size, rng):
                     loss = batch_loss(model, chunk, t.alpha, t.tau, rng, t.negatives)
                     opt.zero_grad()
                     loss.backward()
