@@ -165,7 +165,8 @@ def train(cfg: ExperimentConfig, samples, dataset_id: str, out: str | Path, *, r
     last = out / "last.pt"
     if resume and last.is_file():
         state = torch.load(last, map_location="cpu", weights_only=False)
-        if state["dataset_id"] != dataset_id or state["config"] != meta["config"]:
+        # through from_dict: a run saved before a config field existed has that field at its default
+        if state["dataset_id"] != dataset_id or ExperimentConfig.from_dict(state["config"]).to_dict() != meta["config"]:
             raise CograspError(f"{last}: cannot resume: it was trained on dataset {state['dataset_id']} with another"
                                f" config (now dataset {dataset_id})")
         model.load_state_dict(state["state_dict"])
