@@ -3,6 +3,8 @@ goal) and keeps the labels; training with it is seeded and sees both images; the
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -58,11 +60,11 @@ def test_training_with_the_mirror_is_seeded(tmp_path):
     from learning.train.trainer import load_checkpoint, train
 
     samples = list(lab_samples(8))
-    cfg = tiny_config(epochs=2, batch_size=2)
-    cfg = cfg.__class__(cfg.name, cfg.model, cfg.train.__class__(**{**cfg.train.__dict__, "augment": "mirror_y"}))
+    plain_cfg = tiny_config(epochs=2, batch_size=2)
+    cfg = dataclasses.replace(plain_cfg, train=dataclasses.replace(plain_cfg.train, augment="mirror_y"))
     a = train(cfg, samples, "mirror", tmp_path / "a", quiet=True)
     b = train(cfg, samples, "mirror", tmp_path / "b", quiet=True)
-    plain = train(tiny_config(epochs=2, batch_size=2), samples, "mirror", tmp_path / "c", quiet=True)
+    plain = train(plain_cfg, samples, "mirror", tmp_path / "c", quiet=True)
     wa, wb, wc = (load_checkpoint(r.checkpoint)[0].state_dict() for r in (a, b, plain))
     assert all(torch_equal(wa[k], wb[k]) for k in wa)
     assert not all(torch_equal(wa[k], wc[k]) for k in wa), "the mirrored images changed nothing"

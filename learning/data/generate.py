@@ -94,12 +94,13 @@ def _pairs_of(job: SituationJob) -> int:
     return n if job.spec.max_pairs is None else min(n, job.spec.max_pairs)
 
 
-def _serial(jobs: list[SituationJob], bar: Progress | None) -> Iterator[tuple[SituationJob, object]]:
+def serial_results(jobs: list, fn, what: str = "label") -> Iterator[tuple[object, object]]:
+    """``fn(job)`` of every job in this process, in order; a job that raises yields its exception."""
     for job in jobs:
         try:
-            yield job, label_situation(job, on_pair=(lambda _lab: bar.update(1)) if bar else None)
+            yield job, fn(job)
         except Exception as exc:  # noqa: BLE001  (one situation's failure must not lose the others)
-            log.exception("labelling %s failed", job.situation.name)
+            log.exception("%s %s failed", what, job.situation.name)
             yield job, exc
 
 
@@ -192,7 +193,11 @@ def generate(spec: GenerationSpec, out: str | Path, *, workers: int = 0, schedul
 
     generated, failed, pairs_done = 0, [], 0
     bar = Progress(n_pairs, "pairs planned", stream=stream) if progress else None
-    results = _serial(todo, bar) if workers == 0 and not scheduler else dask_results(todo, workers, scheduler)
+    if workers == 0 and not scheduler:
+        on_pair = (lambda _lab: bar.update(1)) if bar else None
+        results = serial_results(todo, lambda job: label_situation(job, on_pair=on_pair))
+    else:
+        results = dask_results(todo, workers, scheduler)
     try:
         for job, (meta, arrays) in succeeded(results, failed):
             write_shard(out / "shards" / shard_name(job.index, meta["situation_hash"]), meta, arrays)

@@ -27,7 +27,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from learning.data.generate import GENERATION_NAME, dask_results, succeeded
+from learning.data.generate import GENERATION_NAME, dask_results, serial_results, succeeded
 from learning.data.index import load_index
 from learning.data.label import (
     LABEL_REASONS,
@@ -233,15 +233,8 @@ def mine(model: str | Path, data: str | Path, out: str | Path, *, top: int = 20,
 
     mined, failed, pairs, feasible = 0, [], 0, 0
     bar = Progress(len(jobs) * top, "pairs planned", stream=stream) if progress else None
-
-    def serial():
-        for job in jobs:
-            try:
-                yield job, mine_situation(job)
-            except Exception as exc:  # noqa: BLE001  (one situation's failure must not lose the others)
-                yield job, exc
-
-    results = serial() if workers == 0 else dask_results(jobs, workers, None, fn=mine_situation, what="mine")
+    results = (serial_results(jobs, mine_situation, "mine") if workers == 0
+               else dask_results(jobs, workers, None, fn=mine_situation, what="mine"))
     try:
         for job, (meta, arrays) in succeeded(results, failed):
             write_shard(out / "shards" / job.shard, meta, arrays)

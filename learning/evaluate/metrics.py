@@ -101,17 +101,21 @@ AVERAGES = ("weighted", "feasible")
 
 def prf(y: np.ndarray, pred: np.ndarray, average: str = "weighted") -> tuple[float, float, float]:
     """Precision, recall, F1 averaged as ``average`` says (one of ``AVERAGES``)."""
+    _check_average(average)
     if average == "weighted":
         return weighted_prf(y, pred)
-    if average == "feasible":
-        return _class_prf(np.asarray(y).astype(int), np.asarray(pred).astype(int), 1)
-    raise ValueError(f"average: {average!r} is not allowed (allowed: {', '.join(AVERAGES)})")
+    return _class_prf(np.asarray(y).astype(int), np.asarray(pred).astype(int), 1)
+
+
+def _check_average(average: str) -> None:
+    if average not in AVERAGES:
+        raise ValueError(f"average: {average!r} is not allowed (allowed: {', '.join(AVERAGES)})")
 
 
 def choose_threshold(y: np.ndarray, prob: np.ndarray, average: str = "weighted") -> float:
     """The probability threshold (predict feasible when prob >= t) with the best F1 averaged as ``average`` says
     (ties: lowest t)."""
-    prf(np.zeros(0), np.zeros(0), average)  # a bad ``average`` fails here, whatever the data
+    _check_average(average)  # whatever the data
     y = np.asarray(y).astype(int)
     if len(y) == 0:
         return 0.5
