@@ -123,7 +123,10 @@ def one_situation(situation, ranker, k: int, seed: int, ranked_first: bool, miss
                  "planned": d.planned, "untimed": [{"pair": t["pair"], "rank": t["rank"], "why": t["why"]}
                                                    for t in untimed],
                  "ranking_s": d.ranking_s, "planning_s": d.planning_s, "timing_s": d.accept_s,
-                 "to_decision_s": total}
+                 "to_decision_s": total,
+                 # every pair looked at, so that other search orders can be replayed from these verdicts
+                 "tried": [{"rank": t["rank"], "pair": t["pair"], "verdict": t["verdict"], "s": t["s"]}
+                           for t in d.tried]}
         if d.result is not None and order == "ranked":
             entry["pair"] = [int(d.result.i), int(d.result.j)]
             entry["postures"] = arm_postures(situation, d.result.formation)
