@@ -399,3 +399,11 @@ def test_mining_plans_the_models_best_unlabelled_pairs_into_an_overlay_training_
     assert (again.skipped, again.mined) == (1, 0)
     with pytest.raises(SpecError, match="top: 2 there, 3 now"):
         mine(model, serial_run, out, top=3, max_situations=1, progress=False)
+
+    # the audit re-checks the mined labels in the base's situations; the card is for generated folders only
+    result = audit(out, n_feasible=2, n_infeasible=2, n_proofs=2, factor=1.0, seed=0)
+    assert len(result.feasible) + len(result.infeasible) == 2
+    assert all(r["clean"] for r in result.feasible) and not any(r["false_negative"] for r in result.infeasible)
+    assert len(json.loads((out / "audit.json").read_text())["feasible"]) == len(result.feasible)
+    with pytest.raises(SpecError, match="a mined overlay .*`cograsp data audit` re-checks its labels"):
+        write_card(out)

@@ -25,6 +25,7 @@ import numpy as np
 
 from learning.data.generate import GENERATION_NAME
 from learning.data.label import label_pair, quiet_drake, replay_inputs, replay_quietly
+from learning.data.mine import MINED_NAME, base_folder
 from learning.data.shard import Shard, ShardError, read_shard, shard_paths
 from learning.data.spec import SpecError, spec_from_json
 from runtime.config.datasets import load_dataset
@@ -95,7 +96,14 @@ def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
 
 
 def dataset_situations(folder: Path) -> list[Situation]:
-    """Every situation of the dataset config named in ``folder/generation.json``, in the dataset's order."""
+    """Every situation of the dataset config named in ``folder/generation.json`` (a mined folder: its base's), in
+    the dataset's order."""
+    folder = Path(folder)
+    if (folder / MINED_NAME).is_file():
+        folder = base_folder(folder)
+    if not (folder / GENERATION_NAME).is_file():
+        raise SpecError(f"{folder}: neither {GENERATION_NAME} nor {MINED_NAME} (not a dataset folder made by"
+                        " `cograsp data generate` or `cograsp data mine`)")
     doc = json.loads((folder / GENERATION_NAME).read_text())
     return list(load_dataset(spec_from_json(doc["spec"], folder).dataset).situations())
 

@@ -18,6 +18,7 @@ from learning.data.audit import AUDIT_NAME, PROOF_REASONS
 from learning.data.generate import GENERATION_NAME
 from learning.data.index import build_index
 from learning.data.label import LABEL_REASONS
+from learning.data.mine import MINED_NAME
 from learning.data.shard import Shard, ShardError, read_shard, shard_paths
 from learning.data.spec import SpecError, spec_from_json
 from runtime.config.reader import atomic_write_bytes
@@ -138,6 +139,10 @@ def write_card(folder: str | Path, out: str | Path | None = None, cores: int = 6
     was subsampled, what it is for) under the title; returns (path, bad shards)."""
     folder = Path(folder)
     gen_path = folder / GENERATION_NAME
+    if not gen_path.is_file() and (folder / MINED_NAME).is_file():
+        raise SpecError(f"{folder}: a mined overlay (`cograsp data mine`), not a generated folder: its {MINED_NAME}"
+                        " holds its runs and settings, `cograsp data audit` re-checks its labels, and the card is"
+                        " written for generated folders only")
     if not gen_path.is_file():
         raise SpecError(f"{folder}: no {GENERATION_NAME} (not a dataset folder made by `cograsp data generate`)")
     gen = json.loads(gen_path.read_text())
