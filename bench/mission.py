@@ -24,7 +24,8 @@ situations so that neither profits from the other's regions more often.
     .venv/bin/python bench/mission.py --report-from out/bench/mission_1.json out/bench/mission_2.json
 
 ``--part K/N`` runs every N-th situation of the sample from the K-th (1-based), so that N processes share a
-sample; ``--report-from`` prints the report of the rows of several such runs together.
+sample; ``--report-from`` prints the report of the rows of several such runs together, and with ``--mix RQ ...``
+what mixed search orders would have found (``mixed_search``) from the verdicts both orders recorded.
 """
 
 from __future__ import annotations
@@ -153,7 +154,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--part", default="1/1", help="K/N: every N-th situation of the sample from the K-th")
     ap.add_argument("--report-from", nargs="+", metavar="JSON", help="report the rows of earlier runs together")
     ap.add_argument("--only", nargs="+", metavar="NAME", help="these situations of the dataset (by name) instead")
+    ap.add_argument("--mix", nargs="+", metavar="PATTERN", help="with --report-from: mixed search orders replayed"
+                    " from the recorded verdicts, e.g. R Q RQ RRQ (R ranked, Q random)")
     args = ap.parse_args(argv)
+    if args.mix and not args.report_from:
+        ap.error("--mix replays the verdicts of earlier runs: give them with --report-from")
     if args.report_from:
         rows = []
         for path in args.report_from:
@@ -161,6 +166,11 @@ def main(argv: list[str] | None = None) -> int:
             rows += doc["rows"]
             args.k, args.model = doc["args"]["k"], doc["args"]["model"]
         report(rows, args)
+        if args.mix:
+            try:
+                mix_report(rows, args.mix, args.k)
+            except ValueError as exc:
+                ap.error(str(exc))
         return 0
     try:
         part, parts = (int(v) for v in args.part.split("/"))
@@ -205,6 +215,54 @@ def main(argv: list[str] | None = None) -> int:
                 bar.update(1, note=f"{sum(r.get('solvable', False) for r in rows)} solvable")
     report(rows, args)
     return 0
+
+
+def mixed_search(row: dict, pattern: str, k: int) -> tuple[bool, int, float]:
+    """Replay a mixed search order from the verdicts a row's two orders recorded (``tried``): ``pattern`` cycles
+    through the next untried pair of the ranked (``R``) or random (``Q``) order, e.g. ``RQ`` alternates; the search
+    ends at the first feasible pair, after ``k`` pairs searched past the start checks and prefilters (as
+    ``runtime.mission.decide``), or when the pattern's orders run out. Exact while no pair was feasible before,
+    since the planner's verdicts do not depend on the order until a verified path can be borrowed.
+    Returns (found, pairs searched before it, planner seconds)."""
+    from runtime.mission.decide import is_search
+
+    if not pattern or set(pattern) - {"R", "Q"}:
+        raise ValueError(f"mix pattern {pattern!r}: use the letters R (ranked) and Q (random), e.g. RQ")
+    streams = {c: [t for t in row[name].get("tried", []) if t["verdict"] != "start"]
+               for c, name in (("R", "ranked"), ("Q", "random"))}
+    if "tried" not in row["ranked"] or "tried" not in row["random"]:
+        raise ValueError(f"{row['situation']}: no verdicts recorded (a bench run from before they were kept)")
+    at = {"R": 0, "Q": 0}
+    seen: set[tuple[int, int]] = set()
+    searched, seconds, step = 0, 0.0, 0
+    while searched < k:
+        if all(at[c] >= len(streams[c]) for c in set(pattern)):
+            return False, searched, seconds
+        c = pattern[step % len(pattern)]
+        step += 1
+        s = streams[c]
+        while at[c] < len(s) and tuple(sorted(s[at[c]]["pair"])) in seen:
+            at[c] += 1
+        if at[c] >= len(s):
+            continue
+        t = s[at[c]]
+        at[c] += 1
+        seen.add(tuple(sorted(t["pair"])))
+        seconds += float(t["s"] or 0.0)
+        if t["verdict"] == "feasible":
+            return True, searched, seconds
+        searched += is_search(t["verdict"])
+    return False, searched, seconds
+
+
+def mix_report(rows: list[dict], patterns: list[str], k: int) -> None:
+    rows = [r for r in rows if "skipped" not in r]
+    print(f"mixed search orders replayed from the recorded verdicts (k = {k}; R ranked, Q random):")
+    for pattern in patterns:
+        runs = [mixed_search(r, pattern, k) for r in rows]
+        found = [n for ok, n, _ in runs if ok]
+        print(f"  {pattern:<6} found {len(found)}/{len(rows)}, pairs searched before it: median "
+              f"{_med(found) if found else float('nan'):.0f}; planner time {sum(s for _, _, s in runs):.0f} s")
 
 
 def _med(values):

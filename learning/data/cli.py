@@ -56,7 +56,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         " full twin replay again. Infeasible sample: the pair is planned again by a fresh planner with budgets x FACTOR"
         " (region and corridor caps, NLP iterations); a pair"
         " found feasible (and replaying clean) is a false negative of the label. Writes FOLDER/audit.json.")
-    a.add_argument("folder")
+    a.add_argument("folder", help="a folder of `cograsp data generate` or of `cograsp data mine` (its own labels)")
     a.add_argument("--feasible", type=int, default=20, metavar="N", help="feasible labels to re-check")
     a.add_argument("--infeasible", type=int, default=20, metavar="N",
                    help="infeasible labels with a non-proof reason to re-plan")
