@@ -160,6 +160,10 @@ def audit(folder: str | Path, *, n_feasible: int = 20, n_infeasible: int = 20, n
             every.extend(dataset_situations(folder))
         return situation_of(every, shards[s])
 
+    def base_label_settings() -> dict:
+        base = base_folder(folder) if (folder / MINED_NAME).is_file() else folder
+        return json.loads((base / GENERATION_NAME).read_text())["label_settings"]
+
     feasible_rows = []
     for s, k in _sample(_pool(shards, "feasible"), n_feasible, rng):
         sh = shards[s]
@@ -186,7 +190,8 @@ def audit(folder: str | Path, *, n_feasible: int = 20, n_infeasible: int = 20, n
     for s, ks in sorted(by_shard.items()):
         sh = shards[s]
         situation = sit(s)
-        st = sh.meta["settings"]
+        # a mined shard was planned with its base's settings
+        st = sh.meta.get("settings") or base_label_settings()
         options = spec_from_json({"dataset": "", **st}).planner_options(factor)
         options = options._replace(nlp=options.nlp._replace(
             major_iterations=int(factor * options.nlp.major_iterations),
