@@ -23,6 +23,7 @@ CONFIGS = project_configs_dir()
 SCENES = {
     "training_a": ["bar", "rectangle"],
     "training_b": ["bar", "rectangle"],
+    "training_c": ["bar", "rectangle"],
     "generalisation": ["t_panel", "triangle", "asymmetric_panel"],
     "lab": ["lab_bar", "lab_l_panel"],
 }

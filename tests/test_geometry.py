@@ -632,7 +632,7 @@ def test_rasterize_orientation():
 # goals
 
 
-@pytest.mark.parametrize("scene_name", ["training_a", "training_b", "generalisation"])
+@pytest.mark.parametrize("scene_name", ["training_a", "training_b", "training_c", "generalisation"])
 def test_nearest_room_across_divider(scene_name):
     """Every table (west of the divider) goes to a room east of the divider wall, the nearest such unoccupied room
     by straight-line distance (training_b: room_2 is occupied and never chosen)."""
