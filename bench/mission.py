@@ -228,10 +228,10 @@ def mixed_search(row: dict, pattern: str, k: int) -> tuple[bool, int, float]:
 
     if not pattern or set(pattern) - {"R", "Q"}:
         raise ValueError(f"mix pattern {pattern!r}: use the letters R (ranked) and Q (random), e.g. RQ")
-    streams = {c: [t for t in row[name].get("tried", []) if t["verdict"] != "start"]
-               for c, name in (("R", "ranked"), ("Q", "random"))}
     if "tried" not in row["ranked"] or "tried" not in row["random"]:
         raise ValueError(f"{row['situation']}: no verdicts recorded (a bench run from before they were kept)")
+    streams = {c: [t for t in row[name]["tried"] if t["verdict"] != "start"]
+               for c, name in (("R", "ranked"), ("Q", "random"))}
     at = {"R": 0, "Q": 0}
     seen: set[tuple[int, int]] = set()
     searched, seconds, step = 0, 0.0, 0

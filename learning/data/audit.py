@@ -95,15 +95,22 @@ def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
     return (max(0.0, c - h), min(1.0, c + h))
 
 
-def dataset_situations(folder: Path) -> list[Situation]:
-    """Every situation of the dataset config named in ``folder/generation.json`` (a mined folder: its base's), in
-    the dataset's order."""
+def generation_folder(folder: str | Path) -> Path:
+    """The folder whose ``generation.json`` describes ``folder``'s situations and label settings: the folder
+    itself, or a mined folder's base."""
     folder = Path(folder)
     if (folder / MINED_NAME).is_file():
         folder = base_folder(folder)
     if not (folder / GENERATION_NAME).is_file():
         raise SpecError(f"{folder}: neither {GENERATION_NAME} nor {MINED_NAME} (not a dataset folder made by"
                         " `cograsp data generate` or `cograsp data mine`)")
+    return folder
+
+
+def dataset_situations(folder: Path) -> list[Situation]:
+    """Every situation of the dataset config named in ``folder/generation.json`` (a mined folder: its base's), in
+    the dataset's order."""
+    folder = generation_folder(folder)
     doc = json.loads((folder / GENERATION_NAME).read_text())
     return list(load_dataset(spec_from_json(doc["spec"], folder).dataset).situations())
 
@@ -160,9 +167,13 @@ def audit(folder: str | Path, *, n_feasible: int = 20, n_infeasible: int = 20, n
             every.extend(dataset_situations(folder))
         return situation_of(every, shards[s])
 
+    base_settings: list[dict] = []
+
     def base_label_settings() -> dict:
-        base = base_folder(folder) if (folder / MINED_NAME).is_file() else folder
-        return json.loads((base / GENERATION_NAME).read_text())["label_settings"]
+        if not base_settings:
+            doc = json.loads((generation_folder(folder) / GENERATION_NAME).read_text())
+            base_settings.append(doc["label_settings"])
+        return base_settings[0]
 
     feasible_rows = []
     for s, k in _sample(_pool(shards, "feasible"), n_feasible, rng):
