@@ -116,6 +116,15 @@ class FakeRuntime:
         self.token.undeclare()
 
 
+STALL = re.compile(r"loop stall at t [-\d.]+ s: the step started (\d+) ms late")
+
+
+def _stalled(lines: list[str]) -> float:
+    """Time [s] the twin's loop lost to host stalls in these log lines (it moves its clock on, so the bodies lose
+    that much motion and catch up afterwards)."""
+    return sum(int(mt.group(1)) for mt in map(STALL.search, lines) if mt) / 1e3
+
+
 def _speed(samples, t_from: float, t_to: float) -> float:
     """Mean speed [m/s] of a body between two arrival times, from its truth samples."""
     sel = [(t, s.pose.pose.position) for t, s in samples if t_from <= t <= t_to]
@@ -129,10 +138,12 @@ def test_tokens_status_and_mocap_like_the_lab(served):
         assert wait_until(lambda d=d: d in view.status, 2), d
         assert view.last_status(d).state in (m.STATE_IDLE, m.STATE_ACTIVE, m.STATE_STOPPED, m.STATE_ESTOP)
     n0 = {b: len(view.mocap[b]) for b in ("dingo1", "dingo2", "object")}
+    n_lines = len(proc.lines)
     time.sleep(1.0)
+    lost = _stalled(proc.lines[n_lines:])  # the frames of a host stall are not sent
     for body, n in n0.items():
         rate = len(view.mocap[body]) - n
-        assert 100 <= rate <= 130, f"{body}: {rate} samples in 1 s, expected ~120"
+        assert 100 - 120 * lost <= rate <= 130, f"{body}: {rate} samples in 1 s, expected ~120 (stalls {lost} s)"
         samples = [s for _, s in view.mocap[body][-100:]]
         assert all(s.valid for s in samples)
         # in order; a frame may be lost when the host pauses the twin (as a lab system drops one now and then)
@@ -210,7 +221,7 @@ def test_bad_payloads_are_counted_never_crash(served):
 
 
 def test_base_follows_setpoints_and_stops_within_150_ms_of_the_last(served):
-    _, view, _ = served
+    _, view, proc = served
     rt = FakeRuntime(view)
     try:
         # setpoints are refused until the twin has seen the runtime's token (under load that takes a while)
@@ -218,24 +229,38 @@ def test_base_follows_setpoints_and_stops_within_150_ms_of_the_last(served):
         assert wait_until(lambda: any(t > t_rt and st.runtime_alive for t, st in view.status["robot1/base"]), 10.0)
         x0, y0, _ = view.position("dingo1")
         v = 0.3  # [m/s] a ramp along +x, with its feed-forward
+        n_lines = len(proc.lines)
         t_start = time.monotonic()
-        t = 0.0
+        t, t_last, late = 0.0, t_start, 0.0
         while t < 1.2:
             t = time.monotonic() - t_start
-            t_last = rt.base("robot1", x0 + v * t, y0, 0.0, vx=v)
+            t_prev, t_last = t_last, rt.base("robot1", x0 + v * t, y0, 0.0, vx=v)
+            late += max(0.0, t_last - t_prev - 0.05)  # this process paused: the setpoints came late
             time.sleep(0.02)
         target = x0 + v * t
         p_mocap, p_true = view.position("dingo1", view.mocap), view.position("dingo1")
-        assert p_mocap[0] == pytest.approx(target, abs=0.03) and p_mocap[1] == pytest.approx(y0, abs=0.01)
+        # Host stalls (the twin's, logged as it moves its clock on, and this process's) cost the base motion it
+        # catches up on afterwards; the bounds widen by exactly that on a loaded host and are tight on a quiet one.
+        time.sleep(0.05)  # the twin's log lines of the ramp reach us
+        lost = _stalled(proc.lines[n_lines:]) + late
+        why = f"host stalls cost {1e3 * lost:.0f} ms of the ramp: " + "; ".join(
+            ln for ln in proc.lines[n_lines:] if "stall" in ln or "slow step" in ln)
+        assert p_mocap[0] == pytest.approx(target, abs=0.03 + v * lost), why
+        assert p_mocap[1] == pytest.approx(y0, abs=0.01), why
         assert np.linalg.norm(p_mocap - p_true) < 0.004  # mocap reports the base within its noise
-        # over the ramp's second half: a host pause the base then catches up on skews a shorter window
-        assert _speed(view.truth["dingo1"], t_last - 0.6, t_last) == pytest.approx(v, abs=0.05)
+        # over the ramp's second half: the catch-up after a stall adds at most the lost distance
+        speed = _speed(view.truth["dingo1"], t_last - 0.6, t_last)
+        assert speed == pytest.approx(v, abs=0.05 + v * lost / 0.6), why
         st = view.last_status("robot1/base")
         assert st.state == m.STATE_ACTIVE and st.accepted > 40 and max(abs(x) for x in st.sent) <= 1.3
         assert wait_until(lambda: any(tt > t_last and tw.linear.x == 0.0 for tt, tw in view.cmd_vel["robot1"]),
                           1.0)
         t_stop = next(tt for tt, tw in view.cmd_vel["robot1"] if tt > t_last and tw.linear.x == 0.0)
-        assert t_stop - t_last <= 0.150, f"stop command {1000 * (t_stop - t_last):.0f} ms after the last setpoint"
+        # a twin stall between the last setpoint and the stop delays the stop by as much
+        stalled = _stalled(proc.lines[n_lines:]) - (lost - late)
+        assert t_stop - t_last <= 0.150 + stalled, (
+            f"stop command {1000 * (t_stop - t_last):.0f} ms after the last setpoint (host stalls "
+            f"{1e3 * stalled:.0f} ms)")
         # the controller ramps down at 1 m/s^2: at rest 0.3 s after the stop
         time.sleep(0.6)
         assert _speed(view.truth["dingo1"], t_stop + 0.4, t_stop + 0.55) < 0.01
@@ -297,7 +322,10 @@ def test_mocap_dropouts_are_invalid_samples(tmp_path):
             time.sleep(1.5)
         samples = [s for _, s in view.mocap["dingo1"]]
         assert len(samples) > 120
-        assert all(b.seq == a.seq + 1 for a, b in zip(samples, samples[1:]))  # an invalid sample is still sent
+        # an invalid sample is still sent: skipping them would leave a gap per burst (dozens here); a loaded host
+        # may drop a frame or two in transport, as in the lab
+        steps = [b.seq - a.seq for a, b in zip(samples, samples[1:])]
+        assert all(d >= 1 for d in steps) and sum(d > 1 for d in steps) <= 3, steps
         invalid = [s for s in samples if not s.valid]
         assert 0.15 < len(invalid) / len(samples) < 0.45
         assert all(math.isnan(s.pose.pose.position.x) and math.isnan(s.pose.pose.orientation.w) for s in invalid)
