@@ -33,12 +33,14 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import math
 import os
 import statistics
 import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -154,18 +156,26 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--part", default="1/1", help="K/N: every N-th situation of the sample from the K-th")
     ap.add_argument("--report-from", nargs="+", metavar="JSON", help="report the rows of earlier runs together")
     ap.add_argument("--only", nargs="+", metavar="NAME", help="these situations of the dataset (by name) instead")
+    ap.add_argument("--versus", nargs="+", metavar="JSON", help="with --report-from: compare those rows (A) with"
+                    " these runs' (B) situation by situation, with sign tests")
     ap.add_argument("--mix", nargs="+", metavar="PATTERN", help="with --report-from: mixed search orders replayed"
                     " from the recorded verdicts, e.g. R Q RQ RRQ (R ranked, Q random)")
     args = ap.parse_args(argv)
     if args.mix and not args.report_from:
         ap.error("--mix replays the verdicts of earlier runs: give them with --report-from")
+    if args.versus and not args.report_from:
+        ap.error("--versus compares earlier runs: give run A with --report-from and run B with --versus")
     if args.report_from:
-        rows = []
-        for path in args.report_from:
-            doc = json.loads(Path(path).read_text())
-            rows += doc["rows"]
-            args.k, args.model = doc["args"]["k"], doc["args"]["model"]
+        rows, args.k, args.model = _load_rows(args.report_from)
         report(rows, args)
+        if args.versus:
+            rows_b, k_b, model_b = _load_rows(args.versus)
+            if k_b != args.k:
+                ap.error(f"--versus: run B used k = {k_b}, run A k = {args.k}: compare runs with the same k")
+            try:
+                versus_report(rows, rows_b, args.model, model_b)
+            except ValueError as exc:
+                ap.error(str(exc))
         if args.mix:
             try:
                 mix_report(rows, args.mix, args.k)
@@ -217,6 +227,16 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
+def _load_rows(paths: list[str]) -> tuple[list[dict], int, str]:
+    """(rows, k, model) of the JSON files of one run's parts."""
+    rows, k, model = [], None, None
+    for path in paths:
+        doc = json.loads(Path(path).read_text())
+        rows += doc["rows"]
+        k, model = doc["args"]["k"], doc["args"]["model"]
+    return rows, k, model
+
+
 def mixed_search(row: dict, pattern: str, k: int) -> tuple[bool, int, float]:
     """Replay a mixed search order from the verdicts a row's two orders recorded (``tried``): ``pattern`` cycles
     through the next untried pair of the ranked (``R``) or random (``Q``) order, e.g. ``RQ`` alternates; the search
@@ -263,6 +283,65 @@ def mix_report(rows: list[dict], patterns: list[str], k: int) -> None:
         found = [n for ok, n, _ in runs if ok]
         print(f"  {pattern:<6} found {len(found)}/{len(rows)}, pairs searched before it: median "
               f"{_med(found) if found else float('nan'):.0f}; planner time {sum(s for _, _, s in runs):.0f} s")
+
+
+class PairedOutcome(NamedTuple):
+    """One outcome of two runs on the situations both ran: names where only A (only B) had it, how many had it in
+    both and in neither, and the exact two-sided sign-test p-value over the discordant situations (1.0 when
+    there are none)."""
+
+    only_a: list[str]
+    only_b: list[str]
+    both: int
+    neither: int
+    p_value: float
+
+
+def sign_test(a: int, b: int) -> float:
+    """Exact two-sided sign test: the chance of a split at least as uneven as ``a`` : ``b`` among ``a + b``
+    discordant situations when either run is as likely to win each."""
+    n, low = a + b, min(a, b)
+    if n == 0:
+        return 1.0
+    return min(1.0, 2.0 * sum(math.comb(n, i) for i in range(low + 1)) / 2.0 ** n)
+
+
+def paired_outcome(rows_a: list[dict], rows_b: list[dict], outcome) -> PairedOutcome:
+    """``outcome(row) -> bool`` compared situation by situation on the situations both runs hold."""
+    a = {r["situation"]: bool(outcome(r)) for r in rows_a if "skipped" not in r}
+    b = {r["situation"]: bool(outcome(r)) for r in rows_b if "skipped" not in r}
+    shared = sorted(a.keys() & b.keys())
+    if not shared:
+        raise ValueError("--versus: the two runs share no situation (run both on the same sample)")
+    only_a = [n for n in shared if a[n] and not b[n]]
+    only_b = [n for n in shared if b[n] and not a[n]]
+    both = sum(a[n] and b[n] for n in shared)
+    return PairedOutcome(only_a, only_b, both, len(shared) - both - len(only_a) - len(only_b),
+                         sign_test(len(only_a), len(only_b)))
+
+
+def versus_report(rows_a: list[dict], rows_b: list[dict], model_a: str, model_b: str) -> None:
+    """Two runs (e.g. two models) on the same situations, situation by situation: what a difference in the counts
+    is worth (with 61 situations, 2 : 0 discordant situations is p = 0.5)."""
+    found = paired_outcome(rows_a, rows_b, lambda r: r["ranked"]["feasible"])
+    clean = paired_outcome(rows_a, rows_b, lambda r: r["ranked"].get("replay_clean", False))
+    n = found.both + found.neither + len(found.only_a) + len(found.only_b)
+    print(f"\nA = {Path(model_a).name} against B = {Path(model_b).name}, on the {n} situations both ran (ranked order,"
+          " k as run):")
+    for what, o in (("found a feasible pair", found), ("transported clean", clean)):
+        print(f"  {what}: A {o.both + len(o.only_a)}, B {o.both + len(o.only_b)}; only A {len(o.only_a)}, only B"
+              f" {len(o.only_b)} (sign test p = {o.p_value:.2f})")
+        for tag, names in (("only A", o.only_a), ("only B", o.only_b)):
+            if names:
+                print(f"    {tag}: {', '.join(names)}")
+    by_b = {r["situation"]: r for r in rows_b}
+    ranks = [(r["ranked"]["planner_calls"], by_b[r["situation"]]["ranked"]["planner_calls"]) for r in rows_a
+             if r["situation"] in by_b and r["ranked"]["feasible"] and by_b[r["situation"]]["ranked"]["feasible"]]
+    if ranks:
+        wins_a, wins_b = sum(x < y for x, y in ranks), sum(y < x for x, y in ranks)
+        print(f"  where both found one ({len(ranks)}): planner calls to the first feasible, median A "
+              f"{_med([x for x, _ in ranks]):.0f} vs B {_med([y for _, y in ranks]):.0f}; fewer calls: A {wins_a},"
+              f" B {wins_b}, tied {len(ranks) - wins_a - wins_b} (sign test p = {sign_test(wins_a, wins_b):.2f})")
 
 
 def _med(values):
