@@ -25,7 +25,12 @@ situations so that neither profits from the other's regions more often.
 
 ``--part K/N`` runs every N-th situation of the sample from the K-th (1-based), so that N processes share a
 sample; ``--report-from`` prints the report of the rows of several such runs together, and with ``--mix RQ ...``
-what mixed search orders would have found (``mixed_search``) from the verdicts both orders recorded.
+what mixed search orders would have found (``mixed_search``) from the verdicts both orders recorded. With
+``--versus B.json ...`` it compares those rows (run A, e.g. one model) with run B's situation by situation: the
+situations only one of them decided or transported clean, and exact sign tests over them (``paired_outcome``),
+so that a difference of a few situations is not taken for a better model.
+
+    .venv/bin/python bench/mission.py --report-from A_1.json A_2.json --versus B_1.json B_2.json
 """
 
 from __future__ import annotations
