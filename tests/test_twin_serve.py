@@ -24,9 +24,9 @@ from runtime.config.robots import DEFAULT_ARM_MOUNT
 from runtime.config.tasks import load_task
 from runtime.mission.arm_poses import grasp_heights, grasp_tool_rotation, matrix_quaternion
 
-# Real time on a shared host: a process the host pauses past the 100 ms the safety rules allow makes the mission
-# stop, as it should. A failed test runs again (at most twice, shown as R in the summary); a real fault fails
-# every run.
+# Real time on a shared host: the checks widen by the stalls the twin logs, but the host can pause any process
+# (this VM showed 40-53 % CPU steal). A failed test runs again (at most twice, shown as R in the summary); a
+# real fault fails every run.
 pytestmark = pytest.mark.flaky(reruns=2, reruns_delay=2)
 
 CHASSIS_TOP = DEFAULT_ARM_MOUNT[2]
