@@ -339,9 +339,10 @@ def versus_report(rows_a: list[dict], rows_b: list[dict], model_a: str, model_b:
         for tag, names in (("only A", o.only_a), ("only B", o.only_b)):
             if names:
                 print(f"    {tag}: {', '.join(names)}")
-    by_b = {r["situation"]: r for r in rows_b}
+    by_b = {r["situation"]: r for r in rows_b if "skipped" not in r}
     ranks = [(r["ranked"]["planner_calls"], by_b[r["situation"]]["ranked"]["planner_calls"]) for r in rows_a
-             if r["situation"] in by_b and r["ranked"]["feasible"] and by_b[r["situation"]]["ranked"]["feasible"]]
+             if "skipped" not in r and r["situation"] in by_b and r["ranked"]["feasible"]
+             and by_b[r["situation"]]["ranked"]["feasible"]]
     if ranks:
         wins_a, wins_b = sum(x < y for x, y in ranks), sum(y < x for x, y in ranks)
         print(f"  where both found one ({len(ranks)}): planner calls to the first feasible, median A "

@@ -60,8 +60,10 @@ def test_versus_report_end_to_end(tmp_path, capsys):
                            "latency_s": 1.0, "ranking_s": 0.1, "planning_s": 0.5, "timing_s": 0.4},
                 "random": {"feasible": found, "planner_calls": 2 * calls, "to_decision_s": 2.0}}
 
-    a = run("a", [full("s1", True, True, 1), full("s2", True, True, 2), full("s3", False, False, 20)])
-    b = run("b", [full("s1", True, True, 3), full("s2", False, False, 20), full("s3", False, False, 20)])
+    skipped = {"situation": "s4", "skipped": "no candidates"}
+    a = run("a", [full("s1", True, True, 1), full("s2", True, True, 2), full("s3", False, False, 20), skipped])
+    b = run("b", [full("s1", True, True, 3), full("s2", False, False, 20), full("s3", False, False, 20),
+                  full("s4", True, True, 1)])
     assert main(["--report-from", a, "--versus", b]) == 0
     out = capsys.readouterr().out
     assert "A = a.onnx against B = b.onnx, on the 3 situations both ran" in out
