@@ -247,7 +247,8 @@ def test_base_follows_setpoints_and_stops_within_150_ms_of_the_last(served):
         # Host stalls (the twin's, logged as it moves its clock on, and this process's) cost the base motion it
         # catches up on afterwards; the bounds widen by exactly that on a loaded host and are tight on a quiet one.
         time.sleep(0.05)  # the twin's log lines of the ramp reach us
-        lost = _stalled(proc.lines[n_lines:]) + late
+        ramp_stalled = _stalled(proc.lines[n_lines:])
+        lost = ramp_stalled + late
         why = f"host stalls cost {1e3 * lost:.0f} ms of the ramp: " + "; ".join(
             ln for ln in proc.lines[n_lines:] if "stall" in ln or "slow step" in ln)
         assert p_mocap[0] == pytest.approx(target, abs=0.03 + v * lost), why
@@ -262,7 +263,7 @@ def test_base_follows_setpoints_and_stops_within_150_ms_of_the_last(served):
                           1.0)
         t_stop = next(tt for tt, tw in view.cmd_vel["robot1"] if tt > t_last and tw.linear.x == 0.0)
         # a twin stall between the last setpoint and the stop delays the stop by as much
-        stalled = _stalled(proc.lines[n_lines:]) - (lost - late)
+        stalled = _stalled(proc.lines[n_lines:]) - ramp_stalled
         assert t_stop - t_last <= 0.150 + stalled, (
             f"stop command {1000 * (t_stop - t_last):.0f} ms after the last setpoint (host stalls "
             f"{1e3 * stalled:.0f} ms)")

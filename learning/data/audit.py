@@ -14,6 +14,7 @@
 from __future__ import annotations
 
 import contextlib
+import functools
 import json
 import math
 import time
@@ -167,13 +168,9 @@ def audit(folder: str | Path, *, n_feasible: int = 20, n_infeasible: int = 20, n
             every.extend(dataset_situations(folder))
         return situation_of(every, shards[s])
 
-    base_settings: list[dict] = []
-
+    @functools.cache
     def base_label_settings() -> dict:
-        if not base_settings:
-            doc = json.loads((generation_folder(folder) / GENERATION_NAME).read_text())
-            base_settings.append(doc["label_settings"])
-        return base_settings[0]
+        return json.loads((generation_folder(folder) / GENERATION_NAME).read_text())["label_settings"]
 
     feasible_rows = []
     for s, k in _sample(_pool(shards, "feasible"), n_feasible, rng):
