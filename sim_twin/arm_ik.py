@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 import os
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import NamedTuple
 
 import numpy as np
@@ -111,16 +111,24 @@ class ArmIk:
                      wanted: Callable[[IkResult], bool] = lambda a: a.ok) -> list[IkResult]:
         """Answers from each of :meth:`seeds_for`, then, while none is ``wanted``, from up to
         ``self.random_restarts`` random postures (the same sequence on every call: deterministic)."""
-        answers = [self.solve(p_arm_target, R_arm_tool, seed) for seed in self.seeds_for(p_arm_target)]
-        if any(wanted(a) for a in answers):
-            return answers
+        return list(self.iter_cold_answers(p_arm_target, R_arm_tool, wanted))
+
+    def iter_cold_answers(self, p_arm_target: np.ndarray, R_arm_tool: np.ndarray,
+                          wanted: Callable[[IkResult], bool] = lambda a: a.ok) -> Iterator[IkResult]:
+        """:meth:`cold_answers` one solve at a time (a caller in real time spreads them over its ticks)."""
+        found = False
+        for seed in self.seeds_for(p_arm_target):
+            a = self.solve(p_arm_target, R_arm_tool, seed)
+            found = found or wanted(a)
+            yield a
+        if found:
+            return
         rng = np.random.default_rng(RANDOM_SEED)
         for _ in range(self.random_restarts):
             a = self.solve(p_arm_target, R_arm_tool, rng.uniform(-gen3lite.JOINT_LIMITS, gen3lite.JOINT_LIMITS))
-            answers.append(a)
+            yield a
             if wanted(a):
-                break
-        return answers
+                return
 
     def solve(self, p_arm_target: np.ndarray, R_arm_tool: np.ndarray, q_seed: np.ndarray) -> IkResult:
         """Joint angles putting the tool at ``p_arm_target`` (3,) [m] with ``R_arm_tool`` (3, 3), from ``q_seed``:
@@ -202,14 +210,10 @@ def rotation_log(R: np.ndarray) -> np.ndarray:
 def tool_jacobian(q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(``T_base_tool`` (4, 4), geometric Jacobian (6, 6): tool point velocity [m/s] over angular velocity
     [rad/s], arm base frame) at joint angles ``q`` (6,) [rad]: joint i turns about z of DH frame i-1."""
-    frames = gen3lite.dh_frames(q)
+    frames = np.array(gen3lite.dh_frames(q))  # (7, 4, 4)
     T = frames[-1]
-    J = np.empty((6, gen3lite.N_JOINTS))
-    for i in range(gen3lite.N_JOINTS):
-        z, o = frames[i][:3, 2], frames[i][:3, 3]
-        J[:3, i] = np.cross(z, T[:3, 3] - o)
-        J[3:, i] = z
-    return T, J
+    z, o = frames[:-1, :3, 2], frames[:-1, :3, 3]  # (6, 3) each; one np.cross: it costs 30 us a call
+    return T, np.vstack([np.cross(z, T[:3, 3] - o).T, z.T])
 
 
 def refine(q: np.ndarray, p_arm_target: np.ndarray, R_arm_tool: np.ndarray,

@@ -132,3 +132,82 @@ def test_tool_rotation_is_a_rotation_with_x_down():
         np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-12)
         assert np.linalg.det(R) == pytest.approx(1.0)
         np.testing.assert_allclose(R[:, 0], [0, 0, -1])
+
+
+class _CountingIk:
+    """An ``ArmIk`` that counts its solves."""
+
+    def __init__(self, ik):
+        self.ik, self.solves = ik, 0
+
+    def solve(self, *args):
+        self.solves += 1
+        return self.ik.solve(*args)
+
+    def iter_cold_answers(self, *args):
+        yield from ArmIk.iter_cold_answers(self, *args)  # its solves through this one's
+
+    def seeds_for(self, p):
+        return self.ik.seeds_for(p)
+
+    @property
+    def random_restarts(self):
+        return self.ik.random_restarts
+
+
+def _arm_at_home(ik):
+    """A ``TwinArm`` at the twin's home posture with none of its bus or world (only its reach planning is used)."""
+    from runtime.bus.deploy import load_deploy
+    from runtime.mission.arm_poses import HOME_TOOL
+    from sim_twin.backends.arm import TwinArm
+
+    arm = object.__new__(TwinArm)
+    arm.ik, arm.name, arm.note, arm.reach_misses, arm.grasped, arm._plan = _CountingIk(ik), "robot1/arm", "", 0, None, \
+        None
+    arm.cfg = load_deploy("configs/deploy/loopback.yaml").robot("robot1").arm
+    arm.q_to = ik.solve_grasp(np.array(HOME_TOOL)).q
+    T = gen3lite.tool_pose(arm.q_to)
+    arm.p_target, arm.R_target = T[:3, 3].copy(), T[:3, :3].copy()
+    return arm
+
+
+def _run(arm, goal):
+    """(the value of ``arm``'s reach search for ``goal``, the most IK solves in one of its steps, its steps)."""
+    search, most, steps = arm._reach_search(goal), 0, 0
+    while True:
+        before = arm.ik.solves
+        try:
+            next(search)
+        except StopIteration as done:
+            return done.value, max(most, arm.ik.solves - before), steps + 1
+        most, steps = max(most, arm.ik.solves - before), steps + 1
+
+
+def test_a_reach_from_the_seed_postures_is_solved_one_ik_solve_per_control_tick(ik):
+    from runtime.mission.arm_poses import HOME_TOOL
+
+    # 6 cm beside home with the palm turned to +y: the warm start misses, one seed posture reaches
+    p_goal = np.array(HOME_TOOL) + [0.0, 0.06, 0.0]
+    R_goal = grasp_tool_rotation(p_goal, np.array([0.0, 1.0]))
+    arm = _arm_at_home(ik)
+    assert not ik.solve(p_goal, R_goal, arm.q_to).ok
+    reach, most, steps = _run(arm, (p_goal, R_goal))
+    assert most == 1 and steps >= 1 + len(ik.seeds_for(p_goal))  # the real-time loop never waits on all seeds
+    # the answer all seeds at once give: of those that reach, the one nearest the joints
+    reached = [a for a in ik.cold_answers(p_goal, R_goal) if a.ok]
+    nearest = min(reached, key=lambda a: float(np.max(np.abs(a.q - arm.q_to))))
+    goal, q_start, q_goal, duration, elapsed = reach
+    np.testing.assert_allclose(q_goal, nearest.q)
+    np.testing.assert_allclose(q_start, arm.q_to)
+    assert duration > 0 and elapsed == 0
+
+
+def test_a_turn_on_the_spot_onto_another_branch_is_refused_and_said(ik):
+    from runtime.mission.arm_poses import HOME_TOOL
+
+    # at home with the palm turned outwards: every posture that reaches it is more than 45 degrees away
+    p_goal = np.array(HOME_TOOL)
+    arm = _arm_at_home(ik)
+    reach, most, _ = _run(arm, (p_goal, grasp_tool_rotation(p_goal, np.array([1.0, 0.0]))))
+    assert reach is None and most == 1
+    assert arm.note.startswith("reach refused: a ") and "deg posture change for 0.0 cm" in arm.note

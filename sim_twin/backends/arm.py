@@ -9,8 +9,10 @@ never expires); a pose (``mode 1``) starts a reach towards it, sent again only w
 The arm follows a tool target (position and orientation, arm base frame). A twist integrates it and every control
 tick solves it by PyBullet IK (``sim_twin.arm_ik``, warm-started from the last answer); at a joint limit or the
 edge of the workspace the arm stops and the status says "target out of reach". A reach solves the goal once (the
-answer nearest the current joints: warm start, then the seed postures) and moves there in joint space, timed so
-that the tool keeps to the linear and angular speed limits and the joints to their speed limit; a goal the IK
+answer nearest the current joints: warm start from the running reach's answer, then from the joints, then from
+the seed postures; one IK solve per control tick, so that a cold start never stalls the real-time loop, and the
+running reach goes on meanwhile) and moves there in joint space, timed so that the tool keeps to the linear and
+angular speed limits and the joints to their speed limit; a goal the IK
 cannot reach (misses by more than 5 mm or 3 degrees) is not started, and neither is one whose IK answer is on
 another branch (a joint turned by more than ``POSTURE_JUMP`` for a target less than ``NEAR_TARGET`` away): the
 joint-space move there would sweep the arm through whatever is near (the real arm's planner would not). The
@@ -27,6 +29,7 @@ from __future__ import annotations
 
 import logging
 import math
+from collections.abc import Generator
 from typing import Any
 
 import numpy as np
@@ -111,7 +114,9 @@ class TwinArm(TwinDevice):
         self._last_pose: tuple[float, ...] | None = None
         self._close_decided = False
         self._plan: tuple | None = None   # (goal, q_start, q_goal, duration [s], elapsed [s]) of the running reach
-        self._missed_goal = None           # a goal the IK missed: not solved again every tick (real time)
+        self._search: Generator[None, None, tuple | None] | None = None  # the reach being solved (_reach_search)
+        self._search_goal = None
+        self._missed_goal = None           # a goal the IK missed or refused: not solved again every tick
         super().__init__(session, keys, f"{robot}/arm", keys.arm_status(robot), s.setpoint_timeout,
                          s.watchdog_period)
         self._subscribe(session, keys.arm_setpoint(robot), m.ARM_SETPOINT, self._on_setpoint,
@@ -153,7 +158,7 @@ class TwinArm(TwinDevice):
             twist, goal, gripper = self.twist, self.goal, self.gripper
         self.q_from = self.q_to
         if twist is not None:
-            self._plan = None
+            self._plan = self._search = None
             p_new = self.p_target + np.asarray(twist.linear) * dt
             R_new = rotation_about(np.asarray(twist.angular) * dt) @ self.R_target
             res = self.ik.solve(p_new, R_new, self.q_to)
@@ -163,41 +168,66 @@ class TwinArm(TwinDevice):
             else:  # at a joint limit or the edge of the workspace the arm stops, as the real one does
                 self._missed(res.position_error)
         elif goal is not None:
-            if (self._plan is None or self._plan[0] is not goal) and goal is not self._missed_goal:
-                self._plan = self._plan_reach(goal)
-                self._missed_goal = goal if self._plan is None else None
+            if self._search is None and (self._plan is None or self._plan[0] is not goal) \
+                    and goal is not self._missed_goal:
+                self._search, self._search_goal = self._reach_search(goal), goal
+            if self._search is not None:
+                try:
+                    next(self._search)
+                except StopIteration as done:  # solved: a reach to the goal searched, or None (missed, refused)
+                    self._search = None
+                    self._plan = done.value
+                    self._missed_goal = self._search_goal if done.value is None else None
             if self._plan is not None:
-                _, q_start, q_goal, T, t = self._plan
+                planned, q_start, q_goal, T, t = self._plan
                 t = min(T, t + dt)
-                self._plan = (goal, q_start, q_goal, T, t)
+                self._plan = (planned, q_start, q_goal, T, t)
                 self.q_to = q_start + (t / T) * (q_goal - q_start)
                 Tt = gen3lite.tool_pose(self.q_to)
                 self.p_target, self.R_target = Tt[:3, 3].copy(), Tt[:3, :3].copy()
         else:
-            self._plan = None
+            self._plan = self._search = None
         self._gripper(gripper)
 
-    def _plan_reach(self, goal) -> tuple | None:
-        """A reach to ``goal`` (position, R) in joint space: the IK answer nearest the current joints (warm, then
-        from the seed postures), timed so that the tool keeps to the linear and angular speed limits and the
-        joints to their speed."""
+    def _reach_search(self, goal) -> Generator[None, None, tuple | None]:
+        """A reach to ``goal`` (position, R) in joint space, at most one IK solve per step (a generator: its value
+        is the reach, or None): the IK answer nearest the current joints (warm from the running
+        reach's answer, which a pose stream's next goal is next to, then from the joints, then from the seed
+        postures), timed so that the tool keeps to the linear and angular speed limits and the joints to their
+        speed. The five seeds took 40-80 ms in one tick of the loop, which then published no mocap frames."""
         p_goal, R_goal = goal
-        res = self.ik.solve(p_goal, R_goal, self.q_to)
+        # what the posture change is counted from: a goal the running reach's answer leads to continues that reach
+        # (mid-swing, the joints may still be far from it), any other starts from the joints
+        q_from = self.q_to if self._plan is None else self._plan[2]
+        res = self.ik.solve(p_goal, R_goal, q_from)
+        if not res.ok and self._plan is not None:
+            yield
+            q_from = self.q_to
+            res = self.ik.solve(p_goal, R_goal, q_from)
         if not res.ok:
-            answers = self.ik.cold_answers(p_goal, R_goal)
+            answers = [res]
+            cold = self.ik.iter_cold_answers(p_goal, R_goal)
+            while True:
+                yield
+                answer = next(cold, None)
+                if answer is None:
+                    break
+                answers.append(answer)
             reached = [a for a in answers if a.ok]
             if not reached:
-                best = min(answers + [res], key=lambda a: a.position_error)
-                self._missed(best.position_error)
+                self._missed(min(a.position_error for a in answers))
                 return None
-            res = min(reached, key=lambda a: float(np.max(np.abs(a.q - self.q_to))))
+            q_from = self.q_to
+            res = min(reached, key=lambda a: float(np.max(np.abs(a.q - q_from))))
         step = float(np.linalg.norm(p_goal - self.p_target))
-        swing = float(np.max(np.abs(res.q - self.q_to)))
+        swing = float(np.max(np.abs(res.q - q_from)))
         if step < NEAR_TARGET and swing > POSTURE_JUMP:
             # another IK branch for a nearby target: going there in joint space would sweep the arm through
-            # whatever is around it (the Kortex planner would not); the arm holds and the status says so
-            log.warning("%s: reach of %.1f cm refused: a %.0f deg posture change", self.name, 100 * step,
-                        math.degrees(swing))
+            # whatever is around it (the Kortex planner would not); the arm holds and the status says so (the log
+            # once per run of misses: a pose stream's every setpoint would be refused)
+            log.log(logging.DEBUG if self.reach_misses else logging.WARNING,
+                    "%s: reach of %.1f cm refused: a %.0f deg posture change", self.name, 100 * step,
+                    math.degrees(swing))
             self.reach_misses += 1
             self.note = f"reach refused: a {math.degrees(swing):.0f} deg posture change for {100 * step:.1f} cm"
             return None
