@@ -96,6 +96,15 @@ class Streamer:
         """Begin streaming holds at ``base_positions`` (robot -> (2,) [m], e.g. the mocap poses)."""
         with self.lock:
             self.base_target = {r: np.asarray(base_positions[r], dtype=float).copy() for r in self.robots}
+        # the collector's first sweep of the whole process (Drake, onnxruntime, the plans) holds every thread,
+        # Zenoh's callbacks too, for 0.1-0.3 s: it runs before anything is streamed or watched, and the watch
+        # starts once the poses are fresh again (a first look at poses aged by it stopped the fleet, standing)
+        t0 = time.monotonic()
+        self._collector.start(t0)
+        t1 = time.monotonic()
+        missing = self.live.wait_ready(timeout=1.0, max_age=0.5 * self.supervisor.limits.mocap_timeout)
+        log.info("collected and froze the process's objects in %.0f ms; poses fresh %.0f ms later%s", 1e3 * (t1 - t0),
+                 1e3 * (time.monotonic() - t1), f" (still missing: {', '.join(missing)})" if missing else "")
         self._thread = threading.Thread(target=self._loop, name="setpoint-streamer", daemon=True)
         self._thread.start()
         self._watcher = threading.Thread(target=self._watch, name="supervisor", daemon=True)
@@ -152,7 +161,6 @@ class Streamer:
     def _loop(self) -> None:
         # the collector's sweeps pause every thread for tens of ms (a driver stops on setpoints 100 ms old)
         t_next = time.monotonic()
-        self._collector.start(t_next)
         while not self._closing.is_set():
             delay = t_next - time.monotonic()
             if self._collector.collect(time.monotonic(), delay):
