@@ -12,8 +12,10 @@ ended.
 from __future__ import annotations
 
 import argparse
+import logging
 import math
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -42,7 +44,6 @@ def arm_at_home(cls, ik):
     arm.gripper = 0.0
     arm._plan = arm._search = arm._search_goal = arm._missed_goal = None
     arm._gripper = lambda command: None  # no fingers: no world
-    import threading
     arm.lock = threading.RLock()
     return arm
 
@@ -84,8 +85,6 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seconds", type=float, default=4.0, help="length of the reach's goal stream [s] (default 4)")
     args = ap.parse_args()
-    import logging
-
     from sim_twin.arm_ik import ArmIk
     from sim_twin.backends.arm import TwinArm
 
