@@ -177,6 +177,10 @@ def finish(twin: Proc, watch: Watch, runtime: Proc, timeout: float) -> int:
         runtime.kill()
         twin.terminate(timeout=10)
         watch.close()
+        # shown with a failure: whether the twin's loop (no mocap frames meanwhile) or the runtime was held up
+        late = [line for line in twin.lines if "loop stall" in line or "slow step" in line]
+        print(f"the twin's {len(late)} late steps (the last 40):", *late[-40:], "the runtime's stops:",
+              *[line for line in runtime.lines if "STOP (" in line], sep="\n")
     return rc
 
 
