@@ -211,3 +211,20 @@ def test_a_turn_on_the_spot_onto_another_branch_is_refused_and_said(ik):
     reach, most, _ = _run(arm, (p_goal, grasp_tool_rotation(p_goal, np.array([1.0, 0.0]))))
     assert reach is None and most == 1
     assert arm.note.startswith("reach refused: a ") and "deg posture change for 0.0 cm" in arm.note
+
+
+def test_a_goal_that_continues_a_running_reach_is_not_refused_mid_swing(ik):
+    from runtime.mission.arm_poses import HOME_TOOL
+
+    # the reach of the test above swings the joints by about 210 degrees; just after it starts, the next goal of
+    # the stream is 4.5 cm from the tool: counted from the joints it would be a posture change (and the arm would
+    # stop mid-swing), counted from the running reach's answer it is the same reach, a little shorter
+    p_goal = np.array(HOME_TOOL) + [0.0, 0.06, 0.0]
+    R_goal = grasp_tool_rotation(p_goal, np.array([0.0, 1.0]))
+    arm = _arm_at_home(ik)
+    arm._plan, _, _ = _run(arm, (p_goal, R_goal))
+    assert math.degrees(float(np.max(np.abs(arm._plan[2] - arm.q_to)))) > 180.0
+    p_next = np.array(HOME_TOOL) + [0.0, 0.045, 0.0]
+    reach, most, _ = _run(arm, (p_next, grasp_tool_rotation(p_next, np.array([0.0, 1.0]))))
+    assert reach is not None, arm.note
+    assert most == 1 and float(np.max(np.abs(reach[2] - arm._plan[2]))) < math.radians(20.0)
