@@ -42,7 +42,7 @@ def arm_at_home(cls, ik):
     arm.p_target, arm.R_target = T[:3, 3].copy(), T[:3, :3].copy()
     arm.twist = arm.goal = None
     arm.gripper = 0.0
-    arm._plan = arm._search = arm._search_goal = arm._missed_goal = None
+    arm._plan = arm._search = arm._missed_goal = None
     arm._gripper = lambda command: None  # no fingers: no world
     arm.lock = threading.RLock()
     return arm

@@ -150,25 +150,20 @@ class _CountingIk:
     def seeds_for(self, p):
         return self.ik.seeds_for(p)
 
+    def solve_grasp(self, *args):
+        return self.ik.solve_grasp(*args)
+
     @property
     def random_restarts(self):
         return self.ik.random_restarts
 
 
 def _arm_at_home(ik):
-    """A ``TwinArm`` at the twin's home posture with none of its bus or world (only its reach planning is used)."""
-    from runtime.bus.deploy import load_deploy
-    from runtime.mission.arm_poses import HOME_TOOL
+    """A ``TwinArm`` at the twin's home posture with none of its bus or world, solving through a counting IK."""
+    from bench.twin_reach_search import arm_at_home
     from sim_twin.backends.arm import TwinArm
 
-    arm = object.__new__(TwinArm)
-    arm.ik, arm.name, arm.note, arm.reach_misses, arm.grasped, arm._plan = _CountingIk(ik), "robot1/arm", "", 0, None, \
-        None
-    arm.cfg = load_deploy("configs/deploy/loopback.yaml").robot("robot1").arm
-    arm.q_to = ik.solve_grasp(np.array(HOME_TOOL)).q
-    T = gen3lite.tool_pose(arm.q_to)
-    arm.p_target, arm.R_target = T[:3, 3].copy(), T[:3, :3].copy()
-    return arm
+    return arm_at_home(TwinArm, _CountingIk(ik))
 
 
 def _run(arm, goal):

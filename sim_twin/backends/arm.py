@@ -115,7 +115,6 @@ class TwinArm(TwinDevice):
         self._close_decided = False
         self._plan: tuple | None = None   # (goal, q_start, q_goal, duration [s], elapsed [s]) of the running reach
         self._search: Generator[None, None, tuple | None] | None = None  # the reach being solved (_reach_search)
-        self._search_goal = None
         self._missed_goal = None           # a goal the IK missed or refused: not solved again every tick
         super().__init__(session, keys, f"{robot}/arm", keys.arm_status(robot), s.setpoint_timeout,
                          s.watchdog_period)
@@ -170,14 +169,13 @@ class TwinArm(TwinDevice):
         elif goal is not None:
             if self._search is None and (self._plan is None or self._plan[0] is not goal) \
                     and goal is not self._missed_goal:
-                self._search, self._search_goal = self._reach_search(goal), goal
+                self._search = self._reach_search(goal)
             if self._search is not None:
                 try:
                     next(self._search)
                 except StopIteration as done:  # solved: a reach to the goal searched, or None (missed, refused)
                     self._search = None
                     self._plan = done.value
-                    self._missed_goal = self._search_goal if done.value is None else None
             if self._plan is not None:
                 planned, q_start, q_goal, T, t = self._plan
                 t = min(T, t + dt)
@@ -216,6 +214,7 @@ class TwinArm(TwinDevice):
             reached = [a for a in answers if a.ok]
             if not reached:
                 self._missed(min(a.position_error for a in answers))
+                self._missed_goal = goal
                 return None
             q_from = self.q_to
             res = min(reached, key=lambda a: float(np.max(np.abs(a.q - q_from))))
@@ -230,8 +229,10 @@ class TwinArm(TwinDevice):
                     math.degrees(swing))
             self.reach_misses += 1
             self.note = f"reach refused: a {math.degrees(swing):.0f} deg posture change for {100 * step:.1f} cm"
+            self._missed_goal = goal
             return None
         self._reached()
+        self._missed_goal = None
         angle = float(np.linalg.norm(rotation_vector(R_goal @ self.R_target.T)))
         T = max(float(np.linalg.norm(p_goal - self.p_target)) / self.cfg.max_linear_speed,
                 angle / self.cfg.max_angular_speed, float(np.max(np.abs(res.q - self.q_to))) / gen3lite.JOINT_SPEED,
