@@ -86,7 +86,8 @@ def arm_postures(situation, formation) -> list[str]:
     return out
 
 
-def one_situation(situation, ranker, k: int, seed: int, ranked_first: bool, mission_cfg) -> dict:
+def one_situation(situation, ranker, k: int, seed: int, ranked_first: bool, mission_cfg,
+                  orders: tuple[str, ...] = ("ranked", "random")) -> dict:
     from runtime.errors import TimingError
     from runtime.grasping.candidates import sample_grasp_candidates
     from runtime.mission.decide import UNTIMED, decide
@@ -107,7 +108,7 @@ def one_situation(situation, ranker, k: int, seed: int, ranked_first: bool, miss
         return row
     runs = {}
     limits = transport_limits(situation, mission_cfg)
-    for order in (("ranked", "random") if ranked_first else ("random", "ranked")):
+    for order in (orders if ranked_first else orders[::-1]):
         planner = CooperativePlanner(situation, cands)
         timings = {}
 
@@ -145,7 +146,7 @@ def one_situation(situation, ranker, k: int, seed: int, ranked_first: bool, miss
             entry["replay_first"] = rep.first.describe() if rep.first is not None else ""
         runs[order] = entry
     row.update(runs)
-    row["solvable"] = runs["ranked"]["feasible"] or runs["random"]["feasible"]
+    row["solvable"] = any(run["feasible"] for run in runs.values())
     return row
 
 
@@ -165,13 +166,28 @@ def main(argv: list[str] | None = None) -> int:
                     " these runs' (B) situation by situation, with sign tests")
     ap.add_argument("--mix", nargs="+", metavar="PATTERN", help="with --report-from: mixed search orders replayed"
                     " from the recorded verdicts, e.g. R Q RQ RRQ (R ranked, Q random)")
+    ap.add_argument("--k-curve", nargs="+", type=int, metavar="K", help="with --report-from: what each order found"
+                    " within K searched pairs, from the verdicts of runs with k >= K (runs with different k may be"
+                    " given together: per situation and order the longest search is used)")
+    ap.add_argument("--ranked-only", action="store_true", help="run the ranked order alone (the random baseline"
+                    " of an earlier run at a smaller k is reused through --k-curve)")
     args = ap.parse_args(argv)
+    if args.k_curve and not args.report_from:
+        ap.error("--k-curve replays the verdicts of earlier runs: give them with --report-from")
+    if args.k_curve and min(args.k_curve) < 1:
+        ap.error(f"--k-curve: every K must be >= 1, got {min(args.k_curve)}")
     if args.mix and not args.report_from:
         ap.error("--mix replays the verdicts of earlier runs: give them with --report-from")
     if args.versus and not args.report_from:
         ap.error("--versus compares earlier runs: give run A with --report-from and run B with --versus")
     if args.report_from:
         rows, args.k, args.model = _load_rows(args.report_from)
+        if args.k_curve:
+            try:
+                k_curve_report(rows, sorted(set(args.k_curve)))
+            except ValueError as exc:
+                ap.error(str(exc))
+            return 0
         report(rows, args)
         if args.versus:
             rows_b, k_b, model_b = _load_rows(args.versus)
@@ -224,7 +240,8 @@ def main(argv: list[str] | None = None) -> int:
         os.environ["COGRASP_CACHE"] = tmp
         with Progress(len(situations), "situations") as bar:
             for n, s in enumerate(situations):
-                rows.append(one_situation(s, ranker, args.k, args.seed + n, n % 2 == 0, cfg))
+                rows.append(one_situation(s, ranker, args.k, args.seed + n, n % 2 == 0, cfg,
+                                          ("ranked",) if args.ranked_only else ("ranked", "random")))
                 atomic_write_bytes(args.out, json.dumps({"args": vars(args), "rows": rows}, indent=1,
                                                         default=float).encode())
                 bar.update(1, note=f"{sum(r.get('solvable', False) for r in rows)} solvable")
@@ -233,12 +250,12 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _load_rows(paths: list[str]) -> tuple[list[dict], int, str]:
-    """(rows, k, model) of the JSON files of one run's parts."""
+    """(rows, k, model) of the JSON files of one run's parts; each row also gets its run's ``k``."""
     rows, k, model = [], None, None
     for path in paths:
         doc = json.loads(Path(path).read_text())
-        rows += doc["rows"]
         k, model = doc["args"]["k"], doc["args"]["model"]
+        rows += [dict(r, k=k) for r in doc["rows"]]
     return rows, k, model
 
 
@@ -253,10 +270,11 @@ def mixed_search(row: dict, pattern: str, k: int) -> tuple[bool, int, float]:
 
     if not pattern or set(pattern) - {"R", "Q"}:
         raise ValueError(f"mix pattern {pattern!r}: use the letters R (ranked) and Q (random), e.g. RQ")
-    if "tried" not in row["ranked"] or "tried" not in row["random"]:
-        raise ValueError(f"{row['situation']}: no verdicts recorded (a bench run from before they were kept)")
-    streams = {c: [t for t in row[name]["tried"] if t["verdict"] != "start"]
-               for c, name in (("R", "ranked"), ("Q", "random"))}
+    names = {c: name for c, name in (("R", "ranked"), ("Q", "random")) if c in pattern}
+    if any("tried" not in row.get(name, {}) for name in names.values()):
+        raise ValueError(f"{row['situation']}: no verdicts recorded (a bench run from before they were kept, or"
+                         " one that ran the other order alone)")
+    streams = {c: [t for t in row[name]["tried"] if t["verdict"] != "start"] for c, name in names.items()}
     at = {"R": 0, "Q": 0}
     seen: set[tuple[int, int]] = set()
     searched, seconds, step = 0, 0.0, 0
@@ -288,6 +306,71 @@ def mix_report(rows: list[dict], patterns: list[str], k: int) -> None:
         found = [n for ok, n, _ in runs if ok]
         print(f"  {pattern:<6} found {len(found)}/{len(rows)}, pairs searched before it: median "
               f"{_med(found) if found else float('nan'):.0f}; planner time {sum(s for _, _, s in runs):.0f} s")
+
+
+class KCurvePoint(NamedTuple):
+    """What one order found within ``k`` searched pairs: situations ``found``, ``clean`` (ranked order: the pair it
+    found replayed with no contact), ``short`` (not found, and the longest recorded search stopped before ``k``:
+    unknown), and the decision latencies [s] of the situations found (ranked order)."""
+
+    k: int
+    found: int
+    clean: int
+    short: int
+    latencies: list[float]
+
+
+def k_curve(rows: list[dict], ks: list[int], order: str = "ranked") -> list[KCurvePoint]:
+    """``order``'s search cut at each of ``ks`` searched pairs, replayed from the recorded verdicts (exact: a
+    search cut at k is the first k searched pairs of a longer one, up to the first feasible). ``rows`` may come
+    from runs with different ``k`` (each row carries its run's): per situation the row whose ``order`` searched
+    furthest is used, so a ranked-only run at a large k extends an earlier run of both orders."""
+    pattern = {"ranked": "R", "random": "Q"}[order]
+    best: dict[str, dict] = {}
+    for r in rows:
+        if "skipped" in r or order not in r:
+            continue
+        if r["situation"] not in best or r["k"] > best[r["situation"]]["k"]:
+            best[r["situation"]] = r
+    points = []
+    for k in ks:
+        found = clean = short = 0
+        latencies = []
+        for r in best.values():
+            ok, _, _ = mixed_search(r, pattern, k)
+            if ok:
+                found += 1
+                clean += bool(r[order].get("replay_clean", False))
+                if "latency_s" in r[order]:
+                    latencies.append(r[order]["latency_s"])
+            elif r["k"] < k and not r[order]["feasible"]:
+                short += 1
+        points.append(KCurvePoint(k, found, clean, short, latencies))
+    return points
+
+
+def k_curve_report(rows: list[dict], ks: list[int]) -> None:
+    """Both orders' k curves, against the situations solvable by any recorded search (of either order, at any
+    recorded k): how far a larger k closes the gap to the goal, and what it costs in latency."""
+    from runtime.mission.decide import is_search
+
+    solvable = {r["situation"] for r in rows if "skipped" not in r and r.get("solvable")}
+    k_max = {o: max((r["k"] for r in rows if o in r), default=0) for o in ("ranked", "random")}
+    n = len({r["situation"] for r in rows if "skipped" not in r})
+    print(f"{n} situations, {len(solvable)} solvable by some recorded search (ranked up to k = {k_max['ranked']},"
+          f" random up to k = {k_max['random']})")
+    print("   k | ranked found  clean (of solvable)  latency median  p90 | random found | not run that far: ranked,"
+          " random")
+    curves = {o: k_curve(rows, ks, o) for o in ("ranked", "random")}
+    for rk, rq in zip(curves["ranked"], curves["random"]):
+        lat = rk.latencies
+        p90 = float(np.percentile(lat, 90)) if lat else float("nan")
+        print(f"  {rk.k:>3} | {rk.found:>12}  {rk.clean:>5} ({100 * rk.clean / max(len(solvable), 1):3.0f} %)"
+              f"        {_med(lat):7.2f} s {p90:6.1f} s | {rq.found:>12} | {rk.short}, {rq.short}")
+    searched = [sum(is_search(t["verdict"]) for t in r["ranked"]["tried"]) for r in rows
+                if "ranked" in r and "skipped" not in r and not r["ranked"]["feasible"]]
+    if searched:
+        print(f"  ranked searches that found nothing searched {_med(searched):.0f} pairs (median) of their k")
 
 
 class PairedOutcome(NamedTuple):
@@ -358,7 +441,7 @@ def _med(values):
 def report(rows: list[dict], args) -> None:
     rows = [r for r in rows if "skipped" not in r]
     ranked = [r["ranked"] for r in rows]
-    rand = [r["random"] for r in rows]
+    rand = [r.get("random", {"feasible": False}) for r in rows]
     dec = [r for r in ranked if r["feasible"]]
     print(f"\n{len(rows)} situations, k = {args.k}, model {Path(args.model).name}; this machine, load "
           f"{os.getloadavg()[0]:.1f}")
