@@ -310,8 +310,8 @@ def mix_report(rows: list[dict], patterns: list[str], k: int) -> None:
 
 class KCurvePoint(NamedTuple):
     """What one order found within ``k`` searched pairs: situations ``found``, ``clean`` (ranked order: the pair it
-    found replayed with no contact), ``short`` (not found, and the longest recorded search stopped before ``k``:
-    unknown), and the decision latencies [s] of the situations found (ranked order)."""
+    found replayed with no contact), ``short`` (not found, and the longest recorded search was cut by its run's
+    smaller k: unknown), and the decision latencies [s] of the situations found (ranked order)."""
 
     k: int
     found: int
@@ -337,14 +337,14 @@ def k_curve(rows: list[dict], ks: list[int], order: str = "ranked") -> list[KCur
         found = clean = short = 0
         latencies = []
         for r in best.values():
-            ok, _, _ = mixed_search(r, pattern, k)
+            ok, searched, _ = mixed_search(r, pattern, k)
             if ok:
                 found += 1
                 clean += bool(r[order].get("replay_clean", False))
                 if "latency_s" in r[order]:
                     latencies.append(r[order]["latency_s"])
-            elif r["k"] < k and not r[order]["feasible"]:
-                short += 1
+            elif r["k"] < k and searched == r["k"]:
+                short += 1   # cut by its run's k (a search that ran out of pairs stays a miss at any k)
         points.append(KCurvePoint(k, found, clean, short, latencies))
     return points
 

@@ -43,3 +43,50 @@ def test_bad_patterns_and_rows_without_verdicts_are_refused():
         mixed_search(ROW, "RX", 20)
     with pytest.raises(ValueError, match="no verdicts recorded"):
         mixed_search({"situation": "old", "ranked": {}, "random": {}}, "R", 20)
+
+
+def _run_row(name, k, ranked, random=None, clean=None, latency=None):
+    """A row of a run at ``k``: the ranked order's verdicts (and the random order's, unless it was not run)."""
+    row = {"situation": name, "k": k,
+           "ranked": {"tried": ranked, "feasible": any(t["verdict"] == "feasible" for t in ranked)}}
+    if clean is not None:
+        row["ranked"]["replay_clean"] = clean
+    if latency is not None:
+        row["ranked"]["latency_s"] = latency
+    if random is not None:
+        row["random"] = {"tried": random, "feasible": any(t["verdict"] == "feasible" for t in random)}
+    return row
+
+
+def test_the_k_curve_cuts_each_search_and_uses_the_longest_recorded_one():
+    from bench.mission import k_curve
+
+    miss = [_t(0, 1, "bases_blocked"), _t(0, 2, "no_corridor"), _t(0, 3, "no_region_chain")]
+    rows = [
+        # found at the second searched pair (the prefilter's proof does not count), replayed clean
+        _run_row("a", 3, [_t(1, 2, "bases_blocked"), _t(1, 3, "no_corridor"), _t(1, 4, "feasible")],
+                 random=miss, clean=True, latency=2.0),
+        # not found within 2 by a run at k = 2; a ranked-only run at k = 4 finds it at its fourth searched pair
+        _run_row("b", 2, miss[:1] + miss[2:], random=miss),
+        _run_row("b", 4, miss + [_t(5, 6, "nlp_infeasible"), _t(5, 7, "feasible")], clean=False, latency=9.0),
+        # found by the random order only
+        _run_row("c", 2, miss[:1], random=[_t(2, 3, "feasible")]),
+    ]
+    ranked = k_curve(rows, [1, 2, 3, 4, 5])
+    # "c" searched one pair of its k = 2 and ran out of pairs: a miss at any k, never "short"
+    assert [(p.k, p.found, p.clean, p.short) for p in ranked] == [(1, 0, 0, 0), (2, 1, 1, 0), (3, 1, 1, 0),
+                                                                   (4, 2, 1, 0), (5, 2, 1, 0)]
+    assert ranked[3].latencies == [2.0, 9.0]
+    # random: "b" searched both pairs its k = 2 allowed, so beyond k = 2 it is unknown; "a" ran out at 2 of 3
+    rand = k_curve(rows, [1, 2, 3], "random")
+    assert [(p.k, p.found, p.short) for p in rand] == [(1, 1, 0), (2, 1, 0), (3, 1, 1)]
+    # a ranked search cut by k = 2: short from k = 3
+    cut = k_curve([_run_row("d", 2, miss[:1] + miss[2:])], [2, 3])
+    assert [(p.found, p.short) for p in cut] == [(0, 0), (0, 1)]
+
+
+def test_a_ranked_only_row_is_refused_for_a_pattern_that_needs_the_random_order():
+    row = _run_row("ranked only", 4, [_t(0, 1, "feasible")])
+    assert mixed_search(row, "R", 4) == (True, 0, pytest.approx(1.0))
+    with pytest.raises(ValueError, match="ran the other order alone"):
+        mixed_search(row, "RQ", 4)
