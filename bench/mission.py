@@ -169,6 +169,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--k-curve", nargs="+", type=int, metavar="K", help="with --report-from: what each order found"
                     " within K searched pairs, from the verdicts of runs with k >= K (runs with different k may be"
                     " given together: per situation and order the longest search is used)")
+    ap.add_argument("--plot", metavar="PNG", help="with --k-curve: draw both orders' curves (every k up to the"
+                    " largest K) into this picture")
     ap.add_argument("--ranked-only", action="store_true", help="run the ranked order alone (the random baseline"
                     " of an earlier run at a smaller k is reused through --k-curve)")
     args = ap.parse_args(argv)
@@ -184,7 +186,7 @@ def main(argv: list[str] | None = None) -> int:
         rows, args.k, args.model = _load_rows(args.report_from)
         if args.k_curve:
             try:
-                k_curve_report(rows, sorted(set(args.k_curve)))
+                k_curve_report(rows, sorted(set(args.k_curve)), args.plot)
             except ValueError as exc:
                 ap.error(str(exc))
             return 0
@@ -349,9 +351,10 @@ def k_curve(rows: list[dict], ks: list[int], order: str = "ranked") -> list[KCur
     return points
 
 
-def k_curve_report(rows: list[dict], ks: list[int]) -> None:
+def k_curve_report(rows: list[dict], ks: list[int], plot: str | None = None) -> None:
     """Both orders' k curves, against the situations solvable by any recorded search (of either order, at any
-    recorded k): how far a larger k closes the gap to the goal, and what it costs in latency."""
+    recorded k): how far a larger k closes the gap to the goal, and what it costs in latency. ``plot``: a PNG of
+    the curves at every k up to the largest of ``ks``."""
     from runtime.mission.decide import is_search
 
     solvable = {r["situation"] for r in rows if "skipped" not in r and r.get("solvable")}
@@ -371,6 +374,41 @@ def k_curve_report(rows: list[dict], ks: list[int]) -> None:
                 if "ranked" in r and "skipped" not in r and not r["ranked"]["feasible"]]
     if searched:
         print(f"  ranked searches that found nothing searched {_med(searched):.0f} pairs (median) of their k")
+    if plot:
+        _plot_k_curves(rows, max(ks), len(solvable), n, plot)
+
+
+def _plot_k_curves(rows: list[dict], k_max: int, solvable: int, n: int, path: str) -> None:
+    import io
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from runtime.config.reader import atomic_write_bytes
+
+    ks = list(range(1, k_max + 1))
+    ranked, rand = k_curve(rows, ks, "ranked"), k_curve(rows, ks, "random")
+    fig, ax = plt.subplots(figsize=(7.5, 4.5))
+    ax.plot(ks, [p.found for p in ranked], lw=1.8, label="ranked order: found a feasible, timed pair")
+    ax.plot(ks, [p.clean for p in ranked], lw=1.0, ls="--", label="ranked order: transported with no contact")
+    known = [p.k for p in rand if p.short == 0]
+    ax.plot(known, [p.found for p in rand][:len(known)], lw=1.8, label="random order: found")
+    ax.axhline(solvable, color="0.3", lw=0.8, label=f"solvable by some recorded search ({solvable})")
+    ax.axhline(0.95 * solvable, color="0.3", lw=0.8, ls=":", label="goal: 95 % of those transported clean")
+    ax.set_xlabel("k: pairs searched past the start checks and prefilters")
+    ax.set_ylabel(f"situations (of {n})")
+    ax.set_xlim(0, k_max)
+    ax.set_ylim(0, None)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="lower right", fontsize=8)
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    plt.close(fig)
+    atomic_write_bytes(path, buf.getvalue())
+    print(f"wrote {path}")
 
 
 class PairedOutcome(NamedTuple):
