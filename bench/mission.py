@@ -36,6 +36,7 @@ so that a difference of a few situations is not taken for a better model.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import logging
 import math
@@ -171,8 +172,11 @@ def main(argv: list[str] | None = None) -> int:
                     " given together: per situation and order the longest search is used)")
     ap.add_argument("--plot", metavar="PNG", help="with --k-curve: draw both orders' curves (every k up to the"
                     " largest K) into this picture")
-    ap.add_argument("--ranked-only", action="store_true", help="run the ranked order alone (the random baseline"
-                    " of an earlier run at a smaller k is reused through --k-curve)")
+    ap.add_argument("--max-screened", type=int, default=None, metavar="N", help="ranked (or random) pairs looked"
+                    " at, at most (default: the mission config's max_screened)")
+    ap.add_argument("--orders", nargs="+", choices=("ranked", "random"), default=["ranked", "random"],
+                    help="the search orders to run (default both); one alone extends an earlier run of both to a"
+                    " larger k, read together through --k-curve")
     args = ap.parse_args(argv)
     if args.k_curve and not args.report_from:
         ap.error("--k-curve replays the verdicts of earlier runs: give them with --report-from")
@@ -237,13 +241,17 @@ def main(argv: list[str] | None = None) -> int:
     situations = situations[part - 1::parts]
     ranker = OnnxGraspRanker(args.model)
     cfg = load_mission("default")
+    if args.max_screened is not None:
+        if args.max_screened < 1:
+            ap.error(f"--max-screened: must be >= 1, got {args.max_screened}")
+        cfg = dataclasses.replace(cfg, max_screened=args.max_screened)
     rows = []
     with tempfile.TemporaryDirectory(prefix="cograsp-bench-mission-") as tmp:
         os.environ["COGRASP_CACHE"] = tmp
         with Progress(len(situations), "situations") as bar:
             for n, s in enumerate(situations):
                 rows.append(one_situation(s, ranker, args.k, args.seed + n, n % 2 == 0, cfg,
-                                          ("ranked",) if args.ranked_only else ("ranked", "random")))
+                                          tuple(dict.fromkeys(args.orders))))
                 atomic_write_bytes(args.out, json.dumps({"args": vars(args), "rows": rows}, indent=1,
                                                         default=float).encode())
                 bar.update(1, note=f"{sum(r.get('solvable', False) for r in rows)} solvable")
@@ -322,18 +330,22 @@ class KCurvePoint(NamedTuple):
     latencies: list[float]
 
 
+def _longest_searches(rows: list[dict], order: str) -> dict[str, dict]:
+    """Per situation, the row whose ``order`` ran with the largest k."""
+    best: dict[str, dict] = {}
+    for r in rows:
+        if "skipped" not in r and order in r and (r["situation"] not in best or r["k"] > best[r["situation"]]["k"]):
+            best[r["situation"]] = r
+    return best
+
+
 def k_curve(rows: list[dict], ks: list[int], order: str = "ranked") -> list[KCurvePoint]:
     """``order``'s search cut at each of ``ks`` searched pairs, replayed from the recorded verdicts (exact: a
     search cut at k is the first k searched pairs of a longer one, up to the first feasible). ``rows`` may come
     from runs with different ``k`` (each row carries its run's): per situation the row whose ``order`` searched
     furthest is used, so a ranked-only run at a large k extends an earlier run of both orders."""
     pattern = {"ranked": "R", "random": "Q"}[order]
-    best: dict[str, dict] = {}
-    for r in rows:
-        if "skipped" in r or order not in r:
-            continue
-        if r["situation"] not in best or r["k"] > best[r["situation"]]["k"]:
-            best[r["situation"]] = r
+    best = _longest_searches(rows, order)
     points = []
     for k in ks:
         found = clean = short = 0
@@ -370,10 +382,12 @@ def k_curve_report(rows: list[dict], ks: list[int], plot: str | None = None) -> 
         p90 = float(np.percentile(lat, 90)) if lat else float("nan")
         print(f"  {rk.k:>3} | {rk.found:>12}  {rk.clean:>5} ({100 * rk.clean / max(len(solvable), 1):3.0f} %)"
               f"        {_med(lat):7.2f} s {p90:6.1f} s | {rq.found:>12} | {rk.short}, {rq.short}")
-    searched = [sum(is_search(t["verdict"]) for t in r["ranked"]["tried"]) for r in rows
-                if "ranked" in r and "skipped" not in r and not r["ranked"]["feasible"]]
-    if searched:
-        print(f"  ranked searches that found nothing searched {_med(searched):.0f} pairs (median) of their k")
+    for order in ("ranked", "random"):
+        misses = [r for r in _longest_searches(rows, order).values() if not r[order]["feasible"]]
+        ran_out = [r for r in misses if sum(is_search(t["verdict"]) for t in r[order]["tried"]) < r["k"]]
+        if misses:
+            print(f"  {order} order: {len(misses)} searches found nothing; {len(ran_out)} of them ran out of pairs"
+                  f" (or of the mission's max_screened) before their k")
     if plot:
         _plot_k_curves(rows, max(ks), len(solvable), n, plot)
 
@@ -478,7 +492,7 @@ def _med(values):
 
 def report(rows: list[dict], args) -> None:
     rows = [r for r in rows if "skipped" not in r]
-    ranked = [r["ranked"] for r in rows]
+    ranked = [r.get("ranked", {"feasible": False}) for r in rows]   # a run may hold one order only (--orders)
     rand = [r.get("random", {"feasible": False}) for r in rows]
     dec = [r for r in ranked if r["feasible"]]
     print(f"\n{len(rows)} situations, k = {args.k}, model {Path(args.model).name}; this machine, load "
@@ -502,21 +516,21 @@ def report(rows: list[dict], args) -> None:
               f"{ranked_calls:.0f} vs random {random_calls:.0f} (ratio {calls:.2f}); time to decision ratio "
               f"random/ranked {time_ratio:.2f}")
     solvable = [r for r in rows if r["solvable"]]
-    clean = [r for r in solvable if r["ranked"].get("replay_clean")]
+    clean = [r for r in solvable if r.get("ranked", {}).get("replay_clean")]
     print(f"transport in the twin (replay of the timed path): {len(clean)}/{len(solvable)} solvable situations "
           f"transported with no contact ({100 * len(clean) / max(len(solvable), 1):.0f} %; goal >= 95 %)")
-    untimed = [(r["situation"], u) for r in rows for u in r["ranked"].get("untimed", [])]
+    untimed = [(r["situation"], u) for r, rk in zip(rows, ranked) for u in rk.get("untimed", [])]
     if untimed:
         print(f"  feasible pairs passed over, ranked order: no timing inside the planner's corridor ({len(untimed)};"
               f" the next ranked pair was planned):")
         for name, u in untimed[:8]:
             print(f"    {name} rank {u['rank']} pair {tuple(u['pair'])}: {u['why'][:120]}")
     # rows of runs before the accept (tenth session): the decided pair itself was not timed
-    stopped = [r["situation"] for r in solvable if "timing_error" in r["ranked"]]
+    stopped = [r["situation"] for r in solvable if "timing_error" in r.get("ranked", {})]
     if stopped:
         print(f"  decided but not timed within the planner's corridor ({len(stopped)}; the mission stops safely):"
               f" {', '.join(stopped)}")
-    firsts = [r["ranked"]["replay_first"] for r in solvable if r["ranked"].get("replay_first")]
+    firsts = [r["ranked"]["replay_first"] for r in solvable if r.get("ranked", {}).get("replay_first")]
     for f in firsts[:8]:
         print(f"  first contact: {f}")
 
