@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -20,6 +21,7 @@ from runtime.planning.bezier import Chain
 from runtime.timing.limits import limit_usage
 
 TASK = "configs/tasks/default.yaml"
+CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 
 
 @pytest.fixture(scope="module")
@@ -250,6 +252,24 @@ def test_ranked_order_is_the_rankers(situation):
     admissible = [tuple(int(v) for v in p) for p in full if check_start(situation, cands, int(p[0]), int(p[1])).ok]
     assert len(admissible) < len(full)  # some top pairs are rejected at once: the test means something
     assert [tuple(p) for p in pairs] == admissible[:7]
+
+
+def test_start_ok_agrees_with_check_start_on_every_pair(situation):
+    """The vectorised start checks the pair order runs, against the scalar ones the planner runs, on every pair of
+    the lab task and of a novel triangle; every rejection reason occurs, so each part of the mask is exercised."""
+    from runtime.config.datasets import load_dataset
+    from runtime.grasping.candidates import sample_grasp_candidates
+    from runtime.planning.formation import check_start, start_ok
+
+    triangle = next(s for s in load_dataset(CONFIGS / "datasets/generalisation.yaml").situations()
+                    if s.name == "generalisation/triangle/table_6/yaw+0.000")
+    for sit in (situation, triangle):
+        cands = sample_grasp_candidates(sit)
+        iu, ju = np.triu_indices(cands.m, 1)
+        slow = [check_start(sit, cands, int(i), int(j)) for i, j in zip(iu, ju)]
+        np.testing.assert_array_equal(start_ok(sit, cands, iu, ju), [c.ok for c in slow])
+        np.testing.assert_array_equal(start_ok(sit, cands, ju, iu), [c.ok for c in slow])   # either robot first
+        assert {c.reason for c in slow} == {"", "same_grasp_point", "bases_overlap", "bases_too_close"}
 
 
 def test_both_orders_pass_over_pairs_the_start_checks_reject(situation):

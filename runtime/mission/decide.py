@@ -77,7 +77,7 @@ def pair_order(situation: Situation, candidates: GraspCandidates, k: int, order:
     105 in the first 400 on novel triangles), and where one of them cannot pass, its neighbours mostly cannot
     either."""
     from runtime.mission.errors import MissionError
-    from runtime.planning.formation import check_start
+    from runtime.planning.formation import start_ok
 
     if order not in ORDERS:
         raise MissionError(f"order: {order!r} is not allowed (allowed: {', '.join(ORDERS)})")
@@ -93,17 +93,16 @@ def pair_order(situation: Situation, candidates: GraspCandidates, k: int, order:
         rng = np.random.default_rng(seed)
         pick = rng.permutation(len(iu))
         pairs = np.stack([iu[pick], ju[pick]], axis=1)
+    pairs = np.asarray(pairs, dtype=int).reshape(-1, 2)
+    pairs = pairs[start_ok(situation, candidates, pairs[:, 0], pairs[:, 1])]   # all at once: most pairs fail here
     kept: list[tuple[int, int]] = []
     deferred: list[tuple[int, int]] = []
     seen: dict[tuple[int, int], int] = {}
-    g = candidates.grasp_index
-    for i, j in np.asarray(pairs, dtype=int):
+    g = candidates.grasp_index.tolist()
+    for i, j in pairs.tolist():
         if len(kept) == k:
             break
-        i, j = int(i), int(j)
-        if not check_start(situation, candidates, i, j).ok:
-            continue
-        key = (min(int(g[i]), int(g[j])), max(int(g[i]), int(g[j])))
+        key = (min(g[i], g[j]), max(g[i], g[j]))
         seen[key] = seen.get(key, 0) + 1
         if per_grasp_pair is not None and seen[key] > per_grasp_pair:
             deferred.append((i, j))

@@ -192,6 +192,17 @@ def separation_measure(dx: np.ndarray, dy: np.ndarray, base_box: np.ndarray) -> 
     return ((dx / base_box[0]) ** SEPARATION_POWER + (dy / base_box[1]) ** SEPARATION_POWER) ** (1 / SEPARATION_POWER)
 
 
+def start_ok(situation: Situation, candidates: GraspCandidates, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+    """(n,) bool: which pairs (``i``, ``j``) (n,) pass :func:`check_start`, for many pairs at once."""
+    i, j = np.asarray(i, dtype=int), np.asarray(j, dtype=int)
+    base = situation.robots.base
+    box = np.array(base.footprint) + 2 * base.margin
+    d = candidates.configs[j, :2] - candidates.configs[i, :2]
+    overlap = (np.abs(d[:, 0]) < box[0]) & (np.abs(d[:, 1]) < box[1])
+    close = separation_measure(d[:, 0], d[:, 1], box) < SEPARATION_BOUND
+    return (candidates.grasp_index[i] != candidates.grasp_index[j]) & ~overlap & ~close
+
+
 def check_start(situation: Situation, candidates: GraspCandidates, i: int, j: int) -> StartCheck:
     """Reasons that reject a pair at once, before any search."""
     if candidates.grasp_index[i] == candidates.grasp_index[j]:
