@@ -19,8 +19,8 @@ A situation counts as solvable when either order found a feasible pair (no exhau
 Both orders share one region cache per run (a temporary folder); the order that runs first alternates between
 situations so that neither profits from the other's regions more often.
 
-    .venv/bin/python bench/mission.py [--situations 60] [--k 20] [--seed 0] [--no-default]
-                                      [--part K/N] [--out out/bench/mission.json]
+    .venv/bin/python bench/mission.py [--situations 60] [--k K] [--seed 0] [--no-default] [--orders ranked random]
+                                      [--max-screened N] [--part K/N] [--out out/bench/mission.json]
     .venv/bin/python bench/mission.py --report-from out/bench/mission_1.json out/bench/mission_2.json
 
 ``--part K/N`` runs every N-th situation of the sample from the K-th (1-based), so that N processes share a
@@ -31,6 +31,12 @@ situations only one of them decided or transported clean, and exact sign tests o
 so that a difference of a few situations is not taken for a better model.
 
     .venv/bin/python bench/mission.py --report-from A_1.json A_2.json --versus B_1.json B_2.json
+
+``--k`` and ``--max-screened`` default to the mission config's ``top_k`` and ``max_screened``. ``--k-curve 1 5 20
+60`` reports what each order would have found with a smaller k, from the recorded verdicts (a search cut at k is
+the first k searched pairs of a longer one), and takes runs with different k together: a run of one order alone
+(``--orders ranked``) on the situations an earlier run left undecided extends it to a larger k. ``--plot PNG``
+draws the curves.
 """
 
 from __future__ import annotations
@@ -155,7 +161,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--dataset", default=str(ROOT / "configs/datasets/generalisation.yaml"))
     ap.add_argument("--situations", type=int, default=60, help="seeded sample of the dataset (default 60)")
-    ap.add_argument("--k", type=int, default=20, help="pairs verified per order (default 20, as the mission)")
+    ap.add_argument("--k", type=int, default=None, help="pairs searched per order (default: the mission config's"
+                    " top_k)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--model", default=str(ROOT / "models/ce_planner.onnx"))
     ap.add_argument("--no-default", action="store_true", help="leave out the default lab task")
@@ -241,6 +248,8 @@ def main(argv: list[str] | None = None) -> int:
     situations = situations[part - 1::parts]
     ranker = OnnxGraspRanker(args.model)
     cfg = load_mission("default")
+    if args.k is None:
+        args.k = cfg.top_k
     if args.max_screened is not None:
         if args.max_screened < 1:
             ap.error(f"--max-screened: must be >= 1, got {args.max_screened}")
@@ -331,10 +340,15 @@ class KCurvePoint(NamedTuple):
 
 
 def _longest_searches(rows: list[dict], order: str) -> dict[str, dict]:
-    """Per situation, the row whose ``order`` ran with the largest k."""
+    """Per situation, the row whose ``order`` searched furthest: the largest k, then the most pairs looked at (a
+    run with a larger ``--max-screened``)."""
     best: dict[str, dict] = {}
+
+    def reach(r):
+        return r["k"], len(r[order].get("tried", []))
+
     for r in rows:
-        if "skipped" not in r and order in r and (r["situation"] not in best or r["k"] > best[r["situation"]]["k"]):
+        if "skipped" not in r and order in r and (r["situation"] not in best or reach(r) > reach(best[r["situation"]])):
             best[r["situation"]] = r
     return best
 

@@ -328,5 +328,6 @@ def test_shipped_mission_config_loads_and_matches_the_defaults():
     cfg = load_mission("default")
     d = MissionConfig()
     assert cfg.model.name == "ce_planner.onnx" and cfg.model.exists()
-    assert (cfg.top_k, cfg.rate, cfg.usage, cfg.arm, cfg.supervisor, cfg.timeouts) == \
-        (d.top_k, d.rate, d.usage, d.arm, d.supervisor, d.timeouts)
+    assert (cfg.top_k, cfg.max_screened, cfg.per_grasp_pair, cfg.rate, cfg.usage, cfg.arm, cfg.supervisor,
+            cfg.timeouts) == \
+        (d.top_k, d.max_screened, d.per_grasp_pair, d.rate, d.usage, d.arm, d.supervisor, d.timeouts)

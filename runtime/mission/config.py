@@ -79,8 +79,8 @@ class MissionConfig:
     """
 
     model: Path = REPO_ROOT / "models" / "ce_planner.onnx"
-    top_k: int = 20
-    max_screened: int = 400
+    top_k: int = 60
+    max_screened: int = 2000
     per_grasp_pair: int = 2
     rate: float = 50.0
     usage: float = 0.9
