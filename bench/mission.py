@@ -269,12 +269,14 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _load_rows(paths: list[str]) -> tuple[list[dict], int, str]:
-    """(rows, k, model) of the JSON files of one run's parts; each row also gets its run's ``k``."""
+    """(rows, k, model) of the JSON files of one run's parts; each row also gets its run's ``k`` and
+    ``max_screened``."""
     rows, k, model = [], None, None
     for path in paths:
         doc = json.loads(Path(path).read_text())
         k, model = doc["args"]["k"], doc["args"]["model"]
-        rows += [dict(r, k=k) for r in doc["rows"]]
+        # runs before --max-screened, or without it, screened what the mission config said (0: unknown)
+        rows += [dict(r, k=k, max_screened=doc["args"].get("max_screened") or 0) for r in doc["rows"]]
     return rows, k, model
 
 
@@ -340,12 +342,12 @@ class KCurvePoint(NamedTuple):
 
 
 def _longest_searches(rows: list[dict], order: str) -> dict[str, dict]:
-    """Per situation, the row whose ``order`` searched furthest: the largest k, then the most pairs looked at (a
-    run with a larger ``--max-screened``)."""
+    """Per situation, the row whose ``order`` searched furthest: the largest k, then the largest ``--max-screened``
+    (the first such row where runs tie)."""
     best: dict[str, dict] = {}
 
     def reach(r):
-        return r["k"], len(r[order].get("tried", []))
+        return r["k"], r.get("max_screened", 0)
 
     for r in rows:
         if "skipped" not in r and order in r and (r["situation"] not in best or reach(r) > reach(best[r["situation"]])):

@@ -3,7 +3,7 @@ type: mission
 model: models/ce_planner.onnx     # ONNX ranker (issue F): the CE model trained on planner labels
 top_k: 60                          # ranked pairs searched by the planner past its prefilters, best first, before
                                    # giving up (pairs the start checks or prefilters prove infeasible do not count);
-                                   # 20 decided 58 of the 181 bench situations, 60 decides 83 (docs/benchmarks.md)
+                                   # 20 decided 58 of the 181 bench situations, 60 decides 84 (docs/benchmarks.md)
 max_screened: 2000                 # ranked pairs looked at, at most (400 cut 54 of the searches short of 60)
 per_grasp_pair: 2                  # ranked pairs on the same two grasp points before every other two had a turn
 rate: 50.0                         # [Hz] setpoints to every driver
