@@ -409,14 +409,12 @@ def k_curve_report(rows: list[dict], ks: list[int], plot: str | None = None) -> 
 
 
 def _plot_k_curves(rows: list[dict], k_max: int, solvable: int, n: int, path: str) -> None:
-    import io
-
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from runtime.config.reader import atomic_write_bytes
+    from runtime.viz.scene_plot import save_figure
 
     ks = list(range(1, k_max + 1))
     ranked, rand = k_curve(rows, ks, "ranked"), k_curve(rows, ks, "random")
@@ -434,10 +432,7 @@ def _plot_k_curves(rows: list[dict], k_max: int, solvable: int, n: int, path: st
     ax.grid(alpha=0.3)
     ax.legend(loc="lower right", fontsize=8)
     fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110)
-    plt.close(fig)
-    atomic_write_bytes(path, buf.getvalue())
+    save_figure(fig, path, dpi=110)
     print(f"wrote {path}")
 
 

@@ -127,16 +127,14 @@ def limit_shares(q: np.ndarray, dt: float, limits) -> list[np.ndarray]:
 def write_plot(path: Path, title: str, arc, runs, limits, dt: float) -> None:
     """Speed, acceleration and jerk shares (largest over the bases' axes) along the path's arc length, one line per
     timing in ``runs`` ((label, q (n, D), s (n,)) each), and the 90 % line."""
-    import io
-
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from runtime.config.reader import atomic_write_bytes
     from runtime.timing.limits import USAGE
     from runtime.timing.path_following import REST_SAMPLES
+    from runtime.viz.scene_plot import save_figure
 
     fig, axes = plt.subplots(3, 1, figsize=(12, 8.5), sharex=True)
     for label, q, s in runs:
@@ -154,10 +152,7 @@ def write_plot(path: Path, title: str, arc, runs, limits, dt: float) -> None:
     axes[0].set_title(title, fontsize=10)
     axes[2].set_xlabel("arc length along the path [m] (bases, object, yaw at 0.5 m)")
     fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=90)
-    plt.close(fig)
-    atomic_write_bytes(path, buf.getvalue())
+    save_figure(fig, path, dpi=90)
     print(f"plot: {path}")
 
 
