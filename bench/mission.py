@@ -185,6 +185,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="the search orders to run (default both); one alone extends an earlier run of both to a"
                     " larger k, read together through --k-curve")
     args = ap.parse_args(argv)
+    if args.max_screened is not None and args.max_screened < 1:
+        ap.error(f"--max-screened: must be >= 1, got {args.max_screened}")
     if args.k_curve and not args.report_from:
         ap.error("--k-curve replays the verdicts of earlier runs: give them with --report-from")
     if args.k_curve and min(args.k_curve) < 1:
@@ -251,8 +253,6 @@ def main(argv: list[str] | None = None) -> int:
     if args.k is None:
         args.k = cfg.top_k
     if args.max_screened is not None:
-        if args.max_screened < 1:
-            ap.error(f"--max-screened: must be >= 1, got {args.max_screened}")
         cfg = dataclasses.replace(cfg, max_screened=args.max_screened)
     rows = []
     with tempfile.TemporaryDirectory(prefix="cograsp-bench-mission-") as tmp:

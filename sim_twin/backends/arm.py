@@ -234,7 +234,7 @@ class TwinArm(TwinDevice):
         self._reached()
         self._missed_goal = None
         angle = float(np.linalg.norm(rotation_vector(R_goal @ self.R_target.T)))
-        T = max(float(np.linalg.norm(p_goal - self.p_target)) / self.cfg.max_linear_speed,
+        T = max(step / self.cfg.max_linear_speed,
                 angle / self.cfg.max_angular_speed, float(np.max(np.abs(res.q - self.q_to))) / gen3lite.JOINT_SPEED,
                 1e-6)
         # a pose stream (lift, transport) moves the goal a little every setpoint: those reaches are not news
