@@ -1,7 +1,8 @@
 # Two entry points for a fresh machine; both create and fill .venv themselves.
-#   make demo   the best end-to-end path that exists (now: default task -> grasp candidates -> pairs in the
-#               geometric baseline order -> Drake planner until one is feasible -> pictures)
-#   make test   the default test suite
+#   make demo   the whole mission in the PyBullet twin on the default task: twin and runtime as separate processes
+#               on loopback Zenoh; candidates -> ONNX CE ranking -> Drake planner in rank order -> Ruckig timing ->
+#               approach, grasp, lift, transport, place, release; report, paths.png and run.gif in $(OUT)
+#   make test   the default test suite (tests marked slow are left out; make test-all runs them)
 PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
