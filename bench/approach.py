@@ -1,4 +1,4 @@
-"""Approach benchmark (issue H, item 1): planning + timing of single-base approaches in the lab.
+"""Approach benchmark: planning + timing of single-base approaches in the lab.
 
 For ``--pairs`` candidate pairs (i, j) of the default task (seeded sample of grasp configurations whose bases keep
 apart), both robots start at ``parking_places``: robot 1 drives to G_i with robot 2 parked, then robot 2 to G_j

@@ -1,4 +1,4 @@
-"""Bus benchmark (issue G): setpoint latency and loss between two processes on loopback, and the time from the
+"""Bus benchmark: setpoint latency and loss between two processes on loopback, and the time from the
 last setpoint to the hardware stop command.
 
 1. Latency: a second process publishes 4 setpoint streams (base and arm of both robots) at 50 Hz and at 200 Hz;
@@ -32,7 +32,7 @@ import numpy as np
 from runtime.bus import messages as m
 from runtime.bus.deploy import load_deploy, write_free_port_copy
 from runtime.bus.keys import Keys, ros_cmd_vel
-from runtime.bus.liveliness import AliveWatch, declare_token
+from runtime.bus.liveliness import AliveWatch, declare_runtime, declare_token
 from runtime.bus.pubsub import SETPOINT, Publisher, Subscriber
 from runtime.bus.session import open_session
 from runtime.bus.stamps import Stamper
@@ -84,7 +84,7 @@ def child_bursts(path: str, bursts: int, burst_s: float, gap_s: float) -> None:
     deploy = load_deploy(path)
     keys = Keys(deploy.fleet)
     session = open_session(deploy, "runtime")
-    token = declare_token(session, keys.alive_runtime)
+    token = declare_runtime(session, keys)
     drv = AliveWatch(session, keys.alive_driver("robot1/base"))
     assert drv.wait(True, 15.0), "driver never appeared"
     pub = Publisher(session, keys.base_setpoint("robot1"), m.BASE_SETPOINT, SETPOINT)

@@ -1,4 +1,4 @@
-"""Mission benchmark (issue H): decision latency, ranked against random order, and transport success in the twin.
+"""Mission benchmark: decision latency, ranked against random order, and transport success in the twin.
 
 For a seeded sample of situations (default: the 180 novel-object situations of the generalisation dataset, paper
 Sec. IV-C, plus the default lab task) it measures, per situation:
@@ -15,7 +15,7 @@ Sec. IV-C, plus the default lab task) it measures, per situation:
   contact reported) with the object carried where the mission carries it (``arm.lift`` above its rest height):
   success = transported with no contact reported.
 
-A situation counts as solvable when either order found a feasible pair (no exhaustive labels exist yet: issue D).
+A situation counts as solvable when either order found a feasible pair (there are no exhaustive labels to say so).
 Both orders share one region cache per run (a temporary folder); the order that runs first alternates between
 situations so that neither profits from the other's regions more often.
 
@@ -536,7 +536,7 @@ def report(rows: list[dict], args) -> None:
               f" the next ranked pair was planned):")
         for name, u in untimed[:8]:
             print(f"    {name} rank {u['rank']} pair {tuple(u['pair'])}: {u['why'][:120]}")
-    # rows of runs before the accept (tenth session): the decided pair itself was not timed
+    # rows of runs made before untimed pairs were passed over: the decided pair itself was not timed
     stopped = [r["situation"] for r in solvable if "timing_error" in r.get("ranked", {})]
     if stopped:
         print(f"  decided but not timed within the planner's corridor ({len(stopped)}; the mission stops safely):"

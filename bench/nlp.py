@@ -1,4 +1,4 @@
-"""NLP stage benchmark (issue B): the first formulation against the vectorised one on the same NLP inputs.
+"""NLP stage benchmark: the first formulation against the vectorised one on the same NLP inputs.
 
 The NLP inputs (formation, segment regions, warm start) of a fixed list of pairs are built once, the way
 ``CooperativePlanner.plan_pair`` builds them (prefilter, corridor, rigid corridor, regions: a fresh planner without
@@ -35,7 +35,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-#: the pairs of the training bar that reach the NLP (issue B's profile: 150 seeded pairs, one process, no cache)
+#: the pairs of the training bar that reach the NLP (a profile of 150 seeded pairs, one process, no cache)
 BAR_PAIRS = ((32, 39), (12, 66), (20, 78), (17, 61), (30, 52), (20, 69), (21, 70), (16, 67), (7, 47), (10, 78),
              (30, 78), (12, 60), (4, 31), (29, 39), (30, 42), (7, 63), (21, 45), (22, 47), (8, 39), (30, 71),
              (28, 71))

@@ -1,4 +1,4 @@
-"""Planner benchmark and audits (issue B): prefilter speed and soundness, NLP times, labels per second, false negatives.
+"""Planner benchmark and audits: prefilter speed and soundness, NLP times, labels per second, false negatives.
 
 For each task (default: a training bar situation and an L-panel in a training scene, m around 100) it plans a seeded
 sample of the unordered pairs and prints:

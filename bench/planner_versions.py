@@ -1,4 +1,4 @@
-"""Labels per CPU-second of two planner versions on the same seeded pairs (issue B): this checkout against an older
+"""Labels per CPU-second of two planner versions on the same seeded pairs: this checkout against an older
 commit, run back to back in fresh processes (regions in memory, one process each).
 
     .venv/bin/python bench/planner_versions.py [--baseline REV] [--task T.yaml] [--pairs 150] [--seed 0]

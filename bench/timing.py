@@ -1,4 +1,4 @@
-"""Timing benchmark (issue H): duration of cograsp's path-following timing against Drake's Toppra.
+"""Timing benchmark: duration of cograsp's path-following timing against Drake's Toppra.
 
 Plans each of ``--paths`` (default: pair (42, 116) of configs/tasks/default.yaml and two pairs of bench_bar.yaml),
 then times the same path both ways with the same limits (90 % of the Dingo-O's 1.3 m/s and 1.0 m/s^2 on both

@@ -1,4 +1,4 @@
-"""Training time of the CE model on the shipped data (issue E's goal: full training in <= 60 min on 2 CPU cores).
+"""Training time of the CE model on the shipped data (the goal: full training in <= 60 min on 2 CPU cores).
 
 Loads the dataset folder(s) as ``cograsp train`` does (timed apart: rebuilding each situation and its candidates),
 then, in the same run:

@@ -1,5 +1,5 @@
 """The mission end to end against the twin, over Zenoh on 127.0.0.1, with the twin and the runtime as separate
-processes: the demo, and the fault tests of issue H (mocap of the object lost mid-transport, a driver killed, no
+processes: the demo, and the fault tests (mocap of the object lost mid-transport, a driver killed, no
 feasible pair among the top k)."""
 
 from __future__ import annotations
@@ -31,7 +31,7 @@ pytestmark = pytest.mark.flaky(reruns=2, reruns_delay=2)
 
 TASK = "configs/tasks/default.yaml"
 BLOCKED_TASK = str(ROOT / "tests/configs/tasks/lab_blocked.yaml")
-STOP_WITHIN = 0.150  # [s] issue H: both robots stop within 150 ms
+STOP_WITHIN = 0.150  # [s] both robots stop within 150 ms
 
 
 def cograsp(*args: str) -> list[str]:

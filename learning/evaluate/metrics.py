@@ -1,4 +1,4 @@
-"""Metrics of DESIGN.md "Metrics": strict top-k success, the random and heuristic baselines, in-list Hit@k
+"""Metrics (docs/architecture.md, "Decisions"): strict top-k success, the random and heuristic baselines, in-list Hit@k
 (the authors' semantics), weighted accuracy / precision / recall / F1 and ROC-AUC. numpy only.
 
 Pair scores: an unordered pair {i, j} scores max(A_ij, A_ji); P(feasible) = sigmoid(score / tau). Pairs on the

@@ -59,7 +59,7 @@ def shard_paths(data_dir: str | Path) -> list[Path]:
 
 
 def is_generated_dataset(data_dir: str | Path) -> bool:
-    """A folder made by ``cograsp data generate`` (issue D): ``generation.json`` and ``shards/``."""
+    """A folder made by ``cograsp data generate``: ``generation.json`` and ``shards/``."""
     d = Path(data_dir)
     return (d / "generation.json").is_file() and (d / "shards").is_dir()
 

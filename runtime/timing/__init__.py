@@ -1,2 +1,2 @@
-"""Time parameterisation (issue H): planner paths (smoothed, jerk-limited, re-checked) and point-to-point moves
+"""Time parameterisation: planner paths (smoothed, jerk-limited, re-checked) and point-to-point moves
 (Ruckig) become 50 Hz setpoints."""

@@ -15,7 +15,7 @@ from runtime.config.robots import RobotsConfig
 from runtime.errors import TimingError
 
 DEFAULT_BASE_JERK = 5.0   # [m/s^3] per axis; 5x the acceleration limit: reaches 1.0 m/s^2 in 0.2 s (10 ticks)
-USAGE = 0.9               # share of each limit the timed output may use (issue H)
+USAGE = 0.9               # share of each limit the timed output may use
 BASE_AXES = (0, 1, 2, 3)  # x_r1, y_r1, x_r2, y_r2 of q = (x_r1, y_r1, x_r2, y_r2, x_o, y_o, yaw_o)
 
 
