@@ -1,7 +1,7 @@
 """Approach and retreat paths for one base: single-base planning in R^2, timed with Ruckig.
 
 Before the cooperative transport each robot drives from where it stands to its grasp base position; after release
-it backs off. The base keeps its constant world yaw (DESIGN.md), so its configuration space is R^2 and it collides
+it backs off. The base keeps its constant world yaw (docs/architecture.md), so its configuration space is R^2 and it collides
 exactly where its centre lies in a C-space obstacle: obstacle (+) footprint grown by the margin. Obstacles are
 every obstacle of the scene (tables too), the object's convex pieces at its pose on the table, and the other
 robot standing still (its grown footprint (+) this one's).
