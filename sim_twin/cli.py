@@ -1,7 +1,7 @@
 """``cograsp twin``: the twin's command group, registered as the entry point ``twin = "sim_twin.cli:register"``.
 
 Its subcommands live in their own modules, each with ``register(twin_subparsers)`` that adds one subparser whose
-``func`` runs it; add a module to ``SUBCOMMANDS`` to add one (``twin serve``: the twin on the bus, issue G).
+``func`` runs it; add a module to ``SUBCOMMANDS`` to add one (``twin serve``: the twin on the bus in place of the robots).
 Heavy imports (pybullet, the planner) happen inside ``func``.
 """
 
