@@ -10,7 +10,7 @@ twin's own key ``twin/<robot>/base/cmd_vel`` instead (never to the real robot's 
 The controller part stands for the Dingo's own velocity controller: it drops a command older than
 ``CONTROLLER_TIMEOUT`` (0.1 s, as Clearpath's), ramps the wheel velocity towards the command at the base's
 acceleration limits (a stop too: the controller's limiter applies to braking), and halts at once under the
-platform e-stop. The twin's bases keep the configured world yaw (DESIGN.md), so a yaw rate is computed and reported
+platform e-stop. The twin's bases keep the configured world yaw (docs/architecture.md), so a yaw rate is computed and reported
 but not simulated.
 """
 
