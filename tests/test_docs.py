@@ -118,11 +118,11 @@ def test_cheap_command_runs(argv, tmp_path):
 
 
 def _text_files():
-    for doc in DOCS:
-        yield doc
+    yield from DOCS
     for d in CODE_DIRS:
         for p in sorted((ROOT / d).rglob("*")):
-            if p.is_file() and p.suffix in (".py", ".md", ".yaml", ".yml", ".txt", ".toml") and "__pycache__" not in p.parts:
+            if p.is_file() and p.suffix in (".py", ".md", ".yaml", ".yml", ".txt", ".toml") \
+                    and "__pycache__" not in p.parts:
                 yield p
 
 
@@ -138,7 +138,8 @@ def test_no_notebook_wording():
 
 def test_no_missing_design_notes():
     """The design notes are docs/architecture.md; nothing cites a design file that is not in the repository."""
-    hits = [str(p.relative_to(ROOT)) for p in _text_files() if "DESIGN.md" in p.read_text(errors="replace")]
+    name = "DESIGN" + ".md"  # spelt apart so that this file does not cite it
+    hits = [str(p.relative_to(ROOT)) for p in _text_files() if name in p.read_text(errors="replace")]
     assert not hits, hits
 
 
