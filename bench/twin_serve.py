@@ -28,7 +28,7 @@ def stream(path: str, duration: float, out) -> None:
     from runtime.bus import messages as m
     from runtime.bus.deploy import load_deploy
     from runtime.bus.keys import Keys
-    from runtime.bus.liveliness import AliveWatch, declare_token
+    from runtime.bus.liveliness import AliveWatch, declare_runtime
     from runtime.bus.pubsub import SETPOINT, Publisher, Subscriber
     from runtime.bus.session import open_session
     from runtime.bus.stamps import Stamper
@@ -36,7 +36,7 @@ def stream(path: str, duration: float, out) -> None:
     deploy = load_deploy(path)
     keys = Keys(deploy.fleet)
     s = open_session(deploy, "runtime")
-    token = declare_token(s, keys.alive_runtime)
+    token = declare_runtime(s, keys)
     counts: dict[str, list[int]] = {}
 
     def on_body(msg, key, _t):

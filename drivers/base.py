@@ -9,12 +9,13 @@ from __future__ import annotations
 
 import logging
 import threading
+from collections import Counter
 from typing import Any
 
 from runtime.bus import messages as m
 from runtime.bus.deploy import DeployConfig
 from runtime.bus.keys import Keys
-from runtime.bus.liveliness import declare_token
+from runtime.bus.liveliness import OwnerWatch, declare_owner, declare_token
 from runtime.bus.pubsub import STATUS, Publisher, Subscriber
 from runtime.bus.session import open_session
 from runtime.bus.stamps import Stamper
@@ -33,7 +34,10 @@ class Driver:
 
     Subclasses implement ``_connect_hardware``, ``_disconnect_hardware``, ``stop_hardware`` and ``_declare``
     (their subscribers and publishers); setpoint handlers call :meth:`_accept_setpoint` first and send nothing when
-    it says False. ``send_*`` methods return what was actually sent after clamping.
+    it says False. ``send_*`` methods return what was actually sent after clamping. Setpoint subscribers are given
+    ``owner=self.runtime_owner``: only the session holding the runtime's owner token may command the device.
+    ``rejects`` counts every payload refused, by kind, for the driver's whole life (the shutdown line reads it
+    after the subscribers are closed).
 
     Args:
         deploy: the deployment config.
@@ -58,7 +62,13 @@ class Driver:
         self._subs: list[Subscriber] = []
         self._pubs: list[Publisher] = []
         self._token = None
+        self._owner_token = None
+        self.runtime_owner: OwnerWatch | None = None
+        self._owner_watches: list[OwnerWatch] = []
+        self._closed_rejects: Counter = Counter()  # counts of subscribers already closed
+        self._closed_accepted = 0
         self._status_stamps = Stamper()
+        self._owner_role: str | None = None  # set by a driver that owns keys of a role (the mocap driver)
 
     # -- state: the watchdog's when there is one ------------------------------------------------------------------
     @property
@@ -88,12 +98,24 @@ class Driver:
         return self.watchdog.stops if self.watchdog else 0
 
     @property
+    def rejects(self) -> Counter:
+        """Payloads refused so far, by :class:`~runtime.bus.messages.Reject` kind (subscribers and watchdog)."""
+        out = Counter(self._closed_rejects)
+        for s in self._subs:
+            out.update(s.rejects)
+        if self.watchdog is not None:
+            out.update(self.watchdog.rejects)
+        return out
+
+    @property
     def rejected(self) -> int:
-        return sum(s.rejected for s in self._subs)
+        return sum(self.rejects.values())
 
     @property
     def accepted(self) -> int:
-        return sum(s.accepted for s in self._subs)
+        """Payloads acted on (decoded, valid, and let through by the watchdog)."""
+        refused = self.watchdog.rejected if self.watchdog is not None else 0
+        return self._closed_accepted + sum(s.accepted for s in self._subs) - refused
 
     # -- lifecycle ------------------------------------------------------------------------------------------------
     def connect(self) -> Driver:
@@ -103,8 +125,11 @@ class Driver:
             self._status_pub = self._publisher(self._status_key(), m.DRIVER_STATUS, STATUS)
             if self.takes_setpoints:
                 s = self.deploy.safety
+                self.runtime_owner = self._owner_watch("runtime")
                 self.watchdog = SetpointWatchdog(self.session, self.keys, self.name, s.setpoint_timeout,
                                                  s.watchdog_period, self.stop_hardware, self._lock)
+            if self._owner_role is not None:
+                self._owner_token = declare_owner(self.session, self.keys, self._owner_role)
             self._declare()
             self._spawn(self._status_loop, "status")
             self._token = declare_token(self.session, self.keys.alive_driver(self.name))
@@ -121,19 +146,25 @@ class Driver:
         self._threads.clear()
         try:
             if self.watchdog is not None:
-                self.watchdog.stop("driver shutting down")
+                self.watchdog.stop("driver shutting down", cause=m.StopReason.SHUTDOWN)
         finally:
-            if self._token is not None:
-                self._token.undeclare()
-                self._token = None
+            for t in (self._token, self._owner_token):
+                if t is not None:
+                    t.undeclare()
+            self._token = self._owner_token = None
             if self.watchdog is not None:
                 self.watchdog.close()
             for s in self._subs:
                 s.close()
+                self._closed_rejects.update(s.rejects)
+                self._closed_accepted += s.accepted
             for p in self._pubs:
                 p.close()
             self._subs.clear()
             self._pubs.clear()
+            for w in self._owner_watches:
+                w.close()
+            self._owner_watches.clear()
             if self.session is not None:
                 self.session.close()
                 self.session = None
@@ -167,8 +198,8 @@ class Driver:
     def _declare(self) -> None:
         """Declare the driver's subscribers and publishers."""
 
-    def _accept_setpoint(self, seq: int, t_rx: float) -> bool:
-        return self.watchdog is not None and self.watchdog.accept(seq, t_rx)
+    def _accept_setpoint(self, msg: Any, t_rx: float) -> bool:
+        return self.watchdog is not None and self.watchdog.accept(msg, t_rx)
 
     def _stop(self, reason: str, state: int = m.STATE_STOPPED) -> None:
         self.watchdog.stop(reason, state)
@@ -181,13 +212,20 @@ class Driver:
             return self.keys.arm_status(robot)
         return self.keys.mocap_status
 
+    def _owner_watch(self, role: str) -> OwnerWatch:
+        """Who owns ``role``'s keys (closed with the driver)."""
+        w = OwnerWatch(self.session, self.keys, role)
+        self._owner_watches.append(w)
+        return w
+
     def _publisher(self, key: str, msgtype: str, qos) -> Publisher:
         pub = Publisher(self.session, key, msgtype, qos)
         self._pubs.append(pub)
         return pub
 
-    def _subscribe(self, key: str, msgtype: str, callback, validate=None) -> Subscriber:
-        sub = Subscriber(self.session, key, msgtype, callback, validate)
+    def _subscribe(self, key: str, msgtype: str, callback, validate=None, owner: OwnerWatch | None = None
+                   ) -> Subscriber:
+        sub = Subscriber(self.session, key, msgtype, callback, validate, owner=owner)
         self._subs.append(sub)
         return sub
 
@@ -201,13 +239,18 @@ class Driver:
         self.last_clamped = bool(clamped)
 
     # -- status ---------------------------------------------------------------------------------------------------
+    def grasp_state(self) -> m.GraspState:
+        """What the gripper's feedback says (arm drivers); called from the status thread."""
+        return m.GraspState.UNKNOWN
+
     def status(self) -> Any:
+        grasp = self.grasp_state()
         st = self._status_stamps.next()
         with self._lock:
             extra = self.watchdog.status_fields() if self.watchdog else {}
             return m.driver_status(st.seq, st.ns, self.name, self.state, accepted=self.accepted,
-                                   rejected=self.rejected, sent=self.last_sent, clamped=self.last_clamped,
-                                   detail=self.detail, **extra)
+                                   rejects=self.rejects, sent=self.last_sent, clamped=self.last_clamped,
+                                   grasp=grasp, detail=self.detail, **extra)
 
     def _status_loop(self) -> None:
         period = 1.0 / self.deploy.status_rate

@@ -6,6 +6,12 @@ publishes ``geometry_msgs/TwistStamped`` on ``<namespace>/cmd_vel`` (through zen
 axis to the base limits of the robots config (1.3 m/s, 1.0 m/s^2 in x and y; 4 rad/s, 2 rad/s^2 yaw). The
 Dingo's controller drops commands older than 0.1 s, so a stop is a zero twist sent a few times and then silence.
 An e-stop on ``cograsp/<fleet>/estop`` latches ``platform/emergency_stop`` until it is released.
+
+What reaches ``cmd_vel`` is checked where it enters: setpoints only from the runtime's session (owner token),
+valid by :func:`~runtime.bus.limits.validate_base_setpoint` (finite, in the workspace, within the limits), fresh and
+new by their stamps (the watchdog); mocap poses only from the mocap driver's session, valid by
+:func:`~runtime.bus.limits.validate_mocap_body` (a pose marked valid with a NaN is refused and counted, and the last
+good pose ages as after an invalid sample), fresh and new by their stamps too.
 """
 
 from __future__ import annotations
@@ -13,6 +19,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
+from functools import partial
 from typing import Any
 
 from drivers.base import Driver
@@ -25,10 +32,14 @@ from runtime.bus.limits import (  # noqa: F401  (re-exported: the rules live in 
     TwistLimiter,
     clamp_twist,
     pose_loop,
+    stream_rejection,
     validate_base_setpoint,
+    validate_mocap_body,
     wrap_angle,
 )
+from runtime.bus.liveliness import OwnerWatch
 from runtime.bus.pubsub import ESTOP, SETPOINT, Publisher
+from runtime.bus.stamps import StreamOrder
 
 log = logging.getLogger(__name__)
 
@@ -48,22 +59,27 @@ class DingoDriver(Driver):
         self._limiter = TwistLimiter(self.cfg)
         self._stop_repeats = 0
         self._cmd_lock = threading.Lock()
+        self._mocap_order = StreamOrder()
+        self.mocap_owner: OwnerWatch | None = None
 
     # -- hardware: the ROS side through the bridge -------------------------------------------------------------------
     def _connect_hardware(self) -> None:
         pass  # the bridge is reached through the bus session
 
-    def _disconnect_hardware(self) -> None:
-        pass
-
     def _declare(self) -> None:
         self._cmd_vel = Publisher(self.session, bus_keys.ros_cmd_vel(self.cfg.namespace), m.TWIST_STAMPED, SETPOINT)
         self._estop_pub = Publisher(self.session, bus_keys.ros_emergency_stop(self.cfg.namespace), m.BOOL, ESTOP)
         self._pubs += [self._cmd_vel, self._estop_pub]
-        self._subscribe(self.keys.base_setpoint(self.robot), m.BASE_SETPOINT, self._on_setpoint, validate_base_setpoint)
-        self._subscribe(self.keys.mocap_body(self.cfg.mocap_body), m.MOCAP_BODY, self._on_mocap)
+        self.mocap_owner = self._owner_watch("mocap")
+        self._subscribe(self.keys.base_setpoint(self.robot), m.BASE_SETPOINT, self._on_setpoint,
+                        partial(validate_base_setpoint, cfg=self.cfg), owner=self.runtime_owner)
+        self._mocap_sub = self._subscribe(self.keys.mocap_body(self.cfg.mocap_body), m.MOCAP_BODY, self._on_mocap,
+                                          validate_mocap_body, owner=self.mocap_owner)
         self._subscribe(self.keys.estop, m.BOOL, self._on_estop)
         self._spawn(self._control_loop, "control")
+
+    def _disconnect_hardware(self) -> None:
+        pass  # the bridge is reached through the bus session
 
     def send_twist(self, vx: float, vy: float, wz: float, *, limit_accel: bool = True) -> BaseTwist:
         """Publish a body-frame twist on ``cmd_vel`` after clamping; returns what was actually sent."""
@@ -86,15 +102,21 @@ class DingoDriver(Driver):
 
     # -- inputs ---------------------------------------------------------------------------------------------------
     def _on_setpoint(self, msg: Any, _key: str, t_rx: float) -> None:
-        if self._accept_setpoint(msg.seq, t_rx):
+        if self._accept_setpoint(msg, t_rx):
             self.setpoint = msg
 
     def _on_mocap(self, msg: Any, _key: str, t_rx: float) -> None:
-        # An invalid sample leaves the last valid pose in place, ageing: the loop steers on it for at most
-        # safety.mocap_timeout, so a one-frame dropout does not jerk the base to a halt, a longer one stops it.
-        if msg.valid:
-            p = msg.pose.pose
-            self.pose = MocapPose(p.position.x, p.position.y, m.quaternion_yaw(p.orientation), t_rx)
+        # An invalid (or refused) sample leaves the last valid pose in place, ageing: the loop steers on it for at
+        # most safety.mocap_timeout, so a one-frame dropout does not jerk the base to a halt, a longer one stops it.
+        with self._lock:
+            why = stream_rejection(self._mocap_order, msg.seq, m.stamp_ns(msg.pose.header), time.time_ns(),
+                                   "mocap sample")
+            if why is not None:
+                self._mocap_sub.reject(why.kind, why.detail)
+                return
+            if msg.valid:
+                p = msg.pose.pose
+                self.pose = MocapPose(p.position.x, p.position.y, m.quaternion_yaw(p.orientation), t_rx)
 
     def _on_estop(self, msg: Any, _key: str, _t_rx: float) -> None:
         engaged = bool(msg.data)
@@ -125,6 +147,9 @@ class DingoDriver(Driver):
                 return self.send_twist(0.0, 0.0, 0.0, limit_accel=False)
             self.detail = ""
             cmd = pose_loop(setpoint, pose, self.cfg)
+            if not m.all_finite(cmd.vx, cmd.vy, cmd.wz):  # cannot come from checked inputs; never drive on it
+                self.detail = "non-finite pose-loop command: holding still"
+                return self.send_twist(0.0, 0.0, 0.0, limit_accel=False)
             return self.send_twist(cmd.vx, cmd.vy, cmd.wz)
 
     def _control_loop(self) -> None:

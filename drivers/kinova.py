@@ -6,6 +6,14 @@ imported only inside :func:`import_kortex`.
 
 A Kortex ``TwistCommand`` never expires, so the watchdog's stop is ``Base.Stop()``; reach-pose targets go through
 ``ExecuteAction`` (sent again only when the target moves); the gripper takes a position 0..1.
+
+Setpoints are taken only from the runtime's session (owner token), valid by
+:func:`~runtime.bus.limits.validate_arm_setpoint` (finite, in reach, within the limits) and fresh and new by their
+stamps (the watchdog). The status carries the gripper's own feedback as ``grasp``
+(:class:`~runtime.bus.messages.GraspState`): after a close command, the measured finger position
+(``GetMeasuredGripperMovement``) is read at the status rate; once it stops moving, fingers that closed to within
+``GRIPPER_EMPTY_MARGIN`` of the command closed on nothing (``EMPTY``), fingers stopped short of it hold something
+(``HOLDING``).
 """
 
 from __future__ import annotations
@@ -14,6 +22,7 @@ import logging
 import math
 import os
 import threading
+from functools import partial
 from types import SimpleNamespace
 from typing import Any
 
@@ -38,6 +47,9 @@ INSTALL_NOTE = (
 
 POSE_RESEND = 1e-3  # [m] and [rad]: a reach-pose target that moved less than this is not sent again
 GRIPPER_RESEND = 0.01
+GRIPPER_CLOSED = 0.5   # a gripper command at or above this closes on a handle (as the twin's)
+GRIPPER_SETTLED = 0.005  # measured position change between two status reads below which the fingers have stopped
+GRIPPER_EMPTY_MARGIN = 0.03  # fingers stopped this close to the command met nothing (a handle stops them short)
 
 
 def import_kortex() -> SimpleNamespace:
@@ -66,6 +78,7 @@ class KinovaDriver(Driver):
         self._transport = self._router = self._sessions = None
         self._last_pose: tuple[float, ...] | None = None
         self._last_gripper = math.nan
+        self._measured_gripper = math.nan
         self._hw_lock = threading.Lock()  # Kortex calls from the bus thread and the watchdog never interleave
 
     # -- hardware -------------------------------------------------------------------------------------------------
@@ -113,7 +126,37 @@ class KinovaDriver(Driver):
         self._record_sent((0.0,) * 6, False)
 
     def _declare(self) -> None:
-        self._subscribe(self.keys.arm_setpoint(self.robot), m.ARM_SETPOINT, self._on_setpoint, validate_arm_setpoint)
+        self._subscribe(self.keys.arm_setpoint(self.robot), m.ARM_SETPOINT, self._on_setpoint,
+                        partial(validate_arm_setpoint, cfg=self.cfg), owner=self.runtime_owner)
+
+    # -- gripper feedback -----------------------------------------------------------------------------------------
+    def measure_gripper(self) -> float:
+        """The measured finger position 0 (open) .. 1 (closed), from Kortex."""
+        k = self.k
+        req = k.Base_pb2.GripperRequest()
+        req.mode = k.Base_pb2.GRIPPER_POSITION
+        with self._hw_lock:
+            measure = self.base.GetMeasuredGripperMovement(req)
+        return float(measure.finger[0].value) if len(measure.finger) else math.nan
+
+    def grasp_state(self) -> m.GraspState:
+        command = self._last_gripper
+        if self.base is None or math.isnan(command):
+            return m.GraspState.UNKNOWN
+        if command < GRIPPER_CLOSED:
+            self._measured_gripper = math.nan
+            return m.GraspState.OPEN
+        try:
+            now = self.measure_gripper()
+        except Exception as exc:
+            log.warning("%s: gripper feedback unavailable: %r", self.name, exc)
+            return m.GraspState.UNKNOWN
+        before, self._measured_gripper = self._measured_gripper, now
+        if not math.isfinite(now):
+            return m.GraspState.UNKNOWN
+        if not abs(now - before) < GRIPPER_SETTLED:  # still moving (or the first read since the close)
+            return m.GraspState.CLOSING
+        return m.GraspState.EMPTY if now >= command - GRIPPER_EMPTY_MARGIN else m.GraspState.HOLDING
 
     # -- commands -------------------------------------------------------------------------------------------------
     def send_twist(self, linear, angular) -> ArmTwist:
@@ -165,7 +208,7 @@ class KinovaDriver(Driver):
 
     def _on_setpoint(self, msg: Any, _key: str, t_rx: float) -> None:
         with self._lock:
-            if not self._accept_setpoint(msg.seq, t_rx):
+            if not self._accept_setpoint(msg, t_rx):
                 return
             if msg.mode == m.MODE_TWIST:
                 t = msg.twist

@@ -47,6 +47,7 @@ class MocapDriver(Driver):
 
     def __init__(self, deploy: DeployConfig, source: Any = None):
         super().__init__(deploy, "mocap", takes_setpoints=False)
+        self._owner_role = "mocap"  # the bases take poses only from the session holding this owner token
         self.cfg = deploy.mocap
         self.source = source
         self.frames = 0

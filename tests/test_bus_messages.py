@@ -10,7 +10,7 @@ from rosbags.typesys import Stores, get_typestore
 
 from runtime.bus import messages as m
 from runtime.bus.keys import Keys, ros_cmd_vel, ros_emergency_stop
-from runtime.bus.stamps import SeqTracker, Stamper, join_ns, split_ns
+from runtime.bus.stamps import StreamOrder, Stamper, join_ns, split_ns
 
 
 def test_round_trip_every_custom_type():
@@ -69,8 +69,9 @@ def test_stamps_and_sequence_tracking():
     a, b = st.next(), st.next()
     assert (a.seq, b.seq) == (1, 2) and b.ns >= a.ns
     assert join_ns(*split_ns(b.ns)) == b.ns
-    t = SeqTracker()
-    assert [t.accept(s) for s in (1, 2, 5, 5, 3, 6)] == [True, True, True, False, False, True]
+    t = StreamOrder()
+    now = 10**18
+    assert [t.accept(s, now + s, now + 10) for s in (1, 2, 5, 5, 3, 6)] == [True, True, True, False, False, True]
     assert (t.last, t.lost, t.stale) == (6, 2, 2)
 
 

@@ -30,7 +30,7 @@ def test_bad_payloads_counted_good_ones_delivered_with_qos(tmp_path):
             got.append(msg)
 
         sub = Subscriber(session, keys.base_setpoint("robot1"), m.BASE_SETPOINT, on,
-                         validate=lambda msg: None if m.all_finite(msg.x) else "non-finite")
+                         validate=lambda msg: None if m.all_finite(msg.x) else m.Rejection(m.Reject.NON_FINITE, "x"))
         raw = session.declare_subscriber(keys.base_setpoint("robot1"),
                                          lambda s: qos.append((s.priority, s.congestion_control, s.express)))
         token = declare_token(session, keys.alive_driver("mocap"))
@@ -39,7 +39,8 @@ def test_bad_payloads_counted_good_ones_delivered_with_qos(tmp_path):
             assert wait_until(lambda: sub.accepted + sub.rejected >= 9, 3.0), (sub.accepted, sub.rejected)
         assert [g.seq for g in got] == [1, 2, 3, 4, 5]
         assert sub.rejected == 4
-        assert sub.reasons == {"wrong type": 1, "malformed": 2, "non-finite": 1}
+        # the unnamed payloads (junk, an arm setpoint) are refused for naming no type before anything is decoded
+        assert sub.rejects == {m.Reject.WRONG_TYPE: 3, m.Reject.NON_FINITE: 1}
         assert qos[0] == (zenoh.Priority.REAL_TIME, zenoh.CongestionControl.DROP, True)
         token.undeclare()
         raw.undeclare()

@@ -137,6 +137,7 @@ class FakeDeploy:
 
     def __init__(self):
         self.robots = (self.R("robot1", "dingo1"), self.R("robot2", "dingo2"))
+        self.status_rate = 10.0
 
 
 class FakeLive:
@@ -150,11 +151,16 @@ class FakeLive:
         self.poses = {b: BodyPose(np.array([x, 1.0, 0.1]), 0.0, now, True)
                       for b, x in (("dingo1", 1.0), ("dingo2", 2.0), ("object", 1.5))}
 
+        self.status_t = dict.fromkeys(self.driver_names, now)  # when each driver's newest status arrived
+
     def alive(self, name):
         return name in self.alive_set
 
     def pose(self, body):
         return self.poses.get(body)
+
+    def status_since(self, name):
+        return self.status_t[name]
 
 
 class FakeStreamer:

@@ -17,7 +17,7 @@ pytest.importorskip("pybullet")
 from runtime.bus import messages as m  # noqa: E402
 from runtime.bus.deploy import load_deploy  # noqa: E402
 from runtime.bus.keys import Keys  # noqa: E402
-from runtime.bus.liveliness import declare_token  # noqa: E402
+from runtime.bus.liveliness import declare_runtime  # noqa: E402
 from runtime.bus.pubsub import SETPOINT, Publisher, Subscriber  # noqa: E402
 from runtime.bus.session import open_session  # noqa: E402
 from runtime.bus.stamps import Stamper  # noqa: E402
@@ -47,7 +47,7 @@ class Bench:
         self.thread.start()
         self.keys = k = Keys(deploy.fleet)
         self.session = s = open_session(deploy)
-        self.token = declare_token(s, k.alive_runtime)
+        self.token = declare_runtime(s, k)
         self.reported: list = []
         self.status: dict[str, object] = {}
         self.object = None

@@ -16,7 +16,7 @@ from bus_helpers import Proc, deploy_file, runtime, wait_until
 from runtime.bus import messages as m
 from runtime.bus.deploy import load_deploy
 from runtime.bus.keys import Keys
-from runtime.bus.liveliness import AliveWatch, declare_token
+from runtime.bus.liveliness import AliveWatch, declare_runtime
 from runtime.bus.pubsub import ESTOP, SETPOINT, Publisher, Subscriber
 from runtime.bus.session import open_session
 from runtime.bus.stamps import Stamper
@@ -95,7 +95,7 @@ class FakeRuntime:
 
     def __init__(self, view: View):
         self.view = view
-        self.token = declare_token(view.session, view.keys.alive_runtime)
+        self.token = declare_runtime(view.session, view.keys)
         self.stamps = Stamper()
         self.pubs: dict[str, Publisher] = {}
 

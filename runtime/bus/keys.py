@@ -25,7 +25,9 @@ benchmarks and evaluations read them. The twin never publishes on the ROS bridge
 mistake on the lab network cannot drive a real base.
 
 Liveliness tokens: ``cograsp/<fleet>/alive/runtime`` (the runtime), ``cograsp/<fleet>/alive/<robot>/base``,
-``.../alive/<robot>/arm``, ``.../alive/mocap`` (drivers or twin).
+``.../alive/<robot>/arm``, ``.../alive/mocap`` (drivers or twin). Owner tokens ``cograsp/<fleet>/owner/<role>/<zid>``
+name the Zenoh session that owns a role's keys (``runtime``: the setpoints; ``mocap``: the mocap bodies), so that a
+receiver can refuse a payload sent by any other session (:class:`runtime.bus.liveliness.OwnerWatch`).
 
 Outside the fleet prefix, the ROS 2 side through zenoh-bridge-ros2dds (bridge namespace left at ``/``):
 ``<namespace>/cmd_vel`` (geometry_msgs/TwistStamped) and ``<namespace>/platform/emergency_stop`` (std_msgs/Bool),
@@ -125,6 +127,13 @@ class Keys:
     @property
     def alive_all(self) -> str:
         return f"{self.prefix}/alive/**"
+
+    def owner(self, role: str, zid: str) -> str:
+        """Owner token of the session ``zid`` (hex) for ``role`` (``runtime`` or ``mocap``)."""
+        return f"{self.prefix}/owner/{_segment(role, 'role')}/{_segment(zid, 'session id')}"
+
+    def owners(self, role: str) -> str:
+        return f"{self.prefix}/owner/{_segment(role, 'role')}/*"
 
 
 def ros_cmd_vel(namespace: str) -> str:

@@ -10,7 +10,8 @@ encapsulation header; publishers also name the type in the Zenoh encoding (``app
 from __future__ import annotations
 
 import math
-from typing import Any
+from enum import IntEnum
+from typing import Any, NamedTuple
 
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
@@ -65,6 +66,18 @@ uint8 STATE_ACTIVE=1    # following fresh setpoints
 uint8 STATE_STOPPED=2   # stopped by the watchdog (stale setpoints or the runtime gone)
 uint8 STATE_ESTOP=3     # emergency stop latched
 uint8 STATE_FAULT=4     # hardware error
+uint8 STOP_NONE=0               # not stopped (or never started)
+uint8 STOP_SETPOINT_TIMEOUT=1   # the newest setpoint older than safety.setpoint_timeout
+uint8 STOP_RUNTIME_LOST=2       # the runtime's liveliness token disappeared
+uint8 STOP_ESTOP=3              # e-stop latched
+uint8 STOP_ESTOP_RELEASED=4     # e-stop released, waiting for a fresh setpoint
+uint8 STOP_SHUTDOWN=5           # the driver is shutting down
+uint8 STOP_FAILED=6             # the stop command itself failed (state FAULT)
+uint8 GRASP_UNKNOWN=0           # no gripper, or no feedback yet
+uint8 GRASP_OPEN=1              # commanded open
+uint8 GRASP_CLOSING=2           # commanded closed, fingers still moving
+uint8 GRASP_HOLDING=3           # closed and stopped on something between the fingers
+uint8 GRASP_EMPTY=4             # closed on nothing (the fingers closed fully)
 std_msgs/Header header
 uint64 seq
 string driver           # e.g. robot1/base, robot1/arm, mocap
@@ -72,12 +85,15 @@ uint8 state
 uint64 setpoint_seq     # last accepted setpoint
 float64 setpoint_age    # [s] since it arrived; NaN before the first
 uint64 accepted
-uint64 rejected         # malformed, wrong type, non-finite or out-of-order payloads
+uint64 rejected         # payloads not acted on, all kinds (the sum of rejects)
+uint64[] rejects        # payloads not acted on by kind, indexed by runtime.bus.messages.Reject
 uint64 lost             # setpoint sequence numbers never seen
 bool runtime_alive
+uint8 stop_reason       # why the device last stopped (STOP_*); STOP_NONE while active
+uint8 grasp             # gripper feedback (GRASP_*), arms only
 float64[] sent          # the last command sent to the hardware, after clamping
 bool clamped            # whether clamping changed it
-string detail
+string detail           # the same for a person to read: never to be matched by a program
 """,
     TWIN_CONTACT: """\
 # A contact the twin counts as a collision (twin only): published once, the first time a kind and pair of bodies
@@ -94,8 +110,73 @@ float64 depth                    # penetration [m]
 """,
 }
 
-STATE_IDLE, STATE_ACTIVE, STATE_STOPPED, STATE_ESTOP, STATE_FAULT = range(5)
-STATE_NAMES = ("idle", "active", "stopped", "estop", "fault")
+
+
+class DriverState(IntEnum):
+    """``DriverStatus.state``."""
+
+    IDLE = 0     # connected, no setpoint yet
+    ACTIVE = 1   # following fresh setpoints
+    STOPPED = 2  # stopped by the watchdog
+    ESTOP = 3    # emergency stop latched
+    FAULT = 4    # hardware error
+
+
+class StopReason(IntEnum):
+    """``DriverStatus.stop_reason``: why the device last stopped."""
+
+    NONE = 0
+    SETPOINT_TIMEOUT = 1
+    RUNTIME_LOST = 2
+    ESTOP = 3
+    ESTOP_RELEASED = 4
+    SHUTDOWN = 5
+    FAILED = 6
+
+
+class GraspState(IntEnum):
+    """``DriverStatus.grasp``: what the gripper's own feedback says (arms only)."""
+
+    UNKNOWN = 0  # no gripper, or no feedback yet
+    OPEN = 1     # commanded open
+    CLOSING = 2  # commanded closed, the fingers still moving
+    HOLDING = 3  # closed and stopped on something between the fingers
+    EMPTY = 4    # closed on nothing: the fingers closed all the way
+
+
+class Reject(IntEnum):
+    """Why a payload was not acted on (``DriverStatus.rejects`` is indexed by these)."""
+
+    MALFORMED = 0      # does not decode as the expected type, or an enumerated field out of range
+    WRONG_TYPE = 1     # the encoding names another type, or no type where one is required
+    NON_FINITE = 2     # a NaN or infinite number
+    OUT_OF_BOUNDS = 3  # outside the workspace or beyond the robot's limits by more than clamping covers
+    STAMP_OLD = 4      # its header stamp older than runtime.bus.checks.STAMP_MAX_AGE
+    STAMP_FUTURE = 5   # its header stamp ahead of the receiver's clock by more than STAMP_MAX_LEAD
+    REPLAY = 6         # not newer than the last accepted one of its stream (duplicate, reordered, replayed)
+    FOREIGN = 7        # not sent by the process that owns the key
+    NO_RUNTIME = 8     # a setpoint while no runtime is alive
+    ESTOP = 9          # a setpoint while the e-stop is latched
+    HANDLER_ERROR = 10  # the handler raised (a bug; logged)
+
+
+class Rejection(NamedTuple):
+    """A payload refused: its kind and, for the log, what was wrong (naming the field)."""
+
+    kind: Reject
+    detail: str
+
+
+def enum_name(enum: type[IntEnum], value: int) -> str:
+    """The lower-case name of ``value`` in ``enum``, or ``<enum> <value>`` for a value it does not have."""
+    try:
+        return enum(value).name.lower()
+    except ValueError:
+        return f"{enum.__name__} {value}"
+
+
+STATE_IDLE, STATE_ACTIVE, STATE_STOPPED, STATE_ESTOP, STATE_FAULT = DriverState
+STATE_NAMES = tuple(s.name.lower() for s in DriverState)
 MODE_TWIST, MODE_POSE = 0, 1
 
 _store = get_typestore(Stores.ROS2_JAZZY)
@@ -204,15 +285,26 @@ def mocap_body(seq: int, frame: int, ns: int, position, quaternion_xyzw, latency
 
 
 def driver_status(seq: int, ns: int, driver: str, state: int, *, setpoint_seq=0, setpoint_age=math.nan,
-                  accepted=0, rejected=0, lost=0, runtime_alive=False, sent=(), clamped=False, detail="") -> Any:
+                  accepted=0, rejects=None, lost=0, runtime_alive=False, stop_reason=StopReason.NONE,
+                  grasp=GraspState.UNKNOWN, sent=(), clamped=False, detail="") -> Any:
+    """A ``DriverStatus``; ``rejects`` maps :class:`Reject` kinds to counts (``rejected`` is their sum)."""
     import numpy as np
 
+    counts = np.zeros(len(Reject), dtype=np.uint64)
+    for kind, n in (rejects or {}).items():
+        counts[int(kind)] = int(n)
     return Types[DRIVER_STATUS](
         header=header(ns, ""), seq=seq, driver=driver, state=int(state), setpoint_seq=int(setpoint_seq),
-        setpoint_age=float(setpoint_age), accepted=int(accepted), rejected=int(rejected), lost=int(lost),
-        runtime_alive=bool(runtime_alive), sent=np.asarray(sent, dtype=np.float64), clamped=bool(clamped),
-        detail=str(detail),
+        setpoint_age=float(setpoint_age), accepted=int(accepted), rejected=int(counts.sum()), rejects=counts,
+        lost=int(lost), runtime_alive=bool(runtime_alive), stop_reason=int(stop_reason), grasp=int(grasp),
+        sent=np.asarray(sent, dtype=np.float64), clamped=bool(clamped), detail=str(detail),
     )
+
+
+def status_rejects(msg: Any) -> dict[Reject, int]:
+    """The nonzero reject counts of a ``DriverStatus`` by kind (kinds this build does not know are left out)."""
+    known = len(Reject)
+    return {Reject(k): int(n) for k, n in enumerate(msg.rejects[:known]) if n}
 
 
 def twin_contact(seq: int, ns: int, index: int, sim_time: float, kind: str, body_a: str, body_b: str, position,

@@ -2,8 +2,12 @@
 
 A device stops when its newest setpoint is older than ``timeout`` (100 ms by default) or the runtime's liveliness
 token disappears, whichever comes first, and stays stopped until a fresh setpoint arrives from a live runtime.
-Setpoints are refused while the runtime's token is absent, while an e-stop is latched, and when their sequence
-number does not increase (a restarted runtime counts from 1 again, which is allowed).
+A setpoint is refused, and counted by kind (:class:`~runtime.bus.messages.Reject`), while the runtime's token is
+absent (``NO_RUNTIME``), when its stamp is outside the receiver's clock's window (``STAMP_OLD``, ``STAMP_FUTURE``:
+:data:`~runtime.bus.stamps.STAMP_MAX_AGE`, :data:`~runtime.bus.stamps.STAMP_MAX_LEAD`), when it is not newer than the
+last one accepted (``REPLAY``: :class:`~runtime.bus.stamps.StreamOrder`; a restarted runtime starts a new stream),
+and while an e-stop is latched (``ESTOP``). Who sent it (the owner token) and what it holds are checked before,
+by the device's subscriber.
 """
 
 from __future__ import annotations
@@ -12,14 +16,17 @@ import logging
 import math
 import threading
 import time
+from collections import Counter
 from collections.abc import Callable
+from typing import Any
 
 import zenoh
 
 from runtime.bus import messages as m
 from runtime.bus.keys import Keys
 from runtime.bus.liveliness import AliveWatch
-from runtime.bus.stamps import SeqTracker
+from runtime.bus.messages import Reject, StopReason
+from runtime.bus.stamps import StreamOrder, stamp_age_fault
 
 log = logging.getLogger(__name__)
 
@@ -45,10 +52,12 @@ class SetpointWatchdog:
         self.lock = lock or threading.RLock()
         self.state = m.STATE_IDLE
         self.detail = ""
-        self.seq = SeqTracker()
+        self.stop_reason = StopReason.NONE
+        self.seq = StreamOrder()
         self.last_rx = math.nan  # monotonic [s]
         self.stops = 0
         self.last_stop: tuple[float, str] | None = None  # (monotonic time [s], reason)
+        self.rejects: Counter[Reject] = Counter()  # setpoints refused here, by kind
         self._stop_device = stop
         self._runtime_seen = 0
         self._closing = threading.Event()
@@ -56,22 +65,43 @@ class SetpointWatchdog:
         self._thread = threading.Thread(target=self._loop, name=f"{name}-watchdog", daemon=True)
         self._thread.start()
 
-    def accept(self, seq: int, t_rx: float) -> bool:
-        """Book one decoded setpoint; False if it must not reach the hardware."""
+    @property
+    def rejected(self) -> int:
+        return sum(self.rejects.values())
+
+    def accept(self, msg: Any, t_rx: float, now_ns: int | None = None) -> bool:
+        """Book one decoded, validated setpoint (``seq`` and ``header.stamp``) that arrived at ``t_rx`` (monotonic
+        [s]); False (and counted in ``rejects``) if it must not reach the hardware. ``now_ns``: the receiver's wall
+        clock [ns] (default: now)."""
+        now_ns = time.time_ns() if now_ns is None else now_ns
+        ns = m.stamp_ns(msg.header)
         with self.lock:
             if not self.runtime.alive:
                 self.detail = "setpoint refused: runtime not alive"
-                return False
+                return self._refuse(Reject.NO_RUNTIME)
+            fault = stamp_age_fault(ns, now_ns)
+            if fault is not None:
+                return self._refuse(Reject.STAMP_OLD if fault == "old" else Reject.STAMP_FUTURE)
             if self.runtime.appeared != self._runtime_seen:
                 self._runtime_seen = self.runtime.appeared
-                self.seq = SeqTracker()
-            if not self.seq.accept(seq) or self.state == m.STATE_ESTOP:
-                return False
+                self.seq = StreamOrder()
+            if not self.seq.accept(msg.seq, ns, now_ns):
+                return self._refuse(Reject.REPLAY)
+            if self.state == m.STATE_ESTOP:
+                return self._refuse(Reject.ESTOP)
             self.last_rx = t_rx
             if self.state != m.STATE_ACTIVE:
-                log.info("%s active (setpoint %d)", self.name, seq)
-                self.state, self.detail = m.STATE_ACTIVE, ""  # the stop reason is history now
+                log.info("%s active (setpoint %d)", self.name, msg.seq)
+                # the stop reason is history now
+                self.state, self.detail, self.stop_reason = m.STATE_ACTIVE, "", StopReason.NONE
             return True
+
+    def _refuse(self, kind: Reject) -> bool:
+        self.rejects[kind] += 1
+        n = self.rejects[kind]
+        if n <= 3 or n % 1000 == 0:
+            log.warning("%s: setpoint refused (%s, %d so far)", self.name, kind.name.lower(), n)
+        return False
 
     def age(self, now: float | None = None) -> float:
         """Age of the newest accepted setpoint [s]; NaN before the first."""
@@ -84,16 +114,18 @@ class SetpointWatchdog:
             if self.state != m.STATE_ACTIVE:
                 return
             if not self.runtime.alive:
-                self.stop("runtime liveliness lost")
+                self.stop("runtime liveliness lost", cause=StopReason.RUNTIME_LOST)
             elif self.age(now) > self.timeout:
-                self.stop(f"setpoints older than {self.timeout * 1000:.0f} ms")
+                self.stop(f"setpoints older than {self.timeout * 1000:.0f} ms", cause=StopReason.SETPOINT_TIMEOUT)
 
-    def stop(self, reason: str, state: int = m.STATE_STOPPED) -> None:
-        """Stop the device now and record why (an e-stop keeps its state)."""
+    def stop(self, reason: str, state: int = m.STATE_STOPPED, cause: StopReason = StopReason.SHUTDOWN) -> None:
+        """Stop the device now and record why: ``reason`` for a person, ``cause`` for a program (an e-stop keeps
+        its state and its cause)."""
         with self.lock:
             was = self.state
             if was != m.STATE_ESTOP:
                 self.state = state
+                self.stop_reason = cause
             self.detail = reason
             self.stops += 1
             self.last_stop = (time.monotonic(), reason)
@@ -101,6 +133,7 @@ class SetpointWatchdog:
                 self._stop_device()
             except Exception as exc:  # keep running; the status says what failed
                 self.state, self.detail = m.STATE_FAULT, f"stop failed: {exc!r}"
+                self.stop_reason = StopReason.FAILED
                 log.exception("%s: stop failed", self.name)
         if was == m.STATE_ACTIVE:
             log.warning("%s stopped: %s", self.name, reason)
@@ -109,11 +142,12 @@ class SetpointWatchdog:
         """Latch (True) or release (False) an e-stop; returns whether the state changed."""
         with self.lock:
             if engaged and self.state != m.STATE_ESTOP:
-                self.stop("e-stop", m.STATE_ESTOP)
+                self.stop("e-stop", m.STATE_ESTOP, StopReason.ESTOP)
                 self.state = m.STATE_ESTOP
                 return True
             if not engaged and self.state == m.STATE_ESTOP:
                 self.state, self.detail = m.STATE_STOPPED, "e-stop released"
+                self.stop_reason = StopReason.ESTOP_RELEASED
                 log.warning("%s: e-stop released", self.name)
                 return True
             return False
@@ -121,8 +155,8 @@ class SetpointWatchdog:
     def status_fields(self) -> dict:
         """The watchdog's part of a ``DriverStatus`` (keyword arguments of :func:`messages.driver_status`)."""
         with self.lock:
-            return {"setpoint_seq": self.seq.last, "setpoint_age": self.age(), "lost": self.seq.lost,
-                    "runtime_alive": self.runtime.alive}
+            return {"setpoint_seq": self.seq.last, "setpoint_age": self.age(), "lost": min(self.seq.lost, 2**63),
+                    "runtime_alive": self.runtime.alive, "stop_reason": self.stop_reason}
 
     def _on_runtime(self, alive: bool) -> None:
         if not alive:

@@ -67,11 +67,16 @@ def run_status(args: argparse.Namespace) -> int:
         s = status[name]
         age = f"{s.setpoint_age * 1000:.0f} ms" if not math.isnan(s.setpoint_age) else "-"
         sent = ", ".join(f"{v:+.3f}" for v in s.sent)
+        state = m.enum_name(m.DriverState, s.state)
         if name == "mocap":
-            print(f"  {name:12s} {m.STATE_NAMES[s.state]:8s} {s.detail}")
+            print(f"  {name:12s} {state:8s} {s.detail}")
             continue
-        print(f"  {name:12s} {m.STATE_NAMES[s.state]:8s} setpoint {s.setpoint_seq} ({age})  rejected {s.rejected}"
-              f"  sent [{sent}]{' clamped' if s.clamped else ''}  {s.detail}")
+        kinds = ", ".join(f"{k.name.lower()} {n}" for k, n in m.status_rejects(s).items())
+        stop = f"  stop: {m.enum_name(m.StopReason, s.stop_reason)}" if s.stop_reason else ""
+        grasp = f"  grasp: {m.enum_name(m.GraspState, s.grasp)}" if s.grasp else ""
+        print(f"  {name:12s} {state:8s} setpoint {s.setpoint_seq} ({age})  rejected {s.rejected}"
+              f"{f' ({kinds})' if kinds else ''}{stop}{grasp}  sent [{sent}]{' clamped' if s.clamped else ''}"
+              f"  {s.detail}")
     for body in sorted(bodies):
         n, valid = bodies[body]
         print(f"  mocap {body:10s} {n / args.seconds:6.1f} samples/s, {100.0 * valid / n:5.1f} % valid")

@@ -57,6 +57,7 @@ ON_STOP = ("wait", "abort", "resume-stale")
 AUTO_RESUMES = 3        # stale-mocap stops ``resume-stale`` resumes by itself in one mission; the next one aborts
 RESUME_CLEAR_S = 0.5    # [s] the supervisor must see nothing wrong this long before ``resume-stale`` resumes
 GOAL_TOLERANCE = 0.25  # [m] the object's final position from the goal that counts as delivered
+GRASP_FEEDBACK_WAIT = 2.0  # [s] after the close, for every gripper to report holding or empty (status at 10 Hz)
 
 
 class Transition(NamedTuple):
@@ -402,12 +403,28 @@ class MissionExecutive:
         self._stream(motions.arm_program("descend", self._tools(h.pre_grasp), self._tools(h.rest), self.cfg,
                                          gripper=0.0, normals=n), "grasp")
         self._stream(motions.grip_program("close", self._tools(h.rest), 1.0, self.cfg, normals=n), "grasp")
-        time.sleep(0.3)  # one status period, so the notes describe the closed gripper
-        for r in self.who.robots:
-            st = self.live.status(f"{r}/arm")
-            if st is not None and "closed on nothing" in st.detail:
-                self.streamer.stop(f"{r}: grasp failed")
-                self._fail(f"{r}: {st.detail}")
+        feedback = self._grasp_feedback(time.monotonic())
+        for r, st in feedback.items():
+            grasp = st.grasp if st is not None else m.GraspState.UNKNOWN
+            if grasp == m.GraspState.HOLDING:
+                continue
+            self.streamer.stop(f"{r}: grasp failed")
+            if grasp == m.GraspState.EMPTY:
+                self._fail(f"{r}: grasp failed: the gripper closed on nothing ({st.detail})")
+            self._fail(f"{r}: grasp failed: no gripper feedback of a grasp within {GRASP_FEEDBACK_WAIT:g} s (grasp "
+                       f"{m.enum_name(m.GraspState, grasp)})")
+
+    def _grasp_feedback(self, t_closed: float) -> dict[str, Any]:
+        """Each arm's newest status that arrived after ``t_closed`` (monotonic [s]) and reports a settled gripper
+        (holding or empty), waiting up to ``GRASP_FEEDBACK_WAIT``; an arm without one by then gets its newest."""
+        settled = (m.GraspState.HOLDING, m.GraspState.EMPTY)
+        t_end = t_closed + GRASP_FEEDBACK_WAIT
+        while True:
+            out = {r: self.live.status(f"{r}/arm") for r in self.who.robots}
+            if all(st is not None and st.t_rx > t_closed and st.grasp in settled for st in out.values()) \
+                    or time.monotonic() >= t_end:
+                return out
+            time.sleep(0.02)
 
     def _lift(self) -> None:
         h = self.heights

@@ -1,8 +1,14 @@
 """What the runtime hears on the bus: motion-capture poses, driver status, liveliness, e-stop.
 
-One Zenoh session (role ``runtime``) holds the runtime's liveliness token; subscribers keep the newest pose of
-every mocap body (with its arrival time), the newest status of every driver, and watch every driver's token.
-Everything is read under one lock, so the supervisor and the executive see one consistent picture.
+One Zenoh session (role ``runtime``) holds the runtime's liveliness token and the owner token of the setpoints;
+subscribers keep the newest pose of every mocap body (with its arrival time), the newest status of every driver,
+and watch every driver's token. Everything is read under one lock, so the supervisor and the executive see one
+consistent picture.
+
+A mocap sample marked valid is checked as the Dingo driver checks it (finite, inside the workspace, a unit
+quaternion, stamped within the receiver's window, newer than the body's last): a refused one is counted by kind
+(``rejects``) and leaves the body marked not tracked, so the supervisor stops at once. A status is taken only from
+the key of the driver it names.
 """
 
 from __future__ import annotations
@@ -10,6 +16,7 @@ from __future__ import annotations
 import math
 import threading
 import time
+from collections import Counter
 from collections.abc import Callable
 from typing import Any, NamedTuple
 
@@ -18,9 +25,12 @@ import numpy as np
 from runtime.bus import messages as m
 from runtime.bus.deploy import DeployConfig
 from runtime.bus.keys import Keys
-from runtime.bus.liveliness import AliveWatch, declare_token
+from runtime.bus.limits import stream_rejection, validate_mocap_body
+from runtime.bus.liveliness import AliveWatch, declare_runtime
+from runtime.bus.messages import Reject
 from runtime.bus.pubsub import Subscriber
 from runtime.bus.session import open_session
+from runtime.bus.stamps import StreamOrder
 
 
 class BodyPose(NamedTuple):
@@ -36,13 +46,24 @@ class BodyPose(NamedTuple):
         return now - self.t_rx
 
 
-class DriverState(NamedTuple):
-    """A driver's newest ``DriverStatus``: state name, detail, ``sent``, arrival (monotonic [s])."""
+class DriverReport(NamedTuple):
+    """A driver's newest ``DriverStatus``: its state, why it last stopped, its gripper's feedback (arms), the detail
+    for a person, ``sent``, and its arrival (monotonic [s]). Enumerated values this build does not know are kept
+    as plain ints."""
 
-    state: str
+    state: m.DriverState | int
+    stop_reason: m.StopReason | int
+    grasp: m.GraspState | int
     detail: str
     sent: tuple[float, ...]
     t_rx: float
+
+
+def _enum(enum, value: int):
+    try:
+        return enum(value)
+    except ValueError:
+        return int(value)
 
 
 class LiveSystem:
@@ -54,7 +75,10 @@ class LiveSystem:
         self.keys = Keys(deploy.fleet)
         self.lock = threading.Lock()
         self.poses: dict[str, BodyPose] = {}
-        self.drivers: dict[str, DriverState] = {}
+        self.drivers: dict[str, DriverReport] = {}
+        self._mocap_order: dict[str, StreamOrder] = {b: StreamOrder() for b in deploy.mocap.bodies}
+        self._mocap_subs: dict[str, Subscriber] = {}
+        self._status_subs: dict[str, Subscriber] = {}
         self.estop = False
         self._on_alive_change = on_alive_change
         self.session = open_session(deploy, role)
@@ -62,16 +86,19 @@ class LiveSystem:
         self.watches: dict[str, AliveWatch] = {}
         try:
             for body in deploy.mocap.bodies:
-                self._subs.append(Subscriber(self.session, self.keys.mocap_body(body), m.MOCAP_BODY,
-                                             self._on_mocap(body)))
+                sub = Subscriber(self.session, self.keys.mocap_body(body), m.MOCAP_BODY, self._on_mocap(body))
+                self._mocap_subs[body] = sub
+                self._subs.append(sub)
             for name in self.driver_names:
                 key = self.keys.mocap_status if name == "mocap" else (
                     self.keys.base_status(name.split("/")[0]) if name.endswith("/base")
                     else self.keys.arm_status(name.split("/")[0]))
-                self._subs.append(Subscriber(self.session, key, m.DRIVER_STATUS, self._on_status(name)))
+                sub = Subscriber(self.session, key, m.DRIVER_STATUS, self._on_status(name))
+                self._status_subs[name] = sub
+                self._subs.append(sub)
                 self.watches[name] = AliveWatch(self.session, self.keys.alive_driver(name), self._alive(name))
             self._subs.append(Subscriber(self.session, self.keys.estop, m.BOOL, self._on_estop))
-            self.token = declare_token(self.session, self.keys.alive_runtime)
+            self.token = declare_runtime(self.session, self.keys)
         except BaseException:
             self.close()
             raise
@@ -87,6 +114,13 @@ class LiveSystem:
     def _on_mocap(self, body: str):
         def handle(msg: Any, _key: str, t_rx: float) -> None:
             with self.lock:
+                why = validate_mocap_body(msg) or stream_rejection(
+                    self._mocap_order[body], msg.seq, m.stamp_ns(msg.pose.header), time.time_ns(), "mocap sample")
+                if why is not None:
+                    self._mocap_subs[body].reject(why.kind, why.detail)
+                    if body in self.poses:
+                        self.poses[body] = self.poses[body]._replace(valid=False)
+                    return
                 if msg.valid:
                     p = msg.pose.pose
                     self.poses[body] = BodyPose(np.array([p.position.x, p.position.y, p.position.z]),
@@ -97,9 +131,13 @@ class LiveSystem:
 
     def _on_status(self, name: str):
         def handle(msg: Any, _key: str, t_rx: float) -> None:
-            state = m.STATE_NAMES[msg.state] if msg.state < len(m.STATE_NAMES) else f"state {msg.state}"
+            if msg.driver != name:
+                self._status_subs[name].reject(Reject.MALFORMED, f"status of {msg.driver!r} on {name}'s key")
+                return
+            report = DriverReport(_enum(m.DriverState, msg.state), _enum(m.StopReason, msg.stop_reason),
+                                  _enum(m.GraspState, msg.grasp), msg.detail, tuple(float(v) for v in msg.sent), t_rx)
             with self.lock:
-                self.drivers[name] = DriverState(state, msg.detail, tuple(float(v) for v in msg.sent), t_rx)
+                self.drivers[name] = report
         return handle
 
     def _alive(self, name: str):
@@ -117,9 +155,24 @@ class LiveSystem:
         with self.lock:
             return self.poses.get(body)
 
-    def status(self, driver: str) -> DriverState | None:
+    def status(self, driver: str) -> DriverReport | None:
         with self.lock:
             return self.drivers.get(driver)
+
+    def status_since(self, driver: str) -> float:
+        """Monotonic time [s] since which ``driver`` has been silent: its newest status's arrival, or, before its
+        first status, when its token appeared."""
+        with self.lock:
+            st = self.drivers.get(driver)
+        return st.t_rx if st is not None else self.watches[driver].since
+
+    @property
+    def rejects(self) -> Counter:
+        """Mocap samples and status messages refused so far, by :class:`~runtime.bus.messages.Reject` kind."""
+        out: Counter = Counter()
+        for s in self._subs:
+            out.update(s.rejects)
+        return out
 
     def alive(self, driver: str) -> bool:
         return self.watches[driver].alive

@@ -1,10 +1,13 @@
 """The safety supervisor: the reasons to stop both robots, checked at every setpoint tick.
 
-Stops on: an e-stop on the bus; a driver's liveliness token gone; a mocap body's pose older than
-``mocap_timeout`` (counted in the time this process ran: see ``LATE_LOOK``) or marked invalid; a base farther than
-``base_tracking`` from its commanded position; during transport, the object farther than ``object_tracking`` from
-its planned position. (Exceptions are caught by the streamer and the executive, which stop too.) ``blocking`` says
-what still keeps a stopped fleet from resuming.
+Stops on: an e-stop on the bus; a driver's liveliness token gone; a driver whose status stopped arriving
+(``STATUS_MISSES`` status periods without one, counted in the time this process ran: a stopped process, SIGSTOP
+say, keeps its token for a whole Zenoh lease); a mocap body's pose older than ``mocap_timeout`` (counted in the
+time this process ran: see ``LATE_LOOK``), marked invalid, or holding a non-finite number (every comparison with a
+NaN is false, so a NaN pose would pass every other check); a base farther than ``base_tracking`` from its
+commanded position; during transport, the object farther than ``object_tracking`` from its planned position.
+(Exceptions are caught by the streamer and the executive, which stop too.) ``blocking`` says what still keeps a
+stopped fleet from resuming.
 """
 
 from __future__ import annotations
@@ -34,6 +37,13 @@ if TYPE_CHECKING:  # pragma: no cover
 LATE_LOOK = 0.03
 PAUSES_KEPT = 2.0  # [s] of pause history (a pose older than that is stale whatever the pauses)
 STALE_MOCAP = " ms old (limit "  # in a stop reason: a mocap pose older than its limit (and in no other reason)
+#: a driver whose status has not arrived for this many status periods (``status_rate`` of the deploy config: 0.5 s
+#: at 10 Hz) has stopped publishing: five periods ride through a status or two lost by DROP congestion control
+STATUS_MISSES = 5
+
+
+def _finite_pose(pose) -> bool:
+    return bool(np.all(np.isfinite(pose.position))) and math.isfinite(pose.yaw)
 
 
 class Supervisor:
@@ -84,9 +94,15 @@ class Supervisor:
         reason = None
         if live.estop:
             reason = "e-stop engaged on the bus"
+        status_timeout = STATUS_MISSES / live.deploy.status_rate
         for name in live.driver_names:
             if reason is None and not live.alive(name):
                 reason = f"driver {name} lost (liveliness token gone)"
+            if reason is None:
+                silent = self.running_age(live.status_since(name), now)
+                if silent > status_timeout:
+                    reason = (f"driver {name} silent: no status for {1e3 * silent:.0f} ms (limit "
+                              f"{1e3 * status_timeout:.0f} ms)")
         targets = streamer.setpoint_positions()
         errors, seen = [], []
         nan2 = (math.nan, math.nan)
@@ -98,6 +114,10 @@ class Supervisor:
                 seen.append(nan2)
                 continue
             seen.append((float(pose.position[0]), float(pose.position[1])))
+            if not _finite_pose(pose):
+                reason = reason or f"mocap of {body} ({robot}) not finite"
+                errors.append(math.nan)
+                continue
             if not pose.valid:
                 reason = reason or f"mocap of {body} ({robot}) invalid: the body is not tracked"
             elif self.running_age(pose.t_rx, now) > lim.mocap_timeout:
@@ -112,6 +132,8 @@ class Supervisor:
         obj_pose = (math.nan,) * 3 if obj is None else (float(obj.position[0]), float(obj.position[1]), obj.yaw)
         if obj is None:
             reason = reason or f"no mocap pose of {self.object_body}"
+        elif not _finite_pose(obj):
+            reason = reason or f"mocap of {self.object_body} not finite"
         else:
             if not obj.valid:
                 reason = reason or f"mocap of {self.object_body} invalid: the body is not tracked"

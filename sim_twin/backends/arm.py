@@ -30,6 +30,7 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Generator
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -119,12 +120,12 @@ class TwinArm(TwinDevice):
         super().__init__(session, keys, f"{robot}/arm", keys.arm_status(robot), s.setpoint_timeout,
                          s.watchdog_period)
         self._subscribe(session, keys.arm_setpoint(robot), m.ARM_SETPOINT, self._on_setpoint,
-                        validate_arm_setpoint)
+                        partial(validate_arm_setpoint, cfg=self.cfg), owner=self.runtime_owner)
 
     # -- the adapter (Zenoh's thread) -----------------------------------------------------------------------------
     def _on_setpoint(self, msg: Any, _key: str, t_rx: float) -> None:
         with self.lock:
-            if not self.watchdog.accept(msg.seq, t_rx):
+            if not self.watchdog.accept(msg, t_rx):
                 return
             if msg.mode == m.MODE_TWIST:
                 t = msg.twist
@@ -309,6 +310,15 @@ class TwinArm(TwinDevice):
             self.constraints.append(c)
         self.grasped = best
         self.note = self._grasp_note()
+
+    def grasp_state(self) -> m.GraspState:
+        """The gripper's feedback as the Kinova adapter reports it: open below ``GRASP_CLOSED``; closing until the
+        fingers have reached a handle's width; then holding (a handle between them) or empty."""
+        if self.gripper < GRASP_CLOSED:
+            return m.GraspState.OPEN
+        if self.grasped is not None:
+            return m.GraspState.HOLDING
+        return m.GraspState.EMPTY if self._close_decided else m.GraspState.CLOSING
 
     def _grasp_note(self) -> str:
         return f"holding object.grasp_{self.grasped}" if self.grasped is not None else ""

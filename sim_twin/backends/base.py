@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 import time
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -59,7 +60,7 @@ class TwinBase(TwinDevice):
                          s.watchdog_period)
         self._cmd_vel = self._publisher(session, keys.twin_cmd_vel(robot), m.TWIST_STAMPED, SETPOINT)
         self._subscribe(session, keys.base_setpoint(robot), m.BASE_SETPOINT, self._on_setpoint,
-                        validate_base_setpoint)
+                        partial(validate_base_setpoint, cfg=self.cfg), owner=self.runtime_owner)
         self._subscribe(session, keys.estop, m.BOOL, self._on_estop)
 
     # -- the adapter ------------------------------------------------------------------------------------------------
@@ -79,7 +80,7 @@ class TwinBase(TwinDevice):
         self._stop_repeats = STOP_REPEATS
 
     def _on_setpoint(self, msg: Any, _key: str, t_rx: float) -> None:
-        if self.watchdog.accept(msg.seq, t_rx):
+        if self.watchdog.accept(msg, t_rx):
             self.setpoint = msg
 
     def _on_estop(self, msg: Any, _key: str, _t_rx: float) -> None:
@@ -91,8 +92,9 @@ class TwinBase(TwinDevice):
             self.watchdog.estop(engaged)
 
     def on_mocap(self, valid: bool, x: float, y: float, yaw: float, t_rx: float) -> None:
-        """One simulated mocap sample of this base (an invalid one leaves the last pose ageing, as the driver)."""
-        if valid:
+        """One simulated mocap sample of this base (an invalid one, or one with a non-finite number, leaves the last
+        pose ageing, as the driver)."""
+        if valid and m.all_finite(x, y, yaw):
             self.pose = MocapPose(x, y, yaw, t_rx)
 
     def step(self, now: float | None = None) -> BaseTwist | None:
@@ -110,6 +112,9 @@ class TwinBase(TwinDevice):
                 return self.send_twist(0.0, 0.0, 0.0, limit_accel=False)
             self.watchdog.detail = ""
             cmd = pose_loop(setpoint, pose, self.cfg)
+            if not m.all_finite(cmd.vx, cmd.vy, cmd.wz):  # as drivers/dingo.py: never drive on a NaN
+                self.watchdog.detail = "non-finite pose-loop command: holding still"
+                return self.send_twist(0.0, 0.0, 0.0, limit_accel=False)
             return self.send_twist(cmd.vx, cmd.vy, cmd.wz)
 
     # -- the Dingo's controller (sim thread) ----------------------------------------------------------------------

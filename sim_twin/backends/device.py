@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import threading
+from collections import Counter
 from typing import Any
 
 import zenoh
 
 from runtime.bus import messages as m
 from runtime.bus.keys import Keys
+from runtime.bus.liveliness import OwnerWatch
 from runtime.bus.pubsub import STATUS, Publisher, Subscriber
 from runtime.bus.stamps import Stamper
 from runtime.bus.watchdog import SetpointWatchdog
@@ -17,8 +19,9 @@ from runtime.bus.watchdog import SetpointWatchdog
 class TwinDevice:
     """One simulated device named ``name`` (``robot1/base``) publishing its status on ``status_key``.
 
-    Subclasses implement ``_stop_device`` (called by the watchdog with ``lock`` held). ``last_sent`` and
-    ``last_clamped`` are what the real driver would have sent to its hardware.
+    Subclasses implement ``_stop_device`` (called by the watchdog with ``lock`` held) and, for a gripper,
+    ``grasp_state``. ``last_sent`` and ``last_clamped`` are what the real driver would have sent to its hardware.
+    Setpoint subscribers take ``owner=self.runtime_owner``, as the real drivers do.
     """
 
     def __init__(self, session: zenoh.Session, keys: Keys, name: str, status_key: str, timeout: float,
@@ -30,6 +33,7 @@ class TwinDevice:
         self.note = ""  # what the twin adds to the status detail (a grasp held, a target out of reach)
         self.subs: list[Subscriber] = []
         self.pubs: list[Publisher] = []
+        self.runtime_owner = OwnerWatch(session, keys, "runtime")
         self.watchdog = SetpointWatchdog(session, keys, name, timeout, period, self._stop_device, self.lock)
         self._status_pub = self._publisher(session, status_key, m.DRIVER_STATUS, STATUS)
         self._stamps = Stamper()
@@ -39,8 +43,8 @@ class TwinDevice:
         self.pubs.append(pub)
         return pub
 
-    def _subscribe(self, session, key: str, msgtype: str, callback, validate=None) -> Subscriber:
-        sub = Subscriber(session, key, msgtype, callback, validate)
+    def _subscribe(self, session, key: str, msgtype: str, callback, validate=None, owner=None) -> Subscriber:
+        sub = Subscriber(session, key, msgtype, callback, validate, owner=owner)
         self.subs.append(sub)
         return sub
 
@@ -52,16 +56,29 @@ class TwinDevice:
         self.last_clamped = bool(clamped)
 
     @property
+    def rejects(self) -> Counter:
+        """Payloads refused, by :class:`~runtime.bus.messages.Reject` kind (subscribers and watchdog)."""
+        out = Counter(self.watchdog.rejects)
+        for s in self.subs:
+            out.update(s.rejects)
+        return out
+
+    @property
     def rejected(self) -> int:
-        return sum(s.rejected for s in self.subs)
+        return sum(self.rejects.values())
+
+    def grasp_state(self) -> m.GraspState:
+        """What the simulated gripper's feedback says (arms)."""
+        return m.GraspState.UNKNOWN
 
     def status(self) -> Any:
         st = self._stamps.next()
         with self.lock:
             w = self.watchdog
             detail = "; ".join(d for d in (w.detail, self.note) if d)
-            return m.driver_status(st.seq, st.ns, self.name, w.state, accepted=sum(s.accepted for s in self.subs),
-                                   rejected=self.rejected, sent=self.last_sent, clamped=self.last_clamped,
+            accepted = sum(s.accepted for s in self.subs) - w.rejected
+            return m.driver_status(st.seq, st.ns, self.name, w.state, accepted=accepted, rejects=self.rejects,
+                                   sent=self.last_sent, clamped=self.last_clamped, grasp=self.grasp_state(),
                                    detail=detail, **w.status_fields())
 
     def publish_status(self) -> None:
@@ -69,6 +86,7 @@ class TwinDevice:
 
     def close(self) -> None:
         self.watchdog.close()
+        self.runtime_owner.close()
         for s in self.subs:
             s.close()
         for p in self.pubs:

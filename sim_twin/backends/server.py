@@ -39,7 +39,7 @@ import zenoh
 from runtime.bus import messages as m
 from runtime.bus.deploy import DeployConfig
 from runtime.bus.keys import Keys
-from runtime.bus.liveliness import declare_token
+from runtime.bus.liveliness import declare_owner, declare_token
 from runtime.bus.pubsub import SAMPLE, STATUS, Publisher, QoS
 from runtime.bus.session import open_session
 from runtime.bus.stamps import Stamper
@@ -252,6 +252,7 @@ class TwinServer:
         self.frames = 0
         self.device_tokens = {dev.name: declare_token(s, keys.alive_driver(dev.name))
                               for dev in (*self.bases, *self.arms)}
+        self._tokens.append(declare_owner(s, keys, "mocap"))  # the mocap driver's part: it owns the body keys
         self._tokens.append(declare_token(s, keys.alive_driver("mocap")))
         self.faults = TwinFaults(self)
 

@@ -14,7 +14,7 @@ import time
 from runtime.bus import messages as m
 from runtime.bus.deploy import load_deploy
 from runtime.bus.keys import Keys
-from runtime.bus.liveliness import AliveWatch, declare_token
+from runtime.bus.liveliness import AliveWatch, declare_runtime
 from runtime.bus.pubsub import SETPOINT, Publisher
 from runtime.bus.session import open_session
 from runtime.bus.stamps import Stamper
@@ -34,7 +34,7 @@ def main() -> int:
     deploy = load_deploy(args.deploy)
     keys = Keys(deploy.fleet)
     session = open_session(deploy, "runtime")
-    token = declare_token(session, keys.alive_runtime)
+    token = declare_runtime(session, keys)
     driver = AliveWatch(session, keys.alive_driver(f"{args.robot}/{args.kind}"))
     if args.kind == "base":
         pub = Publisher(session, keys.base_setpoint(args.robot), m.BASE_SETPOINT, SETPOINT)

@@ -18,6 +18,10 @@ class ServoingModeInformation(Message):
     pass
 
 
+class GripperRequest(Message):
+    pass
+
+
 class GripperCommand(Message):
     def __init__(self):
         self.gripper.finger = Repeated()
