@@ -58,6 +58,7 @@ class Driver:
         self._detail = ""
         self._lock = threading.RLock()
         self._closing = threading.Event()
+        self._disconnected = False
         self._threads: list[threading.Thread] = []
         self._subs: list[Subscriber] = []
         self._pubs: list[Publisher] = []
@@ -140,6 +141,10 @@ class Driver:
         return self
 
     def disconnect(self) -> None:
+        """Stop the device and close everything; a second call does nothing (the counts stay readable)."""
+        if self._disconnected:
+            return
+        self._disconnected = True
         self._closing.set()
         for t in self._threads:
             t.join(timeout=2.0)

@@ -196,6 +196,27 @@ def test_supervisor_names_each_reason_to_stop():
     assert sup.check(FakeStreamer(), now)[0] == "e-stop engaged on the bus"
 
 
+def test_supervisor_stops_on_non_finite_poses_and_on_a_silent_driver():
+    now = time.monotonic()
+    live = FakeLive(now)
+    sup = Supervisor(live, SupervisorLimits())
+    good = dict(live.poses)
+    for body, bad in (("dingo1", [math.nan, 1.0, 0.1]), ("dingo2", [2.0, math.inf, 0.1]), ("object", [math.nan] * 3)):
+        live.poses = dict(good)
+        live.poses[body] = good[body]._replace(position=np.array(bad))  # marked valid, fresh
+        reason, sample = sup.check(FakeStreamer(planned=np.array([1.5, 1.0])), now)
+        assert reason is not None and reason.startswith(f"mocap of {body}") and reason.endswith("not finite")
+    live.poses = dict(good)
+    live.poses["object"] = good["object"]._replace(yaw=math.nan)
+    assert sup.check(FakeStreamer(), now)[0] == "mocap of object not finite"
+    # a stopped driver (SIGSTOP) keeps its token: its status stops coming
+    live.poses = dict(good)
+    live.status_t["robot2/arm"] = now - 0.3
+    assert sup.check(FakeStreamer(), now)[0] is None  # three status periods: still within five
+    live.status_t["robot2/arm"] = now - 0.6
+    assert sup.check(FakeStreamer(), now)[0] == "driver robot2/arm silent: no status for 600 ms (limit 500 ms)"
+
+
 def test_supervisor_counts_mocap_age_in_its_own_running_time():
     t0 = time.monotonic()
     live = FakeLive(t0)
@@ -382,3 +403,34 @@ def test_run_cli_offers_the_executives_on_stop_modes():
 
 def test_arm_track_fields_line_up():
     assert ArmTrack._fields == ("p", "quat", "gripper") and BaseTrack._fields == ("p", "v")
+
+
+def test_grasp_fails_on_the_grippers_own_feedback(monkeypatch):
+    from types import SimpleNamespace
+
+    from runtime.bus import messages as m
+    from runtime.mission import executive
+    from runtime.mission.live import DriverReport
+
+    t0 = time.monotonic()
+
+    def report(grasp, detail="", t=t0 + 0.1):
+        return DriverReport(m.DriverState.ACTIVE, m.StopReason.NONE, grasp, detail, (), t)
+
+    holding = report(m.GraspState.HOLDING, "holding object.grasp_2")
+    assert executive.grasp_failure({"robot1": holding, "robot2": holding}) is None
+    # the verdict is the typed field, whatever the text says: a real Kinova's detail says nothing about grasps
+    assert executive.grasp_failure({"robot1": holding, "robot2": report(m.GraspState.EMPTY)}) == \
+        "robot2: grasp failed: the gripper closed on nothing ()"
+    assert executive.grasp_failure({"robot1": report(m.GraspState.HOLDING, "gripper closed on nothing"),
+                                    "robot2": holding}) is None
+    for grasp in (m.GraspState.UNKNOWN, m.GraspState.CLOSING, m.GraspState.OPEN, 9):
+        why = executive.grasp_failure({"robot1": report(grasp), "robot2": holding})
+        assert why.startswith("robot1: grasp failed: no gripper feedback of a grasp"), why
+    assert executive.grasp_failure({"robot1": None, "robot2": holding}).endswith("(grasp unknown)")
+    # the wait takes only statuses that arrived after the close; with no time left it returns what there is
+    monkeypatch.setattr(executive, "GRASP_FEEDBACK_WAIT", 0.0)
+    old = report(m.GraspState.HOLDING, t=t0 - 0.1)
+    fake = SimpleNamespace(live=SimpleNamespace(status={"robot1/arm": holding, "robot2/arm": old}.get),
+                           who=SimpleNamespace(robots=("robot1", "robot2")))
+    assert executive.MissionExecutive._grasp_feedback(fake, t0) == {"robot1": holding, "robot2": old}

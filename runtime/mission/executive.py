@@ -87,6 +87,20 @@ class MissionReport(NamedTuple):
         return d
 
 
+def grasp_failure(feedback: dict[str, Any]) -> str | None:
+    """Why the grasp failed, from each robot's newest arm status (``DriverReport`` or None) after the close: every
+    gripper must report ``GraspState.HOLDING`` by its own feedback; None when all do."""
+    for r, st in feedback.items():
+        grasp = st.grasp if st is not None else m.GraspState.UNKNOWN
+        if grasp == m.GraspState.HOLDING:
+            continue
+        if grasp == m.GraspState.EMPTY:
+            return f"{r}: grasp failed: the gripper closed on nothing ({st.detail})"
+        return (f"{r}: grasp failed: no gripper feedback of a grasp within {GRASP_FEEDBACK_WAIT:g} s (grasp "
+                f"{m.enum_name(m.GraspState, grasp)})")
+    return None
+
+
 class _Failed(Exception):
     pass
 
@@ -403,16 +417,10 @@ class MissionExecutive:
         self._stream(motions.arm_program("descend", self._tools(h.pre_grasp), self._tools(h.rest), self.cfg,
                                          gripper=0.0, normals=n), "grasp")
         self._stream(motions.grip_program("close", self._tools(h.rest), 1.0, self.cfg, normals=n), "grasp")
-        feedback = self._grasp_feedback(time.monotonic())
-        for r, st in feedback.items():
-            grasp = st.grasp if st is not None else m.GraspState.UNKNOWN
-            if grasp == m.GraspState.HOLDING:
-                continue
-            self.streamer.stop(f"{r}: grasp failed")
-            if grasp == m.GraspState.EMPTY:
-                self._fail(f"{r}: grasp failed: the gripper closed on nothing ({st.detail})")
-            self._fail(f"{r}: grasp failed: no gripper feedback of a grasp within {GRASP_FEEDBACK_WAIT:g} s (grasp "
-                       f"{m.enum_name(m.GraspState, grasp)})")
+        why = grasp_failure(self._grasp_feedback(time.monotonic()))
+        if why is not None:
+            self.streamer.stop(why.split(":")[0] + ": grasp failed")
+            self._fail(why)
 
     def _grasp_feedback(self, t_closed: float) -> dict[str, Any]:
         """Each arm's newest status that arrived after ``t_closed`` (monotonic [s]) and reports a settled gripper
