@@ -10,7 +10,7 @@ from rosbags.typesys import Stores, get_typestore
 
 from runtime.bus import messages as m
 from runtime.bus.keys import Keys, ros_cmd_vel, ros_emergency_stop
-from runtime.bus.stamps import StreamOrder, Stamper, join_ns, split_ns
+from runtime.bus.stamps import Stamper, StreamOrder, join_ns, split_ns
 
 
 def test_round_trip_every_custom_type():
