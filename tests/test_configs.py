@@ -212,12 +212,13 @@ def test_clockwise_polygon(contract: Path):
 
 def test_grasp_point_off_boundary(contract: Path):
     def move(d):
+        d["grasp_points"].append([0.0, 0.055])
         d["grasp_points"].append([0.0, 0.0])
-        d["grasp_points"].append([0.0, 0.45])
 
     path = edit(contract, "objects/bar.yaml", move)
-    # the first offender: [0, 0] is 0.05 from the long edges, so within the limit; [0, 0.45] is 0.40 off
-    with raises(re.escape(f"{path}: grasp_points[4]: point is 0.40 m from the polygon boundary (max 0.05)")):
+    # the first offender: [0, 0.055] is 5 mm outside the long edge, within the limit; [0, 0], the bar's middle, is
+    # 0.05 from both long edges: on no outline
+    with raises(re.escape(f"{path}: grasp_points[4]: point is 0.05 m from the polygon boundary (max 0.01)")):
         load_object(path)
 
 

@@ -15,6 +15,10 @@ from runtime.scene.goals import nearest_room_across
 from runtime.scene.situation import Situation, make_situation, table_start_pose
 
 GOAL_RULES = ("nearest_room_across",)
+#: start yaws per table: 360 is one a degree; every yaw is a situation the dataset labels (hours of planning each)
+MAX_YAWS = 360
+#: scenes, objects or tables one dataset names
+MAX_NAMES = 100
 
 
 @dataclass(frozen=True, eq=False)
@@ -82,7 +86,7 @@ def parse_dataset(data: dict, source: str | Path | None = None) -> DatasetConfig
         scenes=scenes,
         objects=objects,
         tables=tables,
-        yaws=f.integer("yaws", minimum=1),
+        yaws=f.integer("yaws", minimum=1, maximum=MAX_YAWS, why="start yaws per table, each a situation"),
         goal=f.string("goal", choices=GOAL_RULES),
         source=Path(source) if source else None,
     )
@@ -92,6 +96,8 @@ def _names(f: Fields, key: str) -> list[str]:
     value = f.raw(key)
     if not isinstance(value, list) or not value or not all(isinstance(v, str) and v for v in value):
         raise f.error("expected a non-empty list of names" + (" or 'all'" if key == "tables" else ""), key)
+    if len(value) > MAX_NAMES:
+        raise f.error(f"at most {MAX_NAMES} names, got {len(value)}", key)
     return value
 
 

@@ -82,28 +82,47 @@ class RobotsConfig:
     joint1: tuple[float, float] = DEFAULT_JOINT1
 
 
+#: the bounds :func:`parse_robots` enforces, each with its reason (units in the field docs above)
+MAX_FOOTPRINT = 3.0      # [m] per side: a base longer than this is no mobile manipulator of this project
+MAX_MARGIN = 0.5         # [m] a larger clearance closes every passage of a lab
+MAX_BASE_SPEED = 3.0     # [m/s] the drivers clamp every command to it: above any omnidirectional base's top speed
+MAX_BASE_ACCEL = 5.0     # [m/s^2]
+MAX_REACH = 2.0          # [m] no arm of this project reaches farther
+MAX_SAMPLES = 1000       # candidate base positions per grasp point (App. A: 60): the candidates and pairs grow with it
+MAX_YAW = 6.2832         # [rad] a larger base yaw is a value in degrees
+MAX_ROBOTS = 8           # the team: the pair and tuple searches grow with it
+
+
 def parse_robots(data: dict, source: str | Path | None = None) -> RobotsConfig:
+    """A robot team from its config mapping; every number is finite and inside the bounds above."""
     f = Fields(data, source)
     f.check_keys(["name", "count", "base", "arm"], ["arm_mount", "joint1"])
     b = f.mapping("base")
     b.check_keys(["footprint", "yaw", "margin", "max_speed", "max_accel"])
     base = BaseConfig(
-        footprint=b.vector("footprint", 2, positive=True, unit="m"),  # type: ignore[arg-type]
-        yaw=b.number("yaw"),
-        margin=b.number("margin", nonnegative=True, unit="m"),
-        max_speed=b.number("max_speed", positive=True, unit="m/s"),
-        max_accel=b.number("max_accel", positive=True, unit="m/s^2"),
+        footprint=b.vector("footprint", 2, positive=True, unit="m", maximum=MAX_FOOTPRINT,
+                           why="metres per side of one base"),  # type: ignore[arg-type]
+        yaw=b.number("yaw", unit="rad", minimum=-MAX_YAW, maximum=MAX_YAW, why="radians, not degrees"),
+        margin=b.number("margin", nonnegative=True, unit="m", maximum=MAX_MARGIN,
+                        why="clearance on every side of the footprint"),
+        max_speed=b.number("max_speed", positive=True, unit="m/s", maximum=MAX_BASE_SPEED,
+                           why="every base command is clamped to it"),
+        max_accel=b.number("max_accel", positive=True, unit="m/s^2", maximum=MAX_BASE_ACCEL,
+                           why="every base command is clamped to it"),
     )
     a = f.mapping("arm")
     a.check_keys(["reach", "sample_radius", "samples"])
-    reach = a.vector("reach", 2, positive=True, unit="m")
+    reach = a.vector("reach", 2, positive=True, unit="m", maximum=MAX_REACH, why="horizontal reach of one arm")
     if reach[0] >= reach[1]:
         raise a.error(f"needs min < max, got [{reach[0]:g}, {reach[1]:g}]", "reach")
     radius = a.number("sample_radius", positive=True, unit="m")
     if not reach[0] <= radius <= reach[1]:
         raise a.error(f"{radius:g} m is outside the reach band [{reach[0]:g}, {reach[1]:g}] m", "sample_radius")
-    arm = ArmConfig(reach=reach, sample_radius=radius, samples=a.integer("samples", minimum=1))  # type: ignore[arg-type]
-    mount = f.vector("arm_mount", 3, DEFAULT_ARM_MOUNT, unit="m")
+    arm = ArmConfig(reach=reach, sample_radius=radius,  # type: ignore[arg-type]
+                    samples=a.integer("samples", minimum=1, maximum=MAX_SAMPLES,
+                                      why="candidates per grasp point; the pairs grow with its square"))
+    mount = f.vector("arm_mount", 3, DEFAULT_ARM_MOUNT, unit="m", minimum=-MAX_FOOTPRINT, maximum=MAX_FOOTPRINT,
+                     why="on the base")
     if not mount[2] > 0:
         raise f.error(f"z (the mounting plate's height above the floor) must be > 0, got {mount[2]:g}", "arm_mount")
     joint1 = f.vector("joint1", 2, DEFAULT_JOINT1, unit="rad")
@@ -114,7 +133,7 @@ def parse_robots(data: dict, source: str | Path | None = None) -> RobotsConfig:
         arm_mount=tuple(float(v) for v in mount),  # type: ignore[arg-type]
         joint1=(float(joint1[0]), float(joint1[1])),
         name=f.string("name"),
-        count=f.integer("count", minimum=2),
+        count=f.integer("count", minimum=2, maximum=MAX_ROBOTS, why="the pair and tuple searches grow with it"),
         base=base,
         arm=arm,
         source=Path(source) if source else None,

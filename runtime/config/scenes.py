@@ -15,6 +15,19 @@ from runtime.geometry.convex import ConvexPolygon
 
 OBSTACLE_KINDS = ("wall", "table")
 
+#: the bounds :func:`parse_scene` enforces, each with its reason
+MAX_COORDINATE = 1000.0   # [m] scene bounds within +-1 km of the origin: a larger value is a unit mistake (mm)
+MAX_EXTENT = 200.0        # [m] per side of the map: a lab or a warehouse floor, no more
+MIN_RESOLUTION = 0.005    # [m] raster cell: finer than the robots' own positioning is work for nothing
+#: the most raster cells (the map's area over the cell's): the planner rasterises the map and every C-space layer
+#: at this resolution, about a byte per cell and layer (the lab at 0.05 m: 16,000 cells; at 1e-5 m it would be
+#: 4e11, half a terabyte)
+MAX_CELLS = 4_000_000
+MAX_OBSTACLES = 500       # obstacles: every collision check and region grows with them
+MAX_ROOMS = 100
+MAX_HEIGHT = 10.0         # [m] of an obstacle: a larger value is a unit mistake (cm)
+MAX_YAW = 6.2832          # [rad] a larger yaw is a value in degrees
+
 
 @dataclass(frozen=True)
 class Obstacle:
@@ -91,28 +104,38 @@ class SceneConfig:
 
 
 def parse_scene(data: dict, source: str | Path | None = None) -> SceneConfig:
+    """A scene from its config mapping; refuses maps the planner could not rasterise (see the bounds above)."""
     f = Fields(data, source)
     f.check_keys(["name", "bounds", "resolution", "robots", "obstacles", "rooms"])
-    lo, hi = f.points("bounds", min_count=2)[:2]
-    if len(f.raw("bounds")) != 2:
-        raise f.error("expected [[x_min, y_min], [x_max, y_max]]", "bounds")
+    lo, hi = f.points("bounds", min_count=2, max_count=2, limit=MAX_COORDINATE,
+                      why="[[x_min, y_min], [x_max, y_max]] in metres")[:2]
     if not (lo[0] < hi[0] and lo[1] < hi[1]):
         raise f.error(f"max corner {list(hi)} must exceed min corner {list(lo)} in x and y", "bounds")
-    resolution = f.number("resolution", positive=True, unit="m")
+    if max(hi[0] - lo[0], hi[1] - lo[1]) > MAX_EXTENT:
+        raise f.error(f"{hi[0]-lo[0]:g} x {hi[1]-lo[1]:g} m is larger than {MAX_EXTENT:g} m on a side (metres?)",
+                      "bounds")
+    resolution = f.number("resolution", positive=True, unit="m", minimum=MIN_RESOLUTION,
+                          why="the raster cell side in metres")
     if resolution > min(hi[0] - lo[0], hi[1] - lo[1]) / 4:
         raise f.error(f"{resolution:g} m is too coarse for bounds of {hi[0]-lo[0]:g} x {hi[1]-lo[1]:g} m", "resolution")
+    cells = (hi[0] - lo[0]) * (hi[1] - lo[1]) / resolution**2
+    if cells > MAX_CELLS:
+        raise f.error(f"{resolution:g} m makes {cells:.3g} raster cells over {hi[0]-lo[0]:g} x {hi[1]-lo[1]:g} m, more"
+                      f" than {MAX_CELLS} (the planner allocates about a byte per cell and C-space layer); use at"
+                      f" least {((hi[0] - lo[0]) * (hi[1] - lo[1]) / MAX_CELLS) ** 0.5:.3g} m", "resolution")
     robots = load_robots(resolve_name("robots", f.string("robots"), f, "robots"))
 
     obstacles: list[Obstacle] = []
-    for o in f.items("obstacles"):
+    for o in f.items("obstacles", max_count=MAX_OBSTACLES, why="every collision check grows with them"):
         o.check_keys(["name", "kind", "center", "size", "height"], ["yaw"])
         ob = Obstacle(
             name=o.string("name"),
             kind=o.string("kind", choices=OBSTACLE_KINDS),
             center=o.vector("center", 2, unit="m"),  # type: ignore[arg-type]
-            size=o.vector("size", 2, positive=True, unit="m"),  # type: ignore[arg-type]
-            yaw=o.number("yaw", 0.0),
-            height=o.number("height", positive=True, unit="m"),
+            size=o.vector("size", 2, positive=True, unit="m", maximum=2 * MAX_EXTENT,
+                          why="metres; no larger than the map"),  # type: ignore[arg-type]
+            yaw=o.number("yaw", 0.0, unit="rad", minimum=-MAX_YAW, maximum=MAX_YAW, why="radians, not degrees"),
+            height=o.number("height", positive=True, unit="m", maximum=MAX_HEIGHT, why="metres, not centimetres"),
         )
         if any(ob.name == prev.name for prev in obstacles):
             raise o.error(f"duplicate obstacle name {ob.name!r}", "name")
@@ -121,7 +144,7 @@ def parse_scene(data: dict, source: str | Path | None = None) -> SceneConfig:
         obstacles.append(ob)
 
     rooms: list[Room] = []
-    for r in f.items("rooms"):
+    for r in f.items("rooms", max_count=MAX_ROOMS, why="each is a goal the search looks at"):
         r.check_keys(["name", "center"], ["occupied"])
         room = Room(r.string("name"), r.vector("center", 2, unit="m"), r.boolean("occupied", False))  # type: ignore[arg-type]
         if any(room.name == prev.name for prev in rooms) or any(room.name == ob.name for ob in obstacles):

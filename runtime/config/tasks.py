@@ -20,6 +20,11 @@ class TaskConfig:
     situation: Situation
 
 
+#: [rad] start and goal yaws lie within +-2 pi: a larger value is a yaw in degrees
+MAX_YAW = 6.2832
+_YAW = {"unit": "rad", "minimum": -MAX_YAW, "maximum": MAX_YAW, "why": "radians, not degrees"}
+
+
 def parse_task(data: dict, source: str | Path | None = None) -> TaskConfig:
     f = Fields(data, source)
     f.check_keys(["scene", "object", "start", "goal"], ["name"])
@@ -31,10 +36,11 @@ def parse_task(data: dict, source: str | Path | None = None) -> TaskConfig:
     if start.has("table"):
         start.check_keys(["table", "yaw"])
         start_table = start.string("table")
-        T_start = table_start_pose(scene, start_table, start.number("yaw"), start, "table")
+        T_start = table_start_pose(scene, start_table, start.number("yaw", **_YAW), start, "table")
     elif start.has("pose"):
         start.check_keys(["pose"])
         x, y, yaw = start.vector("pose", 3)
+        Fields({"pose": [yaw]}, source, start.path).vector("pose", 1, **_YAW)
         T_start = Pose2(x, y, yaw)
     else:
         raise start.error("needs {table: NAME, yaw: RAD} or {pose: [x, y, yaw]}")
@@ -60,7 +66,7 @@ def parse_task(data: dict, source: str | Path | None = None) -> TaskConfig:
                 raise goal.error(f"room {goal_room!r} is marked occupied", "room")
         goal_room = room.name
         p_goal = room.center
-        goal_yaw = None if goal.raw("yaw", None) is None else goal.number("yaw")
+        goal_yaw = None if goal.raw("yaw", None) is None else goal.number("yaw", **_YAW)
     elif goal.has("pose"):
         goal.check_keys(["pose"])
         value = goal.raw("pose")
@@ -69,6 +75,7 @@ def parse_task(data: dict, source: str | Path | None = None) -> TaskConfig:
             goal_yaw = None
         else:
             x, y, goal_yaw = goal.vector("pose", 3)
+            Fields({"pose": [goal_yaw]}, source, goal.path).vector("pose", 1, **_YAW)
         p_goal = (x, y)
     else:
         raise goal.error("needs {room: NAME} or {pose: [x, y, yaw]} (yaw may be null)")
