@@ -11,7 +11,7 @@ from bus_helpers import deploy_file, driver, runtime, wait_until
 from mocks.fake_ros import FakeRosSide
 
 from runtime.bus import messages as m
-from runtime.bus.deploy import load_deploy
+from runtime.bus.deploy import MAX_SETPOINT_TIMEOUT, load_deploy
 from runtime.bus.keys import Keys
 from runtime.bus.liveliness import AliveWatch
 from runtime.bus.pubsub import SETPOINT, STATUS, Publisher, Subscriber
@@ -98,8 +98,8 @@ def test_pose_loop_clamped_cdr_and_stop_after_last_setpoint(bench_of):
 
 
 def test_stops_when_runtime_killed(bench_of):
-    # a long setpoint timeout: only the liveliness token can explain a quick stop
-    path, b = bench_of(setpoint_timeout=2.0)
+    # the longest setpoint timeout a config may set (0.5 s): only the liveliness token can explain a stop within 150 ms
+    path, b = bench_of(setpoint_timeout=MAX_SETPOINT_TIMEOUT)
     with driver("dingo", path) as drv, driver("mocap", path):
         assert b.driver_alive.wait(True, 15), drv.output()
         with runtime(path, "--duration", "-1", "--target", "1.3", "2.0", "0.0") as rt:

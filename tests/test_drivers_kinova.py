@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 from bus_helpers import MOCKS, deploy_file, driver, runtime, wait_until
 
-from runtime.bus.deploy import load_deploy
+from runtime.bus.deploy import MAX_SETPOINT_TIMEOUT, load_deploy
 from runtime.bus.keys import Keys
 from runtime.bus.liveliness import AliveWatch
 from runtime.bus.session import open_session
@@ -67,7 +67,7 @@ def test_twist_clamped_then_stop_within_150ms(arm):
 
 
 def test_stop_when_runtime_killed(tmp_path):
-    path = deploy_file(tmp_path, safety={"setpoint_timeout": 2.0})
+    path = deploy_file(tmp_path, safety={"setpoint_timeout": MAX_SETPOINT_TIMEOUT})
     deploy = load_deploy(path)
     session = open_session(deploy)
     alive = AliveWatch(session, Keys(deploy.fleet).alive_driver("robot1/arm"))

@@ -13,6 +13,8 @@ Multicast and gossip scouting are always off (see :mod:`runtime.bus.session`).
 from __future__ import annotations
 
 import ipaddress
+import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -24,6 +26,44 @@ TYPES = ("loopback", "lab")
 MOCAP_SYSTEMS = ("mock", "vicon", "optitrack", "optitrack_closed_source", "qualisys", "vrpn", "nokov",
                  "motionanalysis", "fzmotion")
 TRANSPORTS = ("tcp", "tls", "quic", "udp")
+
+# -- what parse_deploy refuses, and why (docs/deploy.md, "What the deploy loader refuses") ----------------------------
+#: [s] the longest setpoint_timeout: a driver keeps acting on its newest setpoint this long after setpoints stop, and
+#: a Dingo at 1.3 m/s covers 0.65 m in 0.5 s
+MAX_SETPOINT_TIMEOUT = 0.5
+#: [s] the longest mocap_timeout: the pose loop drives on a pose this old (a frozen capture system)
+MAX_MOCAP_TIMEOUT = 0.5
+#: [s] the shortest watchdog period: a watchdog looking faster than every millisecond only burns the CPU
+MIN_WATCHDOG_PERIOD = 0.001
+#: [Hz] driver status rate: below 1 Hz a stopped driver goes unnoticed for seconds; above 200 Hz it floods the bus
+STATUS_RATE = (1.0, 200.0)
+#: [Hz] the Dingo pose loop and ``cmd_vel`` rate: the Dingo controller runs at 50 Hz and drops commands older than
+#: its own timeout; below 10 Hz the base runs on stale commands, above 200 Hz the bridge is flooded
+BASE_RATE = (10.0, 200.0)
+#: [1/s] the pose-loop gains: above 20 the loop saturates at every step and oscillates
+MAX_GAIN = 20.0
+MAX_YAW_RATE = 6.2832     # [rad/s] one turn a second; the Dingo-O's own limit is 4 rad/s
+MAX_YAW_ACCEL = 20.0      # [rad/s^2]
+MAX_ARM_SPEED = 0.5       # [m/s] end-effector speed: the Gen3-lite's own limit is 0.25-0.3 m/s
+MAX_ARM_ANGULAR = 3.2     # [rad/s]
+#: [s] the Zenoh lease (a hung peer is declared gone after it) and the first reconnection period
+MAX_LEASE = 10.0
+MAX_RETRY = 10.0
+#: multiplies the capture system's positions to give metres: 1 (metres) down to 1e-4 (a tenth of a millimetre)
+UNIT_SCALE = (1e-4, 1.0)
+MAX_ROBOTS = 8
+MAX_BODIES = 64
+MAX_OPTIONS = 32
+MAX_OPTION_CHARS = 16_384
+#: the mocap body the mission reads the carried object from (``cograsp run --object-body``): no base may steer on it
+OBJECT_BODY = "object"
+#: key segments of the bus a robot may not be named after: its keys would fall among the fleet's own
+RESERVED_NAMES = ("mocap", "estop", "mission", "twin", "alive", "owner")
+#: robot names, ROS namespaces, mocap body names and process roles: letters, digits, '_' and '-', starting with a
+#: letter; a '/' or a wildcard would make them match other keys on the bus (``robot1/x``, ``*``)
+NAME_PATTERN = re.compile(r"[A-Za-z][A-Za-z0-9_-]{0,63}")
+ROLE_PATTERN = re.compile(r"[A-Za-z][A-Za-z0-9_-]{0,63}(/[A-Za-z][A-Za-z0-9_-]{0,63})?")
+ENV_PATTERN = re.compile(r"[A-Za-z_][A-Za-z0-9_]{0,127}")
 
 
 @dataclass(frozen=True)
@@ -161,7 +201,10 @@ def _check_endpoint(value: str, at: Where, key: str | int, loopback: bool) -> st
     if not sep or proto not in TRANSPORTS or ":" not in rest:
         raise at.error(f"{value!r} is not a Zenoh endpoint like tcp/127.0.0.1:7447 (transports: "
                        f"{', '.join(TRANSPORTS)})", key)
-    host = rest.rsplit(":", 1)[0].strip("[]")
+    host, port = rest.rsplit(":", 1)
+    host = host.strip("[]")
+    if not port.isdigit() or not 1 <= int(port) <= 65535:
+        raise at.error(f"{value!r}: port {port!r} is not a TCP/UDP port (1 to 65535)", key)
     if loopback:
         try:
             ok = ipaddress.ip_address(host).is_loopback
@@ -179,12 +222,15 @@ def _parse_zenoh(z: Fields, kind: str, source) -> ZenohConfig:
         e = z.mapping("endpoints")
         if not e.data:
             raise e.error("needs at least one process endpoint")
+        for role in e.data:
+            if not isinstance(role, str) or not ROLE_PATTERN.fullmatch(role):
+                raise e.error(f"{role!r} is not a process role like runtime or robot1/base (letters, digits, '_',"
+                              " '-', one '/')", str(role))
         endpoints = {str(role): _check_endpoint(e.string(role), e, role, True) for role in e.data}
         ports = [ep.rsplit(":", 1)[1] for ep in endpoints.values()]
         if len(set(ports)) != len(ports):
             raise e.error("two processes listen on the same port")
-        return ZenohConfig("peer", endpoints=endpoints, lease=z.number("lease", 10.0, positive=True, unit="s"),
-                           retry=z.number("retry", 0.1, positive=True, unit="s"))
+        return ZenohConfig("peer", endpoints=endpoints, lease=_lease(z), retry=_retry(z, 0.1))
     z.check_keys(["mode", "routers"], ["lease", "retry", "tls"])
     z.string("mode", choices=["client"])
     routers = z.raw("routers")
@@ -203,8 +249,39 @@ def _parse_zenoh(z: Fields, kind: str, source) -> ZenohConfig:
         base = Path(source).resolve().parent if source else Path.cwd()
         opt = lambda k: base / t.string(k) if t.has(k) else None
         tls = TlsConfig(base / t.string("root_ca_certificate"), opt("connect_certificate"), opt("connect_private_key"))
-    return ZenohConfig("client", routers=tuple(checked), lease=z.number("lease", 10.0, positive=True, unit="s"),
-                       retry=z.number("retry", 0.5, positive=True, unit="s"), tls=tls)
+    return ZenohConfig("client", routers=tuple(checked), lease=_lease(z), retry=_retry(z, 0.5), tls=tls)
+
+
+def _lease(z: Fields) -> float:
+    return z.number("lease", 10.0, positive=True, unit="s", maximum=MAX_LEASE,
+                    why="a hung peer keeps its keys this long")
+
+
+def _retry(z: Fields, default: float) -> float:
+    return z.number("retry", default, positive=True, unit="s", maximum=MAX_RETRY,
+                    why="the first reconnection period towards a peer not up yet")
+
+
+def _name(at: Fields, key: str, what: str) -> str:
+    value = at.string(key)
+    if not NAME_PATTERN.fullmatch(value):
+        raise at.error(f"{value!r} is not a {what} name (letters, digits, '_' and '-', starting with a letter, at most"
+                       " 64): a '/' or a wildcard would match other keys on the bus", key)
+    return value
+
+
+def _check_mock_bodies(spec: str, at: Fields, key: str) -> None:
+    """The mock backend's ``rigid_bodies`` option: ``name(x,y,z,qw,qx,qy,qz);...`` with finite numbers."""
+    for k, part in enumerate(p for p in spec.split(";") if p.strip()):
+        m = re.fullmatch(r"\s*([^(]+)\(([^)]*)\)\s*", part)
+        values = m.group(2).split(",") if m else []
+        try:
+            numbers = [float(v) for v in values]
+        except ValueError:
+            numbers = []
+        if len(numbers) != 7 or not all(math.isfinite(v) and abs(v) <= 1000.0 for v in numbers):
+            raise at.error(f"body {k} {part.strip()!r} is not name(x,y,z,qw,qx,qy,qz) with finite numbers (|v| <= "
+                           "1000)", key)
 
 
 def parse_deploy(data: dict, source: str | Path | None = None) -> DeployConfig:
@@ -222,54 +299,107 @@ def parse_deploy(data: dict, source: str | Path | None = None) -> DeployConfig:
         s = f.mapping("safety")
         s.check_keys([], ["setpoint_timeout", "watchdog_period", "mocap_timeout"])
         safety = SafetyConfig(
-            setpoint_timeout=s.number("setpoint_timeout", 0.1, positive=True, unit="s"),
-            watchdog_period=s.number("watchdog_period", 0.01, positive=True, unit="s"),
-            mocap_timeout=s.number("mocap_timeout", 0.1, positive=True, unit="s"),
+            setpoint_timeout=s.number("setpoint_timeout", 0.1, positive=True, unit="s", maximum=MAX_SETPOINT_TIMEOUT,
+                                      why="a driver acts on its newest setpoint this long after setpoints stop"),
+            watchdog_period=s.number("watchdog_period", 0.01, positive=True, unit="s", minimum=MIN_WATCHDOG_PERIOD,
+                                     why="a faster watchdog only burns the CPU"),
+            mocap_timeout=s.number("mocap_timeout", 0.1, positive=True, unit="s", maximum=MAX_MOCAP_TIMEOUT,
+                                   why="the pose loop drives on a mocap pose this old"),
         )
         if safety.watchdog_period >= safety.setpoint_timeout:
             raise s.error(f"must be below setpoint_timeout ({safety.setpoint_timeout:g} s), got "
                           f"{safety.watchdog_period:g} s", "watchdog_period")
 
     robots = []
-    for r in f.items("robots", min_count=1):
+    gain = {"positive": True, "unit": "1/s", "maximum": MAX_GAIN, "why": "a higher gain saturates and oscillates"}
+    for r in f.items("robots", min_count=1, max_count=MAX_ROBOTS, why="the robots of one fleet"):
         r.check_keys(["name", "base", "arm"])
-        name = r.string("name")
+        name = _name(r, "name", "robot")
+        if name in RESERVED_NAMES:
+            raise r.error(f"{name!r} is a key segment of the fleet itself (reserved: {', '.join(RESERVED_NAMES)})",
+                          "name")
         b = r.mapping("base")
         b.check_keys(["namespace", "mocap_body"], ["rate", "position_gain", "yaw_gain", "max_yaw_rate",
                                                    "max_yaw_accel"])
         base = BaseDriverConfig(
-            namespace=b.string("namespace"), mocap_body=b.string("mocap_body"),
-            rate=b.number("rate", 50.0, positive=True, unit="Hz"),
-            position_gain=b.number("position_gain", 2.0, positive=True, unit="1/s"),
-            yaw_gain=b.number("yaw_gain", 2.0, positive=True, unit="1/s"),
+            namespace=_name(b, "namespace", "ROS namespace"), mocap_body=_name(b, "mocap_body", "mocap body"),
+            rate=b.number("rate", 50.0, positive=True, unit="Hz", minimum=BASE_RATE[0], maximum=BASE_RATE[1],
+                          why="the Dingo controller runs at 50 Hz"),
+            position_gain=b.number("position_gain", 2.0, **gain),
+            yaw_gain=b.number("yaw_gain", 2.0, **gain),
             max_speed=team.base.max_speed, max_accel=team.base.max_accel,
-            max_yaw_rate=b.number("max_yaw_rate", 4.0, positive=True, unit="rad/s"),
-            max_yaw_accel=b.number("max_yaw_accel", 2.0, positive=True, unit="rad/s^2"),
+            max_yaw_rate=b.number("max_yaw_rate", 4.0, positive=True, unit="rad/s", maximum=MAX_YAW_RATE,
+                                  why="radians a second; the Dingo-O's own limit is 4"),
+            max_yaw_accel=b.number("max_yaw_accel", 2.0, positive=True, unit="rad/s^2", maximum=MAX_YAW_ACCEL,
+                                   why="radians a second squared"),
         )
+        if base.mocap_body == OBJECT_BODY:
+            raise b.error(f"{OBJECT_BODY!r} is the carried object's mocap body: a base steering on it would chase the"
+                          " object", "mocap_body")
         a = r.mapping("arm")
         a.check_keys(["address"], ["port", "credentials_env", "max_linear_speed", "max_angular_speed"])
+        credentials = a.string("credentials_env", "KINOVA_CREDENTIALS")
+        if not ENV_PATTERN.fullmatch(credentials):
+            raise a.error(f"{credentials!r} is not an environment variable name (letters, digits, '_')",
+                          "credentials_env")
         arm = ArmDriverConfig(
-            address=a.string("address"), port=a.integer("port", 10000, minimum=1),
-            credentials_env=a.string("credentials_env", "KINOVA_CREDENTIALS"),
-            max_linear_speed=a.number("max_linear_speed", 0.3, positive=True, unit="m/s"),
-            max_angular_speed=a.number("max_angular_speed", 1.0, positive=True, unit="rad/s"),
+            address=a.string("address"), port=a.integer("port", 10000, minimum=1, maximum=65535, why="a TCP port"),
+            credentials_env=credentials,
+            max_linear_speed=a.number("max_linear_speed", 0.3, positive=True, unit="m/s", maximum=MAX_ARM_SPEED,
+                                      why="metres a second; the Gen3-lite's own limit is 0.25-0.3"),
+            max_angular_speed=a.number("max_angular_speed", 1.0, positive=True, unit="rad/s",
+                                       maximum=MAX_ARM_ANGULAR, why="radians a second"),
         )
         robots.append(RobotDeploy(name, base, arm))
     names = [r.name for r in robots]
     if len(set(names)) != len(names):
         raise f.error(f"robot names must differ, got {', '.join(names)}", "robots")
+    for what, values in (("namespace", [r.base.namespace for r in robots]),
+                         ("mocap_body", [r.base.mocap_body for r in robots])):
+        for i, v in enumerate(values):
+            if v in values[:i]:
+                j = values.index(v)
+                raise Where(source, f"robots[{i}].base").error(
+                    f"{v!r} is also robots[{j}]'s {what}: two bases on one {what} would "
+                    + ("both obey the same cmd_vel" if what == "namespace" else "both steer on one pose"), what)
 
     m = f.mapping("mocap")
     m.check_keys(["system", "bodies"], ["hostname", "unit_scale", "options"])
     bodies = m.raw("bodies")
     if not isinstance(bodies, list) or not bodies or not all(isinstance(x, str) and x for x in bodies):
         raise m.error("expected a non-empty list of rigid-body names", "bodies")
+    if len(bodies) > MAX_BODIES:
+        raise m.error(f"at most {MAX_BODIES} bodies, got {len(bodies)}", "bodies")
+    b_at = m.child("bodies")
+    for i, body in enumerate(bodies):
+        if not NAME_PATTERN.fullmatch(body):
+            raise b_at.error(f"{body!r} is not a mocap body name (letters, digits, '_' and '-', starting with a "
+                             "letter): a '/' or a wildcard would match other keys on the bus", i)
+        if body in bodies[:i]:
+            raise b_at.error(f"{body!r} is listed twice", i)
+    system = m.string("system", choices=MOCAP_SYSTEMS)
     options = {}
     if m.has("options"):
         o = m.mapping("options")
-        options = {str(k): str(v) for k, v in o.data.items()}
-    mocap = MocapConfig(system=m.string("system", choices=MOCAP_SYSTEMS), hostname=m.string("hostname", "localhost"),
-                        bodies=tuple(bodies), unit_scale=m.number("unit_scale", 1.0, positive=True),
+        if len(o.data) > MAX_OPTIONS:
+            raise o.error(f"at most {MAX_OPTIONS} options, got {len(o.data)}")
+        for k, v in o.data.items():
+            if not isinstance(k, str) or isinstance(v, (bool, list, dict)) or v is None or \
+                    not isinstance(v, (str, int, float)):
+                raise o.error("expected a string option (motioncapture takes strings), got "
+                              f"{type(v).__name__}", str(k))
+            if isinstance(v, float) and not math.isfinite(v):
+                raise o.error(f"must be finite, got {v}", k)
+            if len(str(v)) > MAX_OPTION_CHARS:
+                raise o.error(f"is {len(str(v))} characters, more than {MAX_OPTION_CHARS}", k)
+            options[k] = str(v)
+        if system == "mock" and "rigid_bodies" in options:
+            _check_mock_bodies(options["rigid_bodies"], o, "rigid_bodies")
+    mocap = MocapConfig(system=system, hostname=m.string("hostname", "localhost"),
+                        bodies=tuple(bodies),
+                        unit_scale=m.number("unit_scale", 1.0, positive=True, minimum=UNIT_SCALE[0],
+                                            maximum=UNIT_SCALE[1],
+                                            why="metres per reported unit: 1 for metres, 0.001 for millimetres"),
                         options=options)
     for r in robots:
         if r.base.mocap_body not in mocap.bodies:
@@ -277,7 +407,10 @@ def parse_deploy(data: dict, source: str | Path | None = None) -> DeployConfig:
                 f"{r.base.mocap_body!r} is not a mocap body (bodies: {', '.join(mocap.bodies)})", "mocap_body")
 
     return DeployConfig(type=kind, fleet=fleet, zenoh=zenoh_cfg, safety=safety,
-                        status_rate=f.number("status_rate", 10.0, positive=True, unit="Hz"), robots=tuple(robots),
+                        status_rate=f.number("status_rate", 10.0, positive=True, unit="Hz", minimum=STATUS_RATE[0],
+                                             maximum=STATUS_RATE[1],
+                                             why="a slower status hides a stopped driver, a faster one floods the bus"),
+                        robots=tuple(robots),
                         mocap=mocap, robots_config=team, source=Path(source) if source else None)
 
 
