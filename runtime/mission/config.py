@@ -15,6 +15,36 @@ REPO_ROOT = Path(__file__).resolve().parents[2]
 STATES_WITH_TIMEOUT = ("wait_for_system", "decide", "approach", "reach", "grasp", "lift", "transport", "place",
                        "release", "retreat")
 
+# -- what parse_mission refuses, and why (each as (minimum, maximum, reason); units in the dataclasses' docs) --------
+#: the bounds of every number of a sub-mapping; a value outside one would switch a safety check off (a supervisor
+#: that never looks, a tracking bound no robot reaches) or is a unit mistake (cm for m, degrees, ms for s)
+BOUNDS: dict[str, dict[str, tuple[float, float, str]]] = {
+    "motion": {
+        "max_speed": (0.0, 3.0, "m/s: the robots config caps it again"),
+        "max_accel": (0.0, 5.0, "m/s^2"),
+        "max_jerk": (0.0, 50.0, "m/s^3"),
+    },
+    "arm": {
+        "pre_grasp": (0.0, 0.3, "m above the grasp point"),
+        "lift": (0.0, 0.5, "m above where the object rested"),
+        "max_speed": (0.0, 0.5, "m/s: the Gen3-lite's own limit is 0.25-0.3"),
+        "max_accel": (0.0, 2.0, "m/s^2"),
+        "max_jerk": (0.0, 20.0, "m/s^3"),
+        "close_time": (0.0, 10.0, "s"),
+    },
+    "supervisor": {
+        "mocap_timeout": (0.0, 0.5, "s: both robots keep moving on a pose this old"),
+        "base_tracking": (0.0, 0.5, "m: a base this far off its setpoint is not stopped"),
+        "object_tracking": (0.0, 0.5, "m: the object this far off its planned position is not stopped"),
+        "check_rate": (10.0, 1000.0, "Hz: below 10 Hz a fault goes unseen for more than 0.1 s"),
+    },
+}
+#: [s] the longest timeout of a state: a longer one lets a stuck state hold the robots for hours
+MAX_STATE_TIMEOUT = 3600.0
+MAX_RETREAT = 2.0          # [m]
+MAX_TOP_K = 10_000         # ranked pairs planned: each may take seconds
+MAX_SCREENED = 1_000_000   # ranked pairs looked at
+
 
 @dataclass(frozen=True)
 class MotionLimits:
@@ -95,13 +125,16 @@ class MissionConfig:
     source: Path | None = None
 
 
-def _dataclass_from(cls, f: Fields, defaults):
+def _dataclass_from(cls, f: Fields, defaults, bounds: dict[str, tuple[float, float, str]]):
     names = [x.name for x in fields(cls)]
     f.check_keys([], names)
     values = {}
     for name in names:
         default = getattr(defaults, name)
-        values[name] = f.number(name, default, positive=True) if f.has(name) else default
+        lo, hi, why = bounds[name]
+        unit = why.split(":")[0]
+        values[name] = f.number(name, default, positive=True, minimum=lo or None, maximum=hi, unit=unit,
+                                why=why.partition(": ")[2]) if f.has(name) else default
     return cls(**values)
 
 
@@ -116,7 +149,7 @@ def parse_mission(data: dict, source: str | Path | None = None) -> MissionConfig
     if f.has("model"):
         p = Path(f.string("model"))
         model = p.resolve() if p.is_absolute() or p.exists() else REPO_ROOT / p
-        if not model.exists():
+        if not model.is_file():
             raise f.error(f"model file {f.string('model')!r} not found (looked in the working directory and in "
                           f"{REPO_ROOT})", "model")
     usage = f.number("usage", d.usage, positive=True)
@@ -131,17 +164,21 @@ def parse_mission(data: dict, source: str | Path | None = None) -> MissionConfig
         t.check_keys([], STATES_WITH_TIMEOUT)
         for name in STATES_WITH_TIMEOUT:
             if t.has(name):
-                timeouts[name] = t.number(name, positive=True, unit="s")
+                timeouts[name] = t.number(name, positive=True, unit="s", maximum=MAX_STATE_TIMEOUT,
+                                          why="a stuck state holds the robots this long")
     sub = {}
-    for name, cls in (("approach", MotionLimits), ("transport", MotionLimits), ("arm", ArmMotion),
-                      ("supervisor", SupervisorLimits)):
-        sub[name] = _dataclass_from(cls, f.mapping(name), getattr(d, name)) if f.has(name) else getattr(d, name)
-    top_k = f.integer("top_k", d.top_k, minimum=1)
-    max_screened = f.integer("max_screened", max(d.max_screened, top_k), minimum=top_k)
-    per_grasp_pair = f.integer("per_grasp_pair", d.per_grasp_pair, minimum=1)
+    for name, cls, bounds in (("approach", MotionLimits, BOUNDS["motion"]),
+                              ("transport", MotionLimits, BOUNDS["motion"]), ("arm", ArmMotion, BOUNDS["arm"]),
+                              ("supervisor", SupervisorLimits, BOUNDS["supervisor"])):
+        sub[name] = _dataclass_from(cls, f.mapping(name), getattr(d, name), bounds) if f.has(name) \
+            else getattr(d, name)
+    top_k = f.integer("top_k", d.top_k, minimum=1, maximum=MAX_TOP_K, why="each pair may take seconds to plan")
+    max_screened = f.integer("max_screened", max(d.max_screened, top_k), minimum=top_k, maximum=MAX_SCREENED)
+    per_grasp_pair = f.integer("per_grasp_pair", d.per_grasp_pair, minimum=1, maximum=MAX_TOP_K)
     return MissionConfig(model=model, top_k=top_k, max_screened=max_screened, per_grasp_pair=per_grasp_pair,
                          rate=rate, usage=usage,
-                         retreat=f.number("retreat", d.retreat, positive=True, unit="m"), timeouts=timeouts,
+                         retreat=f.number("retreat", d.retreat, positive=True, unit="m", maximum=MAX_RETREAT,
+                                          why="metres each base backs away"), timeouts=timeouts,
                          source=Path(source) if source else None, **sub)
 
 
