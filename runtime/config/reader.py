@@ -161,6 +161,11 @@ def parse_yaml_bytes(raw: bytes, path: str | Path) -> Any:
         raise ConfigError(path, "", f"nested deeper than {MAX_DEPTH} levels (line {exc.mark.line + 1}); configs "
                                     f"nest a few levels") from None
     except yaml.YAMLError as exc:
+        if "maximum nesting depth" in str(exc):  # libyaml's own limit, met while it scans ahead
+            mark = getattr(exc, "problem_mark", None)
+            at = f" (line {mark.line + 1})" if mark is not None else ""
+            raise ConfigError(path, "", f"nested deeper than {MAX_DEPTH} levels{at}; configs nest a few levels") \
+                from None
         raise ConfigError(path, "", f"not valid YAML: {exc}") from None
     except (ValueError, OverflowError, TypeError, RecursionError) as exc:  # a scalar PyYAML cannot build
         raise ConfigError(path, "", f"not a usable YAML value: {exc}") from None
