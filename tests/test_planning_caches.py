@@ -91,3 +91,47 @@ def test_base_free_raster_from_disk_equals_the_geometry(tmp_path, monkeypatch):
     truth = scene_geometry(scene).base_free(centers.reshape(-1, 2)).reshape(centers.shape[:2])
     np.testing.assert_array_equal(free, truth)
     assert 0 < free.mean() < 1
+
+
+def test_a_truncated_base_region_cache_is_rebuilt_with_a_warning(tmp_path, monkeypatch, caplog):
+    """A cache cut short (a full disk, a killed writer) gave BadZipFile on every run; now it is rebuilt and healed."""
+    monkeypatch.setenv("COGRASP_CACHE", str(tmp_path))
+    from runtime.planning import regions as R
+
+    scene = load_task("configs/tasks/default.yaml").situation.scene
+    built = R.RegionSet(*(tuple(x) for x in zip(box_region([1.0, 1.0, 0.0]), box_region([2.0, 1.0, 0.0]))),
+                        np.array([[1.0, 1.0, 0.0], [2.0, 1.0, 0.0]]))
+    calls = []
+    monkeypatch.setattr(R.BaseRegionBuilder, "cover", lambda self: calls.append(1) or built)
+    path = R.cache_dir() / f"{R.base_region_key(scene)}.npz"
+    R.base_regions(scene)
+    good = path.read_bytes()
+    path.write_bytes(good[: len(good) // 2])
+    with caplog.at_level("WARNING", logger=R.__name__):
+        again = R.base_regions(scene)
+    assert len(calls) == 2 and len(again) == 2
+    assert any("damaged region cache" in r.getMessage() and str(path) in r.getMessage() for r in caplog.records)
+    assert path.read_bytes() == good, "the rebuilt regions replaced the damaged file"
+    assert len(R.base_regions(scene)) == 2 and len(calls) == 2, "and the next run reads it"
+
+
+def test_a_damaged_region_library_starts_again_and_is_overwritten(tmp_path, caplog):
+    from runtime.planning.regions import DamagedCache, RegionLibrary, RegionSet
+
+    empty = RegionSet((), (), np.zeros((0, 3)))
+    path = tmp_path / "lib.npz"
+    RegionLibrary(empty, yaw_axis=2, path=path).add(*box_region([0.0, 0.0, 0.0]), np.zeros(3))
+    raw = bytearray(path.read_bytes())
+    raw[len(raw) // 3: len(raw) // 3 + 4] = b"\xde\xad\xbe\xef"   # four bytes flipped inside a member
+    path.write_bytes(bytes(raw))
+    try:
+        RegionSet.load(path)
+    except DamagedCache as exc:
+        assert str(path) in str(exc)
+    else:
+        raise AssertionError("a flipped cache loaded")
+    with caplog.at_level("WARNING"):
+        lib = RegionLibrary(empty, yaw_axis=2, path=path)
+    assert len(lib.base) == 0 and any("damaged region cache" in r.getMessage() for r in caplog.records)
+    lib.add(*box_region([1.0, 0.0, 0.0]), np.ones(3))
+    assert len(RegionSet.load(path)) == 1

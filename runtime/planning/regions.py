@@ -30,6 +30,7 @@ import numpy as np
 from runtime.config.objects import ObjectConfig
 from runtime.config.reader import atomic_write_bytes
 from runtime.config.scenes import SceneConfig
+from runtime.errors import CograspError
 from runtime.geometry.convex import ConvexPolygon
 from runtime.scene.world import scene_geometry
 
@@ -96,9 +97,26 @@ class RegionSet:
 
     @classmethod
     def load(cls, path: Path) -> RegionSet:
-        with np.load(path) as z:
-            n = int(z["n"])
-            return cls(tuple(z[f"A{k}"] for k in range(n)), tuple(z[f"b{k}"] for k in range(n)), z["seeds"])
+        """The regions saved at ``path``; :class:`DamagedCache` if the file cannot be read whole (truncated, a bit
+        flipped: every member carries a CRC-32), lacks a member or holds arrays of the wrong shape or NaN."""
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                n = int(z["n"])
+                regions = cls(tuple(z[f"A{k}"] for k in range(n)), tuple(z[f"b{k}"] for k in range(n)), z["seeds"])
+        except Exception as exc:  # zipfile, numpy and the OS raise a dozen types for a damaged file
+            raise DamagedCache(f"{path}: damaged region cache ({type(exc).__name__}: {exc})") from None
+        dim = regions.seeds.shape[1] if regions.seeds.ndim == 2 else -1
+        for A, b in zip(regions.A, regions.b):
+            if A.ndim != 2 or A.shape[1] != dim or b.shape != (len(A),) or not (np.isfinite(A).all()
+                                                                              and np.isfinite(b).all()):
+                raise DamagedCache(f"{path}: damaged region cache (a region's arrays do not fit its seeds)")
+        if len(regions.seeds) != n:
+            raise DamagedCache(f"{path}: damaged region cache ({len(regions.seeds)} seeds for {n} regions)")
+        return regions
+
+
+class DamagedCache(CograspError):
+    """A region cache file that cannot be used; the caller rebuilds it (and says so in a warning)."""
 
 
 def _normalise(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -231,7 +249,10 @@ def base_regions(scene: SceneConfig, use_cache: bool = True) -> RegionSet:
     """The base region cover of ``scene``, from the disk cache when there is one."""
     path = cache_dir() / f"{base_region_key(scene)}.npz"
     if use_cache and path.is_file():
-        return RegionSet.load(path)
+        try:
+            return RegionSet.load(path)
+        except DamagedCache as exc:
+            log.warning("%s; rebuilding it", exc)
     regions = BaseRegionBuilder(scene).cover()
     if use_cache:
         atomic_write_bytes(path, regions.to_bytes())
@@ -498,8 +519,12 @@ class RegionLibrary:
         self.path = path
         self._stamp = None
         if path is not None and path.is_file():
-            self._stamp = _file_stamp(path)
-            regions = RegionSet.load(path)
+            try:
+                loaded = RegionSet.load(path)
+                self._stamp = _file_stamp(path)
+                regions = loaded
+            except DamagedCache as exc:   # started again from ``regions``; the next save replaces the file
+                log.warning("%s; starting again from %d regions", exc, len(regions))
         self.base = regions
         self.yaw_axis = yaw_axis
         self._A: list[np.ndarray] = []
@@ -640,7 +665,7 @@ class RegionLibrary:
             return 0
         try:
             disk = RegionSet.load(self.path)
-        except (OSError, ValueError, KeyError):
+        except DamagedCache:
             return 0   # a damaged cache is overwritten by the next save
         known = {_region_key(A, b) for A, b in zip(self.base.A, self.base.b)}
         added = 0
