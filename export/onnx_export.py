@@ -28,6 +28,7 @@ from runtime.config.reader import atomic_write_bytes
 from runtime.errors import CograspError
 from runtime.ranking.affinity import affinity_matrix, top_pairs
 from runtime.ranking.features import CANDIDATE_FEATURES, VERTEX_FEATURES, build_inputs, same_grasp_mask
+from runtime.ranking.model_digest import write_digest
 from runtime.ranking.onnx_ranker import INPUT_NAMES, MODEL_FORMAT
 
 OPSET = 17
@@ -145,7 +146,8 @@ def random_inputs(rng: np.random.Generator, H: int, W: int, n: int, m: int):
 
 def export_checkpoint(checkpoint: str | Path, out: str | Path, samples=(), *, affinity_in_graph: bool = True,
                       fused: bool = True, seed: int = 0) -> ExportResult:
-    """Export, verify on random inputs (m = 2 ... 400) and on ``samples`` (SituationSample), then write ``out``.
+    """Export, verify on random inputs (m = 2 ... 400) and on ``samples`` (SituationSample), then write ``out`` and
+    its digest file ``out.sha256`` (:mod:`runtime.ranking.model_digest`).
 
     ``fused``: the inference rewrite (:mod:`export.fused_graph`, the default), else the training model's ops."""
     import onnxruntime as ort
@@ -175,4 +177,5 @@ def export_checkpoint(checkpoint: str | Path, out: str | Path, samples=(), *, af
         raise ExportError(f"onnxruntime and torch affinities differ by up to {worst:.3g} (allowed {TOLERANCE:g});"
                           f" nothing written")
     path = atomic_write_bytes(out, data)
+    write_digest(path)  # MODEL.onnx.sha256: the ranker refuses a model whose bytes differ from it
     return ExportResult(path, worst, checks, len(data))

@@ -2,16 +2,20 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
+import re
 import subprocess
 import sys
 import textwrap
 
 import numpy as np
 import onnx
+import onnx.numpy_helper
 import pytest
 
 from runtime.errors import ModelError
+from runtime.ranking.model_digest import check_digest, digest_path, write_digest
 from runtime.ranking.onnx_ranker import OnnxGraspRanker
 from runtime.ranking.sample import SituationSample
 from tests.model_helpers import ROOT, lab_samples, tiny_model
@@ -72,11 +76,60 @@ def test_ranker_agrees_with_torch_model():
     assert t.tuples.shape == (4, 3) and t.complete
 
 
-def _rewrite(src, dst, edit):
+def _rewrite(src, dst, edit, digest=True):
+    """``src`` changed by ``edit``, saved at ``dst`` (with a fresh digest file: the edit is meant, not damage)."""
     proto = onnx.load(str(src))
     edit(proto)
     onnx.save(proto, str(dst))
+    if digest:
+        write_digest(dst)
     return dst
+
+
+def test_a_flipped_bit_in_the_weights_is_refused_with_the_path(tmp_path):
+    _, path = tiny_model()
+    data = bytearray(path.read_bytes())
+    proto = onnx.load_from_string(bytes(data))
+    weights = max(proto.graph.initializer, key=lambda t: len(t.raw_data)).raw_data
+    at = bytes(data).index(weights) + len(weights) // 2   # four bytes inside the largest weight tensor
+    data[at:at + 4] = bytes(b ^ 0x10 for b in data[at:at + 4])
+    flipped = tmp_path / "flipped.onnx"
+    flipped.write_bytes(bytes(data))
+    digest_path(flipped).write_text(digest_path(path).read_text().replace(path.name, flipped.name))
+    OnnxGraspRanker(path)  # the original still loads (and onnxruntime would take the flipped one without a word)
+    with pytest.raises(ModelError, match=re.escape(f"{flipped}: its bytes do not match its digest")):
+        OnnxGraspRanker(flipped)
+
+
+def test_a_model_without_its_digest_file_is_refused(tmp_path):
+    _, path = tiny_model()
+    copy = tmp_path / "copy.onnx"
+    copy.write_bytes(path.read_bytes())
+    with pytest.raises(ModelError, match=re.escape(f"{copy}: no digest file copy.onnx.sha256 beside it")):
+        OnnxGraspRanker(copy)
+    write_digest(copy)
+    assert OnnxGraspRanker(copy).sha256 == hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def test_nan_weights_are_refused_with_the_path(tmp_path):
+    _, path = tiny_model()
+
+    def poison(p):
+        t = max(p.graph.initializer, key=lambda t: len(t.raw_data))
+        a = onnx.numpy_helper.to_array(t).copy()
+        a.flat[0] = np.nan
+        t.CopyFrom(onnx.numpy_helper.from_array(a, t.name))
+
+    bad = _rewrite(path, tmp_path / "nan.onnx", poison)
+    with pytest.raises(ModelError, match=re.escape(f"{bad}: the model's center output holds")
+                       + r".* NaN or infinite values on fixed inputs: its weights hold NaN"):
+        OnnxGraspRanker(bad)
+
+
+def test_shipped_models_pass_their_digest_check():
+    for model in sorted((ROOT / "models").glob("*.onnx")):
+        assert digest_path(model).is_file(), f"{model} has no digest file"
+        assert check_digest(model, model.read_bytes()) == hashlib.sha256(model.read_bytes()).hexdigest()
 
 
 def test_model_with_wrong_metadata_or_inputs(tmp_path):

@@ -27,6 +27,7 @@ from runtime.ranking.features import (
     map_canvas,
     same_grasp_mask,
 )
+from runtime.ranking.model_digest import check_digest
 from runtime.ranking.sample import SituationSample, sample_from_situation
 
 MODEL_FORMAT = "cograsp-ce-onnx/1"
@@ -86,6 +87,8 @@ class OnnxGraspRanker:
         self.path = Path(model_path)
         if not self.path.is_file():
             raise ModelError(f"{self.path}: model file not found")
+        data = self.path.read_bytes()
+        self.sha256 = check_digest(self.path, data)  # the session is built from these bytes: the ones checked
         opts = ort.SessionOptions()
         # one thread: the GRUs are sequential, and two threads ranked slower than one on a shared 2-core box
         opts.intra_op_num_threads = threads
@@ -93,7 +96,7 @@ class OnnxGraspRanker:
         opts.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
         opts.log_severity_level = 3
         try:
-            self.session = ort.InferenceSession(str(self.path), opts, providers=["CPUExecutionProvider"])
+            self.session = ort.InferenceSession(data, opts, providers=["CPUExecutionProvider"])
         except Exception as exc:  # onnxruntime raises its own exception types
             raise ModelError(f"{self.path}: onnxruntime cannot load it: {exc}") from None
         names = tuple(i.name for i in self.session.get_inputs())
@@ -106,6 +109,18 @@ class OnnxGraspRanker:
         # the m x m product inside the graph ranked faster than numpy's (bench/ranking.py): use it when present
         self._outputs = list(outs[:3]) if "affinity" in outs else list(OUTPUT_NAMES)
         self._canvas: dict[int, np.ndarray] = {}
+        self._probe()
+
+    def _probe(self) -> None:
+        """One run on fixed inputs: weights that are NaN or infinite show as non-finite embeddings."""
+        rng = np.random.default_rng(0)
+        x = ModelInputs(np.zeros((1, 1, *CANVAS_SHAPE), np.float32),
+                        rng.standard_normal((1, 4, len(VERTEX_FEATURES))).astype(np.float32),
+                        rng.standard_normal((1, 3, len(CANDIDATE_FEATURES))).astype(np.float32), np.arange(3))
+        try:
+            self.run(x, canonical=True)
+        except ModelError as exc:
+            raise ModelError(f"{self.path}: {exc} on fixed inputs: its weights hold NaN or infinite values") from None
 
     # -- inputs ----------------------------------------------------------------------------------------------------
     def inputs(self, sample: SituationSample) -> ModelInputs:
@@ -123,6 +138,10 @@ class OnnxGraspRanker:
             if not np.all(np.isfinite(a)):
                 raise ModelError(f"{name} input holds NaN or infinite values")
         out = self.session.run(self._outputs, {"map": x.map, "vertices": x.vertices, "candidates": x.candidates})
+        for name, a in zip(self._outputs, out):
+            if not np.all(np.isfinite(a)):
+                raise ModelError(f"the model's {name} output holds {int(np.count_nonzero(~np.isfinite(a)))} NaN or"
+                                 " infinite values")
         if canonical:
             return Embeddings(out[0], out[1], out[2] if len(out) > 2 else None)
         inv = np.empty(len(x.order), dtype=int)
