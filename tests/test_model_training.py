@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import re
 import time
 
 import pytest
 import torch
 
 from learning.train.trainer import load_checkpoint, split_indices, train
+from runtime.errors import CograspError
 from tests.model_helpers import lab_samples, tiny_config
 
 
@@ -20,13 +22,13 @@ def test_training_is_deterministic_and_resumes_exactly(tmp_path):
     cfg = tiny_config(epochs=2)
     a = train(cfg, samples, "d", tmp_path / "a", quiet=True)
     b = train(cfg, samples, "d", tmp_path / "b", quiet=True)
-    sa = torch.load(a.checkpoint, weights_only=False)
-    sb = torch.load(b.checkpoint, weights_only=False)
+    sa = torch.load(a.checkpoint, weights_only=True)
+    sb = torch.load(b.checkpoint, weights_only=True)
     assert _states_equal(sa["state_dict"], sb["state_dict"])
     train(cfg, samples, "d", tmp_path / "c", quiet=True, epochs=1)
     c = train(cfg, samples, "d", tmp_path / "c", quiet=True, resume=True)
-    sc = torch.load(tmp_path / "c" / "last.pt", weights_only=False)
-    sa_last = torch.load(tmp_path / "a" / "last.pt", weights_only=False)
+    sc = torch.load(tmp_path / "c" / "last.pt", weights_only=True)
+    sa_last = torch.load(tmp_path / "a" / "last.pt", weights_only=True)
     assert sc["epoch"] == 2 and len(sc["history"]) == 2
     assert _states_equal(sa_last["state_dict"], sc["state_dict"])
     assert c.best_epoch == a.best_epoch
@@ -125,3 +127,25 @@ def test_evaluate_writes_a_report_on_a_generated_dataset(tmp_path):
     assert path.read_text().startswith("# CE model evaluation: ce_demo\n")
     with pytest.raises(CograspError, match="a situation may be in one folder only"):
         evaluate_run(r.checkpoint, [data, data], None, tmp_path / "r2", command="x", verify=False)
+
+
+class _Payload:
+    """An object a pickle would rebuild by calling code: what ``weights_only=True`` refuses to load."""
+
+    def __reduce__(self):
+        return (print, ("a checkpoint ran code on load",))
+
+
+def test_checkpoints_load_weights_only(tmp_path):
+    from learning.train.trainer import CHECKPOINT_FORMAT
+
+    path = tmp_path / "evil.pt"
+    torch.save({"format": CHECKPOINT_FORMAT, "payload": _Payload()}, path)
+    with pytest.raises(CograspError, match=re.escape(f"{path}: not a readable checkpoint (UnpicklingError")):
+        load_checkpoint(path)
+    truncated = tmp_path / "cut.pt"
+    good = tmp_path / "good.pt"
+    torch.save({"format": CHECKPOINT_FORMAT}, good)
+    truncated.write_bytes(good.read_bytes()[:100])
+    with pytest.raises(CograspError, match=re.escape(f"{truncated}: not a readable checkpoint")):
+        load_checkpoint(truncated)

@@ -164,7 +164,7 @@ def train(cfg: ExperimentConfig, samples, dataset_id: str, out: str | Path, *, r
             "labels": sorted({str(s.meta.get("labels", "planner")) for s in samples})}
     last = out / "last.pt"
     if resume and last.is_file():
-        state = torch.load(last, map_location="cpu", weights_only=False)
+        state = read_checkpoint_state(last)
         # through from_dict: a run saved before a config field existed has that field at its default
         if state["dataset_id"] != dataset_id or ExperimentConfig.from_dict(state["config"]).to_dict() != meta["config"]:
             raise CograspError(f"{last}: cannot resume: it was trained on dataset {state['dataset_id']} with another"
@@ -226,12 +226,24 @@ def train(cfg: ExperimentConfig, samples, dataset_id: str, out: str | Path, *, r
     return TrainResult(ckpt, len(history), best[1], best[0], seconds, threshold)
 
 
+def read_checkpoint_state(path: str | Path) -> dict:
+    """The entries of a checkpoint file, read with ``weights_only=True`` (tensors, numbers, strings, lists and
+    dicts only: a checkpoint cannot run code on load); a file torch cannot read is a CograspError naming it."""
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # torch raises RuntimeError, UnpicklingError, EOFError, zipfile errors ...
+        raise CograspError(f"{path}: not a readable checkpoint ({type(exc).__name__}: {str(exc)[:200]})") from None
+    if not isinstance(state, dict):
+        raise CograspError(f"{path}: not a CE checkpoint (holds {type(state).__name__}, expected a dict)")
+    return state
+
+
 def load_checkpoint(path: str | Path) -> tuple[CEModel, dict]:
     """(model in eval mode, the checkpoint's other entries)."""
     path = Path(path)
     if not path.is_file():
         raise CograspError(f"{path}: checkpoint not found")
-    state = torch.load(path, map_location="cpu", weights_only=False)
+    state = read_checkpoint_state(path)
     if state.get("format") != CHECKPOINT_FORMAT:
         raise CograspError(f"{path}: not a CE checkpoint (format {state.get('format')!r}, expected"
                            f" {CHECKPOINT_FORMAT!r})")
