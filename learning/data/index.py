@@ -77,7 +77,19 @@ def build_index(folder: str | Path, mode: str, seed: int) -> IndexResult:
 
 
 def load_index(folder: str | Path) -> dict:
+    """The index of a dataset folder; a SpecError naming the file if it is missing, truncated or not an index."""
     path = Path(folder) / INDEX_NAME
     if not path.is_file():
         raise SpecError(f"{path}: no dataset index (run `cograsp data generate ... --out {folder}` first)")
-    return json.loads(path.read_text())
+    rebuild = (f"rerun `cograsp data generate ... --out {folder}` with the folder's settings: it reads every shard"
+               " again and rewrites the index")
+    try:
+        doc = json.loads(path.read_bytes().decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise SpecError(f"{path}: damaged dataset index, not JSON ({exc}); {rebuild}") from None
+    rows = doc.get("rows") if isinstance(doc, dict) else None
+    if not isinstance(rows, list) or not all(isinstance(r, dict) and isinstance(r.get("shard"), str)
+                                             and isinstance(r.get("split"), str) for r in rows):
+        raise SpecError(f"{path}: not a dataset index (needs a list of rows, each with its shard and split);"
+                        f" {rebuild}")
+    return doc

@@ -183,6 +183,13 @@ def read_dataset_samples(data_dir: str | Path) -> tuple[list[SituationSample], s
     index = load_index(d)
     bad = {b["shard"] for b in index.get("bad_shards", [])}
     split = {row["shard"]: row["split"] for row in index["rows"]}
+    on_disk = {p.name for p in dataset_shard_paths(d)}
+    missing = sorted(name for name in split if name not in on_disk and name not in bad)
+    if missing:
+        shown = ", ".join(str(d / "shards" / name) for name in missing[:5])
+        raise CograspError(f"{d / 'index.json'} lists {len(missing)} shard(s) that are not on disk: {shown}"
+                           f"{' ...' if len(missing) > 5 else ''} (restore them, or rerun `cograsp data generate`"
+                           f" on {d} to label them again and rewrite the index)")
     situations = dataset_situations(d)
     h = hashlib.sha256()
     samples = []
