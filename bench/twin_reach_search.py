@@ -31,7 +31,7 @@ def arm_at_home(cls, ik):
     """A ``cls`` (a ``TwinArm``) at the twin's home posture without its bus or world: only its control ticks run."""
     from runtime.bus.deploy import load_deploy
     from runtime.mission.arm_poses import HOME_TOOL
-    from sim_twin import gen3lite
+    from runtime.arm import gen3lite
 
     arm = object.__new__(cls)
     arm.ik, arm.name, arm.note, arm.reach_misses, arm.grasped = ik, "robot1/arm", "", 0, None
@@ -69,7 +69,7 @@ def goal_stream(seconds: float) -> list[tuple[np.ndarray, np.ndarray]]:
 
 def run(arm, goals) -> tuple[np.ndarray, float]:
     """Per-tick control time [s] (n,) and the final tool distance from the last goal [m]."""
-    from sim_twin import gen3lite
+    from runtime.arm import gen3lite
 
     times = []
     for goal in goals:

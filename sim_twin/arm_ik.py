@@ -9,62 +9,34 @@ clamped silently.
 
 from __future__ import annotations
 
-import math
 import os
 import tempfile
 from collections.abc import Callable, Iterator
-from typing import NamedTuple
 
 import numpy as np
 
+from runtime.arm import gen3lite
+from runtime.arm.ik import (
+    ANGLE_TOL,
+    POSITION_TOL,
+    RANDOM_RESTARTS,
+    RANDOM_SEED,
+    IkResult,
+    angle_between,
+    choose,
+    is_roomy,
+    refine,
+    seeds_for,
+)
 from runtime.mission.arm_poses import grasp_tool_rotation, matrix_quaternion
-from sim_twin import gen3lite
 from sim_twin.robot_urdf import arm_urdf
 
-POSITION_TOL = 0.005      # [m] a solution farther than this from its target is "out of reach"
-ANGLE_TOL = math.radians(3.0)
-#: seed postures (joints 2..5) and whether joint 1 faces the target (False) or away from it (True); found by a
-#: search over a grid of postures: together they reach every bearing of the band [0.33, 0.70] m at grasp height
-SEEDS = (
-    (True, (0.0, 0.0, 0.0, 1.2)),
-    (True, (0.8, 0.0, 0.0, 1.2)),
-    (False, (-0.8, 1.2, math.pi / 2, -1.2)),
-    (False, (-1.5, -2.2, 0.0, -1.2)),
-    (True, (0.8, -1.2, math.pi / 2, 1.2)),
-)
-JOINT1_MARGIN = math.radians(10.0)  # joint 1 kept this far inside its limits over a trajectory, where it can be
+__all__ = ["ANGLE_TOL", "POSITION_TOL", "ArmIk", "IkResult"]
+
 OUTER_ITERATIONS = 8  # PyBullet IK calls, each from the previous answer
-#: cold starts from seeded random postures when no seed posture gives what is wanted: the five seeds miss handles
-#: facing 60-120 degrees away from the arm, which 25-40 % of random starts reach
-RANDOM_RESTARTS = 24
-RANDOM_SEED = 20261213
-#: damped least-squares steps on the numpy kinematics after PyBullet's answer: its null-space IK stalls 1-4 mm off
-#: targets well inside the band (measured at 0.36-0.42 m above the arm base), which read as "out of reach"
-REFINE_ITERATIONS = 30
-REFINE_DAMPING = 1e-3      # [m] Levenberg-Marquardt damping of the weighted 6D error
-ANGLE_WEIGHT = 0.1         # [m/rad] one radian of orientation error counts as 10 cm of position error
-
-class IkResult(NamedTuple):
-    """Attributes:
-        q: (6,) joint angles [rad] within the joint limits.
-        position_error: distance [m] of the tool from its target.
-        angle_error: angle [rad] between the tool orientation and its target.
-    """
-
-    q: np.ndarray
-    position_error: float
-    angle_error: float
-
-    @property
-    def ok(self) -> bool:
-        return self.position_error <= POSITION_TOL and self.angle_error <= ANGLE_TOL
-
-
-def angle_between(Ra: np.ndarray, Rb: np.ndarray) -> float:
-    """Rotation angle [rad] of ``Ra^T Rb``."""
-    c = (np.trace(Ra.T @ Rb) - 1.0) / 2.0
-    return float(math.acos(min(max(c, -1.0), 1.0)))
-
+#: PyBullet's null-space IK stalls 1-4 mm off targets well inside the band (measured at 0.36-0.42 m above the arm
+#: base), which would read as "out of reach": its answer is refined by ``runtime.arm.ik.refine`` (damped least
+#: squares on the numpy kinematics)
 
 
 class ArmIk:
@@ -98,14 +70,8 @@ class ArmIk:
             self.p = None
 
     def seeds_for(self, p_arm_grasp: np.ndarray) -> list[np.ndarray]:
-        """Seed postures for a grasp at ``p_arm_grasp`` (3,): joint 1 towards or away from its bearing."""
-        bearing = math.atan2(p_arm_grasp[1], p_arm_grasp[0])
-        out = []
-        for away, rest in SEEDS:
-            q1 = bearing - math.copysign(math.pi, bearing) if away else bearing
-            q1 = float(np.clip(q1, -gen3lite.JOINT_LIMITS[0] + 0.05, gen3lite.JOINT_LIMITS[0] - 0.05))
-            out.append(np.array([q1, *rest, 0.0]))
-        return out
+        """Seed postures for a grasp at ``p_arm_grasp`` (3,) (``runtime.arm.ik.seeds_for``)."""
+        return seeds_for(p_arm_grasp)
 
     def cold_answers(self, p_arm_target: np.ndarray, R_arm_tool: np.ndarray,
                      wanted: Callable[[IkResult], bool] = lambda a: a.ok) -> list[IkResult]:
@@ -167,81 +133,14 @@ class ArmIk:
         """IK for a grasp at ``p_arm_grasp`` (3,) [m] (arm base frame) with the tool orientation of
         ``runtime.mission.arm_poses.grasp_tool_rotation`` (``n_arm_out`` (2,): the object's outward normal at the
         grasp, arm frame, or None): from ``q_seed`` when given (warm start along a trajectory), else from each of
-        :meth:`cold_answers`, preferring a posture whose joint 1 stays ``JOINT1_MARGIN`` inside its limits while the
-        grasp's bearing turns by ``turn`` (min, max) [rad] from here (what is still to come of a trajectory). The
-        best answer comes back either way; check ``ok``."""
+        :meth:`cold_answers`, preferring a posture whose joint 1 stays ``runtime.arm.ik.JOINT1_MARGIN`` inside its
+        limits while the grasp's bearing turns by ``turn`` (min, max) [rad] from here (what is still to come of a
+        trajectory). The best answer comes back either way; check ``ok``."""
         p_arm_grasp = np.asarray(p_arm_grasp, dtype=float)
         R = grasp_tool_rotation(p_arm_grasp, n_arm_out)
         if q_seed is not None:
             return self.solve(p_arm_grasp, R, np.asarray(q_seed, dtype=float))
-        # cold start: of the postures that reach, those with joint 1 well inside its range (a carry turns the
-        # bearing; at the limit the arm would have to swing round), of those the one whose wrist stays highest
-        # (an elbow-down posture would sweep the forearm through a table the grasp lies over); else the closest miss
-        lim = gen3lite.JOINT_LIMITS[0] - JOINT1_MARGIN
-
-        def is_roomy(a: IkResult) -> bool:
-            return a.ok and a.q[0] + turn[0] >= -lim and a.q[0] + turn[1] <= lim
-
-        answers = self.cold_answers(p_arm_grasp, R, is_roomy)
-        reached = [a for a in answers if a.ok]
-        roomy = [a for a in reached if is_roomy(a)]
-        reached = roomy or reached
-        if reached:
-            return max(reached, key=lambda a: lowest_wrist_point(a.q))
-        return min(answers, key=lambda a: a.position_error + a.angle_error)
-
-
-def rotation_log(R: np.ndarray) -> np.ndarray:
-    """(3,) rotation vector [rad] of the rotation matrix ``R`` (3, 3)."""
-    w = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
-    s = float(np.linalg.norm(w))
-    c = (np.trace(R) - 1.0) / 2.0
-    angle = math.atan2(s, c)
-    if s < 1e-9:
-        if c > 0.0:
-            return w
-        # half a turn: the axis is the column of R + I of largest norm
-        M = R + np.eye(3)
-        axis = M[:, int(np.argmax(np.linalg.norm(M, axis=0)))]
-        return math.pi * axis / np.linalg.norm(axis)
-    return w * (angle / s)
-
-
-def tool_jacobian(q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(``T_base_tool`` (4, 4), geometric Jacobian (6, 6): tool point velocity [m/s] over angular velocity
-    [rad/s], arm base frame) at joint angles ``q`` (6,) [rad]: joint i turns about z of DH frame i-1."""
-    frames = np.array(gen3lite.dh_frames(q))  # (7, 4, 4)
-    T = frames[-1]
-    z, o = frames[:-1, :3, 2], frames[:-1, :3, 3]  # (6, 3) each; one np.cross: it costs 30 us a call
-    return T, np.vstack([np.cross(z, T[:3, 3] - o).T, z.T])
-
-
-def refine(q: np.ndarray, p_arm_target: np.ndarray, R_arm_tool: np.ndarray,
-           iterations: int = REFINE_ITERATIONS) -> IkResult:
-    """Damped least-squares IK on the numpy kinematics from ``q`` (6,), the joints kept within their limits:
-    position [m] and orientation (``ANGLE_WEIGHT``) of the tool towards ``p_arm_target`` (3,), ``R_arm_tool``."""
-    q = np.asarray(q, dtype=float).copy()
-    weight = np.array([1.0, 1.0, 1.0, ANGLE_WEIGHT, ANGLE_WEIGHT, ANGLE_WEIGHT])
-    lam2 = REFINE_DAMPING ** 2
-    best: IkResult | None = None
-    stalled = 0
-    for _ in range(iterations + 1):
-        T, J = tool_jacobian(q)
-        e = np.r_[p_arm_target - T[:3, 3], rotation_log(R_arm_tool @ T[:3, :3].T)]
-        res = IkResult(q.copy(), float(np.linalg.norm(e[:3])), float(np.linalg.norm(e[3:])))
-        if best is None or res.position_error + res.angle_error < 0.99 * (best.position_error + best.angle_error):
-            best, stalled = res, 0
-        else:
-            stalled += 1  # out of reach or at a joint limit: a few steps that gain nothing end it
-        if res.position_error < 1e-5 and res.angle_error < 1e-4 or stalled >= 3:
-            break
-        Jw = J * weight[:, None]
-        dq = Jw.T @ np.linalg.solve(Jw @ Jw.T + lam2 * np.eye(6), e * weight)
-        q = np.clip(q + dq, -gen3lite.JOINT_LIMITS, gen3lite.JOINT_LIMITS)
-    assert best is not None
-    return best
-
-
-def lowest_wrist_point(q: np.ndarray) -> float:
-    """Height [m] above the arm base of the lowest of DH frames 3, 4 and 5 (elbow, forearm end, wrist)."""
-    return float(min(T[2, 3] for T in gen3lite.dh_frames(q)[3:6]))
+        # cold start: ``runtime.arm.ik.choose`` (joint 1 clear of its limits over the coming turn, then the highest
+        # wrist; else the closest miss), the same rule as the planner's arm check
+        answers = self.cold_answers(p_arm_grasp, R, lambda a: a.ok and is_roomy(a.q, turn))
+        return choose(answers, turn)

@@ -11,7 +11,7 @@ Reported (first occurrence of each kind and pair of bodies; kinds and classifier
 ``sim_twin.contacts``), checked after every physics step unless noted: ``base_obstacle``, ``arm_table``,
 ``arm_wall``, ``object_wall``, ``object_table``, ``robot_robot``, ``base_object``, ``arm_object`` (an arm link
 touching the object, or a gripper touching it farther than ``GRASP_ALLOWANCE`` from its own grasp point: control
-ticks), ``out_of_reach`` (the IK residual exceeds ``arm_ik.POSITION_TOL`` or ``ANGLE_TOL``: the command is
+ticks), ``out_of_reach`` (the IK residual exceeds ``runtime.arm.ik.POSITION_TOL`` or ``ANGLE_TOL``: the command is
 reported, not clamped; control ticks), ``base_speed`` (a planned base speed above the configured limit: control
 ticks) and ``outside_map`` (a base footprint or the object leaves the map bounds: control ticks). A replay is clean
 when nothing is reported. The grippers turn about their handles as ``runtime.mission.arm_poses`` says: palm away
@@ -28,11 +28,11 @@ from typing import NamedTuple
 
 import numpy as np
 
+from runtime.arm import gen3lite
 from runtime.geometry.transforms import Pose2, rotation
 from runtime.mission.arm_poses import grasp_heights, outward_normals
 from runtime.planning.bezier import Chain
 from runtime.scene.situation import Situation
-from sim_twin import gen3lite
 from sim_twin.arm_ik import ArmIk
 from sim_twin.contacts import (
     CONTACT_DEPTH_TOL,

@@ -1,8 +1,9 @@
 """URDF text of one robot of the twin: a Dingo-O base on two world prismatic joints and a Gen3-lite arm on top.
 
-Generated from ``sim_twin.gen3lite.DH`` and the robot config; primitive collision shapes only (boxes, cylinders),
-no meshes. Link frames: ``link_i`` is DH frame i-1 turned by q_i about its z axis, so the origin of joint i+1 in
-``link_i`` is the constant part of DH row i (``gen3lite.fixed_part``); ``tool`` is DH frame 6.
+Generated from ``runtime.arm.gen3lite.DH``, the link shapes of ``runtime.arm.links`` and the robot config;
+primitive collision shapes only (boxes, cylinders), no meshes. Link frames: ``link_i`` is DH frame i-1 turned by
+q_i about its z axis, so the origin of joint i+1 in ``link_i`` is the constant part of DH row i
+(``gen3lite.fixed_part``); ``tool`` is DH frame 6.
 
 Modelling choices (ours, documented in docs/twin.md):
 - the base is an axis-aligned box of the configured footprint from ``CHASSIS_BOTTOM`` to the mounting plate
@@ -20,14 +21,11 @@ from typing import NamedTuple
 
 import numpy as np
 
-from sim_twin import gen3lite
+from runtime.arm import gen3lite
+from runtime.arm.links import ARM_RADII, CHASSIS_BOTTOM, FINGER, FINGER_TIP, FINGER_TRAVEL, PALM
 
-CHASSIS_BOTTOM = 0.03  # [m] ground clearance of the Dingo-O body (its top is the arm's mounting plate)
-ARM_RADII = (0.045, 0.040, 0.035, 0.035, 0.030, 0.030)  # [m] of the link cylinders, joint 1..6
-PALM = (0.05, 0.08, 0.075)  # [m] palm box (tool x: vertical when grasping, tool y: closing, tool z: approach)
-FINGER = (0.03, 0.012, 0.065)  # [m] finger box, same axes
-FINGER_TIP = 0.015  # [m] finger tips reach this far beyond the tool point along the approach
-FINGER_TRAVEL = 0.05  # [m] each finger's stroke from the centre line
+__all__ = ["ARM_LINKS", "CHASSIS_BOTTOM", "FINGER_TRAVEL", "GRIPPER_LINKS", "RobotLinks", "arm_urdf", "joint_indices",
+           "robot_urdf"]
 
 ARM_LINKS = tuple(f"link_{i}" for i in range(1, 7))
 GRIPPER_LINKS = ("tool", "palm", "finger_left", "finger_right")

@@ -14,7 +14,7 @@ pybullet = pytest.importorskip("pybullet")
 
 from runtime.config.robots import DEFAULT_ARM_MOUNT as ARM_MOUNT  # noqa: E402
 from runtime.mission.arm_poses import grasp_tool_rotation  # noqa: E402
-from sim_twin import gen3lite  # noqa: E402
+from runtime.arm import gen3lite  # noqa: E402
 from sim_twin.arm_ik import ArmIk  # noqa: E402
 from sim_twin.robot_urdf import joint_indices, robot_urdf  # noqa: E402
 

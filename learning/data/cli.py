@@ -47,6 +47,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="[s] wall-clock budget per pair (default none: labels then do not depend on machine load)")
     g.add_argument("--regions-time-limit", type=float, default=None,
                    help="[s] wall-clock region growth budget per pair (default none)")
+    g.add_argument("--judge", default="full", choices=("fast", "full"),
+                   help="full (default): planner with regions and the NLP, then the twin's replay; fast: start"
+                        " checks, prefilters, direct routes and the arm check only (unverified pairs: not_proved)")
     g.add_argument("--quiet", action="store_true", help="no progress bar")
     g.set_defaults(func=run_generate)
 
@@ -113,7 +116,7 @@ def _spec(args: argparse.Namespace):
     spec = GenerationSpec(args.dataset, seed=args.seed, max_pairs=args.max_pairs, sampling=args.sampling,
                           situations=parse_range(args.situations, n) if args.situations else None,
                           max_situations=args.max_situations, split=args.split,
-                          exclude=tuple(str(d) for d in args.exclude))
+                          exclude=tuple(str(d) for d in args.exclude), judge=args.judge)
     spec = spec._replace(pair_time_limit=args.pair_time_limit, regions_time_limit=args.regions_time_limit)
     return spec
 

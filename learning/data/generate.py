@@ -1,6 +1,7 @@
 """Generate a labelled dataset into a folder: ``generation.json``, ``shards/`` (one per situation), ``index.json``.
 
-Resumable: a shard that exists, reads intact and carries this run's config hash is skipped; a shard that does not
+Situations are labelled test split first, then validation, then training (``labelling_order``). Resumable: a
+shard that exists, reads intact and carries this run's config hash is skipped; a shard that does not
 read (truncated, corrupted) is reported by name and labelled again; temporary files of a killed run are removed.
 A killed run therefore loses at most the situations in flight. Shards are written by this process as results
 arrive (workers need no shared file system).
@@ -22,7 +23,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import NamedTuple
 
-from learning.data.index import IndexResult, build_index
+from learning.data.index import IndexResult, assign_splits, build_index
 from learning.data.label import SituationJob, label_situation
 from learning.data.shard import ShardError, read_shard, shard_name, write_shard
 from learning.data.spec import GenerationSpec, SpecError, config_hash, selected_situations, spec_to_json
@@ -86,6 +87,20 @@ def _pending(out: Path, jobs: list[SituationJob], chash: str) -> tuple[list[Situ
                 bad.append(path.name)
         todo.append(job)
     return todo, skipped, bad
+
+
+#: the order splits are labelled in: the situations that judge a model first, so that a run cut short still
+#: gives complete test and validation splits
+SPLIT_PRIORITY = {"novel": 0, "test": 1, "val": 2, "train": 3}
+
+
+def labelling_order(jobs: list[SituationJob], spec: GenerationSpec) -> list[SituationJob]:
+    """``jobs`` with the test split first, then validation, then training (each in dataset order), by the split
+    the index gives once every selected situation is labelled (``learning.data.index.assign_splits``)."""
+    rows = [{"situation_hash": job.situation.content_hash()} for job in jobs]
+    assign_splits(rows, spec.split, spec.seed)
+    rank = [SPLIT_PRIORITY[r["split"]] for r in rows]
+    return [jobs[k] for k in sorted(range(len(jobs)), key=lambda k: (rank[k], jobs[k].index))]
 
 
 def _pairs_of(job: SituationJob) -> int:
@@ -183,7 +198,7 @@ def generate(spec: GenerationSpec, out: str | Path, *, workers: int = 0, schedul
     atomic_write_bytes(out / GENERATION_NAME, (json.dumps(doc, indent=1) + "\n").encode())
 
     jobs = [SituationJob(k, s, spec, chash, cfg.name) for k, s in selected_situations(spec, situations)]
-    todo, skipped, bad = _pending(out, jobs, chash)
+    todo, skipped, bad = _pending(out, labelling_order(jobs, spec), chash)
     n_pairs = sum(_pairs_of(job) for job in todo)
     stream = stream or sys.stderr
     if skipped:

@@ -36,6 +36,8 @@ REPLAY_LIFT = MissionConfig().arm.lift     # [m] the mission lifts the object th
 REPLAY_SPEED_USAGE = 0.9                   # of the base speed limit, as the mission streams
 TIMING_NAMES = ("prefilter", "corridor", "regions", "nlp", "recheck", "replay", "total", "warm_path", "direct",
                 "shifted", "borrowed", "fine_prefilter")
+#: the stages the fast judge runs (its shards keep these timings only: a complete shard holds every pair)
+FAST_TIMING_NAMES = ("prefilter", "fine_prefilter", "warm_path", "corridor", "direct", "shifted", "borrowed", "total")
 
 
 class SituationJob(NamedTuple):
@@ -70,11 +72,12 @@ def situation_meta(job: SituationJob) -> dict:
     }
 
 
-def label_pair(planner: CooperativePlanner, i: int, j: int) -> PairLabel:
-    """Plan (i, j); replay a planned trajectory in the twin (stopping at its first report)."""
+def label_pair(planner: CooperativePlanner, i: int, j: int, replay: bool = True) -> PairLabel:
+    """Plan (i, j); replay a planned trajectory in the twin (stopping at its first report) unless ``replay`` is
+    False (the fast judge)."""
     plan = planner.plan_pair(int(i), int(j))
-    if not plan.feasible:
-        return PairLabel(plan.i, plan.j, False, plan.reason, plan.detail, plan, float("nan"), 0.0)
+    if not plan.feasible or not replay:
+        return PairLabel(plan.i, plan.j, plan.feasible, plan.reason, plan.detail, plan, float("nan"), 0.0)
     t = time.perf_counter()
     situation = planner.situation
     grasps = grasp_indices_of(situation, plan.formation.p_object_grasp)
@@ -173,11 +176,14 @@ def label_situation(job: SituationJob, on_pair: Callable[[PairLabel], None] | No
     setup = time.perf_counter() - t0
 
     planned = []
+    fast = spec.judge == "fast"
     for i, j in to_plan:
-        planned.append(label_pair(planner, int(i), int(j)))
+        planned.append(label_pair(planner, int(i), int(j), replay=not fast))
         if on_pair is not None:
             on_pair(planned[-1])
-    arrays = shard_arrays(candidates, raster, proven, planned, 0 if spec.sampling == "uniform" else 1)
+    timing_names = FAST_TIMING_NAMES if fast else TIMING_NAMES
+    arrays = shard_arrays(candidates, raster, proven, planned, 0 if spec.sampling == "uniform" else 1,
+                          timing_names=timing_names, trajectories=not fast)
     n_all = candidates.m * (candidates.m - 1) // 2
     n = len(proven) + len(planned)
     details = [p[3] for p in proven] + [lab.detail for lab in planned]
@@ -185,7 +191,7 @@ def label_situation(job: SituationJob, on_pair: Callable[[PairLabel], None] | No
         "planner_version": PLANNER_VERSION, "replay_version": REPLAY_VERSION, "m": int(candidates.m),
         "candidates_rejected": candidates.rejected,
         "raster_resolution": float(raster.resolution), "reasons": list(LABEL_REASONS),
-        "timing_names": list(TIMING_NAMES),
+        "timing_names": list(timing_names), "judge": spec.judge,
         "sampling": sampling_meta(spec, n_all, n, len(proven), possible_total, len(to_plan)),
         "settings": spec.label_settings(),
         # wall seconds, and the CPU seconds of this process (what a core costs, whatever else the machine runs)
@@ -197,9 +203,13 @@ def label_situation(job: SituationJob, on_pair: Callable[[PairLabel], None] | No
 
 
 def shard_arrays(candidates, raster, proven: list[tuple[int, int, str, str, float]], planned: list[PairLabel],
-                 planned_stratum: int) -> dict[str, np.ndarray]:
+                 planned_stratum: int, timing_names: tuple[str, ...] = TIMING_NAMES,
+                 trajectories: bool = True) -> dict[str, np.ndarray]:
     """A shard's arrays (``learning.data.shard``): the pairs ``proven`` infeasible by the cheap checks (i, j,
-    reason, detail, seconds; stratum 0) first, then the ``planned`` labels (stratum ``planned_stratum``)."""
+    reason, detail, seconds; stratum 0) first, then the ``planned`` labels (stratum ``planned_stratum``), with
+    the stage timings ``timing_names``; ``trajectories``: keep the planned chains (the fast judge's complete
+    shards do not: a pair can be planned again)."""
+    TIMING_NAMES = timing_names  # noqa: N806  (the columns of this shard)
     n = len(proven) + len(planned)
     pairs = np.zeros((n, 2), dtype=np.int32)
     stratum = np.zeros(n, dtype=np.int8)
@@ -225,7 +235,7 @@ def shard_arrays(candidates, raster, proven: list[tuple[int, int, str, str, floa
         tm["total"] = tm.get("total", 0.0) + lab.replay_seconds
         timings[k] = [tm.get(name, 0.0) for name in TIMING_NAMES]
         replay_time[k] = lab.replay_time
-        chain = lab.plan.chain
+        chain = lab.plan.chain if trajectories else None
         offsets[k + 1] = offsets[k] + (len(chain.control_points) if chain is not None else 0)
         if chain is not None:
             controls.append(np.asarray(chain.control_points, dtype=float))

@@ -29,6 +29,10 @@ from runtime.scene.situation import Situation
 SHARD_FORMAT = 2
 SPLIT_MODES = ("train-val-test", "novel")
 SAMPLING_MODES = ("uniform", "after-prefilter")
+#: ``full``: the planner with regions and the NLP, then the twin's replay (what the mission and the audits trust);
+#: ``fast``: the start checks, the prefilters, the direct routes and the arm check, no regions, NLP or replay (a
+#: pair it cannot verify is labelled ``not_proved``)
+JUDGES = ("fast", "full")
 SPLIT_FRACTIONS = (0.7, 0.2, 0.1)
 NO_LIMIT = 1e9  # [s] a wall-clock budget that never runs out
 PROJECT_DATASETS = Path(__file__).resolve().parents[2] / "configs" / "datasets"
@@ -54,6 +58,7 @@ class GenerationSpec(NamedTuple):
         split: ``train-val-test`` (70/20/10 by situation) or ``novel`` (every situation in the novel-object set).
         exclude: dataset folders whose situations (matched by content hash) this run leaves out, before the
             seeded subset is drawn: a second folder then holds none of the first one's situations.
+        judge: ``full`` or ``fast`` (see ``JUDGES``).
     """
 
     dataset: str
@@ -67,12 +72,15 @@ class GenerationSpec(NamedTuple):
     nlp_time_limit: float | None = None
     split: str = "train-val-test"
     exclude: tuple[str, ...] = ()
+    judge: str = "full"
 
     def label_settings(self) -> dict:
         """The settings that decide a situation's labels: what the config hash covers. Not the situation subset
         (runs over different ranges may fill one folder) nor the split (made when the index is written)."""
+        if self.judge not in JUDGES:
+            raise SpecError(f"judge {self.judge!r}: expected one of {', '.join(JUDGES)}")
         d = {k: getattr(self, k) for k in ("seed", "max_pairs", "sampling", "pair_time_limit", "regions_time_limit",
-                                           "nlp_time_limit")}
+                                           "nlp_time_limit", "judge")}
         d["planner_version"] = PLANNER_VERSION
         d["replay_version"] = REPLAY_VERSION
         d["shard_format"] = SHARD_FORMAT
@@ -89,7 +97,7 @@ class GenerationSpec(NamedTuple):
         def limit(v):
             return NO_LIMIT if v is None else factor * v
 
-        return base._replace(use_cache=False, pair_time_limit=limit(self.pair_time_limit),
+        return base._replace(use_cache=False, regions=self.judge == "full", pair_time_limit=limit(self.pair_time_limit),
                              regions_time_limit=limit(self.regions_time_limit),
                              nlp=base.nlp._replace(time_limit=limit(self.nlp_time_limit)))
 

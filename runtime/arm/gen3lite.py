@@ -16,7 +16,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from runtime.mission.arm_poses import WRIST_TO_TOOL
+#: wrist centre (joints 5 and 6) to the tool point along the approach: 105 mm flange + 130 mm gripper [m]
+WRIST_TO_TOOL = 0.235
 
 
 class DhRow(NamedTuple):
@@ -67,6 +68,35 @@ def dh_frames(q: np.ndarray) -> list[np.ndarray]:
         T = T @ dh_transform(row, qi)
         frames.append(T)
     return frames
+
+
+def dh_frames_batch(q: np.ndarray) -> np.ndarray:
+    """(n, 7, 4, 4) ``T_base_frame_i`` for i = 0..6 at joint angles ``q`` (n, 6) [rad]: :func:`dh_frames` for many
+    postures at once (the planner's arm check evaluates every sample of a trajectory in one call)."""
+    q = np.asarray(q, dtype=float)
+    n = q.shape[0]
+    out = np.empty((n, N_JOINTS + 1, 4, 4))
+    out[:, 0] = np.eye(4)
+    for i, row in enumerate(DH):
+        ca, sa = np.cos(row.alpha), np.sin(row.alpha)
+        th = q[:, i] + row.offset
+        ct, st = np.cos(th), np.sin(th)
+        A = np.zeros((n, 4, 4))
+        A[:, 0, 0], A[:, 0, 1], A[:, 0, 2], A[:, 0, 3] = ct, -st * ca, st * sa, row.a * ct
+        A[:, 1, 0], A[:, 1, 1], A[:, 1, 2], A[:, 1, 3] = st, ct * ca, -ct * sa, row.a * st
+        A[:, 2, 1], A[:, 2, 2], A[:, 2, 3] = sa, ca, row.d
+        A[:, 3, 3] = 1.0
+        out[:, i + 1] = out[:, i] @ A
+    return out
+
+
+def tool_jacobian_batch(frames: np.ndarray) -> np.ndarray:
+    """(n, 6, 6) geometric Jacobians (tool point velocity [m/s] over angular velocity [rad/s], arm base frame) from
+    the frames (n, 7, 4, 4) of :func:`dh_frames_batch`: joint i turns about z of DH frame i-1."""
+    z = frames[:, :-1, :3, 2]                              # (n, 6, 3)
+    o = frames[:, :-1, :3, 3]
+    p = frames[:, -1, None, :3, 3]                         # (n, 1, 3)
+    return np.concatenate([np.cross(z, p - o), z], axis=2).transpose(0, 2, 1)
 
 
 def tool_pose(q: np.ndarray) -> np.ndarray:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import time
 from collections import Counter
 
 import numpy as np
@@ -29,6 +30,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", help="--pair: picture (.png); --all-pairs: results (.json)")
     p.add_argument("--max-pairs", type=int, default=None, help="--all-pairs: plan at most N pairs (seeded sample)")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--judge", default="full", choices=("fast", "full"),
+                   help="full (default): regions and the NLP after the direct routes; fast: the start checks,"
+                        " prefilters, direct routes and the arm check only (a pair they cannot verify: not_proved)")
     p.set_defaults(func=run)
 
 
@@ -38,13 +42,15 @@ def run(args: argparse.Namespace) -> int:
     import pydrake.common  # noqa: F401  (pydrake sets its logger to INFO when imported; quieten it after)
 
     from runtime.config.tasks import load_task
-    from runtime.planning.planner import CooperativePlanner
+    from runtime.planning.planner import PLANNER_VERSION, CooperativePlanner
 
     verbose = logging.getLogger().level <= logging.DEBUG
     logging.getLogger("drake").setLevel(logging.INFO if verbose else logging.WARNING)
 
+    from runtime.planning.planner import PlannerOptions
+
     situation = load_task(args.task).situation
-    planner = CooperativePlanner(situation)
+    planner = CooperativePlanner(situation, options=PlannerOptions(regions=args.judge == "full"))
     if args.first_feasible is not None:
         from runtime.grasping.heuristics import pairs_by_grasp_separation
         from runtime.planning.formation import check_start
@@ -76,6 +82,7 @@ def run(args: argparse.Namespace) -> int:
         pairs = [pairs[k] for k in sorted(rng.choice(len(pairs), args.max_pairs, replace=False))]
     reasons: Counter[str] = Counter()
     rows = []
+    cpu0 = time.process_time()
     with Progress(len(pairs), "pairs") as bar:
         for result in planner.plan_pairs(pairs):
             reasons[result.reason or "feasible"] += 1
@@ -83,12 +90,15 @@ def run(args: argparse.Namespace) -> int:
                          "timings": result.timings})
             bar.update(1, note=f"{reasons['feasible']} feasible")
     total = sum(r["timings"]["total"] for r in rows)
+    cpu = time.process_time() - cpu0
     print(f"{situation.name}: {len(rows)} pairs of m = {planner.candidates.m}, {reasons['feasible']} feasible,"
-          f" {total:.1f} s planning ({len(rows) / max(total, 1e-9):.1f} labels/s)")
+          f" {total:.1f} s planning, {cpu:.1f} CPU-s ({len(rows) / max(total, 1e-9):.1f} labels/s, judge"
+          f" {args.judge})")
     for reason, n in reasons.most_common():
         print(f"  {reason:<26} {n:>6}")
     if args.out:
-        payload = {"situation": situation.name, "m": planner.candidates.m, "pairs": rows}
+        payload = {"situation": situation.name, "m": planner.candidates.m, "judge": args.judge,
+                   "planner_version": PLANNER_VERSION, "cpu_seconds": cpu, "pairs": rows}
         print(f"wrote {atomic_write_bytes(args.out, json.dumps(payload, indent=1).encode())}")
     return 0
 

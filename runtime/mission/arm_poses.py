@@ -30,14 +30,12 @@ from typing import NamedTuple
 
 import numpy as np
 
+from runtime.arm.gen3lite import WRIST_TO_TOOL
 from runtime.config.objects import ObjectConfig
 from runtime.config.robots import DEFAULT_ARM_MOUNT
 from runtime.geometry.transforms import Pose2
 from runtime.scene.situation import Situation
 
-#: Gen3-lite: wrist centre (joints 5 and 6) to the tool point along the approach: 105 mm flange + 130 mm gripper
-#: (Kinova's DH table; ``sim_twin.gen3lite.DH`` takes it from here)
-WRIST_TO_TOOL = 0.235        # [m]
 WRIST_DISTANCE = 0.40        # [m] preferred horizontal distance of the wrist from joint 1's axis, no normal given
 WRIST_BAND = (0.11, 0.46)    # [m] horizontal wrist distances the arm reaches at grasp heights (measured, IK model)
 APPROACH_CONE = math.radians(30.0)  # approach at most this far from the inward normal: the palm stays off the object
@@ -124,6 +122,32 @@ def grasp_tool_rotation(p_arm_grasp: np.ndarray, n_arm_out: np.ndarray | None = 
     psi = approach_angle(p_arm_grasp, n_arm_out)
     c, s = math.cos(psi), math.sin(psi)
     return np.array([[0.0, -s, c], [0.0, c, s], [-1.0, 0.0, 0.0]])
+
+
+def grasp_tool_rotations(p_arm_grasp: np.ndarray, n_arm_out: np.ndarray) -> np.ndarray:
+    """(n, 3, 3) :func:`grasp_tool_rotation` of n grasps at once: ``p_arm_grasp`` (n, 3) [m], outward normals
+    ``n_arm_out`` (n, 2) (arm base frame). The same rule, written on arrays."""
+    p = np.asarray(p_arm_grasp, dtype=float)
+    nrm = np.asarray(n_arm_out, dtype=float)
+    r = np.hypot(p[:, 0], p[:, 1])
+    bearing = np.arctan2(p[:, 1], p[:, 0])
+    L = WRIST_TO_TOOL
+
+    def offset(wrist: float) -> np.ndarray:
+        c = np.where(r > 1e-9, (r * r + L * L - wrist ** 2) / (2.0 * np.maximum(r, 1e-9) * L), 1.0)
+        return np.arccos(np.clip(c, -1.0, 1.0))
+
+    lo, hi = offset(WRIST_BAND[0]), offset(WRIST_BAND[1])
+    inward = np.arctan2(-nrm[:, 1], -nrm[:, 0])
+    d_in = (inward - bearing + math.pi) % (2.0 * math.pi) - math.pi
+    d = np.minimum(np.maximum(0.0, d_in - APPROACH_CONE), d_in + APPROACH_CONE)
+    psi = bearing + np.copysign(np.minimum(np.maximum(np.abs(d), lo), hi), d)
+    c, s = np.cos(psi), np.sin(psi)
+    R = np.zeros((len(p), 3, 3))
+    R[:, 0, 1], R[:, 0, 2] = -s, c
+    R[:, 1, 1], R[:, 1, 2] = c, s
+    R[:, 2, 0] = -1.0
+    return R
 
 
 def matrix_quaternion(R: np.ndarray) -> np.ndarray:

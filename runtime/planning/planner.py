@@ -18,6 +18,7 @@ import numpy as np
 
 from runtime.errors import CograspError
 from runtime.grasping.candidates import GraspCandidates, sample_grasp_candidates
+from runtime.planning.arm_check import ArmCheck
 from runtime.planning.bezier import Chain
 from runtime.planning.corridor import CorridorRelaxer, resample
 from runtime.planning.fields import (
@@ -46,7 +47,7 @@ from runtime.scene.situation import Situation
 
 log = logging.getLogger(__name__)
 
-PLANNER_VERSION = "cograsp-planner-7"  # bump whenever verdicts can change
+PLANNER_VERSION = "cograsp-planner-8"  # bump whenever verdicts can change
 #: verdicts that prove a pair infeasible: the start checks and the sound prefilters (coarse and fine), in ms
 PROOF_REASONS = ("same_grasp_point", "bases_overlap", "bases_too_close", "goal_yaw_outside_window", "no_corridor")
 MAX_BASE_GROWTH_PER_PAIR = 30   # Iris calls one pair may make (a few ms each)
@@ -79,7 +80,11 @@ REASONS = {
     # new reasons go last: dataset shards index reasons by position
     "bases_blocked": "along the corridor a base stays inside an obstacle however it shifts within its formation"
                      " radius, and no other pair's object path fits (the NLP is not tried)",
+    "not_proved": "no direct route verified (bases attached, shifted, other pairs' object paths) and regions and"
+                  " the NLP were not tried: not a proof of infeasibility (the fast judge)",
 }
+#: verdicts that say no trajectory was found without proving that none exists
+UNPROVED_REASONS = ("not_proved", "time_limit")
 
 
 class PlannerError(CograspError, ValueError):
@@ -99,6 +104,8 @@ class PlannerOptions(NamedTuple):
     fine_prefilter: bool = True       # a finer (sound) prefilter before the corridor and everything after it
     borrow_paths: bool = True         # the direct routes along other pairs' verified object paths
     near_miss: float = 0.01           # [m] regions and the NLP only for pairs whose shifted bases came this close
+    arm_check: bool = True            # the re-check follows both arms along the trajectory (reach, link clearance)
+    regions: bool = True              # regions and the NLP after the direct routes; off: ``not_proved`` instead
 
 
 class PlanResult(NamedTuple):
@@ -138,6 +145,7 @@ class CooperativePlanner:
         self.options = options
         #: object poses (n, 3) along the verified trajectories of this situation's pairs, newest last (borrowed)
         self.object_paths: list[np.ndarray] = []
+        self._last_direct_failure = "not tried"
 
     # -- shared state ------------------------------------------------------------------------------------------
     @cached_property
@@ -148,6 +156,11 @@ class CooperativePlanner:
     def fine_grid(self) -> FormationGrid:
         """The prefilter at half the cell size and a finer field, for pairs the direct routes do not solve."""
         return FormationGrid(self.situation, FINE_CELL_XY, FINE_CELL_YAW, FINE_FIELD_RESOLUTION, FINE_OBJECT_SPACING)
+
+    @cached_property
+    def arm(self) -> ArmCheck | None:
+        """The arm check of this situation's pairs (its cold starts are kept per candidate), or None when off."""
+        return ArmCheck(self.situation, self.candidates) if self.options.arm_check else None
 
     @cached_property
     def base_push(self) -> BaseClearance:
@@ -201,6 +214,7 @@ class CooperativePlanner:
 
     def _plan_pair(self, i: int, j: int) -> PlanResult:
         run = _Run(i, j)
+        self._last_direct_failure = "not tried"
         self._check_indices(i, j)
         formation, pre = self.prefilter(i, j, want_path=False)
         run.lap("prefilter")
@@ -225,6 +239,9 @@ class CooperativePlanner:
             return run.done(False, "bases_blocked", f"with the bases shifted as far as the formation allows, a base"
                             f" stays {-stuck:.3f} m inside an obstacle along the corridor (and no other pair's"
                             " object path fits)", formation=formation)
+        if not self.options.regions:
+            return run.done(False, "not_proved", f"no direct route verified ({self._last_direct_failure});"
+                            " regions and the NLP are off", formation=formation)
         return self._solve_along(run, formation, corridor, self.options)
 
     def plan_along(self, i: int, j: int, object_poses: np.ndarray, solvers: tuple[str, ...] = ("snopt", "ipopt"),
@@ -259,19 +276,21 @@ class CooperativePlanner:
         h = options.nlp.segment_duration / MAX_POINTS_PER_SEGMENT
         poses = corridor[:, 4:7]
         chain = rigid_chain(formation, poses, h)
-        check = recheck(self.situation, formation, chain, options.recheck_samples, screen=True)
+        check = recheck(self.situation, formation, chain, options.recheck_samples, screen=True, arm=self.arm)
         run.lap(laps[0])
         if check.ok:
             return run.done(True, "", f"the corridor with the bases attached rigidly, {chain.segments} segments",
                             chain, formation, 0, check), math.inf
         shifted = shift_bases(self.situation, formation, poses, self.base_push)
         chain = shifted_chain(formation, poses, shifted.offsets, h)
-        check = recheck(self.situation, formation, chain, options.recheck_samples, screen=True)
+        check = recheck(self.situation, formation, chain, options.recheck_samples, screen=True, arm=self.arm)
         run.lap(laps[1])
         if check.ok:
             moved = float(np.linalg.norm(shifted.offsets, axis=2).max())
             return run.done(True, "", f"the corridor with the bases shifted up to {moved:.3f} m off their formation"
                             f" places, {chain.segments} segments", chain, formation, 0, check), math.inf
+        first = check.first
+        self._last_direct_failure = f"{first.kind} at t={first.time:.2f} s" if first is not None else "none"
         return None, float(shifted.clearance.min())
 
     def _borrowed(self, run: _Run, formation: PairFormation) -> PlanResult | None:
@@ -342,7 +361,7 @@ class CooperativePlanner:
                     break  # SNOPT went elastic or spent its budget: no later attempt verified such a pair
                 continue
             t = time.perf_counter()
-            last_check = recheck(self.situation, formation, res.chain, options.recheck_samples)
+            last_check = recheck(self.situation, formation, res.chain, options.recheck_samples, arm=self.arm)
             check_time += time.perf_counter() - t
             if last_check.ok:
                 run.timings["nlp"], run.timings["recheck"] = nlp_time, check_time

@@ -1,10 +1,13 @@
 """A dense, exact re-check of a planned trajectory: nothing leaves the planner without passing it.
 
-At ``samples_per_segment`` points per segment (at least 50) it checks, with exact polygon geometry rather than the
+At ``samples_per_segment`` points per segment (50 by default; a chain whose segments are all short gets fewer: as
+many as keep every base, the object's origin and its grasp points within ``DENSE_SPACING`` of the next sample, in
+steps of 7 and at least ``MIN_SAMPLES_PER_SEGMENT``) it checks, with exact polygon geometry rather than the
 planner's regions and samples: bases (footprint + margin) inside the map, clear of every obstacle, of the object
 and of each other; the object clear of the walls and inside the map; reach annulus (6b, 6c); formation radius (6d);
 the yaw window; each grasp's bearing from its arm base within what joint 1 follows; start, goal and rest conditions;
-C1 continuity at the junctions. Tolerances: 1 mm and 1e-3 rad.
+C1 continuity at the junctions. Tolerances: 1 mm and 1e-3 rad. Given an ``ArmCheck``, a chain that passes all
+that is then checked arm by arm (``runtime.planning.arm_check``: reach along the trajectory, link clearance).
 
 ``screen=True`` first runs the same checks at a subset of the dense samples (8 per segment for 50: every seventh);
 any violation there is a violation of the dense check, so the verdict is the same and a failing trajectory costs
@@ -13,12 +16,14 @@ about a sixth. The planner screens the direct routes, most of which fail.
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
 
 from runtime.geometry.convex import ConvexPolygon, batch_penetration
 from runtime.geometry.transforms import rotate_points
+from runtime.planning.arm_check import ArmCheck
 from runtime.planning.bezier import Chain
 from runtime.planning.formation import PairFormation, grasp_bearings
 from runtime.scene.situation import Situation
@@ -26,7 +31,8 @@ from runtime.scene.world import scene_geometry
 
 LENGTH_TOL = 1e-3   # [m]
 ANGLE_TOL = 1e-3    # [rad]
-MIN_SAMPLES_PER_SEGMENT = 50
+MIN_SAMPLES_PER_SEGMENT = 15
+DENSE_SPACING = 0.005   # [m] the most a point moves between two dense samples of a chain of short segments
 _PAD = 1e-9         # [m] broad-phase boxes grown by this much against rounding
 
 
@@ -55,6 +61,19 @@ def cspace_depth(cspace: ConvexPolygon, p_world_base: np.ndarray) -> np.ndarray:
     return np.maximum(-cspace.signed_distance_bound(p_world_base), 0.0)
 
 
+def dense_samples(situation: Situation, chain: Chain, samples_per_segment: int) -> int:
+    """Samples per segment of the dense check (see the module docstring): ``samples_per_segment``, or fewer where
+    the longest segment is short. A Bezier segment is no longer than its control polygon, and an object point
+    ``radius`` from the object's origin moves at most ``radius`` times the turn."""
+    C = chain.control_points
+    poly = np.abs(np.diff(C, axis=1))                                   # (M, 3, 7)
+    radius = max(float(np.linalg.norm(situation.object.polygon, axis=1).max()), 0.0)
+    length = np.max([np.linalg.norm(poly[..., 2 * k:2 * k + 2], axis=2).sum(axis=1) for k in range(3)], axis=0)
+    length = float((length + radius * poly[..., 6].sum(axis=1)).max())
+    need = 7 * int(math.ceil(length / DENSE_SPACING / 7)) + 1           # in steps of 7: screens of 8
+    return int(min(max(samples_per_segment, MIN_SAMPLES_PER_SEGMENT), max(need, MIN_SAMPLES_PER_SEGMENT)))
+
+
 def screen_samples(samples_per_segment: int) -> int:
     """The most samples per segment, at most 10, that are all among ``samples_per_segment`` evenly spaced ones
     (both ends included): (n - 1) must divide (samples_per_segment - 1)."""
@@ -62,16 +81,23 @@ def screen_samples(samples_per_segment: int) -> int:
 
 
 def recheck(situation: Situation, formation: PairFormation, chain: Chain,
-            samples_per_segment: int = MIN_SAMPLES_PER_SEGMENT, screen: bool = False) -> RecheckResult:
+            samples_per_segment: int = 50, screen: bool = False,
+            arm: ArmCheck | None = None) -> RecheckResult:
     """Every constraint at ``samples_per_segment`` samples per segment (at least 50). ``screen``: check a subset
     of those samples first and return its failure, which lists only the violations found there (see the module
-    docstring)."""
-    samples_per_segment = max(samples_per_segment, MIN_SAMPLES_PER_SEGMENT)
+    docstring). ``arm``: then, on a chain that passed, the arms (``runtime.planning.arm_check``)."""
+    samples_per_segment = dense_samples(situation, chain, samples_per_segment)
     if screen:
         coarse = _check(situation, formation, chain, screen_samples(samples_per_segment))
         if not coarse.ok:
             return coarse
-    return _check(situation, formation, chain, samples_per_segment)
+    result = _check(situation, formation, chain, samples_per_segment)
+    if not result.ok or arm is None:
+        return result
+    arms = arm.check(formation, chain)
+    if arms.ok:
+        return result
+    return RecheckResult(False, [Violation(*v) for v in arms.violations], result.samples)
 
 
 def _check(situation: Situation, formation: PairFormation, chain: Chain, samples_per_segment: int) -> RecheckResult:

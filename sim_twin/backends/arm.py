@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 import zenoh
 
+from runtime.arm import gen3lite
 from runtime.bus import messages as m
 from runtime.bus.deploy import DeployConfig
 from runtime.bus.keys import Keys
@@ -47,7 +48,6 @@ from runtime.bus.limits import (
     validate_arm_setpoint,
 )
 from runtime.mission.arm_poses import quaternion_matrix
-from sim_twin import gen3lite
 from sim_twin.arm_ik import ArmIk
 from sim_twin.backends.device import TwinDevice
 from sim_twin.robot_urdf import FINGER_TRAVEL
