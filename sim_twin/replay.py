@@ -3,7 +3,8 @@ and report every contact that should not happen, with its time and the two bodie
 
 The trajectory gives q(t) = (x_r1, y_r1, x_r2, y_r2, x_o, y_o, yaw_o). At every control tick the bases get their
 planned centres and the arms the PyBullet IK answer (``sim_twin.arm_ik``) for their grasp point on the planned
-object pose at grasp height; between ticks the joint targets are interpolated and the physics steps at
+object pose at grasp height, warm-started from the previous tick's (at t = 0 the posture the planner's arm check
+starts from, ``runtime.arm.ik.solve_cold``); between ticks the joint targets are interpolated and the physics steps at
 ``physics_hz``. The object is not driven: two hinge grasps (``TwinWorld.grasp``) carry it, settled for
 ``SETTLE`` at the start pose before the clock runs.
 
@@ -29,8 +30,9 @@ from typing import NamedTuple
 import numpy as np
 
 from runtime.arm import gen3lite
+from runtime.arm.ik import solve_cold
 from runtime.geometry.transforms import Pose2, rotation
-from runtime.mission.arm_poses import grasp_heights, outward_normals
+from runtime.mission.arm_poses import grasp_heights, grasp_tool_rotation, outward_normals
 from runtime.planning.bezier import Chain
 from runtime.scene.situation import Situation
 from sim_twin.arm_ik import ArmIk
@@ -175,7 +177,14 @@ def _replay(world: TwinWorld, trajectory, grasp_indices, control_hz, duration, s
             p_arm, _ = world.arm_base_in_world(q[2 * r:2 * r + 2])
             rel = np.r_[R_base.T @ (p_grasp[r] - p_arm[:2]), obj.grasp_height - p_arm[2]]
             n_arm = R_base.T @ n_grasp[r]
-            res = ik.solve_grasp(rel, q_seed[r], n_arm, turns[r])
+            if q_seed[r] is None:
+                # the start posture the planner's arm check chose (one rule for both); the twin's own cold start
+                # only where that misses
+                res = solve_cold(rel, grasp_tool_rotation(rel, n_arm), turns[r])
+                if not res.ok:
+                    res = ik.solve_grasp(rel, None, n_arm, turns[r])
+            else:
+                res = ik.solve_grasp(rel, q_seed[r], n_arm, turns[r])
             if not res.ok and q_seed[r] is not None:
                 # another posture counts only if the joints get there within one tick at their speed limit: a
                 # jump (joint 1 swinging round from its limit) is not a motion the arm can make

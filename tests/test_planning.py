@@ -27,7 +27,7 @@ from runtime.planning.formation import (
 from runtime.planning.nlp import PairConstraints
 from runtime.planning.planner import REASONS, CooperativePlanner, PlannerError, PlannerOptions
 from runtime.planning.prefilter import configurations_along
-from runtime.planning.recheck import cspace_depth, recheck, screen_samples
+from runtime.planning.recheck import MIN_SAMPLES_PER_SEGMENT, cspace_depth, recheck, screen_samples
 from runtime.planning.rigid import rigid_chain
 from runtime.scene.world import scene_geometry
 
@@ -153,7 +153,8 @@ def test_end_first_pair_is_feasible_and_rechecked(feasible_result):
     result = feasible_result
     assert result.feasible, (result.reason, result.detail)
     assert result.recheck is not None and result.recheck.ok
-    assert result.recheck.samples >= 50 * result.chain.segments
+    # every segment sampled densely: 50 a segment, or (a chain of short segments) points at most 5 mm apart
+    assert result.recheck.samples >= MIN_SAMPLES_PER_SEGMENT * result.chain.segments
     assert set(result.timings) >= {"prefilter", "corridor", "total"}
     q = result.chain.sample(50)[1]
     np.testing.assert_allclose(q[0], result.formation.q0, atol=1e-6)

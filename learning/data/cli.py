@@ -67,6 +67,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="infeasible labels with a proof reason (start checks, prefilter) to re-plan")
     a.add_argument("--factor", type=float, default=4.0, help="budget multiplier for the re-plan (default 4)")
     a.add_argument("--seed", type=int, default=0)
+    a.add_argument("--judge", choices=("full",), default=None,
+                   help="full: the fidelity audit of a fast-judge folder (the full judge re-labels --sample pairs"
+                        " past the prefilter; a confusion matrix in FOLDER/fidelity.json and the card)")
+    a.add_argument("--sample", type=int, default=1000, metavar="N",
+                   help="--judge full: pairs to re-label, spread evenly over the situations (default 1000)")
     a.set_defaults(func=run_audit)
 
     c = data_sub.add_parser("card", help="write the dataset card (markdown and plots)",
@@ -164,6 +169,16 @@ def run_mine(args: argparse.Namespace) -> int:
 
 def run_audit(args: argparse.Namespace) -> int:
     from learning.data.audit import audit
+
+    if args.judge == "full":
+        from learning.data.fidelity import fidelity_audit
+        from learning.data.spec import SpecError
+
+        if args.sample < 1:
+            raise SpecError(f"--sample {args.sample}: must be at least 1")
+        fid = fidelity_audit(args.folder, sample=args.sample, seed=args.seed)
+        print(fid.summary())
+        return 0
 
     result = audit(args.folder, n_feasible=args.feasible, n_infeasible=args.infeasible, n_proofs=args.proofs,
                    factor=args.factor,

@@ -41,6 +41,10 @@ RANDOM_SEED = 20261213
 REFINE_ITERATIONS = 30
 REFINE_DAMPING = 1e-3      # [m] Levenberg-Marquardt damping of the weighted 6D error
 ANGLE_WEIGHT = 0.1         # [m/rad] one radian of orientation error counts as 10 cm of position error
+#: [m/rad] the position-first pass for a target missed at the edge of the reach: the weighted least squares
+#: trades millimetres of position for a degree of orientation that the 3 degree tolerance has to spare (PyBullet's
+#: IK, position first, reached such targets that the weighted solve missed by 5.1-5.3 mm)
+POSITION_FIRST_WEIGHT = 0.02
 COLD_ITERATIONS = 60       # damped least-squares steps of each cold start
 #: [m] damping of the cold starts: far from the answer, the light damping of ``REFINE_DAMPING`` stalls at joint
 #: limits (12 of the twin's 120 reach cases missed, against 2 with this)
@@ -124,7 +128,8 @@ def _errors(frames: np.ndarray, p: np.ndarray, R: np.ndarray) -> np.ndarray:
 
 
 def refine_batch(q: np.ndarray, p_arm_target: np.ndarray, R_arm_tool: np.ndarray,
-                 iterations: int = REFINE_ITERATIONS, damping: float = REFINE_DAMPING) -> TrackResult:
+                 iterations: int = REFINE_ITERATIONS, damping: float = REFINE_DAMPING,
+                 angle_weight: float = ANGLE_WEIGHT) -> TrackResult:
     """Damped least squares from postures ``q`` (n, 6) towards targets ``p_arm_target`` (n, 3) [m],
     ``R_arm_tool`` (n, 3, 3), joints kept within their limits; per target the best posture met. Targets that
     converge (1e-5 m, 1e-4 rad) stop early, as a batch stops when all have."""
@@ -132,7 +137,7 @@ def refine_batch(q: np.ndarray, p_arm_target: np.ndarray, R_arm_tool: np.ndarray
     p = np.asarray(p_arm_target, dtype=float)
     R = np.asarray(R_arm_tool, dtype=float)
     n = len(q)
-    weight = np.array([1.0, 1.0, 1.0, ANGLE_WEIGHT, ANGLE_WEIGHT, ANGLE_WEIGHT])
+    weight = np.array([1.0, 1.0, 1.0, angle_weight, angle_weight, angle_weight])
     lam2 = damping ** 2
     best_q = q.copy()
     best_cost = np.full(n, np.inf)
@@ -227,13 +232,28 @@ def solve_cold(p_arm_grasp: np.ndarray, R_arm_tool: np.ndarray, turn: tuple[floa
     return choose(answers, turn)
 
 
+def position_first(answers: list[IkResult], p_arm_grasp: np.ndarray, R_arm_tool: np.ndarray) -> list[IkResult]:
+    """``answers`` with each miss refined again position first (``POSITION_FIRST_WEIGHT``)."""
+    miss = [k for k, a in enumerate(answers) if not a.ok]
+    if not miss:
+        return answers
+    q = np.array([answers[k].q for k in miss])
+    r = refine_batch(q, np.repeat(np.asarray(p_arm_grasp, dtype=float)[None], len(miss), 0),
+                     np.repeat(np.asarray(R_arm_tool, dtype=float)[None], len(miss), 0), REFINE_ITERATIONS,
+                     angle_weight=POSITION_FIRST_WEIGHT)
+    out = list(answers)
+    for n, k in enumerate(miss):
+        out[k] = IkResult(r.q[n], float(r.position_error[n]), float(r.angle_error[n]))
+    return out
+
+
 def cold_answers(p_arm_grasp: np.ndarray, R_arm_tool: np.ndarray, starts: np.ndarray) -> list[IkResult]:
     """One answer per start posture (k, 6) for one target, all refined as a batch (``COLD_ITERATIONS`` steps,
     ``COLD_DAMPING``)."""
     k = len(starts)
     r = refine_batch(starts, np.repeat(np.asarray(p_arm_grasp, dtype=float)[None], k, 0),
                      np.repeat(np.asarray(R_arm_tool, dtype=float)[None], k, 0), COLD_ITERATIONS, COLD_DAMPING)
-    return _answers(r)
+    return position_first(_answers(r), p_arm_grasp, R_arm_tool)
 
 
 def _answers(r: TrackResult) -> list[IkResult]:
@@ -266,6 +286,8 @@ def track(p_arm_target: np.ndarray, R_arm_tool: np.ndarray, q_start: np.ndarray,
             if ok[k] and np.abs(q[k] - q[k - 1]).max() <= TRACK_JUMP:
                 continue
             r = refine_batch(q[k - 1][None], p[k][None], R[k][None], REFINE_ITERATIONS)
+            if not r.ok[0]:
+                r = refine_batch(r.q, p[k][None], R[k][None], REFINE_ITERATIONS, angle_weight=POSITION_FIRST_WEIGHT)
             q[k], pe[k], ae[k], ok[k] = r.q[0], r.position_error[0], r.angle_error[0], r.ok[0]
             if not ok[k] and stop_at_failure:
                 ok[k + 1:] = False

@@ -100,6 +100,13 @@ def recheck(situation: Situation, formation: PairFormation, chain: Chain,
     return RecheckResult(False, [Violation(*v) for v in arms.violations], result.samples)
 
 
+def check_at(situation: Situation, formation: PairFormation, chain: Chain, samples_per_segment: int
+             ) -> RecheckResult:
+    """The base and object checks at exactly ``samples_per_segment`` samples per segment (no screen, no spacing
+    rule): the independent, denser reference that tests and audits hold the re-check to."""
+    return _check(situation, formation, chain, samples_per_segment)
+
+
 def _check(situation: Situation, formation: PairFormation, chain: Chain, samples_per_segment: int) -> RecheckResult:
     t, q, dq = chain.sample_motion(samples_per_segment)
     violations: list[Violation] = []

@@ -1,0 +1,177 @@
+"""Fidelity audit of a fast-judge folder: the full judge re-labels a seeded sample of the pairs past the prefilter
+and the result is a confusion matrix (fast against full), written to ``FOLDER/fidelity.json`` for the card.
+
+The sample: the pairs whose fast label is not a proof (start checks, the prefilters: ``PROOF_REASONS``), spread
+evenly over the situations (at most ``ceil(sample / situations)`` from each, seeded), so that every scene, object
+and table of the folder is in it.
+
+Per sampled pair, in each situation's own seeded label order (the direct routes borrow from earlier pairs):
+- the **fast judge again** (``PlannerOptions(regions=False)``), which must give the stored label (the labels are
+  reproducible), and, when it calls the pair feasible, the **twin's replay of its trajectory** (carried as the
+  labels' full judge carries it): the replay-clean rate of the arm-aware planner;
+- the **full judge** (regions and the NLP, then the replay, ``learning.data.label.label_pair``), with regions
+  grown only for the sampled pairs of the situation.
+
+Rates: fast feasible but full infeasible, over the fast judge's feasible labels; fast infeasible but full
+feasible, over the full judge's feasible labels; each with a Wilson 95 % interval.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections import Counter
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+
+from learning.data.audit import dataset_situations, situation_of, wilson
+from learning.data.label import label_pair, quiet_drake, replay_inputs, replay_quietly
+from learning.data.shard import ShardError, read_shard, shard_paths
+from learning.data.spec import SpecError
+from runtime.config.reader import atomic_write_bytes
+from runtime.grasping.candidates import sample_grasp_candidates
+from runtime.planning.planner import PROOF_REASONS, CooperativePlanner, PlannerOptions
+from runtime.progress import Progress
+from sim_twin.replay import grasp_indices_of
+
+FIDELITY_NAME = "fidelity.json"
+
+
+class FidelityResult(NamedTuple):
+    """Attributes:
+        rows: one dict per sampled pair (situation, i, j, fast and full verdicts, replay of the fast trajectory).
+        confusion: {"fast_feasible": {"full_feasible": n, "full_infeasible": n}, "fast_infeasible": {...}}.
+        seconds: wall time; path: the JSON written.
+    """
+
+    rows: list[dict]
+    confusion: dict
+    seconds: float
+    path: Path
+
+    def rates(self) -> dict:
+        c = self.confusion
+        ff, fi = c["fast_feasible"], c["fast_infeasible"]
+        n_fast = ff["full_feasible"] + ff["full_infeasible"]
+        n_full = ff["full_feasible"] + fi["full_feasible"]
+        clean = [r["fast_replay_clean"] for r in self.rows if r["fast_feasible"]]
+        return {
+            "fast_feasible_full_infeasible": _rate(ff["full_infeasible"], n_fast),
+            "fast_infeasible_full_feasible": _rate(fi["full_feasible"], n_full),
+            "fast_feasible_replay_clean": _rate(sum(clean), len(clean)),
+        }
+
+    def summary(self) -> str:
+        r = self.rates()
+        situations = len({row["situation"] for row in self.rows})
+
+        def line(name, x):
+            return (f"  {name}: {x['k']} of {x['n']} = {100 * x['rate']:.1f} % (95 % CI {100 * x['lo']:.1f}-"
+                    f"{100 * x['hi']:.1f} %)")
+
+        return "\n".join([f"fidelity audit: {len(self.rows)} pairs of {situations} situations, {self.seconds:.0f} s",
+                          line("fast feasible, full infeasible (of fast feasible)",
+                               r["fast_feasible_full_infeasible"]),
+                          line("fast infeasible, full feasible (of full feasible)",
+                               r["fast_infeasible_full_feasible"]),
+                          line("fast feasible pairs whose trajectory replays clean", r["fast_feasible_replay_clean"]),
+                          f"wrote {self.path}"])
+
+
+def _rate(k: int, n: int) -> dict:
+    lo, hi = wilson(k, n) if n else (0.0, 1.0)
+    return {"k": int(k), "n": int(n), "rate": k / n if n else float("nan"), "lo": lo, "hi": hi}
+
+
+def sample_pairs(shards: list, n: int, seed: int) -> list[tuple[int, list[int]]]:
+    """(shard number, labelled pair numbers in label order) of a seeded sample of ``n`` non-proof labels, at most
+    ``ceil(n / shards)`` from each shard (fewer where a shard has fewer; the rest of ``n`` is not redrawn)."""
+    rng = np.random.default_rng([seed, 7])
+    per = int(math.ceil(n / max(len(shards), 1)))
+    out = []
+    for s, sh in enumerate(shards):
+        pool = [k for k, r in enumerate(sh.reasons()) if r not in PROOF_REASONS]
+        if len(pool) > per:
+            pool = sorted(int(k) for k in rng.choice(pool, per, replace=False))
+        if pool:
+            out.append((s, pool))
+    return out
+
+
+def fidelity_audit(folder: str | Path, *, sample: int = 1000, seed: int = 0, progress: bool = True
+                   ) -> FidelityResult:
+    """The fidelity audit of a fast-judge folder (see the module docstring)."""
+    folder = Path(folder)
+    quiet_drake()
+    t0 = time.perf_counter()
+    shards = []
+    for path in shard_paths(folder):
+        try:
+            sh = read_shard(path)
+        except ShardError:
+            continue   # the card reports bad shards; the audit samples the intact ones
+        if sh.meta.get("judge") != "fast":
+            raise SpecError(f"{path}: labelled by the {sh.meta.get('judge', 'full')!r} judge; the fidelity audit"
+                            " compares fast labels with the full judge")
+        shards.append(sh)
+    if not shards:
+        raise SpecError(f"{folder}: no intact shards to audit")
+    situations = dataset_situations(folder)
+    picked = sample_pairs(shards, sample, seed)
+    rows: list[dict] = []
+    bar = Progress(sum(len(p) for _, p in picked), "pairs audited") if progress else None
+    try:
+        for s, ks in picked:
+            sh = shards[s]
+            situation = situation_of(situations, sh)
+            candidates = sample_grasp_candidates(situation)
+            if not np.allclose(candidates.configs, sh.arrays["candidates"]):
+                raise SpecError(f"{sh.path.name}: the candidates differ from the labelled ones")
+            fast = CooperativePlanner(situation, candidates, PlannerOptions(use_cache=False, regions=False))
+            full = CooperativePlanner(situation, candidates, PlannerOptions(use_cache=False))
+            # the fast planner sees every pair before a sampled one in label order (its borrowed paths)
+            reasons = sh.reasons()
+            pairs = sh.arrays["pairs"]
+            last = max(ks)
+            wanted = set(ks)
+            for k in range(last + 1):
+                if reasons[k] in PROOF_REASONS and k not in wanted:
+                    continue
+                i, j = (int(v) for v in pairs[k])
+                plan = fast.plan_pair(i, j)
+                if k not in wanted:
+                    continue
+                row = {"situation": sh.meta["situation"], "object": sh.meta["object"], "table": sh.meta["table"],
+                       "i": i, "j": j, "label": reasons[k] or "feasible", "fast": plan.reason or "feasible",
+                       "fast_feasible": bool(plan.feasible), "fast_reproduced": plan.reason == reasons[k],
+                       "fast_replay_clean": None, "fast_replay_first": ""}
+                if plan.feasible:
+                    rep = replay_quietly(*replay_inputs(situation, plan.chain),
+                                         grasp_indices_of(situation, plan.formation.p_object_grasp),
+                                         stop_at_first=True)
+                    row["fast_replay_clean"] = bool(rep.clean)
+                    row["fast_replay_first"] = "" if rep.clean else rep.first.describe().strip()
+                lab = label_pair(full, i, j)
+                row["full"] = lab.reason or "feasible"
+                row["full_feasible"] = bool(lab.feasible)
+                rows.append(row)
+                if bar is not None:
+                    bar.update(1, note=f"{sum(r['fast_feasible'] != r['full_feasible'] for r in rows)} disagree")
+    finally:
+        if bar is not None:
+            bar.__exit__(None, None, None)
+    confusion = {f"fast_{a}": {f"full_{b}": sum((r["fast_feasible"] == (a == "feasible"))
+                                                and (r["full_feasible"] == (b == "feasible")) for r in rows)
+                               for b in ("feasible", "infeasible")} for a in ("feasible", "infeasible")}
+    seconds = time.perf_counter() - t0
+    result = FidelityResult(rows, confusion, seconds, folder / FIDELITY_NAME)
+    doc = {"sample": sample, "seed": seed, "seconds": seconds, "pairs": len(rows),
+           "situations": len({r["situation"] for r in rows}), "confusion": confusion, "rates": result.rates(),
+           "fast_reasons": dict(Counter(r["fast"] for r in rows)),
+           "full_reasons_of_fast_not_proved": dict(Counter(r["full"] for r in rows if r["fast"] == "not_proved")),
+           "reproduced": sum(r["fast_reproduced"] for r in rows), "rows": rows}
+    atomic_write_bytes(result.path, (json.dumps(doc, indent=1) + "\n").encode())
+    return result
