@@ -2,9 +2,10 @@
 and report every contact that should not happen, with its time and the two bodies.
 
 The trajectory gives q(t) = (x_r1, y_r1, x_r2, y_r2, x_o, y_o, yaw_o). At every control tick the bases get their
-planned centres and the arms the PyBullet IK answer (``sim_twin.arm_ik``) for their grasp point on the planned
-object pose at grasp height, warm-started from the previous tick's (at t = 0 the posture the planner's arm check
-starts from, ``runtime.arm.ik.solve_cold``); between ticks the joint targets are interpolated and the physics steps at
+planned centres and the arms joint targets for their grasp point on the planned
+object pose at grasp height: the planner's numpy IK (``runtime.arm.ik``: at t = 0 the posture its arm check starts
+from, then each tick as its arm check tracks the trajectory, ``runtime.arm.ik.track_step``), PyBullet's IK
+(``sim_twin.arm_ik``) where that misses; between ticks the joint targets are interpolated and the physics steps at
 ``physics_hz``. The object is not driven: two hinge grasps (``TwinWorld.grasp``) carry it, settled for
 ``SETTLE`` at the start pose before the clock runs.
 
@@ -30,7 +31,7 @@ from typing import NamedTuple
 import numpy as np
 
 from runtime.arm import gen3lite
-from runtime.arm.ik import solve_cold
+from runtime.arm.ik import solve_cold, track_step
 from runtime.geometry.transforms import Pose2, rotation
 from runtime.mission.arm_poses import grasp_heights, grasp_tool_rotation, outward_normals
 from runtime.planning.bezier import Chain
@@ -165,6 +166,8 @@ def _replay(world: TwinWorld, trajectory, grasp_indices, control_hz, duration, s
     half = 0.5 * np.array(base_cfg.footprint)
     lower, upper = situation.scene.lower, situation.scene.upper
 
+    branch: list[tuple[np.ndarray, float, float] | None] = [None, None]   # start posture, start and last bearing
+
     def targets(t: float, q_seed: list[np.ndarray | None], turns=((0.0, 0.0), (0.0, 0.0))
                 ) -> tuple[np.ndarray, list[np.ndarray]]:
         """Planned configuration at t and the arm joint targets; reports what the arms cannot reach."""
@@ -177,14 +180,24 @@ def _replay(world: TwinWorld, trajectory, grasp_indices, control_hz, duration, s
             p_arm, _ = world.arm_base_in_world(q[2 * r:2 * r + 2])
             rel = np.r_[R_base.T @ (p_grasp[r] - p_arm[:2]), obj.grasp_height - p_arm[2]]
             n_arm = R_base.T @ n_grasp[r]
+            R_tool = grasp_tool_rotation(rel, n_arm)
+            bearing = math.atan2(rel[1], rel[0])
             if q_seed[r] is None:
                 # the start posture the planner's arm check chose (one rule for both); the twin's own cold start
                 # only where that misses
-                res = solve_cold(rel, grasp_tool_rotation(rel, n_arm), turns[r])
+                res = solve_cold(rel, R_tool, turns[r])
                 if not res.ok:
                     res = ik.solve_grasp(rel, None, n_arm, turns[r])
+                branch[r] = (res.q.copy(), bearing, bearing)
             else:
-                res = ik.solve_grasp(rel, q_seed[r], n_arm, turns[r])
+                # as the planner's arm check tracks it (``runtime.arm.ik.track``): from the start posture with
+                # joint 1 turned by the bearing's change, else from the last tick's; PyBullet's IK where both miss
+                q_start, b_start, b_last = branch[r]
+                b_now = b_last + math.remainder(bearing - b_last, math.tau)
+                branch[r] = (q_start, b_start, b_now)
+                res = track_step(q_start, b_now - b_start, q_seed[r], rel, R_tool)
+                if not res.ok:
+                    res = ik.solve_grasp(rel, q_seed[r], n_arm, turns[r])
             if not res.ok and q_seed[r] is not None:
                 # another posture counts only if the joints get there within one tick at their speed limit: a
                 # jump (joint 1 swinging round from its limit) is not a motion the arm can make

@@ -22,8 +22,8 @@ from runtime.planning.planner import PLANNER_VERSION, PlannerOptions
 
 #: how a label's twin replay is run (learning/data/label.py: carry height, re-timing); bump when verdicts can change
 REPLAY_VERSION = ("replay-5: carried at the mission's lift (8 cm), slowed to 0.9 of the base speed limit;"
-                  " IK refined and restarted, 60 solver iterations; the arms start in the planner's arm-check"
-                  " posture; foam-board object (30 kg/m^3), contacts confirmed by a closest-point query")
+                  " the arms follow the planner's numpy IK from its arm-check start posture (PyBullet's IK where"
+                  " that misses); foam-board object (30 kg/m^3), contacts confirmed by a closest-point query")
 from runtime.scene.situation import Situation
 
 SHARD_FORMAT = 2

@@ -293,3 +293,21 @@ def track(p_arm_target: np.ndarray, R_arm_tool: np.ndarray, q_start: np.ndarray,
                 ok[k + 1:] = False
                 break
     return TrackResult(q, pe, ae, ok)
+
+
+def track_step(q_start: np.ndarray, turn: float, q_last: np.ndarray, p_arm_target: np.ndarray,
+               R_arm_tool: np.ndarray) -> IkResult:
+    """One sample of :func:`track`, for a caller that follows a trajectory tick by tick (the twin's replay): from
+    ``q_start`` (6,) with joint 1 turned by ``turn`` [rad] (the target's bearing change since the start), kept if
+    it reaches within ``TRACK_JUMP`` of ``q_last`` (6,); else from ``q_last``, then position first."""
+    guess = np.asarray(q_start, dtype=float).copy()
+    guess[0] = float(np.clip(guess[0] + turn, -JOINT_LIMITS[0], JOINT_LIMITS[0]))
+    p = np.asarray(p_arm_target, dtype=float)[None]
+    R = np.asarray(R_arm_tool, dtype=float)[None]
+    r = refine_batch(guess[None], p, R, TRACK_ITERATIONS)
+    if r.ok[0] and np.abs(r.q[0] - q_last).max() <= TRACK_JUMP:
+        return IkResult(r.q[0], float(r.position_error[0]), float(r.angle_error[0]))
+    r = refine_batch(np.asarray(q_last, dtype=float)[None], p, R, REFINE_ITERATIONS)
+    if not r.ok[0]:
+        r = refine_batch(r.q, p, R, REFINE_ITERATIONS, angle_weight=POSITION_FIRST_WEIGHT)
+    return IkResult(r.q[0], float(r.position_error[0]), float(r.angle_error[0]))
