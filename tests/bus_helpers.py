@@ -99,3 +99,45 @@ def wait_until(pred, timeout: float = 5.0, period: float = 0.01) -> bool:
             return True
         time.sleep(period)
     return pred()
+
+
+LAB = ROOT / "configs/deploy/lab.yaml"
+
+
+def make_certificates(folder: Path, names: list[str], ca: str = "ca") -> Path:
+    """A CA (``<ca>.pem``/``<ca>.key``) and, signed by it, ``<name>.pem``/``<name>.key`` with common name ``name``
+    for each of ``names`` (SAN ``localhost`` and ``127.0.0.1``, server and client use), by the openssl command line.
+    """
+    folder.mkdir(parents=True, exist_ok=True)
+    ec = ["-newkey", "ec", "-pkeyopt", "ec_paramgen_curve:prime256v1", "-nodes"]
+
+    def run(*args: str) -> None:
+        subprocess.run(["openssl", *args], cwd=folder, check=True, capture_output=True)
+
+    run("req", "-x509", *ec, "-keyout", f"{ca}.key", "-out", f"{ca}.pem", "-days", "2", "-subj", f"/CN={ca}")
+    ext = folder / "leaf.cnf"
+    ext.write_text("subjectAltName=DNS:localhost,IP:127.0.0.1\nbasicConstraints=CA:FALSE\n"
+                   "keyUsage=digitalSignature\nextendedKeyUsage=serverAuth,clientAuth\n")
+    for n in names:
+        run("req", *ec, "-keyout", f"{n}.key", "-out", f"{n}.csr", "-subj", f"/CN={n}")
+        run("x509", "-req", "-in", f"{n}.csr", "-CA", f"{ca}.pem", "-CAkey", f"{ca}.key", "-CAcreateserial",
+            "-out", f"{n}.pem", "-days", "2", "-extfile", ext.name)
+    return folder
+
+
+def lab_file(tmp_path: Path, certificates: Path, access: dict | None = None) -> Path:
+    """A copy of configs/deploy/lab.yaml for this machine: the router on ``tls/localhost:<free port>``, the TLS
+    files in ``certificates`` (``ca.pem`` and one pair per identity), a fleet of its own."""
+    from runtime.bus.deploy import free_loopback_ports
+
+    data = yaml.safe_load(LAB.read_text())
+    data["fleet"] = f"lab{os.getpid()}x{time.monotonic_ns() % 10**6}"
+    data["zenoh"]["routers"] = [f"tls/localhost:{free_loopback_ports(1)[0]}"]
+    data["zenoh"]["tls"] = {"root_ca_certificate": str(certificates / "ca.pem"), "certificates": str(certificates)}
+    if access is not None:
+        data["zenoh"]["access"] = access
+    data["robots_config"] = str(ROOT / "configs/robots/dingo_gen3lite.yaml")
+    path = tmp_path / "lab.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    load_deploy(path)
+    return path

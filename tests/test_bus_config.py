@@ -15,13 +15,14 @@ from runtime.errors import ConfigError
 
 ROOT = Path(__file__).resolve().parents[1]
 LOOPBACK = ROOT / "configs/deploy/loopback.yaml"
+LAB = ROOT / "configs/deploy/lab.yaml"
 
 
 def _edit(tmp_path, edit, src=LOOPBACK):
     data = yaml.safe_load(src.read_text())
     data["robots_config"] = str(ROOT / "configs/robots/dingo_gen3lite.yaml")
     edit(data)
-    path = tmp_path / "deploy/d.yaml"
+    path = tmp_path / "deploy/lab.yaml"
     path.parent.mkdir(exist_ok=True)
     path.write_text(yaml.safe_dump(data))
     return path
@@ -82,9 +83,65 @@ def test_session_configs_never_scout_and_stay_on_loopback(tmp_path):
         else:
             assert c["listen"]["endpoints"] == [d.zenoh.endpoints[role]]
             assert d.zenoh.endpoints[role] not in c["connect"]["endpoints"]
-    lab = _as_dict(session_config(load_deploy(ROOT / "configs/deploy/lab.yaml"), "robot1/base"))
-    assert lab["mode"] == "client" and lab["listen"]["endpoints"] == []
-    assert lab["scouting"]["gossip"]["enabled"] is False
+        assert c["adminspace"]["enabled"] is False
+
+
+def test_lab_sessions_show_their_own_certificate(tmp_path):
+    certs = tmp_path / "certs"
+    certs.mkdir()
+    for name in ("ca", "robot1-base", "operator"):
+        (certs / f"{name}.pem").write_text("-")
+        (certs / f"{name}.key").write_text("-")
+    lab = load_deploy(_edit(tmp_path, lambda d: d["zenoh"].update(
+        tls={"root_ca_certificate": "../certs/ca.pem", "certificates": "../certs"}), LAB))
+    for role, name in (("robot1/base", "robot1-base"), (None, "operator")):
+        c = _as_dict(session_config(lab, role))
+        assert c["mode"] == "client" and c["listen"]["endpoints"] == []
+        assert c["connect"]["endpoints"] == ["tls/cograsp-router.lab:7447"]
+        assert c["scouting"]["gossip"]["enabled"] is False and c["adminspace"]["enabled"] is False
+        tls = c["transport"]["link"]["tls"]
+        assert tls["enable_mtls"] is True and tls["root_ca_certificate"] == str(certs.resolve() / "ca.pem")
+        assert (tls["connect_certificate"], tls["connect_private_key"]) == \
+            (str(certs.resolve() / f"{name}.pem"), str(certs.resolve() / f"{name}.key"))
+
+
+def _lab(**zenoh):
+    def edit(d):
+        for k, v in zenoh.items():
+            if v is None:
+                d["zenoh"].pop(k)
+            elif k == "access":
+                d["zenoh"]["access"].update(v)
+            else:
+                d["zenoh"][k] = v
+    return edit
+
+
+@pytest.mark.parametrize("edit, message", [
+    (_lab(tls=None), r"lab.yaml: zenoh.tls: a lab config needs mutual TLS"),
+    (_lab(access=None), r"zenoh.access: a lab config needs the router's access control"),
+    (_lab(routers=["tls/r.lab:7447", "tcp/r.lab:7448"]),
+     r"zenoh.routers\[1\]: 'tcp/r.lab:7448' is not a tls/ endpoint"),
+    (_lab(tls={"root_ca_certificate": "ca.pem"}), r"zenoh.tls.certificates: missing required key"),
+    (_lab(tls={"root_ca_certificate": "ca.pem", "certificates": ".", "connect_certificate": "c.pem"}),
+     r"zenoh.tls.connect_certificate: unknown key"),
+    (_lab(access={"operators": []}), r"zenoh.access.operators: expected a list of names \(at least 1"),
+    (_lab(access={"operators": ["operator", "operator"]}), r"zenoh.access.operators\[1\]: 'operator' is listed twice"),
+    (_lab(access={"operators": ["robot1-base"]}),
+     r"zenoh.access.operators\[0\]: 'robot1-base' is the identity of a process of the fleet"),
+    (_lab(access={"operators": ["bridge-dingo2"]}), r"'bridge-dingo2' is the identity of a process of the fleet"),
+    (_lab(access={"operators": ["router"]}), r"'router' is the identity of a process of the fleet"),
+    (_lab(access={"operators": ["ops/x"]}), r"zenoh.access.operators\[0\]: 'ops/x' is not a operator identity"),
+    (_lab(access={"estop": []}), r"zenoh.access.estop: expected a list of names \(at least 1: nobody could latch"),
+    (_lab(access={"estop": ["runtime", "visitor"]}),
+     r"zenoh.access.estop\[1\]: 'visitor' is not allowed \(allowed: runtime, operator\)"),
+    (_lab(access={"command": ["robot1-arm"]}), r"zenoh.access.command\[0\]: 'robot1-arm' is not allowed"),
+    (_lab(access={"command": "operator"}), r"zenoh.access.command: expected a list of names"),
+    (_lab(access={"admins": ["operator"]}), r"zenoh.access.admins: unknown key 'admins'"),
+])
+def test_lab_security_settings_that_do_not_fit_are_refused(tmp_path, edit, message):
+    with pytest.raises(ConfigError, match=message):
+        load_deploy(_edit(tmp_path, edit, LAB))
 
 
 def test_free_port_copies_differ(tmp_path):

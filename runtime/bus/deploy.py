@@ -5,9 +5,12 @@ Two types:
 - ``loopback``: every process on one machine, Zenoh peer mode. Each named process listens on its own
   ``tcp/127.0.0.1`` endpoint and connects to every other one (a full mesh: scouting is off, so nobody is found
   any other way). Any non-loopback endpoint is refused.
-- ``lab``: Zenoh client mode to the lab's router(s), optionally over TLS.
+- ``lab``: Zenoh client mode to the lab's router(s) over mutual TLS, each process shows a certificate of the lab's
+  CA whose common name is its identity (:func:`identity`), and the router's access control lets each identity
+  publish only its own keys (:func:`runtime.bus.session.access_control`). A lab config without ``zenoh.tls`` and
+  ``zenoh.access``, or with a router endpoint that is not ``tls/``, is refused.
 
-Multicast and gossip scouting are always off (see :mod:`runtime.bus.session`).
+Multicast and gossip scouting are always off and the Zenoh admin space is closed (see :mod:`runtime.bus.session`).
 """
 
 from __future__ import annotations
@@ -15,6 +18,7 @@ from __future__ import annotations
 import ipaddress
 import math
 import re
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -66,13 +70,45 @@ ROLE_PATTERN = re.compile(r"[A-Za-z][A-Za-z0-9_-]{0,63}(/[A-Za-z][A-Za-z0-9_-]{0
 ENV_PATTERN = re.compile(r"[A-Za-z_][A-Za-z0-9_]{0,127}")
 
 
+#: the identity (certificate common name) of the lab router itself
+ROUTER_IDENTITY = "router"
+
+
 @dataclass(frozen=True)
 class TlsConfig:
-    """Paths of the TLS files (Zenoh ``transport/link/tls``); relative paths are relative to the deploy file."""
+    """Mutual TLS (Zenoh ``transport/link/tls``); relative paths are relative to the deploy file.
+
+    Attributes:
+        root_ca_certificate: the lab CA's certificate (PEM): every peer's certificate must be signed by it.
+        certificates: folder of each process's certificate and key, ``<identity>.pem`` and ``<identity>.key``
+            (:func:`identity`); the router's are ``router.pem`` and ``router.key``.
+    """
 
     root_ca_certificate: Path
-    connect_certificate: Path | None = None
-    connect_private_key: Path | None = None
+    certificates: Path
+
+    def certificate(self, name: str) -> Path:
+        return self.certificates / f"{name}.pem"
+
+    def private_key(self, name: str) -> Path:
+        return self.certificates / f"{name}.key"
+
+
+@dataclass(frozen=True)
+class AccessConfig:
+    """Who may publish what beyond its own keys (the router's access control, by certificate common name).
+
+    Attributes:
+        operators: identities of people's tools (``cograsp bus ...``, ``cograsp run command``); a tool opens its
+            session as the first of them.
+        estop: identities that may publish ``cograsp/<fleet>/estop`` (engage and release): ``runtime`` or
+            operators, at least one.
+        command: identities that may publish ``cograsp/<fleet>/mission/command`` (``resume``, ``abort``).
+    """
+
+    operators: tuple[str, ...]
+    estop: tuple[str, ...]
+    command: tuple[str, ...]
 
 
 @dataclass(frozen=True)
@@ -83,7 +119,8 @@ class ZenohConfig:
         routers: client mode: router endpoints to connect to.
         lease: Zenoh link lease [s]: a hung (not killed) peer is declared gone after it.
         retry: first reconnection period [s] to an endpoint that is not up yet.
-        tls: TLS files, or None.
+        tls: mutual TLS files (lab), or None.
+        access: the router's access control (lab), or None.
     """
 
     mode: str
@@ -92,6 +129,7 @@ class ZenohConfig:
     lease: float = 10.0
     retry: float = 0.1
     tls: TlsConfig | None = None
+    access: AccessConfig | None = None
 
 
 @dataclass(frozen=True)
@@ -215,7 +253,7 @@ def _check_endpoint(value: str, at: Where, key: str | int, loopback: bool) -> st
     return value
 
 
-def _parse_zenoh(z: Fields, kind: str, source) -> ZenohConfig:
+def _parse_zenoh(z: Fields, kind: str, source, robots: list[RobotDeploy]) -> ZenohConfig:
     if kind == "loopback":
         z.check_keys(["mode", "endpoints"], ["lease", "retry"])
         z.string("mode", choices=["peer"])
@@ -231,8 +269,14 @@ def _parse_zenoh(z: Fields, kind: str, source) -> ZenohConfig:
         if len(set(ports)) != len(ports):
             raise e.error("two processes listen on the same port")
         return ZenohConfig("peer", endpoints=endpoints, lease=_lease(z), retry=_retry(z, 0.1))
-    z.check_keys(["mode", "routers"], ["lease", "retry", "tls"])
+    z.check_keys(["mode", "routers"], ["lease", "retry", "tls", "access"])
     z.string("mode", choices=["client"])
+    for key, why in (("tls", "mutual TLS (root_ca_certificate, certificates): without it any host on the lab network "
+                      "joins the bus"),
+                     ("access", "the router's access control (operators, estop, command): without it any process "
+                      "could publish setpoints or release the e-stop")):
+        if not z.has(key):
+            raise z.error(f"a lab config needs {why}", key)
     routers = z.raw("routers")
     if not isinstance(routers, list) or not routers:
         raise z.error("expected a non-empty list of router endpoints", "routers")
@@ -242,14 +286,67 @@ def _parse_zenoh(z: Fields, kind: str, source) -> ZenohConfig:
         if not isinstance(r, str):
             raise r_at.error("expected a string endpoint", i)
         checked.append(_check_endpoint(r, r_at, i, False))
-    tls = None
-    if z.has("tls"):
-        t = z.mapping("tls")
-        t.check_keys(["root_ca_certificate"], ["connect_certificate", "connect_private_key"])
-        base = Path(source).resolve().parent if source else Path.cwd()
-        opt = lambda k: base / t.string(k) if t.has(k) else None
-        tls = TlsConfig(base / t.string("root_ca_certificate"), opt("connect_certificate"), opt("connect_private_key"))
-    return ZenohConfig("client", routers=tuple(checked), lease=_lease(z), retry=_retry(z, 0.5), tls=tls)
+        if not r.startswith("tls/"):
+            raise r_at.error(f"{r!r} is not a tls/ endpoint: the lab bus runs over mutual TLS (zenoh.tls), and a "
+                             "router reached in clear text would let any host on the network join it", i)
+    t = z.mapping("tls")
+    t.check_keys(["root_ca_certificate", "certificates"])
+    base = Path(source).resolve().parent if source else Path.cwd()
+    tls = TlsConfig((base / t.string("root_ca_certificate")).resolve(), (base / t.string("certificates")).resolve())
+    a = z.mapping("access")
+    a.check_keys(["operators", "estop", "command"])
+    operators = _names(a, "operators", "operator identity", min_count=1)
+    taken = set(process_identities(r.name for r in robots)) | {ROUTER_IDENTITY} | \
+        {bridge_identity(r.base.namespace) for r in robots}
+    for i, op in enumerate(operators):
+        if op in taken:
+            raise a.child("operators").error(f"{op!r} is the identity of a process of the fleet (taken: "
+                                             f"{', '.join(sorted(taken))}): an operator needs its own certificate", i)
+    allowed = ("runtime", *operators)
+    estop = _names(a, "estop", "identity", min_count=1, choices=allowed,
+                   why="nobody could latch or release the e-stop from the bus")
+    command = _names(a, "command", "identity", choices=allowed)
+    access = AccessConfig(operators, estop, command)
+    return ZenohConfig("client", routers=tuple(checked), lease=_lease(z), retry=_retry(z, 0.5), tls=tls,
+                       access=access)
+
+
+def _names(at: Fields, key: str, what: str, *, min_count: int = 0, choices: tuple[str, ...] | None = None,
+           why: str = "") -> tuple[str, ...]:
+    """A list of distinct identity names at ``at[key]`` (each from ``choices`` when given)."""
+    values = at.raw(key)
+    if not isinstance(values, list) or len(values) < min_count:
+        raise at.error("expected a list of names" + (f" (at least {min_count}" + (f": {why}" if why else "") + ")"
+                                                     if min_count else ""), key)
+    where = at.child(key)
+    for i, v in enumerate(values):
+        if not isinstance(v, str) or not NAME_PATTERN.fullmatch(v):
+            raise where.error(f"{v!r} is not a {what} (letters, digits, '_' and '-', starting with a letter)", i)
+        if choices is not None and v not in choices:
+            raise where.error(f"{v!r} is not allowed (allowed: {', '.join(choices)})", i)
+        if v in values[:i]:
+            raise where.error(f"{v!r} is listed twice", i)
+    return tuple(values)
+
+
+def identity(role: str) -> str:
+    """The certificate common name of process ``role`` on the lab bus: the role with '/' as '-' (``robot1/base`` ->
+    ``robot1-base``), also the stem of its files in ``zenoh.tls.certificates``."""
+    return role.replace("/", "-")
+
+
+def process_roles(robots: Iterable[str]) -> tuple[str, ...]:
+    """The Zenoh roles of a fleet's processes: the runtime, the motion capture, each robot's base and arm."""
+    return ("runtime", "mocap", *(f"{r}/{part}" for r in robots for part in ("base", "arm")))
+
+
+def process_identities(robots: Iterable[str]) -> tuple[str, ...]:
+    return tuple(identity(r) for r in process_roles(robots))
+
+
+def bridge_identity(namespace: str) -> str:
+    """The certificate common name of the zenoh-bridge-ros2dds on the robot with ROS namespace ``namespace``."""
+    return f"bridge-{namespace}"
 
 
 def _lease(z: Fields) -> float:
@@ -291,7 +388,7 @@ def parse_deploy(data: dict, source: str | Path | None = None) -> DeployConfig:
     fleet = f.string("fleet")
     if any(c in fleet for c in "/*$?# "):
         raise f.error(f"{fleet!r} must be one key segment (no '/', '*', '$', '?', '#', spaces)", "fleet")
-    zenoh_cfg = _parse_zenoh(f.mapping("zenoh"), kind, source)
+    zenoh_at = f.mapping("zenoh")
 
     team = load_robots(resolve_name("robots", f.string("robots_config", "dingo_gen3lite"), f, "robots_config"))
     safety = SafetyConfig()
@@ -362,6 +459,7 @@ def parse_deploy(data: dict, source: str | Path | None = None) -> DeployConfig:
                 raise Where(source, f"robots[{i}].base").error(
                     f"{v!r} is also robots[{j}]'s {what}: two bases on one {what} would "
                     + ("both obey the same cmd_vel" if what == "namespace" else "both steer on one pose"), what)
+    zenoh_cfg = _parse_zenoh(zenoh_at, kind, source, robots)
 
     m = f.mapping("mocap")
     m.check_keys(["system", "bodies"], ["hostname", "unit_scale", "options"])

@@ -1,4 +1,4 @@
-"""``cograsp bus status|estop``: look at the bus, and latch or release the e-stop, from a terminal."""
+"""``cograsp bus status|estop|router``: look at the bus, latch or release the e-stop, run the lab router."""
 
 from __future__ import annotations
 
@@ -24,6 +24,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     es.add_argument("--release", action="store_true", help="release a latched e-stop")
     es.add_argument("--timeout", type=float, default=2.0, help="how long to wait for the drivers [s]")
     es.set_defaults(func=run_estop)
+    ro = bus_sub.add_parser("router", help="run the lab router (mutual TLS, access control) from a lab config",
+                            description="Runs a Zenoh router listening on the config's zenoh.routers endpoints over "
+                            "mutual TLS with certificates/router.pem, enforcing the access control built from the "
+                            "config (docs/deploy.md, \"Lab certificates and access control\"), until interrupted.")
+    ro.add_argument("--deploy", required=True, metavar="FILE", help="lab deployment config (or a bare NAME)")
+    ro.add_argument("--print-config", action="store_true",
+                    help="print the router's Zenoh config (JSON, for zenohd -c) instead of running it")
+    ro.set_defaults(func=run_router)
 
 
 def _alive(session, keys, timeout: float = 0.5) -> list[str]:
@@ -115,4 +123,27 @@ def run_estop(args: argparse.Namespace) -> int:
         missing = [b for b in bases if (states.get(b) == m.STATE_ESTOP) != engaged]
         raise CograspError(f"e-stop sent, but {', '.join(missing)} did not confirm within {args.timeout:g} s")
     print(f"e-stop {what}: {', '.join(bases)}")
+    return 0
+
+
+def run_router(args: argparse.Namespace) -> int:
+    import json
+    import signal
+    import threading
+
+    from runtime.bus.deploy import load_deploy
+    from runtime.bus.session import open_router, router_config
+
+    deploy = load_deploy(args.deploy)
+    if args.print_config:
+        print(json.dumps(json.loads(str(router_config(deploy))), indent=2))
+        return 0
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    with open_router(deploy):
+        print(f"lab router of fleet {deploy.fleet} on {', '.join(deploy.zenoh.routers)} (mutual TLS, access "
+              "control)", flush=True)
+        while not stop.wait(0.5):
+            pass
     return 0
