@@ -86,3 +86,13 @@ def test_keys():
         k.base_setpoint("robot/1")
     with pytest.raises(ValueError, match="one key segment"):
         Keys("lab/*")
+
+
+def test_junk_that_parses_as_a_bool_is_refused():
+    """An e-stop must not be latched or released by junk: a bool byte other than 0/1, or bytes after the end."""
+    good_on, good_off = m.encode(m.bool_msg(True), m.BOOL), m.encode(m.bool_msg(False), m.BOOL)
+    assert m.decode(good_on, m.BOOL).data is True and m.decode(good_off, m.BOOL).data is False
+    for junk in (b"\x00\x01\x00\x00junk", b"\x00\x01\x00\x00\x02", good_off + b"\x07", good_on + b"\x00\x01"):
+        with pytest.raises(m.BadPayload):
+            m.decode(junk, m.BOOL)
+    assert m.decode(good_on + b"\x00\x00", m.BOOL).data is True   # zero padding is padding

@@ -389,6 +389,12 @@ def test_fuzz_no_bad_payload_reaches_the_arm(kinova):
     feed(kinova.sp, good, m.ARM_SETPOINT, kinova.rt_id)
     n_calls = len(kinova.motions())
     for k in range(1500):
+        if k % 100 == 99:
+            # a fresh genuine setpoint now and then: the replayed one stays young (a replay older than the stamp
+            # bound would count as old on a slow machine)
+            good = m.encode(arm_sp(10 + k, linear=(0.01, 0, 0)), m.ARM_SETPOINT)
+            feed(kinova.sp, good, m.ARM_SETPOINT, kinova.rt_id)
+            n_calls = len(kinova.motions())
         bad = rng.choice([math.nan, math.inf, -math.inf])
         big = rng.choice([1e3, 1e308, -1e6])
         case = rng.randrange(8)

@@ -98,3 +98,16 @@ def test_plan_bad_pair_index(capsys):
     code = main(["plan", str(DEFAULT_TASK), "--pair", "0", "100000"])
     assert code == 2
     assert "pair index j=100000 is out of range" in capsys.readouterr().err
+
+
+def test_plan_all_pairs_with_the_fast_judge_writes_the_labels_and_the_cpu_time(tmp_path: Path, capsys):
+    out = tmp_path / "labels.json"
+    assert main(["plan", str(DEFAULT_TASK), "--all-pairs", "--judge", "fast", "--max-pairs", "25", "--out",
+                 str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "CPU-s" in printed and "judge fast" in printed
+    doc = json.loads(out.read_text())
+    assert doc["judge"] == "fast" and doc["m"] > 0 and len(doc["pairs"]) == 25
+    for row in doc["pairs"]:
+        assert {"i", "j", "feasible", "reason"} <= set(row) and row["i"] < row["j"]
+        assert row["reason"] not in ("no_region_chain", "nlp_infeasible", "recheck_failed")

@@ -407,3 +407,40 @@ def test_mining_plans_the_models_best_unlabelled_pairs_into_an_overlay_training_
     assert len(json.loads((out / "audit.json").read_text())["feasible"]) == len(result.feasible)
     with pytest.raises(SpecError, match="a mined overlay .*`cograsp data audit` re-checks its labels"):
         write_card(out)
+
+
+def test_a_fast_complete_run_labels_every_pair_without_trajectories_and_refuses_the_other_judge(tiny: Path,
+                                                                                               tmp_path: Path):
+    from learning.data.spec import SpecError
+
+    out = tmp_path / "fast"
+    spec = GenerationSpec(str(tiny), seed=SEED, situations=(0, 1), judge="fast")
+    report = generate(spec, out, workers=0, progress=False)
+    assert report.generated == 1 and not report.failed
+    sh = read_shard(shard_paths(out)[0])
+    m = sh.m
+    assert sh.meta["judge"] == "fast" and sh.meta["sampling"]["pairs_unlabelled"] == 0
+    pairs = {tuple(p) for p in sh.arrays["pairs"].tolist()}
+    assert pairs == {(i, j) for i in range(m) for j in range(i + 1, m)}
+    assert len(sh.arrays["traj_control"]) == 0 and np.isnan(sh.arrays["replay_time"]).all()
+    assert sh.meta["timing_names"][-1] == "total" and "replay" not in sh.meta["timing_names"]
+    reasons = set(sh.reasons())
+    assert reasons <= {"", "same_grasp_point", "bases_overlap", "bases_too_close", "goal_yaw_outside_window",
+                       "no_corridor", "bases_blocked", "not_proved"}
+    with pytest.raises(SpecError, match="judge: 'fast' there, 'full' now"):
+        generate(spec._replace(judge="full"), out, workers=0, progress=False)
+
+
+def test_labelling_order_puts_the_test_and_validation_splits_first(tiny: Path):
+    from learning.data.generate import labelling_order
+    from learning.data.index import assign_splits
+    from learning.data.label import SituationJob
+
+    spec = GenerationSpec(str(tiny), seed=SEED)
+    jobs = [SituationJob(k, s, spec, "h", "tiny") for k, s in enumerate(spec.config().situations())]
+    rows = [{"situation_hash": j.situation.content_hash()} for j in jobs]
+    assign_splits(rows, "train-val-test", SEED)
+    split = {j.index: r["split"] for j, r in zip(jobs, rows)}
+    ordered = [split[j.index] for j in labelling_order(jobs, spec)]
+    rank = {"test": 0, "val": 1, "train": 2}
+    assert ordered == sorted(ordered, key=rank.__getitem__)

@@ -306,7 +306,7 @@ def test_no_feasible_pair_among_the_top_k_reports_and_moves_nothing(tmp_path):
 
 
 @pytest.mark.parametrize("bad, message", [
-    ({"top_k": 0}, "top_k: must be at least 1, got 0"),
+    ({"top_k": 0}, "top_k: must be 1 to 10000, got 0"),
     ({"usage": 1.5}, "usage: must be in (0, 1], got 1.5"),
     ({"rate": 5}, "rate: must be within [10, 500] Hz, got 5"),
     ({"timeouts": {"transprot": 3}}, "timeouts.transprot: unknown key 'transprot' (allowed: wait_for_system"),

@@ -49,7 +49,10 @@ def test_shifted_bases_solve_a_pair_the_rigid_formation_cannot(situation):
 
 
 def test_a_pair_fits_another_pairs_object_path(situation):
-    planner = CooperativePlanner(situation, options=OPTIONS)
+    # the mechanism alone: along the borrowed path robot 1's arm passes 8.7 mm from divider_south, which the arm
+    # check (1 cm) refuses (tests/test_planning_arm.py covers the arm check)
+    options = OPTIONS._replace(arm_check=False)
+    planner = CooperativePlanner(situation, options=options)
     alone = planner.plan_pair(21, 70)
     assert not alone.feasible and alone.reason == "bases_blocked" and alone.reason in REASONS
     assert "bases_blocked" in alone.detail or "inside an obstacle" in alone.detail
@@ -59,7 +62,7 @@ def test_a_pair_fits_another_pairs_object_path(situation):
     assert borrowed.feasible and "another pair's object path" in borrowed.detail
     assert recheck(situation, borrowed.formation, borrowed.chain).ok
     # without borrowing the verdict stays what it was
-    plain = CooperativePlanner(situation, options=OPTIONS._replace(borrow_paths=False))
+    plain = CooperativePlanner(situation, options=options._replace(borrow_paths=False))
     plain.plan_pair(20, 69)
     assert not plain.plan_pair(21, 70).feasible
 

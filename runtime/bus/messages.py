@@ -211,16 +211,23 @@ def encode(msg: Any, msgtype: str) -> bytes:
 def decode(payload: bytes, msgtype: str) -> Any:
     """The message of type ``msgtype`` in ``payload``; :class:`BadPayload` if it is not exactly one.
 
-    CDR carries no type name, so a payload of another type can parse by chance: the length check (re-encoding must
-    give the same number of bytes, up to the final alignment padding) rejects most of those.
+    CDR carries no type name, so a payload of another type can parse by chance: re-encoding the message must give
+    the payload's bytes exactly, up to zero alignment padding at the end (little-endian CDR, as ROS 2 sends it),
+    which rejects most of those and every out-of-range value (a bool byte other than 0 or 1).
     """
     try:
         msg = _store.deserialize_cdr(payload, msgtype)
     except Exception as exc:  # rosbags raises SerdeError, struct.error, UnicodeDecodeError, ...
         raise BadPayload(f"not a {msgtype}: {exc}") from None
-    size = len(_store.serialize_cdr(msg, msgtype))
+    canonical = bytes(_store.serialize_cdr(msg, msgtype))
+    size = len(canonical)
     if not size <= len(payload) <= size + 3:
         raise BadPayload(f"not a {msgtype}: {len(payload)} bytes where the message it parses to has {size}")
+    # the bytes must be the message's own encoding and zero padding: a bool byte of 'j', or junk after the end,
+    # parses as a message but is not one (an e-stop must never be released by junk)
+    if bytes(payload[:size]) != canonical or any(bytes(payload[size:])):
+        raise BadPayload(f"not a {msgtype}: the bytes are not the message's own encoding (a value out of range,"
+                         " or non-zero bytes after its end)")
     return msg
 
 
