@@ -420,8 +420,10 @@ def test_a_fast_complete_run_labels_every_pair_without_trajectories_and_refuses_
     sh = read_shard(shard_paths(out)[0])
     m = sh.m
     assert sh.meta["judge"] == "fast" and sh.meta["sampling"]["pairs_unlabelled"] == 0
-    pairs = {tuple(p) for p in sh.arrays["pairs"].tolist()}
-    assert pairs == {(i, j) for i in range(m) for j in range(i + 1, m)}
+    # the compact layout: every pair once, sorted by (i, j); float16 timings; no per-pair text; no twin version
+    assert sh.arrays["pairs"].tolist() == [[i, j] for i in range(m) for j in range(i + 1, m)]
+    assert sh.arrays["timings"].dtype == np.float16 and "details" not in sh.meta["run"]
+    assert "replay_version" not in sh.meta and "replay_version" not in sh.meta["settings"]
     assert len(sh.arrays["traj_control"]) == 0 and np.isnan(sh.arrays["replay_time"]).all()
     assert sh.meta["timing_names"][-1] == "total" and "replay" not in sh.meta["timing_names"]
     reasons = set(sh.reasons())

@@ -186,19 +186,22 @@ def label_situation(job: SituationJob, on_pair: Callable[[PairLabel], None] | No
                           timing_names=timing_names, trajectories=not fast)
     n_all = candidates.m * (candidates.m - 1) // 2
     n = len(proven) + len(planned)
-    details = [p[3] for p in proven] + [lab.detail for lab in planned]
+    run = {"started": started, "seconds": time.perf_counter() - t0, "cpu_seconds": time.process_time() - cpu0,
+           "setup_seconds": setup, "host": platform.node(), "pid": os.getpid()}
+    if not fast:  # a complete shard keeps no per-pair text: a pair can be planned again for its detail
+        run["details"] = [p[3] for p in proven] + [lab.detail for lab in planned]
     meta = situation_meta(job) | {
-        "planner_version": PLANNER_VERSION, "replay_version": REPLAY_VERSION, "m": int(candidates.m),
+        "planner_version": PLANNER_VERSION, "m": int(candidates.m),
         "candidates_rejected": candidates.rejected,
         "raster_resolution": float(raster.resolution), "reasons": list(LABEL_REASONS),
         "timing_names": list(timing_names), "judge": spec.judge,
         "sampling": sampling_meta(spec, n_all, n, len(proven), possible_total, len(to_plan)),
         "settings": spec.label_settings(),
         # wall seconds, and the CPU seconds of this process (what a core costs, whatever else the machine runs)
-        "run": {"started": started, "seconds": time.perf_counter() - t0, "cpu_seconds": time.process_time() - cpu0,
-                "setup_seconds": setup,
-                "host": platform.node(), "pid": os.getpid(), "details": details},
+        "run": run,
     }
+    if not fast:
+        meta["replay_version"] = REPLAY_VERSION
     return meta, arrays
 
 
@@ -207,8 +210,9 @@ def shard_arrays(candidates, raster, proven: list[tuple[int, int, str, str, floa
                  trajectories: bool = True) -> dict[str, np.ndarray]:
     """A shard's arrays (``learning.data.shard``): the pairs ``proven`` infeasible by the cheap checks (i, j,
     reason, detail, seconds; stratum 0) first, then the ``planned`` labels (stratum ``planned_stratum``), with
-    the stage timings ``timing_names``; ``trajectories``: keep the planned chains (the fast judge's complete
-    shards do not: a pair can be planned again)."""
+    the stage timings ``timing_names``; ``trajectories``: keep the planned chains. Without them (the fast
+    judge's shards: a pair can be planned again) the rows are sorted by pair (i, then j) and the timings kept
+    as float16, which keeps a complete shard small."""
     TIMING_NAMES = timing_names  # noqa: N806  (the columns of this shard)
     n = len(proven) + len(planned)
     pairs = np.zeros((n, 2), dtype=np.int32)
@@ -240,12 +244,17 @@ def shard_arrays(candidates, raster, proven: list[tuple[int, int, str, str, floa
         if chain is not None:
             controls.append(np.asarray(chain.control_points, dtype=float))
             traj_h[k] = chain.h
+    per_pair = {"pairs": pairs, "stratum": stratum, "label": label, "reason": reason, "attempts": attempts,
+                "traj_h": traj_h, "replay_time": replay_time, "timings": timings}
+    if not trajectories:
+        order = np.lexsort((pairs[:, 1], pairs[:, 0]))
+        per_pair = {k: v[order] for k, v in per_pair.items()}
+        per_pair["timings"] = per_pair["timings"].astype(np.float16)
     return {
         "candidates": candidates.configs.astype(float), "grasp_index": candidates.grasp_index.astype(np.int16),
         "sample_index": candidates.sample_index.astype(np.int16),
         "raster": np.asarray(raster.occupied, dtype=bool), "raster_origin": np.asarray(raster.origin, dtype=float),
-        "pairs": pairs, "stratum": stratum, "label": label, "reason": reason, "attempts": attempts,
         "traj_offsets": offsets,
         "traj_control": np.concatenate(controls) if controls else np.zeros((0, 4, 7)),
-        "traj_h": traj_h, "replay_time": replay_time, "timings": timings,
+        **per_pair,
     }

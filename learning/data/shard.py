@@ -1,17 +1,19 @@
 """One shard per situation: a compressed ``.npz`` written atomically, checked by a digest when read.
 
-Arrays (m candidates, n labelled pairs in plan order, F feasible-or-replayed trajectories' segments in all):
+Arrays (m candidates, n labelled pairs in plan order, or sorted by (i, j) in a fast-judge shard; F feasible-or-replayed trajectories' segments in all):
 
 - ``candidates`` (m, 4) G = (x_r, y_r, x_g, y_g) [m] at the start pose; ``grasp_index``, ``sample_index`` (m,)
 - ``raster`` (ny, nx) bool occupancy (row 0 = lowest y), ``raster_origin`` (2,) [m] (resolution in the metadata)
-- ``pairs`` (n, 2) candidate rows (i < j); every other unordered pair is unlabelled
+- ``pairs`` (n, 2) candidate rows (i < j); every other unordered pair is unlabelled. A complete shard (every pair
+  labelled) has n = m (m - 1) / 2 and ``meta["sampling"]["pairs_unlabelled"] == 0``
 - ``stratum`` (n,) int8 index into ``meta["sampling"]["strata"]``: the part of the pairs the label was drawn from
 - ``label`` (n,) int8: 1 feasible (planner + dense re-check + clean twin replay), 0 infeasible
 - ``reason`` (n,) int8 index into ``meta["reasons"]`` (-1 when feasible); ``attempts`` (n,) NLP attempts
 - ``traj_offsets`` (n + 1,) and ``traj_control`` (F, 4, 7): the chain the planner returned for pair k is
   ``traj_control[traj_offsets[k]:traj_offsets[k + 1]]`` (empty when none), ``traj_h`` (n,) segment duration [s]
 - ``replay_time`` (n,) [s] time of the twin's first report (NaN when clean or not replayed)
-- ``timings`` (n, len(meta["timing_names"])) [s] per stage (wall clock: differs between runs)
+- ``timings`` (n, len(meta["timing_names"])) [s] per stage (wall clock: differs between runs); float32, float16
+  in a fast-judge shard
 - ``meta``: JSON (situation, config hash, planner version, sampling, ``run``: what differs between runs)
 - ``digest``: sha256 of everything above; a shard whose digest does not match is reported, never read as data.
 

@@ -82,7 +82,8 @@ class GenerationSpec(NamedTuple):
         d = {k: getattr(self, k) for k in ("seed", "max_pairs", "sampling", "pair_time_limit", "regions_time_limit",
                                            "nlp_time_limit", "judge")}
         d["planner_version"] = PLANNER_VERSION
-        d["replay_version"] = REPLAY_VERSION
+        if self.judge == "full":  # the fast judge never replays: the twin's version does not decide its labels
+            d["replay_version"] = REPLAY_VERSION
         d["shard_format"] = SHARD_FORMAT
         return d
 
