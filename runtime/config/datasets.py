@@ -65,6 +65,12 @@ class DatasetConfig:
 
 
 def parse_dataset(data: dict, source: str | Path | None = None) -> DatasetConfig:
+    """A dataset from its config mapping; one with a ``family`` key is a drawn family
+    (:mod:`runtime.procedural.family`), which lists its situations as this one does."""
+    if isinstance(data, dict) and "family" in data:
+        from runtime.procedural.family import parse_family
+
+        return parse_family(data, source)  # type: ignore[return-value]
     f = Fields(data, source)
     f.check_keys(["name", "scenes", "objects", "tables", "yaws", "goal"])
     scenes = tuple(load_scene(resolve_name("scenes", n, f, f"scenes[{i}]")) for i, n in enumerate(_names(f, "scenes")))

@@ -101,7 +101,11 @@ def make_situation(
             "start",
         )
     yaws = [goal_yaw] if goal_yaw is not None else np.linspace(-math.pi, math.pi, GOAL_YAW_SAMPLES, endpoint=False)
-    goal_hits = [geom.object_collisions(obj, Pose2(p_world_goal[0], p_world_goal[1], float(y))) for y in yaws]
+    goal_hits = []
+    for y in yaws:  # until a yaw fits: only a goal in collision at every yaw needs them all (for its message)
+        goal_hits.append(geom.object_collisions(obj, Pose2(p_world_goal[0], p_world_goal[1], float(y))))
+        if not goal_hits[-1]:
+            break
     if all(goal_hits):
         at = f"yaw {goal_yaw:.3f}" if goal_yaw is not None else f"every one of {GOAL_YAW_SAMPLES} yaws"
         raise where.error(
