@@ -1,18 +1,18 @@
 """NLP stage benchmark: the first formulation against the vectorised one on the same NLP inputs.
 
 The NLP inputs (formation, segment regions, warm start) of a fixed list of pairs are built once, the way
-``CooperativePlanner.plan_pair`` builds them (prefilter, corridor, rigid corridor, regions: a fresh planner without
-the region cache, pairs in the listed order; ``runtime.planning.nlp_problem``), and saved to ``--problems`` for
-later runs. Then, in this one process and interleaved pair by pair, the planner's NLP stage (SNOPT, SNOPT from the
-straightened start, IPOPT; each solution re-checked; the first verified one wins) runs for
+``CooperativePlanner.plan_pair`` builds them (prefilter, corridor, direct routes, regions: a fresh planner without
+the region cache, pairs in the listed order; ``CooperativePlanner.nlp_problem``), and saved to ``--problems`` for
+later runs (``bench/nlp_problems.py``). Then, in this one process and interleaved pair by pair, the planner's NLP
+stage (``runtime.planning.nlp_stage.solve_stage``: SNOPT, SNOPT from the straightened start, IPOPT; each solution
+re-checked; the first verified one wins) runs for
 
-* ``old``: the first formulation (``per_segment``: one dense Python callback per segment, every chain equality a
-  constraint) with its caps (SNOPT 300 major / 4000 minor iterations);
+* ``old``: the first formulation (``bench/nlp_per_segment.py``: one dense Python callback per segment, every chain
+  equality a constraint) with its caps (SNOPT 300 major / 4000 minor iterations);
 * ``new, same attempts``: the vectorised formulation with the shipped ``NlpOptions``, all three attempts (what
   ``plan_pair`` does today);
 * ``new, stop when hopeless``: the same, but a failed attempt that ended with the solver's infeasibility exit or its
-  iteration limit ends the stage (``NlpOptions.stop_when_hopeless``, the default of ``solve_stage``; the planner's
-  own attempt loop needs a hook for it).
+  iteration limit ends the stage (``NlpOptions.stop_when_hopeless``, the planner's default).
 
 It prints, per variant, the median NLP seconds to a verified trajectory and to an infeasible verdict, the ratios
 against ``old``, and whether the verdicts match ``old`` pair by pair: feasible pairs lost (exit status 1) or gained.
@@ -48,8 +48,9 @@ def build_problems(task: str, pairs, path: Path) -> dict:
     import pydrake.common  # noqa: F401
 
     logging.getLogger("drake").setLevel(logging.WARNING)
+    from bench.nlp_problems import save_problems
     from runtime.config.tasks import load_task
-    from runtime.planning.nlp_problem import nlp_problem, save_problems
+    from runtime.planning.nlp_stage import NlpProblem
     from runtime.planning.planner import CooperativePlanner, PlannerOptions
 
     with tempfile.TemporaryDirectory(prefix="cograsp-bench-nlp-") as tmp:
@@ -58,7 +59,8 @@ def build_problems(task: str, pairs, path: Path) -> dict:
         problems = {}
         t = time.perf_counter()
         for i, j in pairs:
-            p = nlp_problem(planner, i, j)
+            p = planner.nlp_problem(i, j)
+            p = p if isinstance(p, NlpProblem) else None
             print(f"  inputs ({i}, {j}): {'does not reach the NLP' if p is None else f'{len(p.segments)} segments'}"
                   f" ({p.seconds if p else 0.0:.2f} s)", flush=True)
             if p is not None:
@@ -66,6 +68,11 @@ def build_problems(task: str, pairs, path: Path) -> dict:
     print(f"built {len(problems)} NLP inputs of {len(pairs)} pairs in {time.perf_counter() - t:.1f} s")
     save_problems(path, problems)
     return problems
+
+
+def _solve(solvers: dict, name: str) -> dict:
+    """The ``solve`` argument of ``solve_stage`` for variant ``name`` (none: the runtime's formulation)."""
+    return {"solve": solvers[name]} if name in solvers else {}
 
 
 def _median(values) -> float:
@@ -100,9 +107,11 @@ def main() -> int:
     path.parent.mkdir(parents=True, exist_ok=True)
     print(f"bench/nlp.py on {os.cpu_count()} CPUs, {time.strftime('%Y-%m-%d %H:%M')}, task {args.task}")
 
+    from bench import nlp_per_segment
+    from bench.nlp_problems import load_problems
     from runtime.config.tasks import load_task
     from runtime.planning.nlp import NlpOptions
-    from runtime.planning.nlp_problem import load_problems, solve_stage
+    from runtime.planning.nlp_stage import solve_stage
 
     if args.rebuild or not path.is_file():
         problems = build_problems(args.task, pairs, path)
@@ -116,21 +125,22 @@ def main() -> int:
     situation = load_task(ROOT / args.task).situation
 
     variants = {
-        "old": NlpOptions(formulation="per_segment", stop_when_hopeless=False)._replace(**OLD_CAPS),
+        "old": NlpOptions(stop_when_hopeless=False)._replace(**OLD_CAPS),
         "new, same attempts": NlpOptions(stop_when_hopeless=False),
         "new, stop when hopeless": NlpOptions(),
     }
+    solvers = {"old": nlp_per_segment.solve_chain}
     names = list(variants)
     # warm both code paths (imports, first solver start) before timing
     first = next(iter(problems.values()))
-    for v in variants.values():
-        solve_stage(situation, first, v, attempts=(("snopt", False),))
+    for name, v in variants.items():
+        solve_stage(situation, first, v, attempts=(("snopt", False),), **_solve(solvers, name))
     rows = []
     for n, (key, problem) in enumerate(problems.items()):
         order = names if n % 2 == 0 else names[::-1]   # interleaved: load drift hits every variant alike
         out = {}
         for name in order:
-            r = solve_stage(situation, problem, variants[name])
+            r = solve_stage(situation, problem, variants[name], **_solve(solvers, name))
             out[name] = {"verdict": r.verdict, "nlp_s": r.nlp_seconds, "recheck_s": r.recheck_seconds,
                          "attempts": r.attempts, "statuses": r.statuses}
         rows.append({"pair": key, "segments": len(problem.segments), **out})

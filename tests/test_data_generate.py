@@ -364,7 +364,7 @@ def test_mining_plans_the_models_best_unlabelled_pairs_into_an_overlay_training_
     sample = next(s for s in base_samples if s.meta["shard"] == path.name)
 
     # the pairs: by hand, from the full ranking
-    from learning.data.audit import dataset_situations, situation_of
+    from learning.data.folders import dataset_situations, situation_of
     from runtime.grasping.candidates import sample_grasp_candidates
 
     situation = situation_of(dataset_situations(serial_run), base)

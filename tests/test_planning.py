@@ -585,7 +585,7 @@ def test_no_base_region_holds_a_blocked_point(straight):
     regions grown with containment points) holds a point deeper than ``BLOCKED_DEPTH``, and such points are exactly
     the non-free ones away from the boundary."""
     situation, planner, i, j = straight
-    builder = planner.base_builder
+    builder = planner.region_chain.base_builder
     regions = regions_module.base_regions(situation.scene)
     grown = [builder.grow(p, np.stack([p, p + [0.1, 0.0]])) for p in [np.array([2.0, 1.0]), np.array([4.0, 1.5])]]
     rng = np.random.default_rng(5)
@@ -611,7 +611,7 @@ def test_object_margin_matches_its_probes(straight):
     """``has_margin`` is true exactly when the pose and its 14 probes at the radius are free, and the corridor's
     object poses are moved to poses that keep the margin."""
     situation, planner, i, j = straight
-    builder = planner.object_builder
+    builder = planner.region_chain.object_builder
     rng = np.random.default_rng(2)
     q = rng.uniform(builder.lower, builder.upper, size=(400, 3))
     r = regions_module.SEED_MARGIN
@@ -622,7 +622,7 @@ def test_object_margin_matches_its_probes(straight):
     np.testing.assert_array_equal(got, expected)
     assert 0.05 < got.mean() < 0.95
     assert builder.has_margin(np.zeros((0, 3))).shape == (0,)
-    assert planner._free_object_poses(np.zeros((0, 3))).shape == (0, 3)
+    assert planner.region_chain.free_object_poses(np.zeros((0, 3))).shape == (0, 3)
     # free poses within the margin of a wall, found by walking free poses towards collision
     tight = []
     for p in q[got]:
@@ -639,6 +639,6 @@ def test_object_margin_matches_its_probes(straight):
             break
     tight = np.array(tight)
     assert len(tight) >= 6 and builder.is_free(tight).all() and not builder.has_margin(tight).any()
-    moved = planner._free_object_poses(tight)
+    moved = planner.region_chain.free_object_poses(tight)
     assert builder.has_margin(moved).all()
     assert np.abs(moved - tight).max() <= 0.2 + 1e-12   # within the largest sampling box (0.1 m, 0.2 rad)

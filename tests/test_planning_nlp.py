@@ -1,6 +1,7 @@
 """The App. B NLP's vectorised formulation (runtime/planning/nlp.py): values and sparse Jacobians against finite
-differences and the first per-segment evaluation, the chain map's equalities, and both formulations' verdicts on
-small problems (a rigid translation that must be feasible, a base boxed in that must be infeasible)."""
+differences and the first per-segment evaluation, the chain map's equalities, and its verdicts and those of the
+first formulation (bench/nlp_per_segment.py) on small problems (a rigid translation that must be feasible, a base
+boxed in that must be infeasible); the NLP stage (runtime/planning/nlp_stage.py)."""
 
 from __future__ import annotations
 
@@ -9,6 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from bench import nlp_per_segment
+from bench.nlp_problems import load_problems, save_problems
 from runtime.config.tasks import load_task
 from runtime.grasping.candidates import sample_grasp_candidates
 from runtime.planning.bezier import basis
@@ -22,7 +25,7 @@ from runtime.planning.nlp import (
     _group_constraint,
     solve_chain,
 )
-from runtime.planning.nlp_problem import NlpProblem, load_problems, save_problems
+from runtime.planning.nlp_stage import NlpProblem, solve_stage
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 
@@ -161,11 +164,10 @@ def _satisfies(problem: NlpProblem, C: np.ndarray, tol: float = 1e-5) -> bool:
     return bool(ok)
 
 
-@pytest.mark.parametrize("formulation", ["vectorised", "per_segment"])
-def test_both_formulations_solve_a_translation(formation, formulation):
+@pytest.mark.parametrize("solve", [solve_chain, nlp_per_segment.solve_chain], ids=["vectorised", "per_segment"])
+def test_both_formulations_solve_a_translation(formation, solve):
     problem = _translation_problem(formation)
-    res = solve_chain(problem.formation, problem.segments, problem.warm, problem.goal_xy, problem.goal_yaw,
-                      NlpOptions(formulation=formulation))
+    res = solve(problem.formation, problem.segments, problem.warm, problem.goal_xy, problem.goal_yaw, NlpOptions())
     assert res.success, res.status
     C = res.chain.control_points
     np.testing.assert_allclose(C[0, 0], formation.q0, atol=1e-6)
@@ -174,11 +176,10 @@ def test_both_formulations_solve_a_translation(formation, formulation):
     assert _satisfies(problem, C)
 
 
-@pytest.mark.parametrize("formulation", ["vectorised", "per_segment"])
-def test_both_formulations_reject_a_boxed_in_base(formation, formulation):
+@pytest.mark.parametrize("solve", [solve_chain, nlp_per_segment.solve_chain], ids=["vectorised", "per_segment"])
+def test_both_formulations_reject_a_boxed_in_base(formation, solve):
     problem = _translation_problem(formation, robot1_room=0.1)
-    res = solve_chain(problem.formation, problem.segments, problem.warm, problem.goal_xy, problem.goal_yaw,
-                      NlpOptions(formulation=formulation))
+    res = solve(problem.formation, problem.segments, problem.warm, problem.goal_xy, problem.goal_yaw, NlpOptions())
     assert not res.success
     assert res.chain is None
 
@@ -193,13 +194,6 @@ def test_a_start_outside_its_region_is_infeasible_at_once(formation):
     assert not res.success
     assert "start" in res.status
     assert res.seconds < 1.0
-
-
-def test_unknown_formulation_names_the_allowed_ones(formation):
-    problem = _translation_problem(formation)
-    with pytest.raises(ValueError, match=r"formulation.*'vectorized'.*\['vectorised', 'per_segment'\]"):
-        solve_chain(formation, problem.segments, problem.warm, problem.goal_xy, problem.goal_yaw,
-                    NlpOptions(formulation="vectorized"))
 
 
 def test_problems_round_trip_through_a_file(formation, tmp_path):
@@ -230,8 +224,6 @@ def test_irredundant_keeps_the_polytope_and_drops_faces():
 
 
 def test_the_stage_stops_after_a_hopeless_attempt(formation):
-    from runtime.planning.nlp_problem import solve_stage
-
     problem = _translation_problem(formation, robot1_room=0.1)
     attempts = (("snopt", False), ("snopt", True))
     every = solve_stage(None, problem, NlpOptions(stop_when_hopeless=False), attempts=attempts)

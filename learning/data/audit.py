@@ -3,7 +3,7 @@
 - Feasible labels: the stored trajectory is re-checked with the planner's dense re-check at twice its samples
   (100 per segment) and replayed in the twin in full (not stopping at the first report); both must be clean.
 - Infeasible labels: the pair is planned again by a fresh planner with ``factor`` times the budgets (the per-pair
-  caps on regions grown and corridor points inserted, the module constants of ``runtime.planning.planner``, set
+  caps on regions grown and corridor points inserted, the module constants of ``runtime.planning.region_chain``, set
   for the audit only; the NLP iteration limits; any wall-clock limits the labels had), and a trajectory it finds
   is replayed; a clean one makes the label a false negative. (A fresh planner lacks the regions that the pairs
   planned before this one grew in the label's run.) Reasons that
@@ -24,12 +24,11 @@ from typing import NamedTuple
 
 import numpy as np
 
+from learning.data.folders import dataset_situations, generation_folder, situation_of
 from learning.data.generate import GENERATION_NAME
 from learning.data.label import label_pair, quiet_drake, replay_inputs, replay_quietly
-from learning.data.mine import MINED_NAME, base_folder
 from learning.data.shard import Shard, ShardError, read_shard, shard_paths
 from learning.data.spec import SpecError, spec_from_json
-from runtime.config.datasets import load_dataset
 from runtime.config.reader import atomic_write_bytes
 from runtime.grasping.candidates import sample_grasp_candidates
 from runtime.planning.formation import pair_formation
@@ -72,17 +71,17 @@ PLANNER_CAPS = ("MAX_BASE_GROWTH_PER_PAIR", "MAX_OBJECT_GROWTH_PER_PAIR", "MAX_G
 
 @contextlib.contextmanager
 def larger_planner_caps(factor: float):
-    """The planner's per-pair count caps times ``factor`` while inside (this process only; restored after)."""
-    from runtime.planning import planner as planner_module
+    """The region chain's per-pair count caps times ``factor`` while inside (this process only; restored after)."""
+    from runtime.planning import region_chain
 
-    old = {name: getattr(planner_module, name) for name in PLANNER_CAPS}
+    old = {name: getattr(region_chain, name) for name in PLANNER_CAPS}
     try:
         for name, v in old.items():
-            setattr(planner_module, name, int(math.ceil(factor * v)))
+            setattr(region_chain, name, int(math.ceil(factor * v)))
         yield
     finally:
         for name, v in old.items():
-            setattr(planner_module, name, v)
+            setattr(region_chain, name, v)
 
 
 def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
@@ -94,35 +93,6 @@ def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
     c = (p + z * z / (2 * n)) / d
     h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
     return (max(0.0, c - h), min(1.0, c + h))
-
-
-def generation_folder(folder: str | Path) -> Path:
-    """The folder whose ``generation.json`` describes ``folder``'s situations and label settings: the folder
-    itself, or a mined folder's base."""
-    folder = Path(folder)
-    if (folder / MINED_NAME).is_file():
-        folder = base_folder(folder)
-    if not (folder / GENERATION_NAME).is_file():
-        raise SpecError(f"{folder}: neither {GENERATION_NAME} nor {MINED_NAME} (not a dataset folder made by"
-                        " `cograsp data generate` or `cograsp data mine`)")
-    return folder
-
-
-def dataset_situations(folder: Path) -> list[Situation]:
-    """Every situation of the dataset config named in ``folder/generation.json`` (a mined folder: its base's), in
-    the dataset's order."""
-    folder = generation_folder(folder)
-    doc = json.loads((folder / GENERATION_NAME).read_text())
-    return list(load_dataset(spec_from_json(doc["spec"], folder).dataset).situations())
-
-
-def situation_of(situations: list[Situation], shard: Shard) -> Situation:
-    """A shard's situation among the dataset's; its content hash must match the shard's."""
-    k = int(shard.meta["index"])
-    if k >= len(situations) or situations[k].content_hash() != shard.meta["situation_hash"]:
-        raise SpecError(f"{shard.path.name}: situation {k} of the dataset config is not the one labelled (hash"
-                        f" {shard.meta['situation_hash']}): the config changed since")
-    return situations[k]
 
 
 def _pool(shards: list[Shard], which: str) -> list[tuple[int, int]]:

@@ -16,10 +16,10 @@ import numpy as np
 
 from learning.data.audit import AUDIT_NAME, PROOF_REASONS
 from learning.data.fidelity import FIDELITY_NAME
+from learning.data.folders import MINED_NAME
 from learning.data.generate import GENERATION_NAME
 from learning.data.index import build_index
 from learning.data.label import LABEL_REASONS
-from learning.data.mine import MINED_NAME
 from learning.data.shard import Shard, ShardError, read_shard, shard_paths
 from learning.data.spec import SpecError, spec_from_json
 from runtime.config.reader import atomic_write_bytes

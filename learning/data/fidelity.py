@@ -27,7 +27,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from learning.data.audit import dataset_situations, situation_of, wilson
+from learning.data.audit import wilson
+from learning.data.folders import dataset_situations, situation_of
 from learning.data.label import label_pair, quiet_drake, replay_inputs, replay_quietly
 from learning.data.shard import ShardError, read_shard, shard_paths
 from learning.data.spec import SpecError

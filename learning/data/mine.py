@@ -27,6 +27,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from learning.data.folders import MINED_NAME, dataset_situations, situation_of
 from learning.data.generate import GENERATION_NAME, dask_results, serial_results, succeeded
 from learning.data.index import load_index
 from learning.data.label import (
@@ -44,7 +45,6 @@ from runtime.planning.planner import PLANNER_VERSION
 from runtime.progress import Progress
 from runtime.scene.situation import Situation
 
-MINED_NAME = "mined.json"
 SPLITS = ("train", "val", "test", "novel")   # as a dataset index names them
 DEFAULT_SPLITS = ("train",)  # validation and test stay as the base labelled them: model choice and reports compare
 
@@ -170,22 +170,11 @@ def _check_mined_file(out: Path, base: Path, model: Path, settings: dict, chash:
             "base_abs": str(base.resolve()), "model": str(model), "settings": settings, "runs": []}
 
 
-def base_folder(mined: str | Path) -> Path:
-    """The base dataset folder a mined folder overlays (where it was named relative to it, else its absolute
-    path)."""
-    d = Path(mined)
-    doc = json.loads((d / MINED_NAME).read_text())
-    for cand in ((d / doc["base"]).resolve(), Path(doc.get("base_abs", ""))):
-        if (cand / GENERATION_NAME).is_file():
-            return cand
-    raise SpecError(f"{d}: its base folder {doc['base']} (or {doc.get('base_abs')}) is not a dataset folder")
-
 
 def mine(model: str | Path, data: str | Path, out: str | Path, *, top: int = 20,
          splits: tuple[str, ...] = DEFAULT_SPLITS, workers: int = 0, max_situations: int | None = None,
          progress: bool = True, stream=None) -> MineReport:
     """Mine the situations of ``data`` in ``splits`` into ``out`` (see the module docstring)."""
-    from learning.data.audit import dataset_situations, situation_of
 
     t0 = time.perf_counter()
     started = datetime.now(UTC).isoformat(timespec="seconds")

@@ -13,7 +13,7 @@ import json
 import time
 from pathlib import Path
 
-from learning.data.audit import dataset_situations, situation_of
+from learning.data.folders import dataset_situations, situation_of
 from learning.data.label import label_pair, quiet_drake
 from learning.data.shard import read_shard
 from learning.data.spec import spec_from_json
@@ -25,7 +25,7 @@ class PlannerVerifier:
     def __init__(self, *folders: str | Path):
         if not folders:
             raise ValueError("PlannerVerifier needs at least one dataset folder")
-        from learning.data.mine import base_folder
+        from learning.data.folders import base_folder
         from learning.train.samples_io import is_mined_dataset
 
         # a mined folder's situations are its base's (its samples carry the base as their folder)

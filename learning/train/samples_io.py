@@ -77,7 +77,7 @@ def read_mined_samples(data_dir: str | Path) -> tuple[list[SituationSample], str
     a hash of the base's id and the mined shards."""
     import dataclasses
 
-    from learning.data.mine import base_folder
+    from learning.data.folders import base_folder
     from learning.data.shard import read_shard
     from learning.data.shard import shard_paths as dataset_shard_paths
 
@@ -174,7 +174,7 @@ def read_dataset_samples(data_dir: str | Path) -> tuple[list[SituationSample], s
     (``runtime.ranking.sample.sample_from_situation``), the shard's labels on it (unlabelled pairs -1), the
     dataset index's split in ``meta["split"]`` and the searched infeasible pairs in ``meta["searched_infeasible"]``
     (:func:`searched_infeasible`). Damaged shards are reported by name and left out."""
-    from learning.data.audit import dataset_situations, situation_of
+    from learning.data.folders import dataset_situations, situation_of
     from learning.data.index import load_index
     from learning.data.shard import read_shard
     from learning.data.shard import shard_paths as dataset_shard_paths

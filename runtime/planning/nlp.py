@@ -6,16 +6,13 @@ yaw when given), C1 continuity (6e, 6f), the formation's yaw window. Nonlinear a
 reach annulus (6b, 6c), formation radius (6d) and a base-to-base separation. Cost: L + V + S + w_F F.
 
 Solve feasibility first (SNOPT), then the full cost from that solution; callers retry with other warm starts or
-IPOPT. Every solve has a time cap.
+IPOPT (``runtime.planning.nlp_stage``). Every solve has a time cap.
 
-Formulations (``NlpOptions.formulation``), the same constraints posed two ways:
-
-* "vectorised" (default): variables are the chain's free points (:class:`ChainMap`), so q(0) = q0, the rest
-  conditions and C0/C1 continuity hold by construction; the regions and the yaw window are one sparse linear
-  constraint without repeated rows or redundant faces, the goal a bound; the nonlinear rows of all samples are
-  evaluated at once (:class:`ChainConstraints`) with a declared sparse Jacobian, two segments per Drake callback.
-* "per_segment": the first formulation (every control point a variable, every equality a constraint, one dense
-  callback per segment), kept to measure against (bench/nlp.py).
+The variables are the chain's free points (:class:`ChainMap`), so q(0) = q0, the rest conditions and C0/C1
+continuity hold by construction; the regions and the yaw window are one sparse linear constraint without repeated
+rows or redundant faces, the goal a bound; the nonlinear rows of all samples are evaluated at once
+(:class:`ChainConstraints`) with a declared sparse Jacobian, two segments per Drake callback. (The first
+formulation, one dense callback per segment, and the full-cost polish live in bench/nlp_per_segment.py.)
 """
 
 from __future__ import annotations
@@ -25,10 +22,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from runtime.planning.bezier import Chain, basis, quadratic_energy
+from runtime.planning.bezier import Chain, basis
 from runtime.planning.formation import SEPARATION_BOUND, SEPARATION_POWER, PairFormation, separation_measure
-
-W_FORMATION = 20.0  # w_F of (6a)
 
 
 class SegmentRegions(NamedTuple):
@@ -42,7 +37,6 @@ class SegmentRegions(NamedTuple):
 class NlpOptions(NamedTuple):
     samples: int = 10                # constraint samples per segment (both ends included)
     segment_duration: float = 1.0    # [s] of every segment (time is re-parameterised later by Ruckig)
-    polish: bool = False             # second solve with the full cost (slow: off until it is made fast)
     time_limit: float = 5.0          # [s] per solve (IPOPT honours it; SNOPT stops at its iteration limits)
     # SNOPT's caps. Measured on the 68 NLP inputs of 600 seeded pairs (300 each of the training bar and the L-panel),
     # both warm starts: the 120 feasible solves took at most 8 major and 370 minor iterations (and never entered
@@ -57,7 +51,6 @@ class NlpOptions(NamedTuple):
     # needs a hook for it): measured, no such input was verified by a later start or solver
     stop_when_hopeless: bool = True
     solver: str = "snopt"            # or "ipopt"
-    formulation: str = "vectorised"  # or "per_segment": the first formulation, one dense callback per segment
 
 
 class NlpResult(NamedTuple):
@@ -86,7 +79,7 @@ class NlpResult(NamedTuple):
         return not self.success and (self.infeasible or self.status == "SolutionResult.kIterationLimit")
 
 
-def _rot_apply(theta: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def rotated_point(theta: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """R(theta) p and d/dtheta R(theta) p for theta (n,), p (2,): shapes (n, 2)."""
     c, s = np.cos(theta), np.sin(theta)
     Rp = np.stack([c * p[0] - s * p[1], s * p[0] + c * p[1]], axis=-1)
@@ -124,7 +117,7 @@ class PairConstraints:
         for i in range(2):
             r = q[:, 2 * i:2 * i + 2]
             for row, p in ((i, self.f.p_object_grasp[i]), (2 + i, self.f.p_object_base[i])):
-                Rp, dRp = _rot_apply(th, p)
+                Rp, dRp = rotated_point(th, p)
                 e = r - o - Rp
                 val[:, row] = np.einsum("nd,nd->n", e, e)
                 jac[:, row, 2 * i:2 * i + 2] = 2 * e
@@ -133,24 +126,6 @@ class PairConstraints:
         val[:, 4], gx, gy = _separation(q[:, 0:2] - q[:, 2:4], self.f.base_box)
         jac[:, 4, 0], jac[:, 4, 1], jac[:, 4, 2], jac[:, 4, 3] = gx, gy, -gx, -gy
         return val, jac
-
-
-def _autodiff_wrap(fun_value_jac, scalar: bool = False):
-    """Turn ``x (n,) -> (value (m,), jacobian (m, n))`` into a callable Drake accepts for float and AutoDiffXd
-    (a scalar for costs when ``scalar``)."""
-    from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
-
-    def wrapped(x):
-        if x.dtype == object:
-            xv = ExtractValue(x).ravel()
-            dx = ExtractGradient(x)
-            v, J = fun_value_jac(xv)
-            out = InitializeAutoDiff(v, J @ dx).ravel()
-            return out[0] if scalar else out
-        v = fun_value_jac(np.asarray(x, dtype=float))[0]
-        return float(v[0]) if scalar else v
-
-    return wrapped
 
 
 class ChainConstraints:
@@ -470,82 +445,20 @@ def _vstack(A, B):
     return csr_matrix(vstack([A, B]))
 
 
-def _add_linear_per_segment(prog, C, formation: PairFormation, regions: list[SegmentRegions], goal_xy,
-                            goal_yaw) -> None:
-    """The reference formulation's linear rows: one small constraint per condition and control point."""
-    M = len(regions)
-    q0 = formation.q0
-    I7 = np.eye(7)
-    prog.AddLinearEqualityConstraint(I7, q0, C[0, 0])
-    prog.AddLinearEqualityConstraint(I7, q0, C[0, 1])
-    for k in range(M - 1):
-        prog.AddLinearEqualityConstraint(np.hstack([I7, -I7]), np.zeros(7), np.concatenate([C[k, 3], C[k + 1, 0]]))
-        prog.AddLinearEqualityConstraint(np.hstack([I7, -I7, -I7, I7]), np.zeros(7),
-                                         np.concatenate([C[k, 3], C[k, 2], C[k + 1, 1], C[k + 1, 0]]))
-    prog.AddLinearEqualityConstraint(np.eye(2), np.asarray(goal_xy, dtype=float), C[M - 1, 3, 4:6])
-    if goal_yaw is not None:
-        prog.AddLinearEqualityConstraint(np.eye(1), np.array([goal_yaw]), C[M - 1, 3, 6:7])
-    prog.AddLinearEqualityConstraint(np.hstack([I7, -I7]), np.zeros(7), np.concatenate([C[M - 1, 3], C[M - 1, 2]]))
-    for k, reg in enumerate(regions):
-        for j in range(4):
-            for i in range(2):
-                A, b = reg.robots[i]
-                prog.AddLinearConstraint(A, np.full(len(b), -np.inf), b, C[k, j, 2 * i:2 * i + 2])
-            A, b = reg.object
-            prog.AddLinearConstraint(A, np.full(len(b), -np.inf), b, C[k, j, 4:7])
-            if not formation.turns_freely:
-                prog.AddBoundingBoxConstraint(q0[6] + formation.yaw_range[0], q0[6] + formation.yaw_range[1],
-                                              C[k, j, 6])
-
-
-def _add_nonlinear_per_segment(prog, C, formation: PairFormation, options: NlpOptions) -> None:
-    """The reference formulation's nonlinear rows: one Python callback per segment, dense 28-column Jacobian."""
-    cons = PairConstraints(formation)
-    s = np.linspace(0.0, 1.0, options.samples)
-    B = basis(s, options.segment_duration)[0]
-    lb = np.tile(cons.lower, len(s))
-    ub = np.tile(cons.upper, len(s))
-
-    def segment_constraint(x: np.ndarray):
-        c = x.reshape(4, 7)
-        q = B @ c
-        val, jq = cons.evaluate(q)
-        # d val[n, r] / d c[j, d] = jq[n, r, d] * B[n, j]
-        J = np.einsum("nrd,nj->nrjd", jq, B).reshape(len(s) * 5, 28)
-        return val.ravel(), J
-
-    for k in range(len(C)):
-        prog.AddConstraint(_autodiff_wrap(segment_constraint), lb, ub, C[k].ravel())
-
-
-FORMULATIONS = ("vectorised", "per_segment")
-
-
 def build_program(formation: PairFormation, regions: list[SegmentRegions], goal_xy: tuple[float, float],
                   goal_yaw: float | None, options: NlpOptions = NlpOptions()):
-    """(MathematicalProgram, its variables, ChainMap or None) of the feasibility problem in ``options.formulation``:
-    "vectorised" on the free points z of a :class:`ChainMap`, "per_segment" on all control points (M 4 7,) with the
-    chain's equalities as constraints (the first formulation). Raises ``_StartViolation`` when q0 alone violates a
-    row (vectorised only; the other formulation finds out by solving)."""
+    """(MathematicalProgram, its variables z, ChainMap) of the feasibility problem on the free points z of a
+    :class:`ChainMap`. Raises ``_StartViolation`` when q0 alone violates a row."""
     from pydrake.solvers import MathematicalProgram
 
-    if options.formulation not in FORMULATIONS:
-        raise ValueError(f"NlpOptions.formulation: {options.formulation!r} is not one of {list(FORMULATIONS)}")
-    M = len(regions)
     prog = MathematicalProgram()
-    if options.formulation == "vectorised":
-        chain = ChainMap.build(M, formation.q0)
-        z = prog.NewContinuousVariables(chain.nz, "z")
-        _add_reduced(prog, z, chain, formation, regions, goal_xy, goal_yaw, options)
-        return prog, z, chain
-    X = prog.NewContinuousVariables(M * 4 * 7, "c")
-    C = X.reshape(M, 4, 7)
-    _add_linear_per_segment(prog, C, formation, regions, goal_xy, goal_yaw)
-    _add_nonlinear_per_segment(prog, C, formation, options)
-    return prog, X, None
+    chain = ChainMap.build(len(regions), formation.q0)
+    z = prog.NewContinuousVariables(chain.nz, "z")
+    _add_reduced(prog, z, chain, formation, regions, goal_xy, goal_yaw, options)
+    return prog, z, chain
 
 
-def _solver_options(options: NlpOptions):
+def solver_options(options: NlpOptions):
     from pydrake.solvers import IpoptSolver, SnoptSolver, SolverOptions
 
     opts = SolverOptions()
@@ -565,91 +478,31 @@ def _solver_options(options: NlpOptions):
     return opts
 
 
+def solve_program(prog, variables, x0: np.ndarray, options: NlpOptions) -> tuple[np.ndarray | None, str, bool]:
+    """Solve ``prog`` with ``options.solver`` from ``x0``: (the solution, or None when the solver failed, its
+    status, whether it ended with the solver's infeasibility exit)."""
+    from pydrake.solvers import IpoptSolver, SnoptSolver, SolutionResult
+
+    prog.SetInitialGuess(variables, x0)
+    solver = SnoptSolver() if options.solver == "snopt" else IpoptSolver()
+    result = solver.Solve(prog, x0, solver_options(options))
+    if not result.is_success():
+        code = result.get_solution_result()
+        return None, str(code), code == SolutionResult.kInfeasibleConstraints
+    return result.GetSolution(variables), "feasible", False
+
+
 def solve_chain(formation: PairFormation, regions: list[SegmentRegions], warm: np.ndarray,
                 goal_xy: tuple[float, float], goal_yaw: float | None, options: NlpOptions = NlpOptions()) -> NlpResult:
     """Solve for a chain of ``len(regions)`` segments from the warm-start control points (M, 4, 7)."""
-    from pydrake.solvers import IpoptSolver, SnoptSolver
-
     t_start = time.perf_counter()
-    M = len(regions)
-    h = options.segment_duration
-    solver_name = options.solver
     try:
-        prog, X, chain = build_program(formation, regions, goal_xy, goal_yaw, options)
+        prog, z, chain = build_program(formation, regions, goal_xy, goal_yaw, options)
     except _StartViolation as exc:
-        return NlpResult(False, None, solver_name, f"infeasible at the start: {exc}", time.perf_counter() - t_start,
-                         True)
-    warm = np.asarray(warm, dtype=float)
-    x0 = chain.free_points(warm) if chain is not None else warm.ravel()
-    prog.SetInitialGuess(X, x0)
-    solver = SnoptSolver() if solver_name == "snopt" else IpoptSolver()
-    result = solver.Solve(prog, x0, _solver_options(options))
-    if not result.is_success():
-        from pydrake.solvers import SolutionResult
-
-        code = result.get_solution_result()
-        return NlpResult(False, None, solver_name, str(code), time.perf_counter() - t_start,
-                         code == SolutionResult.kInfeasibleConstraints)
-    x = result.GetSolution(X)
-    C_feas = chain.control_points(x) if chain is not None else x.reshape(M, 4, 7)
-    if not options.polish:
-        return NlpResult(True, Chain(C_feas, h), solver_name, "feasible", time.perf_counter() - t_start)
-    return _polish(formation, regions, C_feas, goal_xy, goal_yaw, options, t_start)
-
-
-def _polish(formation, regions, C_feas, goal_xy, goal_yaw, options, t_start) -> NlpResult:
-    """The full cost (L + V + S + w_F F) from a feasible chain, on the per-segment program."""
-    from pydrake.solvers import IpoptSolver, SnoptSolver
-
-    M = len(regions)
-    h = options.segment_duration
-    solver_name = options.solver
-    solver = SnoptSolver() if solver_name == "snopt" else IpoptSolver()
-    opts = _solver_options(options)
-    prog, X, _ = build_program(formation, regions, goal_xy, goal_yaw, options._replace(formulation="per_segment"))
-    C = X.reshape(M, 4, 7)
-    x_feas = C_feas.ravel()
-    # full cost from the feasible solution: V and S exactly (quadratic), L and F by quadrature
-    QV = quadratic_energy(h, 1)
-    QS = quadratic_energy(h, 2)
-    Qseg = np.kron(QV + QS, np.eye(7))  # acts on c[k] flattened row-major (j, d): kron over j x d
-    for k in range(M):
-        prog.AddQuadraticCost(2 * Qseg, np.zeros(28), C[k].ravel(), is_convex=True)
-    sq, wq = np.polynomial.legendre.leggauss(6)
-    sq = 0.5 * (sq + 1.0)
-    wq = 0.5 * wq * h
-    _, dBq, _ = basis(sq, h)
-    Bq = basis(sq, h)[0]
-    p_bases = formation.p_object_base
-
-    def segment_cost(x: np.ndarray):
-        c = x.reshape(4, 7)
-        q, dq = Bq @ c, dBq @ c
-        speed = np.sqrt(np.einsum("nd,nd->n", dq, dq) + 1e-6)
-        value = float(wq @ speed)
-        grad_dq = (wq / speed)[:, None] * dq
-        th, dth = q[:, 6], dq[:, 6]
-        grad_q = np.zeros_like(q)
-        for i in range(2):
-            Rp, dRp = _rot_apply(th, p_bases[i])
-            # rigid-body velocity of the base's attachment point: x_o' + theta' * perp(R p)
-            e = dq[:, 2 * i:2 * i + 2] - dq[:, 4:6] - dth[:, None] * dRp
-            value += W_FORMATION * float(wq @ np.einsum("nd,nd->n", e, e))
-            ge = 2 * W_FORMATION * wq[:, None] * e
-            grad_dq[:, 2 * i:2 * i + 2] += ge
-            grad_dq[:, 4:6] -= ge
-            grad_dq[:, 6] -= np.einsum("nd,nd->n", ge, dRp)
-            # d(perp(R p))/dtheta = -R p
-            grad_q[:, 6] += np.einsum("nd,nd->n", ge, dth[:, None] * Rp)
-        g = dBq.T @ grad_dq + Bq.T @ grad_q
-        return np.array([value]), g.reshape(1, 28)
-
-    for k in range(M):
-        prog.AddCost(_autodiff_wrap(segment_cost, scalar=True), C[k].ravel())
-    result2 = solver.Solve(prog, x_feas, opts)
-    if result2.is_success():
-        return NlpResult(True, Chain(result2.GetSolution(X).reshape(M, 4, 7), h), solver_name, "optimal",
-                         time.perf_counter() - t_start)
-    # the polish failed: the feasible solution still stands
-    return NlpResult(True, Chain(x_feas.reshape(M, 4, 7), h), solver_name, "feasible (polish: "
-                     f"{result2.get_solution_result()})", time.perf_counter() - t_start)
+        return NlpResult(False, None, options.solver, f"infeasible at the start: {exc}",
+                         time.perf_counter() - t_start, True)
+    x, status, infeasible = solve_program(prog, z, chain.free_points(np.asarray(warm, dtype=float)), options)
+    if x is None:
+        return NlpResult(False, None, options.solver, status, time.perf_counter() - t_start, infeasible)
+    return NlpResult(True, Chain(chain.control_points(x), options.segment_duration), options.solver, status,
+                     time.perf_counter() - t_start)

@@ -21,25 +21,18 @@ from runtime.grasping.candidates import GraspCandidates, sample_grasp_candidates
 from runtime.planning.arm_check import ArmCheck
 from runtime.planning.bezier import Chain
 from runtime.planning.corridor import CorridorRelaxer, resample
-from runtime.planning.fields import (
-    FIELD_RESOLUTION,
-    base_clear_places,
-    base_free_raster,
-    wall_clearance_field,
-    wall_depth,
-)
+from runtime.planning.fields import FIELD_RESOLUTION, base_free_raster, wall_clearance_field, wall_depth
 from runtime.planning.formation import PairFormation, check_start, pair_formation
-from runtime.planning.nlp import NlpOptions, SegmentRegions, solve_chain
+from runtime.planning.nlp import NlpOptions
+from runtime.planning.nlp_stage import ATTEMPTS, NlpProblem, solve_stage
 from runtime.planning.prefilter import FormationGrid, PrefilterResult, configurations_along, turning_radius
 from runtime.planning.recheck import RecheckResult, recheck
-from runtime.planning.regions import (
-    BLOCKED_DEPTH,
-    BaseRegionBuilder,
-    ObjectRegionBuilder,
-    RegionLibrary,
-    RegionSet,
-    base_regions,
-    object_library_path,
+from runtime.planning.region_chain import (
+    BASE_PATH_RESOLUTION,
+    MAX_POINTS_PER_SEGMENT,
+    NoRegionChain,
+    RegionBudget,
+    RegionChain,
 )
 from runtime.planning.rigid import rigid_chain
 from runtime.planning.shifted import RASTER_RESOLUTION, BaseClearance, shift_bases, shifted_chain
@@ -50,21 +43,12 @@ log = logging.getLogger(__name__)
 PLANNER_VERSION = "cograsp-planner-8"  # bump whenever verdicts can change
 #: verdicts that prove a pair infeasible: the start checks and the sound prefilters (coarse and fine), in ms
 PROOF_REASONS = ("same_grasp_point", "bases_overlap", "bases_too_close", "goal_yaw_outside_window", "no_corridor")
-MAX_BASE_GROWTH_PER_PAIR = 30   # Iris calls one pair may make (a few ms each)
-MAX_OBJECT_GROWTH_PER_PAIR = 8  # IrisZo calls one pair may make (about 0.5 s each); regions are kept for later pairs
-MAX_GROWN_PER_PATH = 24      # regions one corridor may add before the pair is given up
-MAX_INSERTED_POINTS = 20      # corridor points the region chain may insert
-MIN_GAP = 0.005                # [m] closer neighbours that share no region are given up
-MAX_POINTS_PER_SEGMENT = 8     # corridor points (5 cm apart) one Bezier segment may span
-BASE_SHIFT_FRACTION = 0.8    # warm-start bases move at most this fraction of their formation radius
 FINE_CELL_XY = 0.05           # [m] the fine prefilter's cells ...
 FINE_CELL_YAW = math.radians(5.0)
 FINE_FIELD_RESOLUTION = 0.0125  # [m] ... and distance fields
 FINE_OBJECT_SPACING = 0.06     # [m] object points tested against the walls (fewer points: still sound)
 MAX_BORROWED_TRIES = 4        # borrowed object paths that pass the lookup screen tried per pair
 MAX_OBJECT_PATHS = 64          # verified object paths kept per situation for borrowing
-BASE_PATH_CLEARANCE = 0.025  # [m] warm-start base paths keep this far from obstacles where the map allows
-BASE_PATH_RESOLUTION = 0.01   # [m] of the raster those paths are found on
 
 #: every reason a pair can be called infeasible, and what it means
 REASONS = {
@@ -171,16 +155,9 @@ class CooperativePlanner:
         return CorridorRelaxer(self.grid)
 
     @cached_property
-    def base_builder(self) -> BaseRegionBuilder:
-        return BaseRegionBuilder(self.situation.scene)
-
-    @cached_property
-    def base_regions(self) -> RegionSet:
-        return base_regions(self.situation.scene, use_cache=self.options.use_cache)
-
-    @cached_property
-    def object_builder(self) -> ObjectRegionBuilder:
-        return ObjectRegionBuilder(self.situation.scene, self.situation.object)
+    def region_chain(self) -> RegionChain:
+        """The region stage: builders and libraries of base and object regions, shared by this situation's pairs."""
+        return RegionChain(self.situation, use_cache=self.options.use_cache)
 
     def formation(self, i: int, j: int) -> PairFormation:
         return pair_formation(self.situation, self.candidates, i, j)
@@ -205,14 +182,24 @@ class CooperativePlanner:
 
     def plan_pair(self, i: int, j: int) -> PlanResult:
         """Plan candidates ``i`` (robot 1) and ``j`` (robot 2); see :class:`PlanResult`."""
-        result = self._plan_pair(i, j)
+        return self._keep_path(self._plan_pair(i, j))
+
+    def nlp_problem(self, i: int, j: int) -> NlpProblem | PlanResult:
+        """The stages of ``plan_pair`` before the NLP: the NLP's input of pair (i, j), or the ``PlanResult`` of a
+        pair that ends before the NLP (regions grown stay in the libraries, and a verified direct route's object
+        path is kept for borrowing, as in ``plan_pair``). For timing the NLP stage on its own (bench/nlp.py)."""
+        out = self._plan_pair(i, j, solve=False)
+        return self._keep_path(out) if isinstance(out, PlanResult) else out
+
+    def _keep_path(self, result: PlanResult) -> PlanResult:
+        """Keep the object path of a verified trajectory for borrowing (``_borrowed``)."""
         if result.feasible and len(self.object_paths) < MAX_OBJECT_PATHS:
             _, q, _, _ = result.chain.sample(4)
             poses = q[:, 4:7]
             self.object_paths.append(poses[np.r_[True, np.abs(np.diff(poses, axis=0)).max(axis=1) > 1e-9]])
         return result
 
-    def _plan_pair(self, i: int, j: int) -> PlanResult:
+    def _plan_pair(self, i: int, j: int, solve: bool = True) -> PlanResult | NlpProblem:
         run = _Run(i, j)
         self._last_direct_failure = "not tried"
         self._check_indices(i, j)
@@ -242,7 +229,7 @@ class CooperativePlanner:
         if not self.options.regions:
             return run.done(False, "not_proved", f"no direct route verified ({self._last_direct_failure});"
                             " regions and the NLP are off", formation=formation)
-        return self._solve_along(run, formation, corridor, self.options)
+        return self._solve_along(run, formation, corridor, self.options, solve=solve)
 
     def plan_along(self, i: int, j: int, object_poses: np.ndarray, solvers: tuple[str, ...] = ("snopt", "ipopt"),
                    options: PlannerOptions | None = None) -> PlanResult:
@@ -320,60 +307,33 @@ class CooperativePlanner:
         return None
 
     def _solve_along(self, run: _Run, formation: PairFormation, corridor: np.ndarray, options: PlannerOptions,
-                     starts: tuple[tuple[str, bool], ...] | None = None) -> PlanResult:
-        """The stages after the direct routes: regions, NLP attempts (solver, straightened start), each trajectory
-        re-checked."""
-        self._current_formation = formation
+                     starts: tuple[tuple[str, bool], ...] | None = None, solve: bool = True
+                     ) -> PlanResult | NlpProblem:
+        """The stages after the direct routes: the region chain, then the NLP attempts (solver, straightened
+        start), each trajectory re-checked. ``solve`` False: the NLP's input instead of the attempts."""
         pair_deadline = run.t0 + options.pair_time_limit
-        self._budget = {"base": MAX_BASE_GROWTH_PER_PAIR, "object": MAX_OBJECT_GROWTH_PER_PAIR,
-                        "deadline": min(time.perf_counter() + options.regions_time_limit, pair_deadline)}
+        budget = RegionBudget.for_pair(options.regions_time_limit, pair_deadline)
         try:
-            path, seqs = self._assign_regions(corridor)
-        except _NoRegion as exc:
+            segments, warm = self.region_chain.build(formation, corridor, budget)
+        except NoRegionChain as exc:
             run.lap("regions")
             if time.perf_counter() > pair_deadline:
                 return run.done(False, "time_limit", f"the pair's {options.pair_time_limit:g} s ran out while"
                                 f" growing regions ({exc})", formation=formation)
             return run.done(False, "no_region_chain", str(exc), formation=formation)
-        finally:
-            self._budget = None
         run.lap("regions")
-
-        segments, warm = self._segments(path, seqs)
-        attempts = 0
-        last_check = None
-        nlp_time = check_time = 0.0
+        problem = NlpProblem(formation, segments, warm, self.situation.p_world_goal, self.situation.goal_yaw,
+                             time.perf_counter() - run.t0)
+        if not solve:
+            return problem
         if starts is None:
-            starts = (("snopt", False), ("snopt", True), ("ipopt", False))[: options.attempts]
-        for solver, straightened in starts:
-            if time.perf_counter() - run.t0 > options.pair_time_limit:
-                run.timings["nlp"], run.timings["recheck"] = nlp_time, check_time
-                return run.done(False, "time_limit", f"stopped after {attempts} attempts", formation=formation,
-                                attempts=attempts, check=last_check)
-            attempts += 1
-            guess = _straightened(warm) if straightened else warm
-            res = solve_chain(formation, segments, guess, self.situation.p_world_goal, self.situation.goal_yaw,
-                              options.nlp._replace(solver=solver))
-            nlp_time += res.seconds
-            if not res.success:
-                log.debug("pair (%d, %d) attempt %d (%s): %s", run.i, run.j, attempts, solver, res.status)
-                if options.nlp.stop_when_hopeless and res.hopeless:
-                    break  # SNOPT went elastic or spent its budget: no later attempt verified such a pair
-                continue
-            t = time.perf_counter()
-            last_check = recheck(self.situation, formation, res.chain, options.recheck_samples, arm=self.arm)
-            check_time += time.perf_counter() - t
-            if last_check.ok:
-                run.timings["nlp"], run.timings["recheck"] = nlp_time, check_time
-                return run.done(True, "", f"{res.solver}: {res.status}, {res.chain.segments} segments", res.chain,
-                                formation, attempts, last_check)
-            log.debug("pair (%d, %d) attempt %d failed the re-check: %s", run.i, run.j, attempts, last_check.first)
-        run.timings["nlp"], run.timings["recheck"] = nlp_time, check_time
-        if last_check is not None:
-            v = last_check.first
-            return run.done(False, "recheck_failed", f"{v.kind} at t={v.time:.2f} s by {v.amount:.4f}: {v.detail}",
-                            formation=formation, attempts=attempts, check=last_check)
-        return run.done(False, "nlp_infeasible", f"{attempts} attempts", formation=formation, attempts=attempts)
+            starts = ATTEMPTS[: options.attempts]
+        stage = solve_stage(self.situation, problem, options.nlp, starts, options.recheck_samples, arm=self.arm,
+                            deadline=pair_deadline)
+        run.timings["nlp"], run.timings["recheck"] = stage.nlp_seconds, stage.recheck_seconds
+        feasible = stage.verdict == "feasible"
+        return run.done(feasible, "" if feasible else stage.verdict, stage.detail, stage.chain, formation,
+                        stage.attempts, stage.check)
 
     def plan_pairs(self, pairs: Iterable[tuple[int, int]],
                    progress: Callable[[PlanResult], None] | None = None) -> Iterator[PlanResult]:
@@ -388,197 +348,6 @@ class CooperativePlanner:
         """Every unordered pair (i < j): the robots are identical, so (j, i) has the same label."""
         m = self.candidates.m
         return [(i, j) for i in range(m) for j in range(i + 1, m)]
-
-    # -- regions along the corridor ----------------------------------------------------------------------------
-    @cached_property
-    def base_library(self) -> RegionLibrary:
-        """The scene's base cover plus the regions grown for this situation's pairs."""
-        return RegionLibrary(self.base_regions)
-
-    @cached_property
-    def object_library(self) -> RegionLibrary:
-        """Object regions grown along the corridors of this situation's pairs."""
-        path = object_library_path(self.situation.scene, self.situation.object) if self.options.use_cache else None
-        return RegionLibrary(RegionSet((), (), np.zeros((0, 3))), yaw_axis=2, path=path)
-
-    @property
-    def object_regions(self) -> RegionSet:
-        return self.object_library.base
-
-    def _assign_regions(self, path: np.ndarray) -> tuple[np.ndarray, list[list[tuple[int, int, int]]]]:
-        """(the corridor with its base points moved clear of obstacles and points inserted where two neighbours
-        share no region, the region runs of robot 1, robot 2 and the object)."""
-        path = path.copy()
-        # the object first (the bases' formation places follow from it), then the bases near those places
-        path[1:-1, 4:7] = self._free_object_poses(path[1:-1, 4:7])
-        formation = self._current_formation
-        path[1:] = configurations_along(formation, path[1:, 4:6], path[1:, 6])
-        for k in range(2):
-            reach = BASE_SHIFT_FRACTION * formation.formation_radius[k]
-            path[1:, 2 * k:2 * k + 2] = self._free_base_points(path[1:, 2 * k:2 * k + 2], reach)  # the start stays
-        self._refuse_blocked_bases(path, "corridor point {t}")
-        for _ in range(MAX_INSERTED_POINTS + 1):
-            try:
-                runs = [self._sequence(self.base_library, path[:, 0:2], self._grow_base, "base"),
-                        self._sequence(self.base_library, path[:, 2:4], self._grow_base, "base"),
-                        self._sequence(self.object_library, path[:, 4:7], self._grow_object, "object")]
-                return path, runs
-            except _Gap as gap:
-                path = self._insert_between(path, gap.index, formation)
-        raise _NoRegion(f"regions: the corridor still has gaps after inserting {MAX_INSERTED_POINTS} points")
-
-    def _insert_between(self, path: np.ndarray, t: int, formation: PairFormation) -> np.ndarray:
-        """A new corridor point between t - 1 and t: the object halfway, the bases near their formation places."""
-        mid = 0.5 * (path[t - 1] + path[t])
-        mid = configurations_along(formation, mid[None, 4:6], mid[None, 6])[0]
-        for k in range(2):
-            reach = BASE_SHIFT_FRACTION * formation.formation_radius[k]
-            mid[2 * k:2 * k + 2] = self._free_base_points(mid[None, 2 * k:2 * k + 2], reach)[0]
-        self._refuse_blocked_bases(mid[None], f"the point inserted between corridor points {t - 1} and {t}")
-        return np.insert(path, t, mid, axis=0)
-
-    def _refuse_blocked_bases(self, path: np.ndarray, where: str) -> None:
-        """Raise ``_NoRegion`` if a base point of ``path`` (n, 7) lies in an obstacle, where no base region can hold
-        it: corridor points are only ever added, so no region chain could then be found (before this check, such
-        pairs inserted points beside the blocked one until the insertion budget ran out)."""
-        for k in range(2):
-            depth = self.base_builder.blocked_depth(path[:, 2 * k:2 * k + 2])
-            t = int(np.argmax(depth))
-            if depth[t] > BLOCKED_DEPTH:
-                raise _NoRegion(f"the base of robot {k + 1} at {where.format(t=t)} stays {depth[t]:.3f} m inside an"
-                                " obstacle, where no base region can hold it")
-
-    def _sequence(self, library: RegionLibrary, pts: np.ndarray, grow, what: str) -> list[tuple[int, int, int]]:
-        """Runs of regions along ``pts`` (see ``RegionLibrary.runs``), growing regions where the path leaves them;
-        raises ``_Gap`` where two neighbours cannot share a region."""
-        for _ in range(MAX_GROWN_PER_PATH):
-            runs, t = library.runs(pts)
-            if runs is not None:
-                return runs
-            if library.refresh():
-                continue  # another process saved regions of this (scene, object): look again before growing
-            log.debug("%s regions: no region holds corridor point %d of %d %s", what, t, len(pts),
-                      np.round(pts[t], 3))
-            if t == 0:
-                if not grow(pts[0], pts[[0]]):
-                    raise _NoRegion(f"no {what} region holds the start {np.round(pts[0], 3).tolist()}")
-                continue
-            if not grow(pts[t], pts[[t - 1, t]]) and not grow(pts[t], pts[[t]]):
-                if np.linalg.norm(pts[t] - pts[t - 1]) < MIN_GAP:
-                    raise _NoRegion(f"no {what} region holds the corridor near {np.round(pts[t], 3).tolist()}")
-                raise _Gap(t)
-        raise _NoRegion(f"{what} regions: gave up after growing {MAX_GROWN_PER_PATH} for one corridor")
-
-    def _spend(self, what: str) -> None:
-        budget = getattr(self, "_budget", None)
-        if budget is None:
-            return
-        if budget[what] <= 0:
-            raise _NoRegion(f"{what} regions: this pair's budget of new regions is spent")
-        if time.perf_counter() > budget["deadline"]:
-            raise _NoRegion(f"regions: this pair's {self.options.regions_time_limit:.0f} s for growing regions ran"
-                            " out")
-        budget[what] -= 1
-
-    def _grow_base(self, seed: np.ndarray, contain: np.ndarray) -> bool:
-        if not self.base_builder.is_free(contain).all():
-            return False
-        self._spend("base")
-        grown = self.base_builder.grow(seed, contain)
-        if grown is None:
-            return False
-        self.base_library.add(grown[0], grown[1], seed)
-        return True
-
-    def _grow_object(self, seed: np.ndarray, contain: np.ndarray) -> bool:
-        if not self.object_builder.is_free(contain).all():
-            return False
-        self._spend("object")
-        # grow in the principal yaw branch; the library adds the copies a full turn away
-        shift = 2 * math.pi * round(seed[2] / (2 * math.pi))
-        seed, contain = seed - [0, 0, shift], contain - [0, 0, shift]
-        try:
-            A, b = self.object_builder.grow(seed, contain if len(contain) > 1 else None)
-        except RuntimeError as exc:
-            log.debug("IrisZo failed at %s: %s", seed, exc)
-            return False
-        if not np.all(contain @ A.T <= b + 1e-6):
-            return False
-        self.object_library.add(A, b, seed)
-        return True
-
-    @cached_property
-    def _base_places(self):
-        return base_clear_places(self.situation.scene, BASE_PATH_CLEARANCE, resolution=BASE_PATH_RESOLUTION)
-
-    def _free_base_points(self, pts: np.ndarray, reach: float) -> np.ndarray:
-        """Move base path points that come closer than ``BASE_PATH_CLEARANCE`` to an obstacle towards the
-        nearest place that keeps it, but by at most ``reach`` [m] (the base must stay near its formation place)."""
-        near = self._base_places.lookup(pts) > 0
-        out = pts.copy()
-        if near.any():
-            target = self._base_places.nearest_zero(pts[near])
-            step = target - pts[near]
-            length = np.linalg.norm(step, axis=1, keepdims=True)
-            out[near] = pts[near] + step * np.minimum(1.0, reach / np.maximum(length, 1e-12))
-        still = ~self.base_builder.is_free(out)
-        for k in np.flatnonzero(still):
-            out[k] = _search_free(self.base_builder.is_free, out[k], radius=reach)
-        return out
-
-    def _free_object_poses(self, poses: np.ndarray) -> np.ndarray:
-        """Move object poses of the corridor that touch a wall, or come within ``SEED_MARGIN`` of one in
-        configuration space, to the nearest of some sampled poses that keep that margin (the corridor is only a
-        relaxation, and its poses seed the object regions); a pose with no such sample nearby moves to the nearest
-        free one if it touched a wall."""
-        builder = self.object_builder
-        out = poses.copy()
-        rng = np.random.default_rng(0)
-        lacking = np.flatnonzero(~builder.has_margin(poses))
-        for k, free in zip(lacking, builder.is_free(poses[lacking])):   # has_margin checked every pose; few lack it
-            fallback = None
-            for scale in (0.02, 0.05, 0.1):
-                trial = poses[k] + rng.uniform(-1, 1, (64, 3)) * [scale, scale, scale * 2]
-                cand = trial[builder.is_free(trial)]
-                cand = cand[np.argsort(np.linalg.norm(cand - poses[k], axis=1), kind="stable")]   # nearest first
-                if fallback is None and not free and len(cand):
-                    fallback = cand[0]
-                found = builder.nearest_with_margin(cand)
-                if found is not None:
-                    out[k] = found
-                    break
-            else:
-                if fallback is not None:
-                    out[k] = fallback
-        return out
-
-    def _segments(self, path: np.ndarray, runs: list[list[tuple[int, int, int]]]
-                  ) -> tuple[list[SegmentRegions], np.ndarray]:
-        """One Bezier segment between consecutive junctions of any component (and at most
-        ``MAX_POINTS_PER_SEGMENT`` corridor points long), with its regions and warm-start control points
-        (M, 4, 7) along the path."""
-        n = len(path)
-        junctions = sorted({0, n - 1} | {r[0] for comp in runs for r in comp})
-        cuts = [0]
-        for t in junctions[1:]:
-            while t - cuts[-1] > MAX_POINTS_PER_SEGMENT:  # a cubic follows a short stretch only
-                cuts.append(cuts[-1] + MAX_POINTS_PER_SEGMENT)
-            if t > cuts[-1]:
-                cuts.append(t)
-        libraries = (self.base_library, self.base_library, self.object_library)
-        segments, warm = [], []
-        for a, b in zip(cuts[:-1], cuts[1:]):
-            regions = []
-            for comp, lib in zip(runs, libraries):
-                k = next(r for (first, last, r) in comp if first <= a and b <= last)
-                regions.append(lib.region(k))
-            segments.append(SegmentRegions((regions[0], regions[1]), regions[2]))
-            p0, p3 = path[a], path[b]
-            warm.append(np.stack([p0, p0 + (p3 - p0) / 3, p0 + 2 * (p3 - p0) / 3, p3]))
-        warm = np.array(warm)
-        warm[0, 1] = warm[0, 0]          # at rest at the start
-        warm[-1, 2] = warm[-1, 3]        # and at the end
-        return segments, warm
 
 
 class _Run:
@@ -598,36 +367,6 @@ class _Run:
         self.timings["total"] = time.perf_counter() - self.t0
         return PlanResult(self.i, self.j, feasible, reason, detail, chain, formation, self.timings, attempts,
                           PLANNER_VERSION, check)
-
-
-class _NoRegion(Exception):
-    pass
-
-
-class _Gap(Exception):
-    """Corridor points ``index - 1`` and ``index`` share no region."""
-
-    def __init__(self, index: int):
-        super().__init__(index)
-        self.index = index
-
-
-def _search_free(is_free, p: np.ndarray, radius: float) -> np.ndarray:
-    for r in np.linspace(0.005, radius, 12):
-        ang = np.linspace(0, 2 * np.pi, 16, endpoint=False)
-        ring = p + r * np.stack([np.cos(ang), np.sin(ang)], -1)
-        ok = is_free(ring)
-        if ok.any():
-            return ring[int(np.argmax(ok))]
-    return p
-
-
-def _straightened(warm: np.ndarray) -> np.ndarray:
-    """A second warm start: the same segment end points with zero tangents (slower, rounder turns)."""
-    out = warm.copy()
-    out[:, 1] = out[:, 0]
-    out[:, 2] = out[:, 3]
-    return out
 
 
 def prepare_scene(situation: Situation) -> float:
