@@ -44,7 +44,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import logging
 import math
 import os
 import statistics
@@ -225,9 +224,9 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError:
         ap.error(f"--part: expected K/N with 1 <= K <= N, got {args.part!r}")
 
-    import pydrake.common  # noqa: F401
+    from runtime.drake_log import quiet_drake
 
-    logging.getLogger("drake").setLevel(logging.WARNING)
+    quiet_drake()
     from runtime.config.datasets import load_dataset
     from runtime.config.reader import atomic_write_bytes
     from runtime.config.tasks import load_task

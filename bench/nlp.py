@@ -43,11 +43,10 @@ OLD_CAPS = {"major_iterations": 300, "minor_iterations": 4000}
 
 
 def build_problems(task: str, pairs, path: Path) -> dict:
-    import logging
 
-    import pydrake.common  # noqa: F401
+    from runtime.drake_log import quiet_drake
 
-    logging.getLogger("drake").setLevel(logging.WARNING)
+    quiet_drake()
     from bench.nlp_problems import save_problems
     from runtime.config.tasks import load_task
     from runtime.planning.nlp_stage import NlpProblem

@@ -51,11 +51,10 @@ def _planner(task: str, direct: bool, generous: bool = False):
     """One planner per (task, variant) per worker process."""
     key = (task, direct, generous)
     if key not in _PLANNERS:
-        import logging
 
-        import pydrake.common  # noqa: F401
+        from runtime.drake_log import quiet_drake
 
-        logging.getLogger("drake").setLevel(logging.WARNING)
+        quiet_drake()
         from runtime.config.tasks import load_task
         from runtime.planning.planner import CooperativePlanner, PlannerOptions
 

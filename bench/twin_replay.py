@@ -28,11 +28,10 @@ def main() -> int:
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})  # one core, as the goal says
 
-    import logging
 
-    import pydrake.common  # noqa: F401
+    from runtime.drake_log import quiet_drake
 
-    logging.getLogger("drake").setLevel(logging.WARNING)
+    quiet_drake()
     from runtime.config.tasks import load_task
     from runtime.planning.planner import CooperativePlanner
     from sim_twin.replay import CONTROL_HZ, grasp_indices_of, replay

@@ -56,11 +56,10 @@ def main() -> int:
     parser.add_argument("--cache", type=Path, help="npz of planned trajectories: read if it exists, else written")
     args = parser.parse_args()
 
-    import logging
 
-    import pydrake.common  # noqa: F401
+    from runtime.drake_log import quiet_drake
 
-    logging.getLogger("drake").setLevel(logging.WARNING)
+    quiet_drake()
     from runtime.config.reader import atomic_write_bytes
     from runtime.config.tasks import load_task
     from runtime.planning.bezier import Chain

@@ -25,15 +25,14 @@ def register(twin_sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     import logging
 
-    import pydrake.common  # noqa: F401  (pydrake sets its logger to INFO when imported; quieten it after)
-
     from runtime.config.tasks import load_task
+    from runtime.drake_log import quiet_drake
     from runtime.planning.planner import CooperativePlanner
     from sim_twin.render import GifRecorder
     from sim_twin.replay import grasp_indices_of, replay
 
     verbose = logging.getLogger().level <= logging.DEBUG
-    logging.getLogger("drake").setLevel(logging.INFO if verbose else logging.WARNING)
+    quiet_drake(verbose)
     situation = load_task(args.task).situation
     i, j = args.pair
     result = CooperativePlanner(situation).plan_pair(i, j)

@@ -26,10 +26,11 @@ import numpy as np
 
 from learning.data.folders import dataset_situations, generation_folder, situation_of
 from learning.data.generate import GENERATION_NAME
-from learning.data.label import label_pair, quiet_drake, replay_inputs, replay_quietly
+from learning.data.label import label_pair, replay_inputs, replay_quietly
 from learning.data.shard import Shard, ShardError, read_shard, shard_paths
 from learning.data.spec import SpecError, spec_from_json
 from runtime.config.reader import atomic_write_bytes
+from runtime.drake_log import quiet_drake
 from runtime.grasping.candidates import sample_grasp_candidates
 from runtime.planning.formation import pair_formation
 from runtime.planning.planner import PROOF_REASONS, CooperativePlanner

@@ -29,10 +29,11 @@ import numpy as np
 
 from learning.data.audit import wilson
 from learning.data.folders import dataset_situations, situation_of
-from learning.data.label import label_pair, quiet_drake, replay_inputs, replay_quietly
+from learning.data.label import label_pair, replay_inputs, replay_quietly
 from learning.data.shard import ShardError, read_shard, shard_paths
 from learning.data.spec import SpecError
 from runtime.config.reader import atomic_write_bytes
+from runtime.drake_log import quiet_drake
 from runtime.grasping.candidates import sample_grasp_candidates
 from runtime.planning.planner import PROOF_REASONS, CooperativePlanner, PlannerOptions
 from runtime.progress import Progress

@@ -11,7 +11,6 @@ do not depend on what else was generated before it, in which process, or in what
 from __future__ import annotations
 
 import contextlib
-import logging
 import os
 import platform
 import sys
@@ -23,6 +22,7 @@ from typing import NamedTuple
 import numpy as np
 
 from learning.data.spec import REPLAY_VERSION, GenerationSpec, pair_sample
+from runtime.drake_log import quiet_drake
 from runtime.grasping.candidates import sample_grasp_candidates
 from runtime.mission.config import MissionConfig
 from runtime.planning.planner import PLANNER_VERSION, REASONS, CooperativePlanner, PlanResult
@@ -117,12 +117,6 @@ def replay_quietly(situation: Situation, chain, grasps: tuple[int, int], **kwarg
     """``sim_twin.replay.replay`` without PyBullet's prints on stdout."""
     with native_stdout_silenced():
         return replay(situation, chain, grasps, **kwargs)
-
-
-def quiet_drake() -> None:
-    import pydrake.common  # noqa: F401  (pydrake sets its logger to INFO when imported; quieten it after)
-
-    logging.getLogger("drake").setLevel(logging.WARNING)
 
 
 ORDER_RULE = ("numpy default_rng([seed, int(situation_hash, 16) % 2**63]).permutation of the unordered pairs in"

@@ -34,13 +34,13 @@ from learning.data.label import (
     LABEL_REASONS,
     TIMING_NAMES,
     label_pair,
-    quiet_drake,
     shard_arrays,
     situation_meta,
 )
 from learning.data.shard import ShardError, read_shard, write_shard
 from learning.data.spec import REPLAY_VERSION, SpecError, spec_from_json
 from runtime.config.reader import atomic_write_bytes
+from runtime.drake_log import quiet_drake
 from runtime.planning.planner import PLANNER_VERSION
 from runtime.progress import Progress
 from runtime.scene.situation import Situation

@@ -14,9 +14,10 @@ import time
 from pathlib import Path
 
 from learning.data.folders import dataset_situations, situation_of
-from learning.data.label import label_pair, quiet_drake
+from learning.data.label import label_pair
 from learning.data.shard import read_shard
 from learning.data.spec import spec_from_json
+from runtime.drake_log import quiet_drake
 
 
 class PlannerVerifier:

@@ -13,6 +13,7 @@ import logging
 import sys
 from importlib.metadata import entry_points
 
+from runtime.drake_log import quiet_drake
 from runtime.errors import CograspError
 
 ENTRY_POINT_GROUP = "cograsp.commands"
@@ -43,7 +44,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO, format="%(levelname)s %(message)s")
-    logging.getLogger("drake").setLevel(logging.INFO if args.verbose else logging.WARNING)
+    quiet_drake(args.verbose, import_pydrake=False)
     try:
         return int(args.func(args) or 0)
     except CograspError as exc:

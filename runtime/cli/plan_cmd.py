@@ -10,6 +10,7 @@ from collections import Counter
 import numpy as np
 
 from runtime.config.reader import atomic_write_bytes
+from runtime.drake_log import quiet_drake
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -39,13 +40,11 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     import logging
 
-    import pydrake.common  # noqa: F401  (pydrake sets its logger to INFO when imported; quieten it after)
-
     from runtime.config.tasks import load_task
     from runtime.planning.planner import PLANNER_VERSION, CooperativePlanner
 
     verbose = logging.getLogger().level <= logging.DEBUG
-    logging.getLogger("drake").setLevel(logging.INFO if verbose else logging.WARNING)
+    quiet_drake(verbose)
 
     from runtime.planning.planner import PlannerOptions
 

@@ -123,12 +123,11 @@ def verify_in_order(situation: Situation, candidates: GraspCandidates, pairs: np
     ``accept(result)`` -> None takes a feasible pair; a string turns it down with that reason (verdict
     ``UNTIMED``; it counts as searched) and the next pair is planned. The mission times the transport there: a
     path the planner verified may still have no timing whose setpoints pass the dense re-check."""
-    import pydrake.common  # noqa: F401  (pydrake sets its logger to INFO when imported)
-
-    logging.getLogger("drake").setLevel(logging.WARNING)
+    from runtime.drake_log import quiet_drake
     from runtime.planning.formation import check_start
     from runtime.planning.planner import CooperativePlanner
 
+    quiet_drake()
     planner = planner or CooperativePlanner(situation, candidates)
     t = time.perf_counter()
     tried = []

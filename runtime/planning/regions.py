@@ -30,6 +30,7 @@ import numpy as np
 from runtime.config.objects import ObjectConfig
 from runtime.config.reader import atomic_write_bytes
 from runtime.config.scenes import SceneConfig
+from runtime.drake_log import drake_errors_only
 from runtime.errors import CograspError
 from runtime.geometry.convex import ConvexPolygon
 from runtime.scene.world import scene_geometry
@@ -455,14 +456,11 @@ class ObjectRegionBuilder:
         hi = np.minimum(self.upper, seed + OBJECT_REGION_REACH)
         # IrisZo warns when its plane rounds run out before its statistical test passes; every region is sampled
         # and cut against the exact geometry afterwards (grow), so that warning is not passed on
-        drake_log = logging.getLogger("drake")
-        level = drake_log.level
-        drake_log.setLevel(max(level, logging.ERROR))
         try:
-            region = IrisZo(self.checker, Hyperellipsoid.MakeHypersphere(1e-3, seed), HPolyhedron.MakeBox(lo, hi),
-                            options)
+            with drake_errors_only():
+                region = IrisZo(self.checker, Hyperellipsoid.MakeHypersphere(1e-3, seed),
+                                HPolyhedron.MakeBox(lo, hi), options)
         finally:
-            drake_log.setLevel(level)
             options.sampled_iris_options.containment_points = None
         return region.A().copy(), region.b().copy()
 
