@@ -6,7 +6,8 @@ and in y at random. Every value is rounded (positions to 1 mm, yaws to 1e-4 rad)
 that its YAML reads back to the same numbers. The drawn mapping goes through :func:`runtime.config.scenes.
 parse_scene`, the loader of hand-written scenes, and then through :func:`scene_problems`:
 
-- each passage: the base footprint (with its margin) passes it, on the map's raster of base positions;
+- each passage: the base footprint (with its margin) passes it, on the map's raster of base positions shrunk by
+  ``ROUTE_CLEARANCE`` (every route below is looked for on that raster);
 - each start table: free base positions on the passages' side of the map lie within the arm's reach of the table's
   footprint, far enough apart for both robots at once; the table stands at least ``OBJECT_MAX_RADIUS`` +
   ``OBJECT_CLEARANCE`` from every wall and map edge, so every object of the family fits on it at every yaw;
@@ -27,8 +28,9 @@ from scipy import ndimage
 
 from runtime.config.scenes import SceneConfig, parse_scene
 from runtime.errors import ConfigError
+from runtime.geometry.convex import ConvexPolygon
 from runtime.geometry.polygon import distance_to_boundary
-from runtime.procedural.limits import OBJECT_CLEARANCE, OBJECT_MAX_RADIUS, WALL_HEIGHT
+from runtime.procedural.limits import OBJECT_CLEARANCE, OBJECT_MAX_RADIUS, PASSAGE_MIN_SLACK, WALL_HEIGHT
 
 #: draws of one scene before the family gives up (a draw fails when its tables or rooms do not fit, or a check fails)
 MAX_ATTEMPTS = 40
@@ -43,6 +45,10 @@ ROOM_GAP = 1.5             # [m] between two room centres in an open goal area
 PARTITION_THICKNESS = 0.1  # [m]
 #: the centre of a table or room keeps this far from walls and edges: every object fits at every yaw
 CLEAR = OBJECT_MAX_RADIUS + OBJECT_CLEARANCE
+#: [m] the bases' routes keep this much clearance beyond their margin: the checks shrink the free base positions by
+#: it before they look for routes, so that a gap of a raster cell or two between two tables (which the planner's
+#: regions do not pass) joins nothing; a passage then needs ``PASSAGE_MIN_SLACK`` over the grown footprint
+ROUTE_CLEARANCE = 0.5 * PASSAGE_MIN_SLACK
 
 
 @dataclass(frozen=True)
@@ -274,6 +280,10 @@ def _layout(rng: np.random.Generator, r: SceneRanges, robots: str, name: str) ->
         item["center"] = [round(W - x, 3) if flip_x else x, round(H - y, 3) if flip_y else y]
         if "yaw" in item and flip_x != flip_y:
             item["yaw"] = -item["yaw"] + 0.0
+    for item in obstacles[:4] if outer else ():  # the outer walls are named by where they ended up
+        (x, y), (sx, sy) = item["center"], item["size"]
+        item["name"] = ("wall_south" if y < H / 2 else "wall_north") if sx > sy else (
+            "wall_west" if x < W / 2 else "wall_east")
     wall = (round(W - wx1, 3), round(W - wx0, 3)) if flip_x else (wx0, wx1)
     if flip_y:
         passages = [(round(H - b, 3), round(H - a, 3)) for a, b in reversed(passages)]
@@ -308,11 +318,34 @@ def draw_scene(seed: Sequence[int], ranges: SceneRanges, robots: str, name: str,
             continue
         data, layout = drawn
         scene = parse_scene(data, source)
-        last = scene_problems(scene, layout)
+        found = _problems(scene, layout)
+        if found and all(name is not None for name, _ in found):
+            fewer = _without(data, layout, {name for name, _ in found}, ranges)
+            if fewer is not None:
+                data, layout = fewer
+                scene = parse_scene(data, source)
+                found = _problems(scene, layout)
+        last = [message for _, message in found]
         if not last:
             return DrawnScene(scene, layout, data, attempt)
     raise ConfigError(source, "scene", f"no scene {name} in {MAX_ATTEMPTS} draws passed its checks (last: "
                                        f"{'; '.join(last)}); widen the ranges")
+
+
+def minkowski_sum(a: ConvexPolygon, b: ConvexPolygon) -> ConvexPolygon:
+    """The Minkowski sum of two convex polygons (counter-clockwise), by merging their edges in angle order (the
+    same polygon as ``ConvexPolygon.minkowski_sum``, without its hull: a scene has dozens of them to draw)."""
+    def start_and_edges(v: np.ndarray):
+        k = int(np.lexsort((v[:, 0], v[:, 1]))[0])   # lowest, then leftmost vertex
+        v = np.roll(v, -k, axis=0)
+        return v[0], np.roll(v, -1, axis=0) - v
+    pa, ea = start_and_edges(a.vertices)
+    pb, eb = start_and_edges(b.vertices)
+    edges = np.concatenate([ea, eb])
+    angles = np.mod(np.arctan2(edges[:, 1], edges[:, 0]), 2 * math.pi)
+    edges = edges[np.argsort(angles, kind="stable")]
+    vertices = pa + pb + np.concatenate([np.zeros((1, 2)), np.cumsum(edges[:-1], axis=0)])
+    return ConvexPolygon(vertices)
 
 
 def base_free_raster(scene: SceneConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -329,7 +362,7 @@ def base_free_raster(scene: SceneConfig) -> tuple[np.ndarray, np.ndarray, np.nda
     free &= ((xs >= lo[0] + half[0]) & (xs <= hi[0] - half[0]))[None, :]
     free &= ((ys >= lo[1] + half[1]) & (ys <= hi[1] - half[1]))[:, None]
     for o in scene.obstacles:
-        cobs = o.polygon.minkowski_sum(clearance)
+        cobs = minkowski_sum(o.polygon, clearance)
         vmin, vmax = cobs.vertices.min(axis=0), cobs.vertices.max(axis=0)
         c0, c1 = np.searchsorted(xs, vmin[0]), np.searchsorted(xs, vmax[0], side="right")
         r0, r1 = np.searchsorted(ys, vmin[1]), np.searchsorted(ys, vmax[1], side="right")
@@ -341,18 +374,17 @@ def base_free_raster(scene: SceneConfig) -> tuple[np.ndarray, np.ndarray, np.nda
     return free, xs, ys
 
 
-def wall_distance(scene: SceneConfig, p: np.ndarray) -> float:
-    """[m] from point p (2,) to the nearest wall (what a carried object hits: the tables are lower than its
+def wall_distances(scene: SceneConfig, points: np.ndarray) -> np.ndarray:
+    """(n,) [m] from points (n, 2) to the nearest wall (what a carried object hits: the tables are lower than its
     underside) or map edge; 0 inside a wall."""
-    p = np.asarray(p, dtype=float)
-    d = float(min(np.min(p - scene.lower), np.min(scene.upper - p)))
+    p = np.asarray(points, dtype=float).reshape(-1, 2)
+    d = np.min(np.concatenate([p - scene.lower, scene.upper - p], axis=1), axis=1)
     for o in scene.obstacles:
         if o.kind != "wall":
             continue
-        if o.polygon.contains(p[None])[0]:
-            return 0.0
-        d = min(d, float(distance_to_boundary(o.polygon.vertices, p[None])[0]))
-    return max(d, 0.0)
+        inside = o.polygon.contains(p)
+        d = np.minimum(d, np.where(inside, 0.0, distance_to_boundary(o.polygon.vertices, p)))
+    return np.maximum(d, 0.0)
 
 
 def _two_fit(mask: np.ndarray, xs: np.ndarray, ys: np.ndarray, size: np.ndarray) -> bool:
@@ -364,10 +396,32 @@ def _two_fit(mask: np.ndarray, xs: np.ndarray, ys: np.ndarray, size: np.ndarray)
     return bool(np.ptp(xs[cols]) >= size[0] or np.ptp(ys[rows]) >= size[1])
 
 
+def _without(data: dict, layout: SceneLayout, names: set[str], ranges: SceneRanges) -> tuple[dict, SceneLayout] | None:
+    """The draw without the tables and rooms ``names`` (renumbered), or None when too few would be left."""
+    tables = [n for n in layout.start_tables if n not in names]
+    rooms = [m for m in data["rooms"] if m["name"] not in names]
+    if len(tables) < ranges.tables[0] or len(rooms) < max(1, ranges.rooms[0]) or all(m["occupied"] for m in rooms):
+        return None
+    obstacles = [dict(o) for o in data["obstacles"] if o["name"] not in names]
+    for k, o in enumerate(o for o in obstacles if o["kind"] == "table"):
+        o["name"] = f"table_{k + 1}"
+    rooms = [dict(m, name=f"room_{k + 1}") for k, m in enumerate(rooms)]
+    out = dict(data, obstacles=obstacles, rooms=rooms)
+    return out, SceneLayout(layout.wall, layout.start_side, layout.passages,
+                            tuple(f"table_{k + 1}" for k in range(len(tables))), tuple(m["name"] for m in rooms))
+
+
 def scene_problems(scene: SceneConfig, layout: SceneLayout) -> list[str]:
     """What keeps ``scene`` from being used (empty when it passes): see the module docstring for the checks."""
+    return [message for _, message in _problems(scene, layout)]
+
+
+def _problems(scene: SceneConfig, layout: SceneLayout) -> list[tuple[str | None, str]]:
+    """(the table or room at fault, or None; what is wrong) of every check ``scene`` fails."""
     free, xs, ys = base_free_raster(scene)
-    labels, _ = ndimage.label(free)
+    grow = int(math.ceil(ROUTE_CLEARANCE / scene.resolution - 1e-9))
+    disc = np.hypot(*np.mgrid[-grow:grow + 1, -grow:grow + 1]) <= grow + 1e-9
+    labels, _ = ndimage.label(ndimage.binary_erosion(free, disc, border_value=0))
     res = scene.resolution
     clearance = scene.robots.base.clearance_polygon().vertices
     size = clearance.max(axis=0) - clearance.min(axis=0)
@@ -378,7 +432,7 @@ def scene_problems(scene: SceneConfig, layout: SceneLayout) -> list[str]:
         r = int(np.clip((p[1] - scene.lower[1]) // res, 0, len(ys) - 1))
         return int(labels[r, c])
 
-    problems: list[str] = []
+    problems: list[tuple[str | None, str]] = []
     x_start = layout.wall[0] if layout.start_side < 0 else layout.wall[1]
     x_goal = layout.wall[1] if layout.start_side < 0 else layout.wall[0]
     step = layout.start_side * (0.5 * size[0] + 2 * res)
@@ -387,22 +441,25 @@ def scene_problems(scene: SceneConfig, layout: SceneLayout) -> list[str]:
         ym = 0.5 * (ya + yb)
         a, b = label_at((x_start + step, ym)), label_at((x_goal - step, ym))
         if a == 0 or a != b:
-            problems.append(f"passage {k + 1} (y {ya:g}-{yb:g} m): the bases do not pass it")
+            problems.append((None, f"passage {k + 1} (y {ya:g}-{yb:g} m): the bases do not pass it"))
         elif main == 0:
             main = a
         elif a != main:
-            problems.append(f"passage {k + 1}: its approach is cut off from passage 1's")
+            problems.append((None, f"passage {k + 1}: its approach is cut off from passage 1's"))
     if main == 0:
-        return problems or ["no passage the bases pass"]
+        return problems or [(None, "no passage the bases pass")]
     reachable = labels == main
+    tables = [scene.obstacle(n) for n in layout.start_tables]
+    rooms = [scene.room(n) for n in layout.goal_rooms]
+    clear = wall_distances(scene, np.array([o.center for o in tables] + [r.center for r in rooms]).reshape(-1, 2))
 
-    for name in layout.start_tables:
-        table = scene.obstacle(name)
-        c = np.asarray(table.center)
+    for table, clear_m in zip(tables, clear):
+        name, c = table.name, np.asarray(table.center)
         if np.sign(c[0] - 0.5 * sum(layout.wall)) != layout.start_side:
-            problems.append(f"{name} is not on the start side")
-        if wall_distance(scene, c) < CLEAR - 1e-9:
-            problems.append(f"{name}: an object of radius {OBJECT_MAX_RADIUS:g} m at its centre would hit a wall")
+            problems.append((name, f"{name} is not on the start side"))
+        if clear_m < CLEAR - 1e-9:
+            problems.append((name, f"{name}: an object of radius {OBJECT_MAX_RADIUS:g} m at its centre would hit"
+                                   " a wall"))
         half = 0.5 * np.asarray(table.size)
         rad = float(np.hypot(*half)) + reach
         cols = (xs >= c[0] - rad) & (xs <= c[0] + rad)
@@ -413,26 +470,27 @@ def scene_problems(scene: SceneConfig, layout: SceneLayout) -> list[str]:
         d = np.hypot(np.maximum(qx, 0.0), np.maximum(qy, 0.0))
         near = (d <= reach) & reachable[np.ix_(rows, cols)]
         if not near.any():
-            problems.append(f"{name}: no base position within the arm's reach ({reach:g} m) of it is reachable")
+            problems.append((name, f"{name}: no base position within the arm's reach ({reach:g} m) of it is"
+                                   " reachable"))
         elif not _two_fit(near, xs[cols], ys[rows], size):
-            problems.append(f"{name}: only one base at a time fits within reach of it")
+            problems.append((name, f"{name}: only one base at a time fits within reach of it"))
 
     unoccupied = 0
-    for name in layout.goal_rooms:
-        room = scene.room(name)
-        c = np.asarray(room.center)
+    for room, clear_m in zip(rooms, clear[len(tables):]):
+        name, c = room.name, np.asarray(room.center)
         unoccupied += not room.occupied
         if np.sign(c[0] - 0.5 * sum(layout.wall)) != -layout.start_side:
-            problems.append(f"{name} is not on the goal side")
-        if wall_distance(scene, c) < CLEAR - 1e-9:
-            problems.append(f"{name}: an object of radius {OBJECT_MAX_RADIUS:g} m at its centre would hit a wall")
+            problems.append((name, f"{name} is not on the goal side"))
+        if clear_m < CLEAR - 1e-9:
+            problems.append((name, f"{name}: an object of radius {OBJECT_MAX_RADIUS:g} m at its centre would hit"
+                                   " a wall"))
         rad = OBJECT_MAX_RADIUS + reach
         cols = np.abs(xs - c[0]) <= rad
         rows = np.abs(ys - c[1]) <= rad
         gx, gy = np.meshgrid(xs[cols] - c[0], ys[rows] - c[1])
         near = (np.hypot(gx, gy) <= rad) & reachable[np.ix_(rows, cols)]
         if not _two_fit(near, xs[cols], ys[rows], size):
-            problems.append(f"{name}: the bases cannot both reach it")
+            problems.append((name, f"{name}: the bases cannot both reach it"))
     if unoccupied == 0:
-        problems.append("every room is occupied")
+        problems.append((None, "every room is occupied"))
     return problems
