@@ -5,6 +5,7 @@ boxed in that must be infeasible); the NLP stage (runtime/planning/nlp_stage.py)
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -232,3 +233,29 @@ def test_the_stage_stops_after_a_hopeless_attempt(formation):
     assert (every.attempts, first.attempts) == (2, 1)
     res = solve_chain(problem.formation, problem.segments, problem.warm, problem.goal_xy, problem.goal_yaw)
     assert res.hopeless and not res.success
+
+
+def test_the_stage_verifies_a_translation_and_starts_nothing_after_its_deadline(formation):
+    problem = _translation_problem(formation)
+    situation = load_task(CONFIGS / "tasks/lab_bar_straight.yaml").situation
+    late = solve_stage(situation, problem, deadline=0.0)
+    assert (late.verdict, late.attempts, late.detail, late.chain) == ("time_limit", 0, "stopped after 0 attempts", None)
+    first = solve_stage(None, problem, attempts=(("snopt", False),), recheck_samples=50,
+                        solve=lambda *args: solve_chain(*args)._replace(success=False, chain=None))
+    assert (first.verdict, first.attempts, first.statuses) == ("nlp_infeasible", 1, ["snopt: feasible"])
+
+
+def test_the_region_budget_counts_regions_then_the_clock():
+    from runtime.planning.region_chain import NoRegionChain, RegionBudget
+
+    budget = RegionBudget(base=1, object=0, deadline=math.inf, time_limit=15.0)
+    budget.spend("base")
+    with pytest.raises(NoRegionChain, match="base regions: this pair's budget of new regions is spent"):
+        budget.spend("base")
+    with pytest.raises(NoRegionChain, match="object regions"):
+        budget.spend("object")
+    late = RegionBudget(3, 3, deadline=0.0, time_limit=15.0)
+    with pytest.raises(NoRegionChain, match="this pair's 15 s for growing regions ran out"):
+        late.spend("object")
+    assert late.left == {"base": 3, "object": 3}
+    assert RegionBudget.for_pair(15.0, deadline=0.0).deadline == 0.0
