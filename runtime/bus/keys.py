@@ -18,6 +18,8 @@ key                                         payload                             
 ``twin/truth/<body>``                       cograsp_msgs/MocapBody                 twin only: true pose, no noise
 ``twin/contacts``                           cograsp_msgs/TwinContact               twin only: each new collision
 ``twin/fault``                              std_msgs/String                        tests: faults to inject (twin)
+``clock``                                   rosgraph_msgs/Clock                    twin with ``--sim-time`` only
+``clock/ack/<zid>``                         cograsp_msgs/ClockAck                  its clock followers
 ==========================================  =====================================  =================================
 
 The ``twin/...`` keys exist only when the twin runs (``cograsp twin serve``): a runtime never needs them; tests,
@@ -28,6 +30,8 @@ Liveliness tokens: ``cograsp/<fleet>/alive/runtime`` (the runtime), ``cograsp/<f
 ``.../alive/<robot>/arm``, ``.../alive/mocap`` (drivers or twin). Owner tokens ``cograsp/<fleet>/owner/<role>/<zid>``
 name the Zenoh session that owns a role's keys (``runtime``: the setpoints; ``mocap``: the mocap bodies), so that a
 receiver can refuse a payload sent by any other session (:class:`runtime.bus.liveliness.OwnerWatch`).
+``cograsp/<fleet>/clock/follower/<zid>``: a session that follows the twin's simulated clock in lockstep
+(``runtime.bus.sim_clock``).
 
 Outside the fleet prefix, the ROS 2 side through zenoh-bridge-ros2dds (bridge namespace left at ``/``):
 ``<namespace>/cmd_vel`` (geometry_msgs/TwistStamped) and ``<namespace>/platform/emergency_stop`` (std_msgs/Bool),
@@ -111,6 +115,25 @@ class Keys:
     @property
     def twin_fault(self) -> str:
         return f"{self.prefix}/twin/fault"
+
+    # the twin's simulated clock (``cograsp twin serve --sim-time``; runtime.bus.sim_clock)
+    @property
+    def clock(self) -> str:
+        return f"{self.prefix}/clock"
+
+    def clock_ack(self, zid: str) -> str:
+        return f"{self.prefix}/clock/ack/{_segment(zid, 'session id')}"
+
+    @property
+    def clock_acks(self) -> str:
+        return f"{self.prefix}/clock/ack/*"
+
+    def clock_follower(self, zid: str) -> str:
+        return f"{self.prefix}/clock/follower/{_segment(zid, 'session id')}"
+
+    @property
+    def clock_followers(self) -> str:
+        return f"{self.prefix}/clock/follower/*"
 
     # liveliness
     @property

@@ -8,17 +8,22 @@ Owner tokens (``cograsp/<fleet>/owner/<role>/<zid>``) say which Zenoh session ow
 subscriber given an :class:`OwnerWatch` refuses samples from any session that holds no owner token of the role.
 This keeps a tool, a test peer or a stray process that merely publishes on a key from moving a robot; it is not
 authentication (a peer can declare a token too): that is the router's access control on the lab network.
+
+Roles (:data:`OWNER_ROLES`): ``runtime`` (the setpoints), ``mocap`` (the mocap bodies), ``estop`` (the e-stop: the
+tools and processes that may latch or release it, ``cograsp bus estop``), ``command`` (the mission's commands,
+``cograsp mission resume|abort``), ``clock`` (the twin's simulated clock).
 """
 
 from __future__ import annotations
 
 import logging
 import threading
-import time
 from collections.abc import Callable
 from typing import Any
 
 import zenoh
+
+from runtime.clock import WALL, Clock
 
 log = logging.getLogger(__name__)
 
@@ -29,14 +34,16 @@ class AliveWatch:
     Attributes:
         alive: whether the token is there now.
         appeared: how many times it appeared (a restarted runtime counts again).
-        since: monotonic time [s] of the last change.
+        since: time [s] of the last change on ``clock`` (monotonic by default).
     """
 
-    def __init__(self, session: zenoh.Session, key: str, on_change: Callable[[bool], None] | None = None):
+    def __init__(self, session: zenoh.Session, key: str, on_change: Callable[[bool], None] | None = None,
+                 clock: Clock = WALL):
         self.key = key
+        self.clock = clock
         self.alive = False
         self.appeared = 0
-        self.since = time.monotonic()
+        self.since = clock.now()
         self._on_change = on_change
         self._lock = threading.Lock()
         self._changed = threading.Condition(self._lock)
@@ -49,7 +56,7 @@ class AliveWatch:
             if alive == self.alive:
                 return
             self.alive = alive
-            self.since = time.monotonic()
+            self.since = self.clock.now()
             if alive:
                 self.appeared += 1
             self._changed.notify_all()
@@ -128,8 +135,13 @@ class Tokens:
             self._tokens.pop().undeclare()
 
 
+OWNER_ROLES = ("runtime", "mocap", "estop", "command", "clock")
+
+
 def declare_owner(session: zenoh.Session, keys: Any, role: str) -> zenoh.LivelinessToken:
-    """Declare that ``session`` owns the keys of ``role`` (``runtime``, ``mocap``)."""
+    """Declare that ``session`` owns the keys of ``role`` (one of :data:`OWNER_ROLES`)."""
+    if role not in OWNER_ROLES:
+        raise ValueError(f"owner role {role!r} is not one of {', '.join(OWNER_ROLES)}")
     return session.liveliness().declare_token(keys.owner(role, session_id(session)))
 
 

@@ -27,6 +27,8 @@ POSE_STAMPED = "geometry_msgs/msg/PoseStamped"
 BOOL = "std_msgs/msg/Bool"
 TWIN_CONTACT = "cograsp_msgs/msg/TwinContact"
 STRING = "std_msgs/msg/String"
+CLOCK = "rosgraph_msgs/msg/Clock"
+CLOCK_ACK = "cograsp_msgs/msg/ClockAck"
 
 CUSTOM_MSGS: dict[str, str] = {
     BASE_SETPOINT: """\
@@ -107,6 +109,13 @@ string body_a                    # e.g. robot1.link_4, object
 string body_b                    # e.g. table_1, object.grasp_3
 geometry_msgs/Point position     # world [m]
 float64 depth                    # penetration [m]
+""",
+    CLOCK_ACK: """\
+# A clock follower to the twin, simulated time only (runtime.bus.sim_clock): every thread of the follower that
+# takes part in lockstep waits on the clock, none of them due before ``wake``.
+builtin_interfaces/Time time     # the simulated time it has consumed
+bool waking                      # whether one of them waits for a deadline (else: the twin may step on freely)
+builtin_interfaces/Time wake     # the earliest such deadline
 """,
 }
 
@@ -321,6 +330,19 @@ def twin_contact(seq: int, ns: int, index: int, sim_time: float, kind: str, body
                                body_a=body_a, body_b=body_b, position=Point(x=x, y=y, z=z), depth=float(depth))
 
 
+def clock_msg(ns: int) -> Any:
+    """``rosgraph_msgs/Clock`` at simulated time ``ns`` [ns]."""
+    sec, nanosec = split_ns(ns)
+    return Types[CLOCK](clock=Time(sec=sec, nanosec=nanosec))
+
+
+def clock_ack(ns: int, wake_ns: int | None) -> Any:
+    sec, nanosec = split_ns(ns)
+    wsec, wnanosec = split_ns(0 if wake_ns is None else wake_ns)
+    return Types[CLOCK_ACK](time=Time(sec=sec, nanosec=nanosec), waking=wake_ns is not None,
+                            wake=Time(sec=wsec, nanosec=wnanosec))
+
+
 def all_finite(*values: float) -> bool:
     return all(math.isfinite(v) for v in values)
 
@@ -334,6 +356,8 @@ _SAMPLES = {
     BOOL: lambda: bool_msg(False),
     TWIN_CONTACT: lambda: twin_contact(0, 0, 1, 0.0, "arm_table", "robot1.link_4", "table_1", (0.0, 0.0, 0.0), 0.0),
     STRING: lambda: string_msg(""),
+    CLOCK: lambda: clock_msg(0),
+    CLOCK_ACK: lambda: clock_ack(0, None),
 }
 _warm: set[str] = set()
 

@@ -6,13 +6,15 @@ QoS per kind of stream (Zenoh priorities, highest first: REAL_TIME, INTERACTIVE_
 - e-stop: REAL_TIME, BLOCK, express. Never dropped.
 - mocap samples: INTERACTIVE_HIGH, DROP, express.
 - status: DATA, DROP, batched.
+- the twin's simulated clock and its followers' reports (``runtime.bus.sim_clock``): DATA_LOW, BLOCK, express.
+  Below every data stream, so that on one link a step's data goes out before the clock (or report) that follows
+  it; never dropped.
 """
 
 from __future__ import annotations
 
 import logging
 import threading
-import time
 from collections import Counter
 from collections.abc import Callable
 from typing import Any, NamedTuple
@@ -21,6 +23,7 @@ import zenoh
 
 from runtime.bus.liveliness import OwnerWatch, sender_id
 from runtime.bus.messages import BadPayload, Reject, Rejection, decode, encode, warm_up
+from runtime.clock import WALL, Clock
 
 log = logging.getLogger(__name__)
 
@@ -35,6 +38,7 @@ SETPOINT = QoS(zenoh.Priority.REAL_TIME, zenoh.CongestionControl.DROP, True)
 ESTOP = QoS(zenoh.Priority.REAL_TIME, zenoh.CongestionControl.BLOCK, True)
 SAMPLE = QoS(zenoh.Priority.INTERACTIVE_HIGH, zenoh.CongestionControl.DROP, True)
 STATUS = QoS(zenoh.Priority.DATA, zenoh.CongestionControl.DROP, False)
+CLOCK = QoS(zenoh.Priority.DATA_LOW, zenoh.CongestionControl.BLOCK, True)
 
 CDR_ENCODING = "application/cdr"
 
@@ -72,21 +76,22 @@ class Publisher:
 class Subscriber:
     """Decodes samples on ``key`` as ``msgtype`` and hands good ones to ``callback(msg, key, t_rx)``.
 
-    ``t_rx`` is the monotonic time [s] of arrival. A sample is rejected, counted in ``rejected`` and by kind in
-    ``rejects`` (:class:`~runtime.bus.messages.Reject`), and never reaches the callback when: ``owner`` is given and
-    its sender holds no owner token of that role (``FOREIGN``, checked before anything is decoded, so a flood costs
-    little); its encoding names another type, or names none while ``require_type`` (``WRONG_TYPE``: by default for
-    the ``cograsp_msgs`` types, which only this project's publishers send; the standard ROS types may come through
-    the bridge unnamed); it does not decode (``MALFORMED``); or ``validate(msg)`` returns a
-    :class:`~runtime.bus.messages.Rejection`. A callback may reject too (:meth:`reject`). Nothing a sender does
-    raises out of here.
+    ``t_rx`` is the time [s] of arrival on ``clock`` (the wall clock's monotonic time by default). A sample is rejected,
+    counted in ``rejected`` and by kind in ``rejects`` (:class:`~runtime.bus.messages.Reject`), and never reaches the
+    callback when: ``owner`` is given and its sender holds no owner token of that role (``FOREIGN``, checked before
+    anything is decoded, so a flood costs little); its encoding names another type, or names none while ``require_type``
+    (``WRONG_TYPE``: by default for the ``cograsp_msgs`` types, which only this project's publishers send; the standard
+    ROS types may come through the bridge unnamed); it does not decode (``MALFORMED``); or ``validate(msg)`` returns a
+    :class:`~runtime.bus.messages.Rejection`. A callback may reject too (:meth:`reject`). Nothing a sender does raises
+    out of here.
     """
 
     def __init__(self, session: zenoh.Session, key: str, msgtype: str,
                  callback: Callable[[Any, str, float], None],
                  validate: Callable[[Any], Rejection | None] | None = None, *,
-                 owner: OwnerWatch | None = None, require_type: bool | None = None):
+                 owner: OwnerWatch | None = None, require_type: bool | None = None, clock: Clock = WALL):
         self.key = key
+        self.clock = clock
         self.msgtype = msgtype
         self.accepted = 0
         self.rejected = 0
@@ -110,7 +115,7 @@ class Subscriber:
             log.warning("%s: rejected payload #%d (%s): %s", self.key, n, kind.name.lower(), detail)
 
     def _sample(self, sample: zenoh.Sample) -> None:
-        t_rx = time.monotonic()
+        t_rx = self.clock.now()
         try:
             if sample.kind != zenoh.SampleKind.PUT:
                 return

@@ -1,7 +1,8 @@
 """Sequence numbers and stamps carried by every setpoint and sample.
 
 A stamp is wall-clock time (``time.time_ns``) so that it can be compared across processes and, with synchronised
-clocks (PTP/chrony), across machines; ages measured inside one process use the monotonic clock instead.
+clocks (PTP/chrony), across machines; ages measured inside one process use the monotonic clock instead. On the
+twin's simulated clock (``runtime.clock``) both are its simulated time.
 """
 
 from __future__ import annotations
@@ -10,6 +11,8 @@ import itertools
 import threading
 import time
 from typing import NamedTuple
+
+from runtime.clock import WALL, Clock
 
 #: [s] a setpoint or mocap sample whose header stamp is older than this by the receiver's wall clock is refused
 #: (``Reject.STAMP_OLD``): five default setpoint timeouts, room for a receiver stalled by a garbage-collector sweep
@@ -32,15 +35,17 @@ class Stamp(NamedTuple):
 
 
 class Stamper:
-    """Hands out increasing sequence numbers with the current time; safe to call from several threads."""
+    """Hands out increasing sequence numbers with the current time of ``clock``; safe to call from several
+    threads."""
 
-    def __init__(self, start: int = 1):
+    def __init__(self, start: int = 1, clock: Clock = WALL):
         self._count = itertools.count(start)
         self._lock = threading.Lock()
+        self.clock = clock
 
     def next(self) -> Stamp:
         with self._lock:
-            return Stamp(next(self._count), time.time_ns())
+            return Stamp(next(self._count), self.clock.time_ns())
 
 
 def split_ns(ns: int) -> tuple[int, int]:

@@ -8,6 +8,10 @@ absent (``NO_RUNTIME``), when its stamp is outside the receiver's clock's window
 last one accepted (``REPLAY``: :class:`~runtime.bus.stamps.StreamOrder`; a restarted runtime starts a new stream),
 and while an e-stop is latched (``ESTOP``). Who sent it (the owner token) and what it holds are checked before,
 by the device's subscriber.
+
+Ages and stamps are read on the ``clock`` the watchdog is given (``runtime.clock``: the wall clock on the robots).
+On the twin's simulated clock the watchdog has no thread of its own: the twin's loop calls :meth:`check` at every
+``period`` of simulated time.
 """
 
 from __future__ import annotations
@@ -15,7 +19,6 @@ from __future__ import annotations
 import logging
 import math
 import threading
-import time
 from collections import Counter
 from collections.abc import Callable
 from typing import Any
@@ -27,6 +30,7 @@ from runtime.bus.keys import Keys
 from runtime.bus.liveliness import AliveWatch
 from runtime.bus.messages import Reject, StopReason
 from runtime.bus.stamps import StreamOrder, stamp_age_fault
+from runtime.clock import WALL, Clock
 
 log = logging.getLogger(__name__)
 
@@ -42,11 +46,13 @@ class SetpointWatchdog:
         period: how often the watchdog thread looks [s].
         stop: stops the hardware now; called with ``lock`` held.
         lock: the device's lock (shared, so that setpoint handling and stops never interleave).
+        clock: what ages and stamps are read on; a simulated one starts no thread (its owner calls ``check``).
     """
 
     def __init__(self, session: zenoh.Session, keys: Keys, name: str, timeout: float, period: float,
-                 stop: Callable[[], None], lock: threading.RLock | None = None):
+                 stop: Callable[[], None], lock: threading.RLock | None = None, clock: Clock = WALL):
         self.name = name
+        self.clock = clock
         self.timeout = timeout
         self.period = period
         self.lock = lock or threading.RLock()
@@ -54,26 +60,28 @@ class SetpointWatchdog:
         self.detail = ""
         self.stop_reason = StopReason.NONE
         self.seq = StreamOrder()
-        self.last_rx = math.nan  # monotonic [s]
+        self.last_rx = math.nan  # [s] on the clock
         self.stops = 0
-        self.last_stop: tuple[float, str] | None = None  # (monotonic time [s], reason)
+        self.last_stop: tuple[float, str] | None = None  # (time [s] on the clock, reason)
         self.rejects: Counter[Reject] = Counter()  # setpoints refused here, by kind
         self._stop_device = stop
         self._runtime_seen = 0
         self._closing = threading.Event()
-        self.runtime = AliveWatch(session, keys.alive_runtime, self._on_runtime)
-        self._thread = threading.Thread(target=self._loop, name=f"{name}-watchdog", daemon=True)
-        self._thread.start()
+        self.runtime = AliveWatch(session, keys.alive_runtime, self._on_runtime, clock)
+        self._thread: threading.Thread | None = None
+        if not clock.simulated:
+            self._thread = threading.Thread(target=self._loop, name=f"{name}-watchdog", daemon=True)
+            self._thread.start()
 
     @property
     def rejected(self) -> int:
         return sum(self.rejects.values())
 
     def accept(self, msg: Any, t_rx: float, now_ns: int | None = None) -> bool:
-        """Book one decoded, validated setpoint (``seq`` and ``header.stamp``) that arrived at ``t_rx`` (monotonic
-        [s]); False (and counted in ``rejects``) if it must not reach the hardware. ``now_ns``: the receiver's wall
-        clock [ns] (default: now)."""
-        now_ns = time.time_ns() if now_ns is None else now_ns
+        """Book one decoded, validated setpoint (``seq`` and ``header.stamp``) that arrived at ``t_rx`` ([s] on the
+        clock); False (and counted in ``rejects``) if it must not reach the hardware. ``now_ns``: the receiver's
+        stamp clock [ns] (default: the clock's now)."""
+        now_ns = self.clock.time_ns() if now_ns is None else now_ns
         ns = m.stamp_ns(msg.header)
         with self.lock:
             if not self.runtime.alive:
@@ -105,7 +113,7 @@ class SetpointWatchdog:
 
     def age(self, now: float | None = None) -> float:
         """Age of the newest accepted setpoint [s]; NaN before the first."""
-        now = time.monotonic() if now is None else now
+        now = self.clock.now() if now is None else now
         return now - self.last_rx if self.last_rx == self.last_rx else math.nan
 
     def check(self, now: float | None = None) -> None:
@@ -128,7 +136,7 @@ class SetpointWatchdog:
                 self.stop_reason = cause
             self.detail = reason
             self.stops += 1
-            self.last_stop = (time.monotonic(), reason)
+            self.last_stop = (self.clock.now(), reason)
             try:
                 self._stop_device()
             except Exception as exc:  # keep running; the status says what failed
@@ -168,5 +176,6 @@ class SetpointWatchdog:
 
     def close(self) -> None:
         self._closing.set()
-        self._thread.join(timeout=2.0)
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
         self.runtime.close()
