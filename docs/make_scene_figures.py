@@ -1,4 +1,5 @@
-"""Regenerate the pictures in docs/scenes.md: `make figures` (or python docs/make_scene_figures.py)."""
+"""Regenerate the pictures in docs/scenes.md and docs/procedural.md: `make figures` (or python
+docs/make_scene_figures.py)."""
 
 from __future__ import annotations
 
@@ -63,6 +64,14 @@ def m_histograms() -> None:
     print(save_figure(fig, IMG / "m_histograms.png"))
 
 
+def procedural_gallery() -> None:
+    """docs/procedural.md's contact sheet, made by the command that page gives."""
+    from runtime.cli.main import main as cograsp
+
+    cograsp(["scene", "show", str(CONFIGS / "datasets" / "procedural.yaml"), "--sample", "12", "--columns", "4",
+             "--panel-size", "2.6", "--dpi", "90", "--out", str(IMG / "procedural_gallery.png")])
+
+
 def main() -> None:
     for scene_name, objects in SCENES.items():
         scene = load_scene(CONFIGS / "scenes" / f"{scene_name}.yaml")
@@ -72,6 +81,7 @@ def main() -> None:
     situation = load_task(CONFIGS / "tasks" / "default.yaml").situation
     print(save_figure(situation_figure(situation, sample_grasp_candidates(situation)), IMG / "task_default.png"))
     m_histograms()
+    procedural_gallery()
 
 
 if __name__ == "__main__":

@@ -229,3 +229,20 @@ def test_non_finite_and_overflowing_numbers_are_refused(tmp_path, value):
     path = _write(tmp_path, "objects", text)
     with pytest.raises(ConfigError, match=re.escape(f"{path}: grasp_height: must be finite")):
         load_object(path)
+
+
+@pytest.mark.parametrize("key,value", [("map_features", 10**6), ("map_features", 10**400), ("hidden", 10**400)])
+def test_model_refuses_a_layer_of_a_million_features(tmp_path, key, value):
+    from learning.model.config import load_experiment
+
+    path = _edited(tmp_path, "model/paper.yaml", lambda d: d["model"].update({key: value}))
+    shown = "an integer of 401 digits" if value > 10**300 else str(value)
+    _refused(load_experiment, path, f"model.{key}", re.escape(f"must be 4 to 4096, got {shown}"))
+
+
+@pytest.mark.parametrize("key", ["epochs", "batch_size", "seed", "threads"])
+def test_model_refuses_counts_beyond_any_run(tmp_path, key):
+    from learning.model.config import load_experiment
+
+    path = _edited(tmp_path, "model/paper.yaml", lambda d: d["train"].update({key: 10**400}))
+    _refused(load_experiment, path, f"train.{key}", "an integer of 401 digits")

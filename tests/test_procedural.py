@@ -260,6 +260,8 @@ def test_counts_are_bounded(tmp_path: Path):
         load_dataset(family(tmp_path, tables=3))
     with pytest.raises(ConfigError, match="scenes: must be 1 to 10000"):
         load_dataset(family(tmp_path, scenes=10**6))
+    with pytest.raises(ConfigError, match="seed: must be 0 to 9223372036854775807, got an integer of 401 digits"):
+        load_dataset(family(tmp_path, seed=10**400))
     with pytest.raises(ConfigError, match="family"):
         load_dataset(_rewrite(family(tmp_path), "family: procedural", "family: random"))
 

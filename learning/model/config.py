@@ -58,6 +58,13 @@ class ExperimentConfig:
         return cls(d["name"], ModelConfig(**d["model"]), TrainConfig(**d["train"]), d.get("source"))
 
 
+#: the widest layer: the paper's are 32-128 wide; a width in the millions is no model a machine here trains
+MAX_WIDTH = 4096
+_WIDE = "layer width; the shipped models' are 32-128"
+MAX_COUNT = 1_000_000   # batch size, epochs, patience: larger is a typing mistake, or a run that never ends
+MAX_THREADS = 1024
+
+
 def parse_experiment(data: dict, source: str | Path | None = None) -> ExperimentConfig:
     f = Fields(data, source)
     f.check_keys(["name", "model", "train"])
@@ -75,10 +82,10 @@ def parse_experiment(data: dict, source: str | Path | None = None) -> Experiment
             raise m.error(f"file not found: {weights}", "map_weights")
         weights = str(path if path.is_file() else Path(weights))
     model = ModelConfig(
-        embedding_size=m.integer("embedding_size", d.embedding_size, minimum=2),
-        hidden=m.integer("hidden", d.hidden, minimum=4),
-        set_features=m.integer("set_features", d.set_features, minimum=4),
-        map_features=m.integer("map_features", d.map_features, minimum=4),
+        embedding_size=m.integer("embedding_size", d.embedding_size, minimum=2, maximum=MAX_WIDTH, why=_WIDE),
+        hidden=m.integer("hidden", d.hidden, minimum=4, maximum=MAX_WIDTH, why=_WIDE),
+        set_features=m.integer("set_features", d.set_features, minimum=4, maximum=MAX_WIDTH, why=_WIDE),
+        map_features=m.integer("map_features", d.map_features, minimum=4, maximum=MAX_WIDTH, why=_WIDE),
         map_encoder=encoder,
         map_weights=weights,
     )
@@ -101,18 +108,19 @@ def parse_experiment(data: dict, source: str | Path | None = None) -> Experiment
     if abs(sum(fr) - 1.0) > 1e-6 or fr[0] <= 0 or fr[1] <= 0:
         raise split.error(f"fractions must be positive for train and validation and sum to 1, got {fr}")
     train = TrainConfig(
-        batch_size=t.integer("batch_size", dt.batch_size, minimum=1),
-        epochs=t.integer("epochs", dt.epochs, minimum=1),
+        batch_size=t.integer("batch_size", dt.batch_size, minimum=1, maximum=MAX_COUNT, why="situations per step"),
+        epochs=t.integer("epochs", dt.epochs, minimum=1, maximum=MAX_COUNT, why="passes over the data"),
         alpha=alpha,
         tau=t.number("tau", dt.tau, positive=True),
         optimizer=t.string("optimizer", dt.optimizer, choices=OPTIMIZERS),
         learning_rate=t.number("learning_rate", dt.learning_rate, positive=True),
         weight_decay=t.number("weight_decay", dt.weight_decay, nonnegative=True),
         scheduler_factor=factor,
-        scheduler_patience=sched.integer("patience", dt.scheduler_patience, minimum=0),
+        scheduler_patience=sched.integer("patience", dt.scheduler_patience, minimum=0, maximum=MAX_COUNT,
+                                         why="epochs"),
         split_train=fr[0], split_validation=fr[1], split_test=fr[2],
-        seed=t.integer("seed", dt.seed, minimum=0),
-        threads=t.integer("threads", dt.threads, minimum=1),
+        seed=t.integer("seed", dt.seed, minimum=0, maximum=2**63 - 1, why="a non-negative 64-bit integer"),
+        threads=t.integer("threads", dt.threads, minimum=1, maximum=MAX_THREADS, why="torch CPU threads"),
         negatives=t.string("negatives", dt.negatives, choices=NEGATIVE_MODES),
         augment=t.string("augment", dt.augment, choices=AUGMENTATIONS),
     )

@@ -325,7 +325,8 @@ class Fields(Where):
         if isinstance(value, bool) or not isinstance(value, int):
             raise self.error(f"expected an integer, got {_type_name(value)}", key)
         if (minimum is not None and value < minimum) or (maximum is not None and value > maximum):
-            shown = str(value) if abs(value) < 10**15 else f"{float(value):g}"
+            shown = str(value) if abs(value) < 10**15 else (
+                f"{float(value):g}" if abs(value) < 10**300 else f"an integer of {len(str(abs(value)))} digits")
             if maximum is None:
                 raise self.error(f"must be at least {minimum}, got {shown}", key)
             lo = "" if minimum is None else f"{minimum} to "
