@@ -30,7 +30,7 @@ import zenoh
 from runtime.bus import messages as m
 from runtime.bus.deploy import load_deploy, write_free_port_copy
 from runtime.bus.keys import Keys, ros_emergency_stop
-from runtime.bus.liveliness import AliveWatch
+from runtime.bus.liveliness import AliveWatch, declare_owner
 from runtime.bus.pubsub import ESTOP, Publisher
 from runtime.bus.session import open_session
 
@@ -97,8 +97,10 @@ def measure(path: Path, rounds: int, flood: int) -> dict[str, list[float]]:
             alive = AliveWatch(s, keys.alive_driver("robot1/base"))
             assert alive.wait(True, 20.0), "the Dingo driver never came up"
             sub = s.declare_subscriber(ros_emergency_stop(deploy.robot("robot1").base.namespace), on_platform)
+            owner = declare_owner(s, keys, "estop")  # the driver takes the e-stop from its owners only
             pub = Publisher(s, keys.estop, m.BOOL, ESTOP)
             _wait_line(fl, "READY")
+            time.sleep(0.2)  # the owner token reaches the driver
             engaged = False
 
             def one(case: str) -> None:
@@ -124,6 +126,7 @@ def measure(path: Path, rounds: int, flood: int) -> dict[str, list[float]]:
                 _wait_line(fl, "END")
                 time.sleep(1.0)  # let the driver drain the rest before the next round
             pub.close()
+            owner.undeclare()
             sub.undeclare()
             alive.close()
     finally:

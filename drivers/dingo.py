@@ -5,7 +5,8 @@ closes a proportional loop on the mocap pose of the base, turns the world veloci
 publishes ``geometry_msgs/TwistStamped`` on ``<namespace>/cmd_vel`` (through zenoh-bridge-ros2dds), clamped per
 axis to the base limits of the robots config (1.3 m/s, 1.0 m/s^2 in x and y; 4 rad/s, 2 rad/s^2 yaw). The
 Dingo's controller drops commands older than 0.1 s, so a stop is a zero twist sent a few times and then silence.
-An e-stop on ``cograsp/<fleet>/estop`` latches ``platform/emergency_stop`` until it is released.
+An e-stop on ``cograsp/<fleet>/estop`` latches ``platform/emergency_stop`` until it is released; it is taken only
+from a session holding an owner token of the ``estop`` role (``cograsp bus estop``).
 
 What reaches ``cmd_vel`` is checked where it enters: setpoints only from the runtime's session (owner token),
 valid by :func:`~runtime.bus.limits.validate_base_setpoint` (finite, in the workspace, within the limits), fresh and
@@ -71,11 +72,12 @@ class DingoDriver(Driver):
         self._estop_pub = Publisher(self.session, bus_keys.ros_emergency_stop(self.cfg.namespace), m.BOOL, ESTOP)
         self._pubs += [self._cmd_vel, self._estop_pub]
         self.mocap_owner = self._owner_watch("mocap")
+        self.estop_owner = self._owner_watch("estop")
         self._subscribe(self.keys.base_setpoint(self.robot), m.BASE_SETPOINT, self._on_setpoint,
                         partial(validate_base_setpoint, cfg=self.cfg), owner=self.runtime_owner)
         self._mocap_sub = self._subscribe(self.keys.mocap_body(self.cfg.mocap_body), m.MOCAP_BODY, self._on_mocap,
                                           validate_mocap_body, owner=self.mocap_owner)
-        self._subscribe(self.keys.estop, m.BOOL, self._on_estop)
+        self._subscribe(self.keys.estop, m.BOOL, self._on_estop, owner=self.estop_owner)
         self._spawn(self._control_loop, "control")
 
     def _disconnect_hardware(self) -> None:

@@ -10,6 +10,9 @@ and ``cograsp run`` (the onboard runtime, unchanged), and listens itself as a th
 - ``paths.png``: the executed paths from above, on the map;
 - ``run.gif``: the run from above (``gif_fps`` frames per second of mission time, sped up ``gif_speed`` times);
 - ``twin.log`` and ``runtime.log``: the two processes' output.
+
+With ``sim_time`` the twin and the runtime run on the twin's simulated clock in lockstep (``--sim-time``:
+``runtime.bus.sim_clock``), and the demo's own times are simulated seconds too (its session observes the clock).
 """
 
 from __future__ import annotations
@@ -33,6 +36,8 @@ from runtime.bus.deploy import DeployConfig, load_deploy
 from runtime.bus.keys import Keys
 from runtime.bus.pubsub import Subscriber
 from runtime.bus.session import open_session
+from runtime.bus.sim_clock import ClockFollower
+from runtime.clock import WALL, Clock, SimClock
 from runtime.config.reader import atomic_write_bytes
 from runtime.config.tasks import load_task
 from runtime.errors import CograspError
@@ -67,17 +72,18 @@ class DemoResult(NamedTuple):
 class _Recorder:
     """Collects the twin's true poses, its contacts and the mission's states (Zenoh's threads)."""
 
-    def __init__(self, session, keys: Keys, bodies: tuple[str, ...], every: float = 0.05):
+    def __init__(self, session, keys: Keys, bodies: tuple[str, ...], every: float = 0.05, clock: Clock = WALL):
         self.lock = threading.Lock()
         self.every = every
-        self.t0 = time.monotonic()
+        self.t0 = clock.now()
         self.poses: dict[str, list[tuple[float, float, float, float]]] = {b: [] for b in bodies}
         self.states: list[tuple[float, dict]] = []
         self.contacts: list[dict] = []
         self._last: dict[str, float] = {}
-        self._subs = [Subscriber(session, keys.twin_truth(b), m.MOCAP_BODY, self._pose(b)) for b in bodies]
-        self._subs.append(Subscriber(session, keys.mission_state, m.STRING, self._state))
-        self._subs.append(Subscriber(session, keys.twin_contacts, m.TWIN_CONTACT, self._contact))
+        self._subs = [Subscriber(session, keys.twin_truth(b), m.MOCAP_BODY, self._pose(b), clock=clock)
+                      for b in bodies]
+        self._subs.append(Subscriber(session, keys.mission_state, m.STRING, self._state, clock=clock))
+        self._subs.append(Subscriber(session, keys.twin_contacts, m.TWIN_CONTACT, self._contact, clock=clock))
 
     def _pose(self, body: str):
         def handle(msg, _key, t_rx):
@@ -124,8 +130,8 @@ def _stop(proc: subprocess.Popen, timeout: float = 10.0) -> None:
 def run_demo(task: str | Path, out: str | Path, *, deploy: str = "loopback", mission: str = "default",
              model: str | None = None, bases: tuple[float, float, float, float] | None = None,
              timeout: float = 600.0, gif: bool = True, gif_fps: float = 4.0, gif_speed: float = 4.0,
-             twin_args: tuple[str, ...] = (), run_args: tuple[str, ...] = ()) -> DemoResult:
-    """Run the whole mission of ``task`` in the twin; see the module docstring."""
+             twin_args: tuple[str, ...] = (), run_args: tuple[str, ...] = (), sim_time: bool = False) -> DemoResult:
+    """Run the whole mission of ``task`` in the twin; see the module docstring. ``timeout`` is wall time."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     situation = load_task(task).situation
@@ -135,12 +141,16 @@ def run_demo(task: str | Path, out: str | Path, *, deploy: str = "loopback", mis
         bases = demo_bases(situation)
     files = {"report": out / "report.json", "twin_log": out / "twin.log", "runtime_log": out / "runtime.log"}
     mission_report = out / "mission.json"
-    twin_cmd = _cograsp("twin", "serve", str(task), "--deploy", deploy, "--bases", *map(str, bases), *twin_args)
+    sim = ("--sim-time",) if sim_time else ()
+    twin_cmd = _cograsp("twin", "serve", str(task), "--deploy", deploy, "--bases", *map(str, bases), *sim,
+                        *twin_args)
     run_cmd = _cograsp("-v", "run", str(task), "--deploy", deploy, "--mission", mission, "--on-stop", "resume-stale",
-                       "--report", str(mission_report), *(("--model", model) if model else ()), *run_args)
+                       "--report", str(mission_report), *(("--model", model) if model else ()), *sim, *run_args)
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     session = open_session(dep)  # a tool on the bus: connects only
-    rec = _Recorder(session, keys, dep.mocap.bodies)
+    clock = SimClock() if sim_time else WALL
+    observer = ClockFollower(session, keys, clock, take_part=False) if sim_time else None
+    rec = _Recorder(session, keys, dep.mocap.bodies, clock=clock)
     procs: list[subprocess.Popen] = []
     try:
         with open(files["twin_log"], "w") as twin_log, open(files["runtime_log"], "w") as run_log:
@@ -162,6 +172,8 @@ def run_demo(task: str | Path, out: str | Path, *, deploy: str = "loopback", mis
         for p in reversed(procs):
             _stop(p)
         rec.close()
+        if observer is not None:
+            observer.close()
         session.close()
     mission_json = json.loads(mission_report.read_text()) if mission_report.exists() else {}
     obj = rec.poses.get("object") or [(0.0, math.nan, math.nan, math.nan)]

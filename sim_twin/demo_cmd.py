@@ -22,6 +22,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="start positions of the robots [m] (default: free places near the start table)")
     p.add_argument("--timeout", type=float, default=600.0, help="give up after this many seconds (default 600)")
     p.add_argument("--no-gif", action="store_true", help="skip the GIF")
+    p.add_argument("--sim-time", action="store_true",
+                   help="twin and runtime on the twin's simulated clock in lockstep (as the tests run it), instead "
+                        "of in real time")
     p.set_defaults(func=run)
 
 
@@ -30,7 +33,8 @@ def run(args: argparse.Namespace) -> int:
 
     print(f"demo: {args.task} in the twin; report in {args.out} (takes a few minutes)", flush=True)
     r = run_demo(args.task, args.out, deploy=args.deploy, mission=args.mission, model=args.model,
-                 bases=tuple(args.bases) if args.bases else None, timeout=args.timeout, gif=not args.no_gif)
+                 bases=tuple(args.bases) if args.bases else None, timeout=args.timeout, gif=not args.no_gif,
+                 sim_time=args.sim_time)
     from runtime.cli.run_cmd import describe_json
 
     print(describe_json(r.mission))

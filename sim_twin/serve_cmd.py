@@ -33,6 +33,10 @@ def register(twin_sub: argparse._SubParsersAction) -> None:
     p.add_argument("--physics-hz", type=float, default=240.0, help="physics rate (default 240)")
     p.add_argument("--arm-rate", type=float, default=60.0, help="arm control (IK) rate (default 60)")
     p.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S seconds")
+    p.add_argument("--sim-time", action="store_true",
+                   help="run on simulated time, in lockstep with the processes that follow its clock (cograsp run "
+                        "--sim-time, tests): it steps only once each has consumed the step before, and not at all "
+                        "while none is there (loopback deploy configs only)")
     p.set_defaults(func=run)
 
 
@@ -60,14 +64,16 @@ def run(args: argparse.Namespace) -> int:
     options = ServeOptions(
         mocap_rate=args.mocap_rate, noise=MocapNoise(args.noise, args.angle_noise, args.dropout, args.dropout_length),
         seed=args.seed, physics_hz=args.physics_hz, arm_rate=args.arm_rate, object_body=args.object_body,
-        bases=bases, role=args.role)
+        bases=bases, role=args.role, sim_time=args.sim_time)
     server = TwinServer(situation, deploy, options)
     signal.signal(signal.SIGTERM, server.request_exit)
     signal.signal(signal.SIGINT, server.request_exit)
     try:
         (x1, y1), (x2, y2) = server.starts
         print(f"twin up on fleet {deploy.fleet} ({deploy.type}): {situation.name}; bases at ({x1:.3f}, {y1:.3f}) "
-              f"and ({x2:.3f}, {y2:.3f}); mocap {args.mocap_rate:g} Hz; Ctrl-C stops it", flush=True)
+              f"and ({x2:.3f}, {y2:.3f}); mocap {args.mocap_rate:g} Hz; "
+              f"{'simulated time, lockstep with its clock followers' if args.sim_time else 'real time'}; "
+              "Ctrl-C stops it", flush=True)
         stats = server.run(args.duration)
         print(f"twin down: {stats.describe()}", flush=True)
         for dev in (*server.bases, *server.arms):

@@ -16,7 +16,7 @@ from drivers.dingo import DingoDriver
 from runtime.bus import messages as m
 from runtime.bus.deploy import load_deploy
 from runtime.bus.keys import Keys, ros_emergency_stop
-from runtime.bus.liveliness import declare_runtime, session_id
+from runtime.bus.liveliness import declare_owner, declare_runtime, session_id
 from runtime.bus.pubsub import ESTOP, SETPOINT, Publisher, Subscriber
 from runtime.bus.session import BusError, open_router, open_session, router_config, session_config
 from tests.bus_helpers import deploy_file, lab_file, make_certificates, wait_until
@@ -120,11 +120,16 @@ def test_unauthorised_peers_cannot_publish_setpoints(lab):
 
 def test_unauthorised_peers_cannot_release_the_estop_or_resume(lab):
     d = lab.driver
+    tokens = [declare_owner(lab.runtime, lab.keys, "estop")]  # the driver takes the e-stop from its owners only
+    assert wait_until(lambda: d.estop_owner.owners == {session_id(lab.runtime)}, 10.0), \
+        "the runtime's e-stop owner token did not pass the router"
     latch = Publisher(lab.runtime, lab.keys.estop, m.BOOL, ESTOP)
     latch.put(m.bool_msg(True))
     assert wait_until(lambda: d.estopped and lab.platform == [True], 10.0), "the runtime's e-stop did not latch"
     for session in (lab.visitor, lab.arm2, lab.runtime):  # the runtime may latch and release, not resume
         if session is not lab.runtime:
+            # their owner tokens are refused by the router as their payloads are
+            tokens += [declare_owner(session, lab.keys, "estop"), declare_owner(session, lab.keys, "command")]
             release = Publisher(session, lab.keys.estop, m.BOOL, ESTOP)
             for _ in range(5):
                 release.put(m.bool_msg(False))
@@ -133,10 +138,15 @@ def test_unauthorised_peers_cannot_release_the_estop_or_resume(lab):
         for _ in range(5):
             resume.put(m.string_msg("resume"))
         resume.close()
+    tokens.append(declare_owner(lab.runtime, lab.keys, "command"))  # not in zenoh.access.command: refused too
     lab.barrier()
     assert d.estopped and lab.platform == [True], "an unauthorised peer released the e-stop"
     assert lab.commands == [], "an unauthorised peer's resume went through"
+    assert d.estop_owner.owners == {session_id(lab.runtime)}, "an unauthorised peer's owner token passed the router"
 
+    tokens += [declare_owner(lab.operator, lab.keys, "estop"), declare_owner(lab.operator, lab.keys, "command")]
+    assert wait_until(lambda: d.estop_owner.owns(session_id(lab.operator)), 10.0), \
+        "the operator's e-stop owner token did not pass the router"
     release = Publisher(lab.operator, lab.keys.estop, m.BOOL, ESTOP)
     release.put(m.bool_msg(False))
     assert wait_until(lambda: not d.estopped and lab.platform == [True, False], 10.0), "the operator's release failed"
@@ -145,6 +155,8 @@ def test_unauthorised_peers_cannot_release_the_estop_or_resume(lab):
     assert wait_until(lambda: lab.commands == ["resume"], 10.0), "the operator's resume did not arrive"
     for p in (latch, release, resume):
         p.close()
+    for t in tokens:
+        t.undeclare()
 
 
 def test_the_router_refuses_peers_without_a_lab_certificate(lab, tmp_path):

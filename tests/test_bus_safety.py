@@ -183,6 +183,67 @@ def test_foreign_messages_that_decode_as_setpoints_are_refused(dingo):
     assert d.setpoint.seq == 1
 
 
+def test_estop_latched_and_released_only_by_its_owners(dingo):
+    """The e-stop key's owners are the sessions holding an ``estop`` owner token (``cograsp bus estop``; on the lab
+    bus the router lets only ``zenoh.access.estop`` declare one): a peer that merely publishes on the key neither
+    latches nor releases it."""
+    d = dingo.drv
+    operator = open_session(dingo.deploy)
+    token = declare_owner(operator, dingo.keys, "estop")
+    try:
+        op_id = session_id(operator)
+        assert wait_until(lambda: d.estop_owner.owns(op_id), 10.0)
+        sub = next(s for s in d._subs if s.key == dingo.keys.estop)
+        for zid in (dingo.foreign_id, dingo.rt_id, None):  # the runtime holds the setpoints' token, not this one
+            feed(sub, m.bool_msg(True), m.BOOL, zid)
+        assert not d.estopped and sub.rejects == {Reject.FOREIGN: 3}
+        feed(sub, m.bool_msg(True), m.BOOL, op_id)
+        assert d.estopped and d.state == m.STATE_ESTOP
+        feed(sub, m.bool_msg(False), m.BOOL, dingo.foreign_id)
+        assert d.estopped and sub.rejects == {Reject.FOREIGN: 4}
+        feed(sub, m.bool_msg(False), m.BOOL, op_id)
+        assert not d.estopped
+    finally:
+        token.undeclare()
+        operator.close()
+
+
+def test_the_runtime_takes_estop_and_mission_commands_from_their_owners_only(tmp_path):
+    from runtime.config.tasks import load_task
+    from runtime.mission.config import MissionConfig
+    from runtime.mission.executive import MissionExecutive
+
+    deploy = load_deploy(deploy_file(tmp_path))
+    keys = Keys(deploy.fleet)
+    operator, foreign = open_session(deploy), open_session(deploy)
+    tokens = [declare_owner(operator, keys, "estop"), declare_owner(operator, keys, "command")]
+    ex = MissionExecutive(load_task("configs/tasks/default.yaml").situation, deploy, MissionConfig())
+    try:
+        live, op_id, foreign_id = ex.live, session_id(operator), session_id(foreign)
+        assert wait_until(lambda: live.estop_owner.owns(op_id) and live.command_owner.owns(op_id), 10.0)
+        estop = next(s for s in live._subs if s.key == keys.estop)
+        feed(estop, m.bool_msg(True), m.BOOL, foreign_id)
+        assert not live.estop and estop.rejects == {Reject.FOREIGN: 1}
+        feed(estop, m.bool_msg(True), m.BOOL, op_id)
+        assert live.estop  # the supervisor stops both robots on it
+        feed(estop, m.bool_msg(False), m.BOOL, foreign_id)
+        assert live.estop
+        feed(estop, m.bool_msg(False), m.BOOL, op_id)
+        assert not live.estop
+        for zid in (foreign_id, session_id(live.session), None):  # not even the runtime's own session
+            feed(ex._cmd_sub, m.string_msg("resume"), m.STRING, zid)
+        feed(ex._cmd_sub, m.string_msg("abort"), m.STRING, foreign_id)
+        assert ex._commands == [] and ex._cmd_sub.rejects == {Reject.FOREIGN: 4}
+        feed(ex._cmd_sub, m.string_msg("resume"), m.STRING, op_id)
+        assert ex._commands == ["resume"]
+    finally:
+        ex.close()
+        for t in tokens:
+            t.undeclare()
+        operator.close()
+        foreign.close()
+
+
 @pytest.mark.parametrize(("ns", "kind"), [(Y1970, Reject.STAMP_OLD), (0, Reject.STAMP_OLD),
                                           (Y2038, Reject.STAMP_FUTURE), (Y2038 + 999_999_999, Reject.STAMP_FUTURE)])
 def test_setpoints_stamped_1970_or_2038_refused(dingo, ns, kind):

@@ -13,7 +13,7 @@ from mocks.fake_ros import FakeRosSide
 from runtime.bus import messages as m
 from runtime.bus.deploy import MAX_SETPOINT_TIMEOUT, load_deploy
 from runtime.bus.keys import Keys
-from runtime.bus.liveliness import AliveWatch
+from runtime.bus.liveliness import AliveWatch, declare_owner
 from runtime.bus.pubsub import SETPOINT, STATUS, Publisher, Subscriber
 from runtime.bus.session import open_session
 
@@ -144,6 +144,7 @@ def test_malformed_and_wrong_type_rejected_and_counted(bench_of):
 
 def test_estop_latches_and_releases(bench_of):
     path, b = bench_of()
+    owner = declare_owner(b.session, b.keys, "estop")  # the driver takes the e-stop from its owners only
     estop = Publisher(b.session, b.keys.estop, m.BOOL, SETPOINT)
     with driver("dingo", path) as drv, driver("mocap", path):
         assert b.driver_alive.wait(True, 15), drv.output()
@@ -160,6 +161,7 @@ def test_estop_latches_and_releases(bench_of):
             estop.put(m.bool_msg(False))
             assert wait_until(lambda: not b.ros.estop[-1].msg.data, 1.0)
             rt.wait_line("LAST")
+    owner.undeclare()
     assert b.ros.estop[0].t - t_e < 0.15
 
 

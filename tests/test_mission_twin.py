@@ -1,10 +1,16 @@
 """The mission end to end against the twin, over Zenoh on 127.0.0.1, with the twin and the runtime as separate
 processes: the demo, and the fault tests (mocap of the object lost mid-transport, a driver killed, no
-feasible pair among the top k)."""
+feasible pair among the top k).
+
+Both run on the twin's simulated clock in lockstep (``--sim-time``, ``runtime.bus.sim_clock``): the twin steps
+only once the runtime has consumed the step before, so the 100 ms safety rules and the bounds below are measured in
+simulated time and a loaded host only makes a run slower. This process observes the clock without holding it; its
+timing assertions use the stamps of what it hears (simulated time), its wall-clock timeouts are only there so that
+a hang fails instead of waiting forever.
+"""
 
 from __future__ import annotations
 
-import gc
 import json
 import math
 import re
@@ -18,65 +24,72 @@ import pytest
 from runtime.bus import messages as m
 from runtime.bus.deploy import load_deploy
 from runtime.bus.keys import Keys
+from runtime.bus.liveliness import declare_owner
 from runtime.bus.pubsub import ESTOP, Publisher, Subscriber
 from runtime.bus.session import open_session
-from runtime.mission.executive import AUTO_RESUMES
+from runtime.bus.sim_clock import ClockFollower
+from runtime.clock import NS, SimClock
 from runtime.mission.supervisor import STALE_MOCAP
 from tests.bus_helpers import ROOT, Proc, deploy_file
 
-# Real time on a shared host: a process the host pauses past the 100 ms the safety rules allow makes the mission
-# stop, as it should. A failed test runs again (at most twice, shown as R in the summary); a real fault fails
-# every run.
-pytestmark = pytest.mark.flaky(reruns=2, reruns_delay=2)
-
 TASK = "configs/tasks/default.yaml"
 BLOCKED_TASK = str(ROOT / "tests/configs/tasks/lab_blocked.yaml")
-STOP_WITHIN = 0.150  # [s] both robots stop within 150 ms
+STOP_WITHIN = 0.150  # [s] of simulated time: both robots stop within 150 ms
+WALL_LIMIT = 900.0   # [s] of wall time before a hang fails (a loaded 2-core host runs the simulation slower)
+KILLED = re.compile(r"twin fault: (\S+) killed at ([\d.]+) s")
 
 
 def cograsp(*args: str) -> list[str]:
     return [str(Path(sys.executable).parent / "cograsp"), *args]
 
 
+def stamp(msg) -> float:
+    return m.stamp_ns(msg.header) / NS
+
+
 class Watch:
-    """The test's side of the bus: mission states, setpoints to both bases, object mocap arrivals, twin truth."""
+    """The test's side of the bus, on the twin's simulated clock (observing, not holding it): mission states,
+    setpoints to both bases, object mocap samples, twin truth, each with its simulated time."""
 
     def __init__(self, deploy_path: Path):
-        # the test process holds the whole suite's objects: a full collection would pause the arrival stamps
-        gc.collect()
-        gc.freeze()
         self.deploy = load_deploy(deploy_path)
         self.keys = k = Keys(self.deploy.fleet)
         self.session = s = open_session(self.deploy)
+        self.clock = SimClock()
+        self.observer = ClockFollower(s, k, self.clock, take_part=False)
         self.states: list[tuple[float, dict]] = []
         self.setpoints: dict[str, list] = {r.name: [] for r in self.deploy.robots}
         self.arm_setpoints = 0
-        self.object_rx: list[float] = []
+        self.object_rx: list[float] = []  # stamps of the object's mocap samples [s]
         self.truth: dict[str, list] = {}
+        c = self.clock
         self.subs = [Subscriber(s, k.mission_state, m.STRING,
-                                lambda msg, _k, t: self.states.append((t, json.loads(msg.data)))),
-                     Subscriber(s, k.mocap_body("object"), m.MOCAP_BODY, lambda _m, _k, t: self.object_rx.append(t)),
-                     Subscriber(s, k.prefix + "/twin/truth/*", m.MOCAP_BODY, self._truth),
-                     Subscriber(s, k.prefix + "/*/arm/setpoint", m.ARM_SETPOINT, self._arm)]
+                                lambda msg, _k, t: self.states.append((t, json.loads(msg.data))), clock=c),
+                     Subscriber(s, k.mocap_body("object"), m.MOCAP_BODY,
+                                lambda msg, _k, t: self.object_rx.append(stamp(msg.pose)), clock=c),
+                     Subscriber(s, k.prefix + "/twin/truth/*", m.MOCAP_BODY, self._truth, clock=c),
+                     Subscriber(s, k.prefix + "/*/arm/setpoint", m.ARM_SETPOINT, self._arm, clock=c)]
         for r in self.setpoints:
-            self.subs.append(Subscriber(s, k.base_setpoint(r), m.BASE_SETPOINT, self._base(r)))
+            self.subs.append(Subscriber(s, k.base_setpoint(r), m.BASE_SETPOINT, self._base(r), clock=c))
         self.fault_pub = Publisher(s, k.twin_fault, m.STRING, ESTOP)
+        self.owner = declare_owner(s, k, "command")  # the runtime takes resume and abort from their owners only
         self.command_pub = Publisher(s, k.mission_command, m.STRING, ESTOP)
 
     def _base(self, robot):
-        return lambda msg, _k, t: self.setpoints[robot].append((t, msg.vx, msg.vy, msg.x, msg.y))
+        return lambda msg, _k, _t: self.setpoints[robot].append((stamp(msg), msg.vx, msg.vy, msg.x, msg.y))
 
     def _arm(self, _msg, _k, _t):
         self.arm_setpoints += 1
 
-    def _truth(self, msg, key, t):
+    def _truth(self, msg, key, _t):
         p = msg.pose.pose.position
-        self.truth.setdefault(key.rsplit("/", 1)[1], []).append((t, p.x, p.y))
+        self.truth.setdefault(key.rsplit("/", 1)[1], []).append((stamp(msg.pose), p.x, p.y))
 
     def state_names(self) -> list[str]:
         return [s.get("state") for _, s in self.states]
 
-    def wait_state(self, name: str, timeout: float, runtime: Proc) -> float:
+    def wait_state(self, name: str, runtime: Proc, timeout: float = WALL_LIMIT) -> float:
+        """Simulated time [s] at which the mission entered ``name``."""
         t_end = time.monotonic() + timeout
         while time.monotonic() < t_end:
             for t, s in self.states:
@@ -88,12 +101,20 @@ class Watch:
         raise AssertionError(f"mission never reached {name!r} (states: {self.state_names()}); runtime output:\n"
                              + runtime.output()[-3000:])
 
+    def wait_sim(self, t: float, timeout: float = WALL_LIMIT) -> None:
+        """Until the twin's clock has reached ``t`` [s]."""
+        t_end = time.monotonic() + timeout
+        while self.clock.now() < t:
+            if time.monotonic() > t_end:
+                raise AssertionError(f"simulated time still {self.clock.now():.3f} s, waiting for {t:.3f} s")
+            time.sleep(0.01)
+
     def moving(self, robot: str) -> bool:
         sp = self.setpoints[robot]
         return bool(sp) and math.hypot(sp[-1][1], sp[-1][2]) > 0.02
 
     def first_hold_after(self, robot: str, t0: float) -> float:
-        """Arrival time of the first setpoint to ``robot`` after t0 with zero feed-forward velocity."""
+        """Stamp of the first setpoint to ``robot`` after t0 with zero feed-forward velocity."""
         for t, vx, vy, _x, _y in self.setpoints[robot]:
             if t > t0 and vx == 0.0 and vy == 0.0:
                 return t
@@ -102,20 +123,21 @@ class Watch:
     def speed(self, body: str, t_from: float, t_to: float) -> float:
         """Largest true speed [m/s] of ``body`` between t_from and t_to (finite differences of the truth)."""
         pts = [(t, x, y) for t, x, y in self.truth.get(body, []) if t_from <= t <= t_to]
+        assert len(pts) > 10, (body, t_from, t_to, len(pts))
         best = 0.0
         for (ta, xa, ya), (tb, xb, yb) in zip(pts, pts[5:]):  # ~40 ms apart at 120 Hz: mocap noise averages out
             best = max(best, math.hypot(xb - xa, yb - ya) / max(tb - ta, 1e-6))
         return best
 
-    def fault(self, command: str) -> float:
+    def fault(self, command: str) -> None:
         self.fault_pub.put(m.string_msg(command))
-        return time.monotonic()
 
     def command(self, what: str) -> None:
         self.command_pub.put(m.string_msg(what))
 
-    def wait_for(self, cond, timeout: float) -> dict:
-        """The first mission state message (dict) for which ``cond`` holds, waiting up to ``timeout`` [s]."""
+    def wait_for(self, cond, timeout: float = WALL_LIMIT) -> dict:
+        """The first mission state message (dict) for which ``cond`` holds, waiting up to ``timeout`` [s] of wall
+        time."""
         t_end = time.monotonic() + timeout
         seen = 0
         while time.monotonic() < t_end:
@@ -131,39 +153,26 @@ class Watch:
             s.close()
         self.fault_pub.close()
         self.command_pub.close()
+        self.owner.undeclare()
+        self.observer.close()
         self.session.close()
-        gc.unfreeze()
 
 
 def start(tmp_path: Path, task: str, run_args: tuple[str, ...] = (), on_stop: str = "abort"):
     dep = deploy_file(tmp_path)
-    twin = Proc(cograsp("twin", "serve", task, "--deploy", str(dep)))
-    twin.wait_line("twin up", timeout=60)
+    twin = Proc(cograsp("twin", "serve", task, "--deploy", str(dep), "--sim-time"))
+    twin.wait_line("twin up", timeout=120)
     watch = Watch(dep)
     report = tmp_path / "mission.json"
-    runtime = Proc(cograsp("-v", "run", task, "--deploy", str(dep), "--on-stop", on_stop, "--report", str(report),
-                           *run_args))
+    runtime = Proc(cograsp("-v", "run", task, "--deploy", str(dep), "--sim-time", "--on-stop", on_stop,
+                           "--report", str(report), *run_args))
     return twin, watch, runtime, report
 
 
-def wait_exit(runtime: Proc, watch: Watch, timeout: float, resume_stale: bool = False) -> int:
-    """The runtime's exit code; on a hang, fails with its last states and output rather than a bare timeout.
-    ``resume_stale``: send ``resume`` after each new stop on a stale pose (at most ``2 * AUTO_RESUMES`` times), as
-    an operator would after the host paused the twin's process."""
+def wait_exit(runtime: Proc, watch: Watch, timeout: float = WALL_LIMIT) -> int:
+    """The runtime's exit code; on a hang, fails with its last states and output rather than a bare timeout."""
     try:
-        if not resume_stale:
-            return runtime.p.wait(timeout)
-        t_end, seen, resumed = time.monotonic() + timeout, len(watch.states), 0
-        while runtime.p.poll() is None and time.monotonic() < t_end:
-            for _, st in watch.states[seen:]:
-                # a refused resume (the pose still stale) is published as ``blocked`` and is tried again
-                if STALE_MOCAP in st.get("stopped", "") and resumed < 2 * AUTO_RESUMES:
-                    time.sleep(0.6)  # the pose is fresh again by then
-                    watch.command("resume")
-                    resumed += 1
-            seen = len(watch.states)
-            time.sleep(0.05)
-        return runtime.p.wait(max(t_end - time.monotonic(), 0.1))
+        return runtime.p.wait(timeout)
     except subprocess.TimeoutExpired:
         raise AssertionError(f"runtime still running after {timeout} s; last states: "
                              f"{[s for _, s in watch.states][-5:]}; runtime output:\n"
@@ -177,10 +186,7 @@ def finish(twin: Proc, watch: Watch, runtime: Proc, timeout: float) -> int:
         runtime.kill()
         twin.terminate(timeout=10)
         watch.close()
-        # shown with a failure: whether the twin's loop (no mocap frames meanwhile) or the runtime was held up
-        late = [line for line in twin.lines if "loop stall" in line or "slow step" in line]
-        print(f"the twin's {len(late)} late steps (the last 40):", *late[-40:], "the runtime's stops:",
-              *[line for line in runtime.lines if "STOP (" in line], sep="\n")
+        print("the runtime's stops:", *[line for line in runtime.lines if "STOP (" in line], sep="\n")
     return rc
 
 
@@ -188,7 +194,7 @@ def test_demo_runs_the_whole_mission_and_the_object_reaches_the_goal_without_con
     from sim_twin.demo import run_demo
 
     dep = deploy_file(tmp_path)
-    r = run_demo(TASK, tmp_path / "demo", deploy=str(dep), gif=True)
+    r = run_demo(TASK, tmp_path / "demo", deploy=str(dep), gif=True, sim_time=True, timeout=WALL_LIMIT)
     mission = r.mission
     assert mission["outcome"] == "done", (mission.get("reason"), (tmp_path / "demo/runtime.log").read_text()[-3000:])
     states = [t["state"] for t in mission["transitions"]]
@@ -201,8 +207,9 @@ def test_demo_runs_the_whole_mission_and_the_object_reaches_the_goal_without_con
     assert r.goal_distance <= 0.25, r.object_final
     assert r.contacts == [], r.contacts
     assert mission["tracking"]["transport"]["base_max_m"] < 0.15
-    # the demo resumes by itself after a stale-mocap stop (a host pausing the twin's process); nothing else stops it
-    assert all(STALE_MOCAP in s["reason"] for s in mission["stops"]) and len(mission["stops"]) <= AUTO_RESUMES
+    # in lockstep nothing is ever late: no stop at all, no late tick
+    assert mission["stops"] == [], mission["stops"]
+    assert mission["tracking"]["late_ticks"] == 0
     for name in ("report", "paths", "gif"):
         assert r.files[name].stat().st_size > 1000
     assert r.ok
@@ -211,35 +218,38 @@ def test_demo_runs_the_whole_mission_and_the_object_reaches_the_goal_without_con
 def test_object_mocap_lost_mid_transport_stops_both_robots_within_150_ms_and_the_mission_resumes(tmp_path):
     twin, watch, runtime, report = start(tmp_path, TASK, on_stop="wait")
     try:
-        t_transport = watch.wait_state("transport", 120, runtime)
-        while time.monotonic() < t_transport + 3.0:
-            time.sleep(0.05)
+        t_transport = watch.wait_state("transport", runtime)
+        watch.wait_sim(t_transport + 3.0)
         assert watch.moving("robot1") or watch.moving("robot2")
         watch.fault("mocap_off object")
-        stopped = watch.wait_for(lambda s: "stopped" in s, 5.0)
+        stopped = watch.wait_for(lambda s: "stopped" in s)
         t_last = max(watch.object_rx)
         assert "mocap of object" in stopped["stopped"] and stopped["state"] == "transport"
         holds = {r: watch.first_hold_after(r, t_last) - t_last for r in ("robot1", "robot2")}
-        assert max(holds.values()) <= STOP_WITHIN, holds
+        # the supervisor looks every 10 ms: past the 100 ms limit (ages read one 1/240 s step long) at its next look
+        assert 0.100 - 1 / 240 < max(holds.values()) <= STOP_WITHIN, holds
         t_hold = t_last + max(holds.values())
-        time.sleep(1.3)
+        watch.wait_sim(t_hold + 1.3)
         for body in ("dingo1", "dingo2"):  # the bases brake within their acceleration limit and stand still
             assert watch.speed(body, t_hold + 0.6, t_hold + 1.2) < 0.03, body
         watch.command("resume")  # refused: the object is still not tracked
-        blocked = watch.wait_for(lambda s: "blocked" in s, 5.0)
+        blocked = watch.wait_for(lambda s: "blocked" in s)
         assert "mocap of object" in blocked["blocked"]
+        n = len(watch.object_rx)
         watch.fault("mocap_on object")
-        time.sleep(0.3)
+        t_end = time.monotonic() + WALL_LIMIT
+        while len(watch.object_rx) == n and time.monotonic() < t_end:
+            time.sleep(0.01)
+        watch.wait_sim(watch.object_rx[-1] + 0.3)  # tracked again for 0.3 s
         watch.command("resume")
-        watch.wait_for(lambda s: "resumed" in s, 5.0)
-        rc = wait_exit(runtime, watch, 150, resume_stale=True)
+        watch.wait_for(lambda s: "resumed" in s)
+        rc = wait_exit(runtime, watch)
     finally:
         rc = finish(twin, watch, runtime, 5)
     rep = json.loads(report.read_text())
     assert rc == 0 and rep["outcome"] == "done", rep["reason"]
+    assert len(rep["stops"]) == 1, rep["stops"]  # the injected loss, nothing else
     assert rep["stops"][0]["program"] == "transport" and "mocap of object" in rep["stops"][0]["reason"]
-    # later stops, if any, are a host pausing the twin (a stale pose), resumed as an operator would
-    assert all(STALE_MOCAP in s["reason"] for s in rep["stops"][1:]) and len(rep["stops"]) <= 1 + AUTO_RESUMES
     assert rep["goal"]["reached"]
 
 
@@ -248,49 +258,52 @@ def test_resume_stale_resumes_by_itself_once_the_object_is_tracked_again(tmp_pat
     goes on without a command once the pose is fresh again."""
     twin, watch, runtime, report = start(tmp_path, TASK, on_stop="resume-stale")
     try:
-        t_transport = watch.wait_state("transport", 120, runtime)
-        while time.monotonic() < t_transport + 2.0:
-            time.sleep(0.05)
+        t_transport = watch.wait_state("transport", runtime)
+        watch.wait_sim(t_transport + 2.0)
         watch.fault("mocap_off object")
-        stopped = watch.wait_for(lambda s: "stopped" in s, 5.0)
+        stopped = watch.wait_for(lambda s: "stopped" in s)
         assert "mocap of object" in stopped["stopped"] and STALE_MOCAP in stopped["stopped"]
-        time.sleep(1.0)
+        watch.wait_sim(watch.clock.now() + 1.0)
         assert "resumed" not in watch.states[-1][1]  # held while the object is not tracked
         watch.fault("mocap_on object")
-        resumed = watch.wait_for(lambda s: "resumed" in s, 5.0)
+        resumed = watch.wait_for(lambda s: "resumed" in s)
         assert resumed.get("auto") is True
-        rc = wait_exit(runtime, watch, 150)
+        rc = wait_exit(runtime, watch)
     finally:
         rc = finish(twin, watch, runtime, 5)
     rep = json.loads(report.read_text())
     assert rc == 0 and rep["outcome"] == "done", rep["reason"]
+    assert len(rep["stops"]) == 1, rep["stops"]
     assert rep["stops"][0]["program"] == "transport" and rep["goal"]["reached"]
 
 
 def test_a_killed_driver_stops_the_other_robot(tmp_path):
     twin, watch, runtime, report = start(tmp_path, TASK)
     try:
-        watch.wait_state("approach", 120, runtime)
-        t_end = time.monotonic() + 20
+        t_approach = watch.wait_state("approach", runtime)
+        t_end = time.monotonic() + WALL_LIMIT
         while not (watch.moving("robot1") or watch.moving("robot2")) and time.monotonic() < t_end:
             time.sleep(0.02)
-        time.sleep(0.5)
+        watch.wait_sim(max(t_approach, watch.clock.now()) + 0.5)
         mover = "robot1" if watch.moving("robot1") else "robot2"
         other = "robot2" if mover == "robot1" else "robot1"
-        t_kill = watch.fault(f"kill {other}/base")
-        rc = wait_exit(runtime, watch, 30)
+        watch.fault(f"kill {other}/base")
+        rc = wait_exit(runtime, watch)
     finally:
         rc = finish(twin, watch, runtime, 5)
     rep = json.loads(report.read_text())
     assert rc == 1 and rep["outcome"] == "stopped"
     assert f"driver {other}/base lost" in rep["reason"], rep["reason"]
+    kills = [mt for mt in map(KILLED.search, twin.lines) if mt]
+    assert [mt.group(1) for mt in kills] == [f"{other}/base"], twin.output()[-2000:]
+    t_kill = float(kills[0].group(2))  # simulated time at which the twin killed it
     assert watch.first_hold_after(mover, t_kill) - t_kill <= STOP_WITHIN
     assert rep["stops"][0]["program"] == f"approach {mover}"
 
 
 def test_no_feasible_pair_among_the_top_k_reports_and_moves_nothing(tmp_path):
     twin, watch, runtime, report = start(tmp_path, BLOCKED_TASK, ("-k", "5"))
-    rc = finish(twin, watch, runtime, 120)
+    rc = finish(twin, watch, runtime, WALL_LIMIT)
     rep = json.loads(report.read_text())
     assert rc == 1 and rep["outcome"] == "failed"
     assert re.search(r"no feasible pair among the top 5 ranked pairs the prefilters leave possible \((\d+) searched,"

@@ -409,6 +409,7 @@ def test_grasp_fails_on_the_grippers_own_feedback(monkeypatch):
     from types import SimpleNamespace
 
     from runtime.bus import messages as m
+    from runtime.clock import WALL
     from runtime.mission import executive
     from runtime.mission.live import DriverReport
 
@@ -432,5 +433,5 @@ def test_grasp_fails_on_the_grippers_own_feedback(monkeypatch):
     monkeypatch.setattr(executive, "GRASP_FEEDBACK_WAIT", 0.0)
     old = report(m.GraspState.HOLDING, t=t0 - 0.1)
     fake = SimpleNamespace(live=SimpleNamespace(status={"robot1/arm": holding, "robot2/arm": old}.get),
-                           who=SimpleNamespace(robots=("robot1", "robot2")))
+                           who=SimpleNamespace(robots=("robot1", "robot2")), clock=WALL)
     assert executive.MissionExecutive._grasp_feedback(fake, t0) == {"robot1": holding, "robot2": old}

@@ -1,16 +1,16 @@
 """The twin as the mission's judge: a TwinServer on loopback Zenoh, the bases at a feasible pair's grasp positions,
 both arms driven over the bus through pre-grasp, grasp, close, lift, lower and release with the targets of
 ``runtime.mission.arm_poses``: both grippers hold, the object rises by the lift, and ``twin/contacts`` reports
-nothing; an arm pushed into the table is reported, with its bodies."""
+nothing; an arm pushed into the table is reported, with its bodies. The twin runs on simulated time in lockstep
+with this test's thread (``runtime.bus.sim_clock``), so the reaches' timings hold on a loaded host."""
 
 from __future__ import annotations
 
 import threading
-import time
 
 import numpy as np
 import pytest
-from bus_helpers import deploy_file, wait_until
+from bus_helpers import deploy_file
 
 pytest.importorskip("pybullet")
 
@@ -20,7 +20,9 @@ from runtime.bus.keys import Keys  # noqa: E402
 from runtime.bus.liveliness import declare_runtime  # noqa: E402
 from runtime.bus.pubsub import SETPOINT, Publisher, Subscriber  # noqa: E402
 from runtime.bus.session import open_session  # noqa: E402
+from runtime.bus.sim_clock import ClockFollower  # noqa: E402
 from runtime.bus.stamps import Stamper  # noqa: E402
+from runtime.clock import SimClock  # noqa: E402
 from runtime.config.tasks import load_task  # noqa: E402
 from runtime.geometry.transforms import Pose2  # noqa: E402
 from runtime.grasping.candidates import sample_grasp_candidates  # noqa: E402
@@ -32,7 +34,8 @@ ROBOTS = ("robot1", "robot2")
 
 
 class Bench:
-    """A TwinServer in a thread and this test's side of the bus: arm setpoints out; status, truth and contacts in."""
+    """A TwinServer in a thread on simulated time and this test's side of the bus, following its clock with this
+    thread taking part: arm setpoints out; status, truth and contacts in."""
 
     def __init__(self, tmp_path):
         from sim_twin.backends.server import ServeOptions, TwinServer
@@ -42,11 +45,16 @@ class Bench:
         self.bases = np.array([cand.p_world_base[k] for k in PAIR])
         self.grasps = tuple(int(cand.grasp_index[k]) for k in PAIR)
         deploy = load_deploy(deploy_file(tmp_path))
-        self.server = TwinServer(sit, deploy, ServeOptions(bases=tuple(map(tuple, self.bases))))
+        self.server = TwinServer(sit, deploy, ServeOptions(bases=tuple(map(tuple, self.bases)), sim_time=True))
         self.thread = threading.Thread(target=self.server.run, daemon=True)
         self.thread.start()
         self.keys = k = Keys(deploy.fleet)
         self.session = s = open_session(deploy)
+        self.clock = c = SimClock()
+        self._attached = c.attach()  # simulated time passes only while this thread waits on the clock
+        self._attached.__enter__()
+        self.follower = ClockFollower(s, k, c)
+        self.follower.wait_started(30)
         self.token = declare_runtime(s, k)
         self.reported: list = []
         self.status: dict[str, object] = {}
@@ -58,8 +66,8 @@ class Bench:
                          lambda msg, key, t: self.status.__setitem__(msg.driver, msg)) for r in ROBOTS),
         ]
         self.pubs = {r: Publisher(s, k.arm_setpoint(r), m.ARM_SETPOINT, SETPOINT) for r in ROBOTS}
-        self.stamps = Stamper()
-        assert wait_until(lambda: self.object is not None and len(self.status) == 2, 10)
+        self.stamps = Stamper(clock=c)
+        assert c.wait_until(lambda: self.object is not None and len(self.status) == 2, 1.0)
 
     def object_pose(self) -> tuple[Pose2, float]:
         p = self.object.pose.pose
@@ -68,13 +76,13 @@ class Bench:
     def hold(self, z: float, gripper: float, seconds: float, T_world_object: Pose2) -> None:
         """Send both arms the tool targets at grasp height ``z`` [m] for ``seconds``, at 50 Hz."""
         targets = grasp_targets(self.situation, T_world_object, self.bases, self.grasps, z)
-        t_end = time.monotonic() + seconds
-        while time.monotonic() < t_end:
+        t_end = self.clock.now() + seconds
+        while self.clock.now() < t_end:
             for r, tt in zip(ROBOTS, targets):
                 st = self.stamps.next()
                 self.pubs[r].put(m.arm_setpoint(st.seq, st.ns, m.MODE_POSE, position=tuple(tt.p_arm_tool),
                                                 quaternion_xyzw=tuple(tt.quat_arm_tool), gripper=gripper))
-            time.sleep(0.02)
+            self.clock.sleep(0.02)
 
     def detail(self, robot: str) -> str:
         return self.status[f"{robot}/arm"].detail
@@ -83,9 +91,11 @@ class Bench:
         for x in (*self.subs, *self.pubs.values()):
             x.close()
         self.token.undeclare()
-        self.session.close()
         self.server.request_exit()
         self.thread.join(5)
+        self.follower.close()
+        self._attached.__exit__(None, None, None)
+        self.session.close()
         self.server.close()
 
 
@@ -96,7 +106,7 @@ def bench(tmp_path_factory):
     b.close()
 
 
-@pytest.mark.slow  # ~10 s of real time: the reach from the home posture alone takes ~3 s at the joints' speed limit
+@pytest.mark.slow  # ~10 s of simulated time: the reach from the home posture alone takes ~3 s at the joints' limit
 def test_grasp_lift_lower_release_is_clean(bench):
     h = grasp_heights(bench.situation)
     T0, z0 = bench.object_pose()
@@ -118,7 +128,7 @@ def test_grasp_lift_lower_release_is_clean(bench):
     T1, z1 = bench.object_pose()
     assert z1 == pytest.approx(z0, abs=0.003) and np.hypot(T1.x - T0.x, T1.y - T0.y) < 0.01
     bench.hold(h.pre_grasp, 0.0, 1.0, T0)  # retreat
-    time.sleep(0.2)
+    bench.clock.sleep(0.2)
     assert bench.reported == [] and bench.server.contacts() == [], [c.describe() for c in bench.server.contacts()]
 
 
@@ -129,7 +139,7 @@ def test_an_arm_pushed_into_the_table_is_reported(bench):
     table = next(o for o in bench.situation.scene.obstacles if o.name == "table_1")
     n0 = len(bench.reported)
     bench.hold(table.height - 0.05, 0.0, 2.5, T0)
-    assert wait_until(lambda: len(bench.reported) > n0, 1.0), bench.server.contacts()
+    assert bench.clock.wait_until(lambda: len(bench.reported) > n0, 1.0), bench.server.contacts()
     kinds = {(c.kind, c.body_b) for c in bench.reported[n0:]}
     assert any(kind == "arm_table" and body == "table_1" for kind, body in kinds), kinds
     first = bench.reported[n0]

@@ -1,5 +1,11 @@
 """``cograsp twin serve`` over real Zenoh on 127.0.0.1: the twin in its own process, this test (or a runtime
-process) on the other side, exactly as a runtime would meet the lab."""
+process) on the other side, exactly as a runtime would meet the lab.
+
+The twin runs on simulated time (``--sim-time``) and this process follows its clock in lockstep, its test thread
+taking part (``runtime.bus.sim_clock``): the twin steps only while the test waits on the clock, so rates, speeds
+and the 150 ms bounds are measured in simulated time and hold on a loaded host. The real-time loop is measured by
+``bench/twin_serve.py``.
+"""
 
 from __future__ import annotations
 
@@ -11,23 +17,20 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from bus_helpers import Proc, deploy_file, runtime, wait_until
+from bus_helpers import Proc, deploy_file, runtime
 
 from runtime.bus import messages as m
 from runtime.bus.deploy import load_deploy
 from runtime.bus.keys import Keys
-from runtime.bus.liveliness import AliveWatch, declare_runtime
+from runtime.bus.liveliness import AliveWatch, declare_owner, declare_runtime
 from runtime.bus.pubsub import ESTOP, SETPOINT, Publisher, Subscriber
 from runtime.bus.session import open_session
+from runtime.bus.sim_clock import ClockFollower
 from runtime.bus.stamps import Stamper
+from runtime.clock import SimClock
 from runtime.config.robots import DEFAULT_ARM_MOUNT
 from runtime.config.tasks import load_task
 from runtime.mission.arm_poses import grasp_heights, grasp_tool_rotation, matrix_quaternion
-
-# Real time on a shared host: the checks widen by the stalls the twin logs, but the host can pause any process
-# (this VM showed 40-53 % CPU steal). A failed test runs again (at most twice, shown as R in the summary); a
-# real fault fails every run.
-pytestmark = pytest.mark.flaky(reruns=2, reruns_delay=2)
 
 CHASSIS_TOP = DEFAULT_ARM_MOUNT[2]
 
@@ -37,18 +40,21 @@ DEVICES = ("robot1/base", "robot1/arm", "robot2/base", "robot2/arm", "mocap")
 
 def twin(path: Path, *args: str) -> Proc:
     exe = Path(sys.executable).parent / "cograsp"
-    proc = Proc([str(exe), "twin", "serve", TASK, "--deploy", str(path), *args])
-    proc.wait_line("twin up", timeout=30)
+    proc = Proc([str(exe), "twin", "serve", TASK, "--deploy", str(path), "--sim-time", *args])
+    proc.wait_line("twin up", timeout=60)
     return proc
 
 
 class View:
-    """The test's side of the bus: mocap, truth, cmd_vel and status of everything, newest first."""
+    """The test's side of the bus: mocap, truth, cmd_vel and status of everything (each with its arrival on the
+    simulated clock, which this process follows and holds while its test thread runs)."""
 
     def __init__(self, path: Path):
         self.deploy = load_deploy(path)
         self.keys = k = Keys(self.deploy.fleet)
         self.session = s = open_session(self.deploy)
+        self.clock = c = SimClock()
+        self.follower = ClockFollower(s, k, c)
         self.mocap: dict[str, list] = {}
         self.truth: dict[str, list] = {}
         self.cmd_vel: dict[str, list] = {}
@@ -56,15 +62,16 @@ class View:
         rec = lambda store, name: store.setdefault(name, []).append
         self.subs = [
             Subscriber(s, k.mocap_bodies, m.MOCAP_BODY, lambda msg, key, t: rec(self.mocap, key.rsplit("/", 1)[1])(
-                (t, msg))),
+                (t, msg)), clock=c),
             Subscriber(s, k.prefix + "/twin/truth/*", m.MOCAP_BODY,
-                       lambda msg, key, t: rec(self.truth, key.rsplit("/", 1)[1])((t, msg))),
+                       lambda msg, key, t: rec(self.truth, key.rsplit("/", 1)[1])((t, msg)), clock=c),
             Subscriber(s, k.prefix + "/twin/*/base/cmd_vel", m.TWIST_STAMPED,
-                       lambda msg, key, t: rec(self.cmd_vel, key.split("/")[-3])((t, msg.twist))),
-            *(Subscriber(s, key, m.DRIVER_STATUS, lambda msg, key, t: rec(self.status, msg.driver)((t, msg)))
+                       lambda msg, key, t: rec(self.cmd_vel, key.split("/")[-3])((t, msg.twist)), clock=c),
+            *(Subscriber(s, key, m.DRIVER_STATUS, lambda msg, key, t: rec(self.status, msg.driver)((t, msg)),
+                         clock=c)
               for key in (k.prefix + "/*/*/status", k.mocap_status)),
         ]
-        self.alive = {d: AliveWatch(s, k.alive_driver(d)) for d in DEVICES}
+        self.alive = {d: AliveWatch(s, k.alive_driver(d), clock=c) for d in DEVICES}
 
     def position(self, body: str, store=None) -> np.ndarray:
         p = (store or self.truth)[body][-1][1].pose.pose.position
@@ -73,9 +80,14 @@ class View:
     def last_status(self, driver: str):
         return self.status[driver][-1][1]
 
+    def wait_until(self, pred, timeout: float) -> bool:
+        """Wait up to ``timeout`` [s] of simulated time (the twin steps meanwhile)."""
+        return self.clock.wait_until(pred, timeout, poll=0.01)
+
     def close(self):
         for s in (*self.subs, *self.alive.values()):
             s.close()
+        self.follower.close()
         self.session.close()
 
 
@@ -83,20 +95,22 @@ class View:
 def served(tmp_path_factory):
     path = deploy_file(tmp_path_factory.mktemp("twin"))
     view = View(path)
-    with twin(path) as proc:
+    with view.clock.attach(), twin(path) as proc:  # simulated time passes only while the test waits on it
+        view.follower.wait_started(30)
         assert all(w.wait(True, 20) for w in view.alive.values()), proc.output()
-        assert wait_until(lambda: len(view.truth.get("dingo2", [])) > 0, 5)
+        assert view.wait_until(lambda: len(view.truth.get("dingo2", [])) > 0, 1.0)
         yield path, view, proc
     view.close()
 
 
 class FakeRuntime:
-    """The runtime's part played in this process: its token and setpoint publishers."""
+    """The runtime's part played in this process: its token and setpoint publishers, stamped on the view's
+    clock."""
 
     def __init__(self, view: View):
         self.view = view
         self.token = declare_runtime(view.session, view.keys)
-        self.stamps = Stamper()
+        self.stamps = Stamper(clock=view.clock)
         self.pubs: dict[str, Publisher] = {}
 
     def base(self, robot: str, x, y, yaw=0.0, vx=0.0, vy=0.0) -> float:
@@ -105,7 +119,7 @@ class FakeRuntime:
                                                                          SETPOINT))
         st = self.stamps.next()
         pub.put(m.base_setpoint(st.seq, st.ns, x, y, yaw, vx, vy))
-        return time.monotonic()
+        return self.view.clock.now()
 
     def arm(self, robot: str, position, gripper: float) -> None:
         key = self.view.keys.arm_setpoint(robot)
@@ -121,15 +135,6 @@ class FakeRuntime:
         self.token.undeclare()
 
 
-STALL = re.compile(r"loop stall at t [-\d.]+ s: the step started (\d+) ms late")
-
-
-def _stalled(lines: list[str]) -> float:
-    """Time [s] the twin's loop lost to host stalls in these log lines (it moves its clock on, so the bodies lose
-    that much motion and catch up afterwards)."""
-    return sum(int(mt.group(1)) for mt in map(STALL.search, lines) if mt) / 1e3
-
-
 def _speed(samples, t_from: float, t_to: float) -> float:
     """Mean speed [m/s] of a body between two arrival times, from its truth samples."""
     sel = [(t, s.pose.pose.position) for t, s in samples if t_from <= t <= t_to]
@@ -137,23 +142,29 @@ def _speed(samples, t_from: float, t_to: float) -> float:
     return math.hypot(b.x - a.x, b.y - a.y) / (t1 - t0)
 
 
+def _wait_line(proc: Proc, text: str, timeout: float = 30.0) -> None:
+    """Wait (wall time, the simulated clock held) for a line of the twin's output holding ``text``."""
+    t_end = time.monotonic() + timeout
+    while not any(text in line for line in proc.lines):
+        if time.monotonic() > t_end:
+            raise AssertionError(f"no line with {text!r} in {timeout} s:\n" + proc.output()[-3000:])
+        time.sleep(0.01)
+
+
 def test_tokens_status_and_mocap_like_the_lab(served):
     path, view, proc = served
     for d in ("robot1/base", "robot1/arm", "robot2/base", "robot2/arm", "mocap"):
-        assert wait_until(lambda d=d: d in view.status, 2), d
+        assert view.wait_until(lambda d=d: d in view.status, 0.2), d  # status at 10 Hz
         assert view.last_status(d).state in (m.STATE_IDLE, m.STATE_ACTIVE, m.STATE_STOPPED, m.STATE_ESTOP)
     n0 = {b: len(view.mocap[b]) for b in ("dingo1", "dingo2", "object")}
-    n_lines = len(proc.lines)
-    time.sleep(1.0)
-    lost = _stalled(proc.lines[n_lines:])  # the frames of a host stall are not sent
+    view.clock.sleep(1.0)
     for body, n in n0.items():
         rate = len(view.mocap[body]) - n
-        assert 100 - 120 * lost <= rate <= 130, f"{body}: {rate} samples in 1 s, expected ~120 (stalls {lost} s)"
+        assert 119 <= rate <= 121, f"{body}: {rate} samples in 1 s of simulated time, expected 120"
         samples = [s for _, s in view.mocap[body][-100:]]
         assert all(s.valid for s in samples)
-        # in order; a frame may be lost when the host pauses the twin (as a lab system drops one now and then)
         steps = [b.seq - a.seq for a, b in zip(samples, samples[1:])]
-        assert all(d >= 1 for d in steps) and sum(d > 1 for d in steps) <= 3, steps
+        assert all(d == 1 for d in steps), steps  # in order, none lost
     # mocap = truth + noise of 0.5 mm per axis (the default): close, but not a copy
     truth = {s.seq: s for _, s in view.truth["dingo1"][-200:]}
     err = np.array([[s.pose.pose.position.x - truth[s.seq].pose.pose.position.x,
@@ -168,12 +179,23 @@ def test_tokens_status_and_mocap_like_the_lab(served):
     assert p_obj[2] == pytest.approx(grasp_heights(sit).rest, abs=0.003)
 
 
+def test_the_twin_steps_only_while_its_follower_waits(served):
+    _, view, _ = served
+    t0, n0 = view.clock.now(), len(view.truth["object"])
+    time.sleep(0.5)  # this thread runs (half a second of wall time): the twin must not step
+    assert view.clock.now() == t0 and len(view.truth["object"]) == n0
+    view.clock.sleep(0.25)
+    assert view.clock.now() == pytest.approx(t0 + 0.25, abs=1 / 240)
+    assert len(view.truth["object"]) - n0 == pytest.approx(30, abs=1)  # 120 Hz
+
+
 @pytest.mark.slow  # ~6 s: the reach from the home posture alone takes 2.9 s at the joints' speed limit
 def test_arm_grasps_lifts_and_releases_the_object(served):
     # runs before the base tests move robot 1 away from its start next to the object
     _, view, proc = served
     sit = load_task(TASK).situation
     rt = FakeRuntime(view)
+    clock = view.clock
     try:
         obj = view.truth["object"][-1][1].pose.pose
         yaw = m.quaternion_yaw(obj.orientation)
@@ -185,10 +207,10 @@ def test_arm_grasps_lifts_and_releases_the_object(served):
         rel = np.r_[p_grasp[k] - base[:2], obj.position.z - CHASSIS_TOP]  # arm base frame (base yaw 0)
 
         def hold(position, gripper, seconds):
-            t_end = time.monotonic() + seconds
-            while time.monotonic() < t_end:
+            t_end = clock.now() + seconds
+            while clock.now() < t_end:
                 rt.arm("robot1", tuple(position), gripper)
-                time.sleep(0.02)
+                clock.sleep(0.02)
 
         hold(rel + [0, 0, 0.10], 0.0, 3.2)   # above the handle
         hold(rel, 0.0, 0.9)                  # down onto it
@@ -211,14 +233,14 @@ def test_bad_payloads_are_counted_never_crash(served):
         before = view.last_status("robot2/arm").rejected
         raw = view.session.declare_publisher(view.keys.arm_setpoint("robot2"))
         raw.put(b"\x00\x01\x00\x00\x07\x07")
-        raw.put(m.encode(m.base_setpoint(1, time.time_ns(), 0, 0, 0), m.BASE_SETPOINT))
+        raw.put(m.encode(m.base_setpoint(1, view.clock.time_ns(), 0, 0, 0), m.BASE_SETPOINT))
         wrong = Publisher(view.session, view.keys.arm_setpoint("robot2"), m.TWIST_STAMPED, SETPOINT)
-        wrong.put(m.twist_stamped(time.time_ns(), 1, 2, 3))
-        assert wait_until(lambda: view.last_status("robot2/arm").rejected >= before + 3, 2), view.last_status(
-            "robot2/arm")
+        wrong.put(m.twist_stamped(view.clock.time_ns(), 1, 2, 3))
+        assert view.wait_until(lambda: view.last_status("robot2/arm").rejected >= before + 3, 0.5), \
+            view.last_status("robot2/arm")
         assert proc.p.poll() is None
         n = len(view.mocap["object"])
-        assert wait_until(lambda: len(view.mocap["object"]) > n + 10, 1)  # still serving
+        assert view.wait_until(lambda: len(view.mocap["object"]) > n + 10, 0.2)  # still serving
         raw.undeclare()
         wrong.close()
     finally:
@@ -228,47 +250,35 @@ def test_bad_payloads_are_counted_never_crash(served):
 def test_base_follows_setpoints_and_stops_within_150_ms_of_the_last(served):
     _, view, proc = served
     rt = FakeRuntime(view)
+    clock = view.clock
     try:
-        # setpoints are refused until the twin has seen the runtime's token (under load that takes a while)
-        t_rt = time.monotonic()
-        assert wait_until(lambda: any(t > t_rt and st.runtime_alive for t, st in view.status["robot1/base"]), 10.0)
+        # setpoints are refused until the twin has seen the runtime's token
+        t_rt = clock.now()
+        assert view.wait_until(lambda: any(t > t_rt and st.runtime_alive for t, st in view.status["robot1/base"]),
+                               1.0)
         x0, y0, _ = view.position("dingo1")
         v = 0.3  # [m/s] a ramp along +x, with its feed-forward
-        n_lines = len(proc.lines)
-        t_start = time.monotonic()
-        t, t_last, late = 0.0, t_start, 0.0
+        t_start = clock.now()
+        t, t_last = 0.0, t_start
         while t < 1.2:
-            t = time.monotonic() - t_start
-            t_prev, t_last = t_last, rt.base("robot1", x0 + v * t, y0, 0.0, vx=v)
-            late += max(0.0, t_last - t_prev - 0.05)  # this process paused: the setpoints came late
-            time.sleep(0.02)
+            t = clock.now() - t_start
+            t_last = rt.base("robot1", x0 + v * t, y0, 0.0, vx=v)
+            clock.sleep(0.02)
         target = x0 + v * t
         p_mocap, p_true = view.position("dingo1", view.mocap), view.position("dingo1")
-        # Host stalls (the twin's, logged as it moves its clock on, and this process's) cost the base motion it
-        # catches up on afterwards; the bounds widen by exactly that on a loaded host and are tight on a quiet one.
-        time.sleep(0.05)  # the twin's log lines of the ramp reach us
-        ramp_stalled = _stalled(proc.lines[n_lines:])
-        lost = ramp_stalled + late
-        why = f"host stalls cost {1e3 * lost:.0f} ms of the ramp: " + "; ".join(
-            ln for ln in proc.lines[n_lines:] if "stall" in ln or "slow step" in ln)
-        assert p_mocap[0] == pytest.approx(target, abs=0.03 + v * lost), why
-        assert p_mocap[1] == pytest.approx(y0, abs=0.01), why
+        assert p_mocap[0] == pytest.approx(target, abs=0.03)
+        assert p_mocap[1] == pytest.approx(y0, abs=0.01)
         assert np.linalg.norm(p_mocap - p_true) < 0.004  # mocap reports the base within its noise
-        # over the ramp's second half: the catch-up after a stall adds at most the lost distance
-        speed = _speed(view.truth["dingo1"], t_last - 0.6, t_last)
-        assert speed == pytest.approx(v, abs=0.05 + v * lost / 0.6), why
+        assert _speed(view.truth["dingo1"], t_last - 0.6, t_last) == pytest.approx(v, abs=0.05)
         st = view.last_status("robot1/base")
         assert st.state == m.STATE_ACTIVE and st.accepted > 40 and max(abs(x) for x in st.sent) <= 1.3
-        assert wait_until(lambda: any(tt > t_last and tw.linear.x == 0.0 for tt, tw in view.cmd_vel["robot1"]),
-                          1.0)
+        assert view.wait_until(lambda: any(tt > t_last and tw.linear.x == 0.0 for tt, tw in view.cmd_vel["robot1"]),
+                               1.0)
         t_stop = next(tt for tt, tw in view.cmd_vel["robot1"] if tt > t_last and tw.linear.x == 0.0)
-        # a twin stall between the last setpoint and the stop delays the stop by as much
-        stalled = _stalled(proc.lines[n_lines:]) - ramp_stalled
-        assert t_stop - t_last <= 0.150 + stalled, (
-            f"stop command {1000 * (t_stop - t_last):.0f} ms after the last setpoint (host stalls "
-            f"{1e3 * stalled:.0f} ms)")
+        # the watchdog looks every 10 ms: the setpoint is 100 ms old at most one look and one step later
+        assert 0.100 < t_stop - t_last <= 0.100 + 0.010 + 2 / 240, f"stop {1e3 * (t_stop - t_last):.1f} ms after"
         # the controller ramps down at 1 m/s^2: at rest 0.3 s after the stop
-        time.sleep(0.6)
+        clock.sleep(0.6)
         assert _speed(view.truth["dingo1"], t_stop + 0.4, t_stop + 0.55) < 0.01
         st = view.last_status("robot1/base")
         assert st.state == m.STATE_STOPPED and "older than 100 ms" in st.detail
@@ -277,45 +287,63 @@ def test_base_follows_setpoints_and_stops_within_150_ms_of_the_last(served):
 
 
 def test_base_stops_when_the_runtime_process_is_killed(served):
-    path, view, _ = served
+    path, view, proc = served
+    clock = view.clock
     x0, y0, _ = view.position("dingo2")
-    with runtime(path, "--robot", "robot2", "--duration", "-1", "--target", f"{x0:.4f}", f"{y0 - 0.4:.4f}", "0") as rt:
+    with runtime(path, "--sim-time", "--robot", "robot2", "--duration", "-1", "--target", f"{x0:.4f}",
+                 f"{y0 - 0.4:.4f}", "0") as rt:
         rt.wait_line("READY")
-        assert wait_until(lambda: view.position("dingo2")[1] < y0 - 0.05, 3.0)
-        t_kill = time.monotonic()
+        assert view.wait_until(lambda: view.position("dingo2")[1] < y0 - 0.05, 3.0)
+        n_lines = len(proc.lines)
+        t_kill = clock.now()  # this thread holds the clock from here until it waits on it
         rt.kill()
-    assert wait_until(lambda: any(t > t_kill and tw.linear.y == 0.0 for t, tw in view.cmd_vel["robot2"]), 1.0)
-    t_stop = next(t for t, tw in view.cmd_vel["robot2"] if t > t_kill and tw.linear.y == 0.0)
+    _wait_line(proc, "robot2/base stopped: runtime liveliness lost")
+    assert not any("robot2/base stopped" in line for line in proc.lines[n_lines:] if "liveliness" not in line)
+    assert view.wait_until(lambda: any(t >= t_kill and tw.linear.y == 0.0 for t, tw in view.cmd_vel["robot2"]), 1.0)
+    t_stop = next(t for t, tw in view.cmd_vel["robot2"] if t >= t_kill and tw.linear.y == 0.0)
     assert t_stop - t_kill <= 0.150, f"stop {1000 * (t_stop - t_kill):.0f} ms after SIGKILL"
-    time.sleep(0.8)
+    clock.sleep(0.8)
     assert _speed(view.truth["dingo2"], t_stop + 0.6, t_stop + 0.75) < 0.01
     st = view.last_status("robot2/base")
     assert st.state == m.STATE_STOPPED and "runtime liveliness lost" in st.detail and not st.runtime_alive
 
 
 def test_estop_halts_the_bases_at_once_and_latches_until_released(served):
-    _, view, _ = served
+    _, view, proc = served
     rt = FakeRuntime(view)
+    clock = view.clock
     estop = Publisher(view.session, view.keys.estop, m.BOOL, ESTOP)
+    foreign = m.status_rejects(view.last_status("robot1/base")).get(m.Reject.FOREIGN, 0)
+    estop.put(m.bool_msg(True))  # this session holds no e-stop owner token yet: refused
+    assert view.wait_until(lambda: m.status_rejects(view.last_status("robot1/base")).get(m.Reject.FOREIGN, 0)
+                           == foreign + 1, 0.5)
+    assert view.last_status("robot1/base").state != m.STATE_ESTOP
+    owner = declare_owner(view.session, view.keys, "estop")  # only the e-stop's owners may latch or release it
     try:
         x0, y0, _ = view.position("dingo1")
-        t_start = time.monotonic()
-        while time.monotonic() - t_start < 0.6:
+        t_start = clock.now()
+        while clock.now() - t_start < 0.6:
             rt.base("robot1", x0 - 0.5, y0)  # back towards its start
-            time.sleep(0.02)
-        assert _speed(view.truth["dingo1"], time.monotonic() - 0.15, time.monotonic()) > 0.2
-        t_e = time.monotonic()
-        estop.put(m.bool_msg(True))
-        while time.monotonic() - t_e < 0.4:  # setpoints keep coming: refused while the e-stop is latched
+            clock.sleep(0.02)
+        assert _speed(view.truth["dingo1"], clock.now() - 0.15, clock.now()) > 0.2
+        t_sent = clock.now()
+        # latched once the twin has seen the owner token (sent again every 10 ms until then; status at 10 Hz)
+        assert view.wait_until(lambda: (estop.put(m.bool_msg(True)),
+                                        view.last_status("robot1/base").state == m.STATE_ESTOP)[1], 0.5)
+        assert clock.now() - t_sent < 0.2
+        t_e = clock.now()
+        while clock.now() - t_e < 0.4:  # setpoints keep coming: refused while the e-stop is latched
             rt.base("robot1", x0 - 0.5, y0)
-            time.sleep(0.02)
-        assert _speed(view.truth["dingo1"], t_e + 0.05, t_e + 0.4) < 0.005
+            clock.sleep(0.02)
+        assert _speed(view.truth["dingo1"], t_e + 0.01, t_e + 0.4) < 0.005, proc.output()[-2000:]
         assert all(view.last_status(d).state == m.STATE_ESTOP for d in ("robot1/base", "robot2/base"))
         estop.put(m.bool_msg(False))
-        assert wait_until(lambda: view.last_status("robot1/base").state == m.STATE_STOPPED, 1.0)
+        assert view.wait_until(lambda: view.last_status("robot1/base").state == m.STATE_STOPPED, 0.5)
     finally:
         estop.put(m.bool_msg(False))
+        view.wait_until(lambda: view.last_status("robot1/base").state != m.STATE_ESTOP, 0.5)
         estop.close()
+        owner.undeclare()
         rt.close()
 
 
@@ -323,15 +351,16 @@ def test_mocap_dropouts_are_invalid_samples(tmp_path):
     path = deploy_file(tmp_path)
     view = View(path)
     try:
-        with twin(path, "--dropout", "0.3", "--dropout-length", "4", "--noise", "0", "--angle-noise", "0"):
+        with view.clock.attach(), twin(path, "--dropout", "0.3", "--dropout-length", "4", "--noise", "0",
+                                        "--angle-noise", "0"):
+            view.follower.wait_started(30)
             assert view.alive["mocap"].wait(True, 20)
-            time.sleep(1.5)
+            view.clock.sleep(1.5)
         samples = [s for _, s in view.mocap["dingo1"]]
-        assert len(samples) > 120
-        # an invalid sample is still sent: skipping them would leave a gap per burst (dozens here); a loaded host
-        # may drop a frame or two in transport, as in the lab
+        assert len(samples) == pytest.approx(180, abs=2)
+        # an invalid sample is still sent: skipping them would leave a gap per burst (dozens here)
         steps = [b.seq - a.seq for a, b in zip(samples, samples[1:])]
-        assert all(d >= 1 for d in steps) and sum(d > 1 for d in steps) <= 3, steps
+        assert all(d == 1 for d in steps), steps
         invalid = [s for s in samples if not s.valid]
         assert 0.15 < len(invalid) / len(samples) < 0.45
         assert all(math.isnan(s.pose.pose.position.x) and math.isnan(s.pose.pose.orientation.w) for s in invalid)

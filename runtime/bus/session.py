@@ -115,7 +115,8 @@ def access_control(deploy: DeployConfig) -> dict:
     - ``mocap``: ``mocap/body/*``, ``mocap/status``; tokens ``alive/mocap``, ``owner/mocap/*``;
     - ``<robot>-base``: ``<robot>/base/status`` and its Dingo's ``<ns>/cmd_vel`` and ``<ns>/platform/emergency_stop``;
       token ``alive/<robot>/base``; ``<robot>-arm``: ``<robot>/arm/status``; token ``alive/<robot>/arm``;
-    - ``estop`` only from ``zenoh.access.estop``, ``mission/command`` only from ``zenoh.access.command``;
+    - ``estop`` only from ``zenoh.access.estop``, ``mission/command`` only from ``zenoh.access.command``, and the
+      owner tokens of those roles (``owner/estop/*``, ``owner/command/*``) only from them too;
     - ``bridge-<ns>`` (the robot's zenoh-bridge-ros2dds): subscribes to its Dingo's two keys, publishes nothing.
 
     Nothing may delete, declare a queryable or query: the admin space and any other queryable stay unreachable.
@@ -147,9 +148,11 @@ def access_control(deploy: DeployConfig) -> dict:
         return [rule(f"{name}-put", ["put"], "ingress", puts), rule(f"{name}-tokens", ["liveliness_token"],
                                                                      "ingress", tokens)]
 
-    estop = rule("estop", ["put"], "ingress", [keys.estop])
-    command = rule("command", ["put"], "ingress", [keys.mission_command])
-    extra = lambda name: ([estop] if name in a.estop else []) + ([command] if name in a.command else [])
+    estop = [rule("estop", ["put"], "ingress", [keys.estop]),
+             rule("estop-owner", ["liveliness_token"], "ingress", [keys.owners("estop")])]
+    command = [rule("command", ["put"], "ingress", [keys.mission_command]),
+               rule("command-owner", ["liveliness_token"], "ingress", [keys.owners("command")])]
+    extra = lambda name: (estop if name in a.estop else []) + (command if name in a.command else [])
     robots = [r.name for r in deploy.robots]
     grant("runtime", ["read", "deliver", *extra("runtime"), *own(
         "runtime", [k for r in robots for k in (keys.base_setpoint(r), keys.arm_setpoint(r))] + [keys.mission_state],

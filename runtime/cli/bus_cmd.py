@@ -95,6 +95,7 @@ def run_estop(args: argparse.Namespace) -> int:
     from runtime.bus import messages as m
     from runtime.bus.deploy import load_deploy
     from runtime.bus.keys import Keys
+    from runtime.bus.liveliness import declare_owner
     from runtime.bus.pubsub import ESTOP, Publisher, Subscriber
     from runtime.bus.session import open_session
     from runtime.errors import CograspError
@@ -104,6 +105,7 @@ def run_estop(args: argparse.Namespace) -> int:
     engaged = not args.release
     states: dict[str, int] = {}
     with open_session(deploy) as session:
+        owner = declare_owner(session, keys, "estop")  # the bases take the e-stop from its owners only
         time.sleep(0.2)
         bases = [a for a in _alive(session, keys) if a.endswith("/base")]
         sub = Subscriber(session, keys.prefix + "/*/base/status", m.DRIVER_STATUS,
@@ -116,6 +118,7 @@ def run_estop(args: argparse.Namespace) -> int:
             time.sleep(0.05)
         sub.close()
         pub.close()
+        owner.undeclare()
     what = "latched" if engaged else "released"
     if not bases:
         raise CograspError(f"e-stop {what} on {keys.estop}, but no base driver is alive to take it")

@@ -28,6 +28,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                         " itself after a stale-mocap stop once the poses are fresh (the twin demo), abort on others")
     p.add_argument("--object-body", default="object", help="mocap body of the object (default object)")
     p.add_argument("--report", default=None, metavar="FILE.json", help="write the mission report here")
+    p.add_argument("--sim-time", action="store_true",
+                   help="run on the twin's simulated clock, in lockstep with it (cograsp twin serve --sim-time): "
+                        "tests and drills; never on the robots")
     p.set_defaults(func=run)
 
     m = sub.add_parser("mission", help="send a command to a running mission (resume after a stop, abort)")
@@ -42,6 +45,7 @@ def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from runtime.bus.deploy import load_deploy
+    from runtime.clock import WALL, SimClock
     from runtime.config.reader import atomic_write_bytes
     from runtime.config.tasks import load_task
     from runtime.mission.config import load_mission
@@ -59,19 +63,25 @@ def run(args: argparse.Namespace) -> int:
         if args.top < 1:
             raise MissionError(f"-k must be at least 1, got {args.top}")
         cfg = dataclasses.replace(cfg, top_k=args.top, max_screened=max(cfg.max_screened, args.top))
-    ex = MissionExecutive(situation, deploy, cfg, on_stop=args.on_stop, object_body=args.object_body)
+    if args.sim_time and deploy.type != "loopback":
+        raise MissionError(f"--sim-time: {deploy.source} is a {deploy.type} deploy config; the simulated clock is "
+                           "the twin's, on a loopback config only")
+    clock = SimClock() if args.sim_time else WALL
+    with clock.attach():  # on the simulated clock, time passes only while this thread waits on it
+        ex = MissionExecutive(situation, deploy, cfg, on_stop=args.on_stop, object_body=args.object_body,
+                              clock=clock)
 
-    def abort(*_):
-        ex.command("abort")
-        if ex.streamer is not None:
-            ex.streamer.stop("interrupted (SIGINT/SIGTERM)")
+        def abort(*_):
+            ex.command("abort")
+            if ex.streamer is not None:
+                ex.streamer.stop("interrupted (SIGINT/SIGTERM)")
 
-    signal.signal(signal.SIGTERM, abort)
-    signal.signal(signal.SIGINT, abort)
-    try:
-        report = ex.run()
-    finally:
-        ex.close()
+        signal.signal(signal.SIGTERM, abort)
+        signal.signal(signal.SIGINT, abort)
+        try:
+            report = ex.run()
+        finally:
+            ex.close()
     print(describe(report), flush=True)
     if args.report:
         atomic_write_bytes(args.report, json.dumps(report.to_json(), indent=1, default=_plain).encode())
@@ -122,15 +132,19 @@ def command(args: argparse.Namespace) -> int:
     from runtime.bus import messages as m
     from runtime.bus.deploy import load_deploy
     from runtime.bus.keys import Keys
+    from runtime.bus.liveliness import declare_owner
     from runtime.bus.pubsub import ESTOP, Publisher
     from runtime.bus.session import open_session
 
     deploy = load_deploy(args.deploy)
     with open_session(deploy) as s:
-        pub = Publisher(s, Keys(deploy.fleet).mission_command, m.STRING, ESTOP)
-        time.sleep(0.3)  # links to the peers
+        keys = Keys(deploy.fleet)
+        owner = declare_owner(s, keys, "command")  # the runtime takes commands from their owners only
+        pub = Publisher(s, keys.mission_command, m.STRING, ESTOP)
+        time.sleep(0.3)  # links to the peers, the owner token with them
         pub.put(m.string_msg(args.what))
         time.sleep(0.1)
         pub.close()
+        owner.undeclare()
     print(f"sent {args.what}")
     return 0

@@ -24,6 +24,10 @@ the hold: the program clock freezes, bases stand at their setpoints, arms hold t
 the executive reports why on ``mission/state`` and waits for ``resume`` or ``abort`` on ``mission/command`` (or
 aborts at once with ``on_stop="abort"``; with ``on_stop="resume-stale"``, the twin demo's, a stop on a stale mocap
 pose resumes by itself once every pose is fresh again, at most ``AUTO_RESUMES`` times, and any other stop aborts).
+
+Timeouts, waits and the transitions' times are read on the live system's clock (``runtime.clock``), and the thread
+that runs the mission takes part in lockstep on the twin's simulated clock; the planner's verify budget and the
+decision's timings are wall-clock compute times in every mode.
 """
 
 from __future__ import annotations
@@ -40,6 +44,7 @@ import numpy as np
 from runtime.bus import messages as m
 from runtime.bus.deploy import DeployConfig
 from runtime.bus.pubsub import STATUS, Publisher, Subscriber
+from runtime.clock import WALL, Clock
 from runtime.geometry.transforms import Pose2
 from runtime.mission import arm_poses, motions
 from runtime.mission.config import MissionConfig
@@ -61,7 +66,7 @@ GRASP_FEEDBACK_WAIT = 2.0  # [s] after the close, for every gripper to report ho
 
 
 class Transition(NamedTuple):
-    """One state visited: name, entry (monotonic [s]), duration [s], outcome (``ok`` or the reason it ended)."""
+    """One state visited: name, entry ([s] on the clock), duration [s], outcome (``ok`` or the reason it ended)."""
 
     state: str
     t_enter: float
@@ -116,11 +121,13 @@ class MissionExecutive:
         on_stop: ``wait`` for a command after a supervisor stop, ``abort`` the mission at once, or
             ``resume-stale``: resume by itself after a stale-mocap stop once the poses are fresh (a host pausing the
             twin's process; at most ``AUTO_RESUMES`` times), abort on any other.
-        live: an open LiveSystem to use (the executive opens its own by default).
+        live: an open LiveSystem to use (the executive opens its own by default, on ``clock``).
+        clock: what the mission's timeouts and waits read (``runtime.clock``; the wall clock by default, a
+            :class:`~runtime.clock.SimClock` against the twin's simulated clock).
     """
 
     def __init__(self, situation: Situation, deploy: DeployConfig, cfg: MissionConfig, on_stop: str = "wait",
-                 object_body: str = "object", live: LiveSystem | None = None):
+                 object_body: str = "object", live: LiveSystem | None = None, clock: Clock = WALL):
         if on_stop not in ON_STOP:
             raise MissionError(f"on_stop: {on_stop!r} is not allowed (allowed: {', '.join(ON_STOP)})")
         if len(deploy.robots) != 2:
@@ -142,13 +149,17 @@ class MissionExecutive:
         self.decision: dict[str, Any] = {}
         self.state = "init"
         self._commands: list[str] = []
-        self._command = threading.Condition()
+        self._command_lock = threading.Lock()
         self._own_live = live is None
-        self.live = live or LiveSystem(deploy)
+        self.live = live or LiveSystem(deploy, clock=clock)
+        self.clock = self.live.clock
+        self._command_event = self.clock.event()  # set while a command waits in ``_commands``
         self.supervisor = Supervisor(self.live, cfg.supervisor, object_body)
         self.streamer: Streamer | None = None
         self._state_pub = Publisher(self.live.session, self.live.keys.mission_state, m.STRING, STATUS)
-        self._cmd_sub = Subscriber(self.live.session, self.live.keys.mission_command, m.STRING, self._on_command)
+        # ``resume`` and ``abort`` only from a session holding a ``command`` owner token (``cograsp mission``)
+        self._cmd_sub = Subscriber(self.live.session, self.live.keys.mission_command, m.STRING, self._on_command,
+                                   owner=self.live.command_owner, clock=self.clock)
         self.situation: Situation | None = None
         self.timed = None
 
@@ -161,9 +172,9 @@ class MissionExecutive:
         if what not in ("resume", "abort"):
             log.warning("mission command %r ignored (allowed: resume, abort)", what)
             return
-        with self._command:
+        with self._command_lock:
             self._commands.append(what)
-            self._command.notify_all()
+            self._command_event.set()
 
     def _publish_state(self, **extra) -> None:
         body = {"state": self.state, **extra}
@@ -177,17 +188,21 @@ class MissionExecutive:
         self.state = state
         log.info("state -> %s", state)
         self._publish_state()
-        return time.monotonic()
+        return self.clock.now()
 
     def _leave(self, state: str, t0: float, outcome: str = "ok") -> None:
-        self.transitions.append(Transition(state, t0, time.monotonic() - t0, outcome))
+        self.transitions.append(Transition(state, t0, self.clock.now() - t0, outcome))
 
     def _timeout(self, state: str) -> float:
         return self.cfg.timeouts.get(state, self.cfg.timeouts.get("decide", 120.0))
 
     def run(self) -> MissionReport:
+        with self.clock.attach():  # simulated time passes only while this thread waits
+            return self._run()
+
+    def _run(self) -> MissionReport:
         outcome, reason = "done", ""
-        t0 = time.monotonic()
+        t0 = self.clock.now()
         state = "init"
         try:
             for state in STATES:
@@ -227,7 +242,8 @@ class MissionExecutive:
 
     def _situation(self) -> None:
         obj = self.live.pose(self.object_body)
-        self.t_poses = obj.t_rx
+        # the decision's latency, on the wall clock, from the object pose's arrival
+        self.t_poses = time.perf_counter() - max(0.0, self.clock.now() - obj.t_rx)
         T = Pose2(float(obj.position[0]), float(obj.position[1]), float(obj.yaw))
         p = np.array([[T.x, T.y]])
         table = next((o.name for o in self.task_situation.scene.obstacles
@@ -287,7 +303,7 @@ class MissionExecutive:
                        f" ({planned} searched{why}, {len(tried) - planned} proved infeasible at once): nothing moved")
         self.decision.update(chosen_rank=rank, chosen_pair=[res.i, res.j], grasp_points=list(self.who.grasp_indices),
                              robots=list(self.who.robots), transport_s=self.transport.duration,
-                             decision_latency_s=time.monotonic() - self.t_poses,
+                             decision_latency_s=time.perf_counter() - self.t_poses,
                              usage=self.timed.figures.usage._asdict(),
                              deviation=self.timed.figures.deviation._asdict())
 
@@ -336,9 +352,11 @@ class MissionExecutive:
         log.warning("stopped: %s. Send 'resume' or 'abort' on %s (cograsp mission resume|abort)", ev.reason,
                     self.live.keys.mission_command)
         while True:
-            with self._command:
-                self._command.wait_for(lambda: bool(self._commands), timeout=0.5)
+            self._command_event.wait(0.5)
+            with self._command_lock:
                 cmd = self._commands.pop(0) if self._commands else None
+                if not self._commands:
+                    self._command_event.clear()
             if cmd == "abort":
                 raise _Aborted(ev.reason)
             if cmd == "resume":
@@ -355,13 +373,14 @@ class MissionExecutive:
         self.auto_resumes += 1
         log.warning("stopped: %s. Resuming by itself once every pose is fresh (%d of %d)", ev.reason,
                     self.auto_resumes, AUTO_RESUMES)
-        deadline = time.monotonic() + self._timeout("wait_for_system")
+        clock = self.clock
+        deadline = clock.now() + self._timeout("wait_for_system")
         clear_since = None
-        while time.monotonic() < deadline:
-            with self._command:
+        while clock.now() < deadline:
+            with self._command_lock:
                 if "abort" in self._commands:
                     raise _Aborted(ev.reason)
-            now = time.monotonic()
+            now = clock.now()
             if self.supervisor.blocking(self.streamer) is None:
                 clear_since = now if clear_since is None else clear_since
                 if now - clear_since >= RESUME_CLEAR_S and self.streamer.resume() is None:
@@ -369,7 +388,7 @@ class MissionExecutive:
                     return
             else:
                 clear_since = None
-            time.sleep(0.05)
+            clock.sleep(0.05)
         raise _Aborted(f"{ev.reason}; the poses were not fresh again within {self._timeout('wait_for_system'):g} s")
 
     def _ensure_streamer(self) -> None:
@@ -417,22 +436,22 @@ class MissionExecutive:
         self._stream(motions.arm_program("descend", self._tools(h.pre_grasp), self._tools(h.rest), self.cfg,
                                          gripper=0.0, normals=n), "grasp")
         self._stream(motions.grip_program("close", self._tools(h.rest), 1.0, self.cfg, normals=n), "grasp")
-        why = grasp_failure(self._grasp_feedback(time.monotonic()))
+        why = grasp_failure(self._grasp_feedback(self.clock.now()))
         if why is not None:
             self.streamer.stop(why.split(":")[0] + ": grasp failed")
             self._fail(why)
 
     def _grasp_feedback(self, t_closed: float) -> dict[str, Any]:
-        """Each arm's newest status that arrived after ``t_closed`` (monotonic [s]) and reports a settled gripper
+        """Each arm's newest status that arrived after ``t_closed`` ([s] on the clock) and reports a settled gripper
         (holding or empty), waiting up to ``GRASP_FEEDBACK_WAIT``; an arm without one by then gets its newest."""
         settled = (m.GraspState.HOLDING, m.GraspState.EMPTY)
         t_end = t_closed + GRASP_FEEDBACK_WAIT
         while True:
             out = {r: self.live.status(f"{r}/arm") for r in self.who.robots}
             if all(st is not None and st.t_rx > t_closed and st.grasp in settled for st in out.values()) \
-                    or time.monotonic() >= t_end:
+                    or self.clock.now() >= t_end:
                 return out
-            time.sleep(0.02)
+            self.clock.sleep(0.02)
 
     def _lift(self) -> None:
         h = self.heights

@@ -9,13 +9,16 @@ A mocap sample marked valid is checked as the Dingo driver checks it (finite, in
 quaternion, stamped within the receiver's window, newer than the body's last): a refused one is counted by kind
 (``rejects``) and leaves the body marked not tracked, so the supervisor stops at once. A status is taken only from
 the key of the driver it names.
+
+Every arrival is timed on the clock the system is given (``runtime.clock``): the wall clock on the robots, the
+twin's simulated clock with ``cograsp run --sim-time``, whose follower (``runtime.bus.sim_clock``) this system then
+holds on its session.
 """
 
 from __future__ import annotations
 
 import math
 import threading
-import time
 from collections import Counter
 from collections.abc import Callable
 from typing import Any, NamedTuple
@@ -26,15 +29,17 @@ from runtime.bus import messages as m
 from runtime.bus.deploy import DeployConfig
 from runtime.bus.keys import Keys
 from runtime.bus.limits import stream_rejection, validate_mocap_body
-from runtime.bus.liveliness import AliveWatch, declare_runtime
+from runtime.bus.liveliness import AliveWatch, OwnerWatch, declare_runtime
 from runtime.bus.messages import Reject
 from runtime.bus.pubsub import Subscriber
 from runtime.bus.session import open_session
+from runtime.bus.sim_clock import ClockFollower
 from runtime.bus.stamps import StreamOrder
+from runtime.clock import WALL, Clock, SimClock
 
 
 class BodyPose(NamedTuple):
-    """A mocap body's newest valid pose: position (3,) [m], yaw [rad], arrival (monotonic [s]); ``valid`` is False
+    """A mocap body's newest valid pose: position (3,) [m], yaw [rad], arrival ([s] on the clock); ``valid`` is False
     when the newest sample said the body is not tracked (the pose is then the last valid one)."""
 
     position: np.ndarray
@@ -48,7 +53,7 @@ class BodyPose(NamedTuple):
 
 class DriverReport(NamedTuple):
     """A driver's newest ``DriverStatus``: its state, why it last stopped, its gripper's feedback (arms), the detail
-    for a person, ``sent``, and its arrival (monotonic [s]). Enumerated values this build does not know are kept
+    for a person, ``sent``, and its arrival ([s] on the clock). Enumerated values this build does not know are kept
     as plain ints."""
 
     state: m.DriverState | int
@@ -67,11 +72,15 @@ def _enum(enum, value: int):
 
 
 class LiveSystem:
-    """The runtime's view of the system. ``close()`` ends it (and with it the runtime's token)."""
+    """The runtime's view of the system, timed on ``clock``. ``close()`` ends it (and with it the runtime's token).
+    On a :class:`~runtime.clock.SimClock` it follows the twin's clock and takes part in lockstep, and waits (wall
+    time) for the first clock message (``sim_clock.NoSimClock`` when none comes)."""
 
     def __init__(self, deploy: DeployConfig, role: str = "runtime",
-                 on_alive_change: Callable[[str, bool], None] | None = None):
+                 on_alive_change: Callable[[str, bool], None] | None = None, clock: Clock = WALL):
         self.deploy = deploy
+        self.clock = clock
+        self.clock_follower: ClockFollower | None = None
         self.keys = Keys(deploy.fleet)
         self.lock = threading.Lock()
         self.poses: dict[str, BodyPose] = {}
@@ -83,22 +92,34 @@ class LiveSystem:
         self._on_alive_change = on_alive_change
         self.session = open_session(deploy, role)
         self._subs: list[Subscriber] = []
+        self._owners: list[OwnerWatch] = []
         self.watches: dict[str, AliveWatch] = {}
         try:
+            if isinstance(clock, SimClock):
+                self.clock_follower = ClockFollower(self.session, self.keys, clock)
             for body in deploy.mocap.bodies:
-                sub = Subscriber(self.session, self.keys.mocap_body(body), m.MOCAP_BODY, self._on_mocap(body))
+                sub = Subscriber(self.session, self.keys.mocap_body(body), m.MOCAP_BODY, self._on_mocap(body),
+                                 clock=clock)
                 self._mocap_subs[body] = sub
                 self._subs.append(sub)
             for name in self.driver_names:
                 key = self.keys.mocap_status if name == "mocap" else (
                     self.keys.base_status(name.split("/")[0]) if name.endswith("/base")
                     else self.keys.arm_status(name.split("/")[0]))
-                sub = Subscriber(self.session, key, m.DRIVER_STATUS, self._on_status(name))
+                sub = Subscriber(self.session, key, m.DRIVER_STATUS, self._on_status(name), clock=clock)
                 self._status_subs[name] = sub
                 self._subs.append(sub)
-                self.watches[name] = AliveWatch(self.session, self.keys.alive_driver(name), self._alive(name))
-            self._subs.append(Subscriber(self.session, self.keys.estop, m.BOOL, self._on_estop))
+                self.watches[name] = AliveWatch(self.session, self.keys.alive_driver(name), self._alive(name),
+                                                clock)
+            # the e-stop and the mission's commands are taken from their owners' sessions only (owner tokens)
+            self.estop_owner = OwnerWatch(self.session, self.keys, "estop")
+            self.command_owner = OwnerWatch(self.session, self.keys, "command")
+            self._owners = [self.estop_owner, self.command_owner]
+            self._subs.append(Subscriber(self.session, self.keys.estop, m.BOOL, self._on_estop,
+                                         owner=self.estop_owner, clock=clock))
             self.token = declare_runtime(self.session, self.keys)
+            if self.clock_follower is not None:
+                self.clock_follower.wait_started()
         except BaseException:
             self.close()
             raise
@@ -115,7 +136,8 @@ class LiveSystem:
         def handle(msg: Any, _key: str, t_rx: float) -> None:
             with self.lock:
                 why = validate_mocap_body(msg) or stream_rejection(
-                    self._mocap_order[body], msg.seq, m.stamp_ns(msg.pose.header), time.time_ns(), "mocap sample")
+                    self._mocap_order[body], msg.seq, m.stamp_ns(msg.pose.header), self.clock.time_ns(),
+                    "mocap sample")
                 if why is not None:
                     self._mocap_subs[body].reject(why.kind, why.detail)
                     if body in self.poses:
@@ -160,7 +182,7 @@ class LiveSystem:
             return self.drivers.get(driver)
 
     def status_since(self, driver: str) -> float:
-        """Monotonic time [s] since which ``driver`` has been silent: its newest status's arrival, or, before its
+        """Time [s] on the clock since which ``driver`` has been silent: its newest status's arrival, or, before its
         first status, when its token appeared."""
         with self.lock:
             st = self.drivers.get(driver)
@@ -180,7 +202,7 @@ class LiveSystem:
     def missing(self, now: float | None = None, max_age: float = math.inf) -> list[str]:
         """What keeps the system from being ready: drivers without a token, mocap bodies without a fresh valid
         pose (older than ``max_age`` [s])."""
-        now = time.monotonic() if now is None else now
+        now = self.clock.now() if now is None else now
         out = [f"driver {n} not alive" for n in self.driver_names if not self.watches[n].alive]
         with self.lock:
             for body in self.deploy.mocap.bodies:
@@ -190,13 +212,14 @@ class LiveSystem:
         return out
 
     def wait_ready(self, timeout: float, max_age: float, poll: float = 0.02) -> list[str]:
-        """Block until nothing is missing or ``timeout`` [s]; returns what is still missing ([] when ready)."""
-        t_end = time.monotonic() + timeout
+        """Block until nothing is missing or ``timeout`` [s] of the clock; returns what is still missing ([] when
+        ready)."""
+        t_end = self.clock.now() + timeout
         while True:
             missing = self.missing(max_age=max_age)
-            if not missing or time.monotonic() >= t_end:
+            if not missing or self.clock.now() >= t_end:
                 return missing
-            time.sleep(poll)
+            self.clock.sleep(poll)
 
     def close(self) -> None:
         token = getattr(self, "token", None)
@@ -209,6 +232,12 @@ class LiveSystem:
         for s in self._subs:
             s.close()
         self._subs.clear()
+        for o in self._owners:
+            o.close()
+        self._owners.clear()
+        if self.clock_follower is not None:
+            self.clock_follower.close()
+            self.clock_follower = None
         if self.session is not None:
             self.session.close()
             self.session = None

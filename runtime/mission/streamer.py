@@ -9,6 +9,9 @@ program clock back to full speed over ``RESUME_RAMP`` seconds, so the velocity i
 
 Devices the running program leaves out keep their last setpoint; before any program a base holds where motion
 capture saw it and an arm gets a zero twist (Kortex holds the arm where it is).
+
+Both threads run on the live system's clock (``runtime.clock``) and take part in lockstep on the twin's simulated
+clock: a tick and a look each happen at their own simulated time, however loaded the host.
 """
 
 from __future__ import annotations
@@ -16,7 +19,6 @@ from __future__ import annotations
 import logging
 import math
 import threading
-import time
 from typing import NamedTuple
 
 import numpy as np
@@ -35,7 +37,7 @@ RESUME_RAMP = 1.0  # [s] from a stop back to the program's full speed
 
 
 class StopEvent(NamedTuple):
-    """Why and when (monotonic [s]) the supervisor stopped the fleet, and in which program at what time [s]."""
+    """Why and when ([s] on the clock) the supervisor stopped the fleet, and in which program at what time [s]."""
 
     reason: str
     t: float
@@ -44,7 +46,7 @@ class StopEvent(NamedTuple):
 
 
 class TrackingSample(NamedTuple):
-    """One tick: time (monotonic [s]), program name, base tracking errors per robot [m], object error [m] (NaN
+    """One tick: time ([s] on the clock), program name, base tracking errors per robot [m], object error [m] (NaN
     outside transport), and where mocap saw the bases (per robot (x, y) [m]) and the object (x, y, yaw)."""
 
     t: float
@@ -61,6 +63,7 @@ class Streamer:
 
     def __init__(self, live: LiveSystem, supervisor: Supervisor, rate: float = 50.0, base_yaw: float = 0.0):
         self.live = live
+        self.clock = clock = live.clock
         self.supervisor = supervisor
         self.rate = rate
         self.dt = 1.0 / rate
@@ -71,7 +74,7 @@ class Streamer:
                            for r in self.robots}
         self._arm_pubs = {r: Publisher(live.session, keys.arm_setpoint(r), m.ARM_SETPOINT, SETPOINT)
                           for r in self.robots}
-        self._stamps = {(r, d): Stamper() for r in self.robots for d in ("base", "arm")}
+        self._stamps = {(r, d): Stamper(clock=clock) for r in self.robots for d in ("base", "arm")}
         self.lock = threading.Lock()
         self._publishing = threading.Lock()  # one sender at a time keeps the sequence numbers in order
         self.base_target: dict[str, np.ndarray] = {}        # last commanded position (2,) per robot
@@ -85,9 +88,9 @@ class Streamer:
         self.tracking: list[TrackingSample] = []
         self.ticks = 0
         self.late_ticks = 0
-        self._done = threading.Event()
+        self._done = clock.event()
         self._changed = threading.Condition(self.lock)
-        self._closing = threading.Event()
+        self._closing = clock.event()
         self._thread: threading.Thread | None = None
         self._collector = SlackCollector(min_slack=0.004)
 
@@ -99,12 +102,13 @@ class Streamer:
         # the collector's first sweep of the whole process (Drake, onnxruntime, the plans) holds every thread,
         # Zenoh's callbacks too, for 0.1-0.3 s: it runs before anything is streamed or watched, and the watch
         # starts once the poses are fresh again (a first look at poses aged by it stopped the fleet, standing)
-        t0 = time.monotonic()
+        clock = self.clock
+        t0 = clock.now()
         self._collector.start(t0)
-        t1 = time.monotonic()
+        t1 = clock.now()
         missing = self.live.wait_ready(timeout=1.0, max_age=0.5 * self.supervisor.limits.mocap_timeout)
         log.info("collected and froze the process's objects in %.0f ms; poses fresh %.0f ms later%s", 1e3 * (t1 - t0),
-                 1e3 * (time.monotonic() - t1), f" (still missing: {', '.join(missing)})" if missing else "")
+                 1e3 * (clock.now() - t1), f" (still missing: {', '.join(missing)})" if missing else "")
         self._thread = threading.Thread(target=self._loop, name="setpoint-streamer", daemon=True)
         self._thread.start()
         self._watcher = threading.Thread(target=self._watch, name="supervisor", daemon=True)
@@ -123,12 +127,12 @@ class Streamer:
         time does not count), or the fleet is stopped, or the streamer closes (False)."""
         budget = timeout
         while budget > 0 and not self._closing.is_set():
-            t0 = time.monotonic()
+            t0 = self.clock.now()
             if self._done.wait(min(0.05, budget)):
                 return True
             if self.stopped is not None:
                 return False
-            budget -= time.monotonic() - t0
+            budget -= self.clock.now() - t0
         return self._done.is_set()
 
     def stop(self, reason: str) -> None:
@@ -137,7 +141,7 @@ class Streamer:
             if self.stopped is not None:
                 return
             name = self.program.name if self.program else "-"
-            ev = StopEvent(reason, time.monotonic(), name, self.tau)
+            ev = StopEvent(reason, self.clock.now(), name, self.tau)
             self.stopped = ev
             self.stops.append(ev)
             self.scale = self.target_scale = 0.0
@@ -159,18 +163,23 @@ class Streamer:
 
     # -- the loop ---------------------------------------------------------------------------------------------------
     def _loop(self) -> None:
+        with self.clock.attach():
+            self._run_loop()
+
+    def _run_loop(self) -> None:
         # the collector's sweeps pause every thread for tens of ms (a driver stops on setpoints 100 ms old)
-        t_next = time.monotonic()
+        clock = self.clock
+        t_next = clock.now()
         while not self._closing.is_set():
-            delay = t_next - time.monotonic()
-            if self._collector.collect(time.monotonic(), delay):
-                delay = t_next - time.monotonic()
+            delay = t_next - clock.now()
+            if self._collector.collect(clock.now(), delay):
+                delay = t_next - clock.now()
             if delay > 0:
                 if self._closing.wait(delay):
                     break
             elif delay < -self.dt:
                 self.late_ticks += 1
-                t_next = time.monotonic()
+                t_next = clock.now()
             t_next += self.dt
             try:
                 self._tick()
@@ -180,18 +189,20 @@ class Streamer:
 
     def _watch(self) -> None:
         """The supervisor's own loop, at its check rate (faster than the setpoints: a stop goes out at once)."""
+        clock = self.clock
         period = 1.0 / self.supervisor.limits.check_rate
-        t_next = time.monotonic()
-        while not self._closing.wait(max(0.0, t_next - time.monotonic())):
-            t_next = max(t_next + period, time.monotonic())
-            try:
-                reason, sample = self.supervisor.check(self)
-                self.tracking.append(sample)
-            except Exception as exc:  # an exception anywhere stops the fleet
-                log.exception("supervisor check failed")
-                reason = f"exception in the supervisor: {exc!r}"
-            if reason is not None and self.stopped is None:
-                self.stop(reason)
+        with clock.attach():
+            t_next = clock.now()
+            while not self._closing.wait(max(0.0, t_next - clock.now())):
+                t_next = max(t_next + period, clock.now())
+                try:
+                    reason, sample = self.supervisor.check(self)
+                    self.tracking.append(sample)
+                except Exception as exc:  # an exception anywhere stops the fleet
+                    log.exception("supervisor check failed")
+                    reason = f"exception in the supervisor: {exc!r}"
+                if reason is not None and self.stopped is None:
+                    self.stop(reason)
 
     def _tick(self) -> None:
         with self.lock:
@@ -226,7 +237,7 @@ class Streamer:
             self._publish_locked()
 
     def _publish_locked(self) -> None:
-        ns = time.time_ns()
+        ns = self.clock.time_ns()
         with self.lock:
             p, tau, scale = self.program, self.tau, self.scale
             out = []

@@ -7,7 +7,7 @@ time this process ran: see ``LATE_LOOK``), marked invalid, or holding a non-fini
 NaN is false, so a NaN pose would pass every other check); a base farther than ``base_tracking`` from its
 commanded position; during transport, the object farther than ``object_tracking`` from its planned position.
 (Exceptions are caught by the streamer and the executive, which stop too.) ``blocking`` says what still keeps a
-stopped fleet from resuming.
+stopped fleet from resuming. Every age is read on the live system's clock (``runtime.clock``).
 """
 
 from __future__ import annotations
@@ -15,7 +15,6 @@ from __future__ import annotations
 import logging
 import math
 import threading
-import time
 from collections import deque
 from typing import TYPE_CHECKING
 
@@ -55,7 +54,7 @@ class Supervisor:
         self.object_body = object_body
         self.base_body = {r.name: r.base.mocap_body for r in live.deploy.robots}
         self._last_look: float | None = None
-        self._pauses: deque[tuple[float, float]] = deque()  # (from, to) monotonic [s] this process did not run
+        self._pauses: deque[tuple[float, float]] = deque()  # (from, to) [s] on the clock this process did not run
         self._pause_lock = threading.Lock()
         self.late_looks = 0  # looks that came late (see LATE_LOOK)
 
@@ -76,7 +75,7 @@ class Supervisor:
         """(the first reason to stop or None, this tick's tracking errors)."""
         from runtime.mission.streamer import TrackingSample
 
-        now = time.monotonic() if now is None else now
+        now = self.live.clock.now() if now is None else now
         live, lim = self.live, self.limits
         period = 1.0 / lim.check_rate
         with self._pause_lock:  # the watcher and a resume command both look

@@ -47,6 +47,7 @@ from runtime.bus.limits import (
     quaternion_to_euler_deg,
     validate_arm_setpoint,
 )
+from runtime.clock import WALL, Clock
 from runtime.mission.arm_poses import quaternion_matrix
 from sim_twin.arm_ik import ArmIk
 from sim_twin.backends.device import TwinDevice
@@ -95,7 +96,7 @@ class TwinArm(TwinDevice):
     """Robot ``robot``'s arm in the twin, starting at joint angles ``q_home`` (6,) [rad]."""
 
     def __init__(self, session: zenoh.Session, keys: Keys, deploy: DeployConfig, robot: str,
-                 handles: RobotHandles, world, q_home: np.ndarray, ik: ArmIk):
+                 handles: RobotHandles, world, q_home: np.ndarray, ik: ArmIk, clock: Clock = WALL):
         s = deploy.safety
         self.robot = robot
         self.cfg = deploy.robot(robot).arm
@@ -118,7 +119,7 @@ class TwinArm(TwinDevice):
         self._search: Generator[None, None, tuple | None] | None = None  # the reach being solved (_reach_search)
         self._missed_goal = None           # a goal the IK missed or refused: not solved again every tick
         super().__init__(session, keys, f"{robot}/arm", keys.arm_status(robot), s.setpoint_timeout,
-                         s.watchdog_period)
+                         s.watchdog_period, clock)
         self._subscribe(session, keys.arm_setpoint(robot), m.ARM_SETPOINT, self._on_setpoint,
                         partial(validate_arm_setpoint, cfg=self.cfg), owner=self.runtime_owner)
 

@@ -10,14 +10,13 @@ twin's own key ``twin/<robot>/base/cmd_vel`` instead (never to the real robot's 
 The controller part stands for the Dingo's own velocity controller: it drops a command older than
 ``CONTROLLER_TIMEOUT`` (0.1 s, as Clearpath's), ramps the wheel velocity towards the command at the base's
 acceleration limits (a stop too: the controller's limiter applies to braking), and halts at once under the
-platform e-stop. The twin's bases keep the configured world yaw (docs/architecture.md), so a yaw rate is computed and reported
-but not simulated.
+platform e-stop. The twin's bases keep the configured world yaw (docs/architecture.md), so a yaw rate is computed
+and reported but not simulated.
 """
 
 from __future__ import annotations
 
 import math
-import time
 from functools import partial
 from typing import Any
 
@@ -28,7 +27,9 @@ from runtime.bus import messages as m
 from runtime.bus.deploy import DeployConfig
 from runtime.bus.keys import Keys
 from runtime.bus.limits import BaseTwist, MocapPose, TwistLimiter, pose_loop, validate_base_setpoint
+from runtime.bus.liveliness import OwnerWatch
 from runtime.bus.pubsub import SETPOINT
+from runtime.clock import WALL, Clock
 from sim_twin.backends.device import TwinDevice
 from sim_twin.world import BASE_FORCE, RobotHandles
 
@@ -40,7 +41,7 @@ class TwinBase(TwinDevice):
     """Robot ``robot``'s base in the twin; ``yaw`` [rad] is its constant world yaw."""
 
     def __init__(self, session: zenoh.Session, keys: Keys, deploy: DeployConfig, robot: str,
-                 handles: RobotHandles, yaw: float):
+                 handles: RobotHandles, yaw: float, clock: Clock = WALL):
         s = deploy.safety
         self.robot = robot
         self.cfg = deploy.robot(robot).base
@@ -53,23 +54,24 @@ class TwinBase(TwinDevice):
         self._limiter = TwistLimiter(self.cfg)
         self._stop_repeats = 0
         self._cmd = BaseTwist(0.0, 0.0, 0.0)   # the controller's newest command ...
-        self._t_cmd = -math.inf                # ... and when it arrived (monotonic [s])
+        self._t_cmd = -math.inf                # ... and when it arrived ([s] on the clock)
         self.v_body = np.zeros(3)              # the controller's output: vx, vy [m/s], wz [rad/s], body frame
         self.commands = 0
         super().__init__(session, keys, f"{robot}/base", keys.base_status(robot), s.setpoint_timeout,
-                         s.watchdog_period)
+                         s.watchdog_period, clock)
         self._cmd_vel = self._publisher(session, keys.twin_cmd_vel(robot), m.TWIST_STAMPED, SETPOINT)
         self._subscribe(session, keys.base_setpoint(robot), m.BASE_SETPOINT, self._on_setpoint,
                         partial(validate_base_setpoint, cfg=self.cfg), owner=self.runtime_owner)
-        self._subscribe(session, keys.estop, m.BOOL, self._on_estop)
+        self.estop_owner = OwnerWatch(session, keys, "estop")  # as the Dingo driver: the e-stop's owners only
+        self._subscribe(session, keys.estop, m.BOOL, self._on_estop, owner=self.estop_owner)
 
     # -- the adapter ------------------------------------------------------------------------------------------------
     def send_twist(self, vx: float, vy: float, wz: float, *, limit_accel: bool = True) -> BaseTwist:
         """"Publish" a body-frame twist after clamping (to the controller and the twin's cmd_vel key)."""
         with self.lock:
-            now = time.monotonic()
+            now = self.clock.now()
             sent = self._limiter.limit(BaseTwist(float(vx), float(vy), float(wz)), now, limit_accel)
-            self._cmd_vel.put(m.twist_stamped(time.time_ns(), sent.vx, sent.vy, sent.wz))
+            self._cmd_vel.put(m.twist_stamped(self.clock.time_ns(), sent.vx, sent.vy, sent.wz))
             self._cmd, self._t_cmd = sent, now
             self.commands += 1
             self._record_sent((sent.vx, sent.vy, sent.wz), sent.clamped)
@@ -99,7 +101,7 @@ class TwinBase(TwinDevice):
 
     def step(self, now: float | None = None) -> BaseTwist | None:
         """One tick of the adapter's pose loop (at ``cfg.rate``); returns the twist sent, or None."""
-        now = time.monotonic() if now is None else now
+        now = self.clock.now() if now is None else now
         with self.lock:
             if self.watchdog.state != m.STATE_ACTIVE:
                 if self._stop_repeats > 0:
@@ -124,7 +126,7 @@ class TwinBase(TwinDevice):
         self._pb, self._cid = pb, cid
 
     def drive(self, now: float, dt: float) -> None:
-        """Set the base joints' velocity for the next physics step of ``dt`` [s] (monotonic ``now`` [s])."""
+        """Set the base joints' velocity for the next physics step of ``dt`` [s] (``now`` [s] on the clock)."""
         with self.lock:
             cmd, t_cmd, estop = self._cmd, self._t_cmd, self.estopped
         if estop:

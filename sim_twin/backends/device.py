@@ -14,6 +14,7 @@ from runtime.bus.liveliness import OwnerWatch
 from runtime.bus.pubsub import STATUS, Publisher, Subscriber
 from runtime.bus.stamps import Stamper
 from runtime.bus.watchdog import SetpointWatchdog
+from runtime.clock import WALL, Clock
 
 
 class TwinDevice:
@@ -21,12 +22,14 @@ class TwinDevice:
 
     Subclasses implement ``_stop_device`` (called by the watchdog with ``lock`` held) and, for a gripper,
     ``grasp_state``. ``last_sent`` and ``last_clamped`` are what the real driver would have sent to its hardware.
-    Setpoint subscribers take ``owner=self.runtime_owner``, as the real drivers do.
+    Setpoint subscribers take ``owner=self.runtime_owner``, as the real drivers do. Everything is timed on
+    ``clock`` (the twin's own: real time, or the step's simulated time).
     """
 
     def __init__(self, session: zenoh.Session, keys: Keys, name: str, status_key: str, timeout: float,
-                 period: float):
+                 period: float, clock: Clock = WALL):
         self.name = name
+        self.clock = clock
         self.lock = threading.RLock()
         self.last_sent: tuple[float, ...] = ()
         self.last_clamped = False
@@ -34,9 +37,9 @@ class TwinDevice:
         self.subs: list[Subscriber] = []
         self.pubs: list[Publisher] = []
         self.runtime_owner = OwnerWatch(session, keys, "runtime")
-        self.watchdog = SetpointWatchdog(session, keys, name, timeout, period, self._stop_device, self.lock)
+        self.watchdog = SetpointWatchdog(session, keys, name, timeout, period, self._stop_device, self.lock, clock)
         self._status_pub = self._publisher(session, status_key, m.DRIVER_STATUS, STATUS)
-        self._stamps = Stamper()
+        self._stamps = Stamper(clock=clock)
 
     def _publisher(self, session, key: str, msgtype: str, qos) -> Publisher:
         pub = Publisher(session, key, msgtype, qos)
@@ -44,7 +47,7 @@ class TwinDevice:
         return pub
 
     def _subscribe(self, session, key: str, msgtype: str, callback, validate=None, owner=None) -> Subscriber:
-        sub = Subscriber(session, key, msgtype, callback, validate, owner=owner)
+        sub = Subscriber(session, key, msgtype, callback, validate, owner=owner, clock=self.clock)
         self.subs.append(sub)
         return sub
 

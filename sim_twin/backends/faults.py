@@ -4,7 +4,8 @@
 markers are occluded for good. ``kill DEVICE`` (``robot1/base``, ``robot2/arm``, ...): the device behaves as its
 driver process killed: its liveliness token disappears, it publishes no status and takes no setpoints, and the
 hardware stops (a Dingo without ``cmd_vel`` stops; a Kortex arm holds). A killed device stays dead until the twin
-restarts.
+restarts. On simulated time the log line of each fault carried out names the simulated time it took effect
+(``twin fault: robot2/base killed at 12.3456 s``).
 """
 
 from __future__ import annotations
@@ -51,7 +52,7 @@ class TwinFaults:
                 return why
             with self.lock:
                 (self.mocap_off.add if what == "mocap_off" else self.mocap_off.discard)(name)
-            log.warning("twin fault: mocap of %s %s", name, "off" if what == "mocap_off" else "on")
+            log.warning("twin fault: mocap of %s %s%s", name, "off" if what == "mocap_off" else "on", self._when())
             return None
         devices = {d.name: d for d in (*self.server.bases, *self.server.arms)}
         if name not in devices:
@@ -63,7 +64,7 @@ class TwinFaults:
                 return None
             self.killed.add(name)
         dev = devices[name]
-        log.warning("twin fault: %s killed", name)
+        log.warning("twin fault: %s killed%s", name, self._when())
         token = self.server.device_tokens.pop(name, None)
         if token is not None:
             token.undeclare()
@@ -72,6 +73,10 @@ class TwinFaults:
         dev.subs.clear()
         dev.watchdog.stop("driver process killed (twin fault)")
         return None
+
+    def _when(self) -> str:
+        clock = self.server.clock
+        return f" at {clock.now():.4f} s" if clock.simulated else ""
 
     def publishes(self, body_or_device: str) -> bool:
         with self.lock:

@@ -12,6 +12,12 @@ bases' pose loops (their ``rate``), the arms' control ticks (``arm_rate``) and t
 (``status_rate``) fall on the physics steps nearest their own periods. A stall longer than ``RESYNC_STEPS``
 steps is not caught up in a burst: the clock moves on and the stall is counted.
 
+With ``ServeOptions.sim_time`` (``--sim-time``) the twin runs on simulated time instead, in lockstep with the
+processes that follow its clock (``runtime.bus.sim_clock``): each step publishes its mocap frames and status,
+then its time on ``clock``, and waits until every follower has consumed it before the devices act and the physics
+steps; the devices' watchdogs are checked by the loop at every ``safety.watchdog_period`` of simulated time. No
+step is ever late, and none is taken while no follower is there.
+
 Contacts: after every physics step the solver's contact points are classified as the replay classifies them
 (``sim_twin.contacts``), and at every arm control tick the grippers are checked against the object by closest
 points (the solver ignores those pairs). Allowed, never reported: a gripper touching the object within
@@ -42,7 +48,9 @@ from runtime.bus.keys import Keys
 from runtime.bus.liveliness import declare_owner, declare_token
 from runtime.bus.pubsub import SAMPLE, STATUS, Publisher, QoS
 from runtime.bus.session import open_session
+from runtime.bus.sim_clock import ClockServer
 from runtime.bus.stamps import Stamper
+from runtime.clock import NS, WALL, Clock, ManualClock
 from runtime.errors import CograspError
 from runtime.mission.arm_poses import HOME_TOOL
 from runtime.scene.situation import Situation
@@ -86,6 +94,8 @@ class ServeOptions(NamedTuple):
         settle: physics time [s] run before going live, so the object comes to rest on its table.
         solver_iterations: PyBullet solver iterations per step (``sim_twin.world.LIVE_SOLVER_ITERATIONS``: fewer
             than a replay's, for real time; the held object droops more).
+        sim_time: run on simulated time in lockstep with the clock's followers instead of in real time (module
+            docstring); loopback deploy configs only.
     """
 
     mocap_rate: float = 120.0
@@ -98,6 +108,7 @@ class ServeOptions(NamedTuple):
     role: str = "twin"
     settle: float = 0.5
     solver_iterations: int = LIVE_SOLVER_ITERATIONS
+    sim_time: bool = False
 
 
 class LoopStats(NamedTuple):
@@ -112,6 +123,8 @@ class LoopStats(NamedTuple):
         late_p99: how late the steps started after their due time, 99th percentile [s].
         contact_p50, contact_p99: the contact monitor's share of the step work [s] (every step, arm-tick gripper
             checks included).
+        simulated: whether the loop ran on simulated time (``duration`` and the rates are then simulated
+            seconds, ``wall`` the wall time it took, ``waited`` the steps at which it waited for a follower).
     """
 
     duration: float
@@ -127,13 +140,18 @@ class LoopStats(NamedTuple):
     late_p99: float
     contact_p50: float = 0.0
     contact_p99: float = 0.0
+    simulated: bool = False
+    wall: float = math.nan
+    waited: int = 0
 
     @property
     def headroom(self) -> float:
         return 1.0 - self.step_p99 / self.period
 
     def describe(self) -> str:
-        return (f"{self.duration:.1f} s: physics {self.physics_rate:.1f} Hz, mocap {self.mocap_rate:.1f} Hz, "
+        sim = (f" of simulated time in {self.wall:.1f} s of wall time, waiting for the clock's followers at "
+               f"{self.waited} steps") if self.simulated else ""
+        return (f"{self.duration:.1f} s{sim}: physics {self.physics_rate:.1f} Hz, mocap {self.mocap_rate:.1f} Hz, "
                 f"base loops {self.base_rate:.1f} Hz, arm ticks {self.arm_rate:.1f} Hz; step p50 "
                 f"{1e3 * self.step_p50:.3f} ms, p99 {1e3 * self.step_p99:.3f} ms, max {1e3 * self.step_max:.2f} ms "
                 f"of {1e3 * self.period:.3f} ms (headroom {100 * self.headroom:.0f} %); start late p99 "
@@ -186,6 +204,12 @@ class TwinServer:
         self.arms: list[TwinArm] = []
         self._pubs: list[Publisher] = []
         self._closing = threading.Event()
+        if options.sim_time and deploy.type != "loopback":
+            raise TwinServeError(f"--sim-time: {deploy.source} is a {deploy.type} deploy config; the simulated "
+                                 "clock is for loopback configs only")
+        #: the twin's clock: the wall clock, or the simulated time of the step the loop is at
+        self.clock: Clock = ManualClock() if options.sim_time else WALL
+        self.clock_server: ClockServer | None = None
         self.world = TwinWorld(situation, physics_hz=options.physics_hz,
                                solver_iterations=options.solver_iterations)
         self.ik = ArmIk(random_restarts=0)  # real time first (see ArmIk)
@@ -232,29 +256,31 @@ class TwinServer:
         d, o, keys = self.deploy, self.options, self.keys
         self.session = s = open_session(d, o.role)
         for r, handles in zip(d.robots, self.world.robots):
-            base = TwinBase(s, keys, d, r.name, handles, self.situation.robots.base.yaw)
+            base = TwinBase(s, keys, d, r.name, handles, self.situation.robots.base.yaw, self.clock)
             base.bind(self.world.pb, self.world.p._client)
             self.bases.append(base)
-            self.arms.append(TwinArm(s, keys, d, r.name, handles, self.world, self.q_home, self.ik))
+            self.arms.append(TwinArm(s, keys, d, r.name, handles, self.world, self.q_home, self.ik, self.clock))
         self.mocap = MocapModel(self.bodies, o.noise, o.seed)
         self._mocap_pubs = {b: self._publisher(keys.mocap_body(b), m.MOCAP_BODY, SAMPLE) for b in self.bodies}
         self._truth_pubs = {b: self._publisher(keys.twin_truth(b), m.MOCAP_BODY, SAMPLE) for b in self.bodies}
         self._mocap_status = self._publisher(keys.mocap_status, m.DRIVER_STATUS, STATUS)
         self._contact_pub = self._publisher(keys.twin_contacts, m.TWIN_CONTACT, CONTACT)
-        self._contact_stamps = Stamper()
+        self._contact_stamps = Stamper(clock=self.clock)
         self._contact_log = ContactLog()
         self._contact_lock = threading.Lock()
         self._robot_of = {r.body: r for r in self.world.robots}
         self._lifted = False
         self._z_held: float | None = None  # the object's height when a gripper first held it
-        self._mocap_stamps = {b: Stamper() for b in self.bodies}
-        self._status_stamps = Stamper()
+        self._mocap_stamps = {b: Stamper(clock=self.clock) for b in self.bodies}
+        self._status_stamps = Stamper(clock=self.clock)
         self.frames = 0
         self.device_tokens = {dev.name: declare_token(s, keys.alive_driver(dev.name))
                               for dev in (*self.bases, *self.arms)}
         self._tokens.append(declare_owner(s, keys, "mocap"))  # the mocap driver's part: it owns the body keys
         self._tokens.append(declare_token(s, keys.alive_driver("mocap")))
         self.faults = TwinFaults(self)
+        if o.sim_time:
+            self.clock_server = ClockServer(s, keys)
 
     def _publisher(self, key: str, msgtype: str, qos) -> Publisher:
         pub = Publisher(self.session, key, msgtype, qos)
@@ -276,13 +302,14 @@ class TwinServer:
         return np.array([x, y, robots.arm_mount[2]]), np.array(m.yaw_quaternion(robots.base.yaw))
 
     def mocap_frame(self) -> None:
-        t_frame = time.monotonic()
+        clock = self.clock
+        t_frame = clock.now()
         self.frames += 1
         for body in self.bodies:
             pos, quat = self.true_pose(body)
             po, qo, valid = self.mocap.observe(body, pos, quat)
             st = self._mocap_stamps[body].next()
-            now = time.monotonic()
+            now = clock.now()
             if not self.faults.publishes(body):
                 valid = False  # the base's own loop loses it too; nothing goes on the bus
             else:
@@ -304,7 +331,7 @@ class TwinServer:
 
     # -- the loop -------------------------------------------------------------------------------------------------
     def run(self, duration: float | None = None) -> LoopStats:
-        """Serve in real time for ``duration`` [s] (None: until :meth:`request_exit`)."""
+        """Serve for ``duration`` [s] (simulated with ``sim_time``; None: until :meth:`request_exit`)."""
         o, w = self.options, self.world
         pb, cid = w.pb, w.p._client
         dt = w.dt
@@ -325,6 +352,8 @@ class TwinServer:
         t0 = t_start
         t_end = math.inf if duration is None else t_start + duration
         try:
+            if self.clock_server is not None:
+                return self._sim_loop(duration, dt, periods, due, counts, work, monitor, pb, cid, collector)
             return self._loop(t_start, t0, t_end, dt, periods, due, counts, work, late, monitor, pb, cid, collector)
         finally:
             collector.stop()
@@ -333,8 +362,8 @@ class TwinServer:
               collector: SlackCollector) -> LoopStats:
         step_max = 0.0
         stalls = 0
-        arm_tick_t = 0.0
         k = 0
+        self._arm_tick_t = 0.0
         while not self._closing.is_set():
             t_sim = k * dt
             g0 = time.perf_counter()
@@ -360,47 +389,10 @@ class TwinServer:
             late.append(max(0.0, now - (t0 + t_sim)))
             w0 = time.perf_counter()
             marks = [("start", w0)]  # (what ended, when): a slow step is logged with where its time went
-            if t_sim >= due["mocap"]:
-                self.mocap_frame()
-                due["mocap"] += periods["mocap"]
-                counts["mocap"] += 1
-            marks.append(("mocap", time.perf_counter()))
-            if t_sim >= due["base"]:
-                for b in self.bases:
-                    b.step(now)
-                due["base"] += periods["base"]
-                counts["base"] += 1
-            marks.append(("bases", time.perf_counter()))
-            if t_sim >= due["arm"]:
-                for a in self.arms:
-                    a.control(periods["arm"])
-                    marks.append((a.name, time.perf_counter()))
-                arm_tick_t = t_sim
-                due["arm"] += periods["arm"]
-                counts["arm"] += 1
-            fraction = min(1.0, (t_sim + dt - arm_tick_t) / periods["arm"])
-            for b in self.bases:
-                b.drive(now, dt)
-            for a in self.arms:
-                a.drive(fraction)
-            marks.append(("drive", time.perf_counter()))
-            pb.stepSimulation(physicsClientId=cid)
-            c0 = time.perf_counter()
-            marks.append(("physics", c0))
-            self.check_contacts(t_sim + dt, grippers=arm_tick_t == t_sim)
-            monitor.append(time.perf_counter() - c0)
-            if t_sim >= due["status"]:
-                self.publish_status()
-                due["status"] += periods["status"]
-                counts["status"] += 1
-            t_done = time.perf_counter()
-            spent = t_done - w0
-            if spent > SLOW_STEP:
-                marks.append(("contacts, status", t_done))
-                log.warning("slow step at t %.2f s: %.0f ms (%s)", t_sim, 1e3 * spent,
-                            ", ".join(f"{name} {1e3 * (t - t_prev):.1f}" for (_, t_prev), (name, t)
-                                      in zip(marks, marks[1:]) if t - t_prev > 0.001))
-            work.append(spent)
+            self._frame(t_sim, periods, due, counts, marks)
+            self._act_and_step(t_sim, now, dt, periods, due, counts, marks, monitor, pb, cid)
+            self._status(t_sim, periods, due, counts)
+            spent = self._account(t_sim, w0, marks, work)
             step_max = max(step_max, spent)
             k += 1
         wall = max(time.monotonic() - t_start, 1e-9)
@@ -410,6 +402,98 @@ class TwinServer:
         return LoopStats(wall, k / wall, counts["mocap"] / wall, counts["base"] / wall, counts["arm"] / wall,
                          float(np.percentile(wk, 50)), float(np.percentile(wk, 99)), step_max, dt, stalls,
                          float(np.percentile(lt, 99)), float(np.percentile(mo, 50)), float(np.percentile(mo, 99)))
+
+    def _sim_loop(self, duration, dt, periods, due, counts, work, monitor, pb, cid,
+                  collector: SlackCollector) -> LoopStats:
+        """Lockstep on simulated time: each step's frames and status, then its clock and the followers' reports,
+        then the watchdogs, the devices and the physics."""
+        clock, server = self.clock, self.clock_server
+        devices = (*self.bases, *self.arms)
+        wd_period = self.deploy.safety.watchdog_period
+        wd_due = 0.0
+        step_max = 0.0
+        k = 0
+        self._arm_tick_t = 0.0
+        t_wall = time.monotonic()
+        n_end = math.inf if duration is None else int(round(duration / dt))
+        while not self._closing.is_set() and k < n_end:
+            t_sim = k * dt
+            clock.set(t_sim)
+            collector.collect(t_sim, 1.0)  # simulated time stands still while it collects
+            w0 = time.perf_counter()
+            marks = [("start", w0)]
+            self._frame(t_sim, periods, due, counts, marks)
+            self._status(t_sim, periods, due, counts)
+            if not server.sync(int(round(t_sim * NS)), self._closing):
+                break
+            w0 = time.perf_counter()  # the wait for the followers is not the step's work
+            marks = [("clock", w0)]
+            if t_sim >= wd_due:
+                for dev in devices:
+                    dev.watchdog.check(t_sim)
+                wd_due += wd_period
+            self._act_and_step(t_sim, t_sim, dt, periods, due, counts, marks, monitor, pb, cid)
+            step_max = max(step_max, self._account(t_sim, w0, marks, work))
+            k += 1
+        span = max(k * dt, 1e-9)
+        wk = np.array(work) if work else np.zeros(1)
+        mo = np.array(monitor) if monitor else np.zeros(1)
+        return LoopStats(span, k / span, counts["mocap"] / span, counts["base"] / span, counts["arm"] / span,
+                         float(np.percentile(wk, 50)), float(np.percentile(wk, 99)), step_max, dt, 0, 0.0,
+                         float(np.percentile(mo, 50)), float(np.percentile(mo, 99)), simulated=True,
+                         wall=time.monotonic() - t_wall, waited=server.waited)
+
+    def _frame(self, t_sim, periods, due, counts, marks) -> None:
+        if t_sim >= due["mocap"]:
+            self.mocap_frame()
+            due["mocap"] += periods["mocap"]
+            counts["mocap"] += 1
+        marks.append(("mocap", time.perf_counter()))
+
+    def _status(self, t_sim, periods, due, counts) -> None:
+        if t_sim >= due["status"]:
+            self.publish_status()
+            due["status"] += periods["status"]
+            counts["status"] += 1
+
+    def _act_and_step(self, t_sim, now, dt, periods, due, counts, marks, monitor, pb, cid) -> None:
+        """The bases' pose loops and the arms' ticks when due, the controllers, one physics step, its contacts."""
+        if t_sim >= due["base"]:
+            for b in self.bases:
+                b.step(now)
+            due["base"] += periods["base"]
+            counts["base"] += 1
+        marks.append(("bases", time.perf_counter()))
+        if t_sim >= due["arm"]:
+            for a in self.arms:
+                a.control(periods["arm"])
+                marks.append((a.name, time.perf_counter()))
+            self._arm_tick_t = t_sim
+            due["arm"] += periods["arm"]
+            counts["arm"] += 1
+        fraction = min(1.0, (t_sim + dt - self._arm_tick_t) / periods["arm"])
+        for b in self.bases:
+            b.drive(now, dt)
+        for a in self.arms:
+            a.drive(fraction)
+        marks.append(("drive", time.perf_counter()))
+        pb.stepSimulation(physicsClientId=cid)
+        c0 = time.perf_counter()
+        marks.append(("physics", c0))
+        self.check_contacts(t_sim + dt, grippers=self._arm_tick_t == t_sim)
+        monitor.append(time.perf_counter() - c0)
+
+    def _account(self, t_sim, w0, marks, work) -> float:
+        """The step's work [s], kept for the percentiles; a slow step is logged with where its time went."""
+        t_done = time.perf_counter()
+        spent = t_done - w0
+        if spent > SLOW_STEP:
+            marks.append(("contacts, status", t_done))
+            log.warning("slow step at t %.2f s: %.0f ms (%s)", t_sim, 1e3 * spent,
+                        ", ".join(f"{name} {1e3 * (t - t_prev):.1f}" for (_, t_prev), (name, t)
+                                  in zip(marks, marks[1:]) if t - t_prev > 0.001))
+        work.append(spent)
+        return spent
 
     # -- contacts -------------------------------------------------------------------------------------------------
     def check_contacts(self, t: float, grippers: bool = True) -> None:
@@ -475,6 +559,9 @@ class TwinServer:
                 log.exception("%s: stop on close failed", dev.name)
         if getattr(self, "faults", None) is not None:
             self.faults.close()
+        if self.clock_server is not None:
+            self.clock_server.close()
+            self.clock_server = None
         for t in (*self._tokens, *getattr(self, "device_tokens", {}).values()):
             t.undeclare()
         self._tokens.clear()

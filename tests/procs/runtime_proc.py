@@ -1,7 +1,8 @@
 """A process that plays the runtime's part on the bus: it holds the runtime's liveliness token and streams
 setpoints to one driver at a fixed rate for a while, then keeps the token (or is killed by the test).
 
-Prints ``READY`` once its token is declared and ``LAST <seq> <monotonic s>`` after its final setpoint.
+Prints ``READY`` once its token is declared and ``LAST <seq> <s>`` after its final setpoint. With ``--sim-time``
+it follows the twin's simulated clock in lockstep (its times are then simulated seconds).
 """
 
 from __future__ import annotations
@@ -9,7 +10,6 @@ from __future__ import annotations
 import argparse
 import math
 import sys
-import time
 
 from runtime.bus import messages as m
 from runtime.bus.deploy import load_deploy
@@ -17,7 +17,9 @@ from runtime.bus.keys import Keys
 from runtime.bus.liveliness import AliveWatch, declare_runtime
 from runtime.bus.pubsub import SETPOINT, Publisher
 from runtime.bus.session import open_session
+from runtime.bus.sim_clock import ClockFollower
 from runtime.bus.stamps import Stamper
+from runtime.clock import WALL, SimClock
 
 
 def main() -> int:
@@ -30,10 +32,20 @@ def main() -> int:
     ap.add_argument("--hold", type=float, default=2.0, help="[s] to keep the token after the last setpoint")
     ap.add_argument("--target", type=float, nargs="*", default=[],
                     help="base: x y yaw vx vy wz; arm: vx vy vz wx wy wz gripper")
+    ap.add_argument("--sim-time", action="store_true", help="follow the twin's simulated clock in lockstep")
     args = ap.parse_args()
     deploy = load_deploy(args.deploy)
     keys = Keys(deploy.fleet)
     session = open_session(deploy, "runtime")
+    clock = SimClock() if args.sim_time else WALL
+    with clock.attach():
+        follower = ClockFollower(session, keys, clock) if args.sim_time else None
+        if follower is not None:
+            follower.wait_started()
+        return stream(args, session, keys, clock)
+
+
+def stream(args, session, keys, clock) -> int:
     token = declare_runtime(session, keys)
     driver = AliveWatch(session, keys.alive_driver(f"{args.robot}/{args.kind}"))
     if args.kind == "base":
@@ -48,20 +60,20 @@ def main() -> int:
         print("driver never appeared", file=sys.stderr)
         return 1
     print("READY", flush=True)
-    stamps = Stamper()
+    stamps = Stamper(clock=clock)
     period = 1.0 / args.rate
-    t_end = time.monotonic() + args.duration if args.duration >= 0 else math.inf
-    next_t = time.monotonic()
+    t_end = clock.now() + args.duration if args.duration >= 0 else math.inf
+    next_t = clock.now()
     st = None
-    while time.monotonic() < t_end:
+    while clock.now() < t_end:
         st = stamps.next()
         pub.put(make(st))
-        t_last = time.monotonic()
+        t_last = clock.now()
         next_t += period
-        time.sleep(max(0.0, next_t - time.monotonic()))
+        clock.sleep(max(0.0, next_t - clock.now()))
     if st is not None:
         print(f"LAST {st.seq} {t_last:.6f}", flush=True)
-    time.sleep(args.hold)
+    clock.sleep(args.hold)
     driver.close()
     pub.close()
     token.undeclare()
