@@ -5,7 +5,10 @@ same content hash, the contact sheet made at a small size, config errors naming 
 from __future__ import annotations
 
 import math
+import os
 import struct
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -182,6 +185,34 @@ def test_a_thousand_draws_are_valid(tmp_path: Path):
     assert 75 < two < 175 and 175 < outer < 325   # of 500 scenes: a second passage one time in four, outer walls in two
 
 
+def test_same_seed_same_situations_in_another_process(tmp_path: Path):
+    """No draw depends on the process (Python's string hashing, import order): another interpreter with another
+    hash seed lists the same content hashes."""
+    path = family(tmp_path, scenes=3)
+    code = ("import sys; from runtime.config.datasets import load_dataset; "
+            "print(' '.join(s.content_hash() for s in load_dataset(sys.argv[1]).situations()))")
+    done = subprocess.run([sys.executable, "-c", code, str(path)], cwd=ROOT, capture_output=True, text=True,
+                          timeout=120, env={**os.environ, "PYTHONHASHSEED": "12345"})
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.split() == [s.content_hash() for s in load_dataset(path).situations()]
+
+
+def test_the_arm_reaches_the_family_s_grasp_heights():
+    """The grasp height range is what the Gen3-lite model reaches at every radius of its reach band, from the front
+    and from the side, with the handle's approach (the numpy IK the twin and the planner's arm check use)."""
+    from runtime.arm.ik import solve_cold
+    from runtime.config.robots import DEFAULT_ARM_MOUNT
+    from runtime.mission.arm_poses import grasp_tool_rotation
+
+    for z in GRASP_HEIGHT_RANGE:
+        for r in (0.35, 0.55, 0.70):
+            for bearing in (0.0, 1.0):
+                u = np.array([math.cos(bearing), math.sin(bearing)])
+                p = np.array([r * u[0], r * u[1], z - DEFAULT_ARM_MOUNT[2]])
+                answer = solve_cold(p, grasp_tool_rotation(p, np.array([-u[0], -u[1], 0.0])))
+                assert answer.ok, (z, r, bearing)
+
+
 def test_objects_weigh_what_the_twin_weighs():
     from sim_twin.world import OBJECT_DENSITY
 
@@ -213,6 +244,7 @@ def test_export_command(tmp_path: Path, capsys):
     task = tmp_path / "x" / "tasks" / "fam_00003.yaml"
     assert load_task(task).situation.content_hash() == load_dataset(path).situation(3).content_hash()
     assert "content hash" in capsys.readouterr().out
+    assert main(["candidates", str(task), "--out", str(tmp_path / "c.npz")]) == 0   # a task as any other
     assert main(["scene", "export", str(path), "--situation", "99", "--out", str(tmp_path / "y")]) == 2
 
 
