@@ -210,6 +210,7 @@ def _layout(rng: np.random.Generator, r: SceneRanges, robots: str, name: str) ->
     n_rooms = int(rng.integers(r.rooms[0], r.rooms[1] + 1))
     bays = int((y_hi - y_lo) // (2 * CLEAR + PARTITION_THICKNESS + 0.1))
     rooms: list[list[float]] = []
+    walls: list[tuple[float, float, float, float]] = []   # the partitions' rectangles, which obstacles keep off
     partitions = n_rooms >= 2 and bays >= 2 and rng.random() < 0.6
     if partitions:
         n_rooms = min(n_rooms, bays)
@@ -220,6 +221,7 @@ def _layout(rng: np.random.Generator, r: SceneRanges, robots: str, name: str) ->
         for k in range(1, n_rooms):
             obstacles.append(_box(f"partition_{k}", "wall", (x_hi - plen / 2, edges[k]), (plen, PARTITION_THICKNESS),
                                   0.0, WALL_HEIGHT))
+            walls.append((x_hi - plen, x_hi, edges[k] - PARTITION_THICKNESS / 2, edges[k] + PARTITION_THICKNESS / 2))
         for k in range(n_rooms):
             ylo = edges[k] + (PARTITION_THICKNESS / 2 if k > 0 else 0.0) + CLEAR
             yhi = edges[k + 1] - (PARTITION_THICKNESS / 2 if k < n_rooms - 1 else 0.0) - CLEAR
@@ -260,6 +262,8 @@ def _layout(rng: np.random.Generator, r: SceneRanges, robots: str, name: str) ->
             if any(math.dist(c, q) < rad + CLEAR for q in rooms):
                 continue
             if any(_dist_to_rect(c, z) < rad for z in zones):
+                continue
+            if any(_dist_to_rect(c, w) < rad + OBSTACLE_GAP for w in walls):
                 continue
             if any(math.dist(c, q) < rad + rq + OBSTACLE_GAP for q, rq in placed):
                 continue
@@ -319,8 +323,8 @@ def draw_scene(seed: Sequence[int], ranges: SceneRanges, robots: str, name: str,
         data, layout = drawn
         scene = parse_scene(data, source)
         found = _problems(scene, layout)
-        if found and all(name is not None for name, _ in found):
-            fewer = _without(data, layout, {name for name, _ in found}, ranges)
+        if found and all(culprit is not None for culprit, _ in found):
+            fewer = _without(data, layout, {culprit for culprit, _ in found}, ranges)
             if fewer is not None:
                 data, layout = fewer
                 scene = parse_scene(data, source)
