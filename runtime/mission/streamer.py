@@ -28,7 +28,7 @@ from runtime.bus.pubsub import SETPOINT, Publisher
 from runtime.bus.stamps import Stamper
 from runtime.mission.live import LiveSystem
 from runtime.mission.program import Program, index_at
-from runtime.mission.supervisor import Supervisor
+from runtime.mission.supervisor import Supervisor, TrackingSample
 from runtime.slack_gc import SlackCollector
 
 log = logging.getLogger(__name__)
@@ -43,18 +43,6 @@ class StopEvent(NamedTuple):
     t: float
     program: str
     tau: float
-
-
-class TrackingSample(NamedTuple):
-    """One tick: time ([s] on the clock), program name, base tracking errors per robot [m], object error [m] (NaN
-    outside transport), and where mocap saw the bases (per robot (x, y) [m]) and the object (x, y, yaw)."""
-
-    t: float
-    program: str
-    base: tuple[float, ...]
-    object: float
-    base_xy: tuple[tuple[float, float], ...]
-    object_pose: tuple[float, float, float]
 
 
 class Streamer:

@@ -16,7 +16,7 @@ import logging
 import math
 import threading
 from collections import deque
-from typing import TYPE_CHECKING
+from typing import NamedTuple, Protocol
 
 import numpy as np
 
@@ -24,10 +24,6 @@ from runtime.mission.config import SupervisorLimits
 from runtime.mission.live import LiveSystem
 
 log = logging.getLogger(__name__)
-
-if TYPE_CHECKING:  # pragma: no cover
-    from runtime.mission.streamer import Streamer, TrackingSample
-
 
 #: [s] a look this long after the previous one means this process was not running meanwhile (its CPU or GIL taken,
 #: its VM paused): nothing could be received and timestamped in that gap, and whoever sends to it may have been
@@ -39,6 +35,30 @@ STALE_MOCAP = " ms old (limit "  # in a stop reason: a mocap pose older than its
 #: a driver whose status has not arrived for this many status periods (``status_rate`` of the deploy config: 0.5 s
 #: at 10 Hz) has stopped publishing: five periods ride through a status or two lost by DROP congestion control
 STATUS_MISSES = 5
+
+
+class TrackingSample(NamedTuple):
+    """One tick: time ([s] on the clock), program name, base tracking errors per robot [m], object error [m] (NaN
+    outside transport), and where mocap saw the bases (per robot (x, y) [m]) and the object (x, y, yaw)."""
+
+    t: float
+    program: str
+    base: tuple[float, ...]
+    object: float
+    base_xy: tuple[tuple[float, float], ...]
+    object_pose: tuple[float, float, float]
+
+
+class Commanded(Protocol):
+    """What the supervisor compares the mocap poses with (the setpoint streamer)."""
+
+    program: object  # the running program (with a ``name``), or None
+
+    def setpoint_positions(self) -> dict[str, np.ndarray]:
+        """Each robot's commanded base position (x, y), world frame [m]."""
+
+    def planned_object(self) -> np.ndarray | None:
+        """The planned object position (x, y), world frame [m], during transport, else None."""
 
 
 def _finite_pose(pose) -> bool:
@@ -71,10 +91,8 @@ class Supervisor:
         paused = f", {1e3 * raw:.0f} ms with this process's pauses" if raw - run > 1e-3 else ""
         return f"{1e3 * run:.0f}{STALE_MOCAP}{1e3 * self.limits.mocap_timeout:.0f} ms{paused})"
 
-    def check(self, streamer: Streamer, now: float | None = None) -> tuple[str | None, TrackingSample]:
+    def check(self, streamer: Commanded, now: float | None = None) -> tuple[str | None, TrackingSample]:
         """(the first reason to stop or None, this tick's tracking errors)."""
-        from runtime.mission.streamer import TrackingSample
-
         now = self.live.clock.now() if now is None else now
         live, lim = self.live, self.limits
         period = 1.0 / lim.check_rate
@@ -147,7 +165,7 @@ class Supervisor:
         program = streamer.program.name if streamer.program else "-"
         return reason, TrackingSample(now, program, tuple(errors), obj_err, tuple(seen), obj_pose)
 
-    def blocking(self, streamer: Streamer) -> str | None:
+    def blocking(self, streamer: Commanded) -> str | None:
         """What keeps the fleet from resuming now, or None."""
         reason, _ = self.check(streamer)
         return reason
