@@ -35,6 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
+from runtime.config.objects import ObjectConfig
 from runtime.config.reader import Fields, Where
 from runtime.config.resolve import resolve_name
 from runtime.config.scenes import SceneConfig
@@ -109,8 +110,8 @@ class ProceduralDataset:
     scene_ranges: SceneRanges
     object_ranges: ObjectRanges
     source: Path | None = None
-    _drawn_scenes: dict = field(default_factory=dict, repr=False)
-    _drawn_objects: dict = field(default_factory=dict, repr=False)
+    _drawn_scenes: dict = field(default_factory=dict, repr=False, init=False)   # k -> DrawnScene
+    _drawn_objects: dict = field(default_factory=dict, repr=False, init=False)  # (k, j) -> DrawnObject
 
     def __len__(self) -> int:
         return self.n_scenes * self.objects_per_scene * self.tables * self.yaws
@@ -136,7 +137,7 @@ class ProceduralDataset:
         return tuple(self.drawn_scene(k).scene for k in range(self.n_scenes))
 
     @property
-    def objects(self) -> tuple:
+    def objects(self) -> tuple[ObjectConfig, ...]:
         """Every object, scene by scene."""
         return tuple(self.drawn_object(k, j).object for k in range(self.n_scenes)
                      for j in range(self.objects_per_scene))
