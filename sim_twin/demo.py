@@ -34,6 +34,7 @@ import numpy as np
 from runtime.bus import messages as m
 from runtime.bus.deploy import DeployConfig, load_deploy
 from runtime.bus.keys import Keys
+from runtime.bus.liveliness import AliveWatch
 from runtime.bus.pubsub import Subscriber
 from runtime.bus.session import open_session
 from runtime.bus.sim_clock import ClockFollower
@@ -156,8 +157,13 @@ def run_demo(task: str | Path, out: str | Path, *, deploy: str = "loopback", mis
         with open(files["twin_log"], "w") as twin_log, open(files["runtime_log"], "w") as run_log:
             twin = subprocess.Popen(twin_cmd, stdout=twin_log, stderr=subprocess.STDOUT, env=env)
             procs.append(twin)
-            _wait_for(lambda: rec.poses[dep.mocap.bodies[0]], 60.0, twin, "the twin to publish poses",
-                      files["twin_log"])
+            if sim_time:  # the twin holds its first step until the runtime follows its clock: its tokens say it is up
+                up = AliveWatch(session, keys.alive_driver("mocap"))
+                _wait_for(lambda: up.alive, 60.0, twin, "the twin's tokens", files["twin_log"])
+                up.close()
+            else:
+                _wait_for(lambda: rec.poses[dep.mocap.bodies[0]], 60.0, twin, "the twin to publish poses",
+                          files["twin_log"])
             runtime = subprocess.Popen(run_cmd, stdout=run_log, stderr=subprocess.STDOUT, env=env)
             procs.append(runtime)
             t_end = time.monotonic() + timeout

@@ -149,9 +149,14 @@ class LoopStats(NamedTuple):
         return 1.0 - self.step_p99 / self.period
 
     def describe(self) -> str:
-        sim = (f" of simulated time in {self.wall:.1f} s of wall time, waiting for the clock's followers at "
-               f"{self.waited} steps") if self.simulated else ""
-        return (f"{self.duration:.1f} s{sim}: physics {self.physics_rate:.1f} Hz, mocap {self.mocap_rate:.1f} Hz, "
+        if self.simulated:  # no step is late on simulated time: no headroom, lateness or stalls to tell
+            return (f"{self.duration:.1f} s of simulated time in {self.wall:.1f} s of wall time, waiting for the "
+                    f"clock's followers at {self.waited} steps: physics {self.physics_rate:.1f} Hz, mocap "
+                    f"{self.mocap_rate:.1f} Hz, base loops {self.base_rate:.1f} Hz, arm ticks {self.arm_rate:.1f} Hz;"
+                    f" step work p50 {1e3 * self.step_p50:.3f} ms, p99 {1e3 * self.step_p99:.3f} ms, max "
+                    f"{1e3 * self.step_max:.2f} ms; contact monitor p50 {1e3 * self.contact_p50:.3f} ms, p99 "
+                    f"{1e3 * self.contact_p99:.3f} ms per step")
+        return (f"{self.duration:.1f} s: physics {self.physics_rate:.1f} Hz, mocap {self.mocap_rate:.1f} Hz, "
                 f"base loops {self.base_rate:.1f} Hz, arm ticks {self.arm_rate:.1f} Hz; step p50 "
                 f"{1e3 * self.step_p50:.3f} ms, p99 {1e3 * self.step_p99:.3f} ms, max {1e3 * self.step_max:.2f} ms "
                 f"of {1e3 * self.period:.3f} ms (headroom {100 * self.headroom:.0f} %); start late p99 "
