@@ -94,10 +94,10 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
 
-    from runtime.config.tasks import load_task
     from runtime.grasping.candidates import sample_grasp_candidates
     from runtime.mission.approach import parking_places, plan_approach
     from runtime.progress import Progress
+    from runtime.scene.tasks import load_task
     from runtime.timing.limits import base_limits
 
     situation = load_task(args.task).situation

@@ -38,7 +38,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from learning.data.label import SituationJob, label_situation
     from learning.data.spec import GenerationSpec
-    from runtime.config.datasets import load_dataset
+    from runtime.scene.datasets import load_dataset
 
     situations = list(load_dataset(args.dataset).situations())
     rng = np.random.default_rng([args.seed, 11])

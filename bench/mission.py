@@ -227,12 +227,12 @@ def main(argv: list[str] | None = None) -> int:
     from runtime.drake_log import quiet_drake
 
     quiet_drake()
-    from runtime.config.datasets import load_dataset
     from runtime.config.reader import atomic_write_bytes
-    from runtime.config.tasks import load_task
     from runtime.mission.config import load_mission
     from runtime.progress import Progress
     from runtime.ranking.onnx_ranker import OnnxGraspRanker
+    from runtime.scene.datasets import load_dataset
+    from runtime.scene.tasks import load_task
 
     ds = list(load_dataset(args.dataset).situations())
     rng = np.random.default_rng(args.seed)

@@ -48,9 +48,9 @@ def build_problems(task: str, pairs, path: Path) -> dict:
 
     quiet_drake()
     from bench.nlp_problems import save_problems
-    from runtime.config.tasks import load_task
     from runtime.planning.nlp_stage import NlpProblem
     from runtime.planning.planner import CooperativePlanner, PlannerOptions
+    from runtime.scene.tasks import load_task
 
     with tempfile.TemporaryDirectory(prefix="cograsp-bench-nlp-") as tmp:
         os.environ["COGRASP_CACHE"] = tmp
@@ -94,8 +94,8 @@ def main() -> int:
     if args.sample:
         import random
 
-        from runtime.config.tasks import load_task as _load
         from runtime.grasping.candidates import sample_grasp_candidates
+        from runtime.scene.tasks import load_task as _load
 
         m = sample_grasp_candidates(_load(ROOT / args.task).situation).m
         pairs = [(i, j) for i in range(m) for j in range(i + 1, m)]
@@ -108,9 +108,9 @@ def main() -> int:
 
     from bench import nlp_per_segment
     from bench.nlp_problems import load_problems
-    from runtime.config.tasks import load_task
     from runtime.planning.nlp import NlpOptions
     from runtime.planning.nlp_stage import solve_stage
+    from runtime.scene.tasks import load_task
 
     if args.rebuild or not path.is_file():
         problems = build_problems(args.task, pairs, path)

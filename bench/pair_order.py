@@ -67,12 +67,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--max-screened", type=int, nargs="+", default=[400, 2000])
     args = ap.parse_args(argv)
 
-    from runtime.config.datasets import load_dataset
-    from runtime.config.tasks import load_task
     from runtime.grasping.candidates import sample_grasp_candidates
     from runtime.mission.config import load_mission
     from runtime.mission.decide import pair_order
     from runtime.ranking.onnx_ranker import OnnxGraspRanker
+    from runtime.scene.datasets import load_dataset
+    from runtime.scene.tasks import load_task
     cfg = load_mission("default")
     ranker = OnnxGraspRanker(cfg.model)
     by_name = {s.name: s for s in load_dataset(ROOT / "configs/datasets/generalisation.yaml").situations()}

@@ -55,8 +55,8 @@ def _planner(task: str, direct: bool, generous: bool = False):
         from runtime.drake_log import quiet_drake
 
         quiet_drake()
-        from runtime.config.tasks import load_task
         from runtime.planning.planner import CooperativePlanner, PlannerOptions
+        from runtime.scene.tasks import load_task
 
         options = PlannerOptions(direct=direct)
         if generous:
@@ -134,8 +134,8 @@ def _median(values) -> float:
 
 
 def bench_task(task: str, args, tmp: Path) -> dict:
-    from runtime.config.tasks import load_task
     from runtime.planning.planner import CooperativePlanner
+    from runtime.scene.tasks import load_task
 
     situation = load_task(ROOT / task).situation
     planner = CooperativePlanner(situation)

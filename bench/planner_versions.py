@@ -22,7 +22,7 @@ RUN = r"""
 import collections, json, logging, random, sys, time
 import pydrake.common  # noqa: F401
 logging.getLogger("drake").setLevel(logging.WARNING)
-from runtime.config.tasks import load_task
+from runtime.scene.tasks import load_task
 from runtime.planning.planner import PLANNER_VERSION, CooperativePlanner, PlannerOptions
 task, n, seed = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
 planner = CooperativePlanner(load_task(task).situation, options=PlannerOptions(use_cache=False))

@@ -125,9 +125,9 @@ def profile(model: bytes | str, feeds: dict, runs: int, prefix: str) -> tuple[fl
 
 def print_profiles(args) -> int:
     from export.onnx_export import export_checkpoint
-    from runtime.config.tasks import load_task
     from runtime.ranking.onnx_ranker import OnnxGraspRanker
     from runtime.ranking.sample import SituationSample, sample_from_situation
+    from runtime.scene.tasks import load_task
 
     situation = load_task(ROOT / "configs/tasks/default.yaml").situation
     base = sample_from_situation(situation)
@@ -151,7 +151,7 @@ def print_profiles(args) -> int:
 
 RSS_ONNX = """
 import sys
-from runtime.config.tasks import load_task
+from runtime.scene.tasks import load_task
 from runtime.ranking.onnx_ranker import OnnxGraspRanker
 r = OnnxGraspRanker(sys.argv[1]).rank(load_task('configs/tasks/default.yaml').situation, 5)
 print('torch' in sys.modules, open('/proc/self/status').read().split('VmHWM:')[1].split()[0])
@@ -162,7 +162,7 @@ import torch
 torch.set_num_threads(1)
 from learning.train.trainer import load_checkpoint, normalisation_of
 from export.onnx_export import EmbeddingGraph
-from runtime.config.tasks import load_task
+from runtime.scene.tasks import load_task
 from runtime.ranking.features import build_inputs
 from runtime.ranking.sample import sample_from_situation
 model, state = load_checkpoint(sys.argv[1])
@@ -194,11 +194,11 @@ def main() -> int:
 
     from export.onnx_export import EmbeddingGraph, export_checkpoint
     from learning.train.trainer import load_checkpoint
-    from runtime.config.tasks import load_task
     from runtime.ranking.affinity import affinity_matrix, top_pairs
     from runtime.ranking.features import build_inputs, same_grasp_mask
     from runtime.ranking.onnx_ranker import OnnxGraspRanker
     from runtime.ranking.sample import SituationSample, sample_from_situation
+    from runtime.scene.tasks import load_task
 
     torch.set_num_threads(1)
     situation = load_task(ROOT / "configs/tasks/default.yaml").situation

@@ -160,8 +160,8 @@ def bench_path(task: Path, pair: tuple[int, int], repeats: int, plot: Path | Non
     """Times one planned path every way; returns the ratios time_verified / Toppra with the local and the uniform
     smoothing (None: the pair is infeasible)."""
 
-    from runtime.config.tasks import load_task
     from runtime.planning.planner import CooperativePlanner
+    from runtime.scene.tasks import load_task
     from runtime.timing.limits import USAGE, formation_limits, limit_usage
     from runtime.timing.path import ArcPath, ChainPath
     from runtime.timing.path_following import SMOOTHING_TOLERANCE, _weights, time_path

@@ -26,9 +26,9 @@ def main() -> int:
     args = parser.parse_args()
 
     from runtime.bus.deploy import load_deploy, write_free_port_copy
-    from runtime.config.tasks import load_task
     from runtime.grasping.candidates import sample_grasp_candidates
     from runtime.mission.arm_poses import grasp_heights, grasp_targets
+    from runtime.scene.tasks import load_task
     from sim_twin.backends.server import ServeOptions, TwinServer
 
     sit = load_task(ROOT / "configs/tasks/default.yaml").situation

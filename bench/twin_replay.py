@@ -32,8 +32,8 @@ def main() -> int:
     from runtime.drake_log import quiet_drake
 
     quiet_drake()
-    from runtime.config.tasks import load_task
     from runtime.planning.planner import CooperativePlanner
+    from runtime.scene.tasks import load_task
     from sim_twin.replay import CONTROL_HZ, grasp_indices_of, replay
 
     situation = load_task(ROOT / "configs/tasks/default.yaml").situation

@@ -61,8 +61,8 @@ def main() -> int:
 
     quiet_drake()
     from runtime.config.reader import atomic_write_bytes
-    from runtime.config.tasks import load_task
     from runtime.planning.bezier import Chain
+    from runtime.scene.tasks import load_task
     from sim_twin.replay import grasp_indices_of, replay
 
     situation = load_task(args.task).situation

@@ -108,7 +108,7 @@ def main() -> int:
     args = parser.parse_args()
 
     from runtime.bus.deploy import load_deploy, write_free_port_copy
-    from runtime.config.tasks import load_task
+    from runtime.scene.tasks import load_task
     from sim_twin.backends.server import ServeOptions, TwinServer
 
     situation = load_task(ROOT / "configs/tasks/default.yaml").situation

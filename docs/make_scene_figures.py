@@ -9,13 +9,13 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from runtime.config.datasets import load_dataset
 from runtime.config.objects import load_object
 from runtime.config.resolve import project_configs_dir
 from runtime.config.scenes import load_scene
-from runtime.config.tasks import load_task
 from runtime.geometry.transforms import Pose2
 from runtime.grasping.candidates import sample_grasp_candidates
+from runtime.scene.datasets import load_dataset
+from runtime.scene.tasks import load_task
 from runtime.viz.scene_plot import draw_object, save_figure, scene_overview_figure, situation_figure
 
 IMG = Path(__file__).resolve().parent / "img"

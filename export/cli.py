@@ -28,10 +28,10 @@ def register(sub: argparse._SubParsersAction) -> None:
 def real_situations(paths: list[str], per_dataset: int = 12):
     import itertools
 
-    from runtime.config.datasets import parse_dataset
     from runtime.config.reader import load_yaml
-    from runtime.config.tasks import parse_task
     from runtime.ranking.sample import sample_from_situation
+    from runtime.scene.datasets import parse_dataset
+    from runtime.scene.tasks import parse_task
 
     out = []
     for path in paths:

@@ -40,9 +40,9 @@ from runtime.bus.session import open_session
 from runtime.bus.sim_clock import ClockFollower
 from runtime.clock import WALL, Clock, SimClock
 from runtime.config.reader import atomic_write_bytes
-from runtime.config.tasks import load_task
 from runtime.errors import CograspError
 from runtime.mission.executive import GOAL_TOLERANCE
+from runtime.scene.tasks import load_task
 
 log = logging.getLogger(__name__)
 

@@ -25,9 +25,9 @@ def register(twin_sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     import logging
 
-    from runtime.config.tasks import load_task
     from runtime.drake_log import quiet_drake
     from runtime.planning.planner import CooperativePlanner
+    from runtime.scene.tasks import load_task
     from sim_twin.render import GifRecorder
     from sim_twin.replay import grasp_indices_of, replay
 

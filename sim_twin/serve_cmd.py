@@ -44,7 +44,7 @@ def run(args: argparse.Namespace) -> int:
     import signal
 
     from runtime.bus.deploy import load_deploy
-    from runtime.config.tasks import load_task
+    from runtime.scene.tasks import load_task
     from sim_twin.backends.mocap_model import MocapNoise
     from sim_twin.backends.server import ServeOptions, TwinServeError, TwinServer
 

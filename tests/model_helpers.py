@@ -23,7 +23,7 @@ def tiny_config(epochs: int = 2, **train):
 def lab_samples(count: int = 10, dataset: str = "lab"):
     """``count`` situations of configs/datasets/DATASET.yaml spread over its yaws, labelled by the synthetic rule."""
     from learning.train.synthetic import synthetic_samples
-    from runtime.config.datasets import load_dataset
+    from runtime.scene.datasets import load_dataset
 
     sits = list(load_dataset(ROOT / "configs" / "datasets" / f"{dataset}.yaml").situations())
     step = max(1, len(sits) // count)

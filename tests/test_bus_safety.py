@@ -209,9 +209,9 @@ def test_estop_latched_and_released_only_by_its_owners(dingo):
 
 
 def test_the_runtime_takes_estop_and_mission_commands_from_their_owners_only(tmp_path):
-    from runtime.config.tasks import load_task
     from runtime.mission.config import MissionConfig
     from runtime.mission.executive import MissionExecutive
+    from runtime.scene.tasks import load_task
 
     deploy = load_deploy(deploy_file(tmp_path))
     keys = Keys(deploy.fleet)

@@ -21,11 +21,11 @@ import shapely
 from shapely import affinity
 from shapely.geometry import LineString, Polygon, box
 
-from runtime.config.datasets import load_dataset
 from runtime.config.scenes import Obstacle
-from runtime.config.tasks import load_task
 from runtime.grasping.candidates import ARM_APPROACH_ALLOWANCE, REJECTION_REASONS, sample_grasp_candidates
+from runtime.scene.datasets import load_dataset
 from runtime.scene.situation import Situation
+from runtime.scene.tasks import load_task
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 TASKS = tuple(p.stem for p in sorted((CONFIGS / "tasks").glob("*.yaml")))

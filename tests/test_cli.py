@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from runtime.cli.main import main
-from runtime.config.tasks import load_task
 from runtime.grasping.candidates import sample_grasp_candidates
+from runtime.scene.tasks import load_task
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_TASK = ROOT / "configs/tasks/default.yaml"
@@ -76,7 +76,7 @@ sys.meta_path.insert(0, NoTorch())
 import runtime
 for m in pkgutil.walk_packages(runtime.__path__, "runtime."):
     importlib.import_module(m.name)
-from runtime.config.tasks import load_task
+from runtime.scene.tasks import load_task
 from runtime.grasping.candidates import sample_grasp_candidates
 print(sample_grasp_candidates(load_task(sys.argv[1]).situation).m)
 """

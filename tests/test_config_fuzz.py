@@ -46,12 +46,12 @@ HANG_SECONDS = 30
 def _loaders():
     from learning.model.config import load_experiment
     from runtime.bus.deploy import load_deploy
-    from runtime.config.datasets import load_dataset
     from runtime.config.objects import load_object
     from runtime.config.robots import load_robots
     from runtime.config.scenes import load_scene
-    from runtime.config.tasks import load_task
     from runtime.mission.config import load_mission
+    from runtime.scene.datasets import load_dataset
+    from runtime.scene.tasks import load_task
 
     return {"objects": load_object, "robots": load_robots, "scenes": load_scene, "tasks": load_task,
             "datasets": load_dataset, "deploy": load_deploy, "model": load_experiment, "mission": load_mission}

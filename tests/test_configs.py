@@ -10,12 +10,12 @@ import pytest
 import yaml
 
 from runtime.bus.deploy import load_deploy
-from runtime.config.datasets import load_dataset
 from runtime.config.objects import load_object
 from runtime.config.robots import load_robots
 from runtime.config.scenes import load_scene
-from runtime.config.tasks import load_task
 from runtime.errors import ConfigError
+from runtime.scene.datasets import load_dataset
+from runtime.scene.tasks import load_task
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 

@@ -164,7 +164,7 @@ def test_situation_selection_and_errors():
 
 
 def test_exclude_leaves_out_another_folders_situations_before_the_subset(tmp_path: Path):
-    from runtime.config.datasets import load_dataset
+    from runtime.scene.datasets import load_dataset
 
     spec = GenerationSpec(str(ROOT / "configs/datasets/lab.yaml"), seed=0, situations=(0, 12))
     situations = list(load_dataset(spec.dataset).situations())

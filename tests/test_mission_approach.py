@@ -9,12 +9,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from runtime.config.tasks import load_task
 from runtime.geometry.convex import ConvexPolygon, batch_penetration
 from runtime.geometry.transforms import Pose2
 from runtime.grasping.candidates import sample_grasp_candidates
 from runtime.mission.approach import ApproachError, parking_places, plan_approach, retreat
 from runtime.mission.errors import MissionError
+from runtime.scene.tasks import load_task
 from runtime.scene.world import object_pieces_in_world
 from runtime.timing.limits import AxisLimits, base_limits
 

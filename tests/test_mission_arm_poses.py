@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from runtime.config.tasks import load_task
 from runtime.geometry.transforms import Pose2
 from runtime.mission import arm_poses as ap
+from runtime.scene.tasks import load_task
 
 TASK = "configs/tasks/default.yaml"
 

@@ -10,7 +10,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from runtime.config.tasks import load_task
 from runtime.mission import arm_poses, motions
 from runtime.mission.config import MissionConfig, SupervisorLimits
 from runtime.mission.errors import MissionError
@@ -18,6 +17,7 @@ from runtime.mission.live import BodyPose
 from runtime.mission.program import ArmTrack, BaseTrack, Program, hold_base, index_at
 from runtime.mission.supervisor import Supervisor
 from runtime.planning.bezier import Chain
+from runtime.scene.tasks import load_task
 from runtime.timing.limits import limit_usage
 
 TASK = "configs/tasks/default.yaml"
@@ -284,9 +284,9 @@ def test_ranked_order_is_the_rankers(situation):
 def test_start_ok_agrees_with_check_start_on_every_pair(situation):
     """The vectorised start checks the pair order runs, against the scalar ones the planner runs, on every pair of
     the lab task and of a novel triangle; every rejection reason occurs, so each part of the mask is exercised."""
-    from runtime.config.datasets import load_dataset
     from runtime.grasping.candidates import sample_grasp_candidates
     from runtime.planning.formation import check_start, start_ok
+    from runtime.scene.datasets import load_dataset
 
     triangle = next(s for s in load_dataset(CONFIGS / "datasets/generalisation.yaml").situations()
                     if s.name == "generalisation/triangle/table_6/yaw+0.000")

@@ -12,7 +12,6 @@ import pytest
 from shapely import affinity
 from shapely.geometry import Polygon, box
 
-from runtime.config.tasks import load_task
 from runtime.geometry.convex import batch_penetration
 from runtime.planning import regions as regions_module
 from runtime.planning.bezier import Chain, basis, quadratic_energy
@@ -29,6 +28,7 @@ from runtime.planning.planner import REASONS, CooperativePlanner, PlannerError, 
 from runtime.planning.prefilter import configurations_along
 from runtime.planning.recheck import MIN_SAMPLES_PER_SEGMENT, cspace_depth, recheck, screen_samples
 from runtime.planning.rigid import rigid_chain
+from runtime.scene.tasks import load_task
 from runtime.scene.world import scene_geometry
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"

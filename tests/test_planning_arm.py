@@ -12,12 +12,12 @@ import pytest
 from runtime.arm.gen3lite import dh_frames_batch
 from runtime.arm.links import SPHERES, link_spheres
 from runtime.config.scenes import Obstacle
-from runtime.config.tasks import load_task
 from runtime.grasping.candidates import sample_grasp_candidates
 from runtime.planning.arm_check import ArmCheck, arm_samples
 from runtime.planning.bezier import Chain
 from runtime.planning.planner import CooperativePlanner, PlannerOptions
 from runtime.planning.recheck import check_at
+from runtime.scene.tasks import load_task
 
 FAST = PlannerOptions(use_cache=False, regions=False)
 

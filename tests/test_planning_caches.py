@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from runtime.config.tasks import load_task
+from runtime.scene.tasks import load_task
 
 
 def box_region(c, half=0.4):

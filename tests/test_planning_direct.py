@@ -9,12 +9,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from runtime.config.tasks import load_task
 from runtime.planning.planner import MAX_POINTS_PER_SEGMENT, REASONS, CooperativePlanner, PlannerOptions
 from runtime.planning.prefilter import FormationGrid
 from runtime.planning.recheck import recheck
 from runtime.planning.rigid import rigid_chain
 from runtime.planning.shifted import BaseClearance, shift_bases, shifted_chain
+from runtime.scene.tasks import load_task
 
 TASK = Path(__file__).resolve().parents[1] / "configs/tasks/bench_bar.yaml"
 OPTIONS = PlannerOptions(use_cache=False, near_miss=-1e9)  # direct routes and proofs only: no regions, no NLP

@@ -13,7 +13,6 @@ import pytest
 
 from bench import nlp_per_segment
 from bench.nlp_problems import load_problems, save_problems
-from runtime.config.tasks import load_task
 from runtime.grasping.candidates import sample_grasp_candidates
 from runtime.planning.bezier import basis
 from runtime.planning.formation import pair_formation
@@ -27,6 +26,7 @@ from runtime.planning.nlp import (
     solve_chain,
 )
 from runtime.planning.nlp_stage import NlpProblem, solve_stage
+from runtime.scene.tasks import load_task
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 

@@ -16,10 +16,8 @@ import pytest
 import shapely
 from scipy import ndimage
 
-from runtime.config.datasets import load_dataset
 from runtime.config.objects import load_object
 from runtime.config.scenes import load_scene
-from runtime.config.tasks import load_task
 from runtime.errors import ConfigError
 from runtime.geometry.transforms import Pose2
 from runtime.procedural.family import ProceduralDataset
@@ -33,6 +31,8 @@ from runtime.procedural.limits import (
     THICKNESS_RANGE,
 )
 from runtime.procedural.objects import SHAPES
+from runtime.scene.datasets import load_dataset
+from runtime.scene.tasks import load_task
 from runtime.scene.world import scene_geometry
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -189,7 +189,7 @@ def test_same_seed_same_situations_in_another_process(tmp_path: Path):
     """No draw depends on the process (Python's string hashing, import order): another interpreter with another
     hash seed lists the same content hashes."""
     path = family(tmp_path, scenes=3)
-    code = ("import sys; from runtime.config.datasets import load_dataset; "
+    code = ("import sys; from runtime.scene.datasets import load_dataset; "
             "print(' '.join(s.content_hash() for s in load_dataset(sys.argv[1]).situations()))")
     done = subprocess.run([sys.executable, "-c", code, str(path)], cwd=ROOT, capture_output=True, text=True,
                           timeout=120, env={**os.environ, "PYTHONHASHSEED": "12345"})

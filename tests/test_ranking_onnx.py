@@ -36,7 +36,7 @@ def test_runtime_imports_and_ranks_without_torch(tmp_path):
         names = [m.name for m in pkgutil.walk_packages(runtime.__path__, "runtime.")]
         for name in names:
             importlib.import_module(name)
-        from runtime.config.tasks import load_task
+        from runtime.scene.tasks import load_task
         from runtime.ranking.onnx_ranker import OnnxGraspRanker
         situation = load_task({str(ROOT / "configs/tasks/default.yaml")!r}).situation
         r = OnnxGraspRanker({str(model)!r}).rank(situation, 5)
@@ -221,7 +221,7 @@ def test_shipped_model_ranks_the_default_task():
     assert model.is_file(), "the shipped model is part of the repository"
     ranker = OnnxGraspRanker(model)
     assert "synthetic" in ranker.info.labels  # labelled as what it is until planner labels exist
-    from runtime.config.tasks import load_task
+    from runtime.scene.tasks import load_task
 
     r = ranker.rank(load_task(ROOT / "configs/tasks/default.yaml").situation, 5)
     assert r.pairs.shape == (5, 2) and np.all(np.diff(r.scores) <= 0)

@@ -140,8 +140,8 @@ def test_setpoint_chain_passes_through_the_setpoints_with_their_velocities(timed
 
 @pytest.fixture(scope="module")
 def default_plan():
-    from runtime.config.tasks import load_task
     from runtime.planning.planner import CooperativePlanner
+    from runtime.scene.tasks import load_task
 
     situation = load_task("configs/tasks/default.yaml").situation
     plan = CooperativePlanner(situation).plan_pair(42, 116)
@@ -195,8 +195,8 @@ def test_verified_timing_of_the_bar_path_stays_within_1_3_of_toppra():
     """A bench path with corners of many sizes (bench_bar (21, 67); the old (31, 71), 1.59x before the local
     smoothing, turns the bar further than joint 1 follows and is no longer feasible)."""
     from bench.timing import toppra_duration
-    from runtime.config.tasks import load_task
     from runtime.planning.planner import CooperativePlanner
+    from runtime.scene.tasks import load_task
     from runtime.timing.limits import USAGE, formation_limits
     from runtime.timing.verified import time_verified
 

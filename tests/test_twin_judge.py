@@ -23,10 +23,10 @@ from runtime.bus.session import open_session  # noqa: E402
 from runtime.bus.sim_clock import ClockFollower  # noqa: E402
 from runtime.bus.stamps import Stamper  # noqa: E402
 from runtime.clock import SimClock  # noqa: E402
-from runtime.config.tasks import load_task  # noqa: E402
 from runtime.geometry.transforms import Pose2  # noqa: E402
 from runtime.grasping.candidates import sample_grasp_candidates  # noqa: E402
 from runtime.mission.arm_poses import grasp_heights, grasp_targets  # noqa: E402
+from runtime.scene.tasks import load_task  # noqa: E402
 
 TASK = "configs/tasks/default.yaml"
 PAIR = (42, 116)  # feasible (tests/test_twin_replay.py plans it): the bar's two ends, grasp points 3 and 7

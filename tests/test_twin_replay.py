@@ -11,10 +11,10 @@ import pytest
 
 pytest.importorskip("pybullet")
 
-from runtime.config.tasks import load_task  # noqa: E402
 from runtime.geometry.convex import ConvexPolygon, batch_penetration  # noqa: E402
 from runtime.planning.bezier import Chain  # noqa: E402
 from runtime.planning.planner import CooperativePlanner, PlannerOptions  # noqa: E402
+from runtime.scene.tasks import load_task  # noqa: E402
 from sim_twin.replay import grasp_indices_of, replay  # noqa: E402
 from sim_twin.world import TwinWorld  # noqa: E402
 

@@ -29,8 +29,8 @@ from runtime.bus.sim_clock import ClockFollower
 from runtime.bus.stamps import Stamper
 from runtime.clock import SimClock
 from runtime.config.robots import DEFAULT_ARM_MOUNT
-from runtime.config.tasks import load_task
 from runtime.mission.arm_poses import grasp_heights, grasp_tool_rotation, matrix_quaternion
+from runtime.scene.tasks import load_task
 
 CHASSIS_TOP = DEFAULT_ARM_MOUNT[2]
 

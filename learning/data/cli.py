@@ -107,7 +107,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def _spec(args: argparse.Namespace):
     from learning.data.spec import GenerationSpec, SpecError, parse_range
-    from runtime.config.datasets import load_dataset
+    from runtime.scene.datasets import load_dataset
 
     if args.workers is None:
         args.workers = os.cpu_count() or 1

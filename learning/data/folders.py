@@ -9,7 +9,7 @@ from pathlib import Path
 from learning.data.generate import GENERATION_NAME
 from learning.data.shard import Shard
 from learning.data.spec import SpecError, spec_from_json
-from runtime.config.datasets import load_dataset
+from runtime.scene.datasets import load_dataset
 from runtime.scene.situation import Situation
 
 MINED_NAME = "mined.json"

@@ -16,9 +16,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-from runtime.config.datasets import DatasetConfig, load_dataset
 from runtime.errors import CograspError
 from runtime.planning.planner import PLANNER_VERSION, PlannerOptions
+from runtime.scene.datasets import DatasetConfig, load_dataset
 
 #: how a label's twin replay is run (learning/data/label.py: carry height, re-timing); bump when verdicts can change
 REPLAY_VERSION = ("replay-5: carried at the mission's lift (8 cm), slowed to 0.9 of the base speed limit;"

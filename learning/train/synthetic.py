@@ -57,8 +57,8 @@ def synthetic_samples(situations) -> list[SituationSample]:
 
 def main(argv: list[str] | None = None) -> int:
     from learning.train.samples_io import write_sample
-    from runtime.config.datasets import load_dataset
     from runtime.progress import Progress
+    from runtime.scene.datasets import load_dataset
 
     p = argparse.ArgumentParser(description="write synthetic-label shards for the situations of a dataset config")
     p.add_argument("dataset", help="DATASET.yaml")

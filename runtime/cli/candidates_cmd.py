@@ -25,9 +25,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from runtime.config.datasets import parse_dataset
-    from runtime.config.tasks import parse_task
     from runtime.grasping.candidates import sample_grasp_candidates
+    from runtime.scene.datasets import parse_dataset
+    from runtime.scene.tasks import parse_task
 
     data = load_yaml(args.path)
     if "yaws" in data:

@@ -6,9 +6,9 @@ from pathlib import Path
 
 from runtime.config.reader import load_yaml
 from runtime.config.scenes import SceneConfig, parse_scene
-from runtime.config.tasks import parse_task
 from runtime.errors import ConfigError
 from runtime.scene.situation import Situation
+from runtime.scene.tasks import parse_task
 
 
 def load_task_or_scene(path: str | Path) -> Situation | SceneConfig:

@@ -40,8 +40,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     import logging
 
-    from runtime.config.tasks import load_task
     from runtime.planning.planner import PLANNER_VERSION, CooperativePlanner
+    from runtime.scene.tasks import load_task
 
     verbose = logging.getLogger().level <= logging.DEBUG
     quiet_drake(verbose)

@@ -24,11 +24,11 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     import time
 
-    from runtime.config.tasks import load_task
     from runtime.errors import ModelError
     from runtime.grasping.candidates import sample_grasp_candidates
     from runtime.ranking.onnx_ranker import OnnxGraspRanker
     from runtime.ranking.sample import sample_from_situation
+    from runtime.scene.tasks import load_task
 
     if args.top < 1:
         raise ModelError(f"-k must be at least 1, got {args.top}")

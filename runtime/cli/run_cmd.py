@@ -47,10 +47,10 @@ def run(args: argparse.Namespace) -> int:
     from runtime.bus.deploy import load_deploy
     from runtime.clock import WALL, SimClock
     from runtime.config.reader import atomic_write_bytes
-    from runtime.config.tasks import load_task
     from runtime.mission.config import load_mission
     from runtime.mission.errors import MissionError
     from runtime.mission.executive import MissionExecutive
+    from runtime.scene.tasks import load_task
 
     situation = load_task(args.task).situation
     deploy = load_deploy(args.deploy)

@@ -79,10 +79,10 @@ def run_show(args: argparse.Namespace) -> int:
 def _show_dataset(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from runtime.config.datasets import load_dataset
     from runtime.errors import CograspError
     from runtime.grasping.candidates import sample_grasp_candidates
     from runtime.procedural.family import ProceduralDataset
+    from runtime.scene.datasets import load_dataset
     from runtime.viz.gallery import Panel, contact_sheet
     from runtime.viz.scene_plot import save_figure
 
@@ -122,10 +122,10 @@ def _show_dataset(args: argparse.Namespace) -> int:
 
 
 def run_export(args: argparse.Namespace) -> int:
-    from runtime.config.datasets import load_dataset
     from runtime.errors import CograspError
     from runtime.procedural.export import export_situation
     from runtime.procedural.family import ProceduralDataset
+    from runtime.scene.datasets import load_dataset
 
     dataset = load_dataset(args.dataset)
     family = isinstance(dataset, ProceduralDataset)

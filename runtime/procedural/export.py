@@ -113,7 +113,7 @@ def export_situation(situation: Situation, out: str | Path, task_name: str, head
     Raises:
         CograspError: the written task loads back to another content hash.
     """
-    from runtime.config.tasks import load_task
+    from runtime.scene.tasks import load_task
 
     out = Path(out)
     scene, obj = situation.scene, situation.object
