@@ -377,7 +377,7 @@ def test_mocap_dropouts_are_invalid_samples(tmp_path):
         view.close()
 
 
-def test_bad_options_name_the_option_and_the_allowed_values():
+def test_bad_options_name_the_option_and_the_allowed_values(capsys):
     from sim_twin.backends.mocap_model import MocapModel, MocapNoise
     from sim_twin.backends.server import ServeOptions, TwinServeError, TwinServer
 
@@ -391,6 +391,13 @@ def test_bad_options_name_the_option_and_the_allowed_values():
         TwinServer(sit, deploy, ServeOptions(bases=((1.5, 1.2), (0.75, 0.77))))
     with pytest.raises(ValueError, match=r"dropout must be in \[0, 1\)"):
         MocapModel(("a",), MocapNoise(dropout=1.0))
+    # the robots never run on simulated time: neither the twin nor the runtime takes it on a lab config
+    with pytest.raises(TwinServeError, match=r"--sim-time: .*lab.yaml is a lab deploy config"):
+        TwinServer(sit, load_deploy("configs/deploy/lab.yaml"), ServeOptions(sim_time=True))
+    from runtime.cli.main import main
+
+    assert main(["run", TASK, "--deploy", "configs/deploy/lab.yaml", "--sim-time"]) == 2
+    assert "--sim-time: configs/deploy/lab.yaml is a lab deploy config" in capsys.readouterr().err
 
 
 def test_dropout_model_share_and_burst_length():
