@@ -409,14 +409,41 @@ def test_mining_plans_the_models_best_unlabelled_pairs_into_an_overlay_training_
         write_card(out)
 
 
-def test_a_fast_complete_run_labels_every_pair_without_trajectories_and_refuses_the_other_judge(tiny: Path,
-                                                                                               tmp_path: Path):
+END_BAR = """name: end_bar
+polygon: [[-0.315, -0.03], [0.315, -0.03], [0.315, 0.03], [-0.315, 0.03]]
+grasp_points: [[0.315, 0.0], [-0.315, 0.0]]
+grasp_height: 0.45
+thickness: 0.03
+"""
+
+
+@pytest.fixture(scope="module")
+def fast_run(tmp_path_factory) -> tuple[Path, Path]:
+    """(dataset, folder): every pair of one situation of the lab bar held at its ends (few candidates, ~1000
+    pairs), fast judge."""
+    cfg = tmp_path_factory.mktemp("cfg_fast")
+    (cfg / "objects").mkdir()
+    (cfg / "objects" / "end_bar.yaml").write_text(END_BAR)
+    dataset = cfg / "datasets" / "end_bar.yaml"
+    dataset.parent.mkdir()
+    dataset.write_text(TINY.replace("lab_bar", "../objects/end_bar.yaml"))
+    out = tmp_path_factory.mktemp("fast")
+    report = generate(GenerationSpec(str(dataset), seed=SEED, situations=(0, 1), judge="fast"), out, workers=0,
+                      progress=False)
+    assert report.generated == 1 and not report.failed
+    return dataset, out
+
+
+def test_a_fast_complete_run_labels_every_pair_without_trajectories_and_refuses_the_other_judge(
+        fast_run: tuple[Path, Path], tmp_path: Path):
+    import shutil
+
     from learning.data.spec import SpecError
 
+    dataset, folder = fast_run
     out = tmp_path / "fast"
-    spec = GenerationSpec(str(tiny), seed=SEED, situations=(0, 1), judge="fast")
-    report = generate(spec, out, workers=0, progress=False)
-    assert report.generated == 1 and not report.failed
+    shutil.copytree(folder, out)
+    spec = GenerationSpec(str(dataset), seed=SEED, situations=(0, 1), judge="fast")
     sh = read_shard(shard_paths(out)[0])
     m = sh.m
     assert sh.meta["judge"] == "fast" and sh.meta["sampling"]["pairs_unlabelled"] == 0
@@ -424,6 +451,10 @@ def test_a_fast_complete_run_labels_every_pair_without_trajectories_and_refuses_
     assert sh.arrays["pairs"].tolist() == [[i, j] for i in range(m) for j in range(i + 1, m)]
     assert sh.arrays["timings"].dtype == np.float16 and "details" not in sh.meta["run"]
     assert "replay_version" not in sh.meta and "replay_version" not in sh.meta["settings"]
+    # the rows in the order they were planned (what a re-plan of one pair must follow): the seeded pair order
+    from learning.data.spec import pair_sample
+    seeded = pair_sample(m, None, SEED, sh.meta["situation_hash"]).tolist()
+    assert sh.arrays["pairs"][sh.plan_order()].tolist() == seeded
     assert len(sh.arrays["traj_control"]) == 0 and np.isnan(sh.arrays["replay_time"]).all()
     assert sh.meta["timing_names"][-1] == "total" and "replay" not in sh.meta["timing_names"]
     reasons = set(sh.reasons())
@@ -446,3 +477,26 @@ def test_labelling_order_puts_the_test_and_validation_splits_first(tiny: Path):
     ordered = [split[j.index] for j in labelling_order(jobs, spec)]
     rank = {"test": 0, "val": 1, "train": 2}
     assert ordered == sorted(ordered, key=rank.__getitem__)
+
+
+def test_the_fidelity_audit_replans_pairs_in_their_plan_order_and_writes_the_confusion(
+        fast_run: tuple[Path, Path], tmp_path: Path):
+    import shutil
+
+    from learning.data.card import write_card
+    from learning.data.fidelity import FIDELITY_NAME, fidelity_audit
+
+    out = tmp_path / "fast"
+    shutil.copytree(fast_run[1], out)
+    result = fidelity_audit(out, sample=2, seed=1, progress=False)
+    assert 1 <= len(result.rows) <= 2
+    # the fast judge, re-run over the pairs planned before each sampled one, gives the stored label
+    assert all(r["fast_reproduced"] for r in result.rows)
+    assert all(r["label"] not in ("same_grasp_point", "bases_overlap", "no_corridor") for r in result.rows)
+    c = result.confusion
+    assert sum(v for row in c.values() for v in row.values()) == len(result.rows)
+    doc = json.loads((out / FIDELITY_NAME).read_text())
+    assert doc["pairs"] == len(result.rows) and doc["reproduced"] == len(result.rows)
+    assert f"fidelity audit: {len(result.rows)} pairs of 1 situations" in result.summary()
+    card, bad = write_card(out)
+    assert not bad and "idelity" in card.read_text()

@@ -89,7 +89,7 @@ def _rate(k: int, n: int) -> dict:
 
 
 def sample_pairs(shards: list, n: int, seed: int) -> list[tuple[int, list[int]]]:
-    """(shard number, labelled pair numbers in label order) of a seeded sample of ``n`` non-proof labels, at most
+    """(shard number, sorted labelled row numbers) of a seeded sample of ``n`` non-proof labels, at most
     ``ceil(n / shards)`` from each shard (fewer where a shard has fewer; the rest of ``n`` is not redrawn)."""
     rng = np.random.default_rng([seed, 7])
     per = int(math.ceil(n / max(len(shards), 1)))
@@ -134,18 +134,20 @@ def fidelity_audit(folder: str | Path, *, sample: int = 1000, seed: int = 0, pro
                 raise SpecError(f"{sh.path.name}: the candidates differ from the labelled ones")
             fast = CooperativePlanner(situation, candidates, PlannerOptions(use_cache=False, regions=False))
             full = CooperativePlanner(situation, candidates, PlannerOptions(use_cache=False))
-            # the fast planner sees every pair before a sampled one in label order (its borrowed paths)
+            # the fast planner sees every pair before a sampled one in plan order (its borrowed paths)
             reasons = sh.reasons()
             pairs = sh.arrays["pairs"]
-            last = max(ks)
             wanted = set(ks)
-            for k in range(last + 1):
+            for k in sh.plan_order():
+                if not wanted:
+                    break
                 if reasons[k] in PROOF_REASONS and k not in wanted:
                     continue
                 i, j = (int(v) for v in pairs[k])
                 plan = fast.plan_pair(i, j)
                 if k not in wanted:
                     continue
+                wanted.discard(k)
                 row = {"situation": sh.meta["situation"], "object": sh.meta["object"], "table": sh.meta["table"],
                        "i": i, "j": j, "label": reasons[k] or "feasible", "fast": plan.reason or "feasible",
                        "fast_feasible": bool(plan.feasible), "fast_reproduced": plan.reason == reasons[k],

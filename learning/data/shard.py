@@ -1,6 +1,7 @@
 """One shard per situation: a compressed ``.npz`` written atomically, checked by a digest when read.
 
-Arrays (m candidates, n labelled pairs in plan order, or sorted by (i, j) in a fast-judge shard; F feasible-or-replayed trajectories' segments in all):
+Arrays (m candidates, n labelled pairs in plan order, or sorted by (i, j) in a fast-judge shard, see
+``Shard.plan_order``; F feasible-or-replayed trajectories' segments in all):
 
 - ``candidates`` (m, 4) G = (x_r, y_r, x_g, y_g) [m] at the start pose; ``grasp_index``, ``sample_index`` (m,)
 - ``raster`` (ny, nx) bool occupancy (row 0 = lowest y), ``raster_origin`` (2,) [m] (resolution in the metadata)
@@ -94,6 +95,20 @@ class Shard(NamedTuple):
     @property
     def labels_digest(self) -> str:
         return labels_digest(self.meta, self.arrays)
+
+    def plan_order(self) -> np.ndarray:
+        """(n,) row numbers in the order the labeller planned the pairs: the situation's seeded pair order
+        (``learning.data.spec.pair_sample``). The planner borrows from pairs planned before, so re-planning a
+        pair as it was labelled means planning the pairs before it in this order first."""
+        from learning.data.spec import pair_sample
+
+        m = self.m
+        order = pair_sample(m, None, int(self.meta["settings"]["seed"]), self.meta["situation_hash"])
+        i, j = order[:, 0].astype(np.int64), order[:, 1].astype(np.int64)
+        rank = np.empty(len(order), dtype=np.int64)
+        rank[i * m - i * (i + 1) // 2 + (j - i - 1)] = np.arange(len(order))
+        pi, pj = self.arrays["pairs"][:, 0].astype(np.int64), self.arrays["pairs"][:, 1].astype(np.int64)
+        return np.argsort(rank[pi * m - pi * (pi + 1) // 2 + (pj - pi - 1)], kind="stable")
 
 
 def _hash_arrays(h, arrays: dict[str, np.ndarray], names) -> None:
