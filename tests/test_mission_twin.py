@@ -226,8 +226,9 @@ def test_object_mocap_lost_mid_transport_stops_both_robots_within_150_ms_and_the
         t_last = max(watch.object_rx)
         assert "mocap of object" in stopped["stopped"] and stopped["state"] == "transport"
         holds = {r: watch.first_hold_after(r, t_last) - t_last for r in ("robot1", "robot2")}
-        # the supervisor looks every 10 ms: past the 100 ms limit (ages read one 1/240 s step long) at its next look
-        assert 0.100 - 1 / 240 - 1e-6 <= max(holds.values()) <= STOP_WITHIN, holds
+        # the supervisor looks every 10 ms, at its next look past the 100 ms limit; ages read up to one step and one
+        # look long (runtime.bus.sim_clock): never later, at most 1/240 s + 10 ms earlier
+        assert 0.100 - 0.010 - 1 / 240 - 1e-6 <= max(holds.values()) <= STOP_WITHIN, holds
         t_hold = t_last + max(holds.values())
         watch.wait_sim(t_hold + 1.3)
         for body in ("dingo1", "dingo2"):  # the bases brake within their acceleration limit and stand still

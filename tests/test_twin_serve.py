@@ -27,7 +27,7 @@ from runtime.bus.pubsub import ESTOP, SETPOINT, Publisher, Subscriber
 from runtime.bus.session import open_session
 from runtime.bus.sim_clock import ClockFollower
 from runtime.bus.stamps import Stamper
-from runtime.clock import SimClock
+from runtime.clock import NS, SimClock
 from runtime.config.robots import DEFAULT_ARM_MOUNT
 from runtime.mission.arm_poses import grasp_heights, grasp_tool_rotation, matrix_quaternion
 from runtime.scene.tasks import load_task
@@ -46,8 +46,9 @@ def twin(path: Path, *args: str) -> Proc:
 
 
 class View:
-    """The test's side of the bus: mocap, truth, cmd_vel and status of everything (each with its arrival on the
-    simulated clock, which this process follows and holds while its test thread runs)."""
+    """The test's side of the bus: mocap, truth, cmd_vel and status of everything, each with its stamp (the twin's
+    simulated time of the step that sent it). This process follows the clock and holds it while its test thread
+    runs."""
 
     def __init__(self, path: Path):
         self.deploy = load_deploy(path)
@@ -60,15 +61,18 @@ class View:
         self.cmd_vel: dict[str, list] = {}
         self.status: dict[str, list] = {}
         rec = lambda store, name: store.setdefault(name, []).append
+        at = lambda header: m.stamp_ns(header) / NS
         self.subs = [
-            Subscriber(s, k.mocap_bodies, m.MOCAP_BODY, lambda msg, key, t: rec(self.mocap, key.rsplit("/", 1)[1])(
-                (t, msg)), clock=c),
+            Subscriber(s, k.mocap_bodies, m.MOCAP_BODY, lambda msg, key, _t: rec(self.mocap, key.rsplit("/", 1)[1])(
+                (at(msg.pose.header), msg)), clock=c),
             Subscriber(s, k.prefix + "/twin/truth/*", m.MOCAP_BODY,
-                       lambda msg, key, t: rec(self.truth, key.rsplit("/", 1)[1])((t, msg)), clock=c),
+                       lambda msg, key, _t: rec(self.truth, key.rsplit("/", 1)[1])((at(msg.pose.header), msg)),
+                       clock=c),
             Subscriber(s, k.prefix + "/twin/*/base/cmd_vel", m.TWIST_STAMPED,
-                       lambda msg, key, t: rec(self.cmd_vel, key.split("/")[-3])((t, msg.twist)), clock=c),
-            *(Subscriber(s, key, m.DRIVER_STATUS, lambda msg, key, t: rec(self.status, msg.driver)((t, msg)),
-                         clock=c)
+                       lambda msg, key, _t: rec(self.cmd_vel, key.split("/")[-3])((at(msg.header), msg.twist)),
+                       clock=c),
+            *(Subscriber(s, key, m.DRIVER_STATUS,
+                         lambda msg, key, _t: rec(self.status, msg.driver)((at(msg.header), msg)), clock=c)
               for key in (k.prefix + "/*/*/status", k.mocap_status)),
         ]
         self.alive = {d: AliveWatch(s, k.alive_driver(d), clock=c) for d in DEVICES}
@@ -136,7 +140,7 @@ class FakeRuntime:
 
 
 def _speed(samples, t_from: float, t_to: float) -> float:
-    """Mean speed [m/s] of a body between two arrival times, from its truth samples."""
+    """Mean speed [m/s] of a body between two times [s], from its truth samples."""
     sel = [(t, s.pose.pose.position) for t, s in samples if t_from <= t <= t_to]
     (t0, a), (t1, b) = sel[0], sel[-1]
     return math.hypot(b.x - a.x, b.y - a.y) / (t1 - t0)

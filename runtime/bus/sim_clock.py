@@ -17,8 +17,10 @@ follower waits: a loaded or paused host slows the simulation down and changes no
 from outside the lockstep (a command typed by a person, a fault a test injects, a process killed) lands at whatever
 step the twin has reached.
 
-Ages: a sample is timed on arrival at the follower's last clock, the previous step's, so a follower reads every age
-at most one physics step (1/240 s) longer than it is.
+Ages: a sample is timed on arrival at the follower's last clock. While the follower waits, the twin steps on up to
+its next deadline, and those steps' data can overtake their (lower-priority) clock messages, so a follower reads a
+mocap sample's age too long by at most one step plus the shortest period its threads wait for (the runtime: 1/240 s
++ 10 ms), never too short: a staleness stop comes early, never late.
 """
 
 from __future__ import annotations
