@@ -25,9 +25,9 @@ def main() -> int:
     parser.add_argument("--steps", type=int, default=4800)
     args = parser.parse_args()
 
+    from runtime.arm.poses import grasp_heights, grasp_targets
     from runtime.bus.deploy import load_deploy, write_free_port_copy
     from runtime.grasping.candidates import sample_grasp_candidates
-    from runtime.mission.arm_poses import grasp_heights, grasp_targets
     from runtime.scene.tasks import load_task
     from sim_twin.backends.server import ServeOptions, TwinServer
 

@@ -29,9 +29,9 @@ RATE = 50.0  # [Hz] the mission's setpoints and the twin's arm ticks (one new go
 
 def arm_at_home(cls, ik):
     """A ``cls`` (a ``TwinArm``) at the twin's home posture without its bus or world: only its control ticks run."""
-    from runtime.bus.deploy import load_deploy
-    from runtime.mission.arm_poses import HOME_TOOL
     from runtime.arm import gen3lite
+    from runtime.arm.poses import HOME_TOOL
+    from runtime.bus.deploy import load_deploy
 
     arm = object.__new__(cls)
     arm.ik, arm.name, arm.note, arm.reach_misses, arm.grasped = ik, "robot1/arm", "", 0, None
@@ -51,7 +51,7 @@ def arm_at_home(cls, ik):
 def goal_stream(seconds: float) -> list[tuple[np.ndarray, np.ndarray]]:
     """Goals of a reach from home to a grasp 0.5 m out at 60 degrees, an arc about the arm's axis as the mission's
     reach, every pose with the grasp's orientation (outward normal +x in the arm frame: the palm turned away)."""
-    from runtime.mission.arm_poses import HOME_TOOL, grasp_tool_rotation
+    from runtime.arm.poses import HOME_TOOL, grasp_tool_rotation
 
     n = int(seconds * RATE)
     home = np.array(HOME_TOOL)

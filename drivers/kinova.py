@@ -36,7 +36,7 @@ from runtime.bus.limits import (  # noqa: F401  (re-exported: the rules live in 
     pose_moved,
     validate_arm_setpoint,
 )
-from runtime.bus.limits import quaternion_to_euler_deg as _quaternion_to_euler_deg
+from runtime.geometry.rotations import quaternion_to_euler_deg as _quaternion_to_euler_deg
 
 log = logging.getLogger(__name__)
 

@@ -2,7 +2,7 @@
 
 The grasp element is a vertical cylinder, so the gripper may turn about it: the tool's approach axis (z) and its
 closing axis (y) are horizontal, its x axis points down, and its yaw is ours to choose
-(``runtime.mission.arm_poses.grasp_tool_rotation``, the one definition the mission sends too). Every solution is
+(``runtime.arm.poses.grasp_tool_rotation``, the one definition the mission sends too). Every solution is
 checked with the numpy forward kinematics: a target the arm cannot reach comes back with its residual, never
 clamped silently.
 """
@@ -28,7 +28,8 @@ from runtime.arm.ik import (
     refine,
     seeds_for,
 )
-from runtime.mission.arm_poses import grasp_tool_rotation, matrix_quaternion
+from runtime.arm.poses import grasp_tool_rotation
+from runtime.geometry.rotations import matrix_quaternion
 from sim_twin.robot_urdf import arm_urdf
 
 __all__ = ["ANGLE_TOL", "POSITION_TOL", "ArmIk", "IkResult"]
@@ -131,7 +132,7 @@ class ArmIk:
     def solve_grasp(self, p_arm_grasp: np.ndarray, q_seed: np.ndarray | None = None,
                     n_arm_out: np.ndarray | None = None, turn: tuple[float, float] = (0.0, 0.0)) -> IkResult:
         """IK for a grasp at ``p_arm_grasp`` (3,) [m] (arm base frame) with the tool orientation of
-        ``runtime.mission.arm_poses.grasp_tool_rotation`` (``n_arm_out`` (2,): the object's outward normal at the
+        ``runtime.arm.poses.grasp_tool_rotation`` (``n_arm_out`` (2,): the object's outward normal at the
         grasp, arm frame, or None): from ``q_seed`` when given (warm start along a trajectory), else from each of
         :meth:`cold_answers`, preferring a posture whose joint 1 stays ``runtime.arm.ik.JOINT1_MARGIN`` inside its
         limits while the grasp's bearing turns by ``turn`` (min, max) [rad] from here (what is still to come of a

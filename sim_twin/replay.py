@@ -16,7 +16,7 @@ touching the object, or a gripper touching it farther than ``GRASP_ALLOWANCE`` f
 ticks), ``out_of_reach`` (the IK residual exceeds ``runtime.arm.ik.POSITION_TOL`` or ``ANGLE_TOL``: the command is
 reported, not clamped; control ticks), ``base_speed`` (a planned base speed above the configured limit: control
 ticks) and ``outside_map`` (a base footprint or the object leaves the map bounds: control ticks). A replay is clean
-when nothing is reported. The grippers turn about their handles as ``runtime.mission.arm_poses`` says: palm away
+when nothing is reported. The grippers turn about their handles as ``runtime.arm.poses`` says: palm away
 from the object where the wrist allows, as the mission commands them.
 """
 
@@ -32,8 +32,8 @@ import numpy as np
 
 from runtime.arm import gen3lite
 from runtime.arm.ik import solve_cold, track_step
+from runtime.arm.poses import grasp_heights, grasp_tool_rotation, outward_normals
 from runtime.geometry.transforms import Pose2, rotation
-from runtime.mission.arm_poses import grasp_heights, grasp_tool_rotation, outward_normals
 from runtime.planning.bezier import Chain
 from runtime.scene.situation import Situation
 from sim_twin.arm_ik import ArmIk
@@ -93,7 +93,7 @@ class Trajectory:
 
 def as_carried(situation: Situation, lift: float) -> Situation:
     """The situation with the object held where the mission carries it: at least ``lift`` [m] above its rest
-    height (``runtime.mission.arm_poses.grasp_heights``; the mission's ``arm.lift``). A plan's transport starts
+    height (``runtime.arm.poses.grasp_heights``; the mission's ``arm.lift``). A plan's transport starts
     after the lift, so its replay should too: held at the rest height, the handles touch the object's own table."""
     h = grasp_heights(situation)
     carry = max(h.carry, h.rest + float(lift))

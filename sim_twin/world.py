@@ -19,8 +19,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from runtime.arm.poses import arm_base_in_world
 from runtime.config.objects import HANDLE_LENGTH, HANDLE_RADIUS
-from runtime.mission.arm_poses import arm_base_in_world
 from runtime.scene.situation import Situation
 from sim_twin.robot_urdf import GRIPPER_LINKS, joint_indices, robot_urdf
 

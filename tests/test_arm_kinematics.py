@@ -15,7 +15,7 @@ pybullet = pytest.importorskip("pybullet")
 
 from runtime.arm import gen3lite, ik  # noqa: E402
 from runtime.arm.links import SPHERE_SPACING, link_spheres  # noqa: E402
-from runtime.mission.arm_poses import grasp_tool_rotation, grasp_tool_rotations  # noqa: E402
+from runtime.arm.poses import grasp_tool_rotation, grasp_tool_rotations  # noqa: E402
 from sim_twin.arm_ik import ArmIk  # noqa: E402
 from sim_twin.robot_urdf import ARM_LINKS, GRIPPER_LINKS, joint_indices, robot_urdf  # noqa: E402
 

@@ -11,6 +11,7 @@ from rosbags.typesys import Stores, get_typestore
 from runtime.bus import messages as m
 from runtime.bus.keys import Keys, ros_cmd_vel, ros_emergency_stop
 from runtime.bus.stamps import Stamper, StreamOrder, join_ns, split_ns
+from runtime.geometry.rotations import yaw_quaternion
 
 
 def test_round_trip_every_custom_type():
@@ -18,7 +19,7 @@ def test_round_trip_every_custom_type():
     msgs = {
         m.BASE_SETPOINT: m.base_setpoint(7, ns, 1.0, 2.0, 0.5, 0.1, -0.2, 0.3),
         m.ARM_SETPOINT: m.arm_setpoint(8, ns, m.MODE_POSE, position=(0.4, 0.0, 0.3), gripper=0.5),
-        m.MOCAP_BODY: m.mocap_body(9, 100, ns, (1.0, 2.0, 0.1), m.yaw_quaternion(0.7), 0.002, True),
+        m.MOCAP_BODY: m.mocap_body(9, 100, ns, (1.0, 2.0, 0.1), yaw_quaternion(0.7), 0.002, True),
         m.DRIVER_STATUS: m.driver_status(10, ns, "robot1/base", m.STATE_ACTIVE, sent=(0.1, 0.2, 0.3), clamped=True),
     }
     for msgtype, msg in msgs.items():

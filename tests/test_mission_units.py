@@ -10,7 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from runtime.mission import arm_poses, motions
+from runtime.arm import poses as arm_poses
+from runtime.mission import motions
 from runtime.mission.config import MissionConfig, SupervisorLimits
 from runtime.mission.errors import MissionError
 from runtime.mission.live import BodyPose

@@ -50,7 +50,7 @@ def test_a_clear_carry_passes_and_a_wall_at_link_five_is_found(fast_labels):
     t, q = arm_samples(plan.chain, arm.spacing, arm.grasp_radius)
     k = len(t) // 2
     from runtime.arm.ik import track
-    from runtime.mission.arm_poses import grasp_tool_rotations  # noqa: F401  (the rule the check uses)
+    from runtime.arm.poses import grasp_tool_rotations  # noqa: F401  (the rule the check uses)
 
     obj = situation.object
     g = candidates.grasp_index[plan.i]

@@ -201,8 +201,8 @@ def test_the_arm_reaches_the_family_s_grasp_heights():
     """The grasp height range is what the Gen3-lite model reaches at every radius of its reach band, from the front
     and from the side, with the handle's approach (the numpy IK the twin and the planner's arm check use)."""
     from runtime.arm.ik import solve_cold
+    from runtime.arm.poses import grasp_tool_rotation
     from runtime.config.robots import DEFAULT_ARM_MOUNT
-    from runtime.mission.arm_poses import grasp_tool_rotation
 
     for z in GRASP_HEIGHT_RANGE:
         for r in (0.35, 0.55, 0.70):

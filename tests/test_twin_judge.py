@@ -1,6 +1,6 @@
 """The twin as the mission's judge: a TwinServer on loopback Zenoh, the bases at a feasible pair's grasp positions,
 both arms driven over the bus through pre-grasp, grasp, close, lift, lower and release with the targets of
-``runtime.mission.arm_poses``: both grippers hold, the object rises by the lift, and ``twin/contacts`` reports
+``runtime.arm.poses``: both grippers hold, the object rises by the lift, and ``twin/contacts`` reports
 nothing; an arm pushed into the table is reported, with its bodies. The twin runs on simulated time in lockstep
 with this test's thread (``runtime.bus.sim_clock``), so the reaches' timings hold on a loaded host."""
 
@@ -14,6 +14,7 @@ from bus_helpers import deploy_file
 
 pytest.importorskip("pybullet")
 
+from runtime.arm.poses import grasp_heights, grasp_targets  # noqa: E402
 from runtime.bus import messages as m  # noqa: E402
 from runtime.bus.deploy import load_deploy  # noqa: E402
 from runtime.bus.keys import Keys  # noqa: E402
@@ -25,7 +26,6 @@ from runtime.bus.stamps import Stamper  # noqa: E402
 from runtime.clock import SimClock  # noqa: E402
 from runtime.geometry.transforms import Pose2  # noqa: E402
 from runtime.grasping.candidates import sample_grasp_candidates  # noqa: E402
-from runtime.mission.arm_poses import grasp_heights, grasp_targets  # noqa: E402
 from runtime.scene.tasks import load_task  # noqa: E402
 
 TASK = "configs/tasks/default.yaml"

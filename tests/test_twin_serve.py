@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 from bus_helpers import Proc, deploy_file, runtime
 
+from runtime.arm.poses import grasp_heights, grasp_tool_rotation
 from runtime.bus import messages as m
 from runtime.bus.deploy import load_deploy
 from runtime.bus.keys import Keys
@@ -29,7 +30,7 @@ from runtime.bus.sim_clock import ClockFollower
 from runtime.bus.stamps import Stamper
 from runtime.clock import NS, SimClock
 from runtime.config.robots import DEFAULT_ARM_MOUNT
-from runtime.mission.arm_poses import grasp_heights, grasp_tool_rotation, matrix_quaternion
+from runtime.geometry.rotations import matrix_quaternion
 from runtime.scene.tasks import load_task
 
 CHASSIS_TOP = DEFAULT_ARM_MOUNT[2]

@@ -1,7 +1,7 @@
 """Inverse kinematics of the Gen3-lite on the numpy model (:mod:`runtime.arm.gen3lite`), one posture or many.
 
 The grasp element is a vertical handle, so the tool's orientation comes from
-``runtime.mission.arm_poses.grasp_tool_rotation``; this module only solves for joints. Every answer carries its
+``runtime.arm.poses.grasp_tool_rotation``; this module only solves for joints. Every answer carries its
 residual: a target out of reach comes back with its error, never clamped silently.
 
 - :func:`refine` / :func:`refine_batch`: damped least squares (Levenberg-Marquardt) from given postures, joints

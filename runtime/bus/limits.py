@@ -192,15 +192,6 @@ def clamp_gripper(position: float) -> float:
     return min(1.0, max(0.0, float(position)))
 
 
-def quaternion_to_euler_deg(q) -> tuple[float, float, float]:
-    """Kortex's theta_x, theta_y, theta_z [deg] (rotations about fixed x, then y, then z) of (x, y, z, w)."""
-    x, y, z, w = q
-    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
-    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-    return math.degrees(roll), math.degrees(pitch), math.degrees(yaw)
-
-
 def validate_arm_setpoint(msg: Any, cfg: ArmDriverConfig) -> Rejection | None:
     """Why an ``ArmSetpoint`` must be refused, or None: a known mode; the twist finite and within ``LIMIT_MARGIN``
     times the end-effector limits; in pose mode, the target finite, within ``ARM_REACH_EXTENT`` of the arm's base,

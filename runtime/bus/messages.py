@@ -17,6 +17,7 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from runtime.bus.stamps import join_ns, split_ns
 from runtime.errors import CograspError
+from runtime.geometry import rotations
 
 BASE_SETPOINT = "cograsp_msgs/msg/BaseSetpoint"
 ARM_SETPOINT = "cograsp_msgs/msg/ArmSetpoint"
@@ -258,14 +259,9 @@ def pose(position=(0.0, 0.0, 0.0), quaternion_xyzw=(0.0, 0.0, 0.0, 1.0)) -> Any:
     return Pose(position=Point(*map(float, position)), orientation=Quaternion(*map(float, quaternion_xyzw)))
 
 
-def yaw_quaternion(yaw: float) -> tuple[float, float, float, float]:
-    """(x, y, z, w) of a rotation by ``yaw`` [rad] about z."""
-    return (0.0, 0.0, math.sin(yaw / 2.0), math.cos(yaw / 2.0))
-
-
 def quaternion_yaw(q: Any) -> float:
     """Yaw [rad] about world z of a ``geometry_msgs/Quaternion`` (x, y, z, w)."""
-    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+    return rotations.quaternion_yaw((q.x, q.y, q.z, q.w))
 
 
 def base_setpoint(seq: int, ns: int, x: float, y: float, yaw: float, vx=0.0, vy=0.0, wz=0.0) -> Any:

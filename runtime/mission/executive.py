@@ -41,12 +41,13 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from runtime.arm import poses as arm_poses
 from runtime.bus import messages as m
 from runtime.bus.deploy import DeployConfig
 from runtime.bus.pubsub import STATUS, Publisher, Subscriber
 from runtime.clock import WALL, Clock
 from runtime.geometry.transforms import Pose2
-from runtime.mission import arm_poses, motions
+from runtime.mission import motions
 from runtime.mission.config import MissionConfig
 from runtime.mission.errors import MissionError
 from runtime.mission.live import LiveSystem

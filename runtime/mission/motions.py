@@ -18,8 +18,9 @@ from typing import NamedTuple
 
 import numpy as np
 
+from runtime.arm import poses as arm_poses
+from runtime.geometry.rotations import matrix_quaternion
 from runtime.geometry.transforms import Pose2
-from runtime.mission import arm_poses
 from runtime.mission.config import MissionConfig, MotionLimits
 from runtime.mission.program import ArmTrack, BaseTrack, Program, hold_base
 from runtime.planning.bezier import Chain
@@ -78,7 +79,7 @@ def _cartesian(c: np.ndarray) -> np.ndarray:
 def _arm_track(p: np.ndarray, gripper: float | np.ndarray = math.nan, n_arm: np.ndarray | None = None) -> ArmTrack:
     """Tool positions p (n, 3) with the grasp orientation at each (palm turned off the object when its outward
     normal ``n_arm`` (2,), arm base frame, is given)."""
-    quat = np.array([arm_poses.matrix_quaternion(arm_poses.grasp_tool_rotation(x, n_arm)) for x in p])
+    quat = np.array([matrix_quaternion(arm_poses.grasp_tool_rotation(x, n_arm)) for x in p])
     g = np.full(len(p), gripper, dtype=float) if np.ndim(gripper) == 0 else np.asarray(gripper, dtype=float)
     return ArmTrack(p, quat, g)
 

@@ -5,7 +5,7 @@ base and object checks.
 What it checks, on samples no farther apart than ``ARM_SPACING`` in any base or grasp point:
 - **reach**: the grasp at the carry height (the mission lifts the object ``ARM_LIFT`` off its rest before the
   transport, as the twin's replay carries it) with the tool orientation the mission commands
-  (``runtime.mission.arm_poses``), solved as the twin's arm follows it: a cold start at t = 0 with the twin's
+  (``runtime.arm.poses``), solved as the twin's arm follows it: a cold start at t = 0 with the twin's
   seeds and choice (``runtime.arm.ik.solve_cold``), then one branch along the trajectory (``runtime.arm.ik.track``);
   every sample within ``POSITION_TOL`` and ``ANGLE_TOL``. At t = 0 also the grasp at rest on the table and the
   pre-grasp above it (the reach before the lift).
@@ -38,8 +38,8 @@ from runtime.arm.ik import (
     track,
 )
 from runtime.arm.links import CHASSIS_BOTTOM, link_spheres
+from runtime.arm.poses import grasp_heights, grasp_tool_rotations, outward_normals
 from runtime.grasping.candidates import GraspCandidates
-from runtime.mission.arm_poses import grasp_heights, grasp_tool_rotations, outward_normals
 from runtime.planning.bezier import Chain, basis
 from runtime.planning.fields import wall_clearance_field
 from runtime.scene.situation import Situation

@@ -44,11 +44,10 @@ from runtime.bus.limits import (
     clamp_arm_twist,
     clamp_gripper,
     pose_moved,
-    quaternion_to_euler_deg,
     validate_arm_setpoint,
 )
 from runtime.clock import WALL, Clock
-from runtime.mission.arm_poses import quaternion_matrix
+from runtime.geometry.rotations import quaternion_matrix, quaternion_to_euler_deg
 from sim_twin.arm_ik import ArmIk
 from sim_twin.backends.device import TwinDevice
 from sim_twin.robot_urdf import FINGER_TRAVEL

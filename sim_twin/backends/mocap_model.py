@@ -13,6 +13,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from runtime.geometry.rotations import quaternion_multiply, rotation_vector_quaternion
+
 
 class MocapNoise(NamedTuple):
     """Attributes:
@@ -26,25 +28,6 @@ class MocapNoise(NamedTuple):
     angle: float = 0.002
     dropout: float = 0.0
     dropout_length: float = 3.0
-
-
-def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Hamilton product of two (x, y, z, w) quaternions."""
-    ax, ay, az, aw = a
-    bx, by, bz, bw = b
-    return np.array([aw * bx + ax * bw + ay * bz - az * by,
-                     aw * by - ax * bz + ay * bw + az * bx,
-                     aw * bz + ax * by - ay * bx + az * bw,
-                     aw * bw - ax * bx - ay * by - az * bz])
-
-
-def rotation_quaternion(v: np.ndarray) -> np.ndarray:
-    """(x, y, z, w) of the rotation by the rotation vector ``v`` (3,) [rad]."""
-    angle = float(np.linalg.norm(v))
-    if angle < 1e-12:
-        return np.array([0.0, 0.0, 0.0, 1.0])
-    s = math.sin(angle / 2.0) / angle
-    return np.array([v[0] * s, v[1] * s, v[2] * s, math.cos(angle / 2.0)])
 
 
 class MocapModel:
@@ -81,6 +64,6 @@ class MocapModel:
         if n.position > 0.0:
             p = p + self.rng.normal(0.0, n.position, 3)
         if n.angle > 0.0:
-            q = _quat_mul(rotation_quaternion(self.rng.normal(0.0, n.angle, 3)), q)
+            q = quaternion_multiply(rotation_vector_quaternion(self.rng.normal(0.0, n.angle, 3)), q)
             q /= np.linalg.norm(q)
         return p, q, True

@@ -42,6 +42,7 @@ from typing import NamedTuple
 import numpy as np
 import zenoh
 
+from runtime.arm.poses import HOME_TOOL
 from runtime.bus import messages as m
 from runtime.bus.deploy import DeployConfig
 from runtime.bus.keys import Keys
@@ -52,7 +53,7 @@ from runtime.bus.sim_clock import ClockServer
 from runtime.bus.stamps import Stamper
 from runtime.clock import NS, WALL, Clock, ManualClock
 from runtime.errors import CograspError
-from runtime.mission.arm_poses import HOME_TOOL
+from runtime.geometry.rotations import quaternion_yaw, yaw_quaternion
 from runtime.scene.situation import Situation
 from runtime.slack_gc import SlackCollector
 from sim_twin.arm_ik import ArmIk
@@ -304,7 +305,7 @@ class TwinServer:
         x = p.getJointState(r.body, r.base_x)[0]
         y = p.getJointState(r.body, r.base_y)[0]
         robots = self.situation.robots
-        return np.array([x, y, robots.arm_mount[2]]), np.array(m.yaw_quaternion(robots.base.yaw))
+        return np.array([x, y, robots.arm_mount[2]]), np.array(yaw_quaternion(robots.base.yaw))
 
     def mocap_frame(self) -> None:
         clock = self.clock
@@ -322,7 +323,7 @@ class TwinServer:
             self._truth_pubs[body].put(m.mocap_body(st.seq, self.frames, st.ns, pos, quat, 0.0, True))
             k = self._base_of_body.get(body)
             if k is not None:
-                yaw = math.atan2(2.0 * (qo[3] * qo[2] + qo[0] * qo[1]), 1.0 - 2.0 * (qo[1] ** 2 + qo[2] ** 2))
+                yaw = quaternion_yaw(qo)
                 self.bases[k].on_mocap(valid, float(po[0]), float(po[1]), yaw, now)
 
     def publish_status(self) -> None:

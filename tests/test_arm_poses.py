@@ -1,4 +1,4 @@
-"""The mission's arm targets (runtime/mission/arm_poses.py): frames, the gripper's turn about the handle, heights."""
+"""The arm targets (runtime/arm/poses.py): frames, the gripper's turn about the handle, heights."""
 
 from __future__ import annotations
 
@@ -7,8 +7,9 @@ import math
 import numpy as np
 import pytest
 
+from runtime.arm import poses as ap
+from runtime.geometry.rotations import matrix_quaternion, quaternion_matrix
 from runtime.geometry.transforms import Pose2
-from runtime.mission import arm_poses as ap
 from runtime.scene.tasks import load_task
 
 TASK = "configs/tasks/default.yaml"
@@ -49,7 +50,7 @@ def test_tool_target_frames_and_orientation():
     assert abs(R[2, 2]) < 1e-12 and abs(R[2, 1]) < 1e-12  # approach and closing axes horizontal
     assert np.linalg.det(R) == pytest.approx(1.0)
     # the quaternion encodes the same rotation
-    assert ap.quaternion_matrix(ap.matrix_quaternion(R)) == pytest.approx(R)
+    assert quaternion_matrix(matrix_quaternion(R)) == pytest.approx(R)
 
 
 @pytest.mark.parametrize("normal_deg", [180.0, 150.0, 120.0, 100.0, -130.0])

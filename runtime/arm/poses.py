@@ -1,5 +1,6 @@
-"""Tool targets of the arms for reach, grasp, lift, carry and place: what the mission sends as ``ArmSetpoint``
-mode 1 (pose, arm base frame), and the heights of each phase.
+"""Tool targets of the Gen3-lite arms for reach, grasp, lift, carry and place: what the mission sends as
+``ArmSetpoint`` mode 1 (pose, arm base frame), what the planner's arm check and the twin follow, and the heights of
+each phase.
 
 Frames: the arm base frame sits at ``RobotsConfig.arm_mount`` in the base frame (x forward, y left, z up), so
 ``p_arm = R(base_yaw)^T (p_world - p_world_mount)``. The tool frame is the Gen3-lite's (DH frame 6, between the
@@ -33,6 +34,7 @@ import numpy as np
 from runtime.arm.gen3lite import WRIST_TO_TOOL
 from runtime.config.objects import ObjectConfig
 from runtime.config.robots import DEFAULT_ARM_MOUNT
+from runtime.geometry.rotations import matrix_quaternion, quaternion_matrix
 from runtime.geometry.transforms import Pose2
 from runtime.scene.situation import Situation
 
@@ -148,24 +150,6 @@ def grasp_tool_rotations(p_arm_grasp: np.ndarray, n_arm_out: np.ndarray) -> np.n
     R[:, 1, 1], R[:, 1, 2] = c, s
     R[:, 2, 0] = -1.0
     return R
-
-
-def matrix_quaternion(R: np.ndarray) -> np.ndarray:
-    """(4,) (x, y, z, w) of a rotation matrix (3, 3)."""
-    w = math.sqrt(max(0.0, 1.0 + R[0, 0] + R[1, 1] + R[2, 2])) / 2.0
-    x = math.sqrt(max(0.0, 1.0 + R[0, 0] - R[1, 1] - R[2, 2])) / 2.0
-    y = math.sqrt(max(0.0, 1.0 - R[0, 0] + R[1, 1] - R[2, 2])) / 2.0
-    z = math.sqrt(max(0.0, 1.0 - R[0, 0] - R[1, 1] + R[2, 2])) / 2.0
-    return np.array([math.copysign(x, R[2, 1] - R[1, 2]), math.copysign(y, R[0, 2] - R[2, 0]),
-                     math.copysign(z, R[1, 0] - R[0, 1]), w])
-
-
-def quaternion_matrix(q) -> np.ndarray:
-    """(3, 3) rotation of an (x, y, z, w) quaternion (normalised here)."""
-    x, y, z, w = np.asarray(q, dtype=float) / np.linalg.norm(q)
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
 
 
 def arm_base_in_world(p_world_base: np.ndarray, base_yaw: float, mount) -> np.ndarray:
