@@ -263,14 +263,16 @@ class CooperativePlanner:
         h = options.nlp.segment_duration / MAX_POINTS_PER_SEGMENT
         poses = corridor[:, 4:7]
         chain = rigid_chain(formation, poses, h)
-        check = recheck(self.situation, formation, chain, options.recheck_samples, screen=True, arm=self.arm)
+        check = recheck(self.situation, formation, chain, options.recheck_samples, screen=True, arm=self.arm,
+                        fail_fast=True)
         run.lap(laps[0])
         if check.ok:
             return run.done(True, "", f"the corridor with the bases attached rigidly, {chain.segments} segments",
                             chain, formation, 0, check), math.inf
         shifted = shift_bases(self.situation, formation, poses, self.base_push)
         chain = shifted_chain(formation, poses, shifted.offsets, h)
-        check = recheck(self.situation, formation, chain, options.recheck_samples, screen=True, arm=self.arm)
+        check = recheck(self.situation, formation, chain, options.recheck_samples, screen=True, arm=self.arm,
+                        fail_fast=True)
         run.lap(laps[1])
         if check.ok:
             moved = float(np.linalg.norm(shifted.offsets, axis=2).max())

@@ -82,16 +82,19 @@ def screen_samples(samples_per_segment: int) -> int:
 
 def recheck(situation: Situation, formation: PairFormation, chain: Chain,
             samples_per_segment: int = 50, screen: bool = False,
-            arm: ArmCheck | None = None) -> RecheckResult:
+            arm: ArmCheck | None = None, fail_fast: bool = False) -> RecheckResult:
     """Every constraint at ``samples_per_segment`` samples per segment (at least 50). ``screen``: check a subset
     of those samples first and return its failure, which lists only the violations found there (see the module
-    docstring). ``arm``: then, on a chain that passed, the arms (``runtime.planning.arm_check``)."""
+    docstring). ``arm``: then, on a chain that passed, the arms (``runtime.planning.arm_check``). ``fail_fast``:
+    the checks run in groups, cheapest first (boundary conditions, reach, formation and yaw, the bases, the
+    object), and a failing trajectory is reported by the first group that fails: the same verdict, fewer
+    violations listed."""
     samples_per_segment = dense_samples(situation, chain, samples_per_segment)
     if screen:
-        coarse = _check(situation, formation, chain, screen_samples(samples_per_segment))
+        coarse = _check(situation, formation, chain, screen_samples(samples_per_segment), fail_fast)
         if not coarse.ok:
             return coarse
-    result = _check(situation, formation, chain, samples_per_segment)
+    result = _check(situation, formation, chain, samples_per_segment, fail_fast)
     if not result.ok or arm is None:
         return result
     arms = arm.check(formation, chain)
@@ -107,7 +110,9 @@ def check_at(situation: Situation, formation: PairFormation, chain: Chain, sampl
     return _check(situation, formation, chain, samples_per_segment)
 
 
-def _check(situation: Situation, formation: PairFormation, chain: Chain, samples_per_segment: int) -> RecheckResult:
+def _check(situation: Situation, formation: PairFormation, chain: Chain, samples_per_segment: int,
+           fail_fast: bool = False) -> RecheckResult:
+    """``fail_fast``: stop after the first group of checks (cheapest first) that finds a violation."""
     t, q, dq = chain.sample_motion(samples_per_segment)
     violations: list[Violation] = []
 
@@ -136,6 +141,55 @@ def _check(situation: Situation, formation: PairFormation, chain: Chain, samples
     def segments_meeting(seg_lo: np.ndarray, seg_hi: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
         return np.flatnonzero(np.all(seg_lo <= hi + _PAD, axis=1) & np.all(seg_hi >= lo - _PAD, axis=1))
 
+    yaw = q[:, 6]
+    # boundary conditions and continuity
+    end = len(t) - 1
+    report("start", np.r_[np.abs(q[0] - formation.q0).max(), np.zeros(end)], LENGTH_TOL, "q(0) != q0")
+    goal_err = np.zeros(len(t))
+    goal_err[end] = np.linalg.norm(q[end, 4:6] - np.asarray(situation.p_world_goal))
+    if situation.goal_yaw is not None:
+        goal_err[end] = max(goal_err[end], abs(q[end, 6] - situation.goal_yaw))
+    report("goal", goal_err, LENGTH_TOL, "the object does not end at the goal")
+    rest = np.zeros(len(t))
+    rest[0], rest[end] = np.abs(dq[0]).max(), np.abs(dq[end]).max()
+    report("rest", rest, LENGTH_TOL, "non-zero velocity at the start or the end")
+    if len(C) > 1:
+        jump = np.zeros(len(t))
+        gap = (np.abs(C[1:, 0] - C[:-1, 3]).max(axis=1)
+               + np.abs((C[1:, 1] - C[1:, 0]) - (C[:-1, 3] - C[:-1, 2])).max(axis=1))
+        jump[np.arange(1, len(C)) * samples_per_segment] = gap
+        report("continuity", jump, LENGTH_TOL, "the chain is not C1 at a junction")
+    if fail_fast and violations:
+        return RecheckResult(False, violations, len(t))
+
+    # annulus and formation, as lengths
+    r_min, r_max = formation.reach
+    grasps = rotate_points(formation.p_object_grasp, yaw) + q[:, None, 4:6]   # (n, 2, 2) world
+    places = rotate_points(formation.p_object_base, yaw) + q[:, None, 4:6]
+    for i in range(2):
+        dist = np.linalg.norm(q[:, 2 * i:2 * i + 2] - grasps[:, i], axis=1)
+        report(f"robot{i + 1}_reach", np.maximum(r_min - dist, 0) + np.maximum(dist - r_max, 0), LENGTH_TOL,
+               f"robot {i + 1} outside its reach band [{r_min}, {r_max}] m")
+        form = np.linalg.norm(q[:, 2 * i:2 * i + 2] - places[:, i], axis=1)
+        report(f"robot{i + 1}_formation", np.maximum(form - formation.formation_radius[i], 0), LENGTH_TOL,
+               f"robot {i + 1} farther than {formation.formation_radius[i]:.3f} m from its formation place")
+    lo, hi = formation.yaw_range
+    if not formation.turns_freely:
+        turn = yaw - formation.q0[6]
+        report("yaw_window", np.maximum(np.maximum(lo - turn, turn - hi), 0), ANGLE_TOL,
+               f"the object turns outside the pair's yaw range [{np.degrees(lo):.0f}, {np.degrees(hi):.0f}] deg")
+    bearings = np.unwrap(grasp_bearings(situation, q, formation.p_object_grasp), axis=0)
+    for i in range(2):
+        b_lo, b_hi = formation.bearing_range[i]
+        if b_lo > -np.pi or b_hi < np.pi:
+            turn = bearings[:, i] - bearings[0, i]
+            report(f"robot{i + 1}_bearing", np.maximum(np.maximum(b_lo - turn, turn - b_hi), 0), ANGLE_TOL,
+                   f"robot {i + 1}'s grasp turns outside what its arm's joint 1 follows"
+                   f" [{np.degrees(b_lo):.0f}, {np.degrees(b_hi):.0f}] deg")
+
+    if fail_fast and violations:
+        return RecheckResult(False, violations, len(t))
+
     # bases: map bounds, obstacles, each other
     for i in range(2):
         box = (q[:, 2 * i:2 * i + 2] + corners.min(axis=0), q[:, 2 * i:2 * i + 2] + corners.max(axis=0))
@@ -155,10 +209,12 @@ def _check(situation: Situation, formation: PairFormation, chain: Chain, samples
     overlap = np.minimum(2 * half[0] - d[:, 0], 2 * half[1] - d[:, 1])
     report("bases_collide", np.maximum(overlap, 0.0), LENGTH_TOL, "the two footprints overlap")
 
+    if fail_fast and violations:
+        return RecheckResult(False, violations, len(t))
+
     # object: walls and map (for samples of segments whose box, grown by the object's radius, leaves the map or
     # meets a wall), and against the bases
     obj = situation.object
-    yaw = q[:, 6]
     radius = float(np.linalg.norm(obj.polygon, axis=1).max())
     seg_lo, seg_hi = C[:, :, 4:6].min(axis=1) - radius, C[:, :, 4:6].max(axis=1) + radius
     risky = ~(np.all(seg_lo >= scene.lower, axis=1) & np.all(seg_hi <= scene.upper, axis=1))
@@ -189,46 +245,4 @@ def _check(situation: Situation, formation: PairFormation, chain: Chain, samples
                 depth[near] = batch_penetration(np.einsum("nkd,ned->nke", rel, axes[near]), piece.vertices)
             report(f"base{i + 1}_hits_object", depth, LENGTH_TOL, f"robot {i + 1} footprint overlaps the object")
 
-    # annulus and formation, as lengths
-    r_min, r_max = formation.reach
-    grasps = rotate_points(formation.p_object_grasp, yaw) + q[:, None, 4:6]   # (n, 2, 2) world
-    places = rotate_points(formation.p_object_base, yaw) + q[:, None, 4:6]
-    for i in range(2):
-        dist = np.linalg.norm(q[:, 2 * i:2 * i + 2] - grasps[:, i], axis=1)
-        report(f"robot{i + 1}_reach", np.maximum(r_min - dist, 0) + np.maximum(dist - r_max, 0), LENGTH_TOL,
-               f"robot {i + 1} outside its reach band [{r_min}, {r_max}] m")
-        form = np.linalg.norm(q[:, 2 * i:2 * i + 2] - places[:, i], axis=1)
-        report(f"robot{i + 1}_formation", np.maximum(form - formation.formation_radius[i], 0), LENGTH_TOL,
-               f"robot {i + 1} farther than {formation.formation_radius[i]:.3f} m from its formation place")
-    lo, hi = formation.yaw_range
-    if not formation.turns_freely:
-        turn = yaw - formation.q0[6]
-        report("yaw_window", np.maximum(np.maximum(lo - turn, turn - hi), 0), ANGLE_TOL,
-               f"the object turns outside the pair's yaw range [{np.degrees(lo):.0f}, {np.degrees(hi):.0f}] deg")
-    bearings = np.unwrap(grasp_bearings(situation, q, formation.p_object_grasp), axis=0)
-    for i in range(2):
-        b_lo, b_hi = formation.bearing_range[i]
-        if b_lo > -np.pi or b_hi < np.pi:
-            turn = bearings[:, i] - bearings[0, i]
-            report(f"robot{i + 1}_bearing", np.maximum(np.maximum(b_lo - turn, turn - b_hi), 0), ANGLE_TOL,
-                   f"robot {i + 1}'s grasp turns outside what its arm's joint 1 follows"
-                   f" [{np.degrees(b_lo):.0f}, {np.degrees(b_hi):.0f}] deg")
-
-    # boundary conditions and continuity
-    end = len(t) - 1
-    report("start", np.r_[np.abs(q[0] - formation.q0).max(), np.zeros(end)], LENGTH_TOL, "q(0) != q0")
-    goal_err = np.zeros(len(t))
-    goal_err[end] = np.linalg.norm(q[end, 4:6] - np.asarray(situation.p_world_goal))
-    if situation.goal_yaw is not None:
-        goal_err[end] = max(goal_err[end], abs(q[end, 6] - situation.goal_yaw))
-    report("goal", goal_err, LENGTH_TOL, "the object does not end at the goal")
-    rest = np.zeros(len(t))
-    rest[0], rest[end] = np.abs(dq[0]).max(), np.abs(dq[end]).max()
-    report("rest", rest, LENGTH_TOL, "non-zero velocity at the start or the end")
-    if len(C) > 1:
-        jump = np.zeros(len(t))
-        gap = (np.abs(C[1:, 0] - C[:-1, 3]).max(axis=1)
-               + np.abs((C[1:, 1] - C[1:, 0]) - (C[:-1, 3] - C[:-1, 2])).max(axis=1))
-        jump[np.arange(1, len(C)) * samples_per_segment] = gap
-        report("continuity", jump, LENGTH_TOL, "the chain is not C1 at a junction")
     return RecheckResult(not violations, violations, len(t))
