@@ -12,6 +12,7 @@ import io
 import math
 import weakref
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from scipy.ndimage import distance_transform_edt
@@ -67,9 +68,13 @@ class DistanceField:
         col = np.floor((x - self.origin[0]) / self.resolution).astype(np.int64)
         row = np.floor((y - self.origin[1]) / self.resolution).astype(np.int64)
         ny, nx = self.values.shape
-        inside = (row >= 0) & (row < ny) & (col >= 0) & (col < nx)
-        flat = np.clip(row, 0, ny - 1) * nx + np.clip(col, 0, nx - 1)
-        return np.where(inside, self.values.ravel().take(flat), self.outside)
+        # on the values framed by one cell of ``outside``, every point off the grid clips onto the frame
+        return self._framed.take(np.clip(row + 1, 0, ny + 1) * (nx + 2) + np.clip(col + 1, 0, nx + 1))
+
+    @cached_property
+    def _framed(self) -> np.ndarray:
+        """(ny + 2) * (nx + 2) values, flat, with one cell of ``outside`` around them."""
+        return np.pad(self.values, 1, constant_values=self.outside).ravel()
 
 
 def lookup_on_grid(field: DistanceField, first_center: np.ndarray, step: float, shape: tuple[int, int],
