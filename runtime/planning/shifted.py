@@ -113,13 +113,20 @@ def _project(offsets: np.ndarray, places: np.ndarray, grasps: np.ndarray, radius
     (a few alternations: both sets are small near the nominal place, which lies in both)."""
     out = offsets
     for _ in range(3):
-        norm = np.linalg.norm(out, axis=2, keepdims=True)
+        norm = _length(out)
         out = out * np.minimum(1.0, radius[None, :, None] / np.maximum(norm, 1e-12))
         arm = places + out - grasps
-        length = np.linalg.norm(arm, axis=2, keepdims=True)
+        length = _length(arm)
         target = np.clip(length, band[0], band[1])
         out = out + arm * (target / np.maximum(length, 1e-12) - 1.0)
     return out
+
+
+def _length(v: np.ndarray) -> np.ndarray:
+    """(n, 2, 1) lengths of vectors (n, 2, 2): ``np.linalg.norm(v, axis=2, keepdims=True)`` to the last bit, at a
+    fraction of its overhead."""
+    x, y = v[..., 0:1], v[..., 1:2]
+    return np.sqrt(x * x + y * y)
 
 
 def shifted_chain(formation: PairFormation, poses: np.ndarray, offsets: np.ndarray, h: float = 1.0) -> Chain:
