@@ -5,7 +5,8 @@ The sample: the pairs whose fast label is not a proof (start checks, the prefilt
 evenly over the situations (at most ``ceil(sample / situations)`` from each, seeded), so that every scene, object
 and table of the folder is in it.
 
-Per sampled pair, in each situation's own seeded label order (the direct routes borrow from earlier pairs):
+Per sampled pair, in each situation's own seeded plan order (``Shard.plan_order``; the direct routes borrow the
+object paths of earlier feasible pairs, so those are planned again first, at most ``MAX_OBJECT_PATHS`` of them):
 - the **fast judge again** (``PlannerOptions(regions=False)``), which must give the stored label (the labels are
   reproducible), and, when it calls the pair feasible, the **twin's replay of its trajectory** (carried as the
   labels' full judge carries it): the replay-clean rate of the arm-aware planner;
@@ -35,7 +36,7 @@ from learning.data.spec import SpecError
 from runtime.config.reader import atomic_write_bytes
 from runtime.drake_log import quiet_drake
 from runtime.grasping.candidates import sample_grasp_candidates
-from runtime.planning.planner import PROOF_REASONS, CooperativePlanner, PlannerOptions
+from runtime.planning.planner import MAX_OBJECT_PATHS, PROOF_REASONS, CooperativePlanner, PlannerOptions
 from runtime.progress import Progress
 from sim_twin.replay import grasp_indices_of
 
@@ -134,18 +135,25 @@ def fidelity_audit(folder: str | Path, *, sample: int = 1000, seed: int = 0, pro
                 raise SpecError(f"{sh.path.name}: the candidates differ from the labelled ones")
             fast = CooperativePlanner(situation, candidates, PlannerOptions(use_cache=False, regions=False))
             full = CooperativePlanner(situation, candidates, PlannerOptions(use_cache=False))
-            # the fast planner sees every pair before a sampled one in plan order (its borrowed paths)
+            # the fast planner borrows the object paths of the first MAX_OBJECT_PATHS feasible pairs in plan
+            # order, and each of those depends only on the ones before it: planning them and the sampled pairs
+            # in plan order gives every sampled pair the paths it was labelled with
             reasons = sh.reasons()
             pairs = sh.arrays["pairs"]
+            order = sh.plan_order()
+            lenders = set(order[sh.arrays["label"][order] == 1][:MAX_OBJECT_PATHS].tolist())
             wanted = set(ks)
-            for k in sh.plan_order():
+            for k in order.tolist():
                 if not wanted:
                     break
-                if reasons[k] in PROOF_REASONS and k not in wanted:
+                if k not in wanted and k not in lenders:
                     continue
                 i, j = (int(v) for v in pairs[k])
                 plan = fast.plan_pair(i, j)
                 if k not in wanted:
+                    if not plan.feasible:
+                        raise SpecError(f"{sh.path.name}: pair ({i}, {j}) was labelled feasible and is not on"
+                                        f" re-planning ({plan.reason}): the fast labels do not reproduce")
                     continue
                 wanted.discard(k)
                 row = {"situation": sh.meta["situation"], "object": sh.meta["object"], "table": sh.meta["table"],
