@@ -88,7 +88,7 @@ def bare_steps(situation, seconds: float) -> tuple[float, float]:
     from sim_twin.world import PHYSICS_HZ, TwinWorld
 
     with TwinWorld(situation) as w:
-        pb, cid = w.pb, w.p._client
+        pb, cid = w.pb, w.client_id
         times = []
         for _ in range(int(seconds * PHYSICS_HZ)):
             t = time.perf_counter()

@@ -113,7 +113,7 @@ def classify(world, robot_of: dict, body_a: int, link_a: int, body_b: int, link_
 def step_contacts(world, robot_of: dict) -> Iterator[tuple[str, str, str, tuple, float, int, int]]:
     """The solver contacts of the last physics step that count: (kind, name a, name b, world point (3,),
     penetration [m], body a, body b) with the robot or object first."""
-    pb, cid = world.pb, world.p._client
+    pb, cid = world.pb, world.client_id
     confirmed: dict[tuple[int, int, int, int], tuple | None] = {}
     for c in pb.getContactPoints(physicsClientId=cid):
         if c[8] > -CONTACT_DEPTH_TOL:

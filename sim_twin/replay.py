@@ -149,7 +149,7 @@ def _replay(world: TwinWorld, trajectory, grasp_indices, control_hz, duration, s
             frame_hz) -> ReplayReport:
     situation = world.situation
     p, pb = world.p, world.pb
-    cid = p._client  # hot loop: raw module calls (the client wrapper costs as much as the short calls)
+    cid = world.client_id  # hot loop: raw module calls
     obj = situation.object
     base_cfg = situation.robots.base
     T_end = float(trajectory.duration if duration is None else min(duration, trajectory.duration))

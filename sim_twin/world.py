@@ -78,6 +78,8 @@ class TwinWorld:
         self.situation = situation
         self.pb = pybullet
         self.p = BulletClient(connection_mode=pybullet.GUI if gui else pybullet.DIRECT)
+        #: the client's id, for raw ``self.pb`` calls in hot loops (the client wrapper costs as much as short calls)
+        self.client_id = self.p._client
         self.dt = 1.0 / physics_hz
         p = self.p
         p.setTimeStep(self.dt)

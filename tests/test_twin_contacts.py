@@ -38,7 +38,7 @@ def _world(gap: float = CORNER_GAP):
     x, y = np.array([-gap, -gap]) - nearest
     p.resetBasePositionAndOrientation(prism, [x, y, 0.5], p.getQuaternionFromEuler([0, 0, YAW0]))
     p.changeDynamics(prism, -1, linearDamping=0, angularDamping=0)
-    world = SimpleNamespace(pb=pybullet, p=p, obstacle_kind={wall: "wall"}, object=prism,
+    world = SimpleNamespace(pb=pybullet, p=p, client_id=p._client, obstacle_kind={wall: "wall"}, object=prism,
                             name=lambda body, link: {wall: "wall_1", prism: "object"}.get(body, "?"))
     return p, wall, prism, world
 

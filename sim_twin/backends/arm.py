@@ -257,7 +257,7 @@ class TwinArm(TwinDevice):
         h, pb = self.handles, self.world.pb
         q = self.q_from + fraction * (self.q_to - self.q_from)
         pb.setJointMotorControlArray(h.body, list(h.arm), pb.POSITION_CONTROL, targetPositions=list(q),
-                                     forces=[ARM_TORQUE] * len(h.arm), physicsClientId=self.world.p._client)
+                                     forces=[ARM_TORQUE] * len(h.arm), physicsClientId=self.world.client_id)
 
     def _gripper(self, command: float) -> None:
         p, h = self.world.p, self.handles

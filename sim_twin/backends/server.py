@@ -37,6 +37,7 @@ import math
 import threading
 import time
 from collections import deque
+from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
@@ -175,6 +176,31 @@ def default_bases(situation: Situation) -> tuple[tuple[float, float], tuple[floa
     d = np.linalg.norm(P[:, None, :] - P[None, :, :], axis=2)
     i, j = np.unravel_index(int(np.argmax(d)), d.shape)
     return (float(P[i, 0]), float(P[i, 1])), (float(P[j, 0]), float(P[j, 1]))
+
+
+@dataclass
+class _Steps:
+    """What the serving loop carries from one physics step to the next: the step [s], per task (mocap, base, arm,
+    status) its period [s], when it is next due [s] and how often it ran, the recent steps' work, lateness and
+    contact-monitor times [s] (for ``LoopStats``), the garbage collector run in the slack, and the raw pybullet
+    module with the world's client id (the hot loop calls it directly)."""
+
+    dt: float
+    periods: dict[str, float]
+    collector: SlackCollector
+    pb: object
+    client_id: int
+    window: int
+    due: dict[str, float] = field(init=False)
+    counts: dict[str, int] = field(init=False)
+    work: deque[float] = field(init=False)
+    late: deque[float] = field(init=False)
+    monitor: deque[float] = field(init=False)
+
+    def __post_init__(self):
+        self.due = dict.fromkeys(self.periods, 0.0)
+        self.counts = dict.fromkeys(self.periods, 0)
+        self.work, self.late, self.monitor = (deque(maxlen=self.window) for _ in range(3))
 
 
 class TwinServer:
@@ -339,33 +365,27 @@ class TwinServer:
     def run(self, duration: float | None = None) -> LoopStats:
         """Serve for ``duration`` [s] (simulated with ``sim_time``; None: until :meth:`request_exit`)."""
         o, w = self.options, self.world
-        pb, cid = w.pb, w.p._client
-        dt = w.dt
         periods = {"mocap": 1.0 / o.mocap_rate, "base": 1.0 / self.deploy.robots[0].base.rate,
                    "arm": 1.0 / o.arm_rate, "status": 1.0 / self.deploy.status_rate}
-        due = dict.fromkeys(periods, 0.0)
-        counts = dict.fromkeys(periods, 0)
-        window = int(STATS_WINDOW * o.physics_hz)
-        work: deque[float] = deque(maxlen=window)
-        late: deque[float] = deque(maxlen=window)
-        monitor: deque[float] = deque(maxlen=window)
         # the collector's sweeps stall the loop past the 100 ms a runtime allows mocap: they run in its slack
-        collector = SlackCollector()
+        steps = _Steps(w.dt, periods, SlackCollector(), w.pb, w.client_id, int(STATS_WINDOW * o.physics_hz))
+        collector = steps.collector
         collector.start(0.0)
         # the clock starts after the collector's first full sweep (up to half a second in a large process), so
         # that sweep is neither a stall of the first step nor part of ``duration``
         t_start = time.monotonic()
-        t0 = t_start
         t_end = math.inf if duration is None else t_start + duration
         try:
             if self.clock_server is not None:
-                return self._sim_loop(duration, dt, periods, due, counts, work, monitor, pb, cid, collector)
-            return self._loop(t_start, t0, t_end, dt, periods, due, counts, work, late, monitor, pb, cid, collector)
+                return self._sim_loop(steps, duration)
+            return self._loop(steps, t_start, t_end)
         finally:
             collector.stop()
 
-    def _loop(self, t_start, t0, t_end, dt, periods, due, counts, work, late, monitor, pb, cid,
-              collector: SlackCollector) -> LoopStats:
+    def _loop(self, s: _Steps, t_start: float, t_end: float) -> LoopStats:
+        """Real time: each step waits for its due time (``t_start`` [s], monotonic) until ``t_end``."""
+        dt, collector, late = s.dt, s.collector, s.late
+        t0 = t_start
         step_max = 0.0
         stalls = 0
         k = 0
@@ -395,24 +415,25 @@ class TwinServer:
             late.append(max(0.0, now - (t0 + t_sim)))
             w0 = time.perf_counter()
             marks = [("start", w0)]  # (what ended, when): a slow step is logged with where its time went
-            self._frame(t_sim, periods, due, counts, marks)
-            self._act_and_step(t_sim, now, dt, periods, due, counts, marks, monitor, pb, cid)
-            self._status(t_sim, periods, due, counts)
-            spent = self._account(t_sim, w0, marks, work)
+            self._frame(s, t_sim, marks)
+            self._act_and_step(s, t_sim, now, marks)
+            self._status(s, t_sim)
+            spent = self._account(s, t_sim, w0, marks)
             step_max = max(step_max, spent)
             k += 1
         wall = max(time.monotonic() - t_start, 1e-9)
-        wk = np.array(work) if work else np.zeros(1)
+        counts = s.counts
+        wk = np.array(s.work) if s.work else np.zeros(1)
         lt = np.array(late) if late else np.zeros(1)
-        mo = np.array(monitor) if monitor else np.zeros(1)
+        mo = np.array(s.monitor) if s.monitor else np.zeros(1)
         return LoopStats(wall, k / wall, counts["mocap"] / wall, counts["base"] / wall, counts["arm"] / wall,
                          float(np.percentile(wk, 50)), float(np.percentile(wk, 99)), step_max, dt, stalls,
                          float(np.percentile(lt, 99)), float(np.percentile(mo, 50)), float(np.percentile(mo, 99)))
 
-    def _sim_loop(self, duration, dt, periods, due, counts, work, monitor, pb, cid,
-                  collector: SlackCollector) -> LoopStats:
+    def _sim_loop(self, s: _Steps, duration: float | None) -> LoopStats:
         """Lockstep on simulated time: each step's frames and status, then its clock and the followers' reports,
         then the watchdogs, the devices and the physics."""
+        dt, collector = s.dt, s.collector
         clock, server = self.clock, self.clock_server
         devices = (*self.bases, *self.arms)
         wd_period = self.deploy.safety.watchdog_period
@@ -428,8 +449,8 @@ class TwinServer:
             collector.collect(t_sim, 1.0)  # simulated time stands still while it collects
             w0 = time.perf_counter()
             marks = [("start", w0)]
-            self._frame(t_sim, periods, due, counts, marks)
-            self._status(t_sim, periods, due, counts)
+            self._frame(s, t_sim, marks)
+            self._status(s, t_sim)
             if not server.sync(int(round(t_sim * NS)), self._closing):
                 break
             w0 = time.perf_counter()  # the wait for the followers is not the step's work
@@ -438,32 +459,34 @@ class TwinServer:
                 for dev in devices:
                     dev.watchdog.check(t_sim)
                 wd_due += wd_period
-            self._act_and_step(t_sim, t_sim, dt, periods, due, counts, marks, monitor, pb, cid)
-            step_max = max(step_max, self._account(t_sim, w0, marks, work))
+            self._act_and_step(s, t_sim, t_sim, marks)
+            step_max = max(step_max, self._account(s, t_sim, w0, marks))
             k += 1
         span = max(k * dt, 1e-9)
-        wk = np.array(work) if work else np.zeros(1)
-        mo = np.array(monitor) if monitor else np.zeros(1)
+        counts = s.counts
+        wk = np.array(s.work) if s.work else np.zeros(1)
+        mo = np.array(s.monitor) if s.monitor else np.zeros(1)
         return LoopStats(span, k / span, counts["mocap"] / span, counts["base"] / span, counts["arm"] / span,
                          float(np.percentile(wk, 50)), float(np.percentile(wk, 99)), step_max, dt, 0, 0.0,
                          float(np.percentile(mo, 50)), float(np.percentile(mo, 99)), simulated=True,
                          wall=time.monotonic() - t_wall, waited=server.waited)
 
-    def _frame(self, t_sim, periods, due, counts, marks) -> None:
-        if t_sim >= due["mocap"]:
+    def _frame(self, s: _Steps, t_sim, marks) -> None:
+        if t_sim >= s.due["mocap"]:
             self.mocap_frame()
-            due["mocap"] += periods["mocap"]
-            counts["mocap"] += 1
+            s.due["mocap"] += s.periods["mocap"]
+            s.counts["mocap"] += 1
         marks.append(("mocap", time.perf_counter()))
 
-    def _status(self, t_sim, periods, due, counts) -> None:
-        if t_sim >= due["status"]:
+    def _status(self, s: _Steps, t_sim) -> None:
+        if t_sim >= s.due["status"]:
             self.publish_status()
-            due["status"] += periods["status"]
-            counts["status"] += 1
+            s.due["status"] += s.periods["status"]
+            s.counts["status"] += 1
 
-    def _act_and_step(self, t_sim, now, dt, periods, due, counts, marks, monitor, pb, cid) -> None:
+    def _act_and_step(self, s: _Steps, t_sim, now, marks) -> None:
         """The bases' pose loops and the arms' ticks when due, the controllers, one physics step, its contacts."""
+        dt, periods, due, counts = s.dt, s.periods, s.due, s.counts
         if t_sim >= due["base"]:
             for b in self.bases:
                 b.step(now)
@@ -483,13 +506,13 @@ class TwinServer:
         for a in self.arms:
             a.drive(fraction)
         marks.append(("drive", time.perf_counter()))
-        pb.stepSimulation(physicsClientId=cid)
+        s.pb.stepSimulation(physicsClientId=s.client_id)
         c0 = time.perf_counter()
         marks.append(("physics", c0))
         self.check_contacts(t_sim + dt, grippers=self._arm_tick_t == t_sim)
-        monitor.append(time.perf_counter() - c0)
+        s.monitor.append(time.perf_counter() - c0)
 
-    def _account(self, t_sim, w0, marks, work) -> float:
+    def _account(self, s: _Steps, t_sim, w0, marks) -> float:
         """The step's work [s], kept for the percentiles; a slow step is logged with where its time went."""
         t_done = time.perf_counter()
         spent = t_done - w0
@@ -498,7 +521,7 @@ class TwinServer:
             log.warning("slow step at t %.2f s: %.0f ms (%s)", t_sim, 1e3 * spent,
                         ", ".join(f"{name} {1e3 * (t - t_prev):.1f}" for (_, t_prev), (name, t)
                                   in zip(marks, marks[1:]) if t - t_prev > 0.001))
-        work.append(spent)
+        s.work.append(spent)
         return spent
 
     # -- contacts -------------------------------------------------------------------------------------------------
