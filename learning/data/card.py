@@ -339,12 +339,14 @@ def _fidelity_section(folder: Path) -> list[str]:
          f"`cograsp data audit FOLDER --judge full --sample {a['sample']}` (seed {a['seed']},"
          f" {a['seconds']:.0f} s): {a['pairs']} pairs past the prefilter from {a['situations']} situations; the"
          f" fast judge reproduced {a['reproduced']} of the stored labels.", ""]
+    L += ["Sampled pairs (half of each situation's sample from its feasible labels; the rates below weight each"
+          " pair by the labels it stands for):", ""]
     L += _table(["", "full feasible", "full infeasible"],
                 [["fast feasible", c["fast_feasible"]["full_feasible"], c["fast_feasible"]["full_infeasible"]],
                  ["fast infeasible", c["fast_infeasible"]["full_feasible"], c["fast_infeasible"]["full_infeasible"]]])
 
     def rate(x) -> str:
-        return f"{x['k']} of {x['n']} = {_pct(x['rate'])} (95 % Wilson {_pct(x['lo'])}-{_pct(x['hi'])})" \
+        return f"{_pct(x['rate'])} ({x['k']} of {x['n']} sampled; 95 % Wilson {_pct(x['lo'])}-{_pct(x['hi'])})" \
             if x["n"] else "-"
 
     L += ["", f"- fast feasible but full infeasible (of the fast judge's feasible labels):"

@@ -3,7 +3,8 @@ and the result is a confusion matrix (fast against full), written to ``FOLDER/fi
 
 The sample: the pairs whose fast label is not a proof (start checks, the prefilters: ``PROOF_REASONS``), spread
 evenly over the situations (at most ``ceil(sample / situations)`` from each, seeded), so that every scene, object
-and table of the folder is in it.
+and table of the folder is in it; half from each situation's feasible labels, which are rare, and the rest from
+its other non-proof labels, each row weighted by the labels it stands for (``sample_pairs``).
 
 Per sampled pair, in each situation's own seeded plan order (``Shard.plan_order``; the direct routes borrow the
 object paths of earlier feasible pairs, so those are planned again first, at most ``MAX_OBJECT_PATHS`` of them):
@@ -13,8 +14,9 @@ object paths of earlier feasible pairs, so those are planned again first, at mos
 - the **full judge** (regions and the NLP, then the replay, ``learning.data.label.label_pair``), with regions
   grown only for the sampled pairs of the situation.
 
-Rates: fast feasible but full infeasible, over the fast judge's feasible labels; fast infeasible but full
-feasible, over the full judge's feasible labels; each with a Wilson 95 % interval.
+Rates (weighted): fast feasible but full infeasible, over the fast judge's feasible labels; fast infeasible but
+full feasible, over the full judge's feasible labels; each with a Wilson 95 % interval at the effective sample
+size.
 """
 
 from __future__ import annotations
@@ -56,15 +58,16 @@ class FidelityResult(NamedTuple):
     path: Path
 
     def rates(self) -> dict:
-        c = self.confusion
-        ff, fi = c["fast_feasible"], c["fast_infeasible"]
-        n_fast = ff["full_feasible"] + ff["full_infeasible"]
-        n_full = ff["full_feasible"] + fi["full_feasible"]
-        clean = [r["fast_replay_clean"] for r in self.rows if r["fast_feasible"]]
+        """The three rates, each weighted by the rows' ``weight`` (how many labels of its stratum and situation
+        a sampled row stands for), so that the feasible labels' larger share of the sample does not bias them."""
+        w = np.array([r.get("weight", 1.0) for r in self.rows], dtype=float)
+        fast = np.array([r["fast_feasible"] for r in self.rows], dtype=bool)
+        full = np.array([r["full_feasible"] for r in self.rows], dtype=bool)
+        clean = np.array([bool(r["fast_replay_clean"]) for r in self.rows], dtype=bool)
         return {
-            "fast_feasible_full_infeasible": _rate(ff["full_infeasible"], n_fast),
-            "fast_infeasible_full_feasible": _rate(fi["full_feasible"], n_full),
-            "fast_feasible_replay_clean": _rate(sum(clean), len(clean)),
+            "fast_feasible_full_infeasible": _rate(fast & ~full, fast, w),
+            "fast_infeasible_full_feasible": _rate(~fast & full, full, w),
+            "fast_feasible_replay_clean": _rate(fast & clean, fast, w),
         }
 
     def summary(self) -> str:
@@ -84,23 +87,40 @@ class FidelityResult(NamedTuple):
                           f"wrote {self.path}"])
 
 
-def _rate(k: int, n: int) -> dict:
-    lo, hi = wilson(k, n) if n else (0.0, 1.0)
-    return {"k": int(k), "n": int(n), "rate": k / n if n else float("nan"), "lo": lo, "hi": hi}
+def _rate(hit: np.ndarray, of: np.ndarray, weight: np.ndarray) -> dict:
+    """The weighted share of rows ``of`` (bool (n,)) that are ``hit``: ``k`` and ``n`` are the sampled rows,
+    ``rate`` the weighted share, (``lo``, ``hi``) a 95 % Wilson interval at the sample's effective size (Kish)."""
+    k, n = int(np.count_nonzero(hit & of)), int(np.count_nonzero(of))
+    if n == 0:
+        return {"k": 0, "n": 0, "rate": float("nan"), "lo": 0.0, "hi": 1.0}
+    w = weight[of]
+    rate = float(weight[hit & of].sum() / w.sum())
+    n_eff = float(w.sum() ** 2 / (w ** 2).sum())
+    lo, hi = wilson(rate * n_eff, n_eff)
+    return {"k": k, "n": n, "rate": rate, "lo": lo, "hi": hi}
 
 
-def sample_pairs(shards: list, n: int, seed: int) -> list[tuple[int, list[int]]]:
-    """(shard number, sorted labelled row numbers) of a seeded sample of ``n`` non-proof labels, at most
-    ``ceil(n / shards)`` from each shard (fewer where a shard has fewer; the rest of ``n`` is not redrawn)."""
+def sample_pairs(shards: list, n: int, seed: int) -> list[tuple[int, dict[int, float]]]:
+    """(shard number, {labelled row: weight}) of a seeded sample of about ``n`` non-proof labels, at most
+    ``ceil(n / shards)`` from each shard: half of them (or all there are) from its feasible labels, the rest from
+    its other non-proof labels (``not_proved``, ``bases_blocked``, ...). Feasible labels are rare, and the
+    fast-feasible rates need them. A row's weight is its stratum's size over the rows drawn from it."""
     rng = np.random.default_rng([seed, 7])
     per = int(math.ceil(n / max(len(shards), 1)))
     out = []
     for s, sh in enumerate(shards):
-        pool = [k for k, r in enumerate(sh.reasons()) if r not in PROOF_REASONS]
-        if len(pool) > per:
-            pool = sorted(int(k) for k in rng.choice(pool, per, replace=False))
-        if pool:
-            out.append((s, pool))
+        reasons = sh.reasons()
+        feasible = [k for k, r in enumerate(reasons) if r == ""]
+        other = [k for k, r in enumerate(reasons) if r and r not in PROOF_REASONS]
+        take_f = min(len(feasible), int(math.ceil(per / 2)))
+        take_o = min(len(other), per - take_f)
+        rows: dict[int, float] = {}
+        for pool, take in ((feasible, take_f), (other, take_o)):
+            if take:
+                for k in rng.choice(pool, take, replace=False):
+                    rows[int(k)] = len(pool) / take
+        if rows:
+            out.append((s, dict(sorted(rows.items()))))
     return out
 
 
@@ -143,6 +163,7 @@ def fidelity_audit(folder: str | Path, *, sample: int = 1000, seed: int = 0, pro
             order = sh.plan_order()
             lenders = set(order[sh.arrays["label"][order] == 1][:MAX_OBJECT_PATHS].tolist())
             wanted = set(ks)
+            weights = dict(ks)
             for k in order.tolist():
                 if not wanted:
                     break
@@ -159,7 +180,7 @@ def fidelity_audit(folder: str | Path, *, sample: int = 1000, seed: int = 0, pro
                 row = {"situation": sh.meta["situation"], "object": sh.meta["object"], "table": sh.meta["table"],
                        "i": i, "j": j, "label": reasons[k] or "feasible", "fast": plan.reason or "feasible",
                        "fast_feasible": bool(plan.feasible), "fast_reproduced": plan.reason == reasons[k],
-                       "fast_replay_clean": None, "fast_replay_first": ""}
+                       "fast_replay_clean": None, "fast_replay_first": "", "weight": weights[k]}
                 if plan.feasible:
                     rep = replay_quietly(*replay_inputs(situation, plan.chain),
                                          grasp_indices_of(situation, plan.formation.p_object_grasp),
