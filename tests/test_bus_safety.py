@@ -347,6 +347,9 @@ def test_kinova_reports_the_grasp_from_the_grippers_feedback(kinova, monkeypatch
 
 
 # -- a seeded flood of bad payloads ---------------------------------------------------------------------------------
+
+BASE_FUZZ_PAYLOADS = 40_000   # with the arm's, over 50,000 bad payloads in every run (about 10 s)
+ARM_FUZZ_PAYLOADS = 12_000
 def _bad_base(rng: random.Random, rig: Rig, seq: int, last_good: bytes):
     """(payload, encoding type, sender, the kind it must be refused as) for one bad base setpoint."""
     big = rng.choice([1e6, -1e6, 1e308, -1e308, 1e20, 101.0])
@@ -413,7 +416,7 @@ def test_fuzz_no_bad_payload_moves_the_base_and_each_is_counted_by_kind(dingo):
 
     good_sp, _ = genuine()
     feed(dingo.mocap_sub, m.encode(mocap(seq + 10**6), m.MOCAP_BODY), m.MOCAP_BODY, dingo.mocap_id)
-    for k in range(3000):
+    for k in range(BASE_FUZZ_PAYLOADS):
         if k % 100 == 99:
             good_sp, _ = genuine()
         setpoint, pose = d.setpoint, d.pose
@@ -449,7 +452,7 @@ def test_fuzz_no_bad_payload_reaches_the_arm(kinova):
     good = m.encode(arm_sp(2, linear=(0.01, 0, 0)), m.ARM_SETPOINT)
     feed(kinova.sp, good, m.ARM_SETPOINT, kinova.rt_id)
     n_calls = len(kinova.motions())
-    for k in range(1500):
+    for k in range(ARM_FUZZ_PAYLOADS):
         if k % 100 == 99:
             # a fresh genuine setpoint now and then: the replayed one stays young (a replay older than the stamp
             # bound would count as old on a slow machine)
