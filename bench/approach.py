@@ -4,8 +4,8 @@ For ``--pairs`` candidate pairs (i, j) of the default task (seeded sample of gra
 apart), both robots start at ``parking_places``: robot 1 drives to G_i with robot 2 parked, then robot 2 to G_j
 with robot 1 standing at G_i. Each approach is planned twice, in the same run:
 
-* cograsp: ``runtime.mission.approach.plan_approach`` (straight Ruckig move when the segment is free, else GCS over
-  cut Iris regions, timed with Ruckig within 90 % of the limits, every setpoint and chord checked);
+* cograsp: ``cograsp.runtime.mission.approach.plan_approach`` (straight Ruckig move when the segment is free, else GCS
+  over cut Iris regions, timed with Ruckig within 90 % of the limits, every setpoint and chord checked);
 * baseline: Dijkstra on the same 2 cm grid of free base centres (the C-space of the same obstacles), shortcut by
   line of sight, then one Ruckig point-to-point move per straight piece (stop at every corner), same limits.
 
@@ -18,21 +18,19 @@ from __future__ import annotations
 
 import argparse
 import statistics
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
 
 def grid_baseline(situation, p_start, p_goal, other_base, limits):
     """(compute [s], duration [s], length [m], positions (n, 2)) of the grid path + stop-and-go Ruckig moves."""
-    from runtime.mission.approach import approach_obstacles, check_path
-    from runtime.mission.approach_regions import ApproachRegionBuilder, coarse_path
-    from runtime.timing.point_to_point import move
+    from cograsp.runtime.mission.approach import approach_obstacles, check_path
+    from cograsp.runtime.mission.approach_regions import ApproachRegionBuilder, coarse_path
+    from cograsp.runtime.timing.point_to_point import move
 
     t0 = time.perf_counter()
     obstacles = approach_obstacles(situation, other_base=other_base)
@@ -64,8 +62,8 @@ def grid_baseline(situation, p_start, p_goal, other_base, limits):
 
 
 def pick_pairs(situation, count: int, seed: int) -> list[tuple[int, int]]:
-    from runtime.geometry.convex import batch_distances
-    from runtime.grasping.candidates import sample_grasp_candidates
+    from cograsp.runtime.geometry.convex import batch_distances
+    from cograsp.runtime.grasping.candidates import sample_grasp_candidates
 
     cands = sample_grasp_candidates(situation)
     clear = situation.robots.base.clearance_polygon().vertices
@@ -94,11 +92,11 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
 
-    from runtime.grasping.candidates import sample_grasp_candidates
-    from runtime.mission.approach import parking_places, plan_approach
-    from runtime.progress import Progress
-    from runtime.scene.tasks import load_task
-    from runtime.timing.limits import base_limits
+    from cograsp.runtime.grasping.candidates import sample_grasp_candidates
+    from cograsp.runtime.mission.approach import parking_places, plan_approach
+    from cograsp.runtime.progress import Progress
+    from cograsp.runtime.scene.tasks import load_task
+    from cograsp.runtime.timing.limits import base_limits
 
     situation = load_task(args.task).situation
     limits = base_limits(situation.robots)

@@ -29,13 +29,13 @@ from pathlib import Path
 
 import numpy as np
 
-from runtime.bus import messages as m
-from runtime.bus.deploy import load_deploy, write_free_port_copy
-from runtime.bus.keys import Keys, ros_cmd_vel
-from runtime.bus.liveliness import AliveWatch, declare_runtime, declare_token
-from runtime.bus.pubsub import SETPOINT, Publisher, Subscriber
-from runtime.bus.session import open_session
-from runtime.bus.stamps import Stamper
+from cograsp.runtime.bus import messages as m
+from cograsp.runtime.bus.deploy import load_deploy, write_free_port_copy
+from cograsp.runtime.bus.keys import Keys, ros_cmd_vel
+from cograsp.runtime.bus.liveliness import AliveWatch, declare_runtime, declare_token
+from cograsp.runtime.bus.pubsub import SETPOINT, Publisher, Subscriber
+from cograsp.runtime.bus.session import open_session
+from cograsp.runtime.bus.stamps import Stamper
 
 ROBOTS = ("robot1", "robot2")
 RAW = struct.Struct("<QQ")  # seq, stamp [ns]

@@ -17,7 +17,6 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
 
 def main() -> int:
@@ -28,9 +27,9 @@ def main() -> int:
     parser.add_argument("--seed", type=int, default=21)
     args = parser.parse_args()
 
-    from learning.data.generate import generate
-    from learning.data.shard import read_shard, shard_paths
-    from learning.data.spec import GenerationSpec
+    from cograsp.learning.data.generate import generate
+    from cograsp.learning.data.shard import read_shard, shard_paths
+    from cograsp.learning.data.spec import GenerationSpec
 
     with tempfile.TemporaryDirectory() as tmp:
         cfg = Path(tmp) / "datasets" / "tiny.yaml"

@@ -27,12 +27,12 @@ from pathlib import Path
 import numpy as np
 import zenoh
 
-from runtime.bus import messages as m
-from runtime.bus.deploy import load_deploy, write_free_port_copy
-from runtime.bus.keys import Keys, ros_emergency_stop
-from runtime.bus.liveliness import AliveWatch, declare_owner
-from runtime.bus.pubsub import ESTOP, Publisher
-from runtime.bus.session import open_session
+from cograsp.runtime.bus import messages as m
+from cograsp.runtime.bus.deploy import load_deploy, write_free_port_copy
+from cograsp.runtime.bus.keys import Keys, ros_emergency_stop
+from cograsp.runtime.bus.liveliness import AliveWatch, declare_owner
+from cograsp.runtime.bus.pubsub import ESTOP, Publisher
+from cograsp.runtime.bus.session import open_session
 
 GOAL_MS = 20.0
 

@@ -18,14 +18,12 @@ from __future__ import annotations
 
 import argparse
 import statistics
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -36,9 +34,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
 
-    from learning.data.label import SituationJob, label_situation
-    from learning.data.spec import GenerationSpec
-    from runtime.scene.datasets import load_dataset
+    from cograsp.learning.data.label import SituationJob, label_situation
+    from cograsp.learning.data.spec import GenerationSpec
+    from cograsp.runtime.scene.datasets import load_dataset
 
     situations = list(load_dataset(args.dataset).situations())
     rng = np.random.default_rng([args.seed, 11])

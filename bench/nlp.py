@@ -4,8 +4,8 @@ The NLP inputs (formation, segment regions, warm start) of a fixed list of pairs
 ``CooperativePlanner.plan_pair`` builds them (prefilter, corridor, direct routes, regions: a fresh planner without
 the region cache, pairs in the listed order; ``CooperativePlanner.nlp_problem``), and saved to ``--problems`` for
 later runs (``bench/nlp_problems.py``). Then, in this one process and interleaved pair by pair, the planner's NLP
-stage (``runtime.planning.nlp_stage.solve_stage``: SNOPT, SNOPT from the straightened start, IPOPT; each solution
-re-checked; the first verified one wins) runs for
+stage (``cograsp.runtime.planning.nlp_stage.solve_stage``: SNOPT, SNOPT from the straightened start, IPOPT; each
+solution re-checked; the first verified one wins) runs for
 
 * ``old``: the first formulation (``bench/nlp_per_segment.py``: one dense Python callback per segment, every chain
   equality a constraint) with its caps (SNOPT 300 major / 4000 minor iterations);
@@ -33,7 +33,6 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
 #: the pairs of the training bar that reach the NLP (a profile of 150 seeded pairs, one process, no cache)
 BAR_PAIRS = ((32, 39), (12, 66), (20, 78), (17, 61), (30, 52), (20, 69), (21, 70), (16, 67), (7, 47), (10, 78),
@@ -44,13 +43,14 @@ OLD_CAPS = {"major_iterations": 300, "minor_iterations": 4000}
 
 def build_problems(task: str, pairs, path: Path) -> dict:
 
-    from runtime.drake_log import quiet_drake
+    from cograsp.runtime.drake_log import quiet_drake
 
     quiet_drake()
-    from bench.nlp_problems import save_problems
-    from runtime.planning.nlp_stage import NlpProblem
-    from runtime.planning.planner import CooperativePlanner, PlannerOptions
-    from runtime.scene.tasks import load_task
+    from nlp_problems import save_problems
+
+    from cograsp.runtime.planning.nlp_stage import NlpProblem
+    from cograsp.runtime.planning.planner import CooperativePlanner, PlannerOptions
+    from cograsp.runtime.scene.tasks import load_task
 
     with tempfile.TemporaryDirectory(prefix="cograsp-bench-nlp-") as tmp:
         os.environ["COGRASP_CACHE"] = tmp
@@ -94,8 +94,8 @@ def main() -> int:
     if args.sample:
         import random
 
-        from runtime.grasping.candidates import sample_grasp_candidates
-        from runtime.scene.tasks import load_task as _load
+        from cograsp.runtime.grasping.candidates import sample_grasp_candidates
+        from cograsp.runtime.scene.tasks import load_task as _load
 
         m = sample_grasp_candidates(_load(ROOT / args.task).situation).m
         pairs = [(i, j) for i in range(m) for j in range(i + 1, m)]
@@ -106,11 +106,12 @@ def main() -> int:
     path.parent.mkdir(parents=True, exist_ok=True)
     print(f"bench/nlp.py on {os.cpu_count()} CPUs, {time.strftime('%Y-%m-%d %H:%M')}, task {args.task}")
 
-    from bench import nlp_per_segment
-    from bench.nlp_problems import load_problems
-    from runtime.planning.nlp import NlpOptions
-    from runtime.planning.nlp_stage import solve_stage
-    from runtime.scene.tasks import load_task
+    import nlp_per_segment
+    from nlp_problems import load_problems
+
+    from cograsp.runtime.planning.nlp import NlpOptions
+    from cograsp.runtime.planning.nlp_stage import solve_stage
+    from cograsp.runtime.scene.tasks import load_task
 
     if args.rebuild or not path.is_file():
         problems = build_problems(args.task, pairs, path)

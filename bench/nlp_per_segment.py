@@ -1,7 +1,7 @@
 """The NLP's first formulation and the full-cost polish, kept to measure the runtime's NLP against (bench/nlp.py).
 
-* ``solve_chain`` here has the signature of ``runtime.planning.nlp.solve_chain`` (so ``solve_stage`` takes it) and
-  poses the same constraints the first way: every control point a variable (M 4 7,), every chain equality (start,
+* ``solve_chain`` here has the signature of ``cograsp.runtime.planning.nlp.solve_chain`` (so ``solve_stage`` takes it)
+  and poses the same constraints the first way: every control point a variable (M 4 7,), every chain equality (start,
   rest, C0/C1 continuity, the goal) a constraint, one small linear constraint per region and control point, and one
   Python callback per segment with a dense 28-column Jacobian.
 * ``polish``: a second solve with the full cost L + V + S + w_F F of (6a) from a feasible chain (17 s on the lab
@@ -14,9 +14,9 @@ import time
 
 import numpy as np
 
-from runtime.planning.bezier import Chain, basis, quadratic_energy
-from runtime.planning.formation import PairFormation
-from runtime.planning.nlp import (
+from cograsp.runtime.planning.bezier import Chain, basis, quadratic_energy
+from cograsp.runtime.planning.formation import PairFormation
+from cograsp.runtime.planning.nlp import (
     NlpOptions,
     NlpResult,
     PairConstraints,

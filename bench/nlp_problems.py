@@ -9,10 +9,10 @@ from pathlib import Path
 
 import numpy as np
 
-from runtime.config.reader import atomic_write_bytes
-from runtime.planning.formation import PairFormation
-from runtime.planning.nlp import SegmentRegions
-from runtime.planning.nlp_stage import NlpProblem
+from cograsp.runtime.config.reader import atomic_write_bytes
+from cograsp.runtime.planning.formation import PairFormation
+from cograsp.runtime.planning.nlp import SegmentRegions
+from cograsp.runtime.planning.nlp_stage import NlpProblem
 
 
 def save_problems(path: Path, problems: dict[tuple[int, int], NlpProblem]) -> None:

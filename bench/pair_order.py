@@ -21,7 +21,6 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
 SITUATIONS = ("generalisation/triangle/table_6/yaw+0.000", "generalisation/t_panel/table_1/yaw+0.628",
               "generalisation/asymmetric_panel/table_5/yaw-1.885")
@@ -29,7 +28,7 @@ SITUATIONS = ("generalisation/triangle/table_6/yaw+0.000", "generalisation/t_pan
 
 def baseline_order(situation, candidates, ranked: np.ndarray, k: int, per_grasp_pair: int | None) -> np.ndarray:
     """The order as it was built before: ``check_start`` pair by pair, in rank order."""
-    from runtime.planning.formation import check_start
+    from cograsp.runtime.planning.formation import check_start
 
     kept, deferred, seen = [], [], {}
     g = candidates.grasp_index
@@ -47,7 +46,7 @@ def baseline_order(situation, candidates, ranked: np.ndarray, k: int, per_grasp_
 
 def rank_all(ranker, situation, candidates) -> np.ndarray:
     """Every pair in the ranker's order, (m (m - 1) / 2, 2): the model's inputs built, then onnxruntime."""
-    from runtime.ranking.sample import sample_from_situation
+    from cograsp.runtime.ranking.sample import sample_from_situation
 
     return ranker.rank(sample_from_situation(situation, candidates), candidates.m * (candidates.m - 1) // 2).pairs
 
@@ -67,12 +66,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--max-screened", type=int, nargs="+", default=[400, 2000])
     args = ap.parse_args(argv)
 
-    from runtime.grasping.candidates import sample_grasp_candidates
-    from runtime.mission.config import load_mission
-    from runtime.mission.decide import pair_order
-    from runtime.ranking.onnx_ranker import OnnxGraspRanker
-    from runtime.scene.datasets import load_dataset
-    from runtime.scene.tasks import load_task
+    from cograsp.runtime.grasping.candidates import sample_grasp_candidates
+    from cograsp.runtime.mission.config import load_mission
+    from cograsp.runtime.mission.decide import pair_order
+    from cograsp.runtime.ranking.onnx_ranker import OnnxGraspRanker
+    from cograsp.runtime.scene.datasets import load_dataset
+    from cograsp.runtime.scene.tasks import load_task
     cfg = load_mission("default")
     ranker = OnnxGraspRanker(cfg.model)
     by_name = {s.name: s for s in load_dataset(ROOT / "configs/datasets/generalisation.yaml").situations()}

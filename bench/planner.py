@@ -38,7 +38,6 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
 DEFAULT_TASKS = ("configs/tasks/bench_bar.yaml", "configs/tasks/bench_l_panel.yaml")
 START_CHECKS = ("same_grasp_point", "bases_overlap", "bases_too_close")
@@ -52,11 +51,11 @@ def _planner(task: str, direct: bool, generous: bool = False):
     key = (task, direct, generous)
     if key not in _PLANNERS:
 
-        from runtime.drake_log import quiet_drake
+        from cograsp.runtime.drake_log import quiet_drake
 
         quiet_drake()
-        from runtime.planning.planner import CooperativePlanner, PlannerOptions
-        from runtime.scene.tasks import load_task
+        from cograsp.runtime.planning.planner import CooperativePlanner, PlannerOptions
+        from cograsp.runtime.scene.tasks import load_task
 
         options = PlannerOptions(direct=direct)
         if generous:
@@ -134,8 +133,8 @@ def _median(values) -> float:
 
 
 def bench_task(task: str, args, tmp: Path) -> dict:
-    from runtime.planning.planner import CooperativePlanner
-    from runtime.scene.tasks import load_task
+    from cograsp.runtime.planning.planner import CooperativePlanner
+    from cograsp.runtime.scene.tasks import load_task
 
     situation = load_task(ROOT / task).situation
     planner = CooperativePlanner(situation)

@@ -3,8 +3,9 @@ commit, run back to back in fresh processes (regions in memory, one process each
 
     .venv/bin/python bench/planner_versions.py [--baseline REV] [--task T.yaml] [--pairs 150] [--seed 0]
 
-The baseline is checked out into a temporary git worktree and imported from there (``PYTHONPATH``); both runs use
-this checkout's virtual environment. Prints each run's verdict counts and time per verdict, and the ratio.
+The baseline is checked out into a temporary git worktree and imported from there (its folders mapped to the
+``cograsp`` package, or, for a checkout from before the package had one name, its top-level ``runtime``); both runs
+use this checkout's virtual environment. Prints each run's verdict counts and time per verdict, and the ratio.
 """
 
 from __future__ import annotations
@@ -19,12 +20,22 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 RUN = r"""
-import collections, json, logging, random, sys, time
+import collections, importlib, json, logging, os, random, sys, time, types
 import pydrake.common  # noqa: F401
 logging.getLogger("drake").setLevel(logging.WARNING)
-from runtime.scene.tasks import load_task
-from runtime.planning.planner import PLANNER_VERSION, CooperativePlanner, PlannerOptions
-task, n, seed = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
+task, n, seed, checkout = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), sys.argv[4]
+if os.path.isdir(os.path.join(checkout, "cograsp")):   # cograsp.<part> from the checkout's folders, not the venv's
+    package = types.ModuleType("cograsp")
+    package.__path__ = [os.path.join(checkout, "cograsp"), checkout]
+    sys.modules["cograsp"] = package
+    prefix = "cograsp."
+else:                                                  # a checkout whose parts were top-level packages
+    sys.path.insert(0, checkout)
+    prefix = ""
+load_task = importlib.import_module(prefix + "runtime.scene.tasks").load_task
+planner_module = importlib.import_module(prefix + "runtime.planning.planner")
+PLANNER_VERSION, CooperativePlanner = planner_module.PLANNER_VERSION, planner_module.CooperativePlanner
+PlannerOptions = planner_module.PlannerOptions
 planner = CooperativePlanner(load_task(task).situation, options=PlannerOptions(use_cache=False))
 pairs = planner.all_pairs()
 random.Random(seed).shuffle(pairs)
@@ -39,9 +50,9 @@ print(json.dumps({"version": PLANNER_VERSION, "pairs": min(n, len(pairs)), "wall
 
 
 def run(checkout: Path, task: Path, pairs: int, seed: int) -> dict:
-    env = {"PYTHONPATH": str(checkout), "PATH": "/usr/bin:/bin"}
-    out = subprocess.run([sys.executable, "-c", RUN, str(task), str(pairs), str(seed)], cwd=tempfile.gettempdir(),
-                         env=env, capture_output=True, text=True, check=True)
+    out = subprocess.run([sys.executable, "-c", RUN, str(task), str(pairs), str(seed), str(checkout)],
+                         cwd=tempfile.gettempdir(), env={"PATH": "/usr/bin:/bin"}, capture_output=True, text=True,
+                         check=True)
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 

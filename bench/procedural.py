@@ -18,7 +18,6 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
 GOAL_MS = 50.0
 
@@ -40,11 +39,11 @@ def main() -> int:
     parser.add_argument("--object", default="configs/objects/asymmetric_panel.yaml", help="the baseline's object")
     args = parser.parse_args()
 
-    from runtime.config.objects import load_object
-    from runtime.config.resolve import project_configs_dir
-    from runtime.config.scenes import load_scene
-    from runtime.procedural.objects import ObjectRanges, draw_object
-    from runtime.procedural.scenes import SceneRanges, draw_scene
+    from cograsp.runtime.config.objects import load_object
+    from cograsp.runtime.config.resolve import project_configs_dir
+    from cograsp.runtime.config.scenes import load_scene
+    from cograsp.runtime.procedural.objects import ObjectRanges, draw_object
+    from cograsp.runtime.procedural.scenes import SceneRanges, draw_scene
 
     robots = str(project_configs_dir() / "robots" / "dingo_gen3lite.yaml")
     scene_path, object_path = ROOT / args.scene, ROOT / args.object

@@ -34,7 +34,6 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
 SIZES = (50, 150, 450, 1000)
 
@@ -124,10 +123,10 @@ def profile(model: bytes | str, feeds: dict, runs: int, prefix: str) -> tuple[fl
 
 
 def print_profiles(args) -> int:
-    from export.onnx_export import export_checkpoint
-    from runtime.ranking.onnx_ranker import OnnxGraspRanker
-    from runtime.ranking.sample import SituationSample, sample_from_situation
-    from runtime.scene.tasks import load_task
+    from cograsp.export.onnx_export import export_checkpoint
+    from cograsp.runtime.ranking.onnx_ranker import OnnxGraspRanker
+    from cograsp.runtime.ranking.sample import SituationSample, sample_from_situation
+    from cograsp.runtime.scene.tasks import load_task
 
     situation = load_task(ROOT / "configs/tasks/default.yaml").situation
     base = sample_from_situation(situation)
@@ -151,8 +150,8 @@ def print_profiles(args) -> int:
 
 RSS_ONNX = """
 import sys
-from runtime.scene.tasks import load_task
-from runtime.ranking.onnx_ranker import OnnxGraspRanker
+from cograsp.runtime.scene.tasks import load_task
+from cograsp.runtime.ranking.onnx_ranker import OnnxGraspRanker
 r = OnnxGraspRanker(sys.argv[1]).rank(load_task('configs/tasks/default.yaml').situation, 5)
 print('torch' in sys.modules, open('/proc/self/status').read().split('VmHWM:')[1].split()[0])
 """
@@ -160,11 +159,11 @@ RSS_TORCH = """
 import sys
 import torch
 torch.set_num_threads(1)
-from learning.train.trainer import load_checkpoint, normalisation_of
-from export.onnx_export import EmbeddingGraph
-from runtime.scene.tasks import load_task
-from runtime.ranking.features import build_inputs
-from runtime.ranking.sample import sample_from_situation
+from cograsp.learning.train.trainer import load_checkpoint, normalisation_of
+from cograsp.export.onnx_export import EmbeddingGraph
+from cograsp.runtime.scene.tasks import load_task
+from cograsp.runtime.ranking.features import build_inputs
+from cograsp.runtime.ranking.sample import sample_from_situation
 model, state = load_checkpoint(sys.argv[1])
 x = build_inputs(sample_from_situation(load_task('configs/tasks/default.yaml').situation), normalisation_of(state))
 with torch.no_grad():
@@ -192,13 +191,13 @@ def main() -> int:
     import onnxruntime as ort
     import torch
 
-    from export.onnx_export import EmbeddingGraph, export_checkpoint
-    from learning.train.trainer import load_checkpoint
-    from runtime.ranking.affinity import affinity_matrix, top_pairs
-    from runtime.ranking.features import build_inputs, same_grasp_mask
-    from runtime.ranking.onnx_ranker import OnnxGraspRanker
-    from runtime.ranking.sample import SituationSample, sample_from_situation
-    from runtime.scene.tasks import load_task
+    from cograsp.export.onnx_export import EmbeddingGraph, export_checkpoint
+    from cograsp.learning.train.trainer import load_checkpoint
+    from cograsp.runtime.ranking.affinity import affinity_matrix, top_pairs
+    from cograsp.runtime.ranking.features import build_inputs, same_grasp_mask
+    from cograsp.runtime.ranking.onnx_ranker import OnnxGraspRanker
+    from cograsp.runtime.ranking.sample import SituationSample, sample_from_situation
+    from cograsp.runtime.scene.tasks import load_task
 
     torch.set_num_threads(1)
     situation = load_task(ROOT / "configs/tasks/default.yaml").situation

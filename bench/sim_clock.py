@@ -22,21 +22,20 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "bench"))
 
 
 def follow(path: str, out) -> None:
     """The follower: a SimClock taking part with two threads, setpoints on simulated time until the twin stops."""
-    from runtime.bus import messages as m
-    from runtime.bus.deploy import load_deploy
-    from runtime.bus.keys import Keys
-    from runtime.bus.liveliness import declare_runtime
-    from runtime.bus.pubsub import SETPOINT, Publisher
-    from runtime.bus.session import open_session
-    from runtime.bus.sim_clock import ClockFollower
-    from runtime.bus.stamps import Stamper
-    from runtime.clock import SimClock
+    from cograsp.runtime.bus import messages as m
+    from cograsp.runtime.bus.deploy import load_deploy
+    from cograsp.runtime.bus.keys import Keys
+    from cograsp.runtime.bus.liveliness import declare_runtime
+    from cograsp.runtime.bus.pubsub import SETPOINT, Publisher
+    from cograsp.runtime.bus.session import open_session
+    from cograsp.runtime.bus.sim_clock import ClockFollower
+    from cograsp.runtime.bus.stamps import Stamper
+    from cograsp.runtime.clock import SimClock
 
     deploy = load_deploy(path)
     keys = Keys(deploy.fleet)
@@ -90,9 +89,9 @@ def main() -> int:
 
     from twin_serve import bare_steps
 
-    from runtime.bus.deploy import load_deploy, write_free_port_copy
-    from runtime.scene.tasks import load_task
-    from sim_twin.backends.server import ServeOptions, TwinServer
+    from cograsp.runtime.bus.deploy import load_deploy, write_free_port_copy
+    from cograsp.runtime.scene.tasks import load_task
+    from cograsp.sim_twin.backends.server import ServeOptions, TwinServer
 
     situation = load_task(ROOT / "configs/tasks/default.yaml").situation
     b50, b99 = bare_steps(situation, 5.0)

@@ -22,56 +22,17 @@ from __future__ import annotations
 import argparse
 import statistics
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 # the default task's first pair, and two pairs of the bar benchmark task (found feasible by a seeded search)
 PATHS = ("default.yaml:42:116", "bench_bar.yaml:21:67", "bench_bar.yaml:46:13")
 PLOT_PATH = "bench_bar.yaml:21:67"
 
 
-def toppra_duration(chain, limits, usage: float, rate: float):
-    """(duration [s], compute [s], positions (n, 7) and path parameters (n,) at ``rate``) of Drake's Toppra on the
-    chain's path."""
-    from pydrake.multibody.optimization import CalcGridPointsOptions, Toppra
-    from pydrake.multibody.plant import MultibodyPlant
-    from pydrake.multibody.tree import PrismaticJoint, SpatialInertia, UnitInertia
-    from pydrake.trajectories import PiecewisePolynomial
-
-    from runtime.timing.path import ChainPath
-
-    path = ChainPath(chain)
-    t0 = time.perf_counter()
-    breaks = np.arange(len(path.C) + 1) * path.h
-    ends = path.at(breaks)
-    traj = PiecewisePolynomial.CubicHermite(breaks, ends.q.T, ends.dq.T)  # exact: each segment is a cubic
-    plant = MultibodyPlant(0.0)   # one prismatic joint per axis of q: Toppra's joint limits act on q directly
-    parent = plant.world_body()
-    for k in range(path.dofs):
-        body = plant.AddRigidBody(f"axis{k}", SpatialInertia(1.0, np.zeros(3), UnitInertia(1, 1, 1)))
-        plant.AddJoint(PrismaticJoint(f"q{k}", parent.body_frame(), body.body_frame(), [1.0, 0.0, 0.0]))
-        parent = body
-    plant.Finalize()
-    options = CalcGridPointsOptions()
-    options.max_err, options.max_iter, options.max_seg_length, options.min_points = 1e-3, 100, 0.05, 200
-    grid = Toppra.CalcGridPoints(traj, options)
-    toppra = Toppra(traj, plant, grid)
-    big = 1e6  # Toppra needs finite limits: the object's axes get a bound that never binds
-    v = np.where(np.isfinite(limits.velocity), usage * limits.velocity, big)
-    a = np.where(np.isfinite(limits.acceleration), usage * limits.acceleration, big)
-    toppra.AddJointVelocityLimit(-v, v)
-    toppra.AddJointAccelerationLimit(-a, a)
-    s_of_t = toppra.SolvePathParameterization()
-    compute = time.perf_counter() - t0
-    if s_of_t is None:
-        raise RuntimeError("Toppra found no parameterisation")
-    times = np.arange(0.0, s_of_t.end_time() + 1e-9, 1.0 / rate)
-    s = np.clip([s_of_t.value(t)[0, 0] for t in times], 0.0, path.length)
-    return s_of_t.end_time(), compute, path.at(s).q, s
+from cograsp.runtime.timing.toppra import toppra_duration  # noqa: E402
 
 
 def describe(name: str, runs, recheck_times=None) -> None:
@@ -114,7 +75,7 @@ def main(argv=None) -> int:
 def limit_shares(q: np.ndarray, dt: float, limits) -> list[np.ndarray]:
     """The largest share of the velocity, acceleration and jerk limits over the limited axes, per finite difference
     of q (n, D) with the robots at rest before and after (each (n + 2 REST_SAMPLES - r,) for order r)."""
-    from runtime.timing.path_following import rest_padded
+    from cograsp.runtime.timing.path_following import rest_padded
 
     pad = rest_padded(q)
     out = []
@@ -132,9 +93,9 @@ def write_plot(path: Path, title: str, arc, runs, limits, dt: float) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from runtime.timing.limits import USAGE
-    from runtime.timing.path_following import REST_SAMPLES
-    from runtime.viz.scene_plot import save_figure
+    from cograsp.runtime.timing.limits import USAGE
+    from cograsp.runtime.timing.path_following import REST_SAMPLES
+    from cograsp.runtime.viz.scene_plot import save_figure
 
     fig, axes = plt.subplots(3, 1, figsize=(12, 8.5), sharex=True)
     for label, q, s in runs:
@@ -160,12 +121,12 @@ def bench_path(task: Path, pair: tuple[int, int], repeats: int, plot: Path | Non
     """Times one planned path every way; returns the ratios time_verified / Toppra with the local and the uniform
     smoothing (None: the pair is infeasible)."""
 
-    from runtime.planning.planner import CooperativePlanner
-    from runtime.scene.tasks import load_task
-    from runtime.timing.limits import USAGE, formation_limits, limit_usage
-    from runtime.timing.path import ArcPath, ChainPath
-    from runtime.timing.path_following import SMOOTHING_TOLERANCE, _weights, time_path
-    from runtime.timing.verified import time_verified
+    from cograsp.runtime.planning.planner import CooperativePlanner
+    from cograsp.runtime.scene.tasks import load_task
+    from cograsp.runtime.timing.limits import USAGE, formation_limits, limit_usage
+    from cograsp.runtime.timing.path import ArcPath, ChainPath
+    from cograsp.runtime.timing.path_following import SMOOTHING_TOLERANCE, _weights, time_path
+    from cograsp.runtime.timing.verified import time_verified
 
     situation = load_task(task).situation
     plan = CooperativePlanner(situation).plan_pair(*pair)

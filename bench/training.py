@@ -19,13 +19,11 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import sys
 import tempfile
 import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
 GOAL_SECONDS = 3600.0
 
@@ -40,9 +38,9 @@ def main() -> int:
     parser.add_argument("--json", help="write the figures here too")
     args = parser.parse_args()
 
-    from learning.model.config import load_experiment
-    from learning.train.samples_io import load_datasets
-    from learning.train.trainer import train
+    from cograsp.learning.model.config import load_experiment
+    from cograsp.learning.train.samples_io import load_datasets
+    from cograsp.learning.train.trainer import train
 
     cfg = load_experiment(args.config)
     t0 = time.perf_counter()

@@ -15,7 +15,6 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
 PAIR = (42, 116)
 
@@ -25,11 +24,11 @@ def main() -> int:
     parser.add_argument("--steps", type=int, default=4800)
     args = parser.parse_args()
 
-    from runtime.arm.poses import grasp_heights, grasp_targets
-    from runtime.bus.deploy import load_deploy, write_free_port_copy
-    from runtime.grasping.candidates import sample_grasp_candidates
-    from runtime.scene.tasks import load_task
-    from sim_twin.backends.server import ServeOptions, TwinServer
+    from cograsp.runtime.arm.poses import grasp_heights, grasp_targets
+    from cograsp.runtime.bus.deploy import load_deploy, write_free_port_copy
+    from cograsp.runtime.grasping.candidates import sample_grasp_candidates
+    from cograsp.runtime.scene.tasks import load_task
+    from cograsp.sim_twin.backends.server import ServeOptions, TwinServer
 
     sit = load_task(ROOT / "configs/tasks/default.yaml").situation
     cand = sample_grasp_candidates(sit)

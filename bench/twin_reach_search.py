@@ -14,44 +14,29 @@ from __future__ import annotations
 import argparse
 import logging
 import math
-import sys
-import threading
 import time
 from pathlib import Path
 
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
 RATE = 50.0  # [Hz] the mission's setpoints and the twin's arm ticks (one new goal per tick)
 
 
 def arm_at_home(cls, ik):
     """A ``cls`` (a ``TwinArm``) at the twin's home posture without its bus or world: only its control ticks run."""
-    from runtime.arm import gen3lite
-    from runtime.arm.poses import HOME_TOOL
-    from runtime.bus.deploy import load_deploy
+    from cograsp.runtime.arm.poses import HOME_TOOL
+    from cograsp.runtime.bus.deploy import load_deploy
 
-    arm = object.__new__(cls)
-    arm.ik, arm.name, arm.note, arm.reach_misses, arm.grasped = ik, "robot1/arm", "", 0, None
-    arm.cfg = load_deploy(ROOT / "configs/deploy/loopback.yaml").robot("robot1").arm
-    arm.q_to = ik.solve_grasp(np.array(HOME_TOOL)).q
-    arm.q_from = arm.q_to.copy()
-    T = gen3lite.tool_pose(arm.q_to)
-    arm.p_target, arm.R_target = T[:3, 3].copy(), T[:3, :3].copy()
-    arm.twist = arm.goal = None
-    arm.gripper = 0.0
-    arm._plan = arm._search = arm._missed_goal = None
-    arm._gripper = lambda command: None  # no fingers: no world
-    arm.lock = threading.RLock()
-    return arm
+    cfg = load_deploy(ROOT / "configs/deploy/loopback.yaml").robot("robot1").arm
+    return cls.detached(cfg, ik, ik.solve_grasp(np.array(HOME_TOOL)).q)
 
 
 def goal_stream(seconds: float) -> list[tuple[np.ndarray, np.ndarray]]:
     """Goals of a reach from home to a grasp 0.5 m out at 60 degrees, an arc about the arm's axis as the mission's
     reach, every pose with the grasp's orientation (outward normal +x in the arm frame: the palm turned away)."""
-    from runtime.arm.poses import HOME_TOOL, grasp_tool_rotation
+    from cograsp.runtime.arm.poses import HOME_TOOL, grasp_tool_rotation
 
     n = int(seconds * RATE)
     home = np.array(HOME_TOOL)
@@ -69,7 +54,7 @@ def goal_stream(seconds: float) -> list[tuple[np.ndarray, np.ndarray]]:
 
 def run(arm, goals) -> tuple[np.ndarray, float]:
     """Per-tick control time [s] (n,) and the final tool distance from the last goal [m]."""
-    from runtime.arm import gen3lite
+    from cograsp.runtime.arm import gen3lite
 
     times = []
     for goal in goals:
@@ -85,8 +70,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seconds", type=float, default=4.0, help="length of the reach's goal stream [s] (default 4)")
     args = ap.parse_args()
-    from sim_twin.arm_ik import ArmIk
-    from sim_twin.backends.arm import TwinArm
+    from cograsp.sim_twin.arm_ik import ArmIk
+    from cograsp.sim_twin.backends.arm import TwinArm
 
     logging.basicConfig(level=logging.ERROR)
 

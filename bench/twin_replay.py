@@ -15,7 +15,6 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
 DURATION = 15.0  # [s] of trajectory
 PHYSICS_HZ = 240.0
@@ -29,12 +28,12 @@ def main() -> int:
         os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})  # one core, as the goal says
 
 
-    from runtime.drake_log import quiet_drake
+    from cograsp.runtime.drake_log import quiet_drake
 
     quiet_drake()
-    from runtime.planning.planner import CooperativePlanner
-    from runtime.scene.tasks import load_task
-    from sim_twin.replay import CONTROL_HZ, grasp_indices_of, replay
+    from cograsp.runtime.planning.planner import CooperativePlanner
+    from cograsp.runtime.scene.tasks import load_task
+    from cograsp.sim_twin.replay import CONTROL_HZ, grasp_indices_of, replay
 
     situation = load_task(ROOT / "configs/tasks/default.yaml").situation
     result = CooperativePlanner(situation).plan_pair(42, 116)

@@ -1,9 +1,9 @@
 """How many planner-verified pairs replay clean in the twin: plan a seeded, spread-out sample of a task's pairs
 until N are feasible (pairs whose candidate rows are within 8 of a kept one are skipped, so the sample is not one
-formation), replay each (``sim_twin.replay``) and print the verdicts, the contacts and a count per kind.
+formation), replay each (``cograsp.sim_twin.replay``) and print the verdicts, the contacts and a count per kind.
 
 The trajectories are kept in ``--cache`` (npz), so the same pairs can be replayed by another checkout (a before /
-after comparison: run it with ``PYTHONPATH`` pointing at the other tree).
+after comparison: run this script with the other checkout's interpreter, whose ``cograsp`` is that tree).
 
     .venv/bin/python bench/twin_replay_clean.py configs/tasks/default.yaml --pairs 8 --cache out/pairs_default.npz
 """
@@ -19,13 +19,12 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.append(str(ROOT))  # after PYTHONPATH: another checkout can replay the same cache
 
 
 def find_pairs(situation, want: int, tries: int, seed: int) -> dict[str, np.ndarray]:
-    from runtime.grasping.heuristics import pairs_by_grasp_separation
-    from runtime.planning.formation import check_start
-    from runtime.planning.planner import CooperativePlanner
+    from cograsp.runtime.grasping.heuristics import pairs_by_grasp_separation
+    from cograsp.runtime.planning.formation import check_start
+    from cograsp.runtime.planning.planner import CooperativePlanner
 
     planner = CooperativePlanner(situation)
     pairs = [p for p in pairs_by_grasp_separation(planner.candidates) if check_start(situation, planner.candidates,
@@ -57,13 +56,13 @@ def main() -> int:
     args = parser.parse_args()
 
 
-    from runtime.drake_log import quiet_drake
+    from cograsp.runtime.drake_log import quiet_drake
 
     quiet_drake()
-    from runtime.config.reader import atomic_write_bytes
-    from runtime.planning.bezier import Chain
-    from runtime.scene.tasks import load_task
-    from sim_twin.replay import grasp_indices_of, replay
+    from cograsp.runtime.config.reader import atomic_write_bytes
+    from cograsp.runtime.planning.bezier import Chain
+    from cograsp.runtime.scene.tasks import load_task
+    from cograsp.sim_twin.replay import grasp_indices_of, replay
 
     situation = load_task(args.task).situation
     if args.cache and args.cache.is_file():

@@ -20,18 +20,17 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
 
 def stream(path: str, duration: float, out) -> None:
     """The runtime's side: token, setpoints to every device at 50 Hz, mocap samples counted."""
-    from runtime.bus import messages as m
-    from runtime.bus.deploy import load_deploy
-    from runtime.bus.keys import Keys
-    from runtime.bus.liveliness import AliveWatch, declare_runtime
-    from runtime.bus.pubsub import SETPOINT, Publisher, Subscriber
-    from runtime.bus.session import open_session
-    from runtime.bus.stamps import Stamper
+    from cograsp.runtime.bus import messages as m
+    from cograsp.runtime.bus.deploy import load_deploy
+    from cograsp.runtime.bus.keys import Keys
+    from cograsp.runtime.bus.liveliness import AliveWatch, declare_runtime
+    from cograsp.runtime.bus.pubsub import SETPOINT, Publisher, Subscriber
+    from cograsp.runtime.bus.session import open_session
+    from cograsp.runtime.bus.stamps import Stamper
 
     deploy = load_deploy(path)
     keys = Keys(deploy.fleet)
@@ -84,8 +83,8 @@ def bare_steps(situation, seconds: float) -> tuple[float, float]:
     """p50, p99 [s] of stepping the same world with its motor commands, nothing else."""
     import numpy as np
 
-    from sim_twin.backends.server import TwinServer  # noqa: F401  (same imports as the candidate)
-    from sim_twin.world import PHYSICS_HZ, TwinWorld
+    from cograsp.sim_twin.backends.server import TwinServer  # noqa: F401  (same imports as the candidate)
+    from cograsp.sim_twin.world import PHYSICS_HZ, TwinWorld
 
     with TwinWorld(situation) as w:
         pb, cid = w.pb, w.client_id
@@ -107,9 +106,9 @@ def main() -> int:
     parser.add_argument("--duration", type=float, default=10.0, help="[s] served under setpoints")
     args = parser.parse_args()
 
-    from runtime.bus.deploy import load_deploy, write_free_port_copy
-    from runtime.scene.tasks import load_task
-    from sim_twin.backends.server import ServeOptions, TwinServer
+    from cograsp.runtime.bus.deploy import load_deploy, write_free_port_copy
+    from cograsp.runtime.scene.tasks import load_task
+    from cograsp.sim_twin.backends.server import ServeOptions, TwinServer
 
     situation = load_task(ROOT / "configs/tasks/default.yaml").situation
     b50, b99 = bare_steps(situation, 5.0)

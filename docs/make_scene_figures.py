@@ -9,14 +9,14 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from runtime.config.objects import load_object
-from runtime.config.resolve import project_configs_dir
-from runtime.config.scenes import load_scene
-from runtime.geometry.transforms import Pose2
-from runtime.grasping.candidates import sample_grasp_candidates
-from runtime.scene.datasets import load_dataset
-from runtime.scene.tasks import load_task
-from runtime.viz.scene_plot import draw_object, save_figure, scene_overview_figure, situation_figure
+from cograsp.runtime.config.objects import load_object
+from cograsp.runtime.config.resolve import project_configs_dir
+from cograsp.runtime.config.scenes import load_scene
+from cograsp.runtime.geometry.transforms import Pose2
+from cograsp.runtime.grasping.candidates import sample_grasp_candidates
+from cograsp.runtime.scene.datasets import load_dataset
+from cograsp.runtime.scene.tasks import load_task
+from cograsp.runtime.viz.scene_plot import draw_object, save_figure, scene_overview_figure, situation_figure
 
 IMG = Path(__file__).resolve().parent / "img"
 CONFIGS = project_configs_dir()
@@ -66,7 +66,7 @@ def m_histograms() -> None:
 
 def procedural_gallery() -> None:
     """docs/procedural.md's contact sheet, made by the command that page gives."""
-    from runtime.cli.main import main as cograsp
+    from cograsp.runtime.cli.main import main as cograsp
 
     cograsp(["scene", "show", str(CONFIGS / "datasets" / "procedural.yaml"), "--sample", "12", "--columns", "4",
              "--panel-size", "2.6", "--dpi", "90", "--out", str(IMG / "procedural_gallery.png")])

@@ -2,7 +2,7 @@
 
 The setpoint rules themselves (stop when setpoints are older than ``safety.setpoint_timeout`` or the runtime's
 token disappears; refuse setpoints without a live runtime or under an e-stop) live in
-:class:`runtime.bus.watchdog.SetpointWatchdog`, so that the twin's backends follow exactly the same ones.
+:class:`cograsp.runtime.bus.watchdog.SetpointWatchdog`, so that the twin's backends follow exactly the same ones.
 """
 
 from __future__ import annotations
@@ -12,15 +12,15 @@ import threading
 from collections import Counter
 from typing import Any
 
-from runtime.bus import messages as m
-from runtime.bus.deploy import DeployConfig
-from runtime.bus.keys import Keys
-from runtime.bus.liveliness import OwnerWatch, declare_owner, declare_token
-from runtime.bus.pubsub import STATUS, Publisher, Subscriber
-from runtime.bus.session import open_session
-from runtime.bus.stamps import Stamper
-from runtime.bus.watchdog import SetpointWatchdog
-from runtime.errors import CograspError
+from cograsp.runtime.bus import messages as m
+from cograsp.runtime.bus.deploy import DeployConfig
+from cograsp.runtime.bus.keys import Keys
+from cograsp.runtime.bus.liveliness import OwnerWatch, declare_owner, declare_token
+from cograsp.runtime.bus.pubsub import STATUS, Publisher, Subscriber
+from cograsp.runtime.bus.session import open_session
+from cograsp.runtime.bus.stamps import Stamper
+from cograsp.runtime.bus.watchdog import SetpointWatchdog
+from cograsp.runtime.errors import CograspError
 
 log = logging.getLogger(__name__)
 
@@ -100,7 +100,7 @@ class Driver:
 
     @property
     def rejects(self) -> Counter:
-        """Payloads refused so far, by :class:`~runtime.bus.messages.Reject` kind (subscribers and watchdog)."""
+        """Payloads refused so far, by :class:`~cograsp.runtime.bus.messages.Reject` kind (subscribers and watchdog)."""
         out = Counter(self._closed_rejects)
         for s in self._subs:
             out.update(s.rejects)

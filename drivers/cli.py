@@ -19,20 +19,20 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     import signal
 
-    from runtime.bus.deploy import load_deploy
+    from cograsp.runtime.bus.deploy import load_deploy
 
     deploy = load_deploy(args.deploy)
     robot = args.robot or deploy.robots[0].name
     if args.device == "dingo":
-        from drivers.dingo import DingoDriver
+        from cograsp.drivers.dingo import DingoDriver
 
         driver = DingoDriver(deploy, robot)
     elif args.device == "kinova":
-        from drivers.kinova import KinovaDriver
+        from cograsp.drivers.kinova import KinovaDriver
 
         driver = KinovaDriver(deploy, robot)
     else:
-        from drivers.mocap import MocapDriver
+        from cograsp.drivers.mocap import MocapDriver
 
         driver = MocapDriver(deploy)
     signal.signal(signal.SIGTERM, driver.request_exit)

@@ -9,10 +9,10 @@ An e-stop on ``cograsp/<fleet>/estop`` latches ``platform/emergency_stop`` until
 from a session holding an owner token of the ``estop`` role (``cograsp bus estop``).
 
 What reaches ``cmd_vel`` is checked where it enters: setpoints only from the runtime's session (owner token),
-valid by :func:`~runtime.bus.limits.validate_base_setpoint` (finite, in the workspace, within the limits), fresh and
-new by their stamps (the watchdog); mocap poses only from the mocap driver's session, valid by
-:func:`~runtime.bus.limits.validate_mocap_body` (a pose marked valid with a NaN is refused and counted, and the last
-good pose ages as after an invalid sample), fresh and new by their stamps too.
+valid by :func:`~cograsp.runtime.bus.limits.validate_base_setpoint` (finite, in the workspace, within the limits), fresh
+and new by their stamps (the watchdog); mocap poses only from the mocap driver's session, valid by
+:func:`~cograsp.runtime.bus.limits.validate_mocap_body` (a pose marked valid with a NaN is refused and counted, and the
+last good pose ages as after an invalid sample), fresh and new by their stamps too.
 """
 
 from __future__ import annotations
@@ -23,11 +23,11 @@ import time
 from functools import partial
 from typing import Any
 
-from drivers.base import Driver
-from runtime.bus import keys as bus_keys
-from runtime.bus import messages as m
-from runtime.bus.deploy import DeployConfig
-from runtime.bus.limits import (  # noqa: F401  (re-exported: the rules live in runtime.bus)
+from cograsp.drivers.base import Driver
+from cograsp.runtime.bus import keys as bus_keys
+from cograsp.runtime.bus import messages as m
+from cograsp.runtime.bus.deploy import DeployConfig
+from cograsp.runtime.bus.limits import (  # noqa: F401  (re-exported: the rules live in cograsp.runtime.bus)
     BaseTwist,
     MocapPose,
     TwistLimiter,
@@ -38,9 +38,9 @@ from runtime.bus.limits import (  # noqa: F401  (re-exported: the rules live in 
     validate_mocap_body,
     wrap_angle,
 )
-from runtime.bus.liveliness import OwnerWatch
-from runtime.bus.pubsub import ESTOP, SETPOINT, Publisher
-from runtime.bus.stamps import StreamOrder
+from cograsp.runtime.bus.liveliness import OwnerWatch
+from cograsp.runtime.bus.pubsub import ESTOP, SETPOINT, Publisher
+from cograsp.runtime.bus.stamps import StreamOrder
 
 log = logging.getLogger(__name__)
 

@@ -8,9 +8,9 @@ A Kortex ``TwistCommand`` never expires, so the watchdog's stop is ``Base.Stop()
 ``ExecuteAction`` (sent again only when the target moves); the gripper takes a position 0..1.
 
 Setpoints are taken only from the runtime's session (owner token), valid by
-:func:`~runtime.bus.limits.validate_arm_setpoint` (finite, in reach, within the limits) and fresh and new by their
-stamps (the watchdog). The status carries the gripper's own feedback as ``grasp``
-(:class:`~runtime.bus.messages.GraspState`): after a close command, the measured finger position
+:func:`~cograsp.runtime.bus.limits.validate_arm_setpoint` (finite, in reach, within the limits) and fresh and new by
+their stamps (the watchdog). The status carries the gripper's own feedback as ``grasp``
+(:class:`~cograsp.runtime.bus.messages.GraspState`): after a close command, the measured finger position
 (``GetMeasuredGripperMovement``) is read at the status rate; once it stops moving, fingers that closed to within
 ``GRIPPER_EMPTY_MARGIN`` of the command closed on nothing (``EMPTY``), fingers stopped short of it hold something
 (``HOLDING``).
@@ -26,17 +26,17 @@ from functools import partial
 from types import SimpleNamespace
 from typing import Any
 
-from drivers.base import Driver, DriverError
-from runtime.bus import messages as m
-from runtime.bus.deploy import DeployConfig
-from runtime.bus.limits import (  # noqa: F401  (re-exported: the rules live in runtime.bus)
+from cograsp.drivers.base import Driver, DriverError
+from cograsp.runtime.bus import messages as m
+from cograsp.runtime.bus.deploy import DeployConfig
+from cograsp.runtime.bus.limits import (  # noqa: F401  (re-exported: the rules live in cograsp.runtime.bus)
     ArmTwist,
     clamp_arm_twist,
     clamp_gripper,
     pose_moved,
     validate_arm_setpoint,
 )
-from runtime.geometry.rotations import quaternion_to_euler_deg as _quaternion_to_euler_deg
+from cograsp.runtime.geometry.rotations import quaternion_to_euler_deg as _quaternion_to_euler_deg
 
 log = logging.getLogger(__name__)
 

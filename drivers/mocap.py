@@ -14,11 +14,11 @@ import math
 import time
 from typing import Any
 
-from drivers.base import Driver, DriverError
-from runtime.bus import messages as m
-from runtime.bus.deploy import DeployConfig
-from runtime.bus.pubsub import SAMPLE, Publisher
-from runtime.bus.stamps import Stamper
+from cograsp.drivers.base import Driver, DriverError
+from cograsp.runtime.bus import messages as m
+from cograsp.runtime.bus.deploy import DeployConfig
+from cograsp.runtime.bus.pubsub import SAMPLE, Publisher
+from cograsp.runtime.bus.stamps import Stamper
 
 log = logging.getLogger(__name__)
 

@@ -28,10 +28,10 @@ def register(sub: argparse._SubParsersAction) -> None:
 def real_situations(paths: list[str], per_dataset: int = 12):
     import itertools
 
-    from runtime.config.reader import load_yaml
-    from runtime.ranking.sample import sample_from_situation
-    from runtime.scene.datasets import parse_dataset
-    from runtime.scene.tasks import parse_task
+    from cograsp.runtime.config.reader import load_yaml
+    from cograsp.runtime.ranking.sample import sample_from_situation
+    from cograsp.runtime.scene.datasets import parse_dataset
+    from cograsp.runtime.scene.tasks import parse_task
 
     out = []
     for path in paths:
@@ -46,7 +46,7 @@ def real_situations(paths: list[str], per_dataset: int = 12):
 
 
 def run(args: argparse.Namespace) -> int:
-    from export.onnx_export import export_checkpoint
+    from cograsp.export.onnx_export import export_checkpoint
 
     checks = args.check if args.check is not None else ["configs/tasks/default.yaml", "configs/datasets/training.yaml"]
     r = export_checkpoint(args.checkpoint, args.out, real_situations(checks),

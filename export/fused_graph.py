@@ -1,6 +1,6 @@
 """The CE model for one situation, rewritten for inference: the same weights and the same function, fewer ops.
 
-:class:`export.onnx_export.EmbeddingGraph` traces the training model as it is: masks of ones multiplied in, each
+:class:`cograsp.export.onnx_export.EmbeddingGraph` traces the training model as it is: masks of ones multiplied in, each
 Bi-GRU as two ONNX GRUs around two index gathers that reverse the sequence, and the situation features (1, 384)
 expanded to every candidate row (m, 384) and concatenated before a linear layer. With no padding these are
 identities or constants, so :class:`FusedEmbeddingGraph` exports
@@ -64,7 +64,7 @@ class _BidirectionalGRU(torch.autograd.Function):
 
 
 class FusedBiGRU(nn.Module):
-    """A :class:`learning.model.layers.MaskedBiGRU` without padding, as one bidirectional GRU.
+    """A :class:`cograsp.learning.model.layers.MaskedBiGRU` without padding, as one bidirectional GRU.
 
     ``split``: the first ``split`` input features are one row shared by every step (the situation features); they
     are passed separately to :meth:`forward` and enter through the input bias."""
@@ -105,7 +105,7 @@ class SplitLinear(nn.Module):
 
 
 class FusedSetEncoder(nn.Module):
-    """:class:`learning.model.layers.SetEncoder` for one unpadded set (n, F) -> (out,)."""
+    """:class:`cograsp.learning.model.layers.SetEncoder` for one unpadded set (n, F) -> (out,)."""
 
     def __init__(self, enc: nn.Module):
         super().__init__()
@@ -116,7 +116,7 @@ class FusedSetEncoder(nn.Module):
 
 
 class FusedSituation(nn.Module):
-    """:class:`learning.model.ce_model.SituationEncoder`: map (1, 1, H, W), vertices (n, 6), candidates (m, 10)
+    """:class:`cograsp.learning.model.ce_model.SituationEncoder`: map (1, 1, H, W), vertices (n, 6), candidates (m, 10)
     -> (map_features + 2 set_features,)."""
 
     def __init__(self, enc: nn.Module):
@@ -157,8 +157,8 @@ class FusedContext(nn.Module):
 
 
 class FusedEmbeddingGraph(nn.Module):
-    """Same inputs and outputs as :class:`export.onnx_export.EmbeddingGraph`: map (1, 1, H, W), vertices (1, n, 6),
-    candidates (1, m, 10) -> center (m, d), context (m, d) [, affinity (m, m)]."""
+    """Same inputs and outputs as :class:`cograsp.export.onnx_export.EmbeddingGraph`: map (1, 1, H, W), vertices (1, n,
+    6), candidates (1, m, 10) -> center (m, d), context (m, d) [, affinity (m, m)]."""
 
     def __init__(self, model: nn.Module, affinity_in_graph: bool = False):
         super().__init__()

@@ -1,10 +1,10 @@
 """A CE checkpoint -> ONNX (opset 17) with a dynamic number of candidates m and of object vertices n.
 
-Graph inputs (batch of one, from :func:`runtime.ranking.features.build_inputs`): ``map`` (1, 1, H, W), ``vertices``
-(1, n, 6), ``candidates`` (1, m, 10) in canonical order. Outputs: ``center`` (m, d) and ``context`` (m, d) unit
-embeddings; with ``affinity_in_graph`` (the default: it ranked faster than the product in numpy, whose
+Graph inputs (batch of one, from :func:`cograsp.runtime.ranking.features.build_inputs`): ``map`` (1, 1, H, W),
+``vertices`` (1, n, 6), ``candidates`` (1, m, 10) in canonical order. Outputs: ``center`` (m, d) and ``context`` (m, d)
+unit embeddings; with ``affinity_in_graph`` (the default: it ranked faster than the product in numpy, whose
 multithreaded BLAS call was slow on a loaded machine, bench/ranking.py) also ``affinity`` (m, m). By default the
-graph is the inference rewrite of :mod:`export.fused_graph` (same weights, same function, a quarter of the ops).
+graph is the inference rewrite of :mod:`cograsp.export.fused_graph` (same weights, same function, a quarter of the ops).
 The metadata carries everything the ranker needs.
 
 The export checks itself before it writes: onnxruntime against torch on random inputs and real situations, max
@@ -23,13 +23,13 @@ import numpy as np
 import torch
 from torch import nn
 
-from export.fused_graph import FusedEmbeddingGraph
-from runtime.config.reader import atomic_write_bytes
-from runtime.errors import CograspError
-from runtime.ranking.affinity import affinity_matrix, top_pairs
-from runtime.ranking.features import CANDIDATE_FEATURES, VERTEX_FEATURES, build_inputs, same_grasp_mask
-from runtime.ranking.model_digest import write_digest
-from runtime.ranking.onnx_ranker import INPUT_NAMES, MODEL_FORMAT
+from cograsp.export.fused_graph import FusedEmbeddingGraph
+from cograsp.runtime.config.reader import atomic_write_bytes
+from cograsp.runtime.errors import CograspError
+from cograsp.runtime.ranking.affinity import affinity_matrix, top_pairs
+from cograsp.runtime.ranking.features import CANDIDATE_FEATURES, VERTEX_FEATURES, build_inputs, same_grasp_mask
+from cograsp.runtime.ranking.model_digest import write_digest
+from cograsp.runtime.ranking.onnx_ranker import INPUT_NAMES, MODEL_FORMAT
 
 OPSET = 17
 TOLERANCE = 1e-5
@@ -66,7 +66,7 @@ class ExportResult(NamedTuple):
 
 
 def to_onnx_bytes(model: nn.Module, H: int, W: int, affinity_in_graph: bool = False, fused: bool = True) -> bytes:
-    """ONNX of the model for one situation; ``fused``: the inference rewrite of :mod:`export.fused_graph` (the
+    """ONNX of the model for one situation; ``fused``: the inference rewrite of :mod:`cograsp.export.fused_graph` (the
     same function in fewer ops), else the training model's ops as they are."""
     graph = (FusedEmbeddingGraph if fused else EmbeddingGraph)(model, affinity_in_graph).eval()
     example = (torch.zeros(1, 1, H, W), torch.randn(1, 5, len(VERTEX_FEATURES)),
@@ -147,12 +147,12 @@ def random_inputs(rng: np.random.Generator, H: int, W: int, n: int, m: int):
 def export_checkpoint(checkpoint: str | Path, out: str | Path, samples=(), *, affinity_in_graph: bool = True,
                       fused: bool = True, seed: int = 0) -> ExportResult:
     """Export, verify on random inputs (m = 2 ... 400) and on ``samples`` (SituationSample), then write ``out`` and
-    its digest file ``out.sha256`` (:mod:`runtime.ranking.model_digest`).
+    its digest file ``out.sha256`` (:mod:`cograsp.runtime.ranking.model_digest`).
 
-    ``fused``: the inference rewrite (:mod:`export.fused_graph`, the default), else the training model's ops."""
+    ``fused``: the inference rewrite (:mod:`cograsp.export.fused_graph`, the default), else the training model's ops."""
     import onnxruntime as ort
 
-    from learning.train.trainer import load_checkpoint, normalisation_of
+    from cograsp.learning.train.trainer import load_checkpoint, normalisation_of
 
     checkpoint = Path(checkpoint)
     sha = hashlib.sha256(checkpoint.read_bytes()).hexdigest()

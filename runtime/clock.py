@@ -10,7 +10,7 @@ never ``time.monotonic`` or ``time.time`` directly:
   simulated time, and a wait ends when simulated time reaches its deadline. Threads that *take part*
   (:meth:`Clock.attach`) hold the simulated clock: the follower tells the twin it has consumed a step only when every
   such thread is blocked in a clock wait whose deadline lies ahead, and the twin steps no further until then
-  (``runtime.bus.sim_clock``). A loaded or paused host makes the simulation slower, never the runtime late.
+  (``cograsp.runtime.bus.sim_clock``). A loaded or paused host makes the simulation slower, never the runtime late.
 - :class:`ManualClock`, the twin's own clock: its loop sets the time at every physics step.
 
 Compute budgets (the planner's verify timeout) and the decision's timings are measured on the wall clock in every
@@ -156,7 +156,8 @@ class _ClockEvent:
 
 
 class SimClock(Clock):
-    """The twin's simulated time, as its clock messages bring it (:meth:`advance`, from ``runtime.bus.sim_clock``).
+    """The twin's simulated time, as its clock messages bring it (:meth:`advance`, from
+    ``cograsp.runtime.bus.sim_clock``).
 
     Threads inside :meth:`attach` take part: simulated time cannot pass while one of them runs. Whenever every
     taking part thread waits on this clock with its deadline ahead (or none takes part), the clock is *idle* at the

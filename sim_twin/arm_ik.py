@@ -2,7 +2,7 @@
 
 The grasp element is a vertical cylinder, so the gripper may turn about it: the tool's approach axis (z) and its
 closing axis (y) are horizontal, its x axis points down, and its yaw is ours to choose
-(``runtime.arm.poses.grasp_tool_rotation``, the one definition the mission sends too). Every solution is
+(``cograsp.runtime.arm.poses.grasp_tool_rotation``, the one definition the mission sends too). Every solution is
 checked with the numpy forward kinematics: a target the arm cannot reach comes back with its residual, never
 clamped silently.
 """
@@ -15,8 +15,8 @@ from collections.abc import Callable, Iterator
 
 import numpy as np
 
-from runtime.arm import gen3lite
-from runtime.arm.ik import (
+from cograsp.runtime.arm import gen3lite
+from cograsp.runtime.arm.ik import (
     ANGLE_TOL,
     POSITION_TOL,
     RANDOM_RESTARTS,
@@ -28,15 +28,15 @@ from runtime.arm.ik import (
     refine,
     seeds_for,
 )
-from runtime.arm.poses import grasp_tool_rotation
-from runtime.geometry.rotations import matrix_quaternion
-from sim_twin.robot_urdf import arm_urdf
+from cograsp.runtime.arm.poses import grasp_tool_rotation
+from cograsp.runtime.geometry.rotations import matrix_quaternion
+from cograsp.sim_twin.robot_urdf import arm_urdf
 
 __all__ = ["ANGLE_TOL", "POSITION_TOL", "ArmIk", "IkResult"]
 
 OUTER_ITERATIONS = 8  # PyBullet IK calls, each from the previous answer
 #: PyBullet's null-space IK stalls 1-4 mm off targets well inside the band (measured at 0.36-0.42 m above the arm
-#: base), which would read as "out of reach": its answer is refined by ``runtime.arm.ik.refine`` (damped least
+#: base), which would read as "out of reach": its answer is refined by ``cograsp.runtime.arm.ik.refine`` (damped least
 #: squares on the numpy kinematics)
 
 
@@ -71,7 +71,7 @@ class ArmIk:
             self.p = None
 
     def seeds_for(self, p_arm_grasp: np.ndarray) -> list[np.ndarray]:
-        """Seed postures for a grasp at ``p_arm_grasp`` (3,) (``runtime.arm.ik.seeds_for``)."""
+        """Seed postures for a grasp at ``p_arm_grasp`` (3,) (``cograsp.runtime.arm.ik.seeds_for``)."""
         return seeds_for(p_arm_grasp)
 
     def cold_answers(self, p_arm_target: np.ndarray, R_arm_tool: np.ndarray,
@@ -132,16 +132,16 @@ class ArmIk:
     def solve_grasp(self, p_arm_grasp: np.ndarray, q_seed: np.ndarray | None = None,
                     n_arm_out: np.ndarray | None = None, turn: tuple[float, float] = (0.0, 0.0)) -> IkResult:
         """IK for a grasp at ``p_arm_grasp`` (3,) [m] (arm base frame) with the tool orientation of
-        ``runtime.arm.poses.grasp_tool_rotation`` (``n_arm_out`` (2,): the object's outward normal at the
+        ``cograsp.runtime.arm.poses.grasp_tool_rotation`` (``n_arm_out`` (2,): the object's outward normal at the
         grasp, arm frame, or None): from ``q_seed`` when given (warm start along a trajectory), else from each of
-        :meth:`cold_answers`, preferring a posture whose joint 1 stays ``runtime.arm.ik.JOINT1_MARGIN`` inside its
-        limits while the grasp's bearing turns by ``turn`` (min, max) [rad] from here (what is still to come of a
+        :meth:`cold_answers`, preferring a posture whose joint 1 stays ``cograsp.runtime.arm.ik.JOINT1_MARGIN`` inside
+        its limits while the grasp's bearing turns by ``turn`` (min, max) [rad] from here (what is still to come of a
         trajectory). The best answer comes back either way; check ``ok``."""
         p_arm_grasp = np.asarray(p_arm_grasp, dtype=float)
         R = grasp_tool_rotation(p_arm_grasp, n_arm_out)
         if q_seed is not None:
             return self.solve(p_arm_grasp, R, np.asarray(q_seed, dtype=float))
-        # cold start: ``runtime.arm.ik.choose`` (joint 1 clear of its limits over the coming turn, then the highest
-        # wrist; else the closest miss), the same rule as the planner's arm check
+        # cold start: ``cograsp.runtime.arm.ik.choose`` (joint 1 clear of its limits over the coming turn, then the
+        # highest wrist; else the closest miss), the same rule as the planner's arm check
         answers = self.cold_answers(p_arm_grasp, R, lambda a: a.ok and is_roomy(a.q, turn))
         return choose(answers, turn)

@@ -1,8 +1,8 @@
-"""``cograsp twin``: the twin's command group, registered as the entry point ``twin = "sim_twin.cli:register"``.
+"""``cograsp twin``: the twin's command group, registered as the entry point ``twin = "cograsp.sim_twin.cli:register"``.
 
 Its subcommands live in their own modules, each with ``register(twin_subparsers)`` that adds one subparser whose
-``func`` runs it; add a module to ``SUBCOMMANDS`` to add one (``twin serve``: the twin on the bus in place of the robots).
-Heavy imports (pybullet, the planner) happen inside ``func``.
+``func`` runs it; add a module to ``SUBCOMMANDS`` to add one (``twin serve``: the twin on the bus in place of the
+robots). Heavy imports (pybullet, the planner) happen inside ``func``.
 """
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 import importlib
 
-SUBCOMMANDS = ("sim_twin.replay_cmd", "sim_twin.serve_cmd")
+SUBCOMMANDS = ("cograsp.sim_twin.replay_cmd", "cograsp.sim_twin.serve_cmd")
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -1,5 +1,5 @@
-"""Contacts that should not happen in the twin, classified one way for the offline replay (``sim_twin.replay``) and
-for the live twin (``TwinServer``): the kinds, the tolerances, the classifier and the log of first occurrences.
+"""Contacts that should not happen in the twin, classified one way for the offline replay (``cograsp.sim_twin.replay``)
+and for the live twin (``TwinServer``): the kinds, the tolerances, the classifier and the log of first occurrences.
 
 Kinds: ``base_obstacle``, ``arm_table``, ``arm_wall``, ``arm_floor``, ``object_wall``, ``object_table``,
 ``object_floor``, ``robot_robot``, ``base_object``, ``arm_object`` (an arm link touching the object, or a

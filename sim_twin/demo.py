@@ -12,7 +12,7 @@ and ``cograsp run`` (the onboard runtime, unchanged), and listens itself as a th
 - ``twin.log`` and ``runtime.log``: the two processes' output.
 
 With ``sim_time`` the twin and the runtime run on the twin's simulated clock in lockstep (``--sim-time``:
-``runtime.bus.sim_clock``), and the demo's own times are simulated seconds too (its session observes the clock).
+``cograsp.runtime.bus.sim_clock``), and the demo's own times are simulated seconds too (its session observes the clock).
 """
 
 from __future__ import annotations
@@ -31,18 +31,18 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from runtime.bus import messages as m
-from runtime.bus.deploy import DeployConfig, load_deploy
-from runtime.bus.keys import Keys
-from runtime.bus.liveliness import AliveWatch
-from runtime.bus.pubsub import Subscriber
-from runtime.bus.session import open_session
-from runtime.bus.sim_clock import ClockFollower
-from runtime.clock import WALL, Clock, SimClock
-from runtime.config.reader import atomic_write_bytes
-from runtime.errors import CograspError
-from runtime.mission.executive import GOAL_TOLERANCE
-from runtime.scene.tasks import load_task
+from cograsp.runtime.bus import messages as m
+from cograsp.runtime.bus.deploy import DeployConfig, load_deploy
+from cograsp.runtime.bus.keys import Keys
+from cograsp.runtime.bus.liveliness import AliveWatch
+from cograsp.runtime.bus.pubsub import Subscriber
+from cograsp.runtime.bus.session import open_session
+from cograsp.runtime.bus.sim_clock import ClockFollower
+from cograsp.runtime.clock import WALL, Clock, SimClock
+from cograsp.runtime.config.reader import atomic_write_bytes
+from cograsp.runtime.errors import CograspError
+from cograsp.runtime.mission.executive import GOAL_TOLERANCE
+from cograsp.runtime.scene.tasks import load_task
 
 log = logging.getLogger(__name__)
 
@@ -115,7 +115,7 @@ class _Recorder:
 
 
 def _cograsp(*args: str) -> list[str]:
-    return [sys.executable, "-m", "runtime.cli.main", *args]
+    return [sys.executable, "-m", "cograsp.runtime.cli.main", *args]
 
 
 def _stop(proc: subprocess.Popen, timeout: float = 10.0) -> None:
@@ -191,8 +191,8 @@ def run_demo(task: str | Path, out: str | Path, *, deploy: str = "loopback", mis
         "goal_distance": d, "goal_tolerance": GOAL_TOLERANCE, "bases_start": list(bases)},
         "states": [{"t": t, **s} for t, s in rec.states]}
     atomic_write_bytes(files["report"], json.dumps(body, indent=1, default=lambda v: np.asarray(v).tolist()).encode())
-    from runtime.viz.scene_plot import save_figure
-    from sim_twin.demo_plots import paths_figure, save_gif
+    from cograsp.runtime.viz.scene_plot import save_figure
+    from cograsp.sim_twin.demo_plots import paths_figure, save_gif
 
     files["paths"] = save_figure(paths_figure(situation, rec.poses, dep, rec.states), out / "paths.png")
     if gif:
@@ -212,8 +212,9 @@ def _wait_for(cond, timeout: float, proc: subprocess.Popen, what: str, logfile: 
 
 
 def demo_bases(situation) -> tuple[float, float, float, float]:
-    """Where the robots start: free places near the start table (``runtime.mission.approach.parking_places``)."""
-    from runtime.mission.approach import parking_places
+    """Where the robots start: free places near the start table
+    (``cograsp.runtime.mission.approach.parking_places``)."""
+    from cograsp.runtime.mission.approach import parking_places
 
     P = parking_places(situation, 2)
     return (float(P[0, 0]), float(P[0, 1]), float(P[1, 0]), float(P[1, 1]))

@@ -29,13 +29,13 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from sim_twin.demo import run_demo
+    from cograsp.sim_twin.demo import run_demo
 
     print(f"demo: {args.task} in the twin; report in {args.out} (takes a few minutes)", flush=True)
     r = run_demo(args.task, args.out, deploy=args.deploy, mission=args.mission, model=args.model,
                  bases=tuple(args.bases) if args.bases else None, timeout=args.timeout, gif=not args.no_gif,
                  sim_time=args.sim_time)
-    from runtime.cli.run_cmd import describe_json
+    from cograsp.runtime.cli.run_cmd import describe_json
 
     print(describe_json(r.mission))
     print(f"twin: object ends {r.goal_distance:.3f} m from the goal; {len(r.contacts)} contacts reported")

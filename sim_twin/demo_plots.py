@@ -12,10 +12,10 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.patches import Polygon as PolygonPatch
 
-from runtime.bus.deploy import DeployConfig
-from runtime.config.reader import atomic_write_bytes
-from runtime.geometry.transforms import Pose2
-from runtime.viz.scene_plot import draw_object, draw_scene
+from cograsp.runtime.bus.deploy import DeployConfig
+from cograsp.runtime.config.reader import atomic_write_bytes
+from cograsp.runtime.geometry.transforms import Pose2
+from cograsp.runtime.viz.scene_plot import draw_object, draw_scene
 
 ROBOT_COLORS = ("#e4572e", "#17bebb")
 

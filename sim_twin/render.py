@@ -9,12 +9,12 @@ from pathlib import Path
 
 import numpy as np
 
-from runtime.config.reader import atomic_write_bytes
-from sim_twin.world import TwinWorld
+from cograsp.runtime.config.reader import atomic_write_bytes
+from cograsp.sim_twin.world import TwinWorld
 
 
 class GifRecorder:
-    """``on_frame(world, t)`` for :func:`sim_twin.replay.replay`; ``save(path)`` writes the GIF.
+    """``on_frame(world, t)`` for :func:`cograsp.sim_twin.replay.replay`; ``save(path)`` writes the GIF.
 
     Args:
         width, height: pixels of each of the two views.

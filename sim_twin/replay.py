@@ -3,20 +3,20 @@ and report every contact that should not happen, with its time and the two bodie
 
 The trajectory gives q(t) = (x_r1, y_r1, x_r2, y_r2, x_o, y_o, yaw_o). At every control tick the bases get their
 planned centres and the arms joint targets for their grasp point on the planned
-object pose at grasp height: the planner's numpy IK (``runtime.arm.ik``: at t = 0 the posture its arm check starts
-from, then each tick as its arm check tracks the trajectory, ``runtime.arm.ik.track_step``), PyBullet's IK
-(``sim_twin.arm_ik``) where that misses; between ticks the joint targets are interpolated and the physics steps at
-``physics_hz``. The object is not driven: two hinge grasps (``TwinWorld.grasp``) carry it, settled for
+object pose at grasp height: the planner's numpy IK (``cograsp.runtime.arm.ik``: at t = 0 the posture its arm check
+starts from, then each tick as its arm check tracks the trajectory, ``cograsp.runtime.arm.ik.track_step``), PyBullet's
+IK (``cograsp.sim_twin.arm_ik``) where that misses; between ticks the joint targets are interpolated and the physics
+steps at ``physics_hz``. The object is not driven: two hinge grasps (``TwinWorld.grasp``) carry it, settled for
 ``SETTLE`` at the start pose before the clock runs.
 
 Reported (first occurrence of each kind and pair of bodies; kinds and classifier shared with the live twin in
-``sim_twin.contacts``), checked after every physics step unless noted: ``base_obstacle``, ``arm_table``,
+``cograsp.sim_twin.contacts``), checked after every physics step unless noted: ``base_obstacle``, ``arm_table``,
 ``arm_wall``, ``object_wall``, ``object_table``, ``robot_robot``, ``base_object``, ``arm_object`` (an arm link
 touching the object, or a gripper touching it farther than ``GRASP_ALLOWANCE`` from its own grasp point: control
-ticks), ``out_of_reach`` (the IK residual exceeds ``runtime.arm.ik.POSITION_TOL`` or ``ANGLE_TOL``: the command is
-reported, not clamped; control ticks), ``base_speed`` (a planned base speed above the configured limit: control
+ticks), ``out_of_reach`` (the IK residual exceeds ``cograsp.runtime.arm.ik.POSITION_TOL`` or ``ANGLE_TOL``: the command
+is reported, not clamped; control ticks), ``base_speed`` (a planned base speed above the configured limit: control
 ticks) and ``outside_map`` (a base footprint or the object leaves the map bounds: control ticks). A replay is clean
-when nothing is reported. The grippers turn about their handles as ``runtime.arm.poses`` says: palm away
+when nothing is reported. The grippers turn about their handles as ``cograsp.runtime.arm.poses`` says: palm away
 from the object where the wrist allows, as the mission commands them.
 """
 
@@ -30,14 +30,14 @@ from typing import NamedTuple
 
 import numpy as np
 
-from runtime.arm import gen3lite
-from runtime.arm.ik import solve_cold, track_step
-from runtime.arm.poses import grasp_heights, grasp_tool_rotation, outward_normals
-from runtime.geometry.transforms import Pose2, rotation
-from runtime.planning.bezier import Chain
-from runtime.scene.situation import Situation
-from sim_twin.arm_ik import ArmIk
-from sim_twin.contacts import (
+from cograsp.runtime.arm import gen3lite
+from cograsp.runtime.arm.ik import solve_cold, track_step
+from cograsp.runtime.arm.poses import grasp_heights, grasp_tool_rotation, outward_normals
+from cograsp.runtime.geometry.transforms import Pose2, rotation
+from cograsp.runtime.planning.bezier import Chain
+from cograsp.runtime.scene.situation import Situation
+from cograsp.sim_twin.arm_ik import ArmIk
+from cograsp.sim_twin.contacts import (
     CONTACT_DEPTH_TOL,
     GRASP_ALLOWANCE,
     KINDS,
@@ -46,7 +46,7 @@ from sim_twin.contacts import (
     gripper_object_contacts,
     step_contacts,
 )
-from sim_twin.world import ARM_TORQUE, BASE_FORCE, PHYSICS_HZ, TwinWorld
+from cograsp.sim_twin.world import ARM_TORQUE, BASE_FORCE, PHYSICS_HZ, TwinWorld
 
 CONTROL_HZ = 60.0          # arm IK and base targets; the Dingo-O's own controller runs at 50 Hz
 SETTLE = 0.25              # [s] of physics at the start pose before the replay's clock runs (not checked)
@@ -83,7 +83,7 @@ class ReplayReport(NamedTuple):
 
 
 class Trajectory:
-    """Anything with ``duration`` [s] and ``at(t) -> (n, 7)``; a ``runtime.planning.bezier.Chain`` is one."""
+    """Anything with ``duration`` [s] and ``at(t) -> (n, 7)``; a ``cograsp.runtime.planning.bezier.Chain`` is one."""
 
     duration: float
 
@@ -93,7 +93,7 @@ class Trajectory:
 
 def as_carried(situation: Situation, lift: float) -> Situation:
     """The situation with the object held where the mission carries it: at least ``lift`` [m] above its rest
-    height (``runtime.arm.poses.grasp_heights``; the mission's ``arm.lift``). A plan's transport starts
+    height (``cograsp.runtime.arm.poses.grasp_heights``; the mission's ``arm.lift``). A plan's transport starts
     after the lift, so its replay should too: held at the rest height, the handles touch the object's own table."""
     h = grasp_heights(situation)
     carry = max(h.carry, h.rest + float(lift))
@@ -190,7 +190,7 @@ def _replay(world: TwinWorld, trajectory, grasp_indices, control_hz, duration, s
                     res = ik.solve_grasp(rel, None, n_arm, turns[r])
                 branch[r] = (res.q.copy(), bearing, bearing)
             else:
-                # as the planner's arm check tracks it (``runtime.arm.ik.track``): from the start posture with
+                # as the planner's arm check tracks it (``cograsp.runtime.arm.ik.track``): from the start posture with
                 # joint 1 turned by the bearing's change, else from the last tick's; PyBullet's IK where both miss
                 q_start, b_start, b_last = branch[r]
                 b_now = b_last + math.remainder(bearing - b_last, math.tau)

@@ -25,11 +25,11 @@ def register(twin_sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     import logging
 
-    from runtime.drake_log import quiet_drake
-    from runtime.planning.planner import CooperativePlanner
-    from runtime.scene.tasks import load_task
-    from sim_twin.render import GifRecorder
-    from sim_twin.replay import grasp_indices_of, replay
+    from cograsp.runtime.drake_log import quiet_drake
+    from cograsp.runtime.planning.planner import CooperativePlanner
+    from cograsp.runtime.scene.tasks import load_task
+    from cograsp.sim_twin.render import GifRecorder
+    from cograsp.sim_twin.replay import grasp_indices_of, replay
 
     verbose = logging.getLogger().level <= logging.DEBUG
     quiet_drake(verbose)

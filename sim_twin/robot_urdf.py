@@ -1,7 +1,7 @@
 """URDF text of one robot of the twin: a Dingo-O base on two world prismatic joints and a Gen3-lite arm on top.
 
-Generated from ``runtime.arm.gen3lite.DH``, the link shapes of ``runtime.arm.links`` and the robot config;
-primitive collision shapes only (boxes, cylinders), no meshes. Link frames: ``link_i`` is DH frame i-1 turned by
+Generated from ``cograsp.runtime.arm.gen3lite.DH``, the link shapes of ``cograsp.runtime.arm.links`` and the robot
+config; primitive collision shapes only (boxes, cylinders), no meshes. Link frames: ``link_i`` is DH frame i-1 turned by
 q_i about its z axis, so the origin of joint i+1 in ``link_i`` is the constant part of DH row i
 (``gen3lite.fixed_part``); ``tool`` is DH frame 6.
 
@@ -21,8 +21,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from runtime.arm import gen3lite
-from runtime.arm.links import ARM_RADII, CHASSIS_BOTTOM, FINGER, FINGER_TIP, FINGER_TRAVEL, PALM
+from cograsp.runtime.arm import gen3lite
+from cograsp.runtime.arm.links import ARM_RADII, CHASSIS_BOTTOM, FINGER, FINGER_TIP, FINGER_TRAVEL, PALM
 
 __all__ = ["ARM_LINKS", "CHASSIS_BOTTOM", "FINGER_TRAVEL", "GRIPPER_LINKS", "RobotLinks", "arm_urdf", "joint_indices",
            "robot_urdf"]

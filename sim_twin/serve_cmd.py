@@ -43,10 +43,10 @@ def register(twin_sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     import signal
 
-    from runtime.bus.deploy import load_deploy
-    from runtime.scene.tasks import load_task
-    from sim_twin.backends.mocap_model import MocapNoise
-    from sim_twin.backends.server import ServeOptions, TwinServeError, TwinServer
+    from cograsp.runtime.bus.deploy import load_deploy
+    from cograsp.runtime.scene.tasks import load_task
+    from cograsp.sim_twin.backends.mocap_model import MocapNoise
+    from cograsp.sim_twin.backends.server import ServeOptions, TwinServeError, TwinServer
 
     situation = load_task(args.task).situation
     deploy = load_deploy(args.deploy)

@@ -3,7 +3,7 @@
 - obstacles: static boxes with their heights (walls and tables);
 - the object: its convex pieces (``ObjectConfig.convex_pieces``) extruded to its thickness at grasp height, with a
   vertical cylindrical grasp element at every grasp point (``GRASP_ELEMENT_RADIUS``, ``GRASP_ELEMENT_HEIGHT``);
-- two robots (``sim_twin.robot_urdf``): a Dingo-O base box on world x/y prismatic joints at the configured yaw,
+- two robots (``cograsp.sim_twin.robot_urdf``): a Dingo-O base box on world x/y prismatic joints at the configured yaw,
   with a Gen3-lite arm and a two-finger gripper;
 - a floor that is drawn but never collides (the bases ride their joints; nothing rests on the floor).
 
@@ -19,10 +19,10 @@ from typing import NamedTuple
 
 import numpy as np
 
-from runtime.arm.poses import arm_base_in_world
-from runtime.config.objects import HANDLE_LENGTH, HANDLE_RADIUS
-from runtime.scene.situation import Situation
-from sim_twin.robot_urdf import GRIPPER_LINKS, joint_indices, robot_urdf
+from cograsp.runtime.arm.poses import arm_base_in_world
+from cograsp.runtime.config.objects import HANDLE_LENGTH, HANDLE_RADIUS
+from cograsp.runtime.scene.situation import Situation
+from cograsp.sim_twin.robot_urdf import GRIPPER_LINKS, joint_indices, robot_urdf
 
 PHYSICS_HZ = 240.0
 GRASP_ELEMENT_RADIUS = HANDLE_RADIUS  # [m] the handle the fingers close on
@@ -41,13 +41,13 @@ ARM_TORQUE = 40.0             # [N m] arm joint torque bound
 #: 13.1 / 8.3 / 7.1 / 6.2 (measured with a 400 kg/m^3 triangle; at 60 iterations the sag is mostly the load's:
 #: see OBJECT_DENSITY)
 SOLVER_ITERATIONS = 60
-#: the live twin (``sim_twin.backends.server``) runs in real time on two cores shared with the runtime: it keeps
+#: the live twin (``cograsp.sim_twin.backends.server``) runs in real time on two cores shared with the runtime: it keeps
 #: the cheaper count it was measured with in the bus and serve benchmarks (its held object droops more)
 LIVE_SOLVER_ITERATIONS = 10
 
 
 class RobotHandles(NamedTuple):
-    """One robot in the world: body id, joint indices (see ``sim_twin.robot_urdf``) and link names."""
+    """One robot in the world: body id, joint indices (see ``cograsp.sim_twin.robot_urdf``) and link names."""
 
     index: int  # 1 or 2
     body: int

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import yaml
 
-from runtime.bus.deploy import load_deploy, write_free_port_copy
+from cograsp.runtime.bus.deploy import load_deploy, write_free_port_copy
 
 ROOT = Path(__file__).resolve().parents[1]
 PROCS = ROOT / "tests/procs"
@@ -128,7 +128,7 @@ def make_certificates(folder: Path, names: list[str], ca: str = "ca") -> Path:
 def lab_file(tmp_path: Path, certificates: Path, access: dict | None = None) -> Path:
     """A copy of configs/deploy/lab.yaml for this machine: the router on ``tls/localhost:<free port>``, the TLS
     files in ``certificates`` (``ca.pem`` and one pair per identity), a fleet of its own."""
-    from runtime.bus.deploy import free_loopback_ports
+    from cograsp.runtime.bus.deploy import free_loopback_ports
 
     data = yaml.safe_load(LAB.read_text())
     data["fleet"] = f"lab{os.getpid()}x{time.monotonic_ns() % 10**6}"

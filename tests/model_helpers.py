@@ -11,7 +11,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def tiny_config(epochs: int = 2, **train):
-    from learning.model.config import ExperimentConfig, ModelConfig, TrainConfig
+    from cograsp.learning.model.config import ExperimentConfig, ModelConfig, TrainConfig
 
     t = dict(batch_size=4, epochs=epochs, threads=1, learning_rate=3e-3)
     t.update(train)
@@ -22,8 +22,8 @@ def tiny_config(epochs: int = 2, **train):
 @functools.lru_cache(maxsize=4)
 def lab_samples(count: int = 10, dataset: str = "lab"):
     """``count`` situations of configs/datasets/DATASET.yaml spread over its yaws, labelled by the synthetic rule."""
-    from learning.train.synthetic import synthetic_samples
-    from runtime.scene.datasets import load_dataset
+    from cograsp.learning.train.synthetic import synthetic_samples
+    from cograsp.runtime.scene.datasets import load_dataset
 
     sits = list(load_dataset(ROOT / "configs" / "datasets" / f"{dataset}.yaml").situations())
     step = max(1, len(sits) // count)
@@ -33,8 +33,8 @@ def lab_samples(count: int = 10, dataset: str = "lab"):
 @functools.lru_cache(maxsize=1)
 def tiny_model() -> tuple[Path, Path]:
     """(checkpoint.pt, model.onnx) of a tiny model trained for 2 epochs on 10 lab situations."""
-    from export.onnx_export import export_checkpoint
-    from learning.train.trainer import train
+    from cograsp.export.onnx_export import export_checkpoint
+    from cograsp.learning.train.trainer import train
 
     out = Path(tempfile.mkdtemp(prefix="cograsp-tiny-model-"))
     samples = list(lab_samples(10))

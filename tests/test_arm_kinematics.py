@@ -13,11 +13,11 @@ import pytest
 
 pybullet = pytest.importorskip("pybullet")
 
-from runtime.arm import gen3lite, ik  # noqa: E402
-from runtime.arm.links import SPHERE_SPACING, link_spheres  # noqa: E402
-from runtime.arm.poses import grasp_tool_rotation, grasp_tool_rotations  # noqa: E402
-from sim_twin.arm_ik import ArmIk  # noqa: E402
-from sim_twin.robot_urdf import ARM_LINKS, GRIPPER_LINKS, joint_indices, robot_urdf  # noqa: E402
+from cograsp.runtime.arm import gen3lite, ik  # noqa: E402
+from cograsp.runtime.arm.links import SPHERE_SPACING, link_spheres  # noqa: E402
+from cograsp.runtime.arm.poses import grasp_tool_rotation, grasp_tool_rotations  # noqa: E402
+from cograsp.sim_twin.arm_ik import ArmIk  # noqa: E402
+from cograsp.sim_twin.robot_urdf import ARM_LINKS, GRIPPER_LINKS, joint_indices, robot_urdf  # noqa: E402
 
 MOUNT = (0.0, 0.0, 0.3)
 

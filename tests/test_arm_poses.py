@@ -7,10 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from runtime.arm import poses as ap
-from runtime.geometry.rotations import matrix_quaternion, quaternion_matrix
-from runtime.geometry.transforms import Pose2
-from runtime.scene.tasks import load_task
+from cograsp.runtime.arm import poses as ap
+from cograsp.runtime.geometry.rotations import matrix_quaternion, quaternion_matrix
+from cograsp.runtime.geometry.transforms import Pose2
+from cograsp.runtime.scene.tasks import load_task
 
 TASK = "configs/tasks/default.yaml"
 
@@ -90,7 +90,7 @@ def test_outward_normals_of_the_bar(situation):
 
 
 def test_grasp_targets_put_the_tool_on_the_grasp_points(situation):
-    from runtime.grasping.candidates import sample_grasp_candidates
+    from cograsp.runtime.grasping.candidates import sample_grasp_candidates
 
     cand = sample_grasp_candidates(situation)
     rows = (42, 116)
@@ -110,8 +110,8 @@ def test_grasp_targets_put_the_tool_on_the_grasp_points(situation):
 
 
 def test_arm_mount_is_read_from_the_robot_config(tmp_path):
-    from runtime.config.robots import load_robots
-    from runtime.errors import ConfigError
+    from cograsp.runtime.config.robots import load_robots
+    from cograsp.runtime.errors import ConfigError
 
     robots = load_robots("configs/robots/dingo_gen3lite.yaml")
     assert robots.arm_mount == (0.0, 0.0, 0.13)

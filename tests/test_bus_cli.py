@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from bus_helpers import deploy_file, driver
 
-from runtime.cli.main import main
+from cograsp.runtime.cli.main import main
 
 
 def test_status_and_estop_round_trip(tmp_path, capsys):

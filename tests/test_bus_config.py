@@ -9,9 +9,9 @@ from pathlib import Path
 import pytest
 import yaml
 
-from runtime.bus.deploy import load_deploy, write_free_port_copy
-from runtime.bus.session import session_config
-from runtime.errors import ConfigError
+from cograsp.runtime.bus.deploy import load_deploy, write_free_port_copy
+from cograsp.runtime.bus.session import session_config
+from cograsp.runtime.errors import ConfigError
 
 ROOT = Path(__file__).resolve().parents[1]
 LOOPBACK = ROOT / "configs/deploy/loopback.yaml"

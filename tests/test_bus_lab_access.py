@@ -12,13 +12,13 @@ import time
 import pytest
 import zenoh
 
-from drivers.dingo import DingoDriver
-from runtime.bus import messages as m
-from runtime.bus.deploy import load_deploy
-from runtime.bus.keys import Keys, ros_emergency_stop
-from runtime.bus.liveliness import declare_owner, declare_runtime, session_id
-from runtime.bus.pubsub import ESTOP, SETPOINT, Publisher, Subscriber
-from runtime.bus.session import BusError, open_router, open_session, router_config, session_config
+from cograsp.drivers.dingo import DingoDriver
+from cograsp.runtime.bus import messages as m
+from cograsp.runtime.bus.deploy import load_deploy
+from cograsp.runtime.bus.keys import Keys, ros_emergency_stop
+from cograsp.runtime.bus.liveliness import declare_owner, declare_runtime, session_id
+from cograsp.runtime.bus.pubsub import ESTOP, SETPOINT, Publisher, Subscriber
+from cograsp.runtime.bus.session import BusError, open_router, open_session, router_config, session_config
 from tests.bus_helpers import deploy_file, lab_file, make_certificates, wait_until
 
 pytestmark = pytest.mark.skipif(shutil.which("openssl") is None, reason="needs the openssl command line")
@@ -204,7 +204,7 @@ def test_loopback_peers_answer_no_admin_queries(tmp_path):
 
 
 def test_router_command_prints_the_config_it_runs(lab, capsys):
-    from runtime.cli.main import main
+    from cograsp.runtime.cli.main import main
 
     assert main(["bus", "router", "--deploy", str(lab.deploy.source), "--print-config"]) == 0
     conf = json.loads(capsys.readouterr().out)

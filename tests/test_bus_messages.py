@@ -8,10 +8,10 @@ import time
 import pytest
 from rosbags.typesys import Stores, get_typestore
 
-from runtime.bus import messages as m
-from runtime.bus.keys import Keys, ros_cmd_vel, ros_emergency_stop
-from runtime.bus.stamps import Stamper, StreamOrder, join_ns, split_ns
-from runtime.geometry.rotations import yaw_quaternion
+from cograsp.runtime.bus import messages as m
+from cograsp.runtime.bus.keys import Keys, ros_cmd_vel, ros_emergency_stop
+from cograsp.runtime.bus.stamps import Stamper, StreamOrder, join_ns, split_ns
+from cograsp.runtime.geometry.rotations import yaw_quaternion
 
 
 def test_round_trip_every_custom_type():

@@ -8,12 +8,12 @@ import time
 import zenoh
 from bus_helpers import PROCS, Proc, deploy_file, wait_until
 
-from runtime.bus import messages as m
-from runtime.bus.deploy import load_deploy
-from runtime.bus.keys import Keys
-from runtime.bus.liveliness import AliveWatch, declare_token
-from runtime.bus.pubsub import Subscriber
-from runtime.bus.session import open_session
+from cograsp.runtime.bus import messages as m
+from cograsp.runtime.bus.deploy import load_deploy
+from cograsp.runtime.bus.keys import Keys
+from cograsp.runtime.bus.liveliness import AliveWatch, declare_token
+from cograsp.runtime.bus.pubsub import Subscriber
+from cograsp.runtime.bus.session import open_session
 
 
 def _peer(mode, path):

@@ -19,15 +19,15 @@ import pytest
 import zenoh
 from bus_helpers import MOCKS, deploy_file, wait_until
 
-from runtime.bus import messages as m
-from runtime.bus.deploy import load_deploy
-from runtime.bus.keys import Keys
-from runtime.bus.limits import BaseTwist, TwistLimiter, validate_arm_setpoint, validate_base_setpoint
-from runtime.bus.liveliness import declare_owner, declare_runtime, session_id
-from runtime.bus.messages import Reject
-from runtime.bus.pubsub import SETPOINT, Publisher
-from runtime.bus.session import open_session
-from runtime.bus.stamps import STAMP_MAX_LEAD, StreamOrder
+from cograsp.runtime.bus import messages as m
+from cograsp.runtime.bus.deploy import load_deploy
+from cograsp.runtime.bus.keys import Keys
+from cograsp.runtime.bus.limits import BaseTwist, TwistLimiter, validate_arm_setpoint, validate_base_setpoint
+from cograsp.runtime.bus.liveliness import declare_owner, declare_runtime, session_id
+from cograsp.runtime.bus.messages import Reject
+from cograsp.runtime.bus.pubsub import SETPOINT, Publisher
+from cograsp.runtime.bus.session import open_session
+from cograsp.runtime.bus.stamps import STAMP_MAX_LEAD, StreamOrder
 
 Y1970 = 1_000_000_000            # [ns] one second after the epoch
 Y2038 = (2**31 - 1) * 1_000_000_000  # [ns] 2038-01-19, the last second a ROS stamp holds
@@ -69,8 +69,8 @@ class Rig:
     owner token, and a foreign session holding nothing."""
 
     def __init__(self, tmp_path, kind: str = "dingo"):
-        from drivers.dingo import DingoDriver
-        from drivers.kinova import KinovaDriver
+        from cograsp.drivers.dingo import DingoDriver
+        from cograsp.drivers.kinova import KinovaDriver
 
         self.deploy = load_deploy(deploy_file(tmp_path))
         self.keys = Keys(self.deploy.fleet)
@@ -209,9 +209,9 @@ def test_estop_latched_and_released_only_by_its_owners(dingo):
 
 
 def test_the_runtime_takes_estop_and_mission_commands_from_their_owners_only(tmp_path):
-    from runtime.mission.config import MissionConfig
-    from runtime.mission.executive import MissionExecutive
-    from runtime.scene.tasks import load_task
+    from cograsp.runtime.mission.config import MissionConfig
+    from cograsp.runtime.mission.executive import MissionExecutive
+    from cograsp.runtime.scene.tasks import load_task
 
     deploy = load_deploy(deploy_file(tmp_path))
     keys = Keys(deploy.fleet)

@@ -1,4 +1,4 @@
-"""Properties of ``runtime.grasping.candidates.sample_grasp_candidates`` (paper App. A), checked with shapely.
+"""Properties of ``cograsp.runtime.grasping.candidates.sample_grasp_candidates`` (paper App. A), checked with shapely.
 
 Situations: every task in configs/tasks, and every 17th situation of configs/datasets/training.yaml and
 generalisation.yaml (a spread over scenes, objects, tables and yaws). Geometry that decides a check is rebuilt here
@@ -21,11 +21,11 @@ import shapely
 from shapely import affinity
 from shapely.geometry import LineString, Polygon, box
 
-from runtime.config.scenes import Obstacle
-from runtime.grasping.candidates import ARM_APPROACH_ALLOWANCE, REJECTION_REASONS, sample_grasp_candidates
-from runtime.scene.datasets import load_dataset
-from runtime.scene.situation import Situation
-from runtime.scene.tasks import load_task
+from cograsp.runtime.config.scenes import Obstacle
+from cograsp.runtime.grasping.candidates import ARM_APPROACH_ALLOWANCE, REJECTION_REASONS, sample_grasp_candidates
+from cograsp.runtime.scene.datasets import load_dataset
+from cograsp.runtime.scene.situation import Situation
+from cograsp.runtime.scene.tasks import load_task
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 TASKS = tuple(p.stem for p in sorted((CONFIGS / "tasks").glob("*.yaml")))

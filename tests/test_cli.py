@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from runtime.cli.main import main
-from runtime.grasping.candidates import sample_grasp_candidates
-from runtime.scene.tasks import load_task
+from cograsp.runtime.cli.main import main
+from cograsp.runtime.grasping.candidates import sample_grasp_candidates
+from cograsp.runtime.scene.tasks import load_task
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_TASK = ROOT / "configs/tasks/default.yaml"
@@ -73,11 +73,11 @@ class NoTorch:
         if name == "torch" or name.startswith("torch."):
             raise ImportError("torch is forbidden in runtime/")
 sys.meta_path.insert(0, NoTorch())
-import runtime
-for m in pkgutil.walk_packages(runtime.__path__, "runtime."):
+import cograsp.runtime
+for m in pkgutil.walk_packages(cograsp.runtime.__path__, "cograsp.runtime."):
     importlib.import_module(m.name)
-from runtime.scene.tasks import load_task
-from runtime.grasping.candidates import sample_grasp_candidates
+from cograsp.runtime.scene.tasks import load_task
+from cograsp.runtime.grasping.candidates import sample_grasp_candidates
 print(sample_grasp_candidates(load_task(sys.argv[1]).situation).m)
 """
     out = subprocess.run([sys.executable, "-c", code, str(DEFAULT_TASK)], capture_output=True, text=True, cwd=ROOT)

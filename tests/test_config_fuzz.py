@@ -1,7 +1,7 @@
 """Config fuzzing: seeded mutations of every shipped config under configs/, each loaded by its own loader.
 
-Over every generated bad config: no traceback (only :class:`~runtime.errors.CograspError` subclasses), no hang (a
-watchdog turns a load that never returns into a failure) and no silent acceptance of a value that would switch safety
+Over every generated bad config: no traceback (only :class:`~cograsp.runtime.errors.CograspError` subclasses), no hang
+(a watchdog turns a load that never returns into a failure) and no silent acceptance of a value that would switch safety
 off or hurt the process. What counts as unsafe is judged here, apart from the loaders' own bounds and looser than
 them (:func:`unsafe_reasons`), so a loader that stops checking fails this test.
 
@@ -31,7 +31,7 @@ import pytest
 import shapely
 import yaml
 
-from runtime.errors import CograspError
+from cograsp.runtime.errors import CograspError
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ROOT / "configs"
@@ -44,14 +44,14 @@ HANG_SECONDS = 30
 
 
 def _loaders():
-    from learning.model.config import load_experiment
-    from runtime.bus.deploy import load_deploy
-    from runtime.config.objects import load_object
-    from runtime.config.robots import load_robots
-    from runtime.config.scenes import load_scene
-    from runtime.mission.config import load_mission
-    from runtime.scene.datasets import load_dataset
-    from runtime.scene.tasks import load_task
+    from cograsp.learning.model.config import load_experiment
+    from cograsp.runtime.bus.deploy import load_deploy
+    from cograsp.runtime.config.objects import load_object
+    from cograsp.runtime.config.robots import load_robots
+    from cograsp.runtime.config.scenes import load_scene
+    from cograsp.runtime.mission.config import load_mission
+    from cograsp.runtime.scene.datasets import load_dataset
+    from cograsp.runtime.scene.tasks import load_task
 
     return {"objects": load_object, "robots": load_robots, "scenes": load_scene, "tasks": load_task,
             "datasets": load_dataset, "deploy": load_deploy, "model": load_experiment, "mission": load_mission}

@@ -10,16 +10,16 @@ import numpy as np
 import pytest
 import yaml
 
-from runtime.bus.deploy import load_deploy
-from runtime.config.objects import load_object
-from runtime.config.reader import load_yaml
-from runtime.config.scenes import load_scene
-from runtime.errors import ConfigError
-from runtime.mission.config import load_mission
+from cograsp.runtime.bus.deploy import load_deploy
+from cograsp.runtime.config.objects import load_object
+from cograsp.runtime.config.reader import load_yaml
+from cograsp.runtime.config.scenes import load_scene
+from cograsp.runtime.errors import ConfigError
+from cograsp.runtime.mission.config import load_mission
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ROOT / "configs"
-MAX_FILE_BYTES = 1 << 20  # [bytes] the largest config file read (runtime.config.reader.MAX_FILE_BYTES)
+MAX_FILE_BYTES = 1 << 20  # [bytes] the largest config file read (cograsp.runtime.config.reader.MAX_FILE_BYTES)
 
 
 def _write(tmp_path: Path, kind: str, data, name: str = "c") -> Path:
@@ -233,7 +233,7 @@ def test_non_finite_and_overflowing_numbers_are_refused(tmp_path, value):
 
 @pytest.mark.parametrize("key,value", [("map_features", 10**6), ("map_features", 10**400), ("hidden", 10**400)])
 def test_model_refuses_a_layer_of_a_million_features(tmp_path, key, value):
-    from learning.model.config import load_experiment
+    from cograsp.learning.model.config import load_experiment
 
     path = _edited(tmp_path, "model/paper.yaml", lambda d: d["model"].update({key: value}))
     shown = "an integer of 401 digits" if value > 10**300 else str(value)
@@ -242,7 +242,7 @@ def test_model_refuses_a_layer_of_a_million_features(tmp_path, key, value):
 
 @pytest.mark.parametrize("key", ["epochs", "batch_size", "seed", "threads"])
 def test_model_refuses_counts_beyond_any_run(tmp_path, key):
-    from learning.model.config import load_experiment
+    from cograsp.learning.model.config import load_experiment
 
     path = _edited(tmp_path, "model/paper.yaml", lambda d: d["train"].update({key: 10**400}))
     _refused(load_experiment, path, f"train.{key}", "an integer of 401 digits")

@@ -9,13 +9,13 @@ from pathlib import Path
 import pytest
 import yaml
 
-from runtime.bus.deploy import load_deploy
-from runtime.config.objects import load_object
-from runtime.config.robots import load_robots
-from runtime.config.scenes import load_scene
-from runtime.errors import ConfigError
-from runtime.scene.datasets import load_dataset
-from runtime.scene.tasks import load_task
+from cograsp.runtime.bus.deploy import load_deploy
+from cograsp.runtime.config.objects import load_object
+from cograsp.runtime.config.robots import load_robots
+from cograsp.runtime.config.scenes import load_scene
+from cograsp.runtime.errors import ConfigError
+from cograsp.runtime.scene.datasets import load_dataset
+from cograsp.runtime.scene.tasks import load_task
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 
@@ -118,8 +118,8 @@ def test_names_fall_back_to_project_configs(tmp_path: Path):
 
 @pytest.mark.parametrize("path", sorted(CONFIGS.glob("*/*.yaml")), ids=lambda p: f"{p.parent.name}/{p.name}")
 def test_every_shipped_config_loads(path: Path):
-    from learning.model.config import load_experiment
-    from runtime.mission.config import load_mission
+    from cograsp.learning.model.config import load_experiment
+    from cograsp.runtime.mission.config import load_mission
 
     loader = {"objects": load_object, "robots": load_robots, "scenes": load_scene, "tasks": load_task,
               "datasets": load_dataset, "deploy": load_deploy, "model": load_experiment,

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from runtime.cli.main import main
+from cograsp.runtime.cli.main import main
 
 ROOT = Path(__file__).resolve().parents[1]
 LAB = str(ROOT / "configs/datasets/lab.yaml")
@@ -72,7 +72,7 @@ def _base_folder(tmp_path: Path, planner_version: str) -> Path:
     (["--workers", "-1"], "--workers -1: must be 0 (in this process) or more"),
 ])
 def test_bad_mine_settings_are_refused(tmp_path: Path, capsys, args, message):
-    from runtime.planning.planner import PLANNER_VERSION
+    from cograsp.runtime.planning.planner import PLANNER_VERSION
 
     base = _base_folder(tmp_path, PLANNER_VERSION)
     assert main(["data", "mine", MODEL, "--data", str(base), "--out", str(tmp_path / "m"), *args]) == 2
@@ -81,7 +81,7 @@ def test_bad_mine_settings_are_refused(tmp_path: Path, capsys, args, message):
 
 
 def test_mine_needs_a_model_a_dataset_of_this_planner_and_an_out_of_its_own(tmp_path: Path, capsys):
-    from runtime.planning.planner import PLANNER_VERSION
+    from cograsp.runtime.planning.planner import PLANNER_VERSION
 
     out = str(tmp_path / "m")
     assert main(["data", "mine", str(tmp_path / "no.onnx"), "--data", str(tmp_path), "--out", out]) == 2
@@ -101,7 +101,7 @@ def test_mining_chooses_the_best_ranked_pairs_the_base_left_unlabelled():
     """An independent count: walk the ranking by hand."""
     import numpy as np
 
-    from learning.data.mine import choose_pairs
+    from cograsp.learning.data.mine import choose_pairs
 
     ranked = np.array([[3, 1], [0, 1], [1, 3], [2, 0], [2, 3], [0, 3], [1, 2]])
     labelled = np.array([[0, 1]])

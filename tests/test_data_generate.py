@@ -22,12 +22,12 @@ import pytest
 pytest.importorskip("pybullet")
 pytest.importorskip("distributed")
 
-from learning.data.audit import PROOF_REASONS, audit  # noqa: E402
-from learning.data.card import write_card  # noqa: E402
-from learning.data.generate import generate, local_cluster  # noqa: E402
-from learning.data.label import LABEL_REASONS  # noqa: E402
-from learning.data.shard import read_shard, shard_paths  # noqa: E402
-from learning.data.spec import GenerationSpec  # noqa: E402
+from cograsp.learning.data.audit import PROOF_REASONS, audit  # noqa: E402
+from cograsp.learning.data.card import write_card  # noqa: E402
+from cograsp.learning.data.generate import generate, local_cluster  # noqa: E402
+from cograsp.learning.data.label import LABEL_REASONS  # noqa: E402
+from cograsp.learning.data.shard import read_shard, shard_paths  # noqa: E402
+from cograsp.learning.data.spec import GenerationSpec  # noqa: E402
 
 TINY = """name: tiny
 scenes: [lab]
@@ -63,7 +63,7 @@ def _digests(out: Path) -> dict[str, str]:
 
 def _cograsp() -> list[str]:
     exe = Path(sys.executable).parent / "cograsp"
-    return [str(exe)] if exe.is_file() else [sys.executable, "-m", "runtime.cli.main"]
+    return [str(exe)] if exe.is_file() else [sys.executable, "-m", "cograsp.runtime.cli.main"]
 
 
 @pytest.mark.slow
@@ -226,7 +226,7 @@ def test_after_prefilter_sampling_labels_every_proof_and_plans_a_sample_of_the_r
             checked += 1
     assert checked >= 1
     # training's searched negatives: the planned stratum's infeasible pairs here, the non-proofs of uniform sampling
-    from learning.train.samples_io import searched_infeasible
+    from cograsp.learning.train.samples_io import searched_infeasible
 
     planned_pair = sh.arrays["pairs"][sh.arrays["stratum"] == 1].tolist()
     assert searched_infeasible(sh) == ([] if sh.reasons()[-1] == "" else planned_pair)
@@ -266,8 +266,8 @@ def test_ctrl_c_stops_a_dask_run_and_its_workers(tiny: Path, tmp_path: Path):
 def test_the_evaluation_verifier_plans_and_replays_as_a_label_is_made(serial_run: Path):
     """Strict top-k verifies unlabelled pairs with ``PlannerVerifier``: on labelled pairs, planned in the labels'
     order, it must give the labels."""
-    from learning.evaluate.verify import PlannerVerifier
-    from learning.train.samples_io import load_samples
+    from cograsp.learning.evaluate.verify import PlannerVerifier
+    from cograsp.learning.train.samples_io import load_samples
 
     samples, _ = load_samples(serial_run)
     verifier = PlannerVerifier(serial_run)
@@ -287,8 +287,8 @@ def test_the_evaluation_verifier_plans_and_replays_as_a_label_is_made(serial_run
 
 @pytest.mark.slow
 def test_training_reads_a_generated_dataset_with_its_labels_and_split(serial_run: Path):
-    from learning.train.samples_io import load_samples
-    from learning.train.trainer import dataset_split
+    from cograsp.learning.train.samples_io import load_samples
+    from cograsp.learning.train.trainer import dataset_split
 
     samples, dataset_id = load_samples(serial_run)
     index = json.loads((serial_run / "index.json").read_text())
@@ -309,10 +309,10 @@ def test_training_reads_a_generated_dataset_with_its_labels_and_split(serial_run
 def test_two_disjoint_folders_train_and_verify_as_one_dataset(serial_run: Path, tmp_path: Path):
     """``--data A B``: the samples of both, each knowing its folder (the verifier plans in the right one), one id
     for the pair of folders; a situation in both folders is refused."""
-    from learning.data.index import build_index
-    from learning.evaluate.verify import PlannerVerifier
-    from learning.train.samples_io import load_datasets, load_samples
-    from runtime.errors import CograspError
+    from cograsp.learning.data.index import build_index
+    from cograsp.learning.evaluate.verify import PlannerVerifier
+    from cograsp.learning.train.samples_io import load_datasets, load_samples
+    from cograsp.runtime.errors import CograspError
 
     a, b = tmp_path / "a", tmp_path / "b"
     for folder, keep in ((a, slice(0, 1)), (b, slice(1, None))):
@@ -346,12 +346,12 @@ def test_mining_plans_the_models_best_unlabelled_pairs_into_an_overlay_training_
     """`cograsp data mine`: the model's best-ranked pairs the base left unlabelled (recomputed here from the ranking
     and the base's labels), planned and replayed as labels are made; the overlay reads as the base plus those
     labels, in the base's split and folder, under its own dataset id; a rerun resumes; other settings are refused."""
-    from learning.data.mine import mine
-    from learning.data.spec import SpecError
-    from learning.evaluate.verify import PlannerVerifier
-    from learning.train.samples_io import load_datasets, load_samples
-    from runtime.planning.formation import check_start
-    from runtime.ranking.onnx_ranker import OnnxGraspRanker
+    from cograsp.learning.data.mine import mine
+    from cograsp.learning.data.spec import SpecError
+    from cograsp.learning.evaluate.verify import PlannerVerifier
+    from cograsp.learning.train.samples_io import load_datasets, load_samples
+    from cograsp.runtime.planning.formation import check_start
+    from cograsp.runtime.ranking.onnx_ranker import OnnxGraspRanker
 
     model = Path(__file__).resolve().parents[1] / "models/ce_planner.onnx"
     out = tmp_path / "mined"
@@ -364,8 +364,8 @@ def test_mining_plans_the_models_best_unlabelled_pairs_into_an_overlay_training_
     sample = next(s for s in base_samples if s.meta["shard"] == path.name)
 
     # the pairs: by hand, from the full ranking
-    from learning.data.folders import dataset_situations, situation_of
-    from runtime.grasping.candidates import sample_grasp_candidates
+    from cograsp.learning.data.folders import dataset_situations, situation_of
+    from cograsp.runtime.grasping.candidates import sample_grasp_candidates
 
     situation = situation_of(dataset_situations(serial_run), base)
     cands = sample_grasp_candidates(situation)
@@ -438,7 +438,7 @@ def test_a_fast_complete_run_labels_every_pair_without_trajectories_and_refuses_
         fast_run: tuple[Path, Path], tmp_path: Path):
     import shutil
 
-    from learning.data.spec import SpecError
+    from cograsp.learning.data.spec import SpecError
 
     dataset, folder = fast_run
     out = tmp_path / "fast"
@@ -452,7 +452,7 @@ def test_a_fast_complete_run_labels_every_pair_without_trajectories_and_refuses_
     assert sh.arrays["timings"].dtype == np.float16 and "details" not in sh.meta["run"]
     assert "replay_version" not in sh.meta and "replay_version" not in sh.meta["settings"]
     # the rows in the order they were planned (what a re-plan of one pair must follow): the seeded pair order
-    from learning.data.spec import pair_sample
+    from cograsp.learning.data.spec import pair_sample
     seeded = pair_sample(m, None, SEED, sh.meta["situation_hash"]).tolist()
     assert sh.arrays["pairs"][sh.plan_order()].tolist() == seeded
     assert len(sh.arrays["traj_control"]) == 0 and np.isnan(sh.arrays["replay_time"]).all()
@@ -465,9 +465,9 @@ def test_a_fast_complete_run_labels_every_pair_without_trajectories_and_refuses_
 
 
 def test_labelling_order_puts_the_test_and_validation_splits_first(tiny: Path):
-    from learning.data.generate import labelling_order
-    from learning.data.index import assign_splits
-    from learning.data.label import SituationJob
+    from cograsp.learning.data.generate import labelling_order
+    from cograsp.learning.data.index import assign_splits
+    from cograsp.learning.data.label import SituationJob
 
     spec = GenerationSpec(str(tiny), seed=SEED)
     jobs = [SituationJob(k, s, spec, "h", "tiny") for k, s in enumerate(spec.config().situations())]
@@ -483,8 +483,8 @@ def test_the_fidelity_audit_replans_pairs_in_their_plan_order_and_writes_the_con
         fast_run: tuple[Path, Path], tmp_path: Path):
     import shutil
 
-    from learning.data.card import write_card
-    from learning.data.fidelity import FIDELITY_NAME, fidelity_audit
+    from cograsp.learning.data.card import write_card
+    from cograsp.learning.data.fidelity import FIDELITY_NAME, fidelity_audit
 
     out = tmp_path / "fast"
     shutil.copytree(fast_run[1], out)

@@ -9,10 +9,10 @@ from pathlib import Path
 
 import pytest
 
-from learning.data.index import INDEX_NAME, load_index
-from learning.data.spec import SpecError
-from learning.train.samples_io import load_samples
-from runtime.errors import CograspError
+from cograsp.learning.data.index import INDEX_NAME, load_index
+from cograsp.learning.data.spec import SpecError
+from cograsp.learning.train.samples_io import load_samples
+from cograsp.runtime.errors import CograspError
 
 
 def _dataset(tmp_path: Path, rows: list[dict]) -> Path:

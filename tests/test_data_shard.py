@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from learning.data.index import assign_splits, build_index
-from learning.data.shard import ShardError, read_shard, shard_name, shard_paths, write_shard
-from learning.data.spec import (
+from cograsp.learning.data.index import assign_splits, build_index
+from cograsp.learning.data.shard import ShardError, read_shard, shard_name, shard_paths, write_shard
+from cograsp.learning.data.spec import (
     GenerationSpec,
     SpecError,
     pair_sample,
@@ -164,7 +164,7 @@ def test_situation_selection_and_errors():
 
 
 def test_exclude_leaves_out_another_folders_situations_before_the_subset(tmp_path: Path):
-    from runtime.scene.datasets import load_dataset
+    from cograsp.runtime.scene.datasets import load_dataset
 
     spec = GenerationSpec(str(ROOT / "configs/datasets/lab.yaml"), seed=0, situations=(0, 12))
     situations = list(load_dataset(spec.dataset).situations())
@@ -189,7 +189,7 @@ def test_shard_paths_ignore_temporary_files(tmp_path: Path):
 
 
 def test_a_folder_made_from_a_removed_checkout_finds_its_dataset_config_by_name(tmp_path: Path):
-    from learning.data.spec import PROJECT_DATASETS, spec_from_json
+    from cograsp.learning.data.spec import PROJECT_DATASETS, spec_from_json
 
     folder = tmp_path / "data" / "made_elsewhere"
     folder.mkdir(parents=True)

@@ -55,7 +55,7 @@ def _placeholder(argv: list[str]) -> bool:
 
 
 def _parser() -> argparse.ArgumentParser:
-    from runtime.cli.main import build_parser
+    from cograsp.runtime.cli.main import build_parser
 
     return build_parser()
 
@@ -110,7 +110,8 @@ def test_cheap_command_runs(argv, tmp_path):
         if a == "--out":
             argv[i + 1] = str(tmp_path / Path(argv[i + 1]).name)
             outs.append(Path(argv[i + 1]))
-    cmd = [sys.executable, "-c", "import sys; from runtime.cli.main import main; sys.exit(main(sys.argv[1:]))", *argv]
+    cmd = [sys.executable, "-c", "import sys; from cograsp.runtime.cli.main import main; sys.exit(main(sys.argv[1:]))",
+           *argv]
     done = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr[-2000:]
     for out in outs:

@@ -10,12 +10,12 @@ import pytest
 from bus_helpers import deploy_file, driver, runtime, wait_until
 from mocks.fake_ros import FakeRosSide
 
-from runtime.bus import messages as m
-from runtime.bus.deploy import MAX_SETPOINT_TIMEOUT, load_deploy
-from runtime.bus.keys import Keys
-from runtime.bus.liveliness import AliveWatch, declare_owner
-from runtime.bus.pubsub import SETPOINT, STATUS, Publisher, Subscriber
-from runtime.bus.session import open_session
+from cograsp.runtime.bus import messages as m
+from cograsp.runtime.bus.deploy import MAX_SETPOINT_TIMEOUT, load_deploy
+from cograsp.runtime.bus.keys import Keys
+from cograsp.runtime.bus.liveliness import AliveWatch, declare_owner
+from cograsp.runtime.bus.pubsub import SETPOINT, STATUS, Publisher, Subscriber
+from cograsp.runtime.bus.session import open_session
 
 # mock mocap puts dingo1 at (1.0, 2.0), yaw 0 (configs/deploy/loopback.yaml)
 

@@ -10,10 +10,10 @@ from pathlib import Path
 import pytest
 from bus_helpers import MOCKS, deploy_file, driver, runtime, wait_until
 
-from runtime.bus.deploy import MAX_SETPOINT_TIMEOUT, load_deploy
-from runtime.bus.keys import Keys
-from runtime.bus.liveliness import AliveWatch
-from runtime.bus.session import open_session
+from cograsp.runtime.bus.deploy import MAX_SETPOINT_TIMEOUT, load_deploy
+from cograsp.runtime.bus.keys import Keys
+from cograsp.runtime.bus.liveliness import AliveWatch
+from cograsp.runtime.bus.session import open_session
 
 
 def _calls(log: Path) -> list[dict]:

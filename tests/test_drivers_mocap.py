@@ -11,12 +11,12 @@ import pytest
 from bus_helpers import MOCKS, Proc, deploy_file, driver, wait_until
 from mocks.scripted_mocap import ABSENT, CYCLE, NAN_POS, ZERO_QUAT, scripted_x
 
-from runtime.bus import messages as m
-from runtime.bus.deploy import load_deploy
-from runtime.bus.keys import Keys
-from runtime.bus.liveliness import AliveWatch
-from runtime.bus.pubsub import Subscriber
-from runtime.bus.session import open_session
+from cograsp.runtime.bus import messages as m
+from cograsp.runtime.bus.deploy import load_deploy
+from cograsp.runtime.bus.keys import Keys
+from cograsp.runtime.bus.liveliness import AliveWatch
+from cograsp.runtime.bus.pubsub import Subscriber
+from cograsp.runtime.bus.session import open_session
 
 pytest.importorskip("motioncapture")  # in the dev and lab extras
 

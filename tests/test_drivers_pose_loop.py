@@ -6,10 +6,10 @@ import math
 
 import pytest
 
-from drivers.dingo import BaseTwist, MocapPose, clamp_twist, pose_loop, wrap_angle
-from drivers.kinova import clamp_arm_twist
-from runtime.bus import messages as m
-from runtime.bus.deploy import load_deploy
+from cograsp.drivers.dingo import BaseTwist, MocapPose, clamp_twist, pose_loop, wrap_angle
+from cograsp.drivers.kinova import clamp_arm_twist
+from cograsp.runtime.bus import messages as m
+from cograsp.runtime.bus.deploy import load_deploy
 
 DEPLOY = load_deploy("loopback")
 BASE = DEPLOY.robot("robot1").base

@@ -13,9 +13,9 @@ from tests.model_helpers import lab_samples, tiny_model
 def test_fused_graph_equals_training_graph_in_torch(n, m):
     import torch
 
-    from export.fused_graph import FusedEmbeddingGraph
-    from export.onnx_export import EmbeddingGraph, random_inputs
-    from learning.train.trainer import load_checkpoint
+    from cograsp.export.fused_graph import FusedEmbeddingGraph
+    from cograsp.export.onnx_export import EmbeddingGraph, random_inputs
+    from cograsp.learning.train.trainer import load_checkpoint
 
     model, _ = load_checkpoint(tiny_model()[0])
     x = [torch.from_numpy(a) for a in random_inputs(np.random.default_rng(m), 64, 128, n, m)]
@@ -28,7 +28,7 @@ def test_fused_graph_equals_training_graph_in_torch(n, m):
 
 
 def test_fused_onnx_has_bidirectional_grus_and_no_sequence_gathers(tmp_path):
-    from export.onnx_export import export_checkpoint
+    from cograsp.export.onnx_export import export_checkpoint
 
     ckpt, fused_path = tiny_model()  # the default export is fused
     training_path = export_checkpoint(ckpt, tmp_path / "t.onnx", fused=False).path
@@ -43,8 +43,8 @@ def test_fused_onnx_has_bidirectional_grus_and_no_sequence_gathers(tmp_path):
 
 
 def test_fused_and_training_exports_rank_alike(tmp_path):
-    from export.onnx_export import export_checkpoint
-    from runtime.ranking.onnx_ranker import OnnxGraspRanker
+    from cograsp.export.onnx_export import export_checkpoint
+    from cograsp.runtime.ranking.onnx_ranker import OnnxGraspRanker
 
     ckpt, fused_path = tiny_model()
     training_path = export_checkpoint(ckpt, tmp_path / "t.onnx", fused=False).path

@@ -30,9 +30,9 @@ def test_onnx_matches_torch_on_real_situations():
     import onnxruntime as ort
     import torch
 
-    from export.onnx_export import EmbeddingGraph
-    from learning.train.trainer import load_checkpoint, normalisation_of
-    from runtime.ranking.features import build_inputs
+    from cograsp.export.onnx_export import EmbeddingGraph
+    from cograsp.learning.train.trainer import load_checkpoint, normalisation_of
+    from cograsp.runtime.ranking.features import build_inputs
 
     ckpt, path = tiny_model()
     model, state = load_checkpoint(ckpt)
@@ -47,7 +47,7 @@ def test_onnx_matches_torch_on_real_situations():
 
 
 def test_failed_parity_writes_nothing(tmp_path, monkeypatch):
-    import export.onnx_export as ex
+    import cograsp.export.onnx_export as ex
 
     ckpt, _ = tiny_model()
     monkeypatch.setattr(ex, "TOLERANCE", -1.0)  # no graph can pass: the export must refuse to write
@@ -60,8 +60,8 @@ def test_failed_parity_writes_nothing(tmp_path, monkeypatch):
 def test_affinity_in_graph_equals_numpy_product(tmp_path):
     import onnxruntime as ort
 
-    from export.onnx_export import export_checkpoint, random_inputs
-    from runtime.ranking.onnx_ranker import OnnxGraspRanker
+    from cograsp.export.onnx_export import export_checkpoint, random_inputs
+    from cograsp.runtime.ranking.onnx_ranker import OnnxGraspRanker
 
     ckpt, in_graph = tiny_model()  # the default export computes the affinity in the graph
     sess = ort.InferenceSession(str(in_graph), providers=["CPUExecutionProvider"])

@@ -23,19 +23,19 @@ from shapely import affinity
 from shapely.geometry import LinearRing, LineString, MultiPoint, Point, Polygon, box
 from shapely.geometry.polygon import orient
 
-from runtime.config.objects import load_object
-from runtime.config.scenes import load_scene
-from runtime.geometry.convex import ConvexPolygon, convex_hull
-from runtime.geometry.polygon import (
+from cograsp.runtime.config.objects import load_object
+from cograsp.runtime.config.scenes import load_scene
+from cograsp.runtime.geometry.convex import ConvexPolygon, convex_hull
+from cograsp.runtime.geometry.polygon import (
     convex_decomposition,
     distance_to_boundary,
     first_self_intersection,
     points_in_polygon,
     signed_area,
 )
-from runtime.geometry.raster import rasterize
-from runtime.geometry.transforms import Pose2
-from runtime.scene.goals import nearest_room_across
+from cograsp.runtime.geometry.raster import rasterize
+from cograsp.runtime.geometry.transforms import Pose2
+from cograsp.runtime.scene.goals import nearest_room_across
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 

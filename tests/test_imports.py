@@ -27,11 +27,16 @@ def _modules() -> dict[str, Path]:
     for package in PACKAGES:
         for path in sorted((ROOT / package).rglob("*.py")):
             parts = path.relative_to(ROOT).with_suffix("").parts
-            out[".".join(parts[:-1] if parts[-1] == "__init__" else parts)] = path
+            out[".".join(("cograsp",) + (parts[:-1] if parts[-1] == "__init__" else parts))] = path
     return out
 
 
 MODULES = _modules()
+
+
+def _part(name: str) -> str:
+    """The package part a module belongs to: ``cograsp.runtime.bus.keys`` -> ``runtime``."""
+    return name.split(".")[1]
 
 
 def _owner(name: str) -> str | None:
@@ -115,8 +120,8 @@ def _path(graph: dict[str, set[str]], start: str, members: set[str]) -> list[str
 
 
 def test_the_walk_sees_every_package():
-    assert {name.split(".")[0] for name in MODULES} == set(PACKAGES)
-    assert "runtime.planning.region_chain" in GRAPH["runtime.planning.planner"]
+    assert {_part(name) for name in MODULES} == set(PACKAGES)
+    assert "cograsp.runtime.planning.region_chain" in GRAPH["cograsp.runtime.planning.planner"]
 
 
 def test_no_import_cycles():
@@ -132,22 +137,38 @@ def test_the_cycle_finder_finds_a_cycle():
 
 @pytest.mark.parametrize("package", PACKAGES)
 def test_packages_import_in_the_documented_direction(package):
-    wrong = sorted(f"{name} imports {target}" for name, targets in GRAPH.items() if name.split(".")[0] == package
-                   for target in targets if target.split(".")[0] not in ALLOWED[package] | {package})
+    wrong = sorted(f"{name} imports {target}" for name, targets in GRAPH.items() if _part(name) == package
+                   for target in targets if _part(target) not in ALLOWED[package] | {package})
     assert not wrong, "\n".join(wrong)
 
 
 def test_the_twin_does_not_import_the_mission_for_the_robot_model():
     """Arm poses and constants are the robot model's (runtime/arm); the twin imports the mission only to run it."""
-    wrong = sorted(f"{name} imports {target}" for name, targets in GRAPH.items() if name.startswith("sim_twin.")
-                   for target in targets if target.startswith("runtime.mission") and name not in ("sim_twin.demo",))
+    wrong = sorted(f"{name} imports {target}" for name, targets in GRAPH.items()
+                   if name.startswith("cograsp.sim_twin.") and name != "cograsp.sim_twin.demo"
+                   for target in targets if target.startswith("cograsp.runtime.mission"))
     assert not wrong, "\n".join(wrong)
 
 
 def test_configs_import_no_other_part_of_the_runtime():
-    """``runtime.config`` reads and checks the YAML files; the scene model, the situations and what builds them
-    from tasks and datasets (``runtime.scene``) import it, not the other way round."""
-    wrong = sorted(f"{name} imports {target}" for name, targets in GRAPH.items() if name.startswith("runtime.config")
-                   for target in targets if target.startswith("runtime.")
-                   and target.split(".")[1] not in ("config", "errors", "geometry"))
+    """``cograsp.runtime.config`` reads and checks the YAML files; the scene model, the situations and what builds
+    them from tasks and datasets (``cograsp.runtime.scene``) import it, not the other way round."""
+    wrong = sorted(f"{name} imports {target}" for name, targets in GRAPH.items()
+                   if name.startswith("cograsp.runtime.config")
+                   for target in targets if target.startswith("cograsp.runtime.")
+                   and target.split(".")[2] not in ("config", "errors", "geometry"))
+    assert not wrong, "\n".join(wrong)
+
+
+def test_every_import_names_the_cograsp_package():
+    """The parts install as ``cograsp.<part>`` and nothing else: an import of a bare ``runtime`` (or ``learning``,
+    ...) works only by accident, from the repository's root, and loads a second copy of the module."""
+    wrong = []
+    for folder in (*PACKAGES, "tests", "bench", "docs"):
+        for path in sorted((ROOT / folder).rglob("*.py")):
+            for node in ast.walk(ast.parse(path.read_text(), str(path))):
+                names = ([a.name for a in node.names] if isinstance(node, ast.Import)
+                         else [node.module or ""] if isinstance(node, ast.ImportFrom) and not node.level else [])
+                wrong += [f"{path.relative_to(ROOT)}:{node.lineno} imports {n}" for n in names
+                          if n.split(".")[0] in PACKAGES or n.split(".")[0] == "bench"]
     assert not wrong, "\n".join(wrong)

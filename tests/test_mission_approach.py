@@ -9,14 +9,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from runtime.geometry.convex import ConvexPolygon, batch_penetration
-from runtime.geometry.transforms import Pose2
-from runtime.grasping.candidates import sample_grasp_candidates
-from runtime.mission.approach import ApproachError, parking_places, plan_approach, retreat
-from runtime.mission.errors import MissionError
-from runtime.scene.tasks import load_task
-from runtime.scene.world import object_pieces_in_world
-from runtime.timing.limits import AxisLimits, base_limits
+from cograsp.runtime.geometry.convex import ConvexPolygon, batch_penetration
+from cograsp.runtime.geometry.transforms import Pose2
+from cograsp.runtime.grasping.candidates import sample_grasp_candidates
+from cograsp.runtime.mission.approach import ApproachError, parking_places, plan_approach, retreat
+from cograsp.runtime.mission.errors import MissionError
+from cograsp.runtime.scene.tasks import load_task
+from cograsp.runtime.scene.world import object_pieces_in_world
+from cograsp.runtime.timing.limits import AxisLimits, base_limits
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 RATE = 50.0

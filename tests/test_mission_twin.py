@@ -2,7 +2,7 @@
 processes: the demo, and the fault tests (mocap of the object lost mid-transport, a driver killed, no
 feasible pair among the top k).
 
-Both run on the twin's simulated clock in lockstep (``--sim-time``, ``runtime.bus.sim_clock``): the twin steps
+Both run on the twin's simulated clock in lockstep (``--sim-time``, ``cograsp.runtime.bus.sim_clock``): the twin steps
 only once the runtime has consumed the step before, so the 100 ms safety rules and the bounds below are measured in
 simulated time and a loaded host only makes a run slower. This process observes the clock without holding it; its
 timing assertions use the stamps of what it hears (simulated time), its wall-clock timeouts are only there so that
@@ -21,15 +21,15 @@ from pathlib import Path
 
 import pytest
 
-from runtime.bus import messages as m
-from runtime.bus.deploy import load_deploy
-from runtime.bus.keys import Keys
-from runtime.bus.liveliness import declare_owner
-from runtime.bus.pubsub import ESTOP, Publisher, Subscriber
-from runtime.bus.session import open_session
-from runtime.bus.sim_clock import ClockFollower
-from runtime.clock import NS, SimClock
-from runtime.mission.supervisor import STALE_MOCAP
+from cograsp.runtime.bus import messages as m
+from cograsp.runtime.bus.deploy import load_deploy
+from cograsp.runtime.bus.keys import Keys
+from cograsp.runtime.bus.liveliness import declare_owner
+from cograsp.runtime.bus.pubsub import ESTOP, Publisher, Subscriber
+from cograsp.runtime.bus.session import open_session
+from cograsp.runtime.bus.sim_clock import ClockFollower
+from cograsp.runtime.clock import NS, SimClock
+from cograsp.runtime.mission.supervisor import STALE_MOCAP
 from tests.bus_helpers import ROOT, Proc, deploy_file
 
 TASK = "configs/tasks/default.yaml"
@@ -191,7 +191,7 @@ def finish(twin: Proc, watch: Watch, runtime: Proc, timeout: float) -> int:
 
 
 def test_demo_runs_the_whole_mission_and_the_object_reaches_the_goal_without_contact(tmp_path):
-    from sim_twin.demo import run_demo
+    from cograsp.sim_twin.demo import run_demo
 
     dep = deploy_file(tmp_path)
     r = run_demo(TASK, tmp_path / "demo", deploy=str(dep), gif=True, sim_time=True, timeout=WALL_LIMIT)
@@ -227,7 +227,7 @@ def test_object_mocap_lost_mid_transport_stops_both_robots_within_150_ms_and_the
         assert "mocap of object" in stopped["stopped"] and stopped["state"] == "transport"
         holds = {r: watch.first_hold_after(r, t_last) - t_last for r in ("robot1", "robot2")}
         # the supervisor looks every 10 ms, at its next look past the 100 ms limit; ages read up to one step and one
-        # look long (runtime.bus.sim_clock): never later, at most 1/240 s + 10 ms earlier
+        # look long (cograsp.runtime.bus.sim_clock): never later, at most 1/240 s + 10 ms earlier
         assert 0.100 - 0.010 - 1 / 240 - 1e-6 <= max(holds.values()) <= STOP_WITHIN, holds
         t_hold = t_last + max(holds.values())
         watch.wait_sim(t_hold + 1.3)
@@ -328,8 +328,8 @@ def test_no_feasible_pair_among_the_top_k_reports_and_moves_nothing(tmp_path):
     ({"model": "nowhere.onnx"}, "model: model file 'nowhere.onnx' not found"),
 ])
 def test_mission_config_errors_name_the_field_and_the_allowed_values(tmp_path, bad, message):
-    from runtime.errors import ConfigError
-    from runtime.mission.config import parse_mission
+    from cograsp.runtime.errors import ConfigError
+    from cograsp.runtime.mission.config import parse_mission
 
     with pytest.raises(ConfigError) as e:
         parse_mission(bad, tmp_path / "m.yaml")
@@ -337,7 +337,7 @@ def test_mission_config_errors_name_the_field_and_the_allowed_values(tmp_path, b
 
 
 def test_shipped_mission_config_loads_and_matches_the_defaults():
-    from runtime.mission.config import MissionConfig, load_mission
+    from cograsp.runtime.mission.config import MissionConfig, load_mission
 
     cfg = load_mission("default")
     d = MissionConfig()

@@ -10,16 +10,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from runtime.arm import poses as arm_poses
-from runtime.mission import motions
-from runtime.mission.config import MissionConfig, SupervisorLimits
-from runtime.mission.errors import MissionError
-from runtime.mission.live import BodyPose
-from runtime.mission.program import ArmTrack, BaseTrack, Program, hold_base, index_at
-from runtime.mission.supervisor import Supervisor
-from runtime.planning.bezier import Chain
-from runtime.scene.tasks import load_task
-from runtime.timing.limits import limit_usage
+from cograsp.runtime.arm import poses as arm_poses
+from cograsp.runtime.mission import motions
+from cograsp.runtime.mission.config import MissionConfig, SupervisorLimits
+from cograsp.runtime.mission.errors import MissionError
+from cograsp.runtime.mission.live import BodyPose
+from cograsp.runtime.mission.program import ArmTrack, BaseTrack, Program, hold_base, index_at
+from cograsp.runtime.mission.supervisor import Supervisor
+from cograsp.runtime.planning.bezier import Chain
+from cograsp.runtime.scene.tasks import load_task
+from cograsp.runtime.timing.limits import limit_usage
 
 TASK = "configs/tasks/default.yaml"
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
@@ -71,7 +71,7 @@ def test_straight_arm_move_is_timed_within_usage():
     cfg = MissionConfig()
     prog = motions.arm_program("lift", {"a": np.array([0.5, 0.0, 0.30])}, {"a": np.array([0.5, 0.0, 0.33])}, cfg)
     p = prog.arms["a"].p
-    from runtime.timing.limits import axis_limits
+    from cograsp.runtime.timing.limits import axis_limits
 
     lim = axis_limits(cfg.arm.max_speed, cfg.arm.max_accel, cfg.arm.max_jerk, 3, allow_unlimited=False)
     u = limit_usage(p, 1.0 / cfg.rate, lim)
@@ -110,8 +110,8 @@ def test_transport_moves_the_tools_with_their_grasp_points(situation):
 
 
 def test_approach_and_retreat_programs_drive_one_base_and_hold_the_other(situation):
-    from runtime.grasping.candidates import sample_grasp_candidates
-    from runtime.mission.approach import parking_places
+    from cograsp.runtime.grasping.candidates import sample_grasp_candidates
+    from cograsp.runtime.mission.approach import parking_places
 
     cfg = MissionConfig()
     cands = sample_grasp_candidates(situation)
@@ -252,8 +252,8 @@ def test_supervisor_reports_tracking_and_positions_every_tick():
 
 # -- the pair order ---------------------------------------------------------------------------------------------------
 def test_random_order_is_seeded_and_unordered(situation):
-    from runtime.grasping.candidates import sample_grasp_candidates
-    from runtime.mission.decide import pair_order
+    from cograsp.runtime.grasping.candidates import sample_grasp_candidates
+    from cograsp.runtime.mission.decide import pair_order
 
     cands = sample_grasp_candidates(situation)
     a, _ = pair_order(situation, cands, 15, "random", seed=3)
@@ -265,12 +265,12 @@ def test_random_order_is_seeded_and_unordered(situation):
 
 
 def test_ranked_order_is_the_rankers(situation):
-    from runtime.grasping.candidates import sample_grasp_candidates
-    from runtime.mission.config import load_mission
-    from runtime.mission.decide import pair_order
-    from runtime.planning.formation import check_start
-    from runtime.ranking.onnx_ranker import OnnxGraspRanker
-    from runtime.ranking.sample import sample_from_situation
+    from cograsp.runtime.grasping.candidates import sample_grasp_candidates
+    from cograsp.runtime.mission.config import load_mission
+    from cograsp.runtime.mission.decide import pair_order
+    from cograsp.runtime.planning.formation import check_start
+    from cograsp.runtime.ranking.onnx_ranker import OnnxGraspRanker
+    from cograsp.runtime.ranking.sample import sample_from_situation
 
     cands = sample_grasp_candidates(situation)
     ranker = OnnxGraspRanker(load_mission().model)
@@ -285,9 +285,9 @@ def test_ranked_order_is_the_rankers(situation):
 def test_start_ok_agrees_with_check_start_on_every_pair(situation):
     """The vectorised start checks the pair order runs, against the scalar ones the planner runs, on every pair of
     the lab task and of a novel triangle; every rejection reason occurs, so each part of the mask is exercised."""
-    from runtime.grasping.candidates import sample_grasp_candidates
-    from runtime.planning.formation import check_start, start_ok
-    from runtime.scene.datasets import load_dataset
+    from cograsp.runtime.grasping.candidates import sample_grasp_candidates
+    from cograsp.runtime.planning.formation import check_start, start_ok
+    from cograsp.runtime.scene.datasets import load_dataset
 
     triangle = next(s for s in load_dataset(CONFIGS / "datasets/generalisation.yaml").situations()
                     if s.name == "generalisation/triangle/table_6/yaw+0.000")
@@ -301,9 +301,9 @@ def test_start_ok_agrees_with_check_start_on_every_pair(situation):
 
 
 def test_both_orders_pass_over_pairs_the_start_checks_reject(situation):
-    from runtime.grasping.candidates import sample_grasp_candidates
-    from runtime.mission.decide import pair_order
-    from runtime.planning.formation import check_start
+    from cograsp.runtime.grasping.candidates import sample_grasp_candidates
+    from cograsp.runtime.mission.decide import pair_order
+    from cograsp.runtime.planning.formation import check_start
 
     cands = sample_grasp_candidates(situation)
     pairs, _ = pair_order(situation, cands, 40, "random", seed=1)
@@ -314,8 +314,8 @@ def test_both_orders_pass_over_pairs_the_start_checks_reject(situation):
 def test_per_grasp_pair_defers_crowded_grasp_points_and_keeps_every_pair(situation):
     """By hand on the random order: with a cap of 1, the first pairs cover distinct grasp-point pairs, and the
     pairs held back follow in their own order; nothing is dropped or repeated."""
-    from runtime.grasping.candidates import sample_grasp_candidates
-    from runtime.mission.decide import pair_order
+    from cograsp.runtime.grasping.candidates import sample_grasp_candidates
+    from cograsp.runtime.mission.decide import pair_order
 
     cands = sample_grasp_candidates(situation)
     plain, _ = pair_order(situation, cands, cands.m * (cands.m - 1) // 2, "random", seed=2)
@@ -341,7 +341,7 @@ class _ScriptedPlanner:
         self.verdicts, self.calls = verdicts, []
 
     def plan_pair(self, i: int, j: int):
-        from runtime.planning.planner import PlanResult
+        from cograsp.runtime.planning.planner import PlanResult
 
         self.calls.append((i, j))
         reason = self.verdicts[(i, j)]
@@ -351,8 +351,8 @@ class _ScriptedPlanner:
 def test_verify_in_order_plans_on_past_a_feasible_pair_its_accept_turns_down(situation):
     """A pair the planner verified but whose transport cannot be timed (the mission's accept) is not the
     decision: it counts as searched and the next ranked pair is planned."""
-    from runtime.grasping.candidates import sample_grasp_candidates
-    from runtime.mission.decide import UNTIMED, accept_seconds, pair_order, planned_count, verify_in_order
+    from cograsp.runtime.grasping.candidates import sample_grasp_candidates
+    from cograsp.runtime.mission.decide import UNTIMED, accept_seconds, pair_order, planned_count, verify_in_order
 
     cands = sample_grasp_candidates(situation)
     pairs, _ = pair_order(situation, cands, 4, "random", seed=5)
@@ -382,8 +382,8 @@ def test_verify_in_order_plans_on_past_a_feasible_pair_its_accept_turns_down(sit
 
 
 def test_executive_rejects_bad_arguments_before_touching_the_bus(situation):
-    from runtime.bus.deploy import load_deploy
-    from runtime.mission.executive import MissionExecutive
+    from cograsp.runtime.bus.deploy import load_deploy
+    from cograsp.runtime.mission.executive import MissionExecutive
 
     dep = load_deploy("loopback")
     with pytest.raises(MissionError, match=r"on_stop: 'later' is not allowed \(allowed: wait, abort, resume-stale\)"):
@@ -394,8 +394,8 @@ def test_executive_rejects_bad_arguments_before_touching_the_bus(situation):
 
 def test_run_cli_offers_the_executives_on_stop_modes():
     """run_cmd spells the modes out (importing the executive would slow every CLI call): they must stay the same."""
-    from runtime.cli.main import build_parser
-    from runtime.mission.executive import ON_STOP
+    from cograsp.runtime.cli.main import build_parser
+    from cograsp.runtime.mission.executive import ON_STOP
 
     run = build_parser()._subparsers._group_actions[0].choices["run"]
     (on_stop,) = [a for a in run._actions if a.dest == "on_stop"]
@@ -409,10 +409,10 @@ def test_arm_track_fields_line_up():
 def test_grasp_fails_on_the_grippers_own_feedback(monkeypatch):
     from types import SimpleNamespace
 
-    from runtime.bus import messages as m
-    from runtime.clock import WALL
-    from runtime.mission import executive
-    from runtime.mission.live import DriverReport
+    from cograsp.runtime.bus import messages as m
+    from cograsp.runtime.clock import WALL
+    from cograsp.runtime.mission import executive
+    from cograsp.runtime.mission.live import DriverReport
 
     t0 = time.monotonic()
 

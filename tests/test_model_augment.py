@@ -8,8 +8,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from learning.train.augment import mirror_y
-from runtime.ranking.features import canonical_order, map_canvas, raw_candidate_features
+from cograsp.learning.train.augment import mirror_y
+from cograsp.runtime.ranking.features import canonical_order, map_canvas, raw_candidate_features
 from tests.model_helpers import lab_samples, tiny_config
 
 
@@ -57,7 +57,7 @@ def test_mirror_moves_occupancy_outline_and_candidates_together(sample):
 
 
 def test_training_with_the_mirror_is_seeded(tmp_path):
-    from learning.train.trainer import load_checkpoint, train
+    from cograsp.learning.train.trainer import load_checkpoint, train
 
     samples = list(lab_samples(8))
     plain_cfg = tiny_config(epochs=2, batch_size=2)
@@ -78,8 +78,8 @@ def torch_equal(x, y) -> bool:
 
 
 def test_the_config_names_the_allowed_augmentations():
-    from learning.model.config import parse_experiment
-    from runtime.errors import CograspError
+    from cograsp.learning.model.config import parse_experiment
+    from cograsp.runtime.errors import CograspError
 
     with pytest.raises(CograspError, match=r"augment.*'rotate'.*mirror_y"):
         parse_experiment({"name": "x", "model": {}, "train": {"augment": "rotate"}})

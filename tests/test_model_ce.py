@@ -11,14 +11,14 @@ import pytest
 import torch
 import torch.nn.functional as F
 
-from learning.model.ce_model import CEModel, affinity, tuple_affinity
-from learning.model.config import ModelConfig, parse_experiment
-from learning.train.batching import collate, prepare
-from learning.train.loss import batch_weights, ce_loss, pair_weights
-from runtime.errors import ConfigError
-from runtime.ranking.affinity import top_tuples
-from runtime.ranking.features import fit_normalisation
-from runtime.ranking.sample import SituationSample
+from cograsp.learning.model.ce_model import CEModel, affinity, tuple_affinity
+from cograsp.learning.model.config import ModelConfig, parse_experiment
+from cograsp.learning.train.batching import collate, prepare
+from cograsp.learning.train.loss import batch_weights, ce_loss, pair_weights
+from cograsp.runtime.errors import ConfigError
+from cograsp.runtime.ranking.affinity import top_tuples
+from cograsp.runtime.ranking.features import fit_normalisation
+from cograsp.runtime.ranking.sample import SituationSample
 from tests.model_helpers import lab_samples
 
 
@@ -49,7 +49,7 @@ def test_padding_with_masked_slots_changes_no_embedding():
 
 
 def test_affinity_does_not_depend_on_input_order():
-    from learning.evaluate.inference import embed_all
+    from cograsp.learning.evaluate.inference import embed_all
 
     s = lab_samples(10)[3]
     perm = np.random.default_rng(1).permutation(s.m)
@@ -165,8 +165,8 @@ def test_n3_affinity_matches_brute_force():
 
 
 def test_resnet18_has_torchvision_layer_names_and_freezes(tmp_path):
-    from learning.model.map_encoder import ResNetMapEncoder
-    from learning.model.resnet import ResNet18
+    from cograsp.learning.model.map_encoder import ResNetMapEncoder
+    from cograsp.learning.model.resnet import ResNet18
 
     net = ResNet18()
     keys = set(net.state_dict())
@@ -197,7 +197,7 @@ def test_config_errors_name_field_and_allowed_values(tmp_path):
 
 
 def test_paper_config_is_table_one():
-    from learning.model.config import load_experiment
+    from cograsp.learning.model.config import load_experiment
     from tests.model_helpers import ROOT
 
     cfg = load_experiment(ROOT / "configs" / "model" / "paper.yaml")

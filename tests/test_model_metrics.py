@@ -7,9 +7,9 @@ from math import comb
 import numpy as np
 import pytest
 
-from learning.evaluate import metrics as M
-from runtime.geometry.raster import OccupancyRaster
-from runtime.ranking.sample import SituationSample, labels_from_pairs
+from cograsp.learning.evaluate import metrics as M
+from cograsp.runtime.geometry.raster import OccupancyRaster
+from cograsp.runtime.ranking.sample import SituationSample, labels_from_pairs
 
 
 def test_weighted_prf_and_accuracy_by_hand():

@@ -8,8 +8,8 @@ import time
 import pytest
 import torch
 
-from learning.train.trainer import load_checkpoint, split_indices, train
-from runtime.errors import CograspError
+from cograsp.learning.train.trainer import load_checkpoint, split_indices, train
+from cograsp.runtime.errors import CograspError
 from tests.model_helpers import lab_samples, tiny_config
 
 
@@ -40,7 +40,7 @@ def test_training_is_deterministic_and_resumes_exactly(tmp_path):
 
 
 def test_resume_refuses_another_dataset(tmp_path):
-    from runtime.errors import CograspError
+    from cograsp.runtime.errors import CograspError
 
     samples = list(lab_samples(10))
     train(tiny_config(epochs=1), samples, "d1", tmp_path / "r", quiet=True)
@@ -59,7 +59,7 @@ def _ahead_behind(s):
     least 0.1 m from the centre along that direction."""
     import numpy as np
 
-    from runtime.ranking.sample import SituationSample
+    from cograsp.runtime.ranking.sample import SituationSample
 
     configs = s.configs[::3]  # a third of the candidates keeps the problem small
     c = s.p_world_vertices.mean(axis=0)
@@ -76,10 +76,10 @@ def test_known_feasibility_rule_is_learned_within_a_minute(tmp_path):
     """A rule of the grasp points and the goal direction on 40 lab situations: held-out AUC > 0.95 within a minute
     of this process's CPU time (one torch thread), which other jobs on a loaded machine do not stretch as they
     stretch the wall clock."""
-    from learning.evaluate.inference import embed_all
-    from learning.evaluate.metrics import pair_table, roc_auc
-    from learning.train.batching import prepare
-    from learning.train.trainer import normalisation_of
+    from cograsp.learning.evaluate.inference import embed_all
+    from cograsp.learning.evaluate.metrics import pair_table, roc_auc
+    from cograsp.learning.train.batching import prepare
+    from cograsp.learning.train.trainer import normalisation_of
 
     samples = [_ahead_behind(s) for s in lab_samples(40)]
     fractions = (0.75, 0.125, 0.125)
@@ -103,9 +103,9 @@ def test_evaluate_writes_a_report_on_a_generated_dataset(tmp_path):
     Tables II and III, the searched-pair ranking, the figures; a folder given twice is refused."""
     from pathlib import Path
 
-    from learning.evaluate.evaluator import evaluate_run
-    from learning.train.samples_io import load_datasets
-    from runtime.errors import CograspError
+    from cograsp.learning.evaluate.evaluator import evaluate_run
+    from cograsp.learning.train.samples_io import load_datasets
+    from cograsp.runtime.errors import CograspError
 
     data = Path(__file__).resolve().parents[1] / "data" / "demo_training"
     samples, dataset_id = load_datasets([data])
@@ -137,7 +137,7 @@ class _Payload:
 
 
 def test_checkpoints_load_weights_only(tmp_path):
-    from learning.train.trainer import CHECKPOINT_FORMAT
+    from cograsp.learning.train.trainer import CHECKPOINT_FORMAT
 
     path = tmp_path / "evil.pt"
     torch.save({"format": CHECKPOINT_FORMAT, "payload": _Payload()}, path)

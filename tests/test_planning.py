@@ -12,10 +12,10 @@ import pytest
 from shapely import affinity
 from shapely.geometry import Polygon, box
 
-from runtime.geometry.convex import batch_penetration
-from runtime.planning import regions as regions_module
-from runtime.planning.bezier import Chain, basis, quadratic_energy
-from runtime.planning.formation import (
+from cograsp.runtime.geometry.convex import batch_penetration
+from cograsp.runtime.planning import regions as regions_module
+from cograsp.runtime.planning.bezier import Chain, basis, quadratic_energy
+from cograsp.runtime.planning.formation import (
     BEARING_ALLOWANCE,
     arm_posture_ranges,
     check_start,
@@ -23,13 +23,13 @@ from runtime.planning.formation import (
     footprint_clearance,
     pair_formation,
 )
-from runtime.planning.nlp import PairConstraints
-from runtime.planning.planner import REASONS, CooperativePlanner, PlannerError, PlannerOptions
-from runtime.planning.prefilter import configurations_along
-from runtime.planning.recheck import MIN_SAMPLES_PER_SEGMENT, cspace_depth, recheck, screen_samples
-from runtime.planning.rigid import rigid_chain
-from runtime.scene.tasks import load_task
-from runtime.scene.world import scene_geometry
+from cograsp.runtime.planning.nlp import PairConstraints
+from cograsp.runtime.planning.planner import REASONS, CooperativePlanner, PlannerError, PlannerOptions
+from cograsp.runtime.planning.prefilter import configurations_along
+from cograsp.runtime.planning.recheck import MIN_SAMPLES_PER_SEGMENT, cspace_depth, recheck, screen_samples
+from cograsp.runtime.planning.rigid import rigid_chain
+from cograsp.runtime.scene.tasks import load_task
+from cograsp.runtime.scene.world import scene_geometry
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 
@@ -446,7 +446,7 @@ def test_a_pair_that_must_turn_the_object_is_feasible():
 
 def test_grid_lookup_equals_pointwise_lookup(straight):
     """The strided lookup of the prefilter gives exactly the field's nearest-cell lookup, inside and outside."""
-    from runtime.planning.fields import lookup_on_grid
+    from cograsp.runtime.planning.fields import lookup_on_grid
 
     situation, planner, _, _ = straight
     grid = planner.grid

@@ -9,15 +9,15 @@ import dataclasses
 import numpy as np
 import pytest
 
-from runtime.arm.gen3lite import dh_frames_batch
-from runtime.arm.links import SPHERES, link_spheres
-from runtime.config.scenes import Obstacle
-from runtime.grasping.candidates import sample_grasp_candidates
-from runtime.planning.arm_check import ArmCheck, arm_samples
-from runtime.planning.bezier import Chain
-from runtime.planning.planner import CooperativePlanner, PlannerOptions
-from runtime.planning.recheck import check_at
-from runtime.scene.tasks import load_task
+from cograsp.runtime.arm.gen3lite import dh_frames_batch
+from cograsp.runtime.arm.links import SPHERES, link_spheres
+from cograsp.runtime.config.scenes import Obstacle
+from cograsp.runtime.grasping.candidates import sample_grasp_candidates
+from cograsp.runtime.planning.arm_check import ArmCheck, arm_samples
+from cograsp.runtime.planning.bezier import Chain
+from cograsp.runtime.planning.planner import CooperativePlanner, PlannerOptions
+from cograsp.runtime.planning.recheck import check_at
+from cograsp.runtime.scene.tasks import load_task
 
 FAST = PlannerOptions(use_cache=False, regions=False)
 
@@ -49,8 +49,8 @@ def test_a_clear_carry_passes_and_a_wall_at_link_five_is_found(fast_labels):
     # the arm of robot 1 at the middle of the carry, as the check solves it: a thin wall through its link 5
     t, q = arm_samples(plan.chain, arm.spacing, arm.grasp_radius)
     k = len(t) // 2
-    from runtime.arm.ik import track
-    from runtime.arm.poses import grasp_tool_rotations  # noqa: F401  (the rule the check uses)
+    from cograsp.runtime.arm.ik import track
+    from cograsp.runtime.arm.poses import grasp_tool_rotations  # noqa: F401  (the rule the check uses)
 
     obj = situation.object
     g = candidates.grasp_index[plan.i]
@@ -109,7 +109,7 @@ def test_shared_work_gives_the_labels_of_planning_pair_by_pair(fast_labels):
 
 def test_a_fast_verdict_not_verified_says_it_is_no_proof(fast_labels):
     _, _, _, results = fast_labels
-    from runtime.planning.planner import PROOF_REASONS, REASONS, UNPROVED_REASONS
+    from cograsp.runtime.planning.planner import PROOF_REASONS, REASONS, UNPROVED_REASONS
 
     assert "not_proved" in REASONS and "not_proved" in UNPROVED_REASONS and "not_proved" not in PROOF_REASONS
     assert {r.reason for r in results} <= set(REASONS) | {""}

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from runtime.scene.tasks import load_task
+from cograsp.runtime.scene.tasks import load_task
 
 
 def box_region(c, half=0.4):
@@ -18,7 +18,7 @@ def test_region_graph_from_disk_equals_the_recomputed_one(tmp_path, monkeypatch)
     monkeypatch.setenv("COGRASP_CACHE", str(tmp_path))
     from pydrake.geometry.optimization import HPolyhedron
 
-    from runtime.planning.regions import RegionLibrary, RegionSet
+    from cograsp.runtime.planning.regions import RegionLibrary, RegionSet
 
     rng = np.random.default_rng(0)
     A, b = [], []
@@ -53,7 +53,7 @@ def test_region_graph_from_disk_equals_the_recomputed_one(tmp_path, monkeypatch)
 def test_libraries_of_two_processes_share_their_regions_through_the_file(tmp_path):
     """Two libraries on one file (as in two workers): each takes in what the other saved, a save merges rather
     than overwrites, and the intersection graph of the merged library equals a recomputed one."""
-    from runtime.planning.regions import RegionLibrary, RegionSet
+    from cograsp.runtime.planning.regions import RegionLibrary, RegionSet
 
     empty = RegionSet((), (), np.zeros((0, 3)))
     path = tmp_path / "shared.npz"
@@ -76,7 +76,7 @@ def test_libraries_of_two_processes_share_their_regions_through_the_file(tmp_pat
 
 def test_base_free_raster_from_disk_equals_the_geometry(tmp_path, monkeypatch):
     monkeypatch.setenv("COGRASP_CACHE", str(tmp_path))
-    from runtime.planning import fields
+    from cograsp.runtime.planning import fields
 
     scene = load_task("configs/tasks/default.yaml").situation.scene
     fields._BASE_FREE.clear()
@@ -86,7 +86,7 @@ def test_base_free_raster_from_disk_equals_the_geometry(tmp_path, monkeypatch):
     again, _ = fields._base_free(scene, 0.05)  # from disk
     np.testing.assert_array_equal(again, free)
     centers, _ = fields._grid(scene.lower, scene.upper, 0.05)
-    from runtime.scene.world import scene_geometry
+    from cograsp.runtime.scene.world import scene_geometry
 
     truth = scene_geometry(scene).base_free(centers.reshape(-1, 2)).reshape(centers.shape[:2])
     np.testing.assert_array_equal(free, truth)
@@ -96,7 +96,7 @@ def test_base_free_raster_from_disk_equals_the_geometry(tmp_path, monkeypatch):
 def test_a_truncated_base_region_cache_is_rebuilt_with_a_warning(tmp_path, monkeypatch, caplog):
     """A cache cut short (a full disk, a killed writer) gave BadZipFile on every run; now it is rebuilt and healed."""
     monkeypatch.setenv("COGRASP_CACHE", str(tmp_path))
-    from runtime.planning import regions as R
+    from cograsp.runtime.planning import regions as R
 
     scene = load_task("configs/tasks/default.yaml").situation.scene
     built = R.RegionSet(*(tuple(x) for x in zip(box_region([1.0, 1.0, 0.0]), box_region([2.0, 1.0, 0.0]))),
@@ -116,7 +116,7 @@ def test_a_truncated_base_region_cache_is_rebuilt_with_a_warning(tmp_path, monke
 
 
 def test_a_damaged_region_library_starts_again_and_is_overwritten(tmp_path, caplog):
-    from runtime.planning.regions import DamagedCache, RegionLibrary, RegionSet
+    from cograsp.runtime.planning.regions import DamagedCache, RegionLibrary, RegionSet
 
     empty = RegionSet((), (), np.zeros((0, 3)))
     path = tmp_path / "lib.npz"

@@ -9,12 +9,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from runtime.planning.planner import MAX_POINTS_PER_SEGMENT, REASONS, CooperativePlanner, PlannerOptions
-from runtime.planning.prefilter import FormationGrid
-from runtime.planning.recheck import recheck
-from runtime.planning.rigid import rigid_chain
-from runtime.planning.shifted import BaseClearance, shift_bases, shifted_chain
-from runtime.scene.tasks import load_task
+from cograsp.runtime.planning.planner import MAX_POINTS_PER_SEGMENT, REASONS, CooperativePlanner, PlannerOptions
+from cograsp.runtime.planning.prefilter import FormationGrid
+from cograsp.runtime.planning.recheck import recheck
+from cograsp.runtime.planning.rigid import rigid_chain
+from cograsp.runtime.planning.shifted import BaseClearance, shift_bases, shifted_chain
+from cograsp.runtime.scene.tasks import load_task
 
 TASK = Path(__file__).resolve().parents[1] / "configs/tasks/bench_bar.yaml"
 OPTIONS = PlannerOptions(use_cache=False, near_miss=-1e9)  # direct routes and proofs only: no regions, no NLP
@@ -109,7 +109,7 @@ def test_corridor_stays_inside_the_yaw_window(situation):
 
 def test_strided_lookup_on_a_fresh_field_with_a_small_pad():
     """The first strided lookup on a field that needs only a little padding (once returned a shifted window)."""
-    from runtime.planning.fields import DistanceField, lookup_on_grid
+    from cograsp.runtime.planning.fields import DistanceField, lookup_on_grid
 
     rng = np.random.default_rng(0)
     field = DistanceField(rng.uniform(0, 1, (40, 50)), np.array([0.0, 0.0]), 0.01, outside=7.0)

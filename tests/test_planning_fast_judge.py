@@ -9,12 +9,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from learning.data.spec import pair_sample
-from runtime.grasping.candidates import sample_grasp_candidates
-from runtime.planning.arm_check import ArmCheck
-from runtime.planning.planner import UNPROVED_REASONS, CooperativePlanner, PlannerOptions
-from runtime.planning.recheck import check_at
-from runtime.scene.tasks import load_task
+from cograsp.learning.data.spec import pair_sample
+from cograsp.runtime.grasping.candidates import sample_grasp_candidates
+from cograsp.runtime.planning.arm_check import ArmCheck
+from cograsp.runtime.planning.planner import UNPROVED_REASONS, CooperativePlanner, PlannerOptions
+from cograsp.runtime.planning.recheck import check_at
+from cograsp.runtime.scene.tasks import load_task
 
 TASK = Path(__file__).resolve().parents[1] / "configs/tasks/bench_bar.yaml"
 FAST = PlannerOptions(use_cache=False, regions=False)

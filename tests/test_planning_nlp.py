@@ -1,7 +1,7 @@
 """The App. B NLP's vectorised formulation (runtime/planning/nlp.py): values and sparse Jacobians against finite
-differences and the first per-segment evaluation, the chain map's equalities, and its verdicts and those of the
-first formulation (bench/nlp_per_segment.py) on small problems (a rigid translation that must be feasible, a base
-boxed in that must be infeasible); the NLP stage (runtime/planning/nlp_stage.py)."""
+differences and the first per-segment evaluation, the chain map's equalities, and its verdicts on small problems (a
+rigid translation that must be feasible, a base boxed in that must be infeasible); the NLP stage
+(runtime/planning/nlp_stage.py)."""
 
 from __future__ import annotations
 
@@ -11,12 +11,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bench import nlp_per_segment
-from bench.nlp_problems import load_problems, save_problems
-from runtime.grasping.candidates import sample_grasp_candidates
-from runtime.planning.bezier import basis
-from runtime.planning.formation import pair_formation
-from runtime.planning.nlp import (
+from cograsp.runtime.grasping.candidates import sample_grasp_candidates
+from cograsp.runtime.planning.bezier import basis
+from cograsp.runtime.planning.formation import pair_formation
+from cograsp.runtime.planning.nlp import (
     ChainConstraints,
     ChainMap,
     NlpOptions,
@@ -25,8 +23,8 @@ from runtime.planning.nlp import (
     _group_constraint,
     solve_chain,
 )
-from runtime.planning.nlp_stage import NlpProblem, solve_stage
-from runtime.scene.tasks import load_task
+from cograsp.runtime.planning.nlp_stage import NlpProblem, solve_stage
+from cograsp.runtime.scene.tasks import load_task
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 
@@ -165,10 +163,10 @@ def _satisfies(problem: NlpProblem, C: np.ndarray, tol: float = 1e-5) -> bool:
     return bool(ok)
 
 
-@pytest.mark.parametrize("solve", [solve_chain, nlp_per_segment.solve_chain], ids=["vectorised", "per_segment"])
-def test_both_formulations_solve_a_translation(formation, solve):
+def test_the_nlp_solves_a_translation(formation):
     problem = _translation_problem(formation)
-    res = solve(problem.formation, problem.segments, problem.warm, problem.goal_xy, problem.goal_yaw, NlpOptions())
+    res = solve_chain(problem.formation, problem.segments, problem.warm, problem.goal_xy, problem.goal_yaw,
+                      NlpOptions())
     assert res.success, res.status
     C = res.chain.control_points
     np.testing.assert_allclose(C[0, 0], formation.q0, atol=1e-6)
@@ -177,10 +175,10 @@ def test_both_formulations_solve_a_translation(formation, solve):
     assert _satisfies(problem, C)
 
 
-@pytest.mark.parametrize("solve", [solve_chain, nlp_per_segment.solve_chain], ids=["vectorised", "per_segment"])
-def test_both_formulations_reject_a_boxed_in_base(formation, solve):
+def test_the_nlp_rejects_a_boxed_in_base(formation):
     problem = _translation_problem(formation, robot1_room=0.1)
-    res = solve(problem.formation, problem.segments, problem.warm, problem.goal_xy, problem.goal_yaw, NlpOptions())
+    res = solve_chain(problem.formation, problem.segments, problem.warm, problem.goal_xy, problem.goal_yaw,
+                      NlpOptions())
     assert not res.success
     assert res.chain is None
 
@@ -197,22 +195,8 @@ def test_a_start_outside_its_region_is_infeasible_at_once(formation):
     assert res.seconds < 1.0
 
 
-def test_problems_round_trip_through_a_file(formation, tmp_path):
-    problem = _translation_problem(formation, M=3)
-    path = tmp_path / "problems.npz"
-    save_problems(path, {(formation.i, formation.j): problem})
-    loaded = load_problems(path)[(formation.i, formation.j)]
-    np.testing.assert_array_equal(loaded.warm, problem.warm)
-    np.testing.assert_array_equal(loaded.formation.q0, formation.q0)
-    assert loaded.formation.reach == tuple(formation.reach)
-    assert loaded.goal_yaw == problem.goal_yaw
-    for a, b in zip(loaded.segments, problem.segments):
-        np.testing.assert_array_equal(a.object[0], b.object[0])
-        np.testing.assert_array_equal(a.robots[1][1], b.robots[1][1])
-
-
 def test_irredundant_keeps_the_polytope_and_drops_faces():
-    from runtime.planning.nlp import irredundant
+    from cograsp.runtime.planning.nlp import irredundant
 
     A, b = _box([0.0, 0.0], [1.0, 2.0])
     A = np.vstack([A, [[np.sqrt(0.5), np.sqrt(0.5)]]])   # x + y <= 5: never binds in the box (x + y <= 3)
@@ -246,7 +230,7 @@ def test_the_stage_verifies_a_translation_and_starts_nothing_after_its_deadline(
 
 
 def test_the_region_budget_counts_regions_then_the_clock():
-    from runtime.planning.region_chain import NoRegionChain, RegionBudget
+    from cograsp.runtime.planning.region_chain import NoRegionChain, RegionBudget
 
     budget = RegionBudget(base=1, object=0, deadline=math.inf, time_limit=15.0)
     budget.spend("base")

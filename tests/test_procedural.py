@@ -16,12 +16,12 @@ import pytest
 import shapely
 from scipy import ndimage
 
-from runtime.config.objects import load_object
-from runtime.config.scenes import load_scene
-from runtime.errors import ConfigError
-from runtime.geometry.transforms import Pose2
-from runtime.procedural.family import ProceduralDataset
-from runtime.procedural.limits import (
+from cograsp.runtime.config.objects import load_object
+from cograsp.runtime.config.scenes import load_scene
+from cograsp.runtime.errors import ConfigError
+from cograsp.runtime.geometry.transforms import Pose2
+from cograsp.runtime.procedural.family import ProceduralDataset
+from cograsp.runtime.procedural.limits import (
     GRASP_HEIGHT_RANGE,
     OBJECT_MAX_MASS,
     OBJECT_MAX_RADIUS,
@@ -30,10 +30,10 @@ from runtime.procedural.limits import (
     PASSAGE_SLACK,
     THICKNESS_RANGE,
 )
-from runtime.procedural.objects import SHAPES
-from runtime.scene.datasets import load_dataset
-from runtime.scene.tasks import load_task
-from runtime.scene.world import scene_geometry
+from cograsp.runtime.procedural.objects import SHAPES
+from cograsp.runtime.scene.datasets import load_dataset
+from cograsp.runtime.scene.tasks import load_task
+from cograsp.runtime.scene.world import scene_geometry
 
 ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = ROOT / "configs" / "datasets" / "procedural.yaml"
@@ -189,7 +189,7 @@ def test_same_seed_same_situations_in_another_process(tmp_path: Path):
     """No draw depends on the process (Python's string hashing, import order): another interpreter with another
     hash seed lists the same content hashes."""
     path = family(tmp_path, scenes=3)
-    code = ("import sys; from runtime.scene.datasets import load_dataset; "
+    code = ("import sys; from cograsp.runtime.scene.datasets import load_dataset; "
             "print(' '.join(s.content_hash() for s in load_dataset(sys.argv[1]).situations()))")
     done = subprocess.run([sys.executable, "-c", code, str(path)], cwd=ROOT, capture_output=True, text=True,
                           timeout=120, env={**os.environ, "PYTHONHASHSEED": "12345"})
@@ -200,9 +200,9 @@ def test_same_seed_same_situations_in_another_process(tmp_path: Path):
 def test_the_arm_reaches_the_family_s_grasp_heights():
     """The grasp height range is what the Gen3-lite model reaches at every radius of its reach band, from the front
     and from the side, with the handle's approach (the numpy IK the twin and the planner's arm check use)."""
-    from runtime.arm.ik import solve_cold
-    from runtime.arm.poses import grasp_tool_rotation
-    from runtime.config.robots import DEFAULT_ARM_MOUNT
+    from cograsp.runtime.arm.ik import solve_cold
+    from cograsp.runtime.arm.poses import grasp_tool_rotation
+    from cograsp.runtime.config.robots import DEFAULT_ARM_MOUNT
 
     for z in GRASP_HEIGHT_RANGE:
         for r in (0.35, 0.55, 0.70):
@@ -214,13 +214,13 @@ def test_the_arm_reaches_the_family_s_grasp_heights():
 
 
 def test_objects_weigh_what_the_twin_weighs():
-    from sim_twin.world import OBJECT_DENSITY
+    from cograsp.sim_twin.world import OBJECT_DENSITY
 
     assert PANEL_DENSITY == OBJECT_DENSITY
 
 
 def test_export_loads_back_to_the_same_hash(tmp_path: Path):
-    from runtime.procedural.export import export_situation
+    from cograsp.runtime.procedural.export import export_situation
 
     ds = load_dataset(family(tmp_path, yaws=3))
     for i in (0, 7, len(ds) - 1):
@@ -237,7 +237,7 @@ def test_export_loads_back_to_the_same_hash(tmp_path: Path):
 
 
 def test_export_command(tmp_path: Path, capsys):
-    from runtime.cli.main import main
+    from cograsp.runtime.cli.main import main
 
     path = family(tmp_path)
     assert main(["scene", "export", str(path), "--situation", "3", "--out", str(tmp_path / "x")]) == 0
@@ -256,7 +256,7 @@ def _png_size(path: Path) -> tuple[int, int]:
 
 def test_contact_sheet_small(tmp_path: Path, capsys):
     """The gallery as CI makes it: four panels of a seeded sample of the shipped family, at a small size."""
-    from runtime.cli.main import main
+    from cograsp.runtime.cli.main import main
 
     out = tmp_path / "sheet.png"
     argv = ["scene", "show", str(SHIPPED), "--sample", "4", "--columns", "2", "--panel-size", "1.5", "--dpi", "60",
@@ -305,7 +305,7 @@ def _rewrite(path: Path, old: str, new: str) -> Path:
 
 def test_generation_spec_accepts_a_family(tmp_path: Path):
     """The dataset machinery reads a family as any dataset config: its spec, config hash and situation order."""
-    from learning.data.spec import GenerationSpec, config_hash, selected_indices, selected_situations
+    from cograsp.learning.data.spec import GenerationSpec, config_hash, selected_indices, selected_situations
 
     path = family(tmp_path)
     spec = GenerationSpec(str(path), seed=0, max_pairs=3, max_situations=2)

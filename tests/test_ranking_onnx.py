@@ -14,10 +14,10 @@ import onnx
 import onnx.numpy_helper
 import pytest
 
-from runtime.errors import ModelError
-from runtime.ranking.model_digest import check_digest, digest_path, write_digest
-from runtime.ranking.onnx_ranker import OnnxGraspRanker
-from runtime.ranking.sample import SituationSample
+from cograsp.runtime.errors import ModelError
+from cograsp.runtime.ranking.model_digest import check_digest, digest_path, write_digest
+from cograsp.runtime.ranking.onnx_ranker import OnnxGraspRanker
+from cograsp.runtime.ranking.sample import SituationSample
 from tests.model_helpers import ROOT, lab_samples, tiny_model
 
 
@@ -32,12 +32,12 @@ def test_runtime_imports_and_ranks_without_torch(tmp_path):
                     raise ImportError("torch is not allowed on the robots")
 
         sys.meta_path.insert(0, NoTorch())
-        import runtime
-        names = [m.name for m in pkgutil.walk_packages(runtime.__path__, "runtime.")]
+        import cograsp.runtime
+        names = [m.name for m in pkgutil.walk_packages(cograsp.runtime.__path__, "cograsp.runtime.")]
         for name in names:
             importlib.import_module(name)
-        from runtime.scene.tasks import load_task
-        from runtime.ranking.onnx_ranker import OnnxGraspRanker
+        from cograsp.runtime.scene.tasks import load_task
+        from cograsp.runtime.ranking.onnx_ranker import OnnxGraspRanker
         situation = load_task({str(ROOT / "configs/tasks/default.yaml")!r}).situation
         r = OnnxGraspRanker({str(model)!r}).rank(situation, 5)
         assert "torch" not in sys.modules
@@ -45,18 +45,18 @@ def test_runtime_imports_and_ranks_without_torch(tmp_path):
     """)
     out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert out.returncode == 0, out.stderr
-    assert "runtime.ranking.onnx_ranker" in script and "modules;" in out.stdout
+    assert "cograsp.runtime.ranking.onnx_ranker" in script and "modules;" in out.stdout
     assert len(json.loads(out.stdout.split(";")[1].strip())) == 5
 
 
 def test_ranker_agrees_with_torch_model():
     import torch
 
-    from learning.evaluate.inference import embed_all
-    from learning.train.batching import prepare
-    from learning.train.trainer import load_checkpoint, normalisation_of
-    from runtime.ranking.affinity import affinity_matrix, top_pairs
-    from runtime.ranking.features import same_grasp_mask
+    from cograsp.learning.evaluate.inference import embed_all
+    from cograsp.learning.train.batching import prepare
+    from cograsp.learning.train.trainer import load_checkpoint, normalisation_of
+    from cograsp.runtime.ranking.affinity import affinity_matrix, top_pairs
+    from cograsp.runtime.ranking.features import same_grasp_mask
 
     ckpt, path = tiny_model()
     model, state = load_checkpoint(ckpt)
@@ -168,7 +168,7 @@ def test_model_with_wrong_metadata_or_inputs(tmp_path):
 
 
 def test_bad_inputs_have_clear_errors():
-    from runtime.geometry.raster import OccupancyRaster
+    from cograsp.runtime.geometry.raster import OccupancyRaster
 
     _, path = tiny_model()
     ranker = OnnxGraspRanker(path)
@@ -190,8 +190,8 @@ def test_bad_inputs_have_clear_errors():
 
 
 def test_map_canvas_marks_beyond_the_map_occupied():
-    from runtime.geometry.raster import OccupancyRaster
-    from runtime.ranking.features import map_canvas
+    from cograsp.runtime.geometry.raster import OccupancyRaster
+    from cograsp.runtime.ranking.features import map_canvas
 
     occ = np.zeros((20, 40), bool)  # 2 m x 4 m at 0.1 m
     occ[:, :10] = True
@@ -201,7 +201,7 @@ def test_map_canvas_marks_beyond_the_map_occupied():
 
 
 def test_rank_cli_prints_pairs_and_draws(tmp_path, capsys):
-    from runtime.cli.main import main
+    from cograsp.runtime.cli.main import main
 
     _, path = tiny_model()
     png = tmp_path / "rank.png"
@@ -221,7 +221,7 @@ def test_shipped_model_ranks_the_default_task():
     assert model.is_file(), "the shipped model is part of the repository"
     ranker = OnnxGraspRanker(model)
     assert "synthetic" in ranker.info.labels  # labelled as what it is until planner labels exist
-    from runtime.scene.tasks import load_task
+    from cograsp.runtime.scene.tasks import load_task
 
     r = ranker.rank(load_task(ROOT / "configs/tasks/default.yaml").situation, 5)
     assert r.pairs.shape == (5, 2) and np.all(np.diff(r.scores) <= 0)

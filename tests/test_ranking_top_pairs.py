@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from runtime.ranking.affinity import top_pairs
+from cograsp.runtime.ranking.affinity import top_pairs
 
 
 def brute_force(A, k, forbidden, order):
@@ -78,7 +78,7 @@ def test_top_pairs_fewer_allowed_than_k_and_none_allowed():
 
 
 def test_grasp_ids_match_rounded_grasp_points():
-    from runtime.ranking.features import grasp_ids, same_grasp_mask
+    from cograsp.runtime.ranking.features import grasp_ids, same_grasp_mask
 
     rng = np.random.default_rng(3)
     points = np.round(rng.uniform(-5.0, 9.0, size=(7, 2)), 3)  # on the 1e-6 grid: +4e-7 rounds back

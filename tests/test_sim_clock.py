@@ -1,5 +1,5 @@
-"""The simulated clock (``runtime.clock``) and lockstep over the bus (``runtime.bus.sim_clock``): simulated time
-passes only while every thread that takes part waits, whatever the host does meanwhile."""
+"""The simulated clock (``cograsp.runtime.clock``) and lockstep over the bus (``cograsp.runtime.bus.sim_clock``):
+simulated time passes only while every thread that takes part waits, whatever the host does meanwhile."""
 
 from __future__ import annotations
 
@@ -9,11 +9,11 @@ import time
 import pytest
 from bus_helpers import deploy_file
 
-from runtime.bus.deploy import load_deploy
-from runtime.bus.keys import Keys
-from runtime.bus.session import open_session
-from runtime.bus.sim_clock import ClockFollower, ClockServer, NoSimClock
-from runtime.clock import NS, WALL, ManualClock, SimClock
+from cograsp.runtime.bus.deploy import load_deploy
+from cograsp.runtime.bus.keys import Keys
+from cograsp.runtime.bus.session import open_session
+from cograsp.runtime.bus.sim_clock import ClockFollower, ClockServer, NoSimClock
+from cograsp.runtime.clock import NS, WALL, ManualClock, SimClock
 
 
 def test_wall_clock_waits_in_real_time():

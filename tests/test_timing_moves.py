@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from runtime.errors import TimingError
-from runtime.timing.limits import axis_limits
-from runtime.timing.point_to_point import move, stop
+from cograsp.runtime.errors import TimingError
+from cograsp.runtime.timing.limits import axis_limits
+from cograsp.runtime.timing.point_to_point import move, stop
 
 LIMITS = axis_limits(1.3, 1.0, 5.0, 2, allow_unlimited=False)
 

@@ -7,11 +7,11 @@ import math
 import numpy as np
 import pytest
 
-from runtime.errors import TimingError
-from runtime.planning.bezier import Chain
-from runtime.timing.limits import BASE_AXES, axis_limits, limit_usage
-from runtime.timing.path import ChainPath
-from runtime.timing.path_following import MAX_CHORD, SMOOTHING_TOLERANCE, rest_padded, time_path
+from cograsp.runtime.errors import TimingError
+from cograsp.runtime.planning.bezier import Chain
+from cograsp.runtime.timing.limits import BASE_AXES, axis_limits, limit_usage
+from cograsp.runtime.timing.path import ChainPath
+from cograsp.runtime.timing.path_following import MAX_CHORD, SMOOTHING_TOLERANCE, rest_padded, time_path
 
 RATE = 50.0
 # [m] the smoothing's tolerance (the planner re-check's 1 mm) plus the chords: far inside the 3 cm footprint margin
@@ -96,7 +96,7 @@ def test_path_that_cannot_be_smoothed_close_enough_fails_clearly():
 
 
 def test_setpoints_farther_than_allowed_from_the_planner_path_are_not_streamed(monkeypatch):
-    import runtime.timing.path_following as pf
+    import cograsp.runtime.timing.path_following as pf
 
     # the chords' allowance made negative: any measured deviation is then too far
     monkeypatch.setattr(pf, "MAX_CHORD", -SMOOTHING_TOLERANCE)
@@ -129,7 +129,7 @@ def test_bad_input_gives_clear_errors():
 
 
 def test_setpoint_chain_passes_through_the_setpoints_with_their_velocities(timed):
-    from runtime.timing.verified import setpoint_chain
+    from cograsp.runtime.timing.verified import setpoint_chain
 
     chain = setpoint_chain(timed)
     assert chain.segments == len(timed.q) - 1 and np.isclose(chain.h, 1.0 / RATE)
@@ -140,8 +140,8 @@ def test_setpoint_chain_passes_through_the_setpoints_with_their_velocities(timed
 
 @pytest.fixture(scope="module")
 def default_plan():
-    from runtime.planning.planner import CooperativePlanner
-    from runtime.scene.tasks import load_task
+    from cograsp.runtime.planning.planner import CooperativePlanner
+    from cograsp.runtime.scene.tasks import load_task
 
     situation = load_task("configs/tasks/default.yaml").situation
     plan = CooperativePlanner(situation).plan_pair(42, 116)
@@ -151,7 +151,7 @@ def default_plan():
 
 @pytest.mark.slow
 def test_planned_default_pair_is_timed_within_limits(default_plan):
-    from runtime.timing.limits import formation_limits
+    from cograsp.runtime.timing.limits import formation_limits
 
     situation, plan = default_plan
     limits = formation_limits(situation.robots)
@@ -163,9 +163,9 @@ def test_planned_default_pair_is_timed_within_limits(default_plan):
 
 @pytest.mark.slow
 def test_verified_timing_passes_the_re_check_and_stays_within_1_3_of_toppra(default_plan):
-    from bench.timing import toppra_duration
-    from runtime.timing.limits import USAGE, formation_limits
-    from runtime.timing.verified import TOLERANCES, time_verified
+    from cograsp.runtime.timing.limits import USAGE, formation_limits
+    from cograsp.runtime.timing.toppra import toppra_duration
+    from cograsp.runtime.timing.verified import TOLERANCES, time_verified
 
     situation, plan = default_plan
     limits = formation_limits(situation.robots)
@@ -180,8 +180,8 @@ def test_verified_timing_passes_the_re_check_and_stays_within_1_3_of_toppra(defa
 
 @pytest.mark.slow
 def test_verified_timing_fails_clearly_when_no_tolerance_passes_the_re_check(default_plan):
-    from runtime.timing.limits import formation_limits
-    from runtime.timing.verified import time_verified
+    from cograsp.runtime.timing.limits import formation_limits
+    from cograsp.runtime.timing.verified import time_verified
 
     situation, plan = default_plan
     moved = plan.chain.control_points.copy()
@@ -194,11 +194,11 @@ def test_verified_timing_fails_clearly_when_no_tolerance_passes_the_re_check(def
 def test_verified_timing_of_the_bar_path_stays_within_1_3_of_toppra():
     """A bench path with corners of many sizes (bench_bar (21, 67); the old (31, 71), 1.59x before the local
     smoothing, turns the bar further than joint 1 follows and is no longer feasible)."""
-    from bench.timing import toppra_duration
-    from runtime.planning.planner import CooperativePlanner
-    from runtime.scene.tasks import load_task
-    from runtime.timing.limits import USAGE, formation_limits
-    from runtime.timing.verified import time_verified
+    from cograsp.runtime.planning.planner import CooperativePlanner
+    from cograsp.runtime.scene.tasks import load_task
+    from cograsp.runtime.timing.limits import USAGE, formation_limits
+    from cograsp.runtime.timing.toppra import toppra_duration
+    from cograsp.runtime.timing.verified import time_verified
 
     situation = load_task("configs/tasks/bench_bar.yaml").situation
     plan = CooperativePlanner(situation).plan_pair(21, 67)

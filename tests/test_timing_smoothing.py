@@ -7,12 +7,12 @@ import math
 import numpy as np
 import pytest
 
-from runtime.errors import TimingError
-from runtime.planning.bezier import Chain
-from runtime.timing.limits import axis_limits
-from runtime.timing.path import ArcPath, ChainPath
-from runtime.timing.path_following import _weights, time_path
-from runtime.timing.smoothing import FORMATION_SHARE, SAMPLE, SmoothPath
+from cograsp.runtime.errors import TimingError
+from cograsp.runtime.planning.bezier import Chain
+from cograsp.runtime.timing.limits import axis_limits
+from cograsp.runtime.timing.path import ArcPath, ChainPath
+from cograsp.runtime.timing.path_following import _weights, time_path
+from cograsp.runtime.timing.smoothing import FORMATION_SHARE, SAMPLE, SmoothPath
 
 TOLERANCE = 2e-3   # [m]
 YAW_TOLERANCE = 1e-3   # [rad]

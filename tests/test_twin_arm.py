@@ -6,17 +6,18 @@ from __future__ import annotations
 import math
 import os
 import tempfile
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 pybullet = pytest.importorskip("pybullet")
 
-from runtime.arm import gen3lite  # noqa: E402
-from runtime.arm.poses import grasp_tool_rotation  # noqa: E402
-from runtime.config.robots import DEFAULT_ARM_MOUNT as ARM_MOUNT  # noqa: E402
-from sim_twin.arm_ik import ArmIk  # noqa: E402
-from sim_twin.robot_urdf import joint_indices, robot_urdf  # noqa: E402
+from cograsp.runtime.arm import gen3lite  # noqa: E402
+from cograsp.runtime.arm.poses import grasp_tool_rotation  # noqa: E402
+from cograsp.runtime.config.robots import DEFAULT_ARM_MOUNT as ARM_MOUNT  # noqa: E402
+from cograsp.sim_twin.arm_ik import ArmIk  # noqa: E402
+from cograsp.sim_twin.robot_urdf import joint_indices, robot_urdf  # noqa: E402
 
 CHASSIS_TOP = ARM_MOUNT[2]
 
@@ -160,10 +161,12 @@ class _CountingIk:
 
 def _arm_at_home(ik):
     """A ``TwinArm`` at the twin's home posture with none of its bus or world, solving through a counting IK."""
-    from bench.twin_reach_search import arm_at_home
-    from sim_twin.backends.arm import TwinArm
+    from cograsp.runtime.arm.poses import HOME_TOOL
+    from cograsp.runtime.bus.deploy import load_deploy
+    from cograsp.sim_twin.backends.arm import TwinArm
 
-    return arm_at_home(TwinArm, _CountingIk(ik))
+    cfg = load_deploy(Path(__file__).resolve().parents[1] / "configs/deploy/loopback.yaml").robot("robot1").arm
+    return TwinArm.detached(cfg, _CountingIk(ik), ik.solve_grasp(np.array(HOME_TOOL)).q)
 
 
 def _run(arm, goal):
@@ -179,7 +182,7 @@ def _run(arm, goal):
 
 
 def test_a_reach_from_the_seed_postures_is_solved_one_ik_solve_per_control_tick(ik):
-    from runtime.arm.poses import HOME_TOOL
+    from cograsp.runtime.arm.poses import HOME_TOOL
 
     # 6 cm beside home with the palm turned to +y: the warm start misses, one seed posture reaches
     p_goal = np.array(HOME_TOOL) + [0.0, 0.06, 0.0]
@@ -198,7 +201,7 @@ def test_a_reach_from_the_seed_postures_is_solved_one_ik_solve_per_control_tick(
 
 
 def test_a_turn_on_the_spot_onto_another_branch_is_refused_and_said(ik):
-    from runtime.arm.poses import HOME_TOOL
+    from cograsp.runtime.arm.poses import HOME_TOOL
 
     # at home with the palm turned outwards: every posture that reaches it is more than 45 degrees away
     p_goal = np.array(HOME_TOOL)
@@ -209,7 +212,7 @@ def test_a_turn_on_the_spot_onto_another_branch_is_refused_and_said(ik):
 
 
 def test_a_goal_that_continues_a_running_reach_is_not_refused_mid_swing(ik):
-    from runtime.arm.poses import HOME_TOOL
+    from cograsp.runtime.arm.poses import HOME_TOOL
 
     # the reach of the test above swings the joints by about 210 degrees; just after it starts, the next goal of
     # the stream is 4.5 cm from the tool: counted from the joints it would be a posture change (and the arm would

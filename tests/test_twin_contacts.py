@@ -1,5 +1,5 @@
-"""The twin's contact judge (``sim_twin.contacts.step_contacts``) against Bullet's kept contact points: a point that
-the solver still reports as penetrating after the bodies parted is not a contact; a real penetration is, with the
+"""The twin's contact judge (``cograsp.sim_twin.contacts.step_contacts``) against Bullet's kept contact points: a point
+that the solver still reports as penetrating after the bodies parted is not a contact; a real penetration is, with the
 depth of a fresh closest-point query."""
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ pybullet = pytest.importorskip("pybullet")
 
 from pybullet_utils.bullet_client import BulletClient  # noqa: E402
 
-from sim_twin.contacts import CONTACT_DEPTH_TOL, step_contacts  # noqa: E402
+from cograsp.sim_twin.contacts import CONTACT_DEPTH_TOL, step_contacts  # noqa: E402
 
 # a prism sliding and turning past a wall's corner: found by a seeded search for Bullet's stale kept point (its
 # refreshed distance along the old normal turns negative while the prism is millimetres clear)

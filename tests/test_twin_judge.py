@@ -1,8 +1,8 @@
 """The twin as the mission's judge: a TwinServer on loopback Zenoh, the bases at a feasible pair's grasp positions,
 both arms driven over the bus through pre-grasp, grasp, close, lift, lower and release with the targets of
-``runtime.arm.poses``: both grippers hold, the object rises by the lift, and ``twin/contacts`` reports
+``cograsp.runtime.arm.poses``: both grippers hold, the object rises by the lift, and ``twin/contacts`` reports
 nothing; an arm pushed into the table is reported, with its bodies. The twin runs on simulated time in lockstep
-with this test's thread (``runtime.bus.sim_clock``), so the reaches' timings hold on a loaded host."""
+with this test's thread (``cograsp.runtime.bus.sim_clock``), so the reaches' timings hold on a loaded host."""
 
 from __future__ import annotations
 
@@ -14,19 +14,19 @@ from bus_helpers import deploy_file
 
 pytest.importorskip("pybullet")
 
-from runtime.arm.poses import grasp_heights, grasp_targets  # noqa: E402
-from runtime.bus import messages as m  # noqa: E402
-from runtime.bus.deploy import load_deploy  # noqa: E402
-from runtime.bus.keys import Keys  # noqa: E402
-from runtime.bus.liveliness import declare_runtime  # noqa: E402
-from runtime.bus.pubsub import SETPOINT, Publisher, Subscriber  # noqa: E402
-from runtime.bus.session import open_session  # noqa: E402
-from runtime.bus.sim_clock import ClockFollower  # noqa: E402
-from runtime.bus.stamps import Stamper  # noqa: E402
-from runtime.clock import SimClock  # noqa: E402
-from runtime.geometry.transforms import Pose2  # noqa: E402
-from runtime.grasping.candidates import sample_grasp_candidates  # noqa: E402
-from runtime.scene.tasks import load_task  # noqa: E402
+from cograsp.runtime.arm.poses import grasp_heights, grasp_targets  # noqa: E402
+from cograsp.runtime.bus import messages as m  # noqa: E402
+from cograsp.runtime.bus.deploy import load_deploy  # noqa: E402
+from cograsp.runtime.bus.keys import Keys  # noqa: E402
+from cograsp.runtime.bus.liveliness import declare_runtime  # noqa: E402
+from cograsp.runtime.bus.pubsub import SETPOINT, Publisher, Subscriber  # noqa: E402
+from cograsp.runtime.bus.session import open_session  # noqa: E402
+from cograsp.runtime.bus.sim_clock import ClockFollower  # noqa: E402
+from cograsp.runtime.bus.stamps import Stamper  # noqa: E402
+from cograsp.runtime.clock import SimClock  # noqa: E402
+from cograsp.runtime.geometry.transforms import Pose2  # noqa: E402
+from cograsp.runtime.grasping.candidates import sample_grasp_candidates  # noqa: E402
+from cograsp.runtime.scene.tasks import load_task  # noqa: E402
 
 TASK = "configs/tasks/default.yaml"
 PAIR = (42, 116)  # feasible (tests/test_twin_replay.py plans it): the bar's two ends, grasp points 3 and 7
@@ -38,7 +38,7 @@ class Bench:
     thread taking part: arm setpoints out; status, truth and contacts in."""
 
     def __init__(self, tmp_path):
-        from sim_twin.backends.server import ServeOptions, TwinServer
+        from cograsp.sim_twin.backends.server import ServeOptions, TwinServer
 
         self.situation = sit = load_task(TASK).situation
         cand = sample_grasp_candidates(sit)

@@ -11,12 +11,12 @@ import pytest
 
 pytest.importorskip("pybullet")
 
-from runtime.geometry.convex import ConvexPolygon, batch_penetration  # noqa: E402
-from runtime.planning.bezier import Chain  # noqa: E402
-from runtime.planning.planner import CooperativePlanner, PlannerOptions  # noqa: E402
-from runtime.scene.tasks import load_task  # noqa: E402
-from sim_twin.replay import grasp_indices_of, replay  # noqa: E402
-from sim_twin.world import TwinWorld  # noqa: E402
+from cograsp.runtime.geometry.convex import ConvexPolygon, batch_penetration  # noqa: E402
+from cograsp.runtime.planning.bezier import Chain  # noqa: E402
+from cograsp.runtime.planning.planner import CooperativePlanner, PlannerOptions  # noqa: E402
+from cograsp.runtime.scene.tasks import load_task  # noqa: E402
+from cograsp.sim_twin.replay import grasp_indices_of, replay  # noqa: E402
+from cograsp.sim_twin.world import TwinWorld  # noqa: E402
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 
@@ -99,7 +99,7 @@ class _BaseDrift:
 
     def reach(self, t):
         """Horizontal distance [m] of robot 1's base centre from its grasp point at time t."""
-        from runtime.geometry.transforms import Pose2
+        from cograsp.runtime.geometry.transforms import Pose2
 
         q = self.at(np.array([t]))[0]
         p = Pose2(q[4], q[5], q[6]).apply(self.situation.object.grasp_points[self.grasp])
@@ -137,7 +137,7 @@ def test_world_is_built_from_the_configs():
 def test_cli_replays_and_writes_a_gif(planned, tmp_path, capsys):
     from PIL import Image
 
-    from runtime.cli.main import main
+    from cograsp.runtime.cli.main import main
 
     out = tmp_path / "replay.gif"
     rc = main(["twin", "replay", str(CONFIGS / "tasks/default.yaml"), "--pair", "42", "116", "--duration", "1.0",
@@ -151,7 +151,7 @@ def test_cli_replays_and_writes_a_gif(planned, tmp_path, capsys):
 
 
 def test_cli_twin_lists_its_subcommands():
-    from runtime.cli.main import build_parser
+    from cograsp.runtime.cli.main import build_parser
 
     with pytest.raises(SystemExit):
         build_parser().parse_args(["twin"])  # a sub-subcommand is required

@@ -2,7 +2,7 @@
 process) on the other side, exactly as a runtime would meet the lab.
 
 The twin runs on simulated time (``--sim-time``) and this process follows its clock in lockstep, its test thread
-taking part (``runtime.bus.sim_clock``): the twin steps only while the test waits on the clock, so rates, speeds
+taking part (``cograsp.runtime.bus.sim_clock``): the twin steps only while the test waits on the clock, so rates, speeds
 and the 150 ms bounds are measured in simulated time and hold on a loaded host. The real-time loop is measured by
 ``bench/twin_serve.py``.
 """
@@ -19,19 +19,19 @@ import numpy as np
 import pytest
 from bus_helpers import Proc, deploy_file, runtime
 
-from runtime.arm.poses import grasp_heights, grasp_tool_rotation
-from runtime.bus import messages as m
-from runtime.bus.deploy import load_deploy
-from runtime.bus.keys import Keys
-from runtime.bus.liveliness import AliveWatch, declare_owner, declare_runtime
-from runtime.bus.pubsub import ESTOP, SETPOINT, Publisher, Subscriber
-from runtime.bus.session import open_session
-from runtime.bus.sim_clock import ClockFollower
-from runtime.bus.stamps import Stamper
-from runtime.clock import NS, SimClock
-from runtime.config.robots import DEFAULT_ARM_MOUNT
-from runtime.geometry.rotations import matrix_quaternion
-from runtime.scene.tasks import load_task
+from cograsp.runtime.arm.poses import grasp_heights, grasp_tool_rotation
+from cograsp.runtime.bus import messages as m
+from cograsp.runtime.bus.deploy import load_deploy
+from cograsp.runtime.bus.keys import Keys
+from cograsp.runtime.bus.liveliness import AliveWatch, declare_owner, declare_runtime
+from cograsp.runtime.bus.pubsub import ESTOP, SETPOINT, Publisher, Subscriber
+from cograsp.runtime.bus.session import open_session
+from cograsp.runtime.bus.sim_clock import ClockFollower
+from cograsp.runtime.bus.stamps import Stamper
+from cograsp.runtime.clock import NS, SimClock
+from cograsp.runtime.config.robots import DEFAULT_ARM_MOUNT
+from cograsp.runtime.geometry.rotations import matrix_quaternion
+from cograsp.runtime.scene.tasks import load_task
 
 CHASSIS_TOP = DEFAULT_ARM_MOUNT[2]
 
@@ -383,8 +383,8 @@ def test_mocap_dropouts_are_invalid_samples(tmp_path):
 
 
 def test_bad_options_name_the_option_and_the_allowed_values(capsys):
-    from sim_twin.backends.mocap_model import MocapModel, MocapNoise
-    from sim_twin.backends.server import ServeOptions, TwinServeError, TwinServer
+    from cograsp.sim_twin.backends.mocap_model import MocapModel, MocapNoise
+    from cograsp.sim_twin.backends.server import ServeOptions, TwinServeError, TwinServer
 
     sit, deploy = load_task(TASK).situation, load_deploy("loopback")
     with pytest.raises(TwinServeError, match=r"--object-body 'crate' is not a mocap body .*bodies: dingo1, "
@@ -399,14 +399,14 @@ def test_bad_options_name_the_option_and_the_allowed_values(capsys):
     # the robots never run on simulated time: neither the twin nor the runtime takes it on a lab config
     with pytest.raises(TwinServeError, match=r"--sim-time: .*lab.yaml is a lab deploy config"):
         TwinServer(sit, load_deploy("configs/deploy/lab.yaml"), ServeOptions(sim_time=True))
-    from runtime.cli.main import main
+    from cograsp.runtime.cli.main import main
 
     assert main(["run", TASK, "--deploy", "configs/deploy/lab.yaml", "--sim-time"]) == 2
     assert "--sim-time: configs/deploy/lab.yaml is a lab deploy config" in capsys.readouterr().err
 
 
 def test_dropout_model_share_and_burst_length():
-    from sim_twin.backends.mocap_model import MocapModel, MocapNoise
+    from cograsp.sim_twin.backends.mocap_model import MocapModel, MocapNoise
 
     model = MocapModel(("a",), MocapNoise(0.0, 0.0, dropout=0.2, dropout_length=5.0), seed=1)
     valid = [model.observe("a", np.zeros(3), np.array([0.0, 0.0, 0.0, 1.0]))[2] for _ in range(20000)]
@@ -417,7 +417,7 @@ def test_dropout_model_share_and_burst_length():
 
 
 def test_a_slow_step_is_logged_with_where_its_time_went(tmp_path, caplog):
-    from sim_twin.backends.server import TwinServer
+    from cograsp.sim_twin.backends.server import TwinServer
 
     server = TwinServer(load_task(TASK).situation, load_deploy(deploy_file(tmp_path)))
     try:
@@ -429,7 +429,7 @@ def test_a_slow_step_is_logged_with_where_its_time_went(tmp_path, caplog):
             control(dt)
 
         arm.control = slow_control
-        with caplog.at_level("WARNING", logger="sim_twin.backends.server"):
+        with caplog.at_level("WARNING", logger="cograsp.sim_twin.backends.server"):
             stats = server.run(duration=0.3)
     finally:
         server.close()

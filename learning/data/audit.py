@@ -3,8 +3,8 @@
 - Feasible labels: the stored trajectory is re-checked with the planner's dense re-check at twice its samples
   (100 per segment) and replayed in the twin in full (not stopping at the first report); both must be clean.
 - Infeasible labels: the pair is planned again by a fresh planner with ``factor`` times the budgets (the per-pair
-  caps on regions grown and corridor points inserted, the module constants of ``runtime.planning.region_chain``, set
-  for the audit only; the NLP iteration limits; any wall-clock limits the labels had), and a trajectory it finds
+  caps on regions grown and corridor points inserted, the module constants of ``cograsp.runtime.planning.region_chain``,
+  set for the audit only; the NLP iteration limits; any wall-clock limits the labels had), and a trajectory it finds
   is replayed; a clean one makes the label a false negative. (A fresh planner lacks the regions that the pairs
   planned before this one grew in the label's run.) Reasons that
   are proofs (start checks, ``no_corridor``) can only come back the same; the rate is reported over all sampled
@@ -24,19 +24,19 @@ from typing import NamedTuple
 
 import numpy as np
 
-from learning.data.folders import dataset_situations, generation_folder, situation_of
-from learning.data.generate import GENERATION_NAME
-from learning.data.label import label_pair, replay_inputs, replay_quietly
-from learning.data.shard import Shard, ShardError, read_shard, shard_paths
-from learning.data.spec import SpecError, spec_from_json
-from runtime.config.reader import atomic_write_bytes
-from runtime.drake_log import quiet_drake
-from runtime.grasping.candidates import sample_grasp_candidates
-from runtime.planning.formation import pair_formation
-from runtime.planning.planner import PROOF_REASONS, CooperativePlanner
-from runtime.planning.recheck import recheck
-from runtime.scene.situation import Situation
-from sim_twin.replay import grasp_indices_of
+from cograsp.learning.data.folders import dataset_situations, generation_folder, situation_of
+from cograsp.learning.data.generate import GENERATION_NAME
+from cograsp.learning.data.label import label_pair, replay_inputs, replay_quietly
+from cograsp.learning.data.shard import Shard, ShardError, read_shard, shard_paths
+from cograsp.learning.data.spec import SpecError, spec_from_json
+from cograsp.runtime.config.reader import atomic_write_bytes
+from cograsp.runtime.drake_log import quiet_drake
+from cograsp.runtime.grasping.candidates import sample_grasp_candidates
+from cograsp.runtime.planning.formation import pair_formation
+from cograsp.runtime.planning.planner import PROOF_REASONS, CooperativePlanner
+from cograsp.runtime.planning.recheck import recheck
+from cograsp.runtime.scene.situation import Situation
+from cograsp.sim_twin.replay import grasp_indices_of
 
 AUDIT_NAME = "audit.json"
 RECHECK_SAMPLES = 100
@@ -73,7 +73,7 @@ PLANNER_CAPS = ("MAX_BASE_GROWTH_PER_PAIR", "MAX_OBJECT_GROWTH_PER_PAIR", "MAX_G
 @contextlib.contextmanager
 def larger_planner_caps(factor: float):
     """The region chain's per-pair count caps times ``factor`` while inside (this process only; restored after)."""
-    from runtime.planning import region_chain
+    from cograsp.runtime.planning import region_chain
 
     old = {name: getattr(region_chain, name) for name in PLANNER_CAPS}
     try:

@@ -14,16 +14,16 @@ from pathlib import Path
 
 import numpy as np
 
-from learning.data.audit import AUDIT_NAME, PROOF_REASONS
-from learning.data.fidelity import FIDELITY_NAME
-from learning.data.folders import MINED_NAME
-from learning.data.generate import GENERATION_NAME
-from learning.data.index import build_index
-from learning.data.label import LABEL_REASONS
-from learning.data.shard import Shard, ShardError, read_shard, shard_paths
-from learning.data.spec import SpecError, spec_from_json
-from runtime.config.reader import atomic_write_bytes
-from runtime.planning.planner import UNPROVED_REASONS
+from cograsp.learning.data.audit import AUDIT_NAME, PROOF_REASONS
+from cograsp.learning.data.fidelity import FIDELITY_NAME
+from cograsp.learning.data.folders import MINED_NAME
+from cograsp.learning.data.generate import GENERATION_NAME
+from cograsp.learning.data.index import build_index
+from cograsp.learning.data.label import LABEL_REASONS
+from cograsp.learning.data.shard import Shard, ShardError, read_shard, shard_paths
+from cograsp.learning.data.spec import SpecError, spec_from_json
+from cograsp.runtime.config.reader import atomic_write_bytes
+from cograsp.runtime.planning.planner import UNPROVED_REASONS
 
 
 def _pct(x: float) -> str:

@@ -1,4 +1,5 @@
-"""``cograsp data generate|audit|card|mine``: registered as the entry point ``data = "learning.data.cli:register"``.
+"""``cograsp data generate|audit|card|mine``: registered as the entry point ``data =
+"cograsp.learning.data.cli:register"``.
 
 Heavy imports (Drake, PyBullet, Dask, matplotlib) happen inside each ``func``.
 """
@@ -106,8 +107,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _spec(args: argparse.Namespace):
-    from learning.data.spec import GenerationSpec, SpecError, parse_range
-    from runtime.scene.datasets import load_dataset
+    from cograsp.learning.data.spec import GenerationSpec, SpecError, parse_range
+    from cograsp.runtime.scene.datasets import load_dataset
 
     if args.workers is None:
         args.workers = os.cpu_count() or 1
@@ -127,7 +128,7 @@ def _spec(args: argparse.Namespace):
 
 
 def run_generate(args: argparse.Namespace) -> int:
-    from learning.data.generate import generate
+    from cograsp.learning.data.generate import generate
 
     spec = _spec(args)
     try:
@@ -148,8 +149,8 @@ def run_generate(args: argparse.Namespace) -> int:
 
 
 def run_mine(args: argparse.Namespace) -> int:
-    from learning.data.mine import mine
-    from learning.data.spec import SpecError
+    from cograsp.learning.data.mine import mine
+    from cograsp.learning.data.spec import SpecError
 
     workers = (os.cpu_count() or 1) if args.workers is None else args.workers
     if workers < 0:
@@ -168,11 +169,11 @@ def run_mine(args: argparse.Namespace) -> int:
 
 
 def run_audit(args: argparse.Namespace) -> int:
-    from learning.data.audit import audit
+    from cograsp.learning.data.audit import audit
 
     if args.judge == "full":
-        from learning.data.fidelity import fidelity_audit
-        from learning.data.spec import SpecError
+        from cograsp.learning.data.fidelity import fidelity_audit
+        from cograsp.learning.data.spec import SpecError
 
         if args.sample < 1:
             raise SpecError(f"--sample {args.sample}: must be at least 1")
@@ -188,7 +189,7 @@ def run_audit(args: argparse.Namespace) -> int:
 
 
 def run_card(args: argparse.Namespace) -> int:
-    from learning.data.card import write_card
+    from cograsp.learning.data.card import write_card
 
     path, bad = write_card(args.folder, args.out, cores=args.cores, note=args.note)
     print(f"wrote {path}")

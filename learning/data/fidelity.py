@@ -11,7 +11,7 @@ object paths of earlier feasible pairs, so those are planned again first, at mos
 - the **fast judge again** (``PlannerOptions(regions=False)``), which must give the stored label (the labels are
   reproducible), and, when it calls the pair feasible, the **twin's replay of its trajectory** (carried as the
   labels' full judge carries it): the replay-clean rate of the arm-aware planner;
-- the **full judge** (regions and the NLP, then the replay, ``learning.data.label.label_pair``), with regions
+- the **full judge** (regions and the NLP, then the replay, ``cograsp.learning.data.label.label_pair``), with regions
   grown only for the sampled pairs of the situation.
 
 Rates (weighted): fast feasible but full infeasible, over the fast judge's feasible labels; fast infeasible but
@@ -30,17 +30,17 @@ from typing import NamedTuple
 
 import numpy as np
 
-from learning.data.audit import wilson
-from learning.data.folders import dataset_situations, situation_of
-from learning.data.label import label_pair, replay_inputs, replay_quietly
-from learning.data.shard import ShardError, read_shard, shard_paths
-from learning.data.spec import SpecError
-from runtime.config.reader import atomic_write_bytes
-from runtime.drake_log import quiet_drake
-from runtime.grasping.candidates import sample_grasp_candidates
-from runtime.planning.planner import MAX_OBJECT_PATHS, PROOF_REASONS, CooperativePlanner, PlannerOptions
-from runtime.progress import Progress
-from sim_twin.replay import grasp_indices_of
+from cograsp.learning.data.audit import wilson
+from cograsp.learning.data.folders import dataset_situations, situation_of
+from cograsp.learning.data.label import label_pair, replay_inputs, replay_quietly
+from cograsp.learning.data.shard import ShardError, read_shard, shard_paths
+from cograsp.learning.data.spec import SpecError
+from cograsp.runtime.config.reader import atomic_write_bytes
+from cograsp.runtime.drake_log import quiet_drake
+from cograsp.runtime.grasping.candidates import sample_grasp_candidates
+from cograsp.runtime.planning.planner import MAX_OBJECT_PATHS, PROOF_REASONS, CooperativePlanner, PlannerOptions
+from cograsp.runtime.progress import Progress
+from cograsp.sim_twin.replay import grasp_indices_of
 
 FIDELITY_NAME = "fidelity.json"
 

@@ -6,11 +6,11 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from learning.data.generate import GENERATION_NAME
-from learning.data.shard import Shard
-from learning.data.spec import SpecError, spec_from_json
-from runtime.scene.datasets import load_dataset
-from runtime.scene.situation import Situation
+from cograsp.learning.data.generate import GENERATION_NAME
+from cograsp.learning.data.shard import Shard
+from cograsp.learning.data.spec import SpecError, spec_from_json
+from cograsp.runtime.scene.datasets import load_dataset
+from cograsp.runtime.scene.situation import Situation
 
 MINED_NAME = "mined.json"
 

@@ -23,13 +23,13 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import NamedTuple
 
-from learning.data.index import IndexResult, assign_splits, build_index
-from learning.data.label import SituationJob, label_situation
-from learning.data.shard import ShardError, read_shard, shard_name, write_shard
-from learning.data.spec import GenerationSpec, SpecError, config_hash, selected_situations, spec_to_json
-from runtime.config.reader import atomic_write_bytes
-from runtime.grasping.candidates import sample_grasp_candidates
-from runtime.progress import Progress
+from cograsp.learning.data.index import IndexResult, assign_splits, build_index
+from cograsp.learning.data.label import SituationJob, label_situation
+from cograsp.learning.data.shard import ShardError, read_shard, shard_name, write_shard
+from cograsp.learning.data.spec import GenerationSpec, SpecError, config_hash, selected_situations, spec_to_json
+from cograsp.runtime.config.reader import atomic_write_bytes
+from cograsp.runtime.grasping.candidates import sample_grasp_candidates
+from cograsp.runtime.progress import Progress
 
 log = logging.getLogger(__name__)
 GENERATION_NAME = "generation.json"
@@ -96,7 +96,7 @@ SPLIT_PRIORITY = {"novel": 0, "test": 1, "val": 2, "train": 3}
 
 def labelling_order(jobs: list[SituationJob], spec: GenerationSpec) -> list[SituationJob]:
     """``jobs`` with the test split first, then validation, then training (each in dataset order), by the split
-    the index gives once every selected situation is labelled (``learning.data.index.assign_splits``)."""
+    the index gives once every selected situation is labelled (``cograsp.learning.data.index.assign_splits``)."""
     rows = [{"situation_hash": job.situation.content_hash()} for job in jobs]
     assign_splits(rows, spec.split, spec.seed)
     rank = [SPLIT_PRIORITY[r["split"]] for r in rows]

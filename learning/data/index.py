@@ -13,9 +13,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-from learning.data.shard import ShardError, read_shard, shard_paths
-from learning.data.spec import SPLIT_MODES, SpecError, split_counts
-from runtime.config.reader import atomic_write_bytes
+from cograsp.learning.data.shard import ShardError, read_shard, shard_paths
+from cograsp.learning.data.spec import SPLIT_MODES, SpecError, split_counts
+from cograsp.runtime.config.reader import atomic_write_bytes
 
 INDEX_NAME = "index.json"
 

@@ -21,14 +21,14 @@ from typing import NamedTuple
 
 import numpy as np
 
-from learning.data.spec import REPLAY_VERSION, GenerationSpec, pair_sample
-from runtime.drake_log import quiet_drake
-from runtime.grasping.candidates import sample_grasp_candidates
-from runtime.mission.config import MissionConfig
-from runtime.planning.planner import PLANNER_VERSION, REASONS, CooperativePlanner, PlanResult
-from runtime.scene.situation import Situation
-from sim_twin.replay import KINDS as REPLAY_KINDS
-from sim_twin.replay import as_carried, grasp_indices_of, replay, within_speed
+from cograsp.learning.data.spec import REPLAY_VERSION, GenerationSpec, pair_sample
+from cograsp.runtime.drake_log import quiet_drake
+from cograsp.runtime.grasping.candidates import sample_grasp_candidates
+from cograsp.runtime.mission.config import MissionConfig
+from cograsp.runtime.planning.planner import PLANNER_VERSION, REASONS, CooperativePlanner, PlanResult
+from cograsp.runtime.scene.situation import Situation
+from cograsp.sim_twin.replay import KINDS as REPLAY_KINDS
+from cograsp.sim_twin.replay import as_carried, grasp_indices_of, replay, within_speed
 
 #: every reason a label can carry, in code order (shard ``reason`` indexes this list)
 LABEL_REASONS = tuple(REASONS) + tuple(f"replay_{k}" for k in REPLAY_KINDS)
@@ -108,13 +108,13 @@ def native_stdout_silenced():
 
 def replay_inputs(situation: Situation, chain) -> tuple[Situation, object]:
     """(situation, chain) as a label's replay takes them: the object at the mission's carry height, the chain
-    slowed to the bases' speed limit (see ``sim_twin.replay.as_carried`` and ``within_speed``)."""
+    slowed to the bases' speed limit (see ``cograsp.sim_twin.replay.as_carried`` and ``within_speed``)."""
     return (as_carried(situation, REPLAY_LIFT),
             within_speed(chain, situation.robots.base.max_speed, REPLAY_SPEED_USAGE))
 
 
 def replay_quietly(situation: Situation, chain, grasps: tuple[int, int], **kwargs):
-    """``sim_twin.replay.replay`` without PyBullet's prints on stdout."""
+    """``cograsp.sim_twin.replay.replay`` without PyBullet's prints on stdout."""
     with native_stdout_silenced():
         return replay(situation, chain, grasps, **kwargs)
 
@@ -142,7 +142,7 @@ def sampling_meta(spec: GenerationSpec, n_all: int, n: int, n_proven: int, n_pos
 
 def label_situation(job: SituationJob, on_pair: Callable[[PairLabel], None] | None = None
                     ) -> tuple[dict, dict[str, np.ndarray]]:
-    """(meta, arrays) of the situation's shard (see ``learning.data.shard``); ``on_pair`` sees every label."""
+    """(meta, arrays) of the situation's shard (see ``cograsp.learning.data.shard``); ``on_pair`` sees every label."""
     quiet_drake()
     started = datetime.now(UTC).isoformat(timespec="seconds")
     t0, cpu0 = time.perf_counter(), time.process_time()
@@ -202,7 +202,7 @@ def label_situation(job: SituationJob, on_pair: Callable[[PairLabel], None] | No
 def shard_arrays(candidates, raster, proven: list[tuple[int, int, str, str, float]], planned: list[PairLabel],
                  planned_stratum: int, timing_names: tuple[str, ...] = TIMING_NAMES,
                  trajectories: bool = True) -> dict[str, np.ndarray]:
-    """A shard's arrays (``learning.data.shard``): the pairs ``proven`` infeasible by the cheap checks (i, j,
+    """A shard's arrays (``cograsp.learning.data.shard``): the pairs ``proven`` infeasible by the cheap checks (i, j,
     reason, detail, seconds; stratum 0) first, then the ``planned`` labels (stratum ``planned_stratum``), with
     the stage timings ``timing_names``; ``trajectories``: keep the planned chains. Without them (the fast
     judge's shards: a pair can be planned again) the rows are sorted by pair (i, then j) and the timings kept

@@ -10,7 +10,7 @@ unlabelled true positives become labels.
 A mined folder is an overlay of its base: ``mined.json`` (base folder, model and its sha256, top, runs) and
 ``shards/`` (one per mined situation, named as in the base; stratum 0 holds the mined pairs, ``meta["mined"]``
 their ranks). Training and evaluation read it as the base's samples with the mined labels added and the base's
-splits (``learning.train.samples_io``). Resumable like generation: a finished shard of the same settings is
+splits (``cograsp.learning.train.samples_io``). Resumable like generation: a finished shard of the same settings is
 skipped, a damaged one mined again.
 """
 
@@ -27,23 +27,23 @@ from typing import NamedTuple
 
 import numpy as np
 
-from learning.data.folders import MINED_NAME, dataset_situations, situation_of
-from learning.data.generate import GENERATION_NAME, dask_results, serial_results, succeeded
-from learning.data.index import load_index
-from learning.data.label import (
+from cograsp.learning.data.folders import MINED_NAME, dataset_situations, situation_of
+from cograsp.learning.data.generate import GENERATION_NAME, dask_results, serial_results, succeeded
+from cograsp.learning.data.index import load_index
+from cograsp.learning.data.label import (
     LABEL_REASONS,
     TIMING_NAMES,
     label_pair,
     shard_arrays,
     situation_meta,
 )
-from learning.data.shard import ShardError, read_shard, write_shard
-from learning.data.spec import REPLAY_VERSION, SpecError, spec_from_json
-from runtime.config.reader import atomic_write_bytes
-from runtime.drake_log import quiet_drake
-from runtime.planning.planner import PLANNER_VERSION
-from runtime.progress import Progress
-from runtime.scene.situation import Situation
+from cograsp.learning.data.shard import ShardError, read_shard, write_shard
+from cograsp.learning.data.spec import REPLAY_VERSION, SpecError, spec_from_json
+from cograsp.runtime.config.reader import atomic_write_bytes
+from cograsp.runtime.drake_log import quiet_drake
+from cograsp.runtime.planning.planner import PLANNER_VERSION
+from cograsp.runtime.progress import Progress
+from cograsp.runtime.scene.situation import Situation
 
 SPLITS = ("train", "val", "test", "novel")   # as a dataset index names them
 DEFAULT_SPLITS = ("train",)  # validation and test stay as the base labelled them: model choice and reports compare
@@ -101,11 +101,11 @@ def model_sha256(path: str | Path) -> str:
 
 def mine_situation(job: MineJob) -> tuple[dict, dict[str, np.ndarray]]:
     """(meta, arrays) of one situation's mined shard."""
-    from runtime.grasping.candidates import sample_grasp_candidates
-    from runtime.planning.formation import check_start
-    from runtime.planning.planner import CooperativePlanner
-    from runtime.ranking.onnx_ranker import OnnxGraspRanker
-    from runtime.ranking.sample import sample_from_situation
+    from cograsp.runtime.grasping.candidates import sample_grasp_candidates
+    from cograsp.runtime.planning.formation import check_start
+    from cograsp.runtime.planning.planner import CooperativePlanner
+    from cograsp.runtime.ranking.onnx_ranker import OnnxGraspRanker
+    from cograsp.runtime.ranking.sample import sample_from_situation
 
     quiet_drake()
     started = datetime.now(UTC).isoformat(timespec="seconds")

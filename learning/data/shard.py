@@ -34,10 +34,10 @@ from typing import NamedTuple
 
 import numpy as np
 
-from learning.data.spec import SHARD_FORMAT
-from runtime.config.reader import atomic_write_bytes
-from runtime.errors import CograspError
-from runtime.planning.bezier import Chain
+from cograsp.learning.data.spec import SHARD_FORMAT
+from cograsp.runtime.config.reader import atomic_write_bytes
+from cograsp.runtime.errors import CograspError
+from cograsp.runtime.planning.bezier import Chain
 
 ARRAYS = ("candidates", "grasp_index", "sample_index", "raster", "raster_origin", "pairs", "stratum", "label", "reason",
           "attempts", "traj_offsets", "traj_control", "traj_h", "replay_time", "timings")
@@ -98,9 +98,9 @@ class Shard(NamedTuple):
 
     def plan_order(self) -> np.ndarray:
         """(n,) row numbers in the order the labeller planned the pairs: the situation's seeded pair order
-        (``learning.data.spec.pair_sample``). The planner borrows from pairs planned before, so re-planning a
+        (``cograsp.learning.data.spec.pair_sample``). The planner borrows from pairs planned before, so re-planning a
         pair as it was labelled means planning the pairs before it in this order first."""
-        from learning.data.spec import pair_sample
+        from cograsp.learning.data.spec import pair_sample
 
         m = self.m
         order = pair_sample(m, None, int(self.meta["settings"]["seed"]), self.meta["situation_hash"])

@@ -16,15 +16,15 @@ from typing import NamedTuple
 
 import numpy as np
 
-from runtime.errors import CograspError
-from runtime.planning.planner import PLANNER_VERSION, PlannerOptions
-from runtime.scene.datasets import DatasetConfig, load_dataset
+from cograsp.runtime.errors import CograspError
+from cograsp.runtime.planning.planner import PLANNER_VERSION, PlannerOptions
+from cograsp.runtime.scene.datasets import DatasetConfig, load_dataset
 
 #: how a label's twin replay is run (learning/data/label.py: carry height, re-timing); bump when verdicts can change
 REPLAY_VERSION = ("replay-5: carried at the mission's lift (8 cm), slowed to 0.9 of the base speed limit;"
                   " the arms follow the planner's numpy IK from its arm-check start posture (PyBullet's IK where"
                   " that misses); foam-board object (30 kg/m^3), contacts confirmed by a closest-point query")
-from runtime.scene.situation import Situation
+from cograsp.runtime.scene.situation import Situation
 
 SHARD_FORMAT = 2
 SPLIT_MODES = ("train-val-test", "novel")

@@ -26,7 +26,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from learning.evaluate.evaluator import evaluate_run
+    from cograsp.learning.evaluate.evaluator import evaluate_run
 
     ckpt = Path(args.run)
     if ckpt.is_dir():

@@ -4,17 +4,17 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from learning.evaluate import metrics as M
-from learning.evaluate.inference import embed_all
-from learning.evaluate.report import topk_table, write_report
-from learning.train.batching import prepare
-from learning.train.samples_io import load_datasets
-from learning.train.trainer import load_checkpoint, normalisation_of
-from runtime.errors import CograspError
+from cograsp.learning.evaluate import metrics as M
+from cograsp.learning.evaluate.inference import embed_all
+from cograsp.learning.evaluate.report import topk_table, write_report
+from cograsp.learning.train.batching import prepare
+from cograsp.learning.train.samples_io import load_datasets
+from cograsp.learning.train.trainer import load_checkpoint, normalisation_of
+from cograsp.runtime.errors import CograspError
 
 
 def _verifier(folders):
-    from learning.evaluate.verify import PlannerVerifier
+    from cograsp.learning.evaluate.verify import PlannerVerifier
 
     return PlannerVerifier(*folders)
 
@@ -38,8 +38,8 @@ def feasible_threshold(model, state, samples) -> float:
 def evaluate_samples(model, state, samples, verify=None, feasible_at: float | None = None):
     """(rows, TopK all, TopK solvable, Classification, SearchedRanking, Classification of the feasible class or
     None) of samples; ``verify(sample, i, j)`` decides ranked pairs without a label
-    (``learning.evaluate.verify.PlannerVerifier``), else they count as infeasible. ``feasible_at``: the threshold
-    of the feasible-class figures (none without it)."""
+    (``cograsp.learning.evaluate.verify.PlannerVerifier``), else they count as infeasible. ``feasible_at``: the
+    threshold of the feasible-class figures (none without it)."""
     alpha, tau = state["config"]["train"]["alpha"], state["config"]["train"]["tau"]
     emb = _scored(model, state, samples)
     t_all, rows = topk_table(emb, samples, alpha, verify=verify)

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from learning.model.ce_model import CEModel
-from learning.train.batching import Prepared, collate
+from cograsp.learning.model.ce_model import CEModel
+from cograsp.learning.train.batching import Prepared, collate
 
 
 def embed_all(model: CEModel, items: list[Prepared], batch_size: int = 16) -> list[tuple[np.ndarray, np.ndarray]]:

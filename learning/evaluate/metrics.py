@@ -12,9 +12,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-from runtime.ranking.affinity import affinity_matrix, pair_scores, top_pairs
-from runtime.ranking.features import same_grasp_mask
-from runtime.ranking.sample import LABEL_FEASIBLE, LABEL_UNKNOWN, SituationSample
+from cograsp.runtime.ranking.affinity import affinity_matrix, pair_scores, top_pairs
+from cograsp.runtime.ranking.features import same_grasp_mask
+from cograsp.runtime.ranking.sample import LABEL_FEASIBLE, LABEL_UNKNOWN, SituationSample
 
 
 def sigmoid(x):
@@ -175,7 +175,7 @@ def random_topk_probability(s: SituationSample, k: int) -> float:
 
 def heuristic_topk(s: SituationSample, k: int) -> np.ndarray:
     """The geometric baseline: widest grasp-point separation first, then bases farther apart (as
-    runtime.grasping.heuristics.pairs_by_grasp_separation, on the sample's configurations)."""
+    cograsp.runtime.grasping.heuristics.pairs_by_grasp_separation, on the sample's configurations)."""
     i, j = valid_pairs(s)
     G = np.asarray(s.configs)
     grasp = np.linalg.norm(G[i, 2:] - G[j, 2:], axis=1)
@@ -189,7 +189,7 @@ def hit_at_k_in_list(E_c: np.ndarray, E_x: np.ndarray, s: SituationSample, k: in
     """The authors' in-list Hit@k: for each center with feasible partners, rank its K = ceil(alpha max |DC|)
     list (its positives plus sampled negatives) by affinity; the fraction of centers with a positive in the top k.
     None when the situation has no feasible pair."""
-    from learning.train.loss import pair_weights
+    from cograsp.learning.train.loss import pair_weights
 
     if s.labels is None:
         return None

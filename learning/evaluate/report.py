@@ -9,8 +9,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from learning.evaluate import metrics as M
-from runtime.config.reader import atomic_write_bytes
+from cograsp.learning.evaluate import metrics as M
+from cograsp.runtime.config.reader import atomic_write_bytes
 
 KS = (1, 3, 5)
 

@@ -1,10 +1,11 @@
 """Strict top-k needs a verdict for every ranked pair: the dataset's label where there is one, otherwise B's planner
-and C's twin replay, exactly as a label is made (``learning.data.label.label_pair``).
+and C's twin replay, exactly as a label is made (``cograsp.learning.data.label.label_pair``).
 
-``PlannerVerifier(folder, ...)`` is the ``verify(sample, i, j) -> bool`` of ``learning.evaluate.report.topk_table``:
-it rebuilds each situation from the dataset config recorded in its folder's ``generation.json`` (the sample's
-``meta["folder"]``, else the first folder; for a mined folder, its base's; its content hash must match the
-shard's), keeps one planner per situation (regions in memory, as generation does) and caches verdicts.
+``PlannerVerifier(folder, ...)`` is the ``verify(sample, i, j) -> bool`` of
+``cograsp.learning.evaluate.report.topk_table``: it rebuilds each situation from the dataset config recorded in its
+folder's ``generation.json`` (the sample's ``meta["folder"]``, else the first folder; for a mined folder, its base's;
+its content hash must match the shard's), keeps one planner per situation (regions in memory, as generation does) and
+caches verdicts.
 """
 
 from __future__ import annotations
@@ -13,11 +14,11 @@ import json
 import time
 from pathlib import Path
 
-from learning.data.folders import dataset_situations, situation_of
-from learning.data.label import label_pair
-from learning.data.shard import read_shard
-from learning.data.spec import spec_from_json
-from runtime.drake_log import quiet_drake
+from cograsp.learning.data.folders import dataset_situations, situation_of
+from cograsp.learning.data.label import label_pair
+from cograsp.learning.data.shard import read_shard
+from cograsp.learning.data.spec import spec_from_json
+from cograsp.runtime.drake_log import quiet_drake
 
 
 class PlannerVerifier:
@@ -26,8 +27,8 @@ class PlannerVerifier:
     def __init__(self, *folders: str | Path):
         if not folders:
             raise ValueError("PlannerVerifier needs at least one dataset folder")
-        from learning.data.folders import base_folder
-        from learning.train.samples_io import is_mined_dataset
+        from cograsp.learning.data.folders import base_folder
+        from cograsp.learning.train.samples_io import is_mined_dataset
 
         # a mined folder's situations are its base's (its samples carry the base as their folder)
         self.folders = [base_folder(f) if is_mined_dataset(f) else Path(f) for f in folders]
@@ -42,7 +43,7 @@ class PlannerVerifier:
     def _planner(self, folder: Path, shard_name: str):
         key = (str(folder), shard_name)
         if key not in self._planners:
-            from runtime.planning.planner import CooperativePlanner
+            from cograsp.runtime.planning.planner import CooperativePlanner
 
             quiet_drake()
             if key[0] not in self._situations:

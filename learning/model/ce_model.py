@@ -1,7 +1,7 @@
 """The CE model (paper Sec. III-A, Fig. 4): a center and a context embedding network, unit-length embeddings.
 
-Inputs are :mod:`runtime.ranking.features` arrays, padded into batches: map (B, 1, H, W), vertices (B, n, 6) with
-mask (B, n), candidates (B, m, 10) in canonical order with mask (B, m). Masks are float 1 (valid) / 0 (padding).
+Inputs are :mod:`cograsp.runtime.ranking.features` arrays, padded into batches: map (B, 1, H, W), vertices (B, n, 6)
+with mask (B, n), candidates (B, m, 10) in canonical order with mask (B, m). Masks are float 1 (valid) / 0 (padding).
 """
 
 from __future__ import annotations
@@ -10,10 +10,10 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from learning.model.config import ModelConfig
-from learning.model.layers import MLP, MaskedBiGRU, SetEncoder
-from learning.model.map_encoder import make_map_encoder
-from runtime.ranking.features import CANDIDATE_FEATURES, VERTEX_FEATURES
+from cograsp.learning.model.config import ModelConfig
+from cograsp.learning.model.layers import MLP, MaskedBiGRU, SetEncoder
+from cograsp.learning.model.map_encoder import make_map_encoder
+from cograsp.runtime.ranking.features import CANDIDATE_FEATURES, VERTEX_FEATURES
 
 
 class SituationEncoder(nn.Module):

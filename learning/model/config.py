@@ -5,12 +5,12 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from runtime.config.reader import Fields, load_yaml
+from cograsp.runtime.config.reader import Fields, load_yaml
 
 MAP_ENCODERS = ("small_cnn", "resnet18")
 OPTIMIZERS = ("adamw",)
-NEGATIVE_MODES = ("uniform", "searched_first")  # how learning.train.loss.pair_weights draws negatives
-AUGMENTATIONS = ("none", "mirror_y")  # learning.train.augment: each training situation as it is or mirrored
+NEGATIVE_MODES = ("uniform", "searched_first")  # how cograsp.learning.train.loss.pair_weights draws negatives
+AUGMENTATIONS = ("none", "mirror_y")  # cograsp.learning.train.augment: each training situation as it is or mirrored
 
 
 @dataclass(frozen=True)

@@ -5,8 +5,8 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from learning.model.layers import MLP
-from learning.model.resnet import ResNet18
+from cograsp.learning.model.layers import MLP
+from cograsp.learning.model.resnet import ResNet18
 
 
 class SmallCNN(nn.Module):

@@ -15,8 +15,8 @@ import dataclasses
 
 import numpy as np
 
-from runtime.geometry.raster import OccupancyRaster
-from runtime.ranking.sample import SituationSample
+from cograsp.runtime.geometry.raster import OccupancyRaster
+from cograsp.runtime.ranking.sample import SituationSample
 
 
 def mirror_y(s: SituationSample) -> SituationSample:

@@ -1,4 +1,5 @@
-"""Samples -> padded tensors. Features come from runtime.ranking.features, so training sees the ranker's inputs."""
+"""Samples -> padded tensors. Features come from ``cograsp.runtime.ranking.features``, so training sees the
+ranker's inputs."""
 
 from __future__ import annotations
 
@@ -8,8 +9,8 @@ from typing import NamedTuple
 import numpy as np
 import torch
 
-from runtime.ranking.features import Normalisation, build_inputs, map_canvas, same_grasp_mask
-from runtime.ranking.sample import LABEL_UNKNOWN, SituationSample
+from cograsp.runtime.ranking.features import Normalisation, build_inputs, map_canvas, same_grasp_mask
+from cograsp.runtime.ranking.sample import LABEL_UNKNOWN, SituationSample
 
 
 class Prepared(NamedTuple):

@@ -22,9 +22,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from learning.model.config import load_experiment
-    from learning.train.samples_io import load_datasets
-    from learning.train.trainer import train
+    from cograsp.learning.model.config import load_experiment
+    from cograsp.learning.train.samples_io import load_datasets
+    from cograsp.learning.train.trainer import train
 
     cfg = load_experiment(args.config)
     samples, dataset_id = load_datasets(args.data)

@@ -26,7 +26,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from runtime.ranking.sample import LABEL_FEASIBLE, LABEL_INFEASIBLE
+from cograsp.runtime.ranking.sample import LABEL_FEASIBLE, LABEL_INFEASIBLE
 
 
 def pair_weights(labels: np.ndarray, alpha: float, rng: np.random.Generator, searched: np.ndarray | None = None

@@ -1,6 +1,6 @@
 """Situation samples on disk: one ``.npz`` shard per situation, written atomically; a dataset id from content.
 
-This is the adapter layer between dataset shards and :class:`~runtime.ranking.sample.SituationSample`. A shard
+This is the adapter layer between dataset shards and :class:`~cograsp.runtime.ranking.sample.SituationSample`. A shard
 holds the raster (occupied, origin, resolution), the object polygon at the start pose, the candidates, the goal,
 every labelled unordered pair with 1 / 0 / -1 and a JSON ``meta``. Shards of the dataset generator are read by
 :func:`read_sample` once their layout is fixed; only this module has to change.
@@ -16,10 +16,10 @@ from pathlib import Path
 
 import numpy as np
 
-from runtime.config.reader import atomic_write_bytes
-from runtime.errors import CograspError
-from runtime.geometry.raster import OccupancyRaster
-from runtime.ranking.sample import SituationSample, labels_from_pairs, sample_from_situation
+from cograsp.runtime.config.reader import atomic_write_bytes
+from cograsp.runtime.errors import CograspError
+from cograsp.runtime.geometry.raster import OccupancyRaster
+from cograsp.runtime.ranking.sample import SituationSample, labels_from_pairs, sample_from_situation
 
 SHARD_KEYS = ("raster_occupied", "raster_origin", "raster_resolution", "vertices", "configs", "goal", "pairs",
               "pair_labels", "meta")
@@ -65,7 +65,7 @@ def is_generated_dataset(data_dir: str | Path) -> bool:
 
 
 def is_mined_dataset(data_dir: str | Path) -> bool:
-    """A folder made by ``cograsp data mine`` (``learning.data.mine``): ``mined.json`` and ``shards/``."""
+    """A folder made by ``cograsp data mine`` (``cograsp.learning.data.mine``): ``mined.json`` and ``shards/``."""
     d = Path(data_dir)
     return (d / "mined.json").is_file() and (d / "shards").is_dir()
 
@@ -77,9 +77,9 @@ def read_mined_samples(data_dir: str | Path) -> tuple[list[SituationSample], str
     a hash of the base's id and the mined shards."""
     import dataclasses
 
-    from learning.data.folders import base_folder
-    from learning.data.shard import read_shard
-    from learning.data.shard import shard_paths as dataset_shard_paths
+    from cograsp.learning.data.folders import base_folder
+    from cograsp.learning.data.shard import read_shard
+    from cograsp.learning.data.shard import shard_paths as dataset_shard_paths
 
     d = Path(data_dir)
     base = base_folder(d)
@@ -158,7 +158,7 @@ def searched_infeasible(shard) -> list[list[int]]:
     """[i, j] of the shard's infeasible pairs that the planner searched: those the start checks and prefilter let
     through (the mission counts these against its k; ``--sampling after-prefilter``: the second stratum; uniform
     sampling: a reason that is not one of the planner's proofs)."""
-    from runtime.planning.planner import PROOF_REASONS
+    from cograsp.runtime.planning.planner import PROOF_REASONS
 
     a = shard.arrays
     if shard.meta["sampling"]["mode"] == "after-prefilter":
@@ -171,13 +171,13 @@ def searched_infeasible(shard) -> list[list[int]]:
 def read_dataset_samples(data_dir: str | Path) -> tuple[list[SituationSample], str]:
     """The samples of a generated dataset: each situation rebuilt from the dataset config recorded in
     ``generation.json`` (its content hash must match the shard's), its sample made as the robots make it
-    (``runtime.ranking.sample.sample_from_situation``), the shard's labels on it (unlabelled pairs -1), the
+    (``cograsp.runtime.ranking.sample.sample_from_situation``), the shard's labels on it (unlabelled pairs -1), the
     dataset index's split in ``meta["split"]`` and the searched infeasible pairs in ``meta["searched_infeasible"]``
     (:func:`searched_infeasible`). Damaged shards are reported by name and left out."""
-    from learning.data.folders import dataset_situations, situation_of
-    from learning.data.index import load_index
-    from learning.data.shard import read_shard
-    from learning.data.shard import shard_paths as dataset_shard_paths
+    from cograsp.learning.data.folders import dataset_situations, situation_of
+    from cograsp.learning.data.index import load_index
+    from cograsp.learning.data.shard import read_shard
+    from cograsp.learning.data.shard import shard_paths as dataset_shard_paths
 
     d = Path(data_dir)
     index = load_index(d)

@@ -7,7 +7,7 @@ Rule (``RULE``): an unordered pair (i, j) is feasible iff
   3. the grasp axis p_g_j - p_g_i makes at most ``AXIS_ANGLE`` with the direction from the object to the goal
      (the robots carry it lengthwise, one ahead of the other).
 
-    python -m learning.train.synthetic configs/datasets/training.yaml --out data/synthetic/training
+    python -m cograsp.learning.train.synthetic configs/datasets/training.yaml --out data/synthetic/training
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from runtime.ranking.sample import LABEL_UNKNOWN, SituationSample, sample_from_situation
+from cograsp.runtime.ranking.sample import LABEL_UNKNOWN, SituationSample, sample_from_situation
 
 SEPARATION = 0.6
 BASE_DISTANCE = 1.0  # [m]
@@ -56,9 +56,9 @@ def synthetic_samples(situations) -> list[SituationSample]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from learning.train.samples_io import write_sample
-    from runtime.progress import Progress
-    from runtime.scene.datasets import load_dataset
+    from cograsp.learning.train.samples_io import write_sample
+    from cograsp.runtime.progress import Progress
+    from cograsp.runtime.scene.datasets import load_dataset
 
     p = argparse.ArgumentParser(description="write synthetic-label shards for the situations of a dataset config")
     p.add_argument("dataset", help="DATASET.yaml")

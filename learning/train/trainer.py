@@ -19,15 +19,15 @@ from typing import NamedTuple
 import numpy as np
 import torch
 
-from learning.model.ce_model import CEModel, affinity
-from learning.model.config import ExperimentConfig
-from learning.train.augment import mirror_y
-from learning.train.batching import Prepared, collate, prepare
-from learning.train.loss import batch_weights, ce_loss
-from runtime.config.reader import atomic_write_bytes
-from runtime.errors import CograspError
-from runtime.progress import Progress
-from runtime.ranking.features import CANVAS_RESOLUTION, CANVAS_SHAPE, Normalisation, fit_normalisation
+from cograsp.learning.model.ce_model import CEModel, affinity
+from cograsp.learning.model.config import ExperimentConfig
+from cograsp.learning.train.augment import mirror_y
+from cograsp.learning.train.batching import Prepared, collate, prepare
+from cograsp.learning.train.loss import batch_weights, ce_loss
+from cograsp.runtime.config.reader import atomic_write_bytes
+from cograsp.runtime.errors import CograspError
+from cograsp.runtime.progress import Progress
+from cograsp.runtime.ranking.features import CANVAS_RESOLUTION, CANVAS_SHAPE, Normalisation, fit_normalisation
 
 CHECKPOINT_FORMAT = "cograsp-ce-checkpoint/1"
 VALIDATION_SEED = 1_000_003  # negatives of the validation loss are the same every epoch
@@ -128,7 +128,7 @@ class TrainResult(NamedTuple):
 def train(cfg: ExperimentConfig, samples, dataset_id: str, out: str | Path, *, resume: bool = False,
           epochs: int | None = None, quiet: bool = False, sample_keys: list[str] | None = None) -> TrainResult:
     """Train a CE model on labelled ``samples`` (a list of SituationSample) into the run directory ``out``."""
-    from learning.evaluate.metrics import choose_threshold, pair_table
+    from cograsp.learning.evaluate.metrics import choose_threshold, pair_table
 
     out = Path(out)
     t = cfg.train
@@ -214,7 +214,7 @@ def train(cfg: ExperimentConfig, samples, dataset_id: str, out: str | Path, *, r
     seconds = time.perf_counter() - t0
     best_state = torch.load(out / "best_state.pt", map_location="cpu", weights_only=True)
     model.load_state_dict(best_state["state_dict"])
-    from learning.evaluate.inference import embed_all
+    from cograsp.learning.evaluate.inference import embed_all
 
     val_scores = pair_table(embed_all(model, val_items), [p.sample for p in val_items], cfg.train.tau)
     threshold = choose_threshold(val_scores.labels, val_scores.probabilities)

@@ -1,7 +1,7 @@
-"""Inverse kinematics of the Gen3-lite on the numpy model (:mod:`runtime.arm.gen3lite`), one posture or many.
+"""Inverse kinematics of the Gen3-lite on the numpy model (:mod:`cograsp.runtime.arm.gen3lite`), one posture or many.
 
 The grasp element is a vertical handle, so the tool's orientation comes from
-``runtime.arm.poses.grasp_tool_rotation``; this module only solves for joints. Every answer carries its
+``cograsp.runtime.arm.poses.grasp_tool_rotation``; this module only solves for joints. Every answer carries its
 residual: a target out of reach comes back with its error, never clamped silently.
 
 - :func:`refine` / :func:`refine_batch`: damped least squares (Levenberg-Marquardt) from given postures, joints
@@ -20,7 +20,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from runtime.arm.gen3lite import JOINT_LIMITS, N_JOINTS, dh_frames, dh_frames_batch, tool_jacobian_batch
+from cograsp.runtime.arm.gen3lite import JOINT_LIMITS, N_JOINTS, dh_frames, dh_frames_batch, tool_jacobian_batch
 
 POSITION_TOL = 0.005      # [m] a solution farther than this from its target is "out of reach"
 ANGLE_TOL = math.radians(3.0)

@@ -1,7 +1,7 @@
-"""The Gen3-lite's links as collision shapes: the twin's primitives (:mod:`sim_twin.robot_urdf` builds its URDF
+"""The Gen3-lite's links as collision shapes: the twin's primitives (:mod:`cograsp.sim_twin.robot_urdf` builds its URDF
 from the numbers here) and a set of spheres covering them, for fast clearance checks on many postures at once.
 
-Shapes, per link i = 1..6 (DH rows of :mod:`runtime.arm.gen3lite`): a cylinder of radius ``ARM_RADII[i - 1]``
+Shapes, per link i = 1..6 (DH rows of :mod:`cograsp.runtime.arm.gen3lite`): a cylinder of radius ``ARM_RADII[i - 1]``
 along the joint axis for the row's d (link 6 ends at the flange, ``FLANGE_TO_TOOL`` before the tool point), then
 one along its a. The gripper, in the tool frame (x down while grasping, y the closing axis, z the approach): a
 palm box ``PALM`` behind the flange-to-tool span and two finger boxes ``FINGER`` reaching ``FINGER_TIP`` beyond
@@ -18,7 +18,7 @@ import math
 
 import numpy as np
 
-from runtime.arm.gen3lite import DH, FLANGE_TO_TOOL
+from cograsp.runtime.arm.gen3lite import DH, FLANGE_TO_TOOL
 
 CHASSIS_BOTTOM = 0.03  # [m] ground clearance of the Dingo-O body (its top is the arm's mounting plate)
 ARM_RADII = (0.045, 0.040, 0.035, 0.035, 0.030, 0.030)  # [m] of the link cylinders, joint 1..6
@@ -100,7 +100,7 @@ SPHERES = SphereModel()
 
 def link_spheres(frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """((n, k, 3) sphere centres in the arm base frame [m], (k,) radii [m]) covering the links and the gripper of
-    n postures given by their DH frames (n, 7, 4, 4) (``runtime.arm.gen3lite.dh_frames_batch``)."""
+    n postures given by their DH frames (n, 7, 4, 4) (``cograsp.runtime.arm.gen3lite.dh_frames_batch``)."""
     n = len(frames)
     # (n, 4 * 7, 3): x, y, z axes and origin (columns 0..3 of each frame) of frames 0..6, in that order
     parts = np.ascontiguousarray(frames[:, :, :3, :].transpose(0, 3, 1, 2)).reshape(n, 4 * N_FRAMES, 3)

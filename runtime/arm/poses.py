@@ -31,12 +31,12 @@ from typing import NamedTuple
 
 import numpy as np
 
-from runtime.arm.gen3lite import WRIST_TO_TOOL
-from runtime.config.objects import ObjectConfig
-from runtime.config.robots import DEFAULT_ARM_MOUNT
-from runtime.geometry.rotations import matrix_quaternion, quaternion_matrix
-from runtime.geometry.transforms import Pose2
-from runtime.scene.situation import Situation
+from cograsp.runtime.arm.gen3lite import WRIST_TO_TOOL
+from cograsp.runtime.config.objects import ObjectConfig
+from cograsp.runtime.config.robots import DEFAULT_ARM_MOUNT
+from cograsp.runtime.geometry.rotations import matrix_quaternion, quaternion_matrix
+from cograsp.runtime.geometry.transforms import Pose2
+from cograsp.runtime.scene.situation import Situation
 
 WRIST_DISTANCE = 0.40        # [m] preferred horizontal distance of the wrist from joint 1's axis, no normal given
 WRIST_BAND = (0.11, 0.46)    # [m] horizontal wrist distances the arm reaches at grasp heights (measured, IK model)

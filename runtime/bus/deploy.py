@@ -7,10 +7,11 @@ Two types:
   any other way). Any non-loopback endpoint is refused.
 - ``lab``: Zenoh client mode to the lab's router(s) over mutual TLS, each process shows a certificate of the lab's
   CA whose common name is its identity (:func:`identity`), and the router's access control lets each identity
-  publish only its own keys (:func:`runtime.bus.session.access_control`). A lab config without ``zenoh.tls`` and
+  publish only its own keys (:func:`cograsp.runtime.bus.session.access_control`). A lab config without ``zenoh.tls`` and
   ``zenoh.access``, or with a router endpoint that is not ``tls/``, is refused.
 
-Multicast and gossip scouting are always off and the Zenoh admin space is closed (see :mod:`runtime.bus.session`).
+Multicast and gossip scouting are always off and the Zenoh admin space is closed (see
+:mod:`cograsp.runtime.bus.session`).
 """
 
 from __future__ import annotations
@@ -22,9 +23,9 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from runtime.config.reader import Fields, Where, load_yaml
-from runtime.config.resolve import resolve_name
-from runtime.config.robots import RobotsConfig, load_robots
+from cograsp.runtime.config.reader import Fields, Where, load_yaml
+from cograsp.runtime.config.resolve import resolve_name
+from cograsp.runtime.config.robots import RobotsConfig, load_robots
 
 TYPES = ("loopback", "lab")
 MOCAP_SYSTEMS = ("mock", "vicon", "optitrack", "optitrack_closed_source", "qualisys", "vrpn", "nokov",
@@ -543,7 +544,7 @@ def write_free_port_copy(dst: str | Path, base: str | Path = "loopback", fleet: 
     """
     import yaml
 
-    from runtime.config.reader import atomic_write_bytes
+    from cograsp.runtime.config.reader import atomic_write_bytes
 
     src = Path(base)
     if not src.suffix and not src.exists():

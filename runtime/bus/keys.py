@@ -29,9 +29,9 @@ mistake on the lab network cannot drive a real base.
 Liveliness tokens: ``cograsp/<fleet>/alive/runtime`` (the runtime), ``cograsp/<fleet>/alive/<robot>/base``,
 ``.../alive/<robot>/arm``, ``.../alive/mocap`` (drivers or twin). Owner tokens ``cograsp/<fleet>/owner/<role>/<zid>``
 name the Zenoh session that owns a role's keys (``runtime``: the setpoints; ``mocap``: the mocap bodies), so that a
-receiver can refuse a payload sent by any other session (:class:`runtime.bus.liveliness.OwnerWatch`).
+receiver can refuse a payload sent by any other session (:class:`cograsp.runtime.bus.liveliness.OwnerWatch`).
 ``cograsp/<fleet>/clock/follower/<zid>``: a session that follows the twin's simulated clock in lockstep
-(``runtime.bus.sim_clock``).
+(``cograsp.runtime.bus.sim_clock``).
 
 Outside the fleet prefix, the ROS 2 side through zenoh-bridge-ros2dds (bridge namespace left at ``/``):
 ``<namespace>/cmd_vel`` (geometry_msgs/TwistStamped) and ``<namespace>/platform/emergency_stop`` (std_msgs/Bool),
@@ -109,14 +109,14 @@ class Keys:
 
     @property
     def twin_contacts(self) -> str:
-        """The first time each kind of contact and pair of bodies touches (``sim_twin.contacts``)."""
+        """The first time each kind of contact and pair of bodies touches (``cograsp.sim_twin.contacts``)."""
         return f"{self.prefix}/twin/contacts"
 
     @property
     def twin_fault(self) -> str:
         return f"{self.prefix}/twin/fault"
 
-    # the twin's simulated clock (``cograsp twin serve --sim-time``; runtime.bus.sim_clock)
+    # the twin's simulated clock (``cograsp twin serve --sim-time``; cograsp.runtime.bus.sim_clock)
     @property
     def clock(self) -> str:
         return f"{self.prefix}/clock"

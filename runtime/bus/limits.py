@@ -14,11 +14,11 @@ from __future__ import annotations
 import math
 from typing import Any, NamedTuple
 
-from runtime.bus import messages as m
-from runtime.bus.deploy import ArmDriverConfig, BaseDriverConfig
-from runtime.bus.messages import Reject, Rejection
-from runtime.bus.stamps import StreamOrder, stamp_age_fault
-from runtime.geometry.transforms import wrap_angle
+from cograsp.runtime.bus import messages as m
+from cograsp.runtime.bus.deploy import ArmDriverConfig, BaseDriverConfig
+from cograsp.runtime.bus.messages import Reject, Rejection
+from cograsp.runtime.bus.stamps import StreamOrder, stamp_age_fault
+from cograsp.runtime.geometry.transforms import wrap_angle
 
 #: [m] bound on |x|, |y|, |z| of a base target and of a mocap position (world frame): larger than any lab or map
 #: of this project (tens of metres); a value beyond it is a unit error or a fault, never a place to drive to.
@@ -144,7 +144,7 @@ def validate_base_setpoint(msg: Any, cfg: BaseDriverConfig) -> Rejection | None:
 def stream_rejection(order: StreamOrder, seq: int, ns: int, now_ns: int, what: str) -> Rejection | None:
     """Why a message of a stream (``seq``, stamp ``ns`` [ns]) must be refused by a receiver whose wall clock reads
     ``now_ns`` [ns], or None (and ``order`` books it): a stamp outside the window of
-    :func:`~runtime.bus.stamps.stamp_age_fault`, or not newer than the stream's last (``order``)."""
+    :func:`~cograsp.runtime.bus.stamps.stamp_age_fault`, or not newer than the stream's last (``order``)."""
     fault = stamp_age_fault(ns, now_ns)
     if fault is not None:
         return Rejection(Reject.STAMP_OLD if fault == "old" else Reject.STAMP_FUTURE,

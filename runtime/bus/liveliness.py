@@ -4,7 +4,7 @@ A token disappears a few milliseconds after its process is killed (the TCP link 
 (``zenoh.lease``) after it hangs.
 
 Owner tokens (``cograsp/<fleet>/owner/<role>/<zid>``) say which Zenoh session owns a role's keys: every
-:class:`runtime.bus.pubsub.Publisher` stamps its samples with its session's id (Zenoh ``source_info``), and a
+:class:`cograsp.runtime.bus.pubsub.Publisher` stamps its samples with its session's id (Zenoh ``source_info``), and a
 subscriber given an :class:`OwnerWatch` refuses samples from any session that holds no owner token of the role.
 This keeps a tool, a test peer or a stray process that merely publishes on a key from moving a robot; it is not
 authentication (a peer can declare a token too): that is the router's access control on the lab network.
@@ -23,7 +23,7 @@ from typing import Any
 
 import zenoh
 
-from runtime.clock import WALL, Clock
+from cograsp.runtime.clock import WALL, Clock
 
 log = logging.getLogger(__name__)
 

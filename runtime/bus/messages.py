@@ -15,9 +15,9 @@ from typing import Any, NamedTuple
 
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-from runtime.bus.stamps import join_ns, split_ns
-from runtime.errors import CograspError
-from runtime.geometry import rotations
+from cograsp.runtime.bus.stamps import join_ns, split_ns
+from cograsp.runtime.errors import CograspError
+from cograsp.runtime.geometry import rotations
 
 BASE_SETPOINT = "cograsp_msgs/msg/BaseSetpoint"
 ARM_SETPOINT = "cograsp_msgs/msg/ArmSetpoint"
@@ -89,7 +89,7 @@ uint64 setpoint_seq     # last accepted setpoint
 float64 setpoint_age    # [s] since it arrived; NaN before the first
 uint64 accepted
 uint64 rejected         # payloads not acted on, all kinds (the sum of rejects)
-uint64[] rejects        # payloads not acted on by kind, indexed by runtime.bus.messages.Reject
+uint64[] rejects        # payloads not acted on by kind, indexed by cograsp.runtime.bus.messages.Reject
 uint64 lost             # setpoint sequence numbers never seen
 bool runtime_alive
 uint8 stop_reason       # why the device last stopped (STOP_*); STOP_NONE while active
@@ -100,7 +100,7 @@ string detail           # the same for a person to read: never to be matched by 
 """,
     TWIN_CONTACT: """\
 # A contact the twin counts as a collision (twin only): published once, the first time a kind and pair of bodies
-# touch (kinds: sim_twin.contacts.KINDS).
+# touch (kinds: cograsp.sim_twin.contacts.KINDS).
 std_msgs/Header header           # stamp: when the twin saw it; frame_id: world
 uint64 seq
 uint32 index                     # 1 for the first distinct contact since the twin went live, 2 for the next, ...
@@ -112,7 +112,7 @@ geometry_msgs/Point position     # world [m]
 float64 depth                    # penetration [m]
 """,
     CLOCK_ACK: """\
-# A clock follower to the twin, simulated time only (runtime.bus.sim_clock): every thread of the follower that
+# A clock follower to the twin, simulated time only (cograsp.runtime.bus.sim_clock): every thread of the follower that
 # takes part in lockstep waits on the clock, none of them due before ``wake``.
 builtin_interfaces/Time time     # the simulated time it has consumed
 bool waking                      # whether one of them waits for a deadline (else: the twin may step on freely)
@@ -161,7 +161,7 @@ class Reject(IntEnum):
     WRONG_TYPE = 1     # the encoding names another type, or no type where one is required
     NON_FINITE = 2     # a NaN or infinite number
     OUT_OF_BOUNDS = 3  # outside the workspace or beyond the robot's limits by more than clamping covers
-    STAMP_OLD = 4      # its header stamp older than runtime.bus.checks.STAMP_MAX_AGE
+    STAMP_OLD = 4      # its header stamp older than cograsp.runtime.bus.checks.STAMP_MAX_AGE
     STAMP_FUTURE = 5   # its header stamp ahead of the receiver's clock by more than STAMP_MAX_LEAD
     REPLAY = 6         # not newer than the last accepted one of its stream (duplicate, reordered, replayed)
     FOREIGN = 7        # not sent by the process that owns the key

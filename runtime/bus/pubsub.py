@@ -6,7 +6,7 @@ QoS per kind of stream (Zenoh priorities, highest first: REAL_TIME, INTERACTIVE_
 - e-stop: REAL_TIME, BLOCK, express. Never dropped.
 - mocap samples: INTERACTIVE_HIGH, DROP, express.
 - status: DATA, DROP, batched.
-- the twin's simulated clock and its followers' reports (``runtime.bus.sim_clock``): DATA_LOW, BLOCK, express.
+- the twin's simulated clock and its followers' reports (``cograsp.runtime.bus.sim_clock``): DATA_LOW, BLOCK, express.
   Below every data stream, so that on one link a step's data goes out before the clock (or report) that follows
   it; never dropped.
 """
@@ -21,9 +21,9 @@ from typing import Any, NamedTuple
 
 import zenoh
 
-from runtime.bus.liveliness import OwnerWatch, sender_id
-from runtime.bus.messages import BadPayload, Reject, Rejection, decode, encode, warm_up
-from runtime.clock import WALL, Clock
+from cograsp.runtime.bus.liveliness import OwnerWatch, sender_id
+from cograsp.runtime.bus.messages import BadPayload, Reject, Rejection, decode, encode, warm_up
+from cograsp.runtime.clock import WALL, Clock
 
 log = logging.getLogger(__name__)
 
@@ -77,13 +77,14 @@ class Subscriber:
     """Decodes samples on ``key`` as ``msgtype`` and hands good ones to ``callback(msg, key, t_rx)``.
 
     ``t_rx`` is the time [s] of arrival on ``clock`` (the wall clock's monotonic time by default). A sample is rejected,
-    counted in ``rejected`` and by kind in ``rejects`` (:class:`~runtime.bus.messages.Reject`), and never reaches the
-    callback when: ``owner`` is given and its sender holds no owner token of that role (``FOREIGN``, checked before
-    anything is decoded, so a flood costs little); its encoding names another type, or names none while ``require_type``
-    (``WRONG_TYPE``: by default for the ``cograsp_msgs`` types, which only this project's publishers send; the standard
-    ROS types may come through the bridge unnamed); it does not decode (``MALFORMED``); or ``validate(msg)`` returns a
-    :class:`~runtime.bus.messages.Rejection`. A callback may reject too (:meth:`reject`). Nothing a sender does raises
-    out of here.
+    counted in ``rejected`` and by kind in ``rejects`` (:class:`~cograsp.runtime.bus.messages.Reject`), and never
+    reaches the callback when: ``owner`` is given and its sender holds no owner token of that role (``FOREIGN``, checked
+    before anything is decoded, so a flood costs little); its encoding names another type, or names none while
+    ``require_type`` (``WRONG_TYPE``: by default for the ``cograsp_msgs`` types, which only this project's publishers
+    send; the standard ROS types may come through the bridge unnamed); it does not decode (``MALFORMED``); or
+    ``validate(msg)`` returns a
+    :class:`~cograsp.runtime.bus.messages.Rejection`. A callback may reject too (:meth:`reject`). Nothing a sender does
+    raises out of here.
     """
 
     def __init__(self, session: zenoh.Session, key: str, msgtype: str,

@@ -7,8 +7,8 @@ listens on its own endpoint and connects to all the others; an unlisted process 
 
 The lab (``type: lab``) is a star: every process is a client of the router (:func:`router_config`,
 ``cograsp bus router``) over mutual TLS. Each process shows the certificate of its identity
-(:func:`runtime.bus.deploy.identity`; a tool, role None, the first of ``zenoh.access.operators``), and the router's
-access control (:func:`access_control`) lets each identity publish only its own keys. The Zenoh admin space
+(:func:`cograsp.runtime.bus.deploy.identity`; a tool, role None, the first of ``zenoh.access.operators``), and the
+router's access control (:func:`access_control`) lets each identity publish only its own keys. The Zenoh admin space
 (``@/...``, which answers queries about the session and its links) is closed in every session.
 """
 
@@ -19,15 +19,15 @@ from pathlib import Path
 
 import zenoh
 
-from runtime.bus.deploy import (
+from cograsp.runtime.bus.deploy import (
     ROUTER_IDENTITY,
     DeployConfig,
     bridge_identity,
     identity,
     process_roles,
 )
-from runtime.bus.keys import Keys, ros_cmd_vel, ros_emergency_stop
-from runtime.errors import CograspError
+from cograsp.runtime.bus.keys import Keys, ros_cmd_vel, ros_emergency_stop
+from cograsp.runtime.errors import CograspError
 
 
 class BusError(CograspError, RuntimeError):

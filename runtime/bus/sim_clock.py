@@ -3,8 +3,8 @@
 ``cograsp twin serve --sim-time`` is the clock's only source (:class:`ClockServer`): at every physics step it
 publishes that step's data first (mocap frames, status) and then its simulated time on ``cograsp/<fleet>/clock``
 (``rosgraph_msgs/Clock``, as ROS's ``/clock``). A process that follows it (``cograsp run --sim-time``, a test) holds
-a :class:`~runtime.clock.SimClock` and a :class:`ClockFollower`: every message it hears is timed on that clock, and
-its supervisor, streamer, executive and watchdogs wait on it.
+a :class:`~cograsp.runtime.clock.SimClock` and a :class:`ClockFollower`: every message it hears is timed on that clock,
+and its supervisor, streamer, executive and watchdogs wait on it.
 
 Lockstep: a follower that takes part declares the token ``clock/follower/<zid>``. Whenever every one of its threads
 that takes part (``SimClock.attach``: the runtime's executive, streamer and supervisor) waits on the clock with its
@@ -31,13 +31,13 @@ from typing import Any
 
 import zenoh
 
-from runtime.bus import messages as m
-from runtime.bus.keys import Keys
-from runtime.bus.liveliness import OwnerWatch, declare_owner, declare_token, session_id
-from runtime.bus.pubsub import CLOCK, Publisher, Subscriber
-from runtime.bus.stamps import join_ns
-from runtime.clock import SimClock
-from runtime.errors import CograspError
+from cograsp.runtime.bus import messages as m
+from cograsp.runtime.bus.keys import Keys
+from cograsp.runtime.bus.liveliness import OwnerWatch, declare_owner, declare_token, session_id
+from cograsp.runtime.bus.pubsub import CLOCK, Publisher, Subscriber
+from cograsp.runtime.bus.stamps import join_ns
+from cograsp.runtime.clock import SimClock
+from cograsp.runtime.errors import CograspError
 
 log = logging.getLogger(__name__)
 

@@ -2,7 +2,7 @@
 
 A stamp is wall-clock time (``time.time_ns``) so that it can be compared across processes and, with synchronised
 clocks (PTP/chrony), across machines; ages measured inside one process use the monotonic clock instead. On the
-twin's simulated clock (``runtime.clock``) both are its simulated time.
+twin's simulated clock (``cograsp.runtime.clock``) both are its simulated time.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ import threading
 import time
 from typing import NamedTuple
 
-from runtime.clock import WALL, Clock
+from cograsp.runtime.clock import WALL, Clock
 
 #: [s] a setpoint or mocap sample whose header stamp is older than this by the receiver's wall clock is refused
 #: (``Reject.STAMP_OLD``): five default setpoint timeouts, room for a receiver stalled by a garbage-collector sweep

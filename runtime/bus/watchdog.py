@@ -2,16 +2,16 @@
 
 A device stops when its newest setpoint is older than ``timeout`` (100 ms by default) or the runtime's liveliness
 token disappears, whichever comes first, and stays stopped until a fresh setpoint arrives from a live runtime.
-A setpoint is refused, and counted by kind (:class:`~runtime.bus.messages.Reject`), while the runtime's token is
+A setpoint is refused, and counted by kind (:class:`~cograsp.runtime.bus.messages.Reject`), while the runtime's token is
 absent (``NO_RUNTIME``), when its stamp is outside the receiver's clock's window (``STAMP_OLD``, ``STAMP_FUTURE``:
-:data:`~runtime.bus.stamps.STAMP_MAX_AGE`, :data:`~runtime.bus.stamps.STAMP_MAX_LEAD`), when it is not newer than the
-last one accepted (``REPLAY``: :class:`~runtime.bus.stamps.StreamOrder`; a restarted runtime starts a new stream),
-and while an e-stop is latched (``ESTOP``). Who sent it (the owner token) and what it holds are checked before,
-by the device's subscriber.
+:data:`~cograsp.runtime.bus.stamps.STAMP_MAX_AGE`, :data:`~cograsp.runtime.bus.stamps.STAMP_MAX_LEAD`), when it is not
+newer than the last one accepted (``REPLAY``: :class:`~cograsp.runtime.bus.stamps.StreamOrder`; a restarted runtime
+starts a new stream), and while an e-stop is latched (``ESTOP``). Who sent it (the owner token) and what it holds are
+checked before, by the device's subscriber.
 
-Ages and stamps are read on the ``clock`` the watchdog is given (``runtime.clock``: the wall clock on the robots).
-On the twin's simulated clock the watchdog has no thread of its own: the twin's loop calls :meth:`check` at every
-``period`` of simulated time.
+Ages and stamps are read on the ``clock`` the watchdog is given (``cograsp.runtime.clock``: the wall clock on the
+robots). On the twin's simulated clock the watchdog has no thread of its own: the twin's loop calls :meth:`check` at
+every ``period`` of simulated time.
 """
 
 from __future__ import annotations
@@ -25,12 +25,12 @@ from typing import Any
 
 import zenoh
 
-from runtime.bus import messages as m
-from runtime.bus.keys import Keys
-from runtime.bus.liveliness import AliveWatch
-from runtime.bus.messages import Reject, StopReason
-from runtime.bus.stamps import StreamOrder, stamp_age_fault
-from runtime.clock import WALL, Clock
+from cograsp.runtime.bus import messages as m
+from cograsp.runtime.bus.keys import Keys
+from cograsp.runtime.bus.liveliness import AliveWatch
+from cograsp.runtime.bus.messages import Reject, StopReason
+from cograsp.runtime.bus.stamps import StreamOrder, stamp_age_fault
+from cograsp.runtime.clock import WALL, Clock
 
 log = logging.getLogger(__name__)
 

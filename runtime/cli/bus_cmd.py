@@ -43,11 +43,11 @@ def _alive(session, keys, timeout: float = 0.5) -> list[str]:
 
 
 def run_status(args: argparse.Namespace) -> int:
-    from runtime.bus import messages as m
-    from runtime.bus.deploy import load_deploy
-    from runtime.bus.keys import Keys
-    from runtime.bus.pubsub import Subscriber
-    from runtime.bus.session import open_session
+    from cograsp.runtime.bus import messages as m
+    from cograsp.runtime.bus.deploy import load_deploy
+    from cograsp.runtime.bus.keys import Keys
+    from cograsp.runtime.bus.pubsub import Subscriber
+    from cograsp.runtime.bus.session import open_session
 
     deploy = load_deploy(args.deploy)
     keys = Keys(deploy.fleet)
@@ -92,13 +92,13 @@ def run_status(args: argparse.Namespace) -> int:
 
 
 def run_estop(args: argparse.Namespace) -> int:
-    from runtime.bus import messages as m
-    from runtime.bus.deploy import load_deploy
-    from runtime.bus.keys import Keys
-    from runtime.bus.liveliness import declare_owner
-    from runtime.bus.pubsub import ESTOP, Publisher, Subscriber
-    from runtime.bus.session import open_session
-    from runtime.errors import CograspError
+    from cograsp.runtime.bus import messages as m
+    from cograsp.runtime.bus.deploy import load_deploy
+    from cograsp.runtime.bus.keys import Keys
+    from cograsp.runtime.bus.liveliness import declare_owner
+    from cograsp.runtime.bus.pubsub import ESTOP, Publisher, Subscriber
+    from cograsp.runtime.bus.session import open_session
+    from cograsp.runtime.errors import CograspError
 
     deploy = load_deploy(args.deploy)
     keys = Keys(deploy.fleet)
@@ -134,8 +134,8 @@ def run_router(args: argparse.Namespace) -> int:
     import signal
     import threading
 
-    from runtime.bus.deploy import load_deploy
-    from runtime.bus.session import open_router, router_config
+    from cograsp.runtime.bus.deploy import load_deploy
+    from cograsp.runtime.bus.session import open_router, router_config
 
     deploy = load_deploy(args.deploy)
     if args.print_config:

@@ -9,7 +9,7 @@ from collections import defaultdict
 
 import numpy as np
 
-from runtime.config.reader import atomic_write_bytes, load_yaml
+from cograsp.runtime.config.reader import atomic_write_bytes, load_yaml
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -25,9 +25,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from runtime.grasping.candidates import sample_grasp_candidates
-    from runtime.scene.datasets import parse_dataset
-    from runtime.scene.tasks import parse_task
+    from cograsp.runtime.grasping.candidates import sample_grasp_candidates
+    from cograsp.runtime.scene.datasets import parse_dataset
+    from cograsp.runtime.scene.tasks import parse_task
 
     data = load_yaml(args.path)
     if "yaws" in data:

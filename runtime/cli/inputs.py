@@ -4,11 +4,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from runtime.config.reader import load_yaml
-from runtime.config.scenes import SceneConfig, parse_scene
-from runtime.errors import ConfigError
-from runtime.scene.situation import Situation
-from runtime.scene.tasks import parse_task
+from cograsp.runtime.config.reader import load_yaml
+from cograsp.runtime.config.scenes import SceneConfig, parse_scene
+from cograsp.runtime.errors import ConfigError
+from cograsp.runtime.scene.situation import Situation
+from cograsp.runtime.scene.tasks import parse_task
 
 
 def load_task_or_scene(path: str | Path) -> Situation | SceneConfig:

@@ -13,14 +13,14 @@ import logging
 import sys
 from importlib.metadata import entry_points
 
-from runtime.drake_log import quiet_drake
-from runtime.errors import CograspError
+from cograsp.runtime.drake_log import quiet_drake
+from cograsp.runtime.errors import CograspError
 
 ENTRY_POINT_GROUP = "cograsp.commands"
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from runtime.cli import bus_cmd, candidates_cmd, plan_cmd, rank_cmd, run_cmd, scene_cmd
+    from cograsp.runtime.cli import bus_cmd, candidates_cmd, plan_cmd, rank_cmd, run_cmd, scene_cmd
 
     parser = argparse.ArgumentParser(
         prog="cograsp",

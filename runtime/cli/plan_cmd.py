@@ -9,8 +9,8 @@ from collections import Counter
 
 import numpy as np
 
-from runtime.config.reader import atomic_write_bytes
-from runtime.drake_log import quiet_drake
+from cograsp.runtime.config.reader import atomic_write_bytes
+from cograsp.runtime.drake_log import quiet_drake
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -40,19 +40,19 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     import logging
 
-    from runtime.planning.planner import PLANNER_VERSION, CooperativePlanner
-    from runtime.scene.tasks import load_task
+    from cograsp.runtime.planning.planner import PLANNER_VERSION, CooperativePlanner
+    from cograsp.runtime.scene.tasks import load_task
 
     verbose = logging.getLogger().level <= logging.DEBUG
     quiet_drake(verbose)
 
-    from runtime.planning.planner import PlannerOptions
+    from cograsp.runtime.planning.planner import PlannerOptions
 
     situation = load_task(args.task).situation
     planner = CooperativePlanner(situation, options=PlannerOptions(regions=args.judge == "full"))
     if args.first_feasible is not None:
-        from runtime.grasping.heuristics import pairs_by_grasp_separation
-        from runtime.planning.formation import check_start
+        from cograsp.runtime.grasping.heuristics import pairs_by_grasp_separation
+        from cograsp.runtime.planning.formation import check_start
 
         tried = 0
         result = None
@@ -73,7 +73,7 @@ def run(args: argparse.Namespace) -> int:
         i, j = args.pair
         return _report(situation, planner.plan_pair(i, j), args.out)
 
-    from runtime.progress import Progress
+    from cograsp.runtime.progress import Progress
 
     pairs = planner.all_pairs()
     if args.max_pairs is not None and args.max_pairs < len(pairs):
@@ -107,8 +107,8 @@ def _report(situation, result, out) -> int:
     print(f"{situation.name}: pair ({result.i}, {result.j}) {verdict}. {result.detail}")
     print("  " + ", ".join(f"{k} {v:.3f} s" for k, v in result.timings.items()))
     if out:
-        from runtime.viz.scene_plot import save_figure
-        from runtime.viz.trajectory_plot import trajectory_figure
+        from cograsp.runtime.viz.scene_plot import save_figure
+        from cograsp.runtime.viz.trajectory_plot import trajectory_figure
 
         print(f"wrote {save_figure(trajectory_figure(situation, result), out)}")
     return 0 if result.feasible else 1

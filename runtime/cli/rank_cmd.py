@@ -24,11 +24,11 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     import time
 
-    from runtime.errors import ModelError
-    from runtime.grasping.candidates import sample_grasp_candidates
-    from runtime.ranking.onnx_ranker import OnnxGraspRanker
-    from runtime.ranking.sample import sample_from_situation
-    from runtime.scene.tasks import load_task
+    from cograsp.runtime.errors import ModelError
+    from cograsp.runtime.grasping.candidates import sample_grasp_candidates
+    from cograsp.runtime.ranking.onnx_ranker import OnnxGraspRanker
+    from cograsp.runtime.ranking.sample import sample_from_situation
+    from cograsp.runtime.scene.tasks import load_task
 
     if args.top < 1:
         raise ModelError(f"-k must be at least 1, got {args.top}")
@@ -55,8 +55,8 @@ def run(args: argparse.Namespace) -> int:
     for rank, ((i, j), s, p) in enumerate(zip(r.pairs, r.scores, r.probabilities), 1):
         print(f"  {rank:>4} {i:>4} {j:>4} {cands.grasp_index[i]:>7} {cands.grasp_index[j]:>7} {s:>+9.3f} {p:>11.3f}")
     if args.out:
-        from runtime.viz.rank_plot import ranked_pairs_figure
-        from runtime.viz.scene_plot import save_figure
+        from cograsp.runtime.viz.rank_plot import ranked_pairs_figure
+        from cograsp.runtime.viz.scene_plot import save_figure
 
         print(f"wrote {save_figure(ranked_pairs_figure(situation, cands, r), args.out)}")
     return 0

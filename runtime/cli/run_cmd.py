@@ -44,13 +44,13 @@ def run(args: argparse.Namespace) -> int:
     import signal
     from pathlib import Path
 
-    from runtime.bus.deploy import load_deploy
-    from runtime.clock import WALL, SimClock
-    from runtime.config.reader import atomic_write_bytes
-    from runtime.mission.config import load_mission
-    from runtime.mission.errors import MissionError
-    from runtime.mission.executive import MissionExecutive
-    from runtime.scene.tasks import load_task
+    from cograsp.runtime.bus.deploy import load_deploy
+    from cograsp.runtime.clock import WALL, SimClock
+    from cograsp.runtime.config.reader import atomic_write_bytes
+    from cograsp.runtime.mission.config import load_mission
+    from cograsp.runtime.mission.errors import MissionError
+    from cograsp.runtime.mission.executive import MissionExecutive
+    from cograsp.runtime.scene.tasks import load_task
 
     situation = load_task(args.task).situation
     deploy = load_deploy(args.deploy)
@@ -129,12 +129,12 @@ def describe_json(report: dict) -> str:
 def command(args: argparse.Namespace) -> int:
     import time
 
-    from runtime.bus import messages as m
-    from runtime.bus.deploy import load_deploy
-    from runtime.bus.keys import Keys
-    from runtime.bus.liveliness import declare_owner
-    from runtime.bus.pubsub import ESTOP, Publisher
-    from runtime.bus.session import open_session
+    from cograsp.runtime.bus import messages as m
+    from cograsp.runtime.bus.deploy import load_deploy
+    from cograsp.runtime.bus.keys import Keys
+    from cograsp.runtime.bus.liveliness import declare_owner
+    from cograsp.runtime.bus.pubsub import ESTOP, Publisher
+    from cograsp.runtime.bus.session import open_session
 
     deploy = load_deploy(args.deploy)
     with open_session(deploy) as s:

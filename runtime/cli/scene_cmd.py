@@ -5,11 +5,11 @@ from __future__ import annotations
 
 import argparse
 
-from runtime.cli.inputs import load_task_or_scene
-from runtime.config.objects import load_object
-from runtime.config.reader import Where, load_yaml
-from runtime.config.resolve import resolve_name
-from runtime.scene.situation import Situation
+from cograsp.runtime.cli.inputs import load_task_or_scene
+from cograsp.runtime.config.objects import load_object
+from cograsp.runtime.config.reader import Where, load_yaml
+from cograsp.runtime.config.resolve import resolve_name
+from cograsp.runtime.scene.situation import Situation
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -56,8 +56,8 @@ def _is_dataset(data: dict) -> bool:
 
 
 def run_show(args: argparse.Namespace) -> int:
-    from runtime.grasping.candidates import sample_grasp_candidates
-    from runtime.viz.scene_plot import save_figure, scene_overview_figure, situation_figure
+    from cograsp.runtime.grasping.candidates import sample_grasp_candidates
+    from cograsp.runtime.viz.scene_plot import save_figure, scene_overview_figure, situation_figure
 
     if _is_dataset(load_yaml(args.path)):
         return _show_dataset(args)
@@ -79,12 +79,12 @@ def run_show(args: argparse.Namespace) -> int:
 def _show_dataset(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from runtime.errors import CograspError
-    from runtime.grasping.candidates import sample_grasp_candidates
-    from runtime.procedural.family import ProceduralDataset
-    from runtime.scene.datasets import load_dataset
-    from runtime.viz.gallery import Panel, contact_sheet
-    from runtime.viz.scene_plot import save_figure
+    from cograsp.runtime.errors import CograspError
+    from cograsp.runtime.grasping.candidates import sample_grasp_candidates
+    from cograsp.runtime.procedural.family import ProceduralDataset
+    from cograsp.runtime.scene.datasets import load_dataset
+    from cograsp.runtime.viz.gallery import Panel, contact_sheet
+    from cograsp.runtime.viz.scene_plot import save_figure
 
     if args.sample < 1 or args.columns < 1 or not 0.5 <= args.panel_size <= 20 or not 10 <= args.dpi <= 600:
         raise CograspError("--sample and --columns must be at least 1, --panel-size 0.5-20 inches, --dpi 10-600")
@@ -122,10 +122,10 @@ def _show_dataset(args: argparse.Namespace) -> int:
 
 
 def run_export(args: argparse.Namespace) -> int:
-    from runtime.errors import CograspError
-    from runtime.procedural.export import export_situation
-    from runtime.procedural.family import ProceduralDataset
-    from runtime.scene.datasets import load_dataset
+    from cograsp.runtime.errors import CograspError
+    from cograsp.runtime.procedural.export import export_situation
+    from cograsp.runtime.procedural.family import ProceduralDataset
+    from cograsp.runtime.scene.datasets import load_dataset
 
     dataset = load_dataset(args.dataset)
     family = isinstance(dataset, ProceduralDataset)

@@ -8,9 +8,9 @@ from pathlib import Path
 
 import numpy as np
 
-from runtime.config.reader import Fields, load_yaml
-from runtime.geometry.convex import ConvexPolygon
-from runtime.geometry.polygon import (
+from cograsp.runtime.config.reader import Fields, load_yaml
+from cograsp.runtime.geometry.convex import ConvexPolygon
+from cograsp.runtime.geometry.polygon import (
     convex_decomposition,
     distance_to_boundary,
     first_self_intersection,

@@ -1,7 +1,7 @@
 """Typed reading of one YAML mapping, with errors that name the file and the field path.
 
 Every config loader reads its mapping through a :class:`Fields`; it checks types, signs and unknown keys, and
-raises :class:`~runtime.errors.ConfigError` with ``file: field.path: message (allowed ...)``.
+raises :class:`~cograsp.runtime.errors.ConfigError` with ``file: field.path: message (allowed ...)``.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from typing import Any
 
 import yaml
 
-from runtime.errors import ConfigError
+from cograsp.runtime.errors import ConfigError
 
 _MISSING = object()
 
@@ -134,7 +134,7 @@ def _check_nodes(root, path: Path) -> None:
 def parse_yaml_bytes(raw: bytes, path: str | Path) -> Any:
     """The YAML document in ``raw`` (the bytes of the file ``path``), checked before it is built.
 
-    Refused with a :class:`~runtime.errors.ConfigError` naming the file (and the field or line): more than
+    Refused with a :class:`~cograsp.runtime.errors.ConfigError` naming the file (and the field or line): more than
     :data:`MAX_FILE_BYTES` bytes, bytes that are not UTF-8, invalid YAML, more than one document, nesting deeper
     than :data:`MAX_DEPTH`, a key written twice in one mapping, a recursive alias, more than :data:`MAX_NODES`
     nodes once aliases are expanded, and scalars no loader can build (an integer of thousands of digits).

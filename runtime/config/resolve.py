@@ -10,7 +10,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from runtime.config.reader import Where
+from cograsp.runtime.config.reader import Where
 
 KINDS = ("objects", "robots", "scenes", "tasks", "datasets", "model", "deploy", "mission")
 

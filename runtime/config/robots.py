@@ -5,8 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from runtime.config.reader import Fields, load_yaml
-from runtime.geometry.convex import ConvexPolygon
+from cograsp.runtime.config.reader import Fields, load_yaml
+from cograsp.runtime.geometry.convex import ConvexPolygon
 
 
 @dataclass(frozen=True)
@@ -69,8 +69,8 @@ class RobotsConfig:
             content hash), the twin and the mission's arm targets do.
         joint1: (limit, margin) [rad] of the arm's joint 1, which turns the arm about its base: the bases keep
             their yaw, so while the object turns each grasp's bearing from its arm turns with it, and joint 1
-            follows only within ``limit - margin`` (``runtime.planning.formation.arm_posture_ranges``). Not part of
-            a situation's content hash (a planner setting: ``PLANNER_VERSION`` covers it in labels).
+            follows only within ``limit - margin`` (``cograsp.runtime.planning.formation.arm_posture_ranges``). Not part
+            of a situation's content hash (a planner setting: ``PLANNER_VERSION`` covers it in labels).
     """
 
     name: str

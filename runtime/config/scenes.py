@@ -8,10 +8,10 @@ from pathlib import Path
 
 import numpy as np
 
-from runtime.config.reader import Fields, load_yaml
-from runtime.config.resolve import resolve_name
-from runtime.config.robots import RobotsConfig, load_robots
-from runtime.geometry.convex import ConvexPolygon
+from cograsp.runtime.config.reader import Fields, load_yaml
+from cograsp.runtime.config.resolve import resolve_name
+from cograsp.runtime.config.robots import RobotsConfig, load_robots
+from cograsp.runtime.geometry.convex import ConvexPolygon
 
 OBSTACLE_KINDS = ("wall", "table")
 

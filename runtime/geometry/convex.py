@@ -10,8 +10,8 @@ from functools import cached_property
 
 import numpy as np
 
-from runtime.errors import GeometryError
-from runtime.geometry.transforms import rotation
+from cograsp.runtime.errors import GeometryError
+from cograsp.runtime.geometry.transforms import rotation
 
 _EPS = 1e-12
 _SNAP = 1e-9   # [m] hull input is snapped to this grid, so that round-off cannot reorder near-vertical sides

@@ -9,8 +9,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from runtime.errors import GeometryError
-from runtime.geometry.convex import ConvexPolygon
+from cograsp.runtime.errors import GeometryError
+from cograsp.runtime.geometry.convex import ConvexPolygon
 
 _EPS = 1e-12
 

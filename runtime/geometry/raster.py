@@ -8,7 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from runtime.geometry.convex import ConvexPolygon
+from cograsp.runtime.geometry.convex import ConvexPolygon
 
 
 @dataclass(frozen=True, eq=False)

@@ -18,8 +18,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from runtime.scene.situation import Situation
-from runtime.scene.world import object_pieces_in_world
+from cograsp.runtime.scene.situation import Situation
+from cograsp.runtime.scene.world import object_pieces_in_world
 
 ARM_APPROACH_ALLOWANCE = 0.08  # [m] length of the arm's path before the grasp point allowed over the object
 

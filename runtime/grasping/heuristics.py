@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from runtime.grasping.candidates import GraspCandidates
+from cograsp.runtime.grasping.candidates import GraspCandidates
 
 
 def pairs_by_grasp_separation(candidates: GraspCandidates) -> np.ndarray:

@@ -1,12 +1,12 @@
 """Approach and retreat paths for one base: single-base planning in R^2, timed with Ruckig.
 
 Before the cooperative transport each robot drives from where it stands to its grasp base position; after release
-it backs off. The base keeps its constant world yaw (docs/architecture.md), so its configuration space is R^2 and it collides
-exactly where its centre lies in a C-space obstacle: obstacle (+) footprint grown by the margin. Obstacles are
+it backs off. The base keeps its constant world yaw (docs/architecture.md), so its configuration space is R^2 and it
+collides exactly where its centre lies in a C-space obstacle: obstacle (+) footprint grown by the margin. Obstacles are
 every obstacle of the scene (tables too), the object's convex pieces at its pose on the table, and the other
 robot standing still (its grown footprint (+) this one's).
 
-Planning: a straight Ruckig move (``runtime.timing.point_to_point.move``) when the straight segment is free;
+Planning: a straight Ruckig move (``cograsp.runtime.timing.point_to_point.move``) when the straight segment is free;
 otherwise ``GcsTrajectoryOptimization`` over convex free regions (``approach_regions``) gives (1) a smooth cubic
 path (path-continuous to second order where it can, first order otherwise) whose control points, so whole
 segments, lie in the regions, timed along its arc length within 90 % of the limits (``_time_chain``), and (2) the
@@ -28,13 +28,13 @@ from typing import NamedTuple
 
 import numpy as np
 
-from runtime.errors import TimingError
-from runtime.geometry.convex import ConvexPolygon
-from runtime.geometry.transforms import Pose2
-from runtime.mission.errors import MissionError
-from runtime.scene.situation import Situation
-from runtime.scene.world import object_pieces_in_world
-from runtime.timing.limits import USAGE, AxisLimits, LimitUsage, axis_limits, base_limits, limit_usage
+from cograsp.runtime.errors import TimingError
+from cograsp.runtime.geometry.convex import ConvexPolygon
+from cograsp.runtime.geometry.transforms import Pose2
+from cograsp.runtime.mission.errors import MissionError
+from cograsp.runtime.scene.situation import Situation
+from cograsp.runtime.scene.world import object_pieces_in_world
+from cograsp.runtime.timing.limits import USAGE, AxisLimits, LimitUsage, axis_limits, base_limits, limit_usage
 
 RETREAT_DISTANCE = 0.6     # [m] how far a base backs off from the placed object
 PARKING_CLEARANCE = 0.8    # [m] gap between a parking base's footprint and the table, the object, the other base
@@ -135,7 +135,7 @@ def _check_limits(limits: AxisLimits | None, situation: Situation) -> AxisLimits
         raise ApproachError(f"limits: {exc} (a base needs 2 axes, x and y, each finite and > 0)") from None
     except (AttributeError, TypeError):
         raise ApproachError("limits: needs an AxisLimits (velocity, acceleration, jerk) with 2 axes, e.g. "
-                            "runtime.timing.limits.base_limits(robots)") from None
+                            "cograsp.runtime.timing.limits.base_limits(robots)") from None
     return checked
 
 
@@ -216,14 +216,14 @@ def _time_chain(C: np.ndarray, limits: AxisLimits, rate: float):
     """(times, p, v, usage) of the path through control points (M, 4, 2), within ``USAGE`` of every limit: the
     quickest of the timings that pass the finite-difference check at ``rate``.
 
-    * ``runtime.timing.time_path``: a speed bound that follows the curvature (its online speed cap can chatter
+    * ``cograsp.runtime.timing.time_path``: a speed bound that follows the curvature (its online speed cap can chatter
       and break the jerk share; then it is not used);
     * ``approach_timing.time_arc``: piecewise offline Ruckig on the arc length, for three splits of the
       acceleration limit, slowed until the axis jerk from the curvature fits;
     * ``_time_uniform``: one offline Ruckig on the chain parameter with constant bounds (the fallback)."""
-    from runtime.mission.approach_timing import time_arc
-    from runtime.planning.bezier import Chain
-    from runtime.timing.path_following import time_path
+    from cograsp.runtime.mission.approach_timing import time_arc
+    from cograsp.runtime.planning.bezier import Chain
+    from cograsp.runtime.timing.path_following import time_path
 
     found = []
     try:
@@ -268,8 +268,8 @@ def _time_uniform(C: np.ndarray, limits: AxisLimits, rate: float):
     jerk)."""
     import ruckig
 
-    from runtime.planning.bezier import Chain
-    from runtime.timing.path import ChainPath
+    from cograsp.runtime.planning.bezier import Chain
+    from cograsp.runtime.timing.path import ChainPath
     path = ChainPath(Chain(C, 1.0))
     points = path.at(np.linspace(0.0, path.length, len(C) * BOUND_GRID + 1))
     d1 = np.maximum(np.abs(points.dq).max(axis=0), 1e-9)
@@ -319,8 +319,8 @@ def plan_approach(situation: Situation, p_start, p_goal, *, other_base=None, lim
     Raises:
         ApproachError: start or goal in collision (what it overlaps and by how much), no path, bad limits.
     """
-    from runtime.mission.approach_regions import ApproachRegions, coarse_path
-    from runtime.timing.point_to_point import move
+    from cograsp.runtime.mission.approach_regions import ApproachRegions, coarse_path
+    from cograsp.runtime.timing.point_to_point import move
 
     t0 = time.perf_counter()
     p_start, p_goal = _point("p_start", p_start), _point("p_goal", p_goal)
@@ -440,8 +440,8 @@ def _time_polyline(corners: np.ndarray, limits: AxisLimits, rate: float, situati
                    obstacles: list[Obstacle]):
     """(times, p, v, usage) along the polyline: through its corners at speed where the check allows
     (``approach_timing.time_corners``), else one Ruckig move per straight piece, at rest at every corner."""
-    from runtime.mission.approach_timing import time_corners
-    from runtime.timing.point_to_point import move
+    from cograsp.runtime.mission.approach_timing import time_corners
+    from cograsp.runtime.timing.point_to_point import move
 
     def clear(points: np.ndarray) -> bool:
         return check_path(situation, obstacles, points).collisions == 0
@@ -497,8 +497,8 @@ def parking_places(situation: Situation, count: int = 2, clearance: float = PARK
     [m] from the table, the object and the other places, as close to the table as that allows; from each an
     approach exists to the nearest grasp base position (checked with ``plan_approach``, the other robots parked).
     Deterministic: candidates on a fixed grid, ordered by their gap to the table, then by position."""
-    from runtime.geometry.convex import batch_distances
-    from runtime.grasping.candidates import sample_grasp_candidates
+    from cograsp.runtime.geometry.convex import batch_distances
+    from cograsp.runtime.grasping.candidates import sample_grasp_candidates
 
     if not isinstance(count, int) or count < 1:
         raise ApproachError(f"count: {count!r} is not allowed (must be an integer >= 1)")

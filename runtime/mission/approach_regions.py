@@ -2,7 +2,7 @@
 the way (the object on its table, the other robot), plus regions grown along a coarse grid path where the cover
 leaves a gap (the lab passage is ~6 cm wide in the base's configuration space).
 
-* The scene part reuses ``runtime.planning.regions``: its cached cover (``base_regions``) and Iris
+* The scene part reuses ``cograsp.runtime.planning.regions``: its cached cover (``base_regions``) and Iris
   (``BaseRegionBuilder.grow``). Regions grown here are collision-free for the scene alone too, so they are kept in
   an in-process library per scene and reused by later approaches.
 * Extra obstacles vary per call: every region that meets one is replaced by its pieces beyond each face of that
@@ -17,9 +17,15 @@ from typing import NamedTuple
 
 import numpy as np
 
-from runtime.config.scenes import SceneConfig
-from runtime.geometry.convex import ConvexPolygon
-from runtime.planning.regions import BASE_REGION_MARGIN, BaseRegionBuilder, RegionLibrary, RegionSet, base_regions
+from cograsp.runtime.config.scenes import SceneConfig
+from cograsp.runtime.geometry.convex import ConvexPolygon
+from cograsp.runtime.planning.regions import (
+    BASE_REGION_MARGIN,
+    BaseRegionBuilder,
+    RegionLibrary,
+    RegionSet,
+    base_regions,
+)
 
 log = logging.getLogger(__name__)
 

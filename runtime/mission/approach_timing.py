@@ -22,9 +22,9 @@ import math
 import numpy as np
 import ruckig
 
-from runtime.planning.bezier import Chain
-from runtime.timing.limits import AxisLimits
-from runtime.timing.path import ChainPath
+from cograsp.runtime.planning.bezier import Chain
+from cograsp.runtime.timing.limits import AxisLimits
+from cograsp.runtime.timing.path import ChainPath
 
 TABLE = 2000          # sigma -> s table points per chain segment
 PIECE = 0.08          # [m] arc length of one piece

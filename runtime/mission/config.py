@@ -6,8 +6,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 
-from runtime.config.reader import Fields, Where, load_yaml
-from runtime.config.resolve import resolve_name
+from cograsp.runtime.config.reader import Fields, Where, load_yaml
+from cograsp.runtime.config.resolve import resolve_name
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 
@@ -98,7 +98,7 @@ class MissionConfig:
             mission gives up (pairs those prove infeasible, in milliseconds, do not count).
         max_screened: ranked pairs looked at, at most (those proved infeasible included).
         per_grasp_pair: at most this many ranked pairs on the same two grasp points before every other two have
-            had their turn (``runtime.mission.decide.pair_order``).
+            had their turn (``cograsp.runtime.mission.decide.pair_order``).
         rate: setpoint rate [Hz].
         usage: share of every limit the timed motions may use.
         approach, transport: base limits of those phases (the robots config caps them).

@@ -10,8 +10,8 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from runtime.grasping.candidates import GraspCandidates
-from runtime.scene.situation import Situation
+from cograsp.runtime.grasping.candidates import GraspCandidates
+from cograsp.runtime.scene.situation import Situation
 
 log = logging.getLogger(__name__)
 
@@ -53,7 +53,7 @@ class Decision(NamedTuple):
 
 def is_search(verdict: str) -> bool:
     """A verdict the planner reached past its start checks and sound prefilters (what ``k`` bounds)."""
-    from runtime.planning.planner import PROOF_REASONS
+    from cograsp.runtime.planning.planner import PROOF_REASONS
 
     return verdict != "start" and verdict not in PROOF_REASONS
 
@@ -76,15 +76,15 @@ def pair_order(situation: Situation, candidates: GraspCandidates, k: int, order:
     their turn (the rest keep their order behind): the CE model's top pairs crowd on a few grasp points (7-11 of
     105 in the first 400 on novel triangles), and where one of them cannot pass, its neighbours mostly cannot
     either."""
-    from runtime.mission.errors import MissionError
-    from runtime.planning.formation import start_ok
+    from cograsp.runtime.mission.errors import MissionError
+    from cograsp.runtime.planning.formation import start_ok
 
     if order not in ORDERS:
         raise MissionError(f"order: {order!r} is not allowed (allowed: {', '.join(ORDERS)})")
     t = time.perf_counter()
     iu, ju = np.triu_indices(candidates.m, 1)
     if order == "ranked":
-        from runtime.ranking.sample import sample_from_situation
+        from cograsp.runtime.ranking.sample import sample_from_situation
 
         if ranker is None:
             raise MissionError("order 'ranked' needs a ranker")
@@ -123,9 +123,9 @@ def verify_in_order(situation: Situation, candidates: GraspCandidates, pairs: np
     ``accept(result)`` -> None takes a feasible pair; a string turns it down with that reason (verdict
     ``UNTIMED``; it counts as searched) and the next pair is planned. The mission times the transport there: a
     path the planner verified may still have no timing whose setpoints pass the dense re-check."""
-    from runtime.drake_log import quiet_drake
-    from runtime.planning.formation import check_start
-    from runtime.planning.planner import CooperativePlanner
+    from cograsp.runtime.drake_log import quiet_drake
+    from cograsp.runtime.planning.formation import check_start
+    from cograsp.runtime.planning.planner import CooperativePlanner
 
     quiet_drake()
     planner = planner or CooperativePlanner(situation, candidates)

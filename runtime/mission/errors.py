@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from runtime.errors import CograspError
+from cograsp.runtime.errors import CograspError
 
 
 class MissionError(CograspError, RuntimeError):

@@ -25,8 +25,8 @@ the executive reports why on ``mission/state`` and waits for ``resume`` or ``abo
 aborts at once with ``on_stop="abort"``; with ``on_stop="resume-stale"``, the twin demo's, a stop on a stale mocap
 pose resumes by itself once every pose is fresh again, at most ``AUTO_RESUMES`` times, and any other stop aborts).
 
-Timeouts, waits and the transitions' times are read on the live system's clock (``runtime.clock``), and the thread
-that runs the mission takes part in lockstep on the twin's simulated clock; the planner's verify budget and the
+Timeouts, waits and the transitions' times are read on the live system's clock (``cograsp.runtime.clock``), and the
+thread that runs the mission takes part in lockstep on the twin's simulated clock; the planner's verify budget and the
 decision's timings are wall-clock compute times in every mode.
 """
 
@@ -41,19 +41,19 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from runtime.arm import poses as arm_poses
-from runtime.bus import messages as m
-from runtime.bus.deploy import DeployConfig
-from runtime.bus.pubsub import STATUS, Publisher, Subscriber
-from runtime.clock import WALL, Clock
-from runtime.geometry.transforms import Pose2
-from runtime.mission import motions
-from runtime.mission.config import MissionConfig
-from runtime.mission.errors import MissionError
-from runtime.mission.live import LiveSystem
-from runtime.mission.streamer import Streamer
-from runtime.mission.supervisor import STALE_MOCAP, Supervisor
-from runtime.scene.situation import Situation
+from cograsp.runtime.arm import poses as arm_poses
+from cograsp.runtime.bus import messages as m
+from cograsp.runtime.bus.deploy import DeployConfig
+from cograsp.runtime.bus.pubsub import STATUS, Publisher, Subscriber
+from cograsp.runtime.clock import WALL, Clock
+from cograsp.runtime.geometry.transforms import Pose2
+from cograsp.runtime.mission import motions
+from cograsp.runtime.mission.config import MissionConfig
+from cograsp.runtime.mission.errors import MissionError
+from cograsp.runtime.mission.live import LiveSystem
+from cograsp.runtime.mission.streamer import Streamer
+from cograsp.runtime.mission.supervisor import STALE_MOCAP, Supervisor
+from cograsp.runtime.scene.situation import Situation
 
 log = logging.getLogger(__name__)
 
@@ -123,8 +123,8 @@ class MissionExecutive:
             ``resume-stale``: resume by itself after a stale-mocap stop once the poses are fresh (a host pausing the
             twin's process; at most ``AUTO_RESUMES`` times), abort on any other.
         live: an open LiveSystem to use (the executive opens its own by default, on ``clock``).
-        clock: what the mission's timeouts and waits read (``runtime.clock``; the wall clock by default, a
-            :class:`~runtime.clock.SimClock` against the twin's simulated clock).
+        clock: what the mission's timeouts and waits read (``cograsp.runtime.clock``; the wall clock by default, a
+            :class:`~cograsp.runtime.clock.SimClock` against the twin's simulated clock).
     """
 
     def __init__(self, situation: Situation, deploy: DeployConfig, cfg: MissionConfig, on_stop: str = "wait",
@@ -233,7 +233,7 @@ class MissionExecutive:
         raise _Failed(why)
 
     def _wait_for_system(self) -> None:
-        from runtime.planning.planner import prepare_scene
+        from cograsp.runtime.planning.planner import prepare_scene
 
         # what depends on the scene and the object's shape only is built before the poses come
         self.decision["prepare_s"] = prepare_scene(self.task_situation)
@@ -269,7 +269,7 @@ class MissionExecutive:
         self.decision["table"] = table
 
     def _candidates(self) -> None:
-        from runtime.grasping.candidates import sample_grasp_candidates
+        from cograsp.runtime.grasping.candidates import sample_grasp_candidates
 
         self.cands = sample_grasp_candidates(self.situation)
         self.decision["m"] = int(self.cands.m)
@@ -277,8 +277,8 @@ class MissionExecutive:
             self._fail(f"{self.cands.m} grasp candidates: no pair to rank")
 
     def _ranking(self) -> None:
-        from runtime.mission.decide import pair_order
-        from runtime.ranking.onnx_ranker import OnnxGraspRanker
+        from cograsp.runtime.mission.decide import pair_order
+        from cograsp.runtime.ranking.onnx_ranker import OnnxGraspRanker
 
         t = time.perf_counter()
         ranker = OnnxGraspRanker(self.cfg.model)
@@ -289,7 +289,7 @@ class MissionExecutive:
                              ranked=self.ranked.tolist())
 
     def _verify(self) -> None:
-        from runtime.mission.decide import UNTIMED, accept_seconds, planned_count, verify_in_order
+        from cograsp.runtime.mission.decide import UNTIMED, accept_seconds, planned_count, verify_in_order
 
         res, rank, tried, planning_s = verify_in_order(self.situation, self.cands, self.ranked,
                                                        deadline=time.monotonic() + self._timeout("verify"),
@@ -311,7 +311,7 @@ class MissionExecutive:
     def _time_transport(self, res) -> str | None:
         """``verify_in_order``'s accept: the feasible pair's robots assigned and its transport timed (kept on
         self), or why no timing passes the dense re-check (the next ranked pair is then planned)."""
-        from runtime.errors import TimingError
+        from cograsp.runtime.errors import TimingError
 
         p = self.cands.p_world_base[[res.i, res.j]]
         # the robot nearer to candidate i takes it (the planner's robots are interchangeable)

@@ -10,9 +10,9 @@ quaternion, stamped within the receiver's window, newer than the body's last): a
 (``rejects``) and leaves the body marked not tracked, so the supervisor stops at once. A status is taken only from
 the key of the driver it names.
 
-Every arrival is timed on the clock the system is given (``runtime.clock``): the wall clock on the robots, the
-twin's simulated clock with ``cograsp run --sim-time``, whose follower (``runtime.bus.sim_clock``) this system then
-holds on its session.
+Every arrival is timed on the clock the system is given (``cograsp.runtime.clock``): the wall clock on the robots, the
+twin's simulated clock with ``cograsp run --sim-time``, whose follower (``cograsp.runtime.bus.sim_clock``) this system
+then holds on its session.
 """
 
 from __future__ import annotations
@@ -25,17 +25,17 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from runtime.bus import messages as m
-from runtime.bus.deploy import DeployConfig
-from runtime.bus.keys import Keys
-from runtime.bus.limits import stream_rejection, validate_mocap_body
-from runtime.bus.liveliness import AliveWatch, OwnerWatch, declare_runtime
-from runtime.bus.messages import Reject
-from runtime.bus.pubsub import Subscriber
-from runtime.bus.session import open_session
-from runtime.bus.sim_clock import ClockFollower
-from runtime.bus.stamps import StreamOrder
-from runtime.clock import WALL, Clock, SimClock
+from cograsp.runtime.bus import messages as m
+from cograsp.runtime.bus.deploy import DeployConfig
+from cograsp.runtime.bus.keys import Keys
+from cograsp.runtime.bus.limits import stream_rejection, validate_mocap_body
+from cograsp.runtime.bus.liveliness import AliveWatch, OwnerWatch, declare_runtime
+from cograsp.runtime.bus.messages import Reject
+from cograsp.runtime.bus.pubsub import Subscriber
+from cograsp.runtime.bus.session import open_session
+from cograsp.runtime.bus.sim_clock import ClockFollower
+from cograsp.runtime.bus.stamps import StreamOrder
+from cograsp.runtime.clock import WALL, Clock, SimClock
 
 
 class BodyPose(NamedTuple):
@@ -73,8 +73,8 @@ def _enum(enum, value: int):
 
 class LiveSystem:
     """The runtime's view of the system, timed on ``clock``. ``close()`` ends it (and with it the runtime's token).
-    On a :class:`~runtime.clock.SimClock` it follows the twin's clock and takes part in lockstep, and waits (wall
-    time) for the first clock message (``sim_clock.NoSimClock`` when none comes)."""
+    On a :class:`~cograsp.runtime.clock.SimClock` it follows the twin's clock and takes part in lockstep, and waits
+    (wall time) for the first clock message (``sim_clock.NoSimClock`` when none comes)."""
 
     def __init__(self, deploy: DeployConfig, role: str = "runtime",
                  on_alive_change: Callable[[str, bool], None] | None = None, clock: Clock = WALL):
@@ -190,7 +190,7 @@ class LiveSystem:
 
     @property
     def rejects(self) -> Counter:
-        """Mocap samples and status messages refused so far, by :class:`~runtime.bus.messages.Reject` kind."""
+        """Mocap samples and status messages refused so far, by :class:`~cograsp.runtime.bus.messages.Reject` kind."""
         out: Counter = Counter()
         for s in self._subs:
             out.update(s.rejects)

@@ -1,12 +1,12 @@
 """The programs of each phase, built from the situation, the chosen pair and its verified trajectory.
 
 - approach: one base at a time to its grasp base position around the obstacles, the object and the other robot
-  standing still (GCS in the R^2 regions, Ruckig: ``runtime.mission.approach``);
+  standing still (GCS in the R^2 regions, Ruckig: ``cograsp.runtime.mission.approach``);
 - reach: both tools from home to above their grasp points, swinging about the arm's axis (cylindrical
   coordinates r, bearing, z, one synchronised Ruckig move), so the path never crosses the arm's own column;
 - descend / lift / place: both tools straight up or down together;
 - grip: the gripper commands held for ``close_time``;
-- transport: the planner's chain timed by ``runtime.timing.path_following.time_path`` (one s(t) for the whole
+- transport: the planner's chain timed by ``cograsp.runtime.timing.path_following.time_path`` (one s(t) for the whole
   formation), with each tool following its grasp point on the planned object pose;
 - retreat: each base backs away from the placed object, one at a time.
 """
@@ -18,17 +18,17 @@ from typing import NamedTuple
 
 import numpy as np
 
-from runtime.arm import poses as arm_poses
-from runtime.geometry.rotations import matrix_quaternion
-from runtime.geometry.transforms import Pose2
-from runtime.mission.config import MissionConfig, MotionLimits
-from runtime.mission.program import ArmTrack, BaseTrack, Program, hold_base
-from runtime.planning.bezier import Chain
-from runtime.scene.situation import Situation
-from runtime.timing.limits import BASE_AXES, axis_limits
-from runtime.timing.path_following import TimedPath, time_path
-from runtime.timing.point_to_point import move
-from runtime.timing.verified import time_verified
+from cograsp.runtime.arm import poses as arm_poses
+from cograsp.runtime.geometry.rotations import matrix_quaternion
+from cograsp.runtime.geometry.transforms import Pose2
+from cograsp.runtime.mission.config import MissionConfig, MotionLimits
+from cograsp.runtime.mission.program import ArmTrack, BaseTrack, Program, hold_base
+from cograsp.runtime.planning.bezier import Chain
+from cograsp.runtime.scene.situation import Situation
+from cograsp.runtime.timing.limits import BASE_AXES, axis_limits
+from cograsp.runtime.timing.path_following import TimedPath, time_path
+from cograsp.runtime.timing.point_to_point import move
+from cograsp.runtime.timing.verified import time_verified
 
 
 class Assignment(NamedTuple):
@@ -56,8 +56,8 @@ def approach_program(situation: Situation, robot: str, p_from: np.ndarray, p_to:
                      other: tuple[str, np.ndarray] | None = None, T_world_object: Pose2 | None = None
                      ) -> tuple[Program, object]:
     """``robot``'s base from ``p_from`` to ``p_to`` (2,) around the scene, the object and ``other`` = (name,
-    position) standing still (``runtime.mission.approach.plan_approach``: GCS in the R^2 regions, Ruckig)."""
-    from runtime.mission.approach import plan_approach
+    position) standing still (``cograsp.runtime.mission.approach.plan_approach``: GCS in the R^2 regions, Ruckig)."""
+    from cograsp.runtime.mission.approach import plan_approach
 
     plan = plan_approach(situation, p_from, p_to, other_base=None if other is None else other[1],
                          limits=base_limits(situation, cfg.approach), rate=cfg.rate, T_world_object=T_world_object,
@@ -179,9 +179,10 @@ def transport_program(situation: Situation, chain: Chain, who: Assignment, cfg: 
 
 def retreat_program(situation: Situation, robot: str, p_base: np.ndarray, T_world_object: Pose2,
                     cfg: MissionConfig, other: tuple[str, np.ndarray]) -> tuple[Program, object]:
-    """``robot``'s base backs ``cfg.retreat`` [m] away from the placed object (``runtime.mission.approach.retreat``:
-    directions turned away from straight back and shorter distances tried in a fixed order), ``other`` standing."""
-    from runtime.mission.approach import retreat
+    """``robot``'s base backs ``cfg.retreat`` [m] away from the placed object
+    (``cograsp.runtime.mission.approach.retreat``: directions turned away from straight back and shorter distances tried
+    in a fixed order), ``other`` standing."""
+    from cograsp.runtime.mission.approach import retreat
 
     plan = retreat(situation, p_base, T_world_object=T_world_object, other_base=other[1], distance=cfg.retreat,
                    limits=base_limits(situation, cfg.approach), rate=cfg.rate, robot=robot)

@@ -12,7 +12,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from runtime.mission.errors import MissionError
+from cograsp.runtime.mission.errors import MissionError
 
 
 class BaseTrack(NamedTuple):

@@ -10,8 +10,8 @@ program clock back to full speed over ``RESUME_RAMP`` seconds, so the velocity i
 Devices the running program leaves out keep their last setpoint; before any program a base holds where motion
 capture saw it and an arm gets a zero twist (Kortex holds the arm where it is).
 
-Both threads run on the live system's clock (``runtime.clock``) and take part in lockstep on the twin's simulated
-clock: a tick and a look each happen at their own simulated time, however loaded the host.
+Both threads run on the live system's clock (``cograsp.runtime.clock``) and take part in lockstep on the twin's
+simulated clock: a tick and a look each happen at their own simulated time, however loaded the host.
 """
 
 from __future__ import annotations
@@ -23,13 +23,13 @@ from typing import NamedTuple
 
 import numpy as np
 
-from runtime.bus import messages as m
-from runtime.bus.pubsub import SETPOINT, Publisher
-from runtime.bus.stamps import Stamper
-from runtime.mission.live import LiveSystem
-from runtime.mission.program import Program, index_at
-from runtime.mission.supervisor import Supervisor, TrackingSample
-from runtime.slack_gc import SlackCollector
+from cograsp.runtime.bus import messages as m
+from cograsp.runtime.bus.pubsub import SETPOINT, Publisher
+from cograsp.runtime.bus.stamps import Stamper
+from cograsp.runtime.mission.live import LiveSystem
+from cograsp.runtime.mission.program import Program, index_at
+from cograsp.runtime.mission.supervisor import Supervisor, TrackingSample
+from cograsp.runtime.slack_gc import SlackCollector
 
 log = logging.getLogger(__name__)
 

@@ -7,7 +7,7 @@ time this process ran: see ``LATE_LOOK``), marked invalid, or holding a non-fini
 NaN is false, so a NaN pose would pass every other check); a base farther than ``base_tracking`` from its
 commanded position; during transport, the object farther than ``object_tracking`` from its planned position.
 (Exceptions are caught by the streamer and the executive, which stop too.) ``blocking`` says what still keeps a
-stopped fleet from resuming. Every age is read on the live system's clock (``runtime.clock``).
+stopped fleet from resuming. Every age is read on the live system's clock (``cograsp.runtime.clock``).
 """
 
 from __future__ import annotations
@@ -20,8 +20,8 @@ from typing import NamedTuple, Protocol
 
 import numpy as np
 
-from runtime.mission.config import SupervisorLimits
-from runtime.mission.live import LiveSystem
+from cograsp.runtime.mission.config import SupervisorLimits
+from cograsp.runtime.mission.live import LiveSystem
 
 log = logging.getLogger(__name__)
 

@@ -1,15 +1,15 @@
 """The arms along a planned trajectory: each one reaches its grasp, and no link comes near a wall, a table or the
-other robot. Part of the planner's re-check (``runtime.planning.recheck``), run on chains that passed the
+other robot. Part of the planner's re-check (``cograsp.runtime.planning.recheck``), run on chains that passed the
 base and object checks.
 
 What it checks, on samples no farther apart than ``ARM_SPACING`` in any base or grasp point:
 - **reach**: the grasp at the carry height (the mission lifts the object ``ARM_LIFT`` off its rest before the
   transport, as the twin's replay carries it) with the tool orientation the mission commands
-  (``runtime.arm.poses``), solved as the twin's arm follows it: a cold start at t = 0 with the twin's
-  seeds and choice (``runtime.arm.ik.solve_cold``), then one branch along the trajectory (``runtime.arm.ik.track``);
-  every sample within ``POSITION_TOL`` and ``ANGLE_TOL``. At t = 0 also the grasp at rest on the table and the
-  pre-grasp above it (the reach before the lift).
-- **clearance**: the links and the gripper (``runtime.arm.links``, as spheres) keep ``ARM_CLEARANCE`` from every
+  (``cograsp.runtime.arm.poses``), solved as the twin's arm follows it: a cold start at t = 0 with the twin's
+  seeds and choice (``cograsp.runtime.arm.ik.solve_cold``), then one branch along the trajectory
+  (``cograsp.runtime.arm.ik.track``); every sample within ``POSITION_TOL`` and ``ANGLE_TOL``. At t = 0 also the grasp at
+  rest on the table and the pre-grasp above it (the reach before the lift).
+- **clearance**: the links and the gripper (``cograsp.runtime.arm.links``, as spheres) keep ``ARM_CLEARANCE`` from every
   obstacle (walls and tables as vertical prisms from the floor to their height), from the other robot's chassis
   and from the other robot's arm. The held object is left aside: the grippers hold it.
 
@@ -24,8 +24,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from runtime.arm.gen3lite import dh_frames_batch
-from runtime.arm.ik import (
+from cograsp.runtime.arm.gen3lite import dh_frames_batch
+from cograsp.runtime.arm.ik import (
     ANGLE_TOL,
     POSITION_TOL,
     RANDOM_RESTARTS,
@@ -37,12 +37,12 @@ from runtime.arm.ik import (
     seeds_for,
     track,
 )
-from runtime.arm.links import CHASSIS_BOTTOM, link_spheres
-from runtime.arm.poses import grasp_heights, grasp_tool_rotations, outward_normals
-from runtime.grasping.candidates import GraspCandidates
-from runtime.planning.bezier import Chain, basis
-from runtime.planning.fields import wall_clearance_field
-from runtime.scene.situation import Situation
+from cograsp.runtime.arm.links import CHASSIS_BOTTOM, link_spheres
+from cograsp.runtime.arm.poses import grasp_heights, grasp_tool_rotations, outward_normals
+from cograsp.runtime.grasping.candidates import GraspCandidates
+from cograsp.runtime.planning.bezier import Chain, basis
+from cograsp.runtime.planning.fields import wall_clearance_field
+from cograsp.runtime.scene.situation import Situation
 
 ARM_LIFT = 0.08          # [m] the mission's ``ArmMotion.lift``: the object is carried this far above its rest
 ARM_CLEARANCE = 0.01     # [m] links keep this far from obstacles and the other robot (the twin's arms lag a little)

@@ -12,8 +12,8 @@ import math
 
 import numpy as np
 
-from runtime.planning.formation import PairFormation
-from runtime.planning.prefilter import FormationGrid, configurations_along, object_sample_points, turning_radius
+from cograsp.runtime.planning.formation import PairFormation
+from cograsp.runtime.planning.prefilter import FormationGrid, configurations_along, object_sample_points, turning_radius
 
 RESAMPLE_STEP = 0.05                 # [m] between waypoints (yaw counts as its arc at the object's radius)
 RELAX_ITERATIONS = 25
@@ -40,7 +40,7 @@ class CorridorRelaxer:
     """Clearance of the formation at object poses, and the relaxation of a corridor."""
 
     def __init__(self, grid: FormationGrid):
-        from runtime.planning.fields import DistanceField, wall_clearance_field
+        from cograsp.runtime.planning.fields import DistanceField, wall_clearance_field
 
         self.grid = grid
         situation = grid.situation

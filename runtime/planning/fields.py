@@ -17,10 +17,10 @@ from functools import cached_property
 import numpy as np
 from scipy.ndimage import distance_transform_edt
 
-from runtime.config.reader import atomic_write_bytes
-from runtime.config.scenes import SceneConfig
-from runtime.planning.regions import _hash, _scene_payload, cache_dir
-from runtime.scene.world import scene_geometry
+from cograsp.runtime.config.reader import atomic_write_bytes
+from cograsp.runtime.config.scenes import SceneConfig
+from cograsp.runtime.planning.regions import _hash, _scene_payload, cache_dir
+from cograsp.runtime.scene.world import scene_geometry
 
 FIELD_RESOLUTION = 0.025  # [m]
 OUTSIDE_PAD = 1.0          # [m] the wall field extends this far beyond the map (outside the map is wall)

@@ -15,10 +15,10 @@ from typing import NamedTuple
 
 import numpy as np
 
-from runtime.geometry.convex import batch_distances
-from runtime.geometry.transforms import rotate_points
-from runtime.grasping.candidates import GraspCandidates
-from runtime.scene.situation import Situation
+from cograsp.runtime.geometry.convex import batch_distances
+from cograsp.runtime.geometry.transforms import rotate_points
+from cograsp.runtime.grasping.candidates import GraspCandidates
+from cograsp.runtime.scene.situation import Situation
 
 Q_DIM = 7
 ROBOT_SLICES = (slice(0, 2), slice(2, 4))

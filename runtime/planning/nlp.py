@@ -6,7 +6,7 @@ yaw when given), C1 continuity (6e, 6f), the formation's yaw window. Nonlinear a
 reach annulus (6b, 6c), formation radius (6d) and a base-to-base separation. Cost: L + V + S + w_F F.
 
 Solve feasibility first (SNOPT), then the full cost from that solution; callers retry with other warm starts or
-IPOPT (``runtime.planning.nlp_stage``). Every solve has a time cap.
+IPOPT (``cograsp.runtime.planning.nlp_stage``). Every solve has a time cap.
 
 The variables are the chain's free points (:class:`ChainMap`), so q(0) = q0, the rest conditions and C0/C1
 continuity hold by construction; the regions and the yaw window are one sparse linear constraint without repeated
@@ -22,8 +22,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from runtime.planning.bezier import Chain, basis
-from runtime.planning.formation import SEPARATION_BOUND, SEPARATION_POWER, PairFormation, separation_measure
+from cograsp.runtime.planning.bezier import Chain, basis
+from cograsp.runtime.planning.formation import SEPARATION_BOUND, SEPARATION_POWER, PairFormation, separation_measure
 
 
 class SegmentRegions(NamedTuple):

@@ -16,11 +16,11 @@ from typing import NamedTuple
 
 import numpy as np
 
-from runtime.planning.arm_check import ArmCheck
-from runtime.planning.bezier import Chain
-from runtime.planning.formation import PairFormation
-from runtime.planning.nlp import NlpOptions, NlpResult, SegmentRegions, solve_chain
-from runtime.planning.recheck import RecheckResult, recheck
+from cograsp.runtime.planning.arm_check import ArmCheck
+from cograsp.runtime.planning.bezier import Chain
+from cograsp.runtime.planning.formation import PairFormation
+from cograsp.runtime.planning.nlp import NlpOptions, NlpResult, SegmentRegions, solve_chain
+from cograsp.runtime.planning.recheck import RecheckResult, recheck
 
 log = logging.getLogger(__name__)
 
@@ -84,7 +84,7 @@ def solve_stage(situation, problem: NlpProblem, options: NlpOptions = NlpOptions
                 solve: Callable[..., NlpResult] = solve_chain) -> StageResult:
     """The NLP stage on one problem: ``attempts`` in order, each solution re-checked (with the arm check ``arm``
     when given), the first verified one returned. No attempt starts after ``deadline`` (a ``time.perf_counter()``
-    value). ``solve`` has the signature of :func:`runtime.planning.nlp.solve_chain` (the benchmark passes the
+    value). ``solve`` has the signature of :func:`cograsp.runtime.planning.nlp.solve_chain` (the benchmark passes the
     first formulation)."""
     nlp_s = check_s = 0.0
     statuses: list[str] = []

@@ -16,27 +16,27 @@ from typing import NamedTuple
 
 import numpy as np
 
-from runtime.errors import CograspError
-from runtime.grasping.candidates import GraspCandidates, sample_grasp_candidates
-from runtime.planning.arm_check import ArmCheck
-from runtime.planning.bezier import Chain
-from runtime.planning.corridor import CorridorRelaxer, resample
-from runtime.planning.fields import FIELD_RESOLUTION, base_free_raster, wall_clearance_field, wall_depth
-from runtime.planning.formation import PairFormation, check_start, pair_formation
-from runtime.planning.nlp import NlpOptions
-from runtime.planning.nlp_stage import ATTEMPTS, NlpProblem, solve_stage
-from runtime.planning.prefilter import FormationGrid, PrefilterResult, configurations_along, turning_radius
-from runtime.planning.recheck import RecheckResult, recheck
-from runtime.planning.region_chain import (
+from cograsp.runtime.errors import CograspError
+from cograsp.runtime.grasping.candidates import GraspCandidates, sample_grasp_candidates
+from cograsp.runtime.planning.arm_check import ArmCheck
+from cograsp.runtime.planning.bezier import Chain
+from cograsp.runtime.planning.corridor import CorridorRelaxer, resample
+from cograsp.runtime.planning.fields import FIELD_RESOLUTION, base_free_raster, wall_clearance_field, wall_depth
+from cograsp.runtime.planning.formation import PairFormation, check_start, pair_formation
+from cograsp.runtime.planning.nlp import NlpOptions
+from cograsp.runtime.planning.nlp_stage import ATTEMPTS, NlpProblem, solve_stage
+from cograsp.runtime.planning.prefilter import FormationGrid, PrefilterResult, configurations_along, turning_radius
+from cograsp.runtime.planning.recheck import RecheckResult, recheck
+from cograsp.runtime.planning.region_chain import (
     BASE_PATH_RESOLUTION,
     MAX_POINTS_PER_SEGMENT,
     NoRegionChain,
     RegionBudget,
     RegionChain,
 )
-from runtime.planning.rigid import rigid_chain
-from runtime.planning.shifted import RASTER_RESOLUTION, BaseClearance, shift_bases, shifted_chain
-from runtime.scene.situation import Situation
+from cograsp.runtime.planning.rigid import rigid_chain
+from cograsp.runtime.planning.shifted import RASTER_RESOLUTION, BaseClearance, shift_bases, shifted_chain
+from cograsp.runtime.scene.situation import Situation
 
 log = logging.getLogger(__name__)
 

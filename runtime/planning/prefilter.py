@@ -26,9 +26,9 @@ from scipy.ndimage import label
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from runtime.geometry.polygon import points_in_polygon
-from runtime.geometry.transforms import rotate_points
-from runtime.planning.fields import (
+from cograsp.runtime.geometry.polygon import points_in_polygon
+from cograsp.runtime.geometry.transforms import rotate_points
+from cograsp.runtime.planning.fields import (
     FIELD_RESOLUTION,
     DistanceField,
     base_clearance,
@@ -37,8 +37,8 @@ from runtime.planning.fields import (
     wall_clearance_field,
     wall_depth,
 )
-from runtime.planning.formation import PairFormation
-from runtime.scene.situation import Situation
+from cograsp.runtime.planning.formation import PairFormation
+from cograsp.runtime.scene.situation import Situation
 
 CELL_XY = 0.1                   # [m]
 CELL_YAW = math.radians(10.0)   # [rad]

@@ -7,7 +7,7 @@ planner's regions and samples: bases (footprint + margin) inside the map, clear 
 and of each other; the object clear of the walls and inside the map; reach annulus (6b, 6c); formation radius (6d);
 the yaw window; each grasp's bearing from its arm base within what joint 1 follows; start, goal and rest conditions;
 C1 continuity at the junctions. Tolerances: 1 mm and 1e-3 rad. Given an ``ArmCheck``, a chain that passes all
-that is then checked arm by arm (``runtime.planning.arm_check``: reach along the trajectory, link clearance).
+that is then checked arm by arm (``cograsp.runtime.planning.arm_check``: reach along the trajectory, link clearance).
 
 ``screen=True`` first runs the same checks at a subset of the dense samples (8 per segment for 50: every seventh);
 any violation there is a violation of the dense check, so the verdict is the same and a failing trajectory costs
@@ -21,13 +21,13 @@ from typing import NamedTuple
 
 import numpy as np
 
-from runtime.geometry.convex import ConvexPolygon, batch_penetration
-from runtime.geometry.transforms import rotate_points
-from runtime.planning.arm_check import ArmCheck
-from runtime.planning.bezier import Chain
-from runtime.planning.formation import PairFormation, grasp_bearings
-from runtime.scene.situation import Situation
-from runtime.scene.world import scene_geometry
+from cograsp.runtime.geometry.convex import ConvexPolygon, batch_penetration
+from cograsp.runtime.geometry.transforms import rotate_points
+from cograsp.runtime.planning.arm_check import ArmCheck
+from cograsp.runtime.planning.bezier import Chain
+from cograsp.runtime.planning.formation import PairFormation, grasp_bearings
+from cograsp.runtime.scene.situation import Situation
+from cograsp.runtime.scene.world import scene_geometry
 
 LENGTH_TOL = 1e-3   # [m]
 ANGLE_TOL = 1e-3    # [rad]
@@ -85,7 +85,7 @@ def recheck(situation: Situation, formation: PairFormation, chain: Chain,
             arm: ArmCheck | None = None, fail_fast: bool = False) -> RecheckResult:
     """Every constraint at ``samples_per_segment`` samples per segment (at least 50). ``screen``: check a subset
     of those samples first and return its failure, which lists only the violations found there (see the module
-    docstring). ``arm``: then, on a chain that passed, the arms (``runtime.planning.arm_check``). ``fail_fast``:
+    docstring). ``arm``: then, on a chain that passed, the arms (``cograsp.runtime.planning.arm_check``). ``fail_fast``:
     the checks run in groups, cheapest first (boundary conditions, reach, formation and yaw, the bases, the
     object), and a failing trajectory is reported by the first group that fails: the same verdict, fewer
     violations listed."""

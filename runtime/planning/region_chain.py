@@ -19,11 +19,11 @@ from functools import cached_property
 
 import numpy as np
 
-from runtime.planning.fields import base_clear_places
-from runtime.planning.formation import PairFormation
-from runtime.planning.nlp import SegmentRegions
-from runtime.planning.prefilter import configurations_along
-from runtime.planning.regions import (
+from cograsp.runtime.planning.fields import base_clear_places
+from cograsp.runtime.planning.formation import PairFormation
+from cograsp.runtime.planning.nlp import SegmentRegions
+from cograsp.runtime.planning.prefilter import configurations_along
+from cograsp.runtime.planning.regions import (
     BLOCKED_DEPTH,
     BaseRegionBuilder,
     ObjectRegionBuilder,
@@ -32,7 +32,7 @@ from runtime.planning.regions import (
     base_regions,
     object_library_path,
 )
-from runtime.scene.situation import Situation
+from cograsp.runtime.scene.situation import Situation
 
 log = logging.getLogger(__name__)
 

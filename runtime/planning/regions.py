@@ -27,13 +27,13 @@ from pathlib import Path
 
 import numpy as np
 
-from runtime.config.objects import ObjectConfig
-from runtime.config.reader import atomic_write_bytes
-from runtime.config.scenes import SceneConfig
-from runtime.drake_log import drake_errors_only
-from runtime.errors import CograspError
-from runtime.geometry.convex import ConvexPolygon
-from runtime.scene.world import scene_geometry
+from cograsp.runtime.config.objects import ObjectConfig
+from cograsp.runtime.config.reader import atomic_write_bytes
+from cograsp.runtime.config.scenes import SceneConfig
+from cograsp.runtime.drake_log import drake_errors_only
+from cograsp.runtime.errors import CograspError
+from cograsp.runtime.geometry.convex import ConvexPolygon
+from cograsp.runtime.scene.world import scene_geometry
 
 log = logging.getLogger(__name__)
 

@@ -13,8 +13,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from runtime.planning.bezier import Chain
-from runtime.planning.formation import PairFormation
+from cograsp.runtime.planning.bezier import Chain
+from cograsp.runtime.planning.formation import PairFormation
 
 
 def attach_formation(formation: PairFormation, object_control: np.ndarray, h: float = 1.0) -> Chain:

@@ -18,12 +18,12 @@ from typing import NamedTuple
 import numpy as np
 from scipy.ndimage import distance_transform_edt
 
-from runtime.geometry.transforms import rotate_points
-from runtime.planning.bezier import Chain
-from runtime.planning.fields import base_free_raster
-from runtime.planning.formation import PairFormation
-from runtime.planning.rigid import rigid_chain, through_poses
-from runtime.scene.situation import Situation
+from cograsp.runtime.geometry.transforms import rotate_points
+from cograsp.runtime.planning.bezier import Chain
+from cograsp.runtime.planning.fields import base_free_raster
+from cograsp.runtime.planning.formation import PairFormation
+from cograsp.runtime.planning.rigid import rigid_chain, through_poses
+from cograsp.runtime.scene.situation import Situation
 
 TARGET_CLEARANCE = 0.03   # [m] a base pushed off its place aims for this much room from obstacles and map edge
 PUSH_STEP = 0.02          # [m] most one iteration moves an offset

@@ -14,11 +14,11 @@ from pathlib import Path
 
 import yaml
 
-from runtime.config.objects import ObjectConfig
-from runtime.config.reader import atomic_write_bytes
-from runtime.config.scenes import SceneConfig
-from runtime.errors import CograspError
-from runtime.scene.situation import Situation
+from cograsp.runtime.config.objects import ObjectConfig
+from cograsp.runtime.config.reader import atomic_write_bytes
+from cograsp.runtime.config.scenes import SceneConfig
+from cograsp.runtime.errors import CograspError
+from cograsp.runtime.scene.situation import Situation
 
 
 @dataclass(frozen=True)
@@ -113,7 +113,7 @@ def export_situation(situation: Situation, out: str | Path, task_name: str, head
     Raises:
         CograspError: the written task loads back to another content hash.
     """
-    from runtime.scene.tasks import load_task
+    from cograsp.runtime.scene.tasks import load_task
 
     out = Path(out)
     scene, obj = situation.scene, situation.object

@@ -17,11 +17,11 @@ object: {shapes: [bar, l, t]}        # optional: any range of ObjectRanges
 Situations come in a fixed order (scene, object, table, yaw) and situation ``i`` depends only on the seed and
 ``i``: scene k is drawn from the seed words (seed, 0, k), its object j from (seed, 1, k, j), its start tables from
 (seed, 2, k) and the yaw phase of table t from (seed, 3, k, t). Every range is checked against the physical bounds
-of :mod:`runtime.procedural.limits`; every drawn scene and object goes through the loaders of hand-written ones and
-every situation through ``make_situation`` (start and goal free).
+of :mod:`cograsp.runtime.procedural.limits`; every drawn scene and object goes through the loaders of hand-written ones
+and every situation through ``make_situation`` (start and goal free).
 
 "Across" is known from the draw: every room lies on the goal side of the dividing wall, every table on the start
-side (the raster rule of ``runtime.scene.goals`` closes only openings narrower than 1.2 m, and the family's
+side (the raster rule of ``cograsp.runtime.scene.goals`` closes only openings narrower than 1.2 m, and the family's
 passages reach 1.6 m).
 """
 
@@ -35,12 +35,12 @@ from pathlib import Path
 
 import numpy as np
 
-from runtime.config.objects import ObjectConfig
-from runtime.config.reader import Fields, Where
-from runtime.config.resolve import resolve_name
-from runtime.config.scenes import SceneConfig
-from runtime.geometry.transforms import Pose2
-from runtime.procedural.limits import (
+from cograsp.runtime.config.objects import ObjectConfig
+from cograsp.runtime.config.reader import Fields, Where
+from cograsp.runtime.config.resolve import resolve_name
+from cograsp.runtime.config.scenes import SceneConfig
+from cograsp.runtime.geometry.transforms import Pose2
+from cograsp.runtime.procedural.limits import (
     GRASP_HEIGHT_RANGE,
     PASSAGE_SLACK,
     PASSAGE_WIDTH_LIMITS,
@@ -48,9 +48,9 @@ from runtime.procedural.limits import (
     TABLE_MIN_HEIGHT,
     THICKNESS_RANGE,
 )
-from runtime.procedural.objects import SHAPES, DrawnObject, ObjectRanges, draw_object
-from runtime.procedural.scenes import DrawnScene, SceneRanges, draw_scene
-from runtime.scene.situation import Situation, make_situation
+from cograsp.runtime.procedural.objects import SHAPES, DrawnObject, ObjectRanges, draw_object
+from cograsp.runtime.procedural.scenes import DrawnScene, SceneRanges, draw_scene
+from cograsp.runtime.scene.situation import Situation, make_situation
 
 FAMILIES = ("procedural",)
 GOAL_RULES = ("nearest_room_across",)

@@ -1,12 +1,12 @@
 """The physical bounds the procedural family is tuned to: the robot team, the arm and what two arms carry.
 
-Every range a procedural dataset config may set is checked against these (:mod:`runtime.procedural.family`), and
+Every range a procedural dataset config may set is checked against these (:mod:`cograsp.runtime.procedural.family`), and
 the scene and object draws use them to keep what they draw inside what the robots can do.
 """
 
 from __future__ import annotations
 
-from runtime.config.objects import HANDLE_LENGTH
+from cograsp.runtime.config.objects import HANDLE_LENGTH
 
 #: [m] the largest distance of an object's outline from its frame (the centroid): tables stand and goal rooms are
 #: kept at least this far (plus ``OBJECT_CLEARANCE``) from every wall and map edge, so that every object of the
@@ -19,7 +19,7 @@ OBJECT_MIN_EXTENT = 0.6
 #: [m] an object's least width (the narrowest slot it passes through at some yaw) is at least this much narrower
 #: than the family's narrowest passage: the carried object has to go through it
 PASSAGE_SLACK = 0.15
-#: [kg/m^3] the panels' density: foam board, as the twin weighs objects (``sim_twin.world.OBJECT_DENSITY``)
+#: [kg/m^3] the panels' density: foam board, as the twin weighs objects (``cograsp.sim_twin.world.OBJECT_DENSITY``)
 PANEL_DENSITY = 30.0
 #: [kg] the Gen3-lite's payload, one arm
 ARM_PAYLOAD = 0.5
@@ -28,8 +28,8 @@ PAYLOAD_SHARE = 0.9
 #: [kg] the heaviest object of the family
 OBJECT_MAX_MASS = 2 * ARM_PAYLOAD * PAYLOAD_SHARE
 #: [m] grasp heights every radius of the reach band [0.35, 0.70] m reaches, from both bearings tested, with the
-#: handle's approach (the numpy IK of ``runtime.arm``, arm mount 0.13 m): 0.45-0.60; below 0.45 the nearest radius
-#: fails, above 0.60 the farthest
+#: handle's approach (the numpy IK of ``cograsp.runtime.arm``, arm mount 0.13 m): 0.45-0.60; below 0.45 the nearest
+# radius  fails, above 0.60 the farthest
 GRASP_HEIGHT_RANGE = (0.45, 0.60)
 #: [m] thickness of the panels: the gripper closes on the handles (``HANDLE_LENGTH`` long), which must stand out
 #: of the panel above and below; the shipped objects are 3-4 cm

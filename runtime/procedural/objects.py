@@ -9,7 +9,7 @@ that the panel (``PANEL_DENSITY``) weighs at most ``OBJECT_MAX_MASS``: what two 
 
 Grasp points are spread evenly along the perimeter at a spacing drawn from ``ObjectRanges.grasp_spacing`` (the
 shipped objects' 0.17-0.34 m), each kept ``VERTEX_INSET`` from the corners of its edge (a handle on a corner is no
-handle). Coordinates are rounded to 1 mm; the mapping goes through :func:`runtime.config.objects.parse_object`,
+handle). Coordinates are rounded to 1 mm; the mapping goes through :func:`cograsp.runtime.config.objects.parse_object`,
 the loader of hand-written objects (outline simple and counter-clockwise, grasp points on it).
 """
 
@@ -22,11 +22,11 @@ from pathlib import Path
 
 import numpy as np
 
-from runtime.config.objects import MAX_GRASP_POINTS, ObjectConfig, parse_object
-from runtime.errors import ConfigError
-from runtime.geometry.convex import convex_hull
-from runtime.geometry.polygon import signed_area
-from runtime.procedural.limits import (
+from cograsp.runtime.config.objects import MAX_GRASP_POINTS, ObjectConfig, parse_object
+from cograsp.runtime.errors import ConfigError
+from cograsp.runtime.geometry.convex import convex_hull
+from cograsp.runtime.geometry.polygon import signed_area
+from cograsp.runtime.procedural.limits import (
     GRASP_HEIGHT_RANGE,
     GRASP_SPACING_RANGE,
     OBJECT_MAX_MASS,

@@ -3,7 +3,7 @@ obstacles (partitions, pillars, shelves, free-standing panels) on the goal side.
 
 A scene is drawn in a canonical frame (the dividing wall across x, the start side at small x), then mirrored in x
 and in y at random. Every value is rounded (positions to 1 mm, yaws to 1e-4 rad) before the scene is built, so
-that its YAML reads back to the same numbers. The drawn mapping goes through :func:`runtime.config.scenes.
+that its YAML reads back to the same numbers. The drawn mapping goes through :func:`cograsp.runtime.config.scenes.
 parse_scene`, the loader of hand-written scenes, and then through :func:`scene_problems`:
 
 - each passage: the base footprint (with its margin) passes it, on the map's raster of base positions shrunk by
@@ -26,11 +26,11 @@ from pathlib import Path
 import numpy as np
 from scipy import ndimage
 
-from runtime.config.scenes import SceneConfig, parse_scene
-from runtime.errors import ConfigError
-from runtime.geometry.convex import ConvexPolygon
-from runtime.geometry.polygon import distance_to_boundary
-from runtime.procedural.limits import OBJECT_CLEARANCE, OBJECT_MAX_RADIUS, PASSAGE_MIN_SLACK, WALL_HEIGHT
+from cograsp.runtime.config.scenes import SceneConfig, parse_scene
+from cograsp.runtime.errors import ConfigError
+from cograsp.runtime.geometry.convex import ConvexPolygon
+from cograsp.runtime.geometry.polygon import distance_to_boundary
+from cograsp.runtime.procedural.limits import OBJECT_CLEARANCE, OBJECT_MAX_RADIUS, PASSAGE_MIN_SLACK, WALL_HEIGHT
 
 #: draws of one scene before the family gives up (a draw fails when its tables or rooms do not fit, or a check fails)
 MAX_ATTEMPTS = 40

@@ -18,9 +18,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-from runtime.errors import ModelError
-from runtime.geometry.raster import OccupancyRaster
-from runtime.ranking.sample import SituationSample
+from cograsp.runtime.errors import ModelError
+from cograsp.runtime.geometry.raster import OccupancyRaster
+from cograsp.runtime.ranking.sample import SituationSample
 
 CANVAS_SHAPE = (64, 128)  # (rows along y, columns along x)
 CANVAS_RESOLUTION = 0.10  # [m] per canvas cell: 6.4 m x 12.8 m

@@ -4,7 +4,7 @@ The ranker reads the model's bytes once, checks them against the digest and buil
 bytes; a model without a digest file, or whose bytes differ from it (a flipped bit, a truncated copy, an edit), is
 refused with its path. ``cograsp export`` writes the digest with the model; for a model made otherwise::
 
-    python -m runtime.ranking.model_digest models/ce_planner.onnx models/ce_synthetic.onnx
+    python -m cograsp.runtime.ranking.model_digest models/ce_planner.onnx models/ce_synthetic.onnx
 
 The file reads like ``sha256sum`` output (``HEX  NAME``), so ``sha256sum -c MODEL.onnx.sha256`` checks it too.
 """
@@ -16,8 +16,8 @@ import re
 import sys
 from pathlib import Path
 
-from runtime.config.reader import atomic_write_bytes
-from runtime.errors import ModelError
+from cograsp.runtime.config.reader import atomic_write_bytes
+from cograsp.runtime.errors import ModelError
 
 SUFFIX = ".sha256"
 _LINE = re.compile(r"([0-9a-f]{64})  (\S.*)\n?")
@@ -41,7 +41,7 @@ def check_digest(model: str | Path, data: bytes) -> str:
     digest file exists, is well formed, names it and holds that digest."""
     model = Path(model)
     side = digest_path(model)
-    hint = f"write it with `python -m runtime.ranking.model_digest {model}` if the model is the one you meant"
+    hint = f"write it with `python -m cograsp.runtime.ranking.model_digest {model}` if the model is the one you meant"
     if not side.is_file():
         raise ModelError(f"{model}: no digest file {side.name} beside it; a model is used only with its digest"
                          f" ({hint})")
@@ -58,7 +58,7 @@ def check_digest(model: str | Path, data: bytes) -> str:
 def main(argv: list[str] | None = None) -> int:
     paths = sys.argv[1:] if argv is None else argv
     if not paths:
-        print("usage: python -m runtime.ranking.model_digest MODEL.onnx ...", file=sys.stderr)
+        print("usage: python -m cograsp.runtime.ranking.model_digest MODEL.onnx ...", file=sys.stderr)
         return 2
     for p in paths:
         if not Path(p).is_file():

@@ -13,9 +13,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-from runtime.errors import ModelError
-from runtime.ranking.affinity import RankedPairs, RankedTuples, affinity_matrix, top_pairs, top_tuples
-from runtime.ranking.features import (
+from cograsp.runtime.errors import ModelError
+from cograsp.runtime.ranking.affinity import RankedPairs, RankedTuples, affinity_matrix, top_pairs, top_tuples
+from cograsp.runtime.ranking.features import (
     CANDIDATE_FEATURES,
     CANVAS_RESOLUTION,
     CANVAS_SHAPE,
@@ -27,8 +27,8 @@ from runtime.ranking.features import (
     map_canvas,
     same_grasp_mask,
 )
-from runtime.ranking.model_digest import check_digest
-from runtime.ranking.sample import SituationSample, sample_from_situation
+from cograsp.runtime.ranking.model_digest import check_digest
+from cograsp.runtime.ranking.sample import SituationSample, sample_from_situation
 
 MODEL_FORMAT = "cograsp-ce-onnx/1"
 INPUT_NAMES = ("map", "vertices", "candidates")

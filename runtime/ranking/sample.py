@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from runtime.geometry.raster import OccupancyRaster
+from cograsp.runtime.geometry.raster import OccupancyRaster
 
 LABEL_FEASIBLE = 1
 LABEL_INFEASIBLE = 0
@@ -61,9 +61,9 @@ def labels_from_pairs(m: int, pairs: np.ndarray, values: np.ndarray) -> np.ndarr
 
 
 def sample_from_situation(situation, candidates=None, labels: np.ndarray | None = None) -> SituationSample:
-    """The sample of a :class:`~runtime.scene.situation.Situation` (candidates sampled when not given)."""
+    """The sample of a :class:`~cograsp.runtime.scene.situation.Situation` (candidates sampled when not given)."""
     if candidates is None:
-        from runtime.grasping.candidates import sample_grasp_candidates
+        from cograsp.runtime.grasping.candidates import sample_grasp_candidates
 
         candidates = sample_grasp_candidates(situation)
     meta = {"situation": situation.name, "scene": situation.scene.name, "object": situation.object.name,

@@ -7,12 +7,12 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
-from runtime.config.objects import ObjectConfig, load_object
-from runtime.config.reader import Fields, Where, load_yaml
-from runtime.config.resolve import resolve_name
-from runtime.config.scenes import SceneConfig, load_scene
-from runtime.scene.goals import nearest_room_across
-from runtime.scene.situation import Situation, make_situation, table_start_pose
+from cograsp.runtime.config.objects import ObjectConfig, load_object
+from cograsp.runtime.config.reader import Fields, Where, load_yaml
+from cograsp.runtime.config.resolve import resolve_name
+from cograsp.runtime.config.scenes import SceneConfig, load_scene
+from cograsp.runtime.scene.goals import nearest_room_across
+from cograsp.runtime.scene.situation import Situation, make_situation, table_start_pose
 
 GOAL_RULES = ("nearest_room_across",)
 #: start yaws per table: 360 is one a degree; every yaw is a situation the dataset labels (hours of planning each)
@@ -66,9 +66,9 @@ class DatasetConfig:
 
 def parse_dataset(data: dict, source: str | Path | None = None) -> DatasetConfig:
     """A dataset from its config mapping; one with a ``family`` key is a drawn family
-    (:mod:`runtime.procedural.family`), which lists its situations as this one does."""
+    (:mod:`cograsp.runtime.procedural.family`), which lists its situations as this one does."""
     if isinstance(data, dict) and "family" in data:
-        from runtime.procedural.family import parse_family
+        from cograsp.runtime.procedural.family import parse_family
 
         return parse_family(data, source)  # type: ignore[return-value]
     f = Fields(data, source)

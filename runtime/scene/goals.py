@@ -13,9 +13,9 @@ from collections import deque
 
 import numpy as np
 
-from runtime.config.scenes import Room, SceneConfig
-from runtime.geometry.polygon import distance_to_boundary
-from runtime.geometry.raster import rasterize
+from cograsp.runtime.config.scenes import Room, SceneConfig
+from cograsp.runtime.geometry.polygon import distance_to_boundary
+from cograsp.runtime.geometry.raster import rasterize
 
 PASSAGE_CLOSING_RADIUS = 0.6  # [m] openings narrower than 1.2 m count as passages between areas
 

@@ -10,12 +10,12 @@ from functools import cached_property
 
 import numpy as np
 
-from runtime.config.objects import ObjectConfig
-from runtime.config.reader import Where
-from runtime.config.robots import RobotsConfig
-from runtime.config.scenes import SceneConfig
-from runtime.geometry.transforms import Pose2
-from runtime.scene.world import SceneGeometry, scene_geometry
+from cograsp.runtime.config.objects import ObjectConfig
+from cograsp.runtime.config.reader import Where
+from cograsp.runtime.config.robots import RobotsConfig
+from cograsp.runtime.config.scenes import SceneConfig
+from cograsp.runtime.geometry.transforms import Pose2
+from cograsp.runtime.scene.world import SceneGeometry, scene_geometry
 
 GOAL_YAW_SAMPLES = 72  # yaws tried when a goal leaves the yaw free, to check that some yaw fits
 

@@ -5,13 +5,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from runtime.config.objects import load_object
-from runtime.config.reader import Fields, load_yaml
-from runtime.config.resolve import resolve_name
-from runtime.config.scenes import load_scene
-from runtime.geometry.transforms import Pose2
-from runtime.scene.goals import nearest_room_across
-from runtime.scene.situation import Situation, make_situation, table_start_pose
+from cograsp.runtime.config.objects import load_object
+from cograsp.runtime.config.reader import Fields, load_yaml
+from cograsp.runtime.config.resolve import resolve_name
+from cograsp.runtime.config.scenes import load_scene
+from cograsp.runtime.geometry.transforms import Pose2
+from cograsp.runtime.scene.goals import nearest_room_across
+from cograsp.runtime.scene.situation import Situation, make_situation, table_start_pose
 
 
 @dataclass(frozen=True, eq=False)

@@ -12,11 +12,11 @@ from functools import cached_property
 
 import numpy as np
 
-from runtime.config.objects import ObjectConfig
-from runtime.config.scenes import Obstacle, SceneConfig
-from runtime.geometry.convex import ConvexPolygon, batch_penetration
-from runtime.geometry.raster import OccupancyRaster, rasterize
-from runtime.geometry.transforms import Pose2, rotate_points
+from cograsp.runtime.config.objects import ObjectConfig
+from cograsp.runtime.config.scenes import Obstacle, SceneConfig
+from cograsp.runtime.geometry.convex import ConvexPolygon, batch_penetration
+from cograsp.runtime.geometry.raster import OccupancyRaster, rasterize
+from cograsp.runtime.geometry.transforms import Pose2, rotate_points
 
 
 class SceneGeometry:

@@ -12,7 +12,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from runtime.timing.path import ArcPath, ChainPath
+from cograsp.runtime.timing.path import ArcPath, ChainPath
 
 POINT_AXES = ((0, 1), (2, 3), (4, 5))   # base 1, base 2 and object (x, y) in q
 YAW_AXIS = 6

@@ -11,8 +11,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from runtime.config.robots import RobotsConfig
-from runtime.errors import TimingError
+from cograsp.runtime.config.robots import RobotsConfig
+from cograsp.runtime.errors import TimingError
 
 DEFAULT_BASE_JERK = 5.0   # [m/s^3] per axis; 5x the acceleration limit: reaches 1.0 m/s^2 in 0.2 s (10 ticks)
 USAGE = 0.9               # share of each limit the timed output may use

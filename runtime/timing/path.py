@@ -6,8 +6,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from runtime.errors import TimingError
-from runtime.planning.bezier import Chain, basis
+from cograsp.runtime.errors import TimingError
+from cograsp.runtime.planning.bezier import Chain, basis
 
 
 class PathPoints(NamedTuple):

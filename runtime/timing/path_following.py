@@ -2,11 +2,11 @@
 
 Both bases and the object follow the same path parameter, so the formation stays synchronous. Three steps:
 
-1. Smooth (``runtime.timing.smoothing``): the planner's chain is only C1 (its curvature steps at every junction,
+1. Smooth (``cograsp.runtime.timing.smoothing``): the planner's chain is only C1 (its curvature steps at every junction,
    which no finite speed can take with bounded jerk), so it is replaced by a quintic B-spline by arc length that
    stays within ``tolerance`` (default ``SMOOTHING_TOLERANCE``) of it (bases and object, same-parameter distance;
-   the ends exact). ``runtime.timing.verified.time_verified`` picks the tolerance by the planner's re-check.
-2. Profile (``runtime.timing.profile``): the fastest sigma_dot(sigma) within the velocity, acceleration and jerk
+   the ends exact). ``cograsp.runtime.timing.verified.time_verified`` picks the tolerance by the planner's re-check.
+2. Profile (``cograsp.runtime.timing.profile``): the fastest sigma_dot(sigma) within the velocity, acceleration and jerk
    limits of every axis (the exact per-axis constraints, |q'' sigma_dot^2 + q' sigma_ddot| <= A and its jerk
    counterpart, as linear programs), at ``PROFILE_SHARE`` of ``usage`` for the 50 Hz sampling to spend.
 3. Sample: sigma(t) from the profile, with 1-DoF Ruckig trajectories from and to rest at the ends, at the output
@@ -27,13 +27,13 @@ from typing import NamedTuple
 import numpy as np
 from scipy.ndimage import maximum_filter1d, uniform_filter1d
 
-from runtime.errors import TimingError
-from runtime.planning.bezier import Chain
-from runtime.timing.deviation import Deviation, setpoint_deviation
-from runtime.timing.limits import USAGE, AxisLimits, LimitUsage, limit_usage
-from runtime.timing.path import ArcPath, ChainPath
-from runtime.timing.profile import Scaling, SpeedProgram, speed_profile
-from runtime.timing.smoothing import Fit, SmoothPath
+from cograsp.runtime.errors import TimingError
+from cograsp.runtime.planning.bezier import Chain
+from cograsp.runtime.timing.deviation import Deviation, setpoint_deviation
+from cograsp.runtime.timing.limits import USAGE, AxisLimits, LimitUsage, limit_usage
+from cograsp.runtime.timing.path import ArcPath, ChainPath
+from cograsp.runtime.timing.profile import Scaling, SpeedProgram, speed_profile
+from cograsp.runtime.timing.smoothing import Fit, SmoothPath
 
 SMOOTHING_TOLERANCE = 1e-3    # [m] the smooth path's largest distance from the planner's (the re-check's tolerance)
 SMOOTHING_YAW = 1e-3          # [rad]
@@ -151,7 +151,7 @@ def time_path(chain: Chain, limits: AxisLimits, rate: float = 50.0, usage: float
               tolerance: float = SMOOTHING_TOLERANCE, smoothing: str = "local") -> TimedPath:
     """Time the planner's ``chain`` (control points (M, 4, D)) within ``usage`` of ``limits`` (D axes), at ``rate``,
     on a smooth path within ``tolerance`` [m] of the chain (setpoints within ``tolerance + MAX_CHORD`` of it);
-    ``smoothing`` is how the tolerance is spent (``runtime.timing.smoothing.SMOOTHINGS``)."""
+    ``smoothing`` is how the tolerance is spent (``cograsp.runtime.timing.smoothing.SMOOTHINGS``)."""
     t0 = time.perf_counter()
     _check_rate(rate, usage)
     if not np.isfinite(tolerance) or not 0.0 < tolerance <= 0.03:

@@ -8,8 +8,8 @@ from typing import NamedTuple
 import numpy as np
 import ruckig
 
-from runtime.errors import TimingError
-from runtime.timing.limits import USAGE, AxisLimits, LimitUsage, limit_usage
+from cograsp.runtime.errors import TimingError
+from cograsp.runtime.timing.limits import USAGE, AxisLimits, LimitUsage, limit_usage
 
 
 class TimedMove(NamedTuple):

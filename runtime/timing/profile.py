@@ -25,9 +25,9 @@ import scipy.sparse as sp
 from scipy.interpolate import CubicSpline
 from scipy.optimize import Bounds, LinearConstraint, milp
 
-from runtime.errors import TimingError
-from runtime.timing.limits import AxisLimits
-from runtime.timing.smoothing import SmoothPath
+from cograsp.runtime.errors import TimingError
+from cograsp.runtime.timing.limits import AxisLimits
+from cograsp.runtime.timing.smoothing import SmoothPath
 
 PRE_STEP = 0.0025    # [m] of arc length between the points that estimate the speed for the grid
 TIME_STEP = 0.024     # [s] of motion between grid points, at a rough estimate of the speed there (measured on 12

@@ -36,8 +36,8 @@ from scipy.interpolate import BSpline
 from scipy.ndimage import maximum_filter1d
 from scipy.sparse.linalg import splu
 
-from runtime.errors import TimingError
-from runtime.timing.path import ArcPath, PathPoints
+from cograsp.runtime.errors import TimingError
+from cograsp.runtime.timing.path import ArcPath, PathPoints
 
 DEGREE = 5
 KNOT = 0.02            # [m] of arc length between knots (halved, down to MIN_KNOT, if no fit is close enough)

@@ -3,8 +3,8 @@
 ``time_path`` smooths the planner's chain within a tolerance. How close is close enough depends on the scene (the
 bases keep a 30 mm margin from obstacles, the object none beyond the re-check's 1 mm tolerance), so instead of
 trusting a fixed bound this times the path at the loosest of ``TOLERANCES`` first (the quickest) and runs the
-planner's dense re-check (``runtime.planning.recheck``: collisions, map, reach band, formation radius, yaw window,
-start, goal, rest) on the setpoints themselves, joined by the C1 cubic through their positions and velocities
+planner's dense re-check (``cograsp.runtime.planning.recheck``: collisions, map, reach band, formation radius, yaw
+window, start, goal, rest) on the setpoints themselves, joined by the C1 cubic through their positions and velocities
 (through every ``EVERY``-th of them where that stays within ``CHAIN_FIT`` of all).
 If it fails, the next, tighter tolerance is tried; if every one fails, TimingError names the violations.
 """
@@ -16,13 +16,13 @@ from typing import NamedTuple
 
 import numpy as np
 
-from runtime.errors import TimingError
-from runtime.planning.bezier import Chain
-from runtime.planning.formation import PairFormation
-from runtime.planning.recheck import RecheckResult, recheck
-from runtime.scene.situation import Situation
-from runtime.timing.limits import USAGE, AxisLimits
-from runtime.timing.path_following import TimedPath, _check_rate, time_path
+from cograsp.runtime.errors import TimingError
+from cograsp.runtime.planning.bezier import Chain
+from cograsp.runtime.planning.formation import PairFormation
+from cograsp.runtime.planning.recheck import RecheckResult, recheck
+from cograsp.runtime.scene.situation import Situation
+from cograsp.runtime.timing.limits import USAGE, AxisLimits
+from cograsp.runtime.timing.path_following import TimedPath, _check_rate, time_path
 
 TOLERANCES = (2e-3, 1e-3, 0.5e-3)   # [m] smoothing tolerances tried, loosest (quickest) first
 EVERY = 10           # setpoint intervals per segment of the chain the re-check samples (50 samples a segment) ...

@@ -14,10 +14,10 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.patches import Polygon as PolygonPatch
 
-from runtime.geometry.transforms import Pose2
-from runtime.grasping.candidates import GraspCandidates
-from runtime.scene.situation import GOAL_YAW_SAMPLES, Situation
-from runtime.viz.scene_plot import OBJECT_COLOR, draw_object, draw_scene
+from cograsp.runtime.geometry.transforms import Pose2
+from cograsp.runtime.grasping.candidates import GraspCandidates
+from cograsp.runtime.scene.situation import GOAL_YAW_SAMPLES, Situation
+from cograsp.runtime.viz.scene_plot import OBJECT_COLOR, draw_object, draw_scene
 
 GOAL_COLOR = "#2ca02c"
 

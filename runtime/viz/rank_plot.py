@@ -9,10 +9,10 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.patches import Polygon as PolygonPatch
 
-from runtime.grasping.candidates import GraspCandidates
-from runtime.ranking.affinity import RankedPairs
-from runtime.scene.situation import Situation
-from runtime.viz.scene_plot import draw_situation
+from cograsp.runtime.grasping.candidates import GraspCandidates
+from cograsp.runtime.ranking.affinity import RankedPairs
+from cograsp.runtime.scene.situation import Situation
+from cograsp.runtime.viz.scene_plot import draw_situation
 
 
 def ranked_pairs_figure(situation: Situation, candidates: GraspCandidates, ranked: RankedPairs):

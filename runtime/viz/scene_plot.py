@@ -13,13 +13,13 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.patches import Polygon as PolygonPatch
 
-from runtime.config.objects import ObjectConfig
-from runtime.config.reader import atomic_write_bytes
-from runtime.config.scenes import SceneConfig
-from runtime.geometry.transforms import Pose2
-from runtime.grasping.candidates import GraspCandidates
-from runtime.scene.situation import Situation
-from runtime.scene.world import scene_geometry
+from cograsp.runtime.config.objects import ObjectConfig
+from cograsp.runtime.config.reader import atomic_write_bytes
+from cograsp.runtime.config.scenes import SceneConfig
+from cograsp.runtime.geometry.transforms import Pose2
+from cograsp.runtime.grasping.candidates import GraspCandidates
+from cograsp.runtime.scene.situation import Situation
+from cograsp.runtime.scene.world import scene_geometry
 
 WALL_COLOR = "#4d4d4d"
 TABLE_COLOR = "#c8a46e"

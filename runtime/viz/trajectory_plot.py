@@ -9,11 +9,11 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.patches import Polygon as PolygonPatch
 
-from runtime.geometry.transforms import Pose2
-from runtime.grasping.candidates import sample_grasp_candidates
-from runtime.planning.planner import PlanResult
-from runtime.scene.situation import Situation
-from runtime.viz.scene_plot import draw_object, draw_scene
+from cograsp.runtime.geometry.transforms import Pose2
+from cograsp.runtime.grasping.candidates import sample_grasp_candidates
+from cograsp.runtime.planning.planner import PlanResult
+from cograsp.runtime.scene.situation import Situation
+from cograsp.runtime.viz.scene_plot import draw_object, draw_scene
 
 ROBOT_COLORS = ("#d62728", "#9467bd")
 

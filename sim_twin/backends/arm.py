@@ -7,7 +7,7 @@ never expires); a pose (``mode 1``) starts a reach towards it, sent again only w
 ``Base.Stop()``: the twist ends and a running reach is aborted; the arm holds where its target is.
 
 The arm follows a tool target (position and orientation, arm base frame). A twist integrates it and every control
-tick solves it by PyBullet IK (``sim_twin.arm_ik``, warm-started from the last answer); at a joint limit or the
+tick solves it by PyBullet IK (``cograsp.sim_twin.arm_ik``, warm-started from the last answer); at a joint limit or the
 edge of the workspace the arm stops and the status says "target out of reach". A reach solves the goal once (the
 answer nearest the current joints: warm start from the running reach's answer, then from the joints, then from
 the seed postures; one IK solve per control tick, so that a cold start never stalls the real-time loop, and the
@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import logging
 import math
+import threading
 from collections.abc import Generator
 from functools import partial
 from typing import Any
@@ -36,22 +37,22 @@ from typing import Any
 import numpy as np
 import zenoh
 
-from runtime.arm import gen3lite
-from runtime.bus import messages as m
-from runtime.bus.deploy import DeployConfig
-from runtime.bus.keys import Keys
-from runtime.bus.limits import (
+from cograsp.runtime.arm import gen3lite
+from cograsp.runtime.bus import messages as m
+from cograsp.runtime.bus.deploy import ArmDriverConfig, DeployConfig
+from cograsp.runtime.bus.keys import Keys
+from cograsp.runtime.bus.limits import (
     clamp_arm_twist,
     clamp_gripper,
     pose_moved,
     validate_arm_setpoint,
 )
-from runtime.clock import WALL, Clock
-from runtime.geometry.rotations import quaternion_matrix, quaternion_to_euler_deg
-from sim_twin.arm_ik import ArmIk
-from sim_twin.backends.device import TwinDevice
-from sim_twin.robot_urdf import FINGER_TRAVEL
-from sim_twin.world import ARM_TORQUE, GRASP_ELEMENT_RADIUS, GRASP_MAX_FORCE, HINGE_HALF_LENGTH, RobotHandles
+from cograsp.runtime.clock import WALL, Clock
+from cograsp.runtime.geometry.rotations import quaternion_matrix, quaternion_to_euler_deg
+from cograsp.sim_twin.arm_ik import ArmIk
+from cograsp.sim_twin.backends.device import TwinDevice
+from cograsp.sim_twin.robot_urdf import FINGER_TRAVEL
+from cograsp.sim_twin.world import ARM_TORQUE, GRASP_ELEMENT_RADIUS, GRASP_MAX_FORCE, HINGE_HALF_LENGTH, RobotHandles
 
 log = logging.getLogger(__name__)
 
@@ -121,6 +122,24 @@ class TwinArm(TwinDevice):
                          s.watchdog_period, clock)
         self._subscribe(session, keys.arm_setpoint(robot), m.ARM_SETPOINT, self._on_setpoint,
                         partial(validate_arm_setpoint, cfg=self.cfg), owner=self.runtime_owner)
+
+    @classmethod
+    def detached(cls, cfg: ArmDriverConfig, ik: ArmIk, q_home: np.ndarray, name: str = "robot1/arm") -> TwinArm:
+        """An arm at ``q_home`` (6,) [rad] with no bus and no world: only its control ticks run, and its fingers
+        move nothing (the reach search's benchmark and tests)."""
+        arm = object.__new__(cls)
+        arm.ik, arm.name, arm.note, arm.reach_misses, arm.grasped = ik, name, "", 0, None
+        arm.cfg = cfg
+        arm.q_to = np.array(q_home, dtype=float)
+        arm.q_from = arm.q_to.copy()
+        T = gen3lite.tool_pose(arm.q_to)
+        arm.p_target, arm.R_target = T[:3, 3].copy(), T[:3, :3].copy()
+        arm.twist = arm.goal = None
+        arm.gripper = 0.0
+        arm._plan = arm._search = arm._missed_goal = None
+        arm._gripper = lambda command: None
+        arm.lock = threading.RLock()
+        return arm
 
     # -- the adapter (Zenoh's thread) -----------------------------------------------------------------------------
     def _on_setpoint(self, msg: Any, _key: str, t_rx: float) -> None:

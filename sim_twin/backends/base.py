@@ -1,8 +1,8 @@
 """A simulated Dingo-O base together with its adapter, on the keys of ``cograsp driver dingo``.
 
 The adapter part follows ``drivers/dingo.py`` rule for rule (the rules themselves are shared in
-``runtime.bus.limits`` and ``runtime.bus.watchdog``): the newest ``BaseSetpoint`` of the robot, a proportional loop
-closed on the *simulated mocap* pose of the base (noise and dropouts included; a pose older than
+``cograsp.runtime.bus.limits`` and ``cograsp.runtime.bus.watchdog``): the newest ``BaseSetpoint`` of the robot, a
+proportional loop closed on the *simulated mocap* pose of the base (noise and dropouts included; a pose older than
 ``safety.mocap_timeout`` means zero twists), the body-frame twist clamped per axis in speed and acceleration, and
 on a stop a zero twist repeated ``STOP_REPEATS`` times. What it would send on ``<namespace>/cmd_vel`` goes to the
 twin's own key ``twin/<robot>/base/cmd_vel`` instead (never to the real robot's bridge key).
@@ -23,15 +23,15 @@ from typing import Any
 import numpy as np
 import zenoh
 
-from runtime.bus import messages as m
-from runtime.bus.deploy import DeployConfig
-from runtime.bus.keys import Keys
-from runtime.bus.limits import BaseTwist, MocapPose, TwistLimiter, pose_loop, validate_base_setpoint
-from runtime.bus.liveliness import OwnerWatch
-from runtime.bus.pubsub import SETPOINT
-from runtime.clock import WALL, Clock
-from sim_twin.backends.device import TwinDevice
-from sim_twin.world import BASE_FORCE, RobotHandles
+from cograsp.runtime.bus import messages as m
+from cograsp.runtime.bus.deploy import DeployConfig
+from cograsp.runtime.bus.keys import Keys
+from cograsp.runtime.bus.limits import BaseTwist, MocapPose, TwistLimiter, pose_loop, validate_base_setpoint
+from cograsp.runtime.bus.liveliness import OwnerWatch
+from cograsp.runtime.bus.pubsub import SETPOINT
+from cograsp.runtime.clock import WALL, Clock
+from cograsp.sim_twin.backends.device import TwinDevice
+from cograsp.sim_twin.world import BASE_FORCE, RobotHandles
 
 STOP_REPEATS = 10          # zero twists after a stop, as drivers/dingo.py
 CONTROLLER_TIMEOUT = 0.1   # [s] the Dingo controller drops commands older than this

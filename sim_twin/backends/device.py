@@ -8,13 +8,13 @@ from typing import Any
 
 import zenoh
 
-from runtime.bus import messages as m
-from runtime.bus.keys import Keys
-from runtime.bus.liveliness import OwnerWatch
-from runtime.bus.pubsub import STATUS, Publisher, Subscriber
-from runtime.bus.stamps import Stamper
-from runtime.bus.watchdog import SetpointWatchdog
-from runtime.clock import WALL, Clock
+from cograsp.runtime.bus import messages as m
+from cograsp.runtime.bus.keys import Keys
+from cograsp.runtime.bus.liveliness import OwnerWatch
+from cograsp.runtime.bus.pubsub import STATUS, Publisher, Subscriber
+from cograsp.runtime.bus.stamps import Stamper
+from cograsp.runtime.bus.watchdog import SetpointWatchdog
+from cograsp.runtime.clock import WALL, Clock
 
 
 class TwinDevice:
@@ -60,7 +60,7 @@ class TwinDevice:
 
     @property
     def rejects(self) -> Counter:
-        """Payloads refused, by :class:`~runtime.bus.messages.Reject` kind (subscribers and watchdog)."""
+        """Payloads refused, by :class:`~cograsp.runtime.bus.messages.Reject` kind (subscribers and watchdog)."""
         out = Counter(self.watchdog.rejects)
         for s in self.subs:
             out.update(s.rejects)

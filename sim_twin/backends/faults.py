@@ -14,8 +14,8 @@ import logging
 import threading
 from typing import Any
 
-from runtime.bus import messages as m
-from runtime.bus.pubsub import Subscriber
+from cograsp.runtime.bus import messages as m
+from cograsp.runtime.bus.pubsub import Subscriber
 
 log = logging.getLogger(__name__)
 

@@ -13,7 +13,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from runtime.geometry.rotations import quaternion_multiply, rotation_vector_quaternion
+from cograsp.runtime.geometry.rotations import quaternion_multiply, rotation_vector_quaternion
 
 
 class MocapNoise(NamedTuple):

@@ -13,13 +13,13 @@ bases' pose loops (their ``rate``), the arms' control ticks (``arm_rate``) and t
 steps is not caught up in a burst: the clock moves on and the stall is counted.
 
 With ``ServeOptions.sim_time`` (``--sim-time``) the twin runs on simulated time instead, in lockstep with the
-processes that follow its clock (``runtime.bus.sim_clock``): each step publishes its mocap frames and status,
+processes that follow its clock (``cograsp.runtime.bus.sim_clock``): each step publishes its mocap frames and status,
 then its time on ``clock``, and waits until every follower has consumed it before the devices act and the physics
 steps; the devices' watchdogs are checked by the loop at every ``safety.watchdog_period`` of simulated time. No
 step is ever late, and none is taken while no follower is there.
 
 Contacts: after every physics step the solver's contact points are classified as the replay classifies them
-(``sim_twin.contacts``), and at every arm control tick the grippers are checked against the object by closest
+(``cograsp.sim_twin.contacts``), and at every arm control tick the grippers are checked against the object by closest
 points (the solver ignores those pairs). Allowed, never reported: a gripper touching the object within
 ``GRASP_ALLOWANCE`` of the grasp element it holds (or, holding none, of any element: it is closing on one); the
 object touching a table or the floor while no gripper holds it (resting before the grasp, dropped after a
@@ -43,27 +43,27 @@ from typing import NamedTuple
 import numpy as np
 import zenoh
 
-from runtime.arm.poses import HOME_TOOL
-from runtime.bus import messages as m
-from runtime.bus.deploy import DeployConfig
-from runtime.bus.keys import Keys
-from runtime.bus.liveliness import declare_owner, declare_token
-from runtime.bus.pubsub import SAMPLE, STATUS, Publisher, QoS
-from runtime.bus.session import open_session
-from runtime.bus.sim_clock import ClockServer
-from runtime.bus.stamps import Stamper
-from runtime.clock import NS, WALL, Clock, ManualClock
-from runtime.errors import CograspError
-from runtime.geometry.rotations import quaternion_yaw, yaw_quaternion
-from runtime.scene.situation import Situation
-from runtime.slack_gc import SlackCollector
-from sim_twin.arm_ik import ArmIk
-from sim_twin.backends.arm import TwinArm
-from sim_twin.backends.base import TwinBase
-from sim_twin.backends.faults import TwinFaults
-from sim_twin.backends.mocap_model import MocapModel, MocapNoise
-from sim_twin.contacts import Contact, ContactLog, gripper_object_contacts, step_contacts
-from sim_twin.world import BASE_FORCE, LIVE_SOLVER_ITERATIONS, PHYSICS_HZ, TwinWorld
+from cograsp.runtime.arm.poses import HOME_TOOL
+from cograsp.runtime.bus import messages as m
+from cograsp.runtime.bus.deploy import DeployConfig
+from cograsp.runtime.bus.keys import Keys
+from cograsp.runtime.bus.liveliness import declare_owner, declare_token
+from cograsp.runtime.bus.pubsub import SAMPLE, STATUS, Publisher, QoS
+from cograsp.runtime.bus.session import open_session
+from cograsp.runtime.bus.sim_clock import ClockServer
+from cograsp.runtime.bus.stamps import Stamper
+from cograsp.runtime.clock import NS, WALL, Clock, ManualClock
+from cograsp.runtime.errors import CograspError
+from cograsp.runtime.geometry.rotations import quaternion_yaw, yaw_quaternion
+from cograsp.runtime.scene.situation import Situation
+from cograsp.runtime.slack_gc import SlackCollector
+from cograsp.sim_twin.arm_ik import ArmIk
+from cograsp.sim_twin.backends.arm import TwinArm
+from cograsp.sim_twin.backends.base import TwinBase
+from cograsp.sim_twin.backends.faults import TwinFaults
+from cograsp.sim_twin.backends.mocap_model import MocapModel, MocapNoise
+from cograsp.sim_twin.contacts import Contact, ContactLog, gripper_object_contacts, step_contacts
+from cograsp.sim_twin.world import BASE_FORCE, LIVE_SOLVER_ITERATIONS, PHYSICS_HZ, TwinWorld
 
 log = logging.getLogger(__name__)
 
@@ -94,7 +94,7 @@ class ServeOptions(NamedTuple):
             App. A) farthest apart.
         role: the Zenoh role in the deploy config (its listen endpoint in loopback).
         settle: physics time [s] run before going live, so the object comes to rest on its table.
-        solver_iterations: PyBullet solver iterations per step (``sim_twin.world.LIVE_SOLVER_ITERATIONS``: fewer
+        solver_iterations: PyBullet solver iterations per step (``cograsp.sim_twin.world.LIVE_SOLVER_ITERATIONS``: fewer
             than a replay's, for real time; the held object droops more).
         sim_time: run on simulated time in lockstep with the clock's followers instead of in real time (module
             docstring); loopback deploy configs only.
@@ -168,7 +168,7 @@ class LoopStats(NamedTuple):
 
 def default_bases(situation: Situation) -> tuple[tuple[float, float], tuple[float, float]]:
     """The base positions of the two grasp candidates farthest apart (a formation on opposite sides)."""
-    from runtime.grasping.candidates import sample_grasp_candidates
+    from cograsp.runtime.grasping.candidates import sample_grasp_candidates
 
     P = sample_grasp_candidates(situation).p_world_base
     if len(P) < 2:

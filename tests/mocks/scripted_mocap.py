@@ -56,8 +56,8 @@ class ScriptedSource:
 
 
 def main() -> int:
-    from drivers.mocap import MocapDriver
-    from runtime.bus.deploy import load_deploy
+    from cograsp.drivers.mocap import MocapDriver
+    from cograsp.runtime.bus.deploy import load_deploy
 
     ap = argparse.ArgumentParser()
     ap.add_argument("--deploy", required=True)

@@ -6,12 +6,12 @@ from __future__ import annotations
 import sys
 import time
 
-from runtime.bus import messages as m
-from runtime.bus.deploy import load_deploy
-from runtime.bus.keys import Keys
-from runtime.bus.liveliness import AliveWatch, declare_token
-from runtime.bus.pubsub import SETPOINT, Publisher
-from runtime.bus.session import open_session
+from cograsp.runtime.bus import messages as m
+from cograsp.runtime.bus.deploy import load_deploy
+from cograsp.runtime.bus.keys import Keys
+from cograsp.runtime.bus.liveliness import AliveWatch, declare_token
+from cograsp.runtime.bus.pubsub import SETPOINT, Publisher
+from cograsp.runtime.bus.session import open_session
 
 
 def main() -> int:

@@ -11,15 +11,15 @@ import argparse
 import math
 import sys
 
-from runtime.bus import messages as m
-from runtime.bus.deploy import load_deploy
-from runtime.bus.keys import Keys
-from runtime.bus.liveliness import AliveWatch, declare_runtime
-from runtime.bus.pubsub import SETPOINT, Publisher
-from runtime.bus.session import open_session
-from runtime.bus.sim_clock import ClockFollower
-from runtime.bus.stamps import Stamper
-from runtime.clock import WALL, SimClock
+from cograsp.runtime.bus import messages as m
+from cograsp.runtime.bus.deploy import load_deploy
+from cograsp.runtime.bus.keys import Keys
+from cograsp.runtime.bus.liveliness import AliveWatch, declare_runtime
+from cograsp.runtime.bus.pubsub import SETPOINT, Publisher
+from cograsp.runtime.bus.session import open_session
+from cograsp.runtime.bus.sim_clock import ClockFollower
+from cograsp.runtime.bus.stamps import Stamper
+from cograsp.runtime.clock import WALL, SimClock
 
 
 def main() -> int:
