@@ -15,7 +15,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]
-CODE_DIRS = ("runtime", "drivers", "export", "sim_twin", "learning", "bench", "tests")
+CODE_DIRS = ("cograsp", "runtime", "drivers", "export", "sim_twin", "learning", "bench", "tests")
 #: the handbook's done-when check, as written there
 NOTEBOOK = re.compile(r"(first|second|third|[a-z]+th|[0-9]+(st|nd|rd|th)) session|issue [A-H]\b|out/s[0-9]",
                       re.IGNORECASE)
@@ -154,3 +154,9 @@ def test_doc_links_resolve():
             if not (doc.parent / target).exists():
                 missing.append(f"{doc.relative_to(ROOT)}: {target}")
     assert not missing, "\n".join(missing)
+
+
+def test_the_benchmarks_page_holds_the_current_runs_only():
+    """docs/benchmarks.md is the current figures, not their history (that is git's and CHANGELOG.md's)."""
+    lines = len((ROOT / "docs/benchmarks.md").read_text().splitlines())
+    assert lines < 400, f"docs/benchmarks.md has {lines} lines: keep the current runs only"

@@ -142,9 +142,13 @@ class CooperativePlanner:
         return FormationGrid(self.situation, FINE_CELL_XY, FINE_CELL_YAW, FINE_FIELD_RESOLUTION, FINE_OBJECT_SPACING)
 
     @cached_property
-    def arm(self) -> ArmCheck | None:
-        """The arm check of this situation's pairs (its cold starts are kept per candidate), or None when off."""
-        return ArmCheck(self.situation, self.candidates) if self.options.arm_check else None
+    def arm(self) -> ArmCheck:
+        """The arm check of this situation's pairs (its cold starts are kept per candidate)."""
+        return ArmCheck(self.situation, self.candidates)
+
+    def _arm(self, options: PlannerOptions) -> ArmCheck | None:
+        """The arm check where ``options`` ask for it (``arm_check``), else None."""
+        return self.arm if options.arm_check else None
 
     @cached_property
     def base_push(self) -> BaseClearance:
@@ -200,6 +204,7 @@ class CooperativePlanner:
         return result
 
     def _plan_pair(self, i: int, j: int, solve: bool = True) -> PlanResult | NlpProblem:
+        options = self.options
         run = _Run(i, j)
         self._last_direct_failure = "not tried"
         self._check_indices(i, j)
@@ -207,7 +212,7 @@ class CooperativePlanner:
         run.lap("prefilter")
         if not pre.possible:
             return run.done(False, pre.reason, pre.detail, formation=formation)
-        if self.options.fine_prefilter:
+        if options.fine_prefilter:
             # before the corridor: a pair it rejects is infeasible, so no direct route could have solved it, and
             # the rejected pairs skip the corridor and the direct routes (same verdicts, 5-7 % less work)
             fine = self.fine_grid.check(formation, want_path=False)
@@ -218,18 +223,18 @@ class CooperativePlanner:
         run.lap("warm_path")
         corridor = self.relaxer.relax(formation, pre.warm_path)
         run.lap("corridor")
-        direct, stuck = self._direct(run, formation, corridor, self.options)
-        direct = direct or self._borrowed(run, formation)
+        direct, stuck = self._direct(run, formation, corridor, options)
+        direct = direct or self._borrowed(run, formation, options)
         if direct is not None:
             return direct
-        if stuck < -self.options.near_miss:
+        if stuck < -options.near_miss:
             return run.done(False, "bases_blocked", f"with the bases shifted as far as the formation allows, a base"
                             f" stays {-stuck:.3f} m inside an obstacle along the corridor (and no other pair's"
                             " object path fits)", formation=formation)
-        if not self.options.regions:
+        if not options.regions:
             return run.done(False, "not_proved", f"no direct route verified ({self._last_direct_failure});"
                             " regions and the NLP are off", formation=formation)
-        return self._solve_along(run, formation, corridor, self.options, solve=solve)
+        return self._solve_along(run, formation, corridor, options, solve=solve)
 
     def plan_along(self, i: int, j: int, object_poses: np.ndarray, solvers: tuple[str, ...] = ("snopt", "ipopt"),
                    options: PlannerOptions | None = None) -> PlanResult:
@@ -262,8 +267,9 @@ class CooperativePlanner:
         # one segment per corridor step: the same pace as an NLP segment spanning MAX_POINTS_PER_SEGMENT steps
         h = options.nlp.segment_duration / MAX_POINTS_PER_SEGMENT
         poses = corridor[:, 4:7]
+        arm = self._arm(options)
         chain = rigid_chain(formation, poses, h)
-        check = recheck(self.situation, formation, chain, options.recheck_samples, screen=True, arm=self.arm,
+        check = recheck(self.situation, formation, chain, options.recheck_samples, screen=True, arm=arm,
                         fail_fast=True)
         run.lap(laps[0])
         if check.ok:
@@ -271,7 +277,7 @@ class CooperativePlanner:
                             chain, formation, 0, check), math.inf
         shifted = shift_bases(self.situation, formation, poses, self.base_push)
         chain = shifted_chain(formation, poses, shifted.offsets, h)
-        check = recheck(self.situation, formation, chain, options.recheck_samples, screen=True, arm=self.arm,
+        check = recheck(self.situation, formation, chain, options.recheck_samples, screen=True, arm=arm,
                         fail_fast=True)
         run.lap(laps[1])
         if check.ok:
@@ -282,11 +288,11 @@ class CooperativePlanner:
         self._last_direct_failure = f"{first.kind} at t={first.time:.2f} s" if first is not None else "none"
         return None, float(shifted.clearance.min())
 
-    def _borrowed(self, run: _Run, formation: PairFormation) -> PlanResult | None:
+    def _borrowed(self, run: _Run, formation: PairFormation, options: PlannerOptions) -> PlanResult | None:
         """The direct routes along the object paths of this situation's verified trajectories: a pair whose own
         corridor fails often fits a path another pair took. Paths where a formation place is farther from free
         base space than its formation radius are skipped at the cost of a lookup."""
-        if not self.options.direct or not self.options.borrow_paths:
+        if not options.direct or not options.borrow_paths:
             return None
         lo, hi = formation.yaw_range
         rho = turning_radius(self.situation, formation)
@@ -300,7 +306,7 @@ class CooperativePlanner:
                     > formation.formation_radius[k]).any() for k in range(2)):
                 continue
             tried += 1
-            result, _ = self._direct(run, formation, resample(corridor, rho), self.options, laps=("borrowed",) * 2)
+            result, _ = self._direct(run, formation, resample(corridor, rho), options, laps=("borrowed",) * 2)
             if result is not None:
                 return result._replace(detail=result.detail + " (along another pair's object path)")
             if tried >= MAX_BORROWED_TRIES:
@@ -330,8 +336,8 @@ class CooperativePlanner:
             return problem
         if starts is None:
             starts = ATTEMPTS[: options.attempts]
-        stage = solve_stage(self.situation, problem, options.nlp, starts, options.recheck_samples, arm=self.arm,
-                            deadline=pair_deadline)
+        stage = solve_stage(self.situation, problem, options.nlp, starts, options.recheck_samples,
+                            arm=self._arm(options), deadline=pair_deadline)
         run.timings["nlp"], run.timings["recheck"] = stage.nlp_seconds, stage.recheck_seconds
         feasible = stage.verdict == "feasible"
         return run.done(feasible, "" if feasible else stage.verdict, stage.detail, stage.chain, formation,
