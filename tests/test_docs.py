@@ -160,3 +160,15 @@ def test_the_benchmarks_page_holds_the_current_runs_only():
     """docs/benchmarks.md is the current figures, not their history (that is git's and CHANGELOG.md's)."""
     lines = len((ROOT / "docs/benchmarks.md").read_text().splitlines())
     assert lines < 400, f"docs/benchmarks.md has {lines} lines: keep the current runs only"
+
+
+def test_data_and_models_hold_only_what_the_readme_ships():
+    """Every folder under data/ and every model under models/ is in README.md's "What is shipped" table."""
+    readme = (ROOT / "README.md").read_text()
+    shipped = readme[readme.index("What is shipped:"):]
+    shipped = shipped[:shipped.index("\n\n", shipped.index("| path"))]
+    listed = set(re.findall(r"`((?:data|models)/[^`\s]+)`", shipped))
+    present = {f"data/{p.name}" for p in (ROOT / "data").iterdir() if p.is_dir()}
+    present |= {f"models/{p.name}" for p in (ROOT / "models").glob("*.onnx")}
+    assert present - listed == set(), f"not in README.md's table of what is shipped: {sorted(present - listed)}"
+    assert {p for p in listed if not (ROOT / p).exists()} == set()
