@@ -280,8 +280,9 @@ def test_base_follows_setpoints_and_stops_within_150_ms_of_the_last(served):
         assert view.wait_until(lambda: any(tt > t_last and tw.linear.x == 0.0 for tt, tw in view.cmd_vel["robot1"]),
                                1.0)
         t_stop = next(tt for tt, tw in view.cmd_vel["robot1"] if tt > t_last and tw.linear.x == 0.0)
-        # the watchdog looks every 10 ms: the setpoint is 100 ms old at most one look and one step later
-        assert 0.100 < t_stop - t_last <= 0.100 + 0.010 + 2 / 240, f"stop {1e3 * (t_stop - t_last):.1f} ms after"
+        # the watchdog looks every 10 ms: the setpoint is 100 ms old at most one look and one step later; never
+        # sooner (simulated time steps by 1/240 s, so the stop can fall on 100 ms itself, up to float rounding)
+        assert 0.100 - 1e-9 < t_stop - t_last <= 0.100 + 0.010 + 2 / 240, f"stop {1e3 * (t_stop - t_last):.1f} ms after"
         # the controller ramps down at 1 m/s^2: at rest 0.3 s after the stop
         clock.sleep(0.6)
         assert _speed(view.truth["dingo1"], t_stop + 0.4, t_stop + 0.55) < 0.01
