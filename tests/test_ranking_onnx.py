@@ -56,7 +56,8 @@ def test_ranker_agrees_with_torch_model():
     from cograsp.learning.train.batching import prepare
     from cograsp.learning.train.trainer import load_checkpoint, normalisation_of
     from cograsp.runtime.ranking.affinity import affinity_matrix, top_pairs
-    from cograsp.runtime.ranking.features import same_grasp_mask
+    from cograsp.runtime.ranking.diverse import diverse_top_pairs
+    from cograsp.runtime.ranking.features import grasp_ids, same_grasp_mask
 
     ckpt, path = tiny_model()
     model, state = load_checkpoint(ckpt)
@@ -72,6 +73,12 @@ def test_ranker_agrees_with_torch_model():
     assert np.all(np.diff(r.scores) <= 0) and np.all(r.pairs[:, 0] < r.pairs[:, 1])
     G = s.configs
     assert np.all(np.linalg.norm(G[r.pairs[:, 0], 2:] - G[r.pairs[:, 1], 2:], axis=1) > 0)  # never one grasp point
+    # the diverse list: the same scores, reordered by grasp-point pairs (cograsp.runtime.ranking.diverse)
+    d = ranker.rank(s, 10, per_grasp_pair=1)
+    ref, _ = diverse_top_pairs(A, 10, grasp_ids(s.configs), 1)
+    np.testing.assert_array_equal(d.pairs, ref)
+    g = grasp_ids(s.configs)
+    assert len({frozenset((g[i], g[j])) for i, j in d.pairs}) == 10
     t = ranker.rank_tuples(s, 3, 4)
     assert t.tuples.shape == (4, 3) and t.complete
 

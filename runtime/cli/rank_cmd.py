@@ -11,11 +11,16 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="rank the grasp pairs of a task with an exported CE model (onnxruntime, no torch)",
         description="Samples the task's grasp candidates (App. A), scores every unordered pair with the CE model"
         " (max(A_ij, A_ji), A = E_center E_context^T) and prints the k best with P(feasible) = sigmoid(A / tau)."
-        " --robots N ranks N-robot tuples (Sec. III-D) instead. --out draws the top pairs.",
+        " The list holds at most --per-grasp-pair pairs on the same two grasp points before every other two had theirs"
+        " (default 1; 0: the plain score order). --robots N ranks N-robot tuples (Sec. III-D) instead. --out draws"
+        " the top pairs.",
     )
     p.add_argument("task", help="TASK.yaml")
     p.add_argument("--model", required=True, help="models/NAME.onnx")
     p.add_argument("-k", "--top", type=int, default=5, help="how many pairs (default 5)")
+    p.add_argument("--per-grasp-pair", type=int, default=1, metavar="N",
+                   help="pairs on the same two grasp points before every other two had theirs (default 1; 0: the"
+                   " plain score order)")
     p.add_argument("--robots", type=int, default=2, help="robots per tuple (default 2: pairs)")
     p.add_argument("--out", help="picture of the top pairs (.png)")
     p.set_defaults(func=run)
@@ -32,6 +37,8 @@ def run(args: argparse.Namespace) -> int:
 
     if args.top < 1:
         raise ModelError(f"-k must be at least 1, got {args.top}")
+    if args.per_grasp_pair < 0:
+        raise ModelError(f"--per-grasp-pair must be 0 (plain score order) or more, got {args.per_grasp_pair}")
     situation = load_task(args.task).situation
     cands = sample_grasp_candidates(situation)
     ranker = OnnxGraspRanker(args.model)
@@ -48,9 +55,11 @@ def run(args: argparse.Namespace) -> int:
         for rank, (t, s) in enumerate(zip(r.tuples, r.scores), 1):
             print(f"  {rank:2d}. center {t[0]} with {', '.join(str(x) for x in t[1:])}  affinity {s:+.3f}")
         return 0
-    r = ranker.rank(sample, args.top)
+    r = ranker.rank(sample, args.top, per_grasp_pair=args.per_grasp_pair or None)
     dt = time.perf_counter() - t0
-    print(f"top {len(r.pairs)} pairs ({dt * 1e3:.1f} ms):")
+    rule = (f"at most {args.per_grasp_pair} per two grasp points first" if args.per_grasp_pair
+            else "plain score order")
+    print(f"top {len(r.pairs)} pairs ({rule}; {dt * 1e3:.1f} ms):")
     print(f"  {'rank':>4} {'i':>4} {'j':>4} {'grasp i':>7} {'grasp j':>7} {'affinity':>9} {'P(feasible)':>11}")
     for rank, ((i, j), s, p) in enumerate(zip(r.pairs, r.scores, r.probabilities), 1):
         print(f"  {rank:>4} {i:>4} {j:>4} {cands.grasp_index[i]:>7} {cands.grasp_index[j]:>7} {s:>+9.3f} {p:>11.3f}")

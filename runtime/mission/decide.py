@@ -73,11 +73,12 @@ def pair_order(situation: Situation, candidates: GraspCandidates, k: int, order:
     Pairs the start checks reject (both robots on one grasp point, bases overlapping or closer than the
     separation bound: exact and instant) are passed over in either order, so that k counts planner calls.
     ``per_grasp_pair``: at most this many pairs on the same two grasp points before every other two have had
-    their turn (the rest keep their order behind): the CE model's top pairs crowd on a few grasp points (7-11 of
-    105 in the first 400 on novel triangles), and where one of them cannot pass, its neighbours mostly cannot
-    either."""
+    their turn (the rest keep their order behind; ``cograsp.runtime.ranking.diverse``): the CE model's top pairs
+    crowd on a few grasp points (7-11 of 105 in the first 400 on novel triangles), and where one of them cannot
+    pass, its neighbours mostly cannot either."""
     from cograsp.runtime.mission.errors import MissionError
     from cograsp.runtime.planning.formation import start_ok
+    from cograsp.runtime.ranking.diverse import diverse_order
 
     if order not in ORDERS:
         raise MissionError(f"order: {order!r} is not allowed (allowed: {', '.join(ORDERS)})")
@@ -95,21 +96,9 @@ def pair_order(situation: Situation, candidates: GraspCandidates, k: int, order:
         pairs = np.stack([iu[pick], ju[pick]], axis=1)
     pairs = np.asarray(pairs, dtype=int).reshape(-1, 2)
     pairs = pairs[start_ok(situation, candidates, pairs[:, 0], pairs[:, 1])]   # all at once: most pairs fail here
-    kept: list[tuple[int, int]] = []
-    deferred: list[tuple[int, int]] = []
-    seen: dict[tuple[int, int], int] = {}
-    g = candidates.grasp_index.tolist()
-    for i, j in pairs.tolist():
-        if len(kept) == k:
-            break
-        key = (min(g[i], g[j]), max(g[i], g[j]))
-        seen[key] = seen.get(key, 0) + 1
-        if per_grasp_pair is not None and seen[key] > per_grasp_pair:
-            deferred.append((i, j))
-        else:
-            kept.append((i, j))
-    kept = (kept + deferred)[:k]
-    return np.array(kept, dtype=int).reshape(-1, 2), time.perf_counter() - t
+    # the diversity rule after the start checks: a pair they reject must not use up its grasp points' turn
+    pairs = pairs[diverse_order(pairs, candidates.grasp_index, per_grasp_pair)[:k]]
+    return pairs.reshape(-1, 2), time.perf_counter() - t
 
 
 def verify_in_order(situation: Situation, candidates: GraspCandidates, pairs: np.ndarray, planner=None,

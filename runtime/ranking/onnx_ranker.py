@@ -2,6 +2,7 @@
 
     ranker = OnnxGraspRanker("models/ce_synthetic.onnx")
     ranked = ranker.rank(situation, k=5)            # RankedPairs, indices into the situation's candidates
+    diverse = ranker.rank(situation, k=5, per_grasp_pair=1)   # one pair per two grasp points first
     tuples = ranker.rank_tuples(situation, 3, k=5)  # Sec. III-D, bounded search
 """
 
@@ -14,7 +15,8 @@ from typing import NamedTuple
 import numpy as np
 
 from cograsp.runtime.errors import ModelError
-from cograsp.runtime.ranking.affinity import RankedPairs, RankedTuples, affinity_matrix, top_pairs, top_tuples
+from cograsp.runtime.ranking.affinity import RankedPairs, RankedTuples, affinity_matrix, top_tuples
+from cograsp.runtime.ranking.diverse import diverse_top_pairs
 from cograsp.runtime.ranking.features import (
     CANDIDATE_FEATURES,
     CANVAS_RESOLUTION,
@@ -154,14 +156,21 @@ class OnnxGraspRanker:
         return self.run(self.inputs(self._sample(what)))
 
     # -- ranking ---------------------------------------------------------------------------------------------------
-    def rank(self, what, k: int = 5, *, with_affinity: bool = False) -> RankedPairs:
-        """The k best unordered pairs of a Situation (its App. A candidates) or a SituationSample."""
+    def rank(self, what, k: int = 5, *, per_grasp_pair: int | None = None, with_affinity: bool = False
+             ) -> RankedPairs:
+        """The k best unordered pairs of a Situation (its App. A candidates) or a SituationSample.
+
+        ``per_grasp_pair``: None (default) gives the plain score order, the k best by score; an int n gives the
+        diverse list (``cograsp.runtime.ranking.diverse``): at most n pairs on the same two grasp points before
+        every other two had theirs. The default stays plain because callers that filter the list first (the
+        mission's start checks, hard-pair mining) must apply the rule after their filter, not before it; the lists
+        read as they are (``cograsp rank``, the evaluation) ask for the diverse one."""
         sample = self._sample(what)
         x = self.inputs(sample)
         # stay in the model's canonical order: top_pairs maps the k pairs back, not the (m, m) matrix
         E = self.run(x, canonical=True)
         A = E.affinity if E.affinity is not None else affinity_matrix(E.center, E.context)
-        pairs, scores = top_pairs(A, k, order=x.order, groups=grasp_ids(sample.configs)[x.order])
+        pairs, scores = diverse_top_pairs(A, k, grasp_ids(sample.configs)[x.order], per_grasp_pair, order=x.order)
         prob = 1.0 / (1.0 + np.exp(-scores / self.info.tau))
         if not with_affinity:
             return RankedPairs(pairs, scores, prob, None)
