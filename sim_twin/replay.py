@@ -32,7 +32,7 @@ import numpy as np
 
 from cograsp.runtime.arm import gen3lite
 from cograsp.runtime.arm.ik import solve_cold, track_step
-from cograsp.runtime.arm.poses import grasp_heights, grasp_tool_rotation, outward_normals
+from cograsp.runtime.arm.poses import CARRY_LIFT, grasp_heights, grasp_tool_rotation, outward_normals
 from cograsp.runtime.geometry.transforms import Pose2, rotation
 from cograsp.runtime.planning.bezier import Chain
 from cograsp.runtime.scene.situation import Situation
@@ -50,6 +50,7 @@ from cograsp.sim_twin.world import ARM_TORQUE, BASE_FORCE, PHYSICS_HZ, TwinWorld
 
 CONTROL_HZ = 60.0          # arm IK and base targets; the Dingo-O's own controller runs at 50 Hz
 SETTLE = 0.25              # [s] of physics at the start pose before the replay's clock runs (not checked)
+REPLAY_SPEED_USAGE = 0.9   # of the bases' speed limit, as the mission streams its setpoints
 __all__ = ["CONTACT_DEPTH_TOL", "CONTROL_HZ", "GRASP_ALLOWANCE", "KINDS", "Contact", "ReplayReport", "replay",
            "grasp_indices_of"]
 
@@ -108,6 +109,14 @@ def within_speed(chain: Chain, max_speed: float, usage: float = 0.9, per_segment
     fastest = max(float(np.linalg.norm(dq[:, 2 * r:2 * r + 2], axis=1).max()) for r in range(2))
     limit = usage * max_speed
     return chain if fastest <= limit else Chain(chain.control_points, chain.h * fastest / limit)
+
+
+def as_replayed(situation: Situation, chain: Chain, lift: float = CARRY_LIFT,
+                usage: float = REPLAY_SPEED_USAGE) -> tuple[Situation, Chain]:
+    """(situation, chain) as the labels and ``cograsp twin replay`` replay a planned pair: the object carried
+    ``lift`` [m] above its rest height (:func:`as_carried`), the chain slowed to ``usage`` of the bases' speed limit
+    (:func:`within_speed`)."""
+    return as_carried(situation, lift), within_speed(chain, situation.robots.base.max_speed, usage)
 
 
 def grasp_indices_of(situation: Situation, p_object_grasp: np.ndarray) -> tuple[int, int]:

@@ -9,7 +9,9 @@ def register(twin_sub: argparse._SubParsersAction) -> None:
     p = twin_sub.add_parser(
         "replay", help="plan a grasp pair and replay it in the twin (paper Fig. 6a)",
         description="Plan candidates I (robot 1) and J (robot 2) of the task, drive both robots and the held object"
-        " along the trajectory in PyBullet and list every contact that should not happen (time, kind, bodies)."
+        " along the trajectory in PyBullet as the labels replay it (the object carried the mission's lift above its"
+        " rest height, the bases at 90 %% of their speed limit) and list every contact that should not happen"
+        " (time, kind, bodies)."
         " --out writes a GIF: the map from above beside an angled view following the object (TinyRenderer,"
         " no display needed). Exit status 0 when the replay is clean, 1 when not (or the pair is infeasible).")
     p.add_argument("task", help="TASK.yaml")
@@ -29,7 +31,7 @@ def run(args: argparse.Namespace) -> int:
     from cograsp.runtime.planning.planner import CooperativePlanner
     from cograsp.runtime.scene.tasks import load_task
     from cograsp.sim_twin.render import GifRecorder
-    from cograsp.sim_twin.replay import grasp_indices_of, replay
+    from cograsp.sim_twin.replay import as_replayed, grasp_indices_of, replay
 
     verbose = logging.getLogger().level <= logging.DEBUG
     quiet_drake(verbose)
@@ -41,7 +43,8 @@ def run(args: argparse.Namespace) -> int:
         return 1
     grasps = grasp_indices_of(situation, result.formation.p_object_grasp)
     recorder = GifRecorder(*args.size, fps=args.fps) if args.out else None
-    report = replay(situation, result.chain, grasps, duration=args.duration, gui=args.gui, on_frame=recorder,
+    carried, chain = as_replayed(situation, result.chain)
+    report = replay(carried, chain, grasps, duration=args.duration, gui=args.gui, on_frame=recorder,
                     frame_hz=args.fps)
     verdict = "clean" if report.clean else f"{len(report.events)} contact(s) that should not happen"
     print(f"{situation.name}: pair ({i}, {j}), grasp points {grasps}: replay of {report.duration:.2f} s {verdict}"

@@ -157,3 +157,22 @@ def test_cli_twin_lists_its_subcommands():
         build_parser().parse_args(["twin"])  # a sub-subcommand is required
     args = build_parser().parse_args(["twin", "replay", "t.yaml", "--pair", "1", "2"])
     assert args.twin_command == "replay" and args.pair == [1, 2]
+
+
+def test_cli_replays_a_pair_as_the_labels_do(planned, capsys):
+    """``cograsp twin replay`` carries the object and paces the bases as a label's replay does (``as_replayed``):
+    the same duration and the same verdict as the labels' own replay of the pair."""
+    from cograsp.learning.data.label import replay_quietly
+    from cograsp.runtime.arm.poses import grasp_heights
+    from cograsp.runtime.cli.main import main
+    from cograsp.sim_twin.replay import as_replayed
+
+    situation, chain, grasps = planned
+    carried, slowed = as_replayed(situation, chain)
+    assert grasp_heights(carried).carry >= grasp_heights(situation).rest + 0.08 - 1e-9
+    assert slowed.duration >= chain.duration
+    labels = replay_quietly(carried, slowed, grasps, stop_at_first=True)
+    rc = main(["twin", "replay", str(CONFIGS / "tasks/default.yaml"), "--pair", "42", "116"])
+    text = capsys.readouterr().out
+    assert f"replay of {slowed.duration:.2f} s" in text, text
+    assert (rc == 0) == labels.clean and ("clean" in text) == labels.clean, text

@@ -26,7 +26,7 @@ import numpy as np
 
 from cograsp.learning.data.folders import dataset_situations, generation_folder, situation_of
 from cograsp.learning.data.generate import GENERATION_NAME
-from cograsp.learning.data.label import label_pair, replay_inputs, replay_quietly
+from cograsp.learning.data.label import label_pair, replay_quietly
 from cograsp.learning.data.shard import Shard, ShardError, read_shard, shard_paths
 from cograsp.learning.data.spec import SpecError, spec_from_json
 from cograsp.runtime.config.reader import atomic_write_bytes
@@ -36,7 +36,7 @@ from cograsp.runtime.planning.formation import pair_formation
 from cograsp.runtime.planning.planner import PROOF_REASONS, CooperativePlanner
 from cograsp.runtime.planning.recheck import recheck
 from cograsp.runtime.scene.situation import Situation
-from cograsp.sim_twin.replay import grasp_indices_of
+from cograsp.sim_twin.replay import as_replayed, grasp_indices_of
 
 AUDIT_NAME = "audit.json"
 RECHECK_SAMPLES = 100
@@ -153,7 +153,7 @@ def audit(folder: str | Path, *, n_feasible: int = 20, n_infeasible: int = 20, n
         chain = sh.chain(k)
         formation = pair_formation(situation, candidates, i, j)
         check = recheck(situation, formation, chain, RECHECK_SAMPLES)
-        report = replay_quietly(*replay_inputs(situation, chain), grasp_indices_of(situation, formation.p_object_grasp))
+        report = replay_quietly(*as_replayed(situation, chain), grasp_indices_of(situation, formation.p_object_grasp))
         feasible_rows.append({
             "shard": sh.path.name, "pair": [i, j], "candidates_match": same_candidates, "recheck_ok": check.ok,
             "recheck_first": check.first.kind if check.first else None, "replay_clean": report.clean,

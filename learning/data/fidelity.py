@@ -32,7 +32,7 @@ import numpy as np
 
 from cograsp.learning.data.audit import wilson
 from cograsp.learning.data.folders import dataset_situations, situation_of
-from cograsp.learning.data.label import label_pair, replay_inputs, replay_quietly
+from cograsp.learning.data.label import label_pair, replay_quietly
 from cograsp.learning.data.shard import ShardError, read_shard, shard_paths
 from cograsp.learning.data.spec import SpecError
 from cograsp.runtime.config.reader import atomic_write_bytes
@@ -40,7 +40,7 @@ from cograsp.runtime.drake_log import quiet_drake
 from cograsp.runtime.grasping.candidates import sample_grasp_candidates
 from cograsp.runtime.planning.planner import MAX_OBJECT_PATHS, PROOF_REASONS, CooperativePlanner, PlannerOptions
 from cograsp.runtime.progress import Progress
-from cograsp.sim_twin.replay import grasp_indices_of
+from cograsp.sim_twin.replay import as_replayed, grasp_indices_of
 
 FIDELITY_NAME = "fidelity.json"
 
@@ -182,7 +182,7 @@ def fidelity_audit(folder: str | Path, *, sample: int = 1000, seed: int = 0, pro
                        "fast_feasible": bool(plan.feasible), "fast_reproduced": plan.reason == reasons[k],
                        "fast_replay_clean": None, "fast_replay_first": "", "weight": weights[k]}
                 if plan.feasible:
-                    rep = replay_quietly(*replay_inputs(situation, plan.chain),
+                    rep = replay_quietly(*as_replayed(situation, plan.chain),
                                          grasp_indices_of(situation, plan.formation.p_object_grasp),
                                          stop_at_first=True)
                     row["fast_replay_clean"] = bool(rep.clean)

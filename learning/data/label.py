@@ -24,16 +24,13 @@ import numpy as np
 from cograsp.learning.data.spec import REPLAY_VERSION, GenerationSpec, pair_sample
 from cograsp.runtime.drake_log import quiet_drake
 from cograsp.runtime.grasping.candidates import sample_grasp_candidates
-from cograsp.runtime.mission.config import MissionConfig
 from cograsp.runtime.planning.planner import PLANNER_VERSION, REASONS, CooperativePlanner, PlanResult
 from cograsp.runtime.scene.situation import Situation
 from cograsp.sim_twin.replay import KINDS as REPLAY_KINDS
-from cograsp.sim_twin.replay import as_carried, grasp_indices_of, replay, within_speed
+from cograsp.sim_twin.replay import as_replayed, grasp_indices_of, replay
 
 #: every reason a label can carry, in code order (shard ``reason`` indexes this list)
 LABEL_REASONS = tuple(REASONS) + tuple(f"replay_{k}" for k in REPLAY_KINDS)
-REPLAY_LIFT = MissionConfig().arm.lift     # [m] the mission lifts the object this far before it transports it
-REPLAY_SPEED_USAGE = 0.9                   # of the base speed limit, as the mission streams
 TIMING_NAMES = ("prefilter", "corridor", "regions", "nlp", "recheck", "replay", "total", "warm_path", "direct",
                 "shifted", "borrowed", "fine_prefilter")
 #: the stages the fast judge runs (its shards keep these timings only: a complete shard holds every pair)
@@ -81,7 +78,7 @@ def label_pair(planner: CooperativePlanner, i: int, j: int, replay: bool = True)
     t = time.perf_counter()
     situation = planner.situation
     grasps = grasp_indices_of(situation, plan.formation.p_object_grasp)
-    report = replay_quietly(*replay_inputs(situation, plan.chain), grasps, stop_at_first=True)
+    report = replay_quietly(*as_replayed(situation, plan.chain), grasps, stop_at_first=True)
     seconds = time.perf_counter() - t
     if report.clean:
         return PairLabel(plan.i, plan.j, True, "", plan.detail, plan, float("nan"), seconds)
@@ -104,13 +101,6 @@ def native_stdout_silenced():
         os.dup2(saved, 1)
         os.close(saved)
         os.close(devnull)
-
-
-def replay_inputs(situation: Situation, chain) -> tuple[Situation, object]:
-    """(situation, chain) as a label's replay takes them: the object at the mission's carry height, the chain
-    slowed to the bases' speed limit (see ``cograsp.sim_twin.replay.as_carried`` and ``within_speed``)."""
-    return (as_carried(situation, REPLAY_LIFT),
-            within_speed(chain, situation.robots.base.max_speed, REPLAY_SPEED_USAGE))
 
 
 def replay_quietly(situation: Situation, chain, grasps: tuple[int, int], **kwargs):

@@ -32,11 +32,15 @@ from typing import NamedTuple
 import numpy as np
 
 from cograsp.runtime.arm.gen3lite import WRIST_TO_TOOL
-from cograsp.runtime.config.objects import ObjectConfig
+from cograsp.runtime.config.objects import HANDLE_LENGTH, ObjectConfig
 from cograsp.runtime.config.robots import DEFAULT_ARM_MOUNT
 from cograsp.runtime.geometry.rotations import matrix_quaternion, quaternion_matrix
 from cograsp.runtime.geometry.transforms import Pose2
 from cograsp.runtime.scene.situation import Situation
+
+#: [m] how far above where it rested the object is carried: one handle length (the mission's default ``arm.lift``,
+#: and what the labels' and ``cograsp twin replay``'s replays carry it at)
+CARRY_LIFT = HANDLE_LENGTH
 
 WRIST_DISTANCE = 0.40        # [m] preferred horizontal distance of the wrist from joint 1's axis, no normal given
 WRIST_BAND = (0.11, 0.46)    # [m] horizontal wrist distances the arm reaches at grasp heights (measured, IK model)

@@ -6,6 +6,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 
+from cograsp.runtime.arm.poses import CARRY_LIFT
 from cograsp.runtime.config.reader import Fields, Where, load_yaml
 from cograsp.runtime.config.resolve import resolve_name
 
@@ -68,7 +69,7 @@ class ArmMotion:
     """
 
     pre_grasp: float = 0.08
-    lift: float = 0.08
+    lift: float = CARRY_LIFT
     max_speed: float = 0.2
     max_accel: float = 0.4
     max_jerk: float = 2.0
