@@ -121,6 +121,22 @@ def test_evaluate_writes_a_report_on_a_generated_dataset(tmp_path):
     assert 0.0 <= state["feasible_f1_threshold"] <= 1.0 and f"{state['feasible_f1_threshold']:.3f} |" in text
     assert (tmp_path / "report" / "fig9_test.png").is_file() and "searched pairs" in summary
     assert text.startswith("# CE model evaluation: run\n")  # named by its run folder
+    # metrics.json: the test split's figures as fractions, calibration over exactly its labelled pairs
+    import json
+
+    import numpy as np
+
+    from cograsp.learning.evaluate.metrics import valid_pairs
+
+    doc = json.loads((tmp_path / "report" / "metrics.json").read_text())
+    got = doc["splits"]["test"]
+    test = [s for s in samples if s.meta["shard"] in set(state["split"]["test"])]
+    assert got["situations"] == len(test) and set(doc["splits"]) == {"test"} and doc["per_grasp_pair"] == 1
+    labelled = sum(int(np.sum(s.labels[i, j] != -1)) for s in test for i, j in [valid_pairs(s)])
+    assert got["calibration"]["pairs_total"] == got["labels"]["labelled"] == labelled
+    assert all(0.0 <= v <= 1.0 for v in got["baselines"]["random_possible"]["all"].values())
+    assert got["labels"]["proven_infeasible"] > 0 and "Calibration" in text
+    assert (tmp_path / "report" / "calibration.png").is_file()
     shipped = tmp_path / "ce_demo.pt"  # a checkpoint file, as models/ce_planner.pt: named by its stem
     shipped.write_bytes(r.checkpoint.read_bytes())
     path, _ = evaluate_run(shipped, [data], None, tmp_path / "r1", command="x", verify=False)

@@ -1,8 +1,12 @@
 """Metrics (docs/architecture.md, "Decisions"): strict top-k success, the random and heuristic baselines, in-list Hit@k
-(the authors' semantics), weighted accuracy / precision / recall / F1 and ROC-AUC. numpy only.
+(the authors' semantics), weighted accuracy / precision / recall / F1, ROC-AUC and calibration. numpy only.
 
 Pair scores: an unordered pair {i, j} scores max(A_ij, A_ji); P(feasible) = sigmoid(score / tau). Pairs on the
 same grasp point are never ranked.
+
+On complete labels (every pair labelled) every figure here is exact. On partial labels (unlabelled pairs -1):
+strict top-k asks a verifier for a ranked pair without a label or counts it infeasible; the random baselines count
+unlabelled pairs infeasible, so they are lower bounds; ROC-AUC and calibration are over the labelled pairs only.
 """
 
 from __future__ import annotations
@@ -12,8 +16,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-from cograsp.runtime.ranking.affinity import affinity_matrix, pair_scores, top_pairs
-from cograsp.runtime.ranking.features import same_grasp_mask
+from cograsp.runtime.ranking.affinity import affinity_matrix, pair_scores
+from cograsp.runtime.ranking.diverse import diverse_top_pairs
+from cograsp.runtime.ranking.features import grasp_ids, same_grasp_mask
 from cograsp.runtime.ranking.sample import LABEL_FEASIBLE, LABEL_UNKNOWN, SituationSample
 
 
@@ -160,17 +165,54 @@ def topk_success(pairs: np.ndarray, s: SituationSample, verify=None) -> tuple[bo
     return False, unknown
 
 
-def model_topk(E_c: np.ndarray, E_x: np.ndarray, s: SituationSample, k: int) -> np.ndarray:
-    return top_pairs(affinity_matrix(E_c, E_x), k, same_grasp_mask(s.configs))[0]
+def model_topk(E_c: np.ndarray, E_x: np.ndarray, s: SituationSample, k: int,
+               per_grasp_pair: int | None = None) -> np.ndarray:
+    """(k, 2) the model's first k pairs (i < j): the plain score order, or with ``per_grasp_pair`` the diverse list
+    (``cograsp.runtime.ranking.diverse``); embeddings (m, d) in the sample's candidate order."""
+    return diverse_top_pairs(affinity_matrix(E_c, E_x), k, grasp_ids(s.configs), per_grasp_pair)[0]
+
+
+def _draw_probability(n: int, f: int, k: int) -> float:
+    """P(k of n items drawn uniformly without replacement hold at least one of f marked ones)."""
+    k = min(k, n)
+    return 0.0 if n <= 0 else 1.0 - comb(n - f, k) / comb(n, k)
+
+
+def feasible_count(s: SituationSample) -> int:
+    """Pairs on different grasp points labelled feasible."""
+    i, j = valid_pairs(s)
+    return int(np.sum(s.labels[i, j] == LABEL_FEASIBLE)) if s.labels is not None else 0
+
+
+def label_counts(s: SituationSample) -> dict:
+    """A situation's pairs on different grasp points: ``pairs`` in all, ``labelled``, ``feasible``, ``proven``
+    (labelled infeasible by a start check or prefilter; None when unknown) and ``complete`` (every pair labelled)."""
+    i, j = valid_pairs(s)
+    labelled = int(np.sum(s.labels[i, j] != LABEL_UNKNOWN)) if s.labels is not None else 0
+    proven = s.meta.get("proven_infeasible")
+    return {"pairs": len(i), "labelled": labelled, "feasible": feasible_count(s),
+            "proven": None if proven is None else int(proven), "complete": labelled == len(i)}
 
 
 def random_topk_probability(s: SituationSample, k: int) -> float:
     """Exact chance that k pairs drawn uniformly without replacement (different grasp points) hold a feasible one."""
-    i, j = valid_pairs(s)
-    n = len(i)
-    f = int(np.sum(s.labels[i, j] == LABEL_FEASIBLE)) if s.labels is not None else 0
-    k = min(k, n)
-    return 0.0 if n == 0 else 1.0 - comb(n - f, k) / comb(n, k)
+    return _draw_probability(len(valid_pairs(s)[0]), feasible_count(s), k)
+
+
+def possible_pairs(s: SituationSample) -> int | None:
+    """Pairs on different grasp points that the start checks and prefilter leave possible: all of them less those
+    labelled infeasible by a proof (``meta["proven_infeasible"]``, from the shard's reasons); None when the sample
+    does not say (synthetic labels have no reasons)."""
+    proven = s.meta.get("proven_infeasible")
+    return None if proven is None else len(valid_pairs(s)[0]) - int(proven)
+
+
+def random_possible_topk_probability(s: SituationSample, k: int) -> float | None:
+    """Exact chance that k pairs drawn uniformly without replacement from the possible pairs (:func:`possible_pairs`)
+    hold a feasible one: a search order that skips what the start checks and prefilter prove, and knows nothing
+    else. None where the proofs are not known."""
+    n = possible_pairs(s)
+    return None if n is None else _draw_probability(n, feasible_count(s), k)
 
 
 def heuristic_topk(s: SituationSample, k: int) -> np.ndarray:
@@ -247,3 +289,49 @@ def searched_ranking(embeddings, samples: list[SituationSample]) -> SearchedRank
     sc = np.concatenate(scores) if scores else np.zeros(0)
     auc = roc_auc(y, sc) if 0 < y.sum() < len(y) else float("nan")
     return SearchedRanking(auc, float(np.mean(hits)) if hits else float("nan"), len(hits), len(y))
+
+
+# -- calibration (held-out pairs only) ------------------------------------------------------------------------------
+class Calibration(NamedTuple):
+    """How well P(feasible) matches the feasible fraction, over labelled pairs in ``bins`` equal-width bins of [0, 1]
+    (a probability of exactly 1 falls in the last bin).
+
+    Attributes:
+        ece: expected calibration error, sum over bins of (pairs in bin / pairs) |mean P - feasible fraction|, in
+            [0, 1]; NaN without pairs.
+        edges: (bins + 1,) bin edges.
+        pairs: (bins,) labelled pairs per bin.
+        mean_probability: (bins,) mean P(feasible) per bin (NaN where empty).
+        feasible_fraction: (bins,) share of the bin's pairs labelled feasible (NaN where empty).
+    """
+
+    ece: float
+    edges: np.ndarray
+    pairs: np.ndarray
+    mean_probability: np.ndarray
+    feasible_fraction: np.ndarray
+
+    def to_dict(self) -> dict:
+        """JSON-ready: NaN as None."""
+        def num(x):
+            return None if not np.isfinite(x) else float(x)
+
+        return {"ece": num(self.ece), "pairs_total": int(self.pairs.sum()), "bins": [
+            {"lo": float(a), "hi": float(b), "pairs": int(n), "mean_probability": num(p), "feasible_fraction": num(f)}
+            for a, b, n, p, f in zip(self.edges[:-1], self.edges[1:], self.pairs, self.mean_probability,
+                                     self.feasible_fraction)]}
+
+
+def calibration(y: np.ndarray, prob: np.ndarray, bins: int = 10) -> Calibration:
+    """The reliability curve and ECE of labels ``y`` (P,) 0/1 against probabilities ``prob`` (P,) in [0, 1]."""
+    y = np.asarray(y, dtype=float)
+    prob = np.asarray(prob, dtype=float)
+    edges = np.linspace(0.0, 1.0, bins + 1)
+    which = np.clip((prob * bins).astype(int), 0, bins - 1)
+    n = np.bincount(which, minlength=bins)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean_p = np.bincount(which, weights=prob, minlength=bins) / n
+        frac = np.bincount(which, weights=y, minlength=bins) / n
+    full = n > 0
+    ece = float(np.sum(n[full] * np.abs(mean_p[full] - frac[full])) / n.sum()) if n.sum() else float("nan")
+    return Calibration(ece, edges, n, mean_p, frac)

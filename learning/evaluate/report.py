@@ -11,12 +11,16 @@ import numpy as np
 
 from cograsp.learning.evaluate import metrics as M
 from cograsp.runtime.config.reader import atomic_write_bytes
+from cograsp.runtime.ranking.diverse import DEFAULT_PER_GRASP_PAIR
 
 KS = (1, 3, 5)
 
 
 class TopK(NamedTuple):
-    """Success rates [%] per k over a set of situations."""
+    """Success rates [%] per k over a set of situations: the model's diverse list (``model``, the strict top-k the
+    report leads with) and its plain score order (``plain``), the random baselines over all pairs and over the
+    possible ones (NaN where a situation does not say which are proved infeasible), the heuristic, in-list Hit@k;
+    ``unknown``: ranked pairs without a label in the model's top-k lists."""
 
     n: int
     model: dict
@@ -24,27 +28,34 @@ class TopK(NamedTuple):
     heuristic: dict
     hit_in_list: dict
     unknown: int
+    plain: dict
+    random_possible: dict
 
 
-def topk_table(embeddings, samples, alpha: float, seed: int = 0, verify=None) -> tuple[TopK, list[dict]]:
-    """Strict top-k of the model, the exact random baseline, the heuristic, in-list Hit@k; and one row per
-    situation (for the figures)."""
+def topk_table(embeddings, samples, alpha: float, seed: int = 0, verify=None,
+               per_grasp_pair: int | None = DEFAULT_PER_GRASP_PAIR) -> tuple[TopK, list[dict]]:
+    """Strict top-k of the model (its diverse list, ``per_grasp_pair``, and its plain score order), the exact random
+    baselines, the heuristic, in-list Hit@k; and one row per situation (for the figures and metrics.json). A row's
+    ``solvable``: a pair labelled feasible, or a ranked pair the verifier found feasible."""
     rng = np.random.default_rng([seed, 99])
     rows = []
     unknown = 0
     for (E_c, E_x), s in zip(embeddings, samples):
-        row = {"m": s.m, "solvable": s.solvable, "table": s.meta.get("table"), "object": s.meta.get("object"),
-               "scene": s.meta.get("scene")}
-        ranked = M.model_topk(E_c, E_x, s, max(KS))
-        heur = M.heuristic_topk(s, max(KS))
+        row = {"m": s.m, "table": s.meta.get("table"), "object": s.meta.get("object"),
+               "scene": s.meta.get("scene"), "situation": s.meta.get("situation"), **M.label_counts(s)}
+        check = None if verify is None else (lambda i, j, s=s: verify(s, i, j))
+        lists = {"model": M.model_topk(E_c, E_x, s, max(KS), per_grasp_pair),
+                 "plain": M.model_topk(E_c, E_x, s, max(KS)), "heur": M.heuristic_topk(s, max(KS))}
         for k in KS:
-            ok, unk = M.topk_success(ranked[:k], s, None if verify is None else (lambda i, j, s=s: verify(s, i, j)))
-            unknown += unk if k == max(KS) else 0
-            row[f"model{k}"] = ok
-            row[f"heur{k}"] = M.topk_success(heur[:k], s,
-                                             None if verify is None else (lambda i, j, s=s: verify(s, i, j)))[0]
+            for name, pairs in lists.items():
+                ok, unk = M.topk_success(pairs[:k], s, check)
+                row[f"{name}{k}"] = ok
+                if name == "model" and k == max(KS):
+                    unknown += unk
             row[f"rand{k}"] = M.random_topk_probability(s, k)
+            row[f"poss{k}"] = M.random_possible_topk_probability(s, k)
             row[f"hit{k}"] = M.hit_at_k_in_list(E_c, E_x, s, k, alpha, rng)
+        row["solvable"] = s.solvable or any(row[f"{name}{max(KS)}"] for name in lists)
         rows.append(row)
     return summarise(rows, unknown), rows
 
@@ -53,16 +64,27 @@ def summarise(rows: list[dict], unknown: int = 0) -> TopK:
     def rate(key):
         return M.success_rate(r[key] for r in rows)
 
+    def rate_known(key):  # NaN unless every row has it
+        values = [r[key] for r in rows]
+        return M.success_rate(values) if all(v is not None for v in values) else float("nan")
+
     hits = {k: [r[f"hit{k}"] for r in rows if r[f"hit{k}"] is not None] for k in KS}
     return TopK(len(rows), {k: rate(f"model{k}") for k in KS}, {k: rate(f"rand{k}") for k in KS},
                 {k: rate(f"heur{k}") for k in KS},
-                {k: 100.0 * float(np.mean(hits[k])) if hits[k] else float("nan") for k in KS}, unknown)
+                {k: 100.0 * float(np.mean(hits[k])) if hits[k] else float("nan") for k in KS}, unknown,
+                {k: rate(f"plain{k}") for k in KS}, {k: rate_known(f"poss{k}") for k in KS})
 
 
-def _topk_md(title: str, t_all: TopK, t_solv: TopK) -> str:
+def _topk_md(title: str, t_all: TopK, t_solv: TopK, per_grasp_pair: int | None = DEFAULT_PER_GRASP_PAIR) -> str:
     lines = [f"**{title}**", "", "| method | situations | top-1 % | top-3 % | top-5 % |", "|---|---|---|---|---|"]
-    for name, key in (("CE model (strict)", "model"), ("random (exact expectation)", "random"),
+    diverse = ("CE model (strict), plain score order" if per_grasp_pair is None else
+               f"CE model (strict), at most {per_grasp_pair} per two grasp points first")
+    for name, key in ((diverse, "model"), ("CE model (strict), plain score order", "plain"),
+                      ("random over all pairs (exact expectation)", "random"),
+                      ("random over the possible pairs (exact expectation)", "random_possible"),
                       ("heuristic: widest grasp separation", "heuristic")):
+        if key == "plain" and per_grasp_pair is None:
+            continue
         for label, t in (("all", t_all), ("solvable", t_solv)):
             v = getattr(t, key)
             lines.append(f"| {name} | {label} ({t.n}) | " + " | ".join(f"{v[k]:.2f}" for k in KS) + " |")
@@ -147,6 +169,45 @@ def _searched_md(r: M.SearchedRanking | None, where: str) -> list[str]:
             ""]
 
 
+def fig_reliability(curves: list[tuple[str, M.Calibration]]) -> bytes:
+    """Reliability curves (mean P(feasible) against the feasible fraction per bin, the diagonal is perfect
+    calibration) and the labelled pairs per bin (log scale), one line per held-out split."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax, ax_n) = plt.subplots(1, 2, figsize=(10, 3.8))
+    ax.plot([0, 1], [0, 1], color="0.6", lw=1, ls="--", label="perfectly calibrated")
+    for (name, c), colour in zip(curves, ("#2a6fdb", "#d9822b", "#3a9d5d")):
+        full = c.pairs > 0
+        ax.plot(c.mean_probability[full], c.feasible_fraction[full], "o-", color=colour,
+                label=f"{name} (ECE {c.ece:.3f})")
+        centres = 0.5 * (c.edges[:-1] + c.edges[1:])
+        ax_n.plot(centres[full], c.pairs[full], "o-", color=colour, label=name)
+    ax.set_xlim(0, 1)
+    ax.set_ylim(0, 1)
+    ax.set_xlabel("mean P(feasible) in bin")
+    ax.set_ylabel("feasible fraction of labelled pairs")
+    ax.set_title("reliability (held-out splits)", fontsize=9)
+    ax.legend(fontsize=8)
+    ax_n.set_yscale("log")
+    ax_n.set_xlim(0, 1)
+    ax_n.set_xlabel("P(feasible) bin")
+    ax_n.set_ylabel("labelled pairs")
+    ax_n.set_title("pairs per bin", fontsize=9)
+    fig.tight_layout()
+    return _figure_png(fig)
+
+
+def _calibration_md(curves: list[tuple[str, M.Calibration]]) -> list[str]:
+    lines = ["**Calibration** (held-out splits only; P(feasible) = sigmoid(score / tau) against the labelled pairs,"
+             " 10 equal-width bins; ECE = sum over bins of (pairs in bin / pairs) |mean P - feasible fraction|)", "",
+             "| split | labelled pairs | ECE |", "|---|---|---|"]
+    lines += [f"| {name} | {int(c.pairs.sum())} | {c.ece:.4f} |" for name, c in curves]
+    return lines + ["", "![reliability](calibration.png)", ""]
+
+
 def _classification_row(name: str, c: M.Classification) -> str:
     return (f"| {name} | {100 * c.accuracy:.2f} | {100 * c.precision:.2f} | {100 * c.recall:.2f} | {100 * c.f1:.2f} |"
             f" {100 * c.auc:.2f} | {c.threshold:.3f} |")
@@ -154,11 +215,13 @@ def _classification_row(name: str, c: M.Classification) -> str:
 
 def write_report(out_dir: str | Path, *, run_name: str, state: dict, command: str, test, novel=None,
                  classification: M.Classification, novel_classification: M.Classification | None = None,
-                 verification: dict | None = None, searched=(None, None), feasible=(None, None)) -> Path:
+                 verification: dict | None = None, searched=(None, None), feasible=(None, None),
+                 calibration=(None, None), per_grasp_pair: int | None = DEFAULT_PER_GRASP_PAIR) -> Path:
     """``test`` and ``novel``: (rows, TopK all, TopK solvable) tuples; ``verification``: what the planner
     verifier did (calls, feasible, seconds), None when unlabelled pairs counted infeasible; ``searched``: the
     (test, novel) ``SearchedRanking``, or None; ``feasible``: the (test, novel) figures of the feasible class
-    alone, or None. Writes report.md and the PNGs."""
+    alone, or None; ``calibration``: the (test, novel) ``Calibration``, or None; ``per_grasp_pair``: the rule of
+    the model's list. Writes report.md and the PNGs."""
     out = Path(out_dir)
     labels = ", ".join(state.get("labels", []))
     synthetic = "synthetic" in labels
@@ -171,7 +234,8 @@ def write_report(out_dir: str | Path, *, run_name: str, state: dict, command: st
               f" {state['epoch']} of {state.get('epochs_run')}, training {state.get('train_seconds', 0):.0f} s,"
               f" weighted-F1 threshold {state['f1_threshold']:.3f} (chosen on validation), labels: {labels}.", ""]
     rows, t_all, t_solv = test
-    parts += [_topk_md(f"Table II: top-k success, test split ({t_all.n} situations)", t_all, t_solv), ""]
+    parts += [_topk_md(f"Table II: top-k success, test split ({t_all.n} situations)", t_all, t_solv,
+                       per_grasp_pair), ""]
     c = classification
     parts += ["**Table III: pair classification, test split** (first row weighted over both classes, as the paper)",
               "", "| averaged over | accuracy % | precision % | recall % | F1 % | ROC-AUC % | threshold |",
@@ -187,7 +251,8 @@ def write_report(out_dir: str | Path, *, run_name: str, state: dict, command: st
     parts += ["![Fig. 8 test](fig8_test.png)", "![Fig. 9 test](fig9_test.png)", ""]
     if novel is not None:
         rows_n, n_all, n_solv = novel
-        parts += [_topk_md(f"Table IV: top-k success, novel objects ({n_all.n} situations)", n_all, n_solv), ""]
+        parts += [_topk_md(f"Table IV: top-k success, novel objects ({n_all.n} situations)", n_all, n_solv,
+                           per_grasp_pair), ""]
         if novel_classification is not None:
             c = novel_classification
             parts += ["Novel objects, pair classification: "
@@ -201,6 +266,18 @@ def write_report(out_dir: str | Path, *, run_name: str, state: dict, command: st
         atomic_write_bytes(out / "fig8_novel.png", fig_by_table_object(rows_n, "novel objects"))
         atomic_write_bytes(out / "fig9_novel.png", fig_by_m(rows_n, "novel objects"))
         parts += ["![Fig. 8 novel](fig8_novel.png)", "![Fig. 9 novel](fig9_novel.png)", ""]
+    curves = [(name, c) for name, c in zip(("test", "novel objects"), calibration) if c is not None]
+    if curves:
+        atomic_write_bytes(out / "calibration.png", fig_reliability(curves))
+        parts += _calibration_md(curves)
+    parts += ["Strict top-k: of a situation's first k pairs, at least one labelled feasible; the CE model's list"
+              + ("" if per_grasp_pair is None else
+                 f" takes at most {per_grasp_pair} pair(s) on the same two grasp points before every other two had"
+                 " theirs, then the rest in score order (the plain score order beside it)")
+              + ". The random baselines are exact expectations: over every pair on different grasp points, and over"
+              " the pairs the start checks and prefilter leave possible. Exact on complete labels; on partial ones"
+              " the random baselines count unlabelled pairs infeasible (lower bounds), and ROC-AUC and calibration"
+              " cover the labelled pairs only. `metrics.json` holds every figure as a fraction.", ""]
     if t_all.unknown or (novel is not None and novel[1].unknown):
         how = ("counted infeasible" if verification is None else
                f"each planned and replayed as a label is made: {verification['calls']} pairs,"

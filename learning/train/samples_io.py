@@ -168,12 +168,29 @@ def searched_infeasible(shard) -> list[list[int]]:
     return a["pairs"][keep].astype(int).tolist()
 
 
+def proven_infeasible(shard, configs: np.ndarray) -> int:
+    """How many of the shard's pairs on different grasp points are labelled infeasible by a proof: the start
+    checks or a sound prefilter (``PROOF_REASONS``; the fine prefilter's ``no_corridor`` on a planned pair too),
+    not a search that found nothing (``not_proved``, ``nlp_infeasible``, ...). ``configs`` (m, 4): the candidates,
+    whose grasp points decide which pairs are pairs at all."""
+    from cograsp.runtime.planning.planner import PROOF_REASONS
+    from cograsp.runtime.ranking.features import grasp_ids
+
+    a = shard.arrays
+    proof_codes = [k for k, name in enumerate(shard.meta["reasons"]) if name in PROOF_REASONS]
+    proved = (a["label"] == 0) & np.isin(a["reason"], proof_codes)
+    p = a["pairs"][proved].astype(int)
+    g = grasp_ids(configs)
+    return int(np.count_nonzero(g[p[:, 0]] != g[p[:, 1]]))
+
+
 def read_dataset_samples(data_dir: str | Path) -> tuple[list[SituationSample], str]:
     """The samples of a generated dataset: each situation rebuilt from the dataset config recorded in
     ``generation.json`` (its content hash must match the shard's), its sample made as the robots make it
     (``cograsp.runtime.ranking.sample.sample_from_situation``), the shard's labels on it (unlabelled pairs -1), the
-    dataset index's split in ``meta["split"]`` and the searched infeasible pairs in ``meta["searched_infeasible"]``
-    (:func:`searched_infeasible`). Damaged shards are reported by name and left out."""
+    dataset index's split in ``meta["split"]``, the searched infeasible pairs in ``meta["searched_infeasible"]``
+    (:func:`searched_infeasible`) and the number proved infeasible in ``meta["proven_infeasible"]``
+    (:func:`proven_infeasible`). Damaged shards are reported by name and left out."""
     from cograsp.learning.data.folders import dataset_situations, situation_of
     from cograsp.learning.data.index import load_index
     from cograsp.learning.data.shard import read_shard
@@ -208,7 +225,8 @@ def read_dataset_samples(data_dir: str | Path) -> tuple[list[SituationSample], s
                                " (candidate sampling changed since the dataset was made)")
         sample.meta.update(shard=p.name, split=split[p.name], dataset_index=int(shard.meta["index"]),
                            situation_hash=shard.meta["situation_hash"], situation=shard.meta["situation"],
-                           searched_infeasible=searched_infeasible(shard))
+                           searched_infeasible=searched_infeasible(shard),
+                           proven_infeasible=proven_infeasible(shard, sample.configs))
         samples.append(sample)
     if not samples:
         raise CograspError(f"{d}: no intact shards listed in its index.json")
