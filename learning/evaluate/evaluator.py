@@ -42,7 +42,7 @@ class SplitEvaluation(NamedTuple):
     """One split's figures. rows: one dict per situation (``report.topk_table``); t_all, t_solv: ``TopK`` over all
     and over solvable situations; classification: Table III at the weighted-F1 threshold; searched:
     ``SearchedRanking``; feasible: the feasible class's figures, or None; calibration: ``Calibration`` of the
-    split's labelled pairs; unknown: ranked pairs without a label in the model's top-5 lists."""
+    split's labelled pairs; unknown: ranked pairs without a label in the model's top-5 (diverse) lists."""
 
     rows: list
     t_all: TopK

@@ -12,7 +12,7 @@ pair of one class) is null. Per split (``test``: the checkpoint's test split; ``
     roc_auc, calibration                      over the split's labelled pairs
     labels                                    pair counts: pairs, labelled, feasible, proven_infeasible, unlabelled,
                                               complete_situations
-    unlabelled_ranked_pairs                   pairs of the model's top-5 lists without a label
+    unlabelled_ranked_pairs                   pairs of the model's top-5 (diverse) lists without a label
 
 Strict top-k: of the k first pairs of a situation's list, at least one labelled (or verified) feasible; over the
 solvable situations (``*_solvable``) or over all. Random baselines are exact expectations, not samples.

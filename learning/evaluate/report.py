@@ -281,10 +281,8 @@ def write_report(out_dir: str | Path, *, run_name: str, state: dict, command: st
     if t_all.unknown or (novel is not None and novel[1].unknown):
         how = ("counted infeasible" if verification is None else
                f"each planned and replayed as a label is made: {verification['calls']} pairs,"
-               f" {verification['feasible']} feasible, {verification['seconds']:.0f} s. The heuristic baseline's"
-               " pairs are verified the same way;"
-               " the random baseline is the exact expectation over the labelled pairs (unlabelled ones counted"
-               " infeasible), a lower bound")
-        parts += [f"Top-5 pairs without a label: {t_all.unknown} (test)"
+               f" {verification['feasible']} feasible, {verification['seconds']:.0f} s (the model's two lists and"
+               " the heuristic's); the random baselines count unlabelled pairs infeasible, lower bounds")
+        parts += [f"Pairs of the model's top-5 list without a label: {t_all.unknown} (test)"
                   + (f", {novel[1].unknown} (novel)" if novel is not None else "") + f"; {how}.", ""]
     return atomic_write_bytes(out / "report.md", "\n".join(parts).encode())
