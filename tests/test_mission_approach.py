@@ -70,7 +70,7 @@ def assert_timed_well(plan, p_start, p_goal, limits):
 def test_around_the_table(situation):
     p_start, p_goal = np.array([0.5, 0.5]), np.array([2.6, 1.2])  # the table lies between them
     plan = plan_approach(situation, p_start, p_goal)
-    assert plan.method.startswith("gcs")
+    assert plan.method in ("polyline", "gcs", "gcs-graph")  # not straight: around it
     assert_collision_free(situation, plan.p)
     assert_timed_well(plan, p_start, p_goal, base_limits(situation.robots))
     assert plan.length > np.linalg.norm(p_goal - p_start)  # it went around
@@ -99,7 +99,7 @@ def test_straight_move_when_free(situation):
 def test_other_robot_avoided(situation):
     p_start, p_goal, other = np.array([0.6, 3.0]), np.array([3.2, 3.0]), np.array([1.9, 3.0])
     plan = plan_approach(situation, p_start, p_goal, other_base=other)
-    assert plan.method.startswith("gcs")
+    assert plan.method in ("polyline", "gcs", "gcs-graph")  # not straight: around it
     assert_collision_free(situation, plan.p, other=other)
     # the straight line would have driven through it
     straight = np.linspace(p_start, p_goal, 50)

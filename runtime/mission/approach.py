@@ -6,14 +6,18 @@ collides exactly where its centre lies in a C-space obstacle: obstacle (+) footp
 every obstacle of the scene (tables too), the object's convex pieces at its pose on the table, and the other
 robot standing still (its grown footprint (+) this one's).
 
-Planning: a straight Ruckig move (``cograsp.runtime.timing.point_to_point.move``) when the straight segment is free;
-otherwise ``GcsTrajectoryOptimization`` over convex free regions (``approach_regions``) gives (1) a smooth cubic
-path (path-continuous to second order where it can, first order otherwise) whose control points, so whole
-segments, lie in the regions, timed along its arc length within 90 % of the limits (``_time_chain``), and (2) the
-shortest polyline through the regions, shortcut by line of sight and timed by 2-DoF Ruckig pieces that pass its
-corners at speed where the dense check allows (stop-and-go otherwise); the one that ends sooner is used. Where
-the region graph does not join start and goal (the cover misses the lab passage), or GCS's rounding takes a long
-way round, a 2 cm grid path (Dijkstra) says where to grow Iris regions and which regions to solve along.
+Planning, the cheapest route that works first, every step counted against an ``ApproachBudget`` (grid cells,
+regions grown, convex solves; a time limit as a safety net), over it a ``BudgetExceeded`` of stage
+``approach_planning``: a straight Ruckig move (``cograsp.runtime.timing.point_to_point.move``) when the straight
+segment is free; otherwise a 2 cm grid path (Dijkstra, kept off the obstacles: ``approach_regions.coarse_path``)
+gives (1) its line-of-sight polyline, timed by 2-DoF Ruckig pieces that pass its corners at speed where the dense
+check allows (stop-and-go otherwise), and (2) the few convex free regions that hold it (the scene's cover cut
+around the object and the other robot, Iris grown where it leaves a gap: ``approach_regions``), along which
+``GcsTrajectoryOptimization``'s convex restriction gives a smooth cubic path (path-continuous to second order where
+it can, first order otherwise) whose control points, so whole segments, lie in the regions, timed along its arc
+length within 90 % of the limits (``_time_chain``); the one that ends sooner is used. Only where (2) finds nothing
+does GCS search its graph (``SolvePath``), over at most ``ApproachBudget.graph_regions`` regions along the grid
+path: a solve cannot be interrupted, so it is bounded by the size of what it is given and by iterations.
 
 Check: every 50 Hz setpoint is tested against the exact C-space obstacles (no region margin) and the map bounds,
 and so is every chord between two consecutive setpoints (segment-polygon test): what a base fed those setpoints
@@ -31,7 +35,8 @@ import numpy as np
 from cograsp.runtime.errors import TimingError
 from cograsp.runtime.geometry.convex import ConvexPolygon
 from cograsp.runtime.geometry.transforms import Pose2
-from cograsp.runtime.mission.errors import MissionError
+from cograsp.runtime.mission.budget import Budget
+from cograsp.runtime.mission.errors import Stage, StageError
 from cograsp.runtime.scene.situation import Situation
 from cograsp.runtime.scene.world import object_pieces_in_world
 from cograsp.runtime.timing.limits import USAGE, AxisLimits, LimitUsage, axis_limits, base_limits, limit_usage
@@ -42,14 +47,49 @@ PARKING_STEP = 0.05        # [m] grid of parking candidates
 ALPHAS = (0.3, 0.5, 0.7, 0.85)  # splits of the acceleration limit tried by the constant-bound timing
 ROUNDED_PATHS = 5          # GCS rounding tries (with 3, a 1.4 m approach took a 3.2 m detour; 10: no better)
 SHORTCUT_MARGIN = 0.005     # [m] a shortcut of the polyline keeps this far from the C-space obstacles
-DETOUR = 1.3                # a polyline longer than this times the straight distance is checked on the grid
 BOUND_GRID = 40             # path points per chain segment where the uniform timing's bounds are taken
 JERK_ATTEMPTS = 4          # slower timings tried when the curvature makes the axis jerk exceed its share
 
 
-class ApproachError(MissionError):
+GRAPH_SOLVER_ITERATIONS = 100   # Clarabel's interior-point iterations per convex solve of the capped graph
+
+
+class ApproachError(StageError):
     """An approach cannot be planned: start or goal in collision, no path, bad limits. The message names the robot,
     the point and what is in the way."""
+
+    stage = Stage.APPROACH_PLANNING
+
+
+class StartPlacesError(ApproachError):
+    """No start places for the robots (``parking_places``): too few free places, or its budget spent."""
+
+    stage = Stage.START_PLACES
+
+
+class ApproachBudget(NamedTuple):
+    """What one approach may spend (``cograsp.runtime.mission.budget``; over it: ``BudgetExceeded``, stage
+    ``approach_planning``). The work limits bound every step; the time limit is a wall-clock safety net.
+
+    Attributes:
+        grid_cells: cells of the 2 cm grid the coarse path searches (the map's area / 4 cm^2; 2e6: 28 x 28 m).
+        regions_grown: Iris regions grown along the coarse path.
+        solves: convex programs solved (each restriction along a few regions; a graph solve counts its roundings).
+        graph_regions: the most regions GCS's graph search (``SolvePath``) is given, only where the few-region route
+            found nothing; its size bounds the solve, which cannot be interrupted.
+        time_limit: [s] checked between the steps.
+    """
+
+    grid_cells: int = 2_000_000
+    regions_grown: int = 40
+    solves: int = 8
+    graph_regions: int = 16
+    time_limit: float = 60.0
+
+    def start(self, what: str) -> Budget:
+        return Budget(Stage.APPROACH_PLANNING, what, {"grid_cells": self.grid_cells,
+                                                      "regions_grown": self.regions_grown, "solves": self.solves},
+                      self.time_limit)
 
 
 class PathCheck(NamedTuple):
@@ -72,13 +112,17 @@ class ApproachPlan(NamedTuple):
     Attributes:
         times: (n,) [s] every 1 / rate from 0; p: (n, 2) positions [m]; v: (n, 2) velocities [m/s].
         duration: [s]; length: path length [m] (sum of the chords).
-        compute_time: planning and timing [s]; method: "straight" (one Ruckig move), "gcs" (GCS's smooth cubic
-            path, timed along its arc length) or "gcs-polyline" (GCS's shortest polyline, shortcut by line of
-            sight, one Ruckig piece per straight run, through the corners at speed where the check allows and at
-            rest where it does not), whichever ends sooner.
-        regions: convex regions the GCS used (0 for a straight move); grown: regions grown by Iris for it.
+        compute_time: planning and timing [s]; method: "straight" (one Ruckig move where the segment is free),
+            "polyline" (the coarse grid path, shortcut by line of sight, one Ruckig piece per straight run, through
+            the corners at speed where the check allows and at rest where it does not), "gcs" (GCS's smooth cubic
+            path through the few regions that hold the grid path, timed along its arc length) or "gcs-graph" (the
+            same from GCS's graph search over at most ``ApproachBudget.graph_regions`` regions, where the few-region
+            route found nothing), whichever ends soonest.
+        regions: convex regions the GCS used (0 for a straight move or a polyline alone); grown: regions grown by
+            Iris for it.
         usage: largest share of the velocity, acceleration and jerk limits (finite differences at the rate).
         check: the collision check of the timed setpoints and chords.
+        work: what it spent of its ``ApproachBudget`` (grid_cells, regions_grown, solves, s).
     """
 
     times: np.ndarray
@@ -92,6 +136,7 @@ class ApproachPlan(NamedTuple):
     grown: int
     usage: LimitUsage
     check: PathCheck
+    work: dict = {}
 
 
 class Obstacle(NamedTuple):
@@ -170,20 +215,16 @@ def check_path(situation: Situation, obstacles: list[Obstacle], p: np.ndarray) -
 
 def _straight_free(obstacles: list[Obstacle], p0: np.ndarray, p1: np.ndarray, margin: float) -> bool:
     """Whether the segment p0 -> p1 keeps ``margin`` [m] from every obstacle (the map is convex: no test)."""
-    for ob in obstacles:
-        grown = ob.cspace.minkowski_sum(ConvexPolygon.box((0, 0), (2 * margin, 2 * margin)))
-        if grown.intersects_segments(p0[None], p1[None])[0]:
-            return False
-    return True
+    return not any(poly.intersects_segments(p0[None], p1[None])[0] for poly in _grown(obstacles, margin))
 
 
 def _gcs_chain(regions: list, p_start: np.ndarray, p_goal: np.ndarray, limits: AxisLimits, continuity: int,
-               order: int = 3, sequence: list[int] | None = None):
+               order: int = 3, sequence: list[int] | None = None, time_limit: float | None = None):
     """Control points (M, order + 1, 2) of GCS's path of Bezier curves through ``regions`` (HPolyhedra), or None.
     With ``sequence`` (region indices from the start's to the goal's), the convex problem along those regions."""
     from pydrake.geometry.optimization import GraphOfConvexSetsOptions, Point
     from pydrake.planning import GcsTrajectoryOptimization
-    from pydrake.solvers import ClarabelSolver
+    from pydrake.solvers import ClarabelSolver, SolverOptions
 
     gcs = GcsTrajectoryOptimization(2)
     main = gcs.AddRegions(regions, order=order)
@@ -199,6 +240,14 @@ def _gcs_chain(regions: list, p_start: np.ndarray, p_goal: np.ndarray, limits: A
     options = GraphOfConvexSetsOptions()
     options.solver = ClarabelSolver()  # Mosek is installed without a licence: name an open solver
     options.max_rounded_paths = ROUNDED_PATHS
+    options.max_rounding_trials = 4 * ROUNDED_PATHS
+    # every convex solve bounded in iterations (work) and, as a safety net, in seconds: a solve cannot be interrupted
+    solver_options = SolverOptions()
+    solver_options.SetOption(ClarabelSolver.id(), "max_iter", GRAPH_SOLVER_ITERATIONS)
+    if time_limit is not None:
+        solver_options.SetOption(ClarabelSolver.id(), "time_limit", max(float(time_limit), 0.1))
+    options.solver_options = solver_options
+    options.restriction_solver_options = solver_options
     if sequence is None:
         traj, result = gcs.SolvePath(source, target, options)
     else:
@@ -306,8 +355,15 @@ def _time_uniform(C: np.ndarray, limits: AxisLimits, rate: float):
 
 def plan_approach(situation: Situation, p_start, p_goal, *, other_base=None, limits: AxisLimits | None = None,
                   rate: float = 50.0, T_world_object: Pose2 | None = None, robot: str = "robot",
-                  other_name: str = "the other robot") -> ApproachPlan:
+                  other_name: str = "the other robot", budget: ApproachBudget | None = None) -> ApproachPlan:
     """A collision-free, timed path of one base from rest at ``p_start`` (2,) [m] to rest at ``p_goal`` (2,) [m].
+
+    The cheapest route that works first: a straight move where the segment is free; else the coarse grid path
+    (Dijkstra on 2 cm cells, off the obstacles), which gives (1) its line-of-sight polyline, timed through its
+    corners, and (2) the few regions that hold it (grown by Iris where the cover leaves a gap), along which GCS's
+    convex restriction gives a smooth cubic path; the timed path that ends sooner is used. Only where neither gives
+    a path does GCS search its graph, over at most ``budget.graph_regions`` regions along the grid path, each solve
+    bounded in iterations.
 
     Args:
         other_base: (2,) the other robot's base centre [m] (it stands still), or None.
@@ -316,13 +372,21 @@ def plan_approach(situation: Situation, p_start, p_goal, *, other_base=None, lim
         rate: setpoint rate [Hz].
         T_world_object: the object's pose (default its start pose on the table).
         robot, other_name: names used in error messages.
+        budget: what the planning may spend (default ``ApproachBudget()``).
     Raises:
         ApproachError: start or goal in collision (what it overlaps and by how much), no path, bad limits.
+        BudgetExceeded: over ``budget`` (stage ``approach_planning``, the unit and the numbers in the message).
     """
-    from cograsp.runtime.mission.approach_regions import ApproachRegions, coarse_path
+    from cograsp.runtime.mission.approach_regions import (
+        ApproachRegionBuilder,
+        ApproachRegions,
+        coarse_path,
+        grid_cells,
+    )
     from cograsp.runtime.timing.point_to_point import move
 
     t0 = time.perf_counter()
+    work = (budget or ApproachBudget()).start(f"approach {robot}")
     p_start, p_goal = _point("p_start", p_start), _point("p_goal", p_goal)
     limits = _check_limits(limits, situation)
     if not np.isfinite(rate) or not 1.0 <= rate <= 1000.0:
@@ -337,72 +401,98 @@ def plan_approach(situation: Situation, p_start, p_goal, *, other_base=None, lim
                                 f"{base.footprint[0]:.3f} x {base.footprint[1]:.3f} m + {base.margin:.3f} m margin) "
                                 f"{report}")
     n_regions = grown = 0
+    route = f"from ({p_start[0]:.3f}, {p_start[1]:.3f}) to ({p_goal[0]:.3f}, {p_goal[1]:.3f})"
     if _straight_free(obstacles, p_start, p_goal, 1e-3):
         method = "straight"
         timed = move(p_start, p_goal, limits, rate=rate)
         times, p, v, used = timed.times, timed.q, timed.dq, timed.usage
+        check = check_path(situation, obstacles, p)
     else:
-        method = "gcs"
-        regions = ApproachRegions(situation.scene, [ob.cspace for ob in obstacles[len(situation.scene.obstacles):]])
-        C = corners = None
-        if regions.connected(p_start, p_goal):
-            C, corners = _solve(regions, p_start, p_goal, limits)
-        direct = float(np.linalg.norm(p_goal - p_start))
-        if corners is not None and _polyline_length(corners) > DETOUR * direct:
-            # a long way round: if the grid knows a clearly shorter one, grow regions along it and solve again
-            coarse = coarse_path(regions.builder, p_start, p_goal)
-            if coarse.points is not None and _polyline_length(coarse.points) < 0.9 * _polyline_length(corners):
-                if not regions.grow_along(coarse.points):
-                    # GCS's rounding can miss the short way: solve along the regions that hold the grid path
-                    runs, _ = regions.library.runs(coarse.points)
-                    C2, corners2 = _solve(regions, p_start, p_goal, limits, [r[2] for r in runs])
-                    if corners2 is not None and _polyline_length(corners2) < _polyline_length(corners):
-                        C, corners = C2, corners2
-        if C is None and corners is None:
-            coarse = coarse_path(regions.builder, p_start, p_goal)
-            if coarse.points is None:
-                raise ApproachError(f"{robot}: no path from ({p_start[0]:.3f}, {p_start[1]:.3f}) to "
-                                    f"({p_goal[0]:.3f}, {p_goal[1]:.3f}): {coarse.reason}")
-            why = regions.grow_along(coarse.points)
-            if why:
-                raise ApproachError(f"{robot}: no path from ({p_start[0]:.3f}, {p_start[1]:.3f}) to "
-                                    f"({p_goal[0]:.3f}, {p_goal[1]:.3f}): {why}")
-            C, corners = _solve(regions, p_start, p_goal, limits)
-        if C is None and corners is None:
-            raise ApproachError(f"{robot}: no path from ({p_start[0]:.3f}, {p_start[1]:.3f}) to ({p_goal[0]:.3f}, "
-                                f"{p_goal[1]:.3f}): GCS found none through {len(regions.library)} free regions")
-        n_regions, grown = len(regions.library), regions.grown
-        # the smooth path, or stop-and-go along the shortest polyline where that ends sooner (short approaches
-        # with one or two corners)
+        extras = [ob.cspace for ob in obstacles[len(situation.scene.obstacles):]]
+        builder = ApproachRegionBuilder(situation.scene, extras)
+        work.spend("grid_cells", grid_cells(builder), "the coarse grid path")
+        coarse = coarse_path(builder, p_start, p_goal)
+        if coarse.points is None:
+            raise ApproachError(f"{robot}: no path {route}: {coarse.reason}")
+        work.check("the grid path found")
+        regions = ApproachRegions(situation.scene, extras, near=coarse.points)
+        grown_obstacles = _grown(obstacles, SHORTCUT_MARGIN)
         timings = []
-        if C is not None:
-            timings.append(("gcs", _time_chain(C, limits, rate)))
-        if corners is not None:
-            corners = _shortcut(corners, obstacles)
-            timings.append(("gcs-polyline", _time_polyline(corners, limits, rate, situation, obstacles)))
-        method, (times, p, v, used) = min(timings, key=lambda m: m[1][0][-1])
+        # (1) the grid path's line of sight: no regions, no solver
+        timings.append(("polyline", _time_polyline(_shortcut(coarse.points, grown_obstacles), limits, rate,
+                                                   situation, obstacles)))
+        # (2) the few regions that hold the grid path, and the smooth path along them
+        why = regions.grow_along(coarse.points, work)
+        C = None
+        if not why:
+            runs, _ = regions.library.runs(coarse.points)
+            polys = regions.polyhedra([r[2] for r in runs])
+            C = _smooth(polys, p_start, p_goal, limits, work, list(range(len(polys))))
+            n_regions = len(polys)
+            if C is not None:
+                timings.append(("gcs", _time_chain(C, limits, rate)))
+        grown = regions.grown
+        found = _checked(timings, situation, obstacles, p_start, p_goal)
+        # (3) only where (1) and (2) found nothing: GCS's graph search over a capped set of regions along the path
+        if not found and len(regions.library):
+            polys = _along(regions, coarse.points, (budget or ApproachBudget()).graph_regions)
+            C = _smooth(polys, p_start, p_goal, limits, work, None) if polys else None
+            if C is not None:
+                n_regions = len(polys)
+                found = _checked([("gcs-graph", _time_chain(C, limits, rate))], situation, obstacles, p_start,
+                                 p_goal)
+        if not found:
+            raise ApproachError(f"{robot}: no path {route}: the timed paths collide"
+                                + (f"; {why}" if why else ""))
+        method, times, p, v, used, check = min(found, key=lambda f: f[1][-1])
     p[0], p[-1] = p_start, p_goal  # exact rest points (the timing ends there to round-off)
     v[0], v[-1] = 0.0, 0.0
-    check = check_path(situation, obstacles, p)
-    if check.collisions:
+    if method == "straight" and check.collisions:
         raise ApproachError(f"{robot}: the timed {method} path has {check.collisions} setpoints or chords in "
                             f"collision (clearance {check.clearance:.4f} m)")
     length = float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum())
     return ApproachPlan(times, p, v, float(times[-1]), length, time.perf_counter() - t0, method, n_regions, grown,
-                        used, check)
+                        used, check, work.as_dict())
 
 
-def _solve(regions, p_start, p_goal, limits, sequence: list[int] | None = None
-           ) -> tuple[np.ndarray | None, np.ndarray | None]:
-    """(control points (M, 4, 2) of a smooth cubic path or None, corners (k, 2) of the shortest polyline or None)
-    through the regions (along ``sequence`` when given)."""
-    polys = regions.polyhedra()
-    segments = _gcs_chain(polys, p_start, p_goal, limits, 0, order=1, sequence=sequence)
-    corners = None if segments is None else _corners(np.vstack([segments[:, 0], segments[-1:, 1]]))
-    # second-order path continuity (continuous curvature, bounded jerk) where the regions allow it
-    C = next((C for C in (_gcs_chain(polys, p_start, p_goal, limits, c, sequence=sequence) for c in (2, 1))
-              if C is not None), None)
-    return C, corners
+def _checked(timings, situation, obstacles, p_start, p_goal) -> list:
+    """(name, times, p, v, usage, check) of the timed paths whose setpoints and chords are free, at exact rest
+    at both ends."""
+    found = []
+    for name, (times, p, v, used) in timings:
+        p[0], p[-1] = p_start, p_goal
+        v[0], v[-1] = 0.0, 0.0
+        check = check_path(situation, obstacles, p)
+        if not check.collisions:
+            found.append((name, times, p, v, used, check))
+    return found
+
+
+def _smooth(polys: list, p_start, p_goal, limits, work: Budget, sequence: list[int] | None) -> np.ndarray | None:
+    """Control points (M, 4, 2) of GCS's smooth cubic path through ``polys`` (along ``sequence`` when given, else
+    the graph search), with second-order path continuity (continuous curvature, bounded jerk) where the regions
+    allow it, else first order; or None. Each solve is counted (a graph search with its roundings)."""
+    for continuity in (2, 1):
+        work.spend("solves", 1 if sequence is not None else 1 + ROUNDED_PATHS,
+                   f"GCS over {len(polys) if sequence is None else len(sequence)} regions")
+        C = _gcs_chain(polys, p_start, p_goal, limits, continuity, sequence=sequence,
+                       time_limit=work.remaining() / (1 + ROUNDED_PATHS))
+        if C is not None:
+            return C
+    return None
+
+
+def _along(regions, points: np.ndarray, cap: int) -> list:
+    """At most ``cap`` regions (HPolyhedra) of ``regions`` that hold points of the grid path, in path order."""
+    from pydrake.geometry.optimization import HPolyhedron
+
+    inside = regions.library.contains(points)
+    order: list[int] = []
+    for t in range(inside.shape[1]):
+        for k in np.flatnonzero(inside[:, t]).tolist():
+            if k not in order:
+                order.append(k)
+    return [HPolyhedron(*regions.library.region(k)) for k in order[:cap]]
 
 
 def _polyline_length(points: np.ndarray) -> float:
@@ -424,16 +514,25 @@ def _corners(points: np.ndarray) -> np.ndarray:
     return np.array(out)
 
 
-def _shortcut(corners: np.ndarray, obstacles: list[Obstacle]) -> np.ndarray:
-    """The polyline with corners skipped where the straight segment past them keeps ``SHORTCUT_MARGIN`` from every
-    obstacle (GCS's polyline bends a little at every change of region; the base would stop at each bend)."""
-    out, k = [corners[0]], 0
-    while k < len(corners) - 1:
-        nxt = next((m for m in range(len(corners) - 1, k + 1, -1)
-                    if _straight_free(obstacles, corners[k], corners[m], SHORTCUT_MARGIN)), k + 1)
-        out.append(corners[nxt])
-        k = nxt
-    return np.array(out)
+def _grown(obstacles: list[Obstacle], margin: float) -> list[ConvexPolygon]:
+    """The C-space obstacles grown by ``margin`` [m] (a square: a lower bound on the clearance kept)."""
+    box = ConvexPolygon.box((0, 0), (2 * margin, 2 * margin))
+    return [ob.cspace.minkowski_sum(box) for ob in obstacles]
+
+
+def _shortcut(points: np.ndarray, grown: list[ConvexPolygon]) -> np.ndarray:
+    """The polyline through ``points`` with points skipped where the straight segment past them meets none of the
+    ``grown`` obstacles: from each kept point, the farthest point in sight (all tested at once)."""
+    out, k = [points[0]], 0
+    while k < len(points) - 1:
+        ends = points[k + 1:]
+        blocked = np.zeros(len(ends), dtype=bool)
+        for poly in grown:
+            blocked |= poly.intersects_segments(np.repeat(points[k][None], len(ends), axis=0), ends)
+        free = np.flatnonzero(~blocked)
+        k = k + 1 + (int(free[-1]) if len(free) else 0)
+        out.append(points[k])
+    return _corners(np.array(out))
 
 
 def _time_polyline(corners: np.ndarray, limits: AxisLimits, rate: float, situation: Situation,

@@ -101,6 +101,17 @@ def cut_region(A: np.ndarray, b: np.ndarray, obstacles: list[ConvexPolygon]) -> 
     return pieces
 
 
+def grid_cells(builder: BaseRegionBuilder, step: float = GRID_STEP) -> int:
+    """How many cells ``coarse_path`` searches on ``builder``'s map (what its work is counted in)."""
+    nx = int(np.floor((builder.hi[0] - builder.lo[0] + 1e-9) / step)) + 1
+    ny = int(np.floor((builder.hi[1] - builder.lo[1] + 1e-9) / step)) + 1
+    return nx * ny
+
+
+def _holds(A: np.ndarray, b: np.ndarray, points: np.ndarray) -> bool:
+    return bool(np.any(np.all(points @ A.T <= b[None, :] + 1e-12, axis=1)))
+
+
 class CoarsePath(NamedTuple):
     """A grid path of free base centres (n, 2) [m] from start to goal, or None with the reason."""
 
@@ -159,15 +170,20 @@ def coarse_path(builder: BaseRegionBuilder, p_start: np.ndarray, p_goal: np.ndar
 
 
 class ApproachRegions:
-    """The regions of one approach: the scene library cut by the extra obstacles, grown where needed."""
+    """The regions of one approach: the scene library cut by the extra obstacles, grown where needed. Only the
+    pieces that hold a point of ``near`` (the approach's grid path; default: every piece) are kept: no other can
+    hold the path, and the library's set-up (bounding boxes, adjacency) grows with its size."""
 
-    def __init__(self, scene: SceneConfig, extra_cspace: list[ConvexPolygon]):
+    def __init__(self, scene: SceneConfig, extra_cspace: list[ConvexPolygon], near: np.ndarray | None = None):
         self.scene = scene
         self.builder = ApproachRegionBuilder(scene, extra_cspace)
         self.grown = 0
+        self.near = near
         cut: list[tuple[np.ndarray, np.ndarray]] = []
         for A, b, _ in scene_regions(scene):
-            cut += cut_region(A, b, self.builder.extra_polygons)
+            if near is None or _holds(A, b, near):
+                cut += [(Ap, bp) for Ap, bp in cut_region(A, b, self.builder.extra_polygons)
+                        if near is None or _holds(Ap, bp, near)]
         self.library = RegionLibrary(RegionSet((), (), np.zeros((0, 2))))
         for A, b in cut:
             self.library.add(A, b, np.zeros(2))
@@ -188,12 +204,15 @@ class ApproachRegions:
                     todo.append(int(j))
         return bool(seen & set(np.flatnonzero(inside[:, 1]).tolist()))
 
-    def grow_along(self, points: np.ndarray) -> str:
-        """Grow regions until a chain of intersecting regions holds ``points`` (n, 2); '' or why not."""
+    def grow_along(self, points: np.ndarray, budget=None) -> str:
+        """Grow regions until a chain of intersecting regions holds ``points`` (n, 2); '' or why not. Each region
+        grown is spent from ``budget`` (a ``cograsp.runtime.mission.budget.Budget``, unit ``regions_grown``)."""
         for _ in range(MAX_GROWN):
             runs, t = self.library.runs(points)
             if runs is not None:
                 return ""
+            if budget is not None:
+                budget.spend("regions_grown", 1, f"near ({points[t][0]:.3f}, {points[t][1]:.3f})")
             ok = False
             if t > 0:
                 ok = self._grow(points[t], points[[t - 1, t]])
@@ -213,7 +232,9 @@ class ApproachRegions:
         scene_regions(self.scene).append((A, b, np.asarray(seed, dtype=float)))
         return True
 
-    def polyhedra(self) -> list:
+    def polyhedra(self, indices: list[int] | None = None) -> list:
+        """HPolyhedra of the library's regions (``indices``, in that order; default all)."""
         from pydrake.geometry.optimization import HPolyhedron
 
-        return [HPolyhedron(*self.library.region(k)) for k in range(len(self.library))]
+        indices = range(len(self.library)) if indices is None else indices
+        return [HPolyhedron(*self.library.region(k)) for k in indices]
