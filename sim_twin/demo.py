@@ -26,6 +26,7 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -41,6 +42,7 @@ from cograsp.runtime.bus.sim_clock import ClockFollower
 from cograsp.runtime.clock import WALL, Clock, SimClock
 from cograsp.runtime.config.reader import atomic_write_bytes
 from cograsp.runtime.errors import CograspError
+from cograsp.runtime.mission.errors import BudgetExceeded, Stage, StageError
 from cograsp.runtime.mission.executive import GOAL_TOLERANCE
 from cograsp.runtime.scene.tasks import load_task
 
@@ -49,7 +51,15 @@ log = logging.getLogger(__name__)
 
 
 class DemoError(CograspError, RuntimeError):
-    """The demo could not run (a process failed to start, the mission did not end in time)."""
+    """The demo could not run (a process failed to start or exited); ``stage`` says where."""
+
+    def __init__(self, message: str, stage: Stage | None = None):
+        super().__init__(message)
+        self.stage = stage
+
+
+class DemoTimeout(DemoError):
+    """The demo's ``timeout`` passed in ``stage``."""
 
 
 class DemoResult(NamedTuple):
@@ -60,6 +70,9 @@ class DemoResult(NamedTuple):
         contacts: the twin's contact reports (dicts).
         object_final: (x, y, yaw) true pose at the end; goal_distance [m].
         files: what was written.
+        outcome: ``done`` (the mission ran to its end), ``failed``, ``timeout`` or ``interrupted`` (``OUTCOMES``).
+        stage: where it stopped (a ``cograsp.runtime.mission.errors.Stage`` value; "" when done); reason: why.
+        decision: the decision's summary as the mission published it ({} before one).
     """
 
     ok: bool
@@ -68,6 +81,10 @@ class DemoResult(NamedTuple):
     object_final: tuple[float, float, float]
     goal_distance: float
     files: dict[str, Path]
+    outcome: str = "done"
+    stage: str = ""
+    reason: str = ""
+    decision: dict[str, Any] = {}
 
 
 class _Recorder:
@@ -128,93 +145,176 @@ def _stop(proc: subprocess.Popen, timeout: float = 10.0) -> None:
             proc.wait(5.0)
 
 
+OUTCOMES = ("done", "failed", "timeout", "interrupted")   # how a demo ended (``DemoResult.outcome``)
+
+
 def run_demo(task: str | Path, out: str | Path, *, deploy: str = "loopback", mission: str = "default",
              model: str | None = None, bases: tuple[float, float, float, float] | None = None,
              timeout: float = 600.0, gif: bool = True, gif_fps: float = 4.0, gif_speed: float = 4.0,
-             twin_args: tuple[str, ...] = (), run_args: tuple[str, ...] = (), sim_time: bool = False) -> DemoResult:
-    """Run the whole mission of ``task`` in the twin; see the module docstring. ``timeout`` is wall time."""
+             twin_args: tuple[str, ...] = (), run_args: tuple[str, ...] = (), sim_time: bool = False,
+             clock: Callable[[], float] = time.monotonic) -> DemoResult:
+    """Run the whole mission of ``task`` in the twin; see the module docstring. ``timeout`` [s] on ``clock`` (wall
+    time) covers everything the demo does: choosing the start places, starting the twin, the mission. However it
+    ends (done, a failure, the timeout, Ctrl-C: ``KeyboardInterrupt`` is raised again after) it writes the report
+    (outcome, the stage it stopped in and why, the decision summary if there was one), the logs and the pictures
+    it has poses for."""
+    t_end = clock() + timeout
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     situation = load_task(task).situation
     dep: DeployConfig = load_deploy(deploy)
     keys = Keys(dep.fleet)
-    if bases is None:
-        bases = demo_bases(situation)
     files = {"report": out / "report.json", "twin_log": out / "twin.log", "runtime_log": out / "runtime.log"}
     mission_report = out / "mission.json"
-    sim = ("--sim-time",) if sim_time else ()
-    twin_cmd = _cograsp("twin", "serve", str(task), "--deploy", deploy, "--bases", *map(str, bases), *sim,
-                        *twin_args)
-    run_cmd = _cograsp("-v", "run", str(task), "--deploy", deploy, "--mission", mission, "--on-stop", "resume-stale",
-                       "--report", str(mission_report), *(("--model", model) if model else ()), *sim, *run_args)
-    env = dict(os.environ, PYTHONUNBUFFERED="1")
-    session = open_session(dep)  # a tool on the bus: connects only
-    clock = SimClock() if sim_time else WALL
-    observer = ClockFollower(session, keys, clock, take_part=False) if sim_time else None
-    rec = _Recorder(session, keys, dep.mocap.bodies, clock=clock)
+    mission_report.unlink(missing_ok=True)
+    outcome, stage, reason = "done", "", ""
+    session = observer = rec = None
     procs: list[subprocess.Popen] = []
+    interrupted: BaseException | None = None
+
+    def left(what: str, stage_now: Stage) -> float:
+        remaining = t_end - clock()
+        if remaining <= 0:
+            raise DemoTimeout(f"the demo did not end within {timeout:g} s ({what})", stage_now)
+        return remaining
+
     try:
-        with open(files["twin_log"], "w") as twin_log, open(files["runtime_log"], "w") as run_log:
+        if bases is None:
+            stage = Stage.START_PLACES
+            log.info("demo: choosing the robots' start places")
+            bases = demo_bases(situation, time_limit=left("choosing the start places", stage))
+        stage = Stage.TWIN_START
+        sim = ("--sim-time",) if sim_time else ()
+        twin_cmd = _cograsp("twin", "serve", str(task), "--deploy", deploy, "--bases", *map(str, bases), *sim,
+                            *twin_args)
+        run_cmd = _cograsp("-v", "run", str(task), "--deploy", deploy, "--mission", mission, "--on-stop",
+                           "resume-stale", "--report", str(mission_report), *(("--model", model) if model else ()),
+                           *sim, *run_args)
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        session = open_session(dep)  # a tool on the bus: connects only
+        bus_clock = SimClock() if sim_time else WALL
+        observer = ClockFollower(session, keys, bus_clock, take_part=False) if sim_time else None
+        rec = _Recorder(session, keys, dep.mocap.bodies, clock=bus_clock)
+        with open(files["twin_log"], "w") as twin_log:
             twin = subprocess.Popen(twin_cmd, stdout=twin_log, stderr=subprocess.STDOUT, env=env)
             procs.append(twin)
+            log.info("demo: the twin starts (%s)", files["twin_log"])
+            wait = min(60.0, left("starting the twin", stage))
             if sim_time:  # the twin holds its first step until the runtime follows its clock: its tokens say it is up
                 up = AliveWatch(session, keys.alive_driver("mocap"))
-                _wait_for(lambda: up.alive, 60.0, twin, "the twin's tokens", files["twin_log"])
+                _wait_for(lambda: up.alive, wait, twin, "the twin's tokens", files["twin_log"], clock, t_end, stage)
                 up.close()
             else:
-                _wait_for(lambda: rec.poses[dep.mocap.bodies[0]], 60.0, twin, "the twin to publish poses",
-                          files["twin_log"])
-            runtime = subprocess.Popen(run_cmd, stdout=run_log, stderr=subprocess.STDOUT, env=env)
+                _wait_for(lambda: rec.poses[dep.mocap.bodies[0]], wait, twin, "the twin to publish poses",
+                          files["twin_log"], clock, t_end, stage)
+            stage = Stage.MISSION
+            with open(files["runtime_log"], "w") as run_log:
+                runtime = subprocess.Popen(run_cmd, stdout=run_log, stderr=subprocess.STDOUT, env=env)
             procs.append(runtime)
-            t_end = time.monotonic() + timeout
+            log.info("demo: the mission runs (%s)", files["runtime_log"])
+            last_note = clock()
             while runtime.poll() is None:
                 if twin.poll() is not None:
-                    raise DemoError(f"the twin exited ({twin.returncode}) during the mission: see {files['twin_log']}")
-                if time.monotonic() > t_end:
-                    raise DemoError(f"the mission did not end within {timeout:g} s: see {files['runtime_log']}")
+                    raise DemoError(f"the twin exited ({twin.returncode}) during the mission: see {files['twin_log']}",
+                                    stage)
+                left(f"the mission was in {_last_state(rec) or 'its start'}; see {files['runtime_log']}", stage)
+                if clock() - last_note >= 10.0:
+                    last_note = clock()
+                    log.info("demo: the mission is in %s", _last_state(rec) or "its start")
                 time.sleep(0.1)
             time.sleep(0.5)  # the last poses and contacts
+    except DemoTimeout as exc:
+        outcome, stage, reason = "timeout", exc.stage, str(exc)
+    except StageError as exc:   # a bounded stage of the demo's own (the start places)
+        outcome, stage, reason = ("timeout" if isinstance(exc, BudgetExceeded) and exc.unit == "s" else "failed",
+                                  exc.stage, str(exc))
+    except DemoError as exc:
+        outcome, stage, reason = "failed", exc.stage or stage, str(exc)
+    except KeyboardInterrupt as exc:
+        outcome, reason, interrupted = "interrupted", "interrupted (Ctrl-C)", exc
     finally:
         for p in reversed(procs):
             _stop(p)
-        rec.close()
+        if rec is not None:
+            rec.close()
         if observer is not None:
             observer.close()
-        session.close()
+        if session is not None:
+            session.close()
     mission_json = json.loads(mission_report.read_text()) if mission_report.exists() else {}
-    obj = rec.poses.get("object") or [(0.0, math.nan, math.nan, math.nan)]
+    states = list(rec.states) if rec is not None else []
+    poses = rec.poses if rec is not None else {b: [] for b in dep.mocap.bodies}
+    contacts = rec.contacts if rec is not None else []
+    if stage == Stage.MISSION:  # where the mission stopped: its report, else the last state it published
+        stage = (mission_json.get("stage") or _published(states, "stage")
+                 or str(Stage.of_state(_last_state(rec) or "init")))
+        if outcome == "done" and mission_json.get("outcome") != "done":
+            outcome = "failed"
+            reason = mission_json.get("reason") or f"the runtime exited without a report: see {files['runtime_log']}"
+        if outcome == "done":
+            stage = ""
+    obj = poses.get("object") or [(0.0, math.nan, math.nan, math.nan)]
     final = tuple(float(v) for v in obj[-1][1:])
     d = float(np.hypot(final[0] - situation.p_world_goal[0], final[1] - situation.p_world_goal[1]))
-    ok = mission_json.get("outcome") == "done" and d <= GOAL_TOLERANCE and not rec.contacts
-    body = {"ok": ok, "task": str(task), "mission": mission_json, "twin": {
-        "contacts": rec.contacts, "object_final": final, "goal": list(situation.p_world_goal),
-        "goal_distance": d, "goal_tolerance": GOAL_TOLERANCE, "bases_start": list(bases)},
-        "states": [{"t": t, **s} for t, s in rec.states]}
+    ok = outcome == "done" and mission_json.get("outcome") == "done" and d <= GOAL_TOLERANCE and not contacts
+    decision = _published(states, "decision") or {}
+    body = {"ok": ok, "outcome": outcome, "stage": str(stage), "reason": reason, "decision": decision,
+            "task": str(task), "timeout_s": timeout, "mission": mission_json, "twin": {
+                "contacts": contacts, "object_final": final, "goal": list(situation.p_world_goal),
+                "goal_distance": d, "goal_tolerance": GOAL_TOLERANCE, "bases_start": list(bases or ())},
+            "states": [{"t": t, **st} for t, st in states]}
     atomic_write_bytes(files["report"], json.dumps(body, indent=1, default=lambda v: np.asarray(v).tolist()).encode())
+    files = {k: v for k, v in files.items() if v.exists()}
+    _pictures(situation, poses, dep, states, out, files, gif and outcome == "done", gif_fps, gif_speed)
+    if interrupted is not None:
+        raise interrupted
+    return DemoResult(ok, mission_json, contacts, final, d, files, outcome, str(stage), reason, decision)
+
+
+def _pictures(situation, poses, dep, states, out: Path, files: dict, gif: bool, fps: float, speed: float) -> None:
+    """paths.png (the map, with whatever paths were recorded) and, for a whole run, run.gif; a picture that cannot
+    be drawn is logged, not raised (the report is written already)."""
     from cograsp.runtime.viz.scene_plot import save_figure
     from cograsp.sim_twin.demo_plots import paths_figure, save_gif
 
-    files["paths"] = save_figure(paths_figure(situation, rec.poses, dep, rec.states), out / "paths.png")
-    if gif:
-        files["gif"] = save_gif(situation, rec.poses, dep, rec.states, out / "run.gif", fps=gif_fps, speed=gif_speed)
-    return DemoResult(ok, mission_json, rec.contacts, final, d, files)
+    try:
+        files["paths"] = save_figure(paths_figure(situation, poses, dep, states), out / "paths.png")
+        if gif and any(poses.values()):
+            files["gif"] = save_gif(situation, poses, dep, states, out / "run.gif", fps=fps, speed=speed)
+    except Exception:
+        log.exception("demo: a picture could not be drawn")
 
 
-def _wait_for(cond, timeout: float, proc: subprocess.Popen, what: str, logfile: Path) -> None:
-    t_end = time.monotonic() + timeout
+def _last_state(rec) -> str:
+    if rec is None:
+        return ""
+    with rec.lock:
+        return next((st["state"] for _, st in reversed(rec.states) if "state" in st), "")
+
+
+def _published(states: list[tuple[float, dict]], key: str):
+    """The newest value of ``key`` in the mission's published states, or None."""
+    return next((st[key] for _, st in reversed(states) if st.get(key)), None)
+
+
+def _wait_for(cond, timeout: float, proc: subprocess.Popen, what: str, logfile: Path, clock=time.monotonic,
+              t_demo_end: float = math.inf, stage: Stage = Stage.TWIN_START) -> None:
+    t_end = clock() + timeout
     while not cond():
         if proc.poll() is not None:
             raise DemoError(f"waiting for {what}: the process exited ({proc.returncode}); see {logfile}:\n"
-                            + logfile.read_text()[-2000:])
-        if time.monotonic() > t_end:
-            raise DemoError(f"waiting for {what}: nothing after {timeout:g} s; see {logfile}")
+                            + logfile.read_text()[-2000:], stage)
+        if clock() > t_demo_end:
+            raise DemoTimeout(f"the demo did not end within its timeout (waiting for {what}; see {logfile})", stage)
+        if clock() > t_end:
+            raise DemoError(f"waiting for {what}: nothing after {timeout:g} s; see {logfile}", stage)
         time.sleep(0.05)
 
 
-def demo_bases(situation) -> tuple[float, float, float, float]:
+def demo_bases(situation, time_limit: float = math.inf) -> tuple[float, float, float, float]:
     """Where the robots start: free places near the start table
-    (``cograsp.runtime.mission.approach.parking_places``)."""
+    (``cograsp.runtime.mission.approach.parking_places``: its approaches counted, within ``time_limit`` [s])."""
     from cograsp.runtime.mission.approach import parking_places
 
-    P = parking_places(situation, 2)
+    P = parking_places(situation, 2, time_limit=time_limit)
     return (float(P[0, 0]), float(P[0, 1]), float(P[1, 0]), float(P[1, 1]))

@@ -20,7 +20,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--model", default=None, help="ONNX model (default: the mission config's)")
     p.add_argument("--bases", type=float, nargs=4, metavar=("X1", "Y1", "X2", "Y2"),
                    help="start positions of the robots [m] (default: free places near the start table)")
-    p.add_argument("--timeout", type=float, default=600.0, help="give up after this many seconds (default 600)")
+    p.add_argument("--timeout", type=float, default=600.0,
+                   help="give up after this many seconds, start places and the twin's start included (default 600);"
+                        " the report is written either way")
     p.add_argument("--no-gif", action="store_true", help="skip the GIF")
     p.add_argument("--sim-time", action="store_true",
                    help="twin and runtime on the twin's simulated clock in lockstep (as the tests run it), instead "
@@ -31,7 +33,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from cograsp.sim_twin.demo import run_demo
 
-    print(f"demo: {args.task} in the twin; report in {args.out} (takes a few minutes)", flush=True)
+    print(f"demo: {args.task} in the twin; report in {args.out} (takes a few minutes; at most {args.timeout:g} s)",
+          flush=True)
     r = run_demo(args.task, args.out, deploy=args.deploy, mission=args.mission, model=args.model,
                  bases=tuple(args.bases) if args.bases else None, timeout=args.timeout, gif=not args.no_gif,
                  sim_time=args.sim_time)
@@ -43,5 +46,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"  contact: {c}")
     for name, path in r.files.items():
         print(f"  {name}: {path}")
+    if r.outcome != "done":
+        print(f"demo ended early: {r.outcome} in stage {r.stage}: {r.reason}")
     print("demo " + ("OK" if r.ok else "FAILED"))
-    return 0 if r.ok else 1
+    return 0 if r.ok else (2 if r.outcome == "timeout" else 1)

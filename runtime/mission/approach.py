@@ -36,7 +36,7 @@ from cograsp.runtime.errors import TimingError
 from cograsp.runtime.geometry.convex import ConvexPolygon
 from cograsp.runtime.geometry.transforms import Pose2
 from cograsp.runtime.mission.budget import Budget
-from cograsp.runtime.mission.errors import Stage, StageError
+from cograsp.runtime.mission.errors import BudgetExceeded, Stage, StageError
 from cograsp.runtime.scene.situation import Situation
 from cograsp.runtime.scene.world import object_pieces_in_world
 from cograsp.runtime.timing.limits import USAGE, AxisLimits, LimitUsage, axis_limits, base_limits, limit_usage
@@ -559,7 +559,7 @@ def _time_polyline(corners: np.ndarray, limits: AxisLimits, rate: float, situati
 
 def retreat(situation: Situation, p_base, *, T_world_object: Pose2, other_base=None,
             distance: float = RETREAT_DISTANCE, limits: AxisLimits | None = None, rate: float = 50.0,
-            robot: str = "robot") -> ApproachPlan:
+            robot: str = "robot", budget: ApproachBudget | None = None) -> ApproachPlan:
     """Back a base off from ``p_base`` (2,), away from the placed object at ``T_world_object``, by ``distance`` [m]
     (directions turned up to 90 degrees from straight away, and shorter distances, are tried in a fixed order)."""
     p_base = _point("p_base", p_base)
@@ -578,7 +578,7 @@ def retreat(situation: Situation, p_base, *, T_world_object: Pose2, other_base=N
                 continue
             try:
                 return plan_approach(situation, p_base, target, other_base=other_base, limits=limits, rate=rate,
-                                     T_world_object=T_world_object, robot=robot)
+                                     T_world_object=T_world_object, robot=robot, budget=budget)
             except ApproachError as exc:
                 last = str(exc)
     raise ApproachError(f"{robot}: no retreat from ({p_base[0]:.3f}, {p_base[1]:.3f}) within {distance:.2f} m "
@@ -590,19 +590,27 @@ def _footprints(situation: Situation, centres: np.ndarray) -> np.ndarray:
     return situation.robots.base.clearance_polygon().vertices[None] + centres[:, None, :]
 
 
+PARKING_APPROACHES = 40   # approaches ``parking_places`` plans at most (one per place tried) before giving up
+
+
 def parking_places(situation: Situation, count: int = 2, clearance: float = PARKING_CLEARANCE,
-                   limits: AxisLimits | None = None) -> np.ndarray:
+                   limits: AxisLimits | None = None, *, approaches: int = PARKING_APPROACHES,
+                   time_limit: float = math.inf, approach_budget: ApproachBudget | None = None) -> np.ndarray:
     """(count, 2) free base positions [m] near the start table: each footprint (with margin) at least ``clearance``
     [m] from the table, the object and the other places, as close to the table as that allows; from each an
     approach exists to the nearest grasp base position (checked with ``plan_approach``, the other robots parked).
-    Deterministic: candidates on a fixed grid, ordered by their gap to the table, then by position."""
+    Deterministic: candidates on a fixed grid, ordered by their gap to the table, then by position.
+
+    Bounded (stage ``start_places``): at most ``approaches`` approaches are planned, each within
+    ``approach_budget`` (a place whose approach fails or spends its budget is passed over), all within
+    ``time_limit`` [s]; past either a ``BudgetExceeded``, and too few places a ``StartPlacesError``."""
     from cograsp.runtime.geometry.convex import batch_distances
     from cograsp.runtime.grasping.candidates import sample_grasp_candidates
 
     if not isinstance(count, int) or count < 1:
-        raise ApproachError(f"count: {count!r} is not allowed (must be an integer >= 1)")
+        raise StartPlacesError(f"count: {count!r} is not allowed (must be an integer >= 1)")
     if not np.isfinite(clearance) or clearance < 0:
-        raise ApproachError(f"clearance: {clearance:g} m is not allowed (must be >= 0)")
+        raise StartPlacesError(f"clearance: {clearance:g} m is not allowed (must be >= 0)")
     geom = situation.geometry
     table = situation.scene.obstacle(situation.start_table).polygon if situation.start_table else None
     near = [p.vertices for p in object_pieces_in_world(situation.object, situation.T_world_object_start)]
@@ -624,6 +632,8 @@ def parking_places(situation: Situation, count: int = 2, clearance: float = PARK
     order = np.lexsort((grid[:, 1], grid[:, 0], np.round(gap, 6)))
     bases = sample_grasp_candidates(situation).p_world_base
     chosen: list[np.ndarray] = []
+    work = Budget(Stage.START_PLACES, f"{count} start places", {"approaches": approaches}, time_limit)
+    skipped = 0
     for k in order:
         p = grid[k]
         if chosen and np.min(batch_distances(_footprints(situation, np.array(chosen)),
@@ -632,12 +642,18 @@ def parking_places(situation: Situation, count: int = 2, clearance: float = PARK
         if len(bases):
             goal = bases[int(np.argmin(np.linalg.norm(bases - p, axis=1)))]
             other = chosen[-1] if chosen else None
+            work.spend("approaches", 1, f"{len(chosen)} found, {skipped} passed over")
+            budget = approach_budget or ApproachBudget()
             try:
-                plan_approach(situation, p, goal, other_base=other, limits=limits)
-            except ApproachError:
+                plan_approach(situation, p, goal, other_base=other, limits=limits,
+                              budget=budget._replace(time_limit=min(budget.time_limit, max(work.remaining(), 0.0))))
+            except StageError as exc:
+                if isinstance(exc, BudgetExceeded) and exc.unit == "s" and work.remaining() <= 0:
+                    work.check()  # the stage's own time limit, not the approach's
+                skipped += 1
                 continue
         chosen.append(p)
         if len(chosen) == count:
             return np.array(chosen)
-    raise ApproachError(f"parking_places: found {len(chosen)} of {count} free places keeping {clearance:.2f} m from "
-                        f"the table {situation.start_table!r}, the object and each other")
+    raise StartPlacesError(f"parking_places: found {len(chosen)} of {count} free places keeping {clearance:.2f} m "
+                           f"from the table {situation.start_table!r}, the object and each other")

@@ -13,10 +13,21 @@ class Stage(enum.StrEnum):
     ``START_PLACES``: the demo's choice of the robots' start places (``approach.parking_places``);
     ``TWIN_START``: the demo waiting for the twin; ``DECISION``: ranking and verifying pairs (the planner's region
     growth and NLP are budgeted inside it by ``PlannerOptions``); ``APPROACH_PLANNING``: one base's approach or
-    retreat path (``approach.plan_approach``); ``MISSION``: the mission's states after the decision (moving)."""
+    retreat path (``approach.plan_approach``); ``MISSION``: the mission's states after the decision (moving);
+    ``WAIT_FOR_SYSTEM``: the mission waiting for the mocap and the drivers."""
+
+    @classmethod
+    def of_state(cls, state: str) -> Stage:
+        """The stage a mission state belongs to (``cograsp.runtime.mission.executive.STATES``)."""
+        if state in ("init", "wait_for_system"):
+            return cls.WAIT_FOR_SYSTEM
+        if state in ("situation", "candidates", "ranking", "verify"):
+            return cls.DECISION
+        return cls.MISSION
 
     START_PLACES = "start_places"
     TWIN_START = "twin_start"
+    WAIT_FOR_SYSTEM = "wait_for_system"
     DECISION = "decision"
     APPROACH_PLANNING = "approach_planning"
     MISSION = "mission"

@@ -49,7 +49,7 @@ from cograsp.runtime.clock import WALL, Clock
 from cograsp.runtime.geometry.transforms import Pose2
 from cograsp.runtime.mission import motions
 from cograsp.runtime.mission.config import MissionConfig
-from cograsp.runtime.mission.errors import MissionError
+from cograsp.runtime.mission.errors import BudgetExceeded, MissionError, Stage, StageError
 from cograsp.runtime.mission.live import LiveSystem
 from cograsp.runtime.mission.streamer import Streamer
 from cograsp.runtime.mission.supervisor import STALE_MOCAP, Supervisor
@@ -86,6 +86,7 @@ class MissionReport(NamedTuple):
     tracking: dict[str, Any]
     stops: list[dict[str, Any]]
     goal: dict[str, Any]
+    stage: str = ""     # where a mission that did not end ``done`` stopped (a ``Stage`` value), else ""
 
     def to_json(self) -> dict[str, Any]:
         d = self._asdict()
@@ -108,7 +109,9 @@ def grasp_failure(feedback: dict[str, Any]) -> str | None:
 
 
 class _Failed(Exception):
-    pass
+    def __init__(self, why: str, stage: Stage | None = None):
+        super().__init__(why)
+        self.stage = stage
 
 
 class _Aborted(Exception):
@@ -125,10 +128,13 @@ class MissionExecutive:
         live: an open LiveSystem to use (the executive opens its own by default, on ``clock``).
         clock: what the mission's timeouts and waits read (``cograsp.runtime.clock``; the wall clock by default, a
             :class:`~cograsp.runtime.clock.SimClock` against the twin's simulated clock).
+        planner_options: the planner's ``PlannerOptions`` in ``verify`` (its per-pair, region and NLP budgets;
+            default ``PlannerOptions()``); approach_budget: each approach and retreat path's ``ApproachBudget``.
     """
 
     def __init__(self, situation: Situation, deploy: DeployConfig, cfg: MissionConfig, on_stop: str = "wait",
-                 object_body: str = "object", live: LiveSystem | None = None, clock: Clock = WALL):
+                 object_body: str = "object", live: LiveSystem | None = None, clock: Clock = WALL,
+                 planner_options=None, approach_budget=None):
         if on_stop not in ON_STOP:
             raise MissionError(f"on_stop: {on_stop!r} is not allowed (allowed: {', '.join(ON_STOP)})")
         if len(deploy.robots) != 2:
@@ -163,6 +169,8 @@ class MissionExecutive:
                                    owner=self.live.command_owner, clock=self.clock)
         self.situation: Situation | None = None
         self.timed = None
+        self.planner_options = planner_options
+        self.approach_budget = approach_budget
 
     # -- commands ---------------------------------------------------------------------------------------------------
     def _on_command(self, msg: Any, _key: str, _t: float) -> None:
@@ -202,7 +210,7 @@ class MissionExecutive:
             return self._run()
 
     def _run(self) -> MissionReport:
-        outcome, reason = "done", ""
+        outcome, reason, stage = "done", "", ""
         t0 = self.clock.now()
         state = "init"
         try:
@@ -212,25 +220,38 @@ class MissionExecutive:
                 self._leave(state, t0)
         except _Failed as exc:
             outcome, reason = "failed", f"{state}: {exc}"
+            stage = exc.stage if exc.stage is not None else Stage.of_state(state)
+            self._leave(state, t0, str(exc))
+        except StageError as exc:  # a bounded stage failed or spent its budget: the robots hold
+            log.error("mission failed in %s (stage %s): %s", state, exc.stage, exc)
+            if self.streamer is not None:
+                self.streamer.stop(f"{exc.stage} failed in {state}")
+            outcome, reason, stage = "failed", f"{state}: {exc}", exc.stage
             self._leave(state, t0, str(exc))
         except _Aborted as exc:
-            outcome, reason = "stopped", f"{state}: {exc}"
+            outcome, reason, stage = "stopped", f"{state}: {exc}", Stage.of_state(state)
             self._leave(state, t0, str(exc))
         except Exception as exc:  # an exception anywhere stops both robots
             log.exception("mission failed in %s", state)
             if self.streamer is not None:
                 self.streamer.stop(f"exception in {state}: {exc!r}")
-            outcome, reason = "failed", f"{state}: exception {exc!r}"
+            outcome, reason, stage = "failed", f"{state}: exception {exc!r}", Stage.of_state(state)
             self._leave(state, t0, repr(exc))
         self.state = outcome
-        report = self._report(outcome, reason)
+        report = self._report(outcome, reason, str(stage))
         self.report = report
-        self._publish_state(reason=reason)
+        self._publish_state(reason=reason, stage=str(stage), decision=self.decision_summary())
         log.info("mission %s%s", outcome, f": {reason}" if reason else "")
         return report
 
-    def _fail(self, why: str):
-        raise _Failed(why)
+    def _fail(self, why: str, stage: Stage | None = None):
+        raise _Failed(why, stage)
+
+    def decision_summary(self) -> dict[str, Any]:
+        """The decision in a few numbers (what ``mission/state`` carries after ``verify`` and at the end)."""
+        keys = ("m", "planner_calls", "planned", "untimed", "chosen_rank", "chosen_pair", "robots", "ranking_s",
+                "planning_s", "timing_s", "decision_latency_s", "transport_s", "approach")
+        return {k: self.decision[k] for k in keys if k in self.decision}
 
     def _wait_for_system(self) -> None:
         from cograsp.runtime.planning.planner import prepare_scene
@@ -290,14 +311,25 @@ class MissionExecutive:
 
     def _verify(self) -> None:
         from cograsp.runtime.mission.decide import UNTIMED, accept_seconds, planned_count, verify_in_order
+        from cograsp.runtime.planning.planner import CooperativePlanner, PlannerOptions
 
-        res, rank, tried, planning_s = verify_in_order(self.situation, self.cands, self.ranked,
-                                                       deadline=time.monotonic() + self._timeout("verify"),
+        self.planner_options = self.planner_options or PlannerOptions()
+        # the planner's own budgets (``PlannerOptions``: per pair, its region growth and each NLP solve, bounded in
+        # work with wall-clock caps) inside the decision's time limit
+        planner = CooperativePlanner(self.situation, self.cands, self.planner_options)
+        budget = self._timeout("verify")
+        t_verify = time.monotonic()
+        res, rank, tried, planning_s = verify_in_order(self.situation, self.cands, self.ranked, planner=planner,
+                                                       deadline=t_verify + budget,
                                                        max_planned=self.cfg.top_k, accept=self._time_transport)
         planned = planned_count(tried)
         untimed = sum(1 for t in tried if t["verdict"] == UNTIMED)
         self.decision.update(planning_s=planning_s, timing_s=accept_seconds(tried), tried=tried,
                              planner_calls=len(tried), planned=planned, untimed=untimed)
+        if res is None and time.monotonic() - t_verify > budget and planned < self.cfg.top_k:
+            raise BudgetExceeded(f"{Stage.DECISION}: over its time limit of {budget:g} s after {planned} of the top "
+                                 f"{self.cfg.top_k} pairs searched: nothing moved", Stage.DECISION, "s",
+                                 time.monotonic() - t_verify, budget)
         if res is None:
             why = f", {untimed} of them feasible but not timed inside their corridor" if untimed else ""
             self._fail(f"no feasible pair among the top {self.cfg.top_k} ranked pairs the prefilters leave possible"
@@ -307,6 +339,7 @@ class MissionExecutive:
                              decision_latency_s=time.perf_counter() - self.t_poses,
                              usage=self.timed.figures.usage._asdict(),
                              deviation=self.timed.figures.deviation._asdict())
+        self._publish_state(decision=self.decision_summary())
 
     def _time_transport(self, res) -> str | None:
         """``verify_in_order``'s accept: the feasible pair's robots assigned and its transport timed (kept on
@@ -407,9 +440,11 @@ class MissionExecutive:
             r, other = who.robots[k], who.robots[1 - k]
             prog, plan = motions.approach_program(self.situation, r, here[r], who.p_world_base[k], self.cfg,
                                                   other=(other, here[other]),
-                                                  T_world_object=self.situation.T_world_object_start)
+                                                  T_world_object=self.situation.T_world_object_start,
+                                                  budget=self.approach_budget)
             plans.append({"robot": r, "method": plan.method, "length_m": plan.length, "duration_s": plan.duration,
-                          "compute_s": plan.compute_time})
+                          "compute_s": plan.compute_time, "work": plan.work})
+            self.decision["approach"] = plans
             self._stream(prog, "approach")
             here[r] = who.p_world_base[k].copy()
         self.decision["approach"] = plans
@@ -485,7 +520,8 @@ class MissionExecutive:
         here = {r: self.who.p_world_base[k].copy() for k, r in enumerate(self.who.robots)}
         for k, r in enumerate(self.who.robots):
             other = self.who.robots[1 - k]
-            prog, _ = motions.retreat_program(self.situation, r, here[r], self.T_object, self.cfg, (other, here[other]))
+            prog, _ = motions.retreat_program(self.situation, r, here[r], self.T_object, self.cfg, (other, here[other]),
+                                              budget=self.approach_budget)
             self._stream(prog, "retreat")
             here[r] = prog.bases[r].p[-1].copy()
 
@@ -500,7 +536,7 @@ class MissionExecutive:
             self._fail(f"the object ended {d:.2f} m from the goal (tolerance {GOAL_TOLERANCE} m)")
 
     # -- the report -------------------------------------------------------------------------------------------------
-    def _report(self, outcome: str, reason: str) -> MissionReport:
+    def _report(self, outcome: str, reason: str, stage: str = "") -> MissionReport:
         tracking: dict[str, Any] = {}
         stops = []
         if self.streamer is not None:
@@ -518,7 +554,7 @@ class MissionExecutive:
             tracking["late_ticks"] = self.streamer.late_ticks
             stops = [ev._asdict() for ev in self.streamer.stops]
         return MissionReport(outcome, reason, list(self.transitions), dict(self.decision), tracking, stops,
-                             getattr(self, "goal", {}))
+                             getattr(self, "goal", {}), stage)
 
     def close(self) -> None:
         if self.streamer is not None:

@@ -53,15 +53,15 @@ def base_limits(situation: Situation, lim: MotionLimits, dofs: int = 2):
 
 
 def approach_program(situation: Situation, robot: str, p_from: np.ndarray, p_to: np.ndarray, cfg: MissionConfig,
-                     other: tuple[str, np.ndarray] | None = None, T_world_object: Pose2 | None = None
-                     ) -> tuple[Program, object]:
+                     other: tuple[str, np.ndarray] | None = None, T_world_object: Pose2 | None = None,
+                     budget=None) -> tuple[Program, object]:
     """``robot``'s base from ``p_from`` to ``p_to`` (2,) around the scene, the object and ``other`` = (name,
     position) standing still (``cograsp.runtime.mission.approach.plan_approach``: GCS in the R^2 regions, Ruckig)."""
     from cograsp.runtime.mission.approach import plan_approach
 
     plan = plan_approach(situation, p_from, p_to, other_base=None if other is None else other[1],
                          limits=base_limits(situation, cfg.approach), rate=cfg.rate, T_world_object=T_world_object,
-                         robot=robot, other_name=other[0] if other else "the other robot")
+                         robot=robot, other_name=other[0] if other else "the other robot", budget=budget)
     bases = {robot: BaseTrack(plan.p, plan.v)}
     if other is not None:
         bases[other[0]] = hold_base(other[1], len(plan.p))
@@ -178,14 +178,14 @@ def transport_program(situation: Situation, chain: Chain, who: Assignment, cfg: 
 
 
 def retreat_program(situation: Situation, robot: str, p_base: np.ndarray, T_world_object: Pose2,
-                    cfg: MissionConfig, other: tuple[str, np.ndarray]) -> tuple[Program, object]:
+                    cfg: MissionConfig, other: tuple[str, np.ndarray], budget=None) -> tuple[Program, object]:
     """``robot``'s base backs ``cfg.retreat`` [m] away from the placed object
     (``cograsp.runtime.mission.approach.retreat``: directions turned away from straight back and shorter distances tried
     in a fixed order), ``other`` standing."""
     from cograsp.runtime.mission.approach import retreat
 
     plan = retreat(situation, p_base, T_world_object=T_world_object, other_base=other[1], distance=cfg.retreat,
-                   limits=base_limits(situation, cfg.approach), rate=cfg.rate, robot=robot)
+                   limits=base_limits(situation, cfg.approach), rate=cfg.rate, robot=robot, budget=budget)
     bases = {robot: BaseTrack(plan.p, plan.v), other[0]: hold_base(other[1], len(plan.p))}
     return Program(f"retreat {robot}", cfg.rate, bases, {}), plan
 
