@@ -9,9 +9,14 @@ with robot 1 standing at G_i. Each approach is planned twice, in the same run:
 * baseline: Dijkstra on the same 2 cm grid of free base centres (the C-space of the same obstacles), shortcut by
   line of sight, then one Ruckig point-to-point move per straight piece (stop at every corner), same limits.
 
-Prints compute time and duration per method (median, p90, max), their ratios, and the limit usage.
+Prints compute time and duration per method (median, p90, max), their ratios, the limit usage and what the
+approaches spent of their ``ApproachBudget`` (grid cells, regions grown, convex solves). With ``--procedural K``
+the same over situations of K scenes of the procedural family (``configs/datasets/procedural.yaml``, one situation
+per scene, its first table and yaw), which no constant was tuned to; approaches that fail (no path: the object and
+the parked robot can cut a room in two) or spend their budget are counted, not compared.
 
     .venv/bin/python bench/approach.py [--pairs 20] [--seed 0] [--task configs/tasks/default.yaml]
+    .venv/bin/python bench/approach.py --procedural 8 --pairs 4
 """
 
 from __future__ import annotations
@@ -85,42 +90,75 @@ def summary(x) -> str:
     return f"median {np.median(x):.3f}  p90 {np.percentile(x, 90):.3f}  max {x.max():.3f}"
 
 
+def situations(args):
+    """(name, situation) pairs: the task, or one situation of each of the first ``--procedural`` scenes."""
+    from cograsp.runtime.scene.datasets import load_dataset
+    from cograsp.runtime.scene.tasks import load_task
+
+    if not args.procedural:
+        return [(args.task, load_task(args.task).situation)]
+    ds = load_dataset(ROOT / "configs/datasets/procedural.yaml")
+    per_scene = len(ds) // ds.n_scenes
+    return [(f"procedural[{k * per_scene}]", ds.situation(k * per_scene)) for k in range(args.procedural)]
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--task", default=str(ROOT / "configs/tasks/default.yaml"))
+    ap.add_argument("--procedural", type=int, default=0, metavar="K",
+                    help="K scenes of the procedural family instead of the task")
     ap.add_argument("--pairs", type=int, default=20)
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
 
     from cograsp.runtime.grasping.candidates import sample_grasp_candidates
-    from cograsp.runtime.mission.approach import parking_places, plan_approach
+    from cograsp.runtime.mission.approach import ApproachBudget, parking_places, plan_approach
+    from cograsp.runtime.mission.errors import BudgetExceeded, StageError
     from cograsp.runtime.progress import Progress
-    from cograsp.runtime.scene.tasks import load_task
     from cograsp.runtime.timing.limits import base_limits
 
-    situation = load_task(args.task).situation
-    limits = base_limits(situation.robots)
-    t0 = time.perf_counter()
-    parked = parking_places(situation)
-    t_parking = time.perf_counter() - t0
-    bases = sample_grasp_candidates(situation).p_world_base
-    rows = []
-    with Progress(2 * args.pairs, "approaches") as bar:
-        for i, j in pick_pairs(situation, args.pairs, args.seed):
-            for start, goal, other in ((parked[0], bases[i], parked[1]), (parked[1], bases[j], bases[i])):
-                plan = plan_approach(situation, start, goal, other_base=other, limits=limits)
-                base = grid_baseline(situation, start, goal, other, limits)
-                rows.append((plan, base))
-                bar.update(1, note=plan.method)
+    budget = ApproachBudget()
+    rows, failed, over, t_parking, slowest = [], 0, 0, [], (0.0, "")
+    scenes = situations(args)
+    with Progress(2 * args.pairs * len(scenes), "approaches") as bar:
+        for name, situation in scenes:
+            limits = base_limits(situation.robots)
+            t0 = time.perf_counter()
+            parked = parking_places(situation)
+            t_parking.append(time.perf_counter() - t0)
+            bases = sample_grasp_candidates(situation).p_world_base
+            for i, j in pick_pairs(situation, args.pairs, args.seed):
+                for start, goal, other in ((parked[0], bases[i], parked[1]), (parked[1], bases[j], bases[i])):
+                    t0 = time.perf_counter()
+                    try:
+                        plan = plan_approach(situation, start, goal, other_base=other, limits=limits, budget=budget)
+                    except BudgetExceeded:
+                        over += 1
+                        bar.update(1, note="over budget")
+                        continue
+                    except StageError:
+                        failed += 1
+                        bar.update(1, note="no path")
+                        continue
+                    finally:
+                        slowest = max(slowest, (time.perf_counter() - t0, name))
+                    base = grid_baseline(situation, start, goal, other, limits)
+                    rows.append((plan, base))
+                    bar.update(1, note=plan.method)
     both = [r for r in rows if r[1] is not None]  # compared where the baseline found a collision-free path
     ours, base = [r[0] for r in both], [r[1] for r in both]
     all_ours = [r[0] for r in rows]
-    print(f"task {args.task}: {len(rows)} approaches for {args.pairs} pairs (seed {args.seed}); parking places "
-          f"{np.round(parked, 3).tolist()} in {t_parking:.2f} s")
-    print(f"methods: {sum(p.method == 'gcs' for p in all_ours)} gcs, "
-          f"{sum(p.method == 'gcs-polyline' for p in all_ours)} gcs-polyline, "
-          f"{sum(p.method == 'straight' for p in all_ours)} straight; regions grown in total "
+    where = args.task if not args.procedural else f"{len(scenes)} procedural scenes"
+    print(f"{where}: {len(rows) + failed + over} approaches for {args.pairs} pairs each (seed {args.seed}); "
+          f"{failed} without a path, {over} over budget; parking places in {summary(t_parking)} s; slowest "
+          f"approach {slowest[0]:.2f} s ({slowest[1]})")
+    methods = {m: sum(p.method == m for p in all_ours) for m in ("straight", "polyline", "gcs", "gcs-graph")}
+    print("methods: " + ", ".join(f"{n} {m}" for m, n in methods.items()) + f"; regions grown in total "
           f"{sum(p.grown for p in all_ours)}; baseline collision-free on {len(both)} of {len(rows)}")
+    work = {u: max(p.work.get(u, 0) for p in all_ours) for u in ("grid_cells", "regions_grown", "solves")}
+    print(f"budget spent (max over approaches): {work['grid_cells']:.0f} of {budget.grid_cells} grid cells, "
+          f"{work['regions_grown']:.0f} of {budget.regions_grown} regions grown, {work['solves']:.0f} of "
+          f"{budget.solves} solves; most regions given to GCS {max(p.regions for p in all_ours)}")
     c_ours, c_base = [p.compute_time for p in ours], [b[0] for b in base]
     d_ours, d_base = [p.duration for p in ours], [b[1] for b in base]
     print(f"compute [s]  cograsp  {summary(c_ours)}   (first approach {all_ours[0].compute_time:.3f})")
