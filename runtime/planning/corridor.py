@@ -22,6 +22,8 @@ RELAX_POINT_SPACING = 0.06           # [m] object boundary points whose clearanc
 CLEARANCE_CAP = 0.15                 # [m] more room than this earns nothing
 SMOOTHNESS = 2.0                     # weight of the pull towards the neighbours' midpoint [1/m]
 YAW_WINDOW_MARGIN = 0.01             # [rad] the corridor stays this far inside the formation's yaw window
+GROUP_CELL = 0.4                     # [m] object points grouped by cells this big (object frame) ...
+GROUP_SLACK = 1e-9                   # [m] ... and a group's bound kept this far from rounding
 
 
 def resample(path: np.ndarray, rho: float, step: float = RESAMPLE_STEP) -> np.ndarray:
@@ -55,14 +57,50 @@ class CorridorRelaxer:
                 and np.array_equal(room.origin, away.origin)):
             self.base_room = DistanceField(room.values - away.values, room.origin, room.resolution,
                                            room.outside - away.outside)
+        self._groups = _point_groups(self.points, GROUP_CELL)
+        self._reach = float(np.hypot(self.points[:, 0], self.points[:, 1]).max())
 
-    def clearance(self, formation: PairFormation, poses: np.ndarray) -> np.ndarray:
-        """(n,) [m] smallest of: the object's clearance from the walls, each nominal base's clearance."""
+    def _object_clearance(self, poses: np.ndarray, c: np.ndarray, s: np.ndarray, cap: float | None) -> np.ndarray:
+        """(n,) [m] the object's clearance from the walls at poses (n, 3): the least field value over its points;
+        ``cap``: values at or above ``cap`` may come out as +inf instead (``min(value, cap)`` is exact).
+
+        The field is a distance transform, so its lookups are 1-Lipschitz up to ``error`` (nearest cell at each
+        end): a group of points within ``r`` of its centre all read at least ``cap`` when the centre reads more
+        than ``cap + r + error``; their lookups are skipped. (A point off the grid reads 0, but the grid's frame is
+        wall, so a centre that near it reads less than ``r + error`` and its group is looked up.) ``c``, ``s``
+        (n, 1): the poses' cos and sin of yaw."""
+        if cap is None:
+            px, py = self.points[None, :, 0], self.points[None, :, 1]
+            x = (c * px - s * py) + poses[:, 0, None]
+            y = (s * px + c * py) + poses[:, 1, None]
+            return self.object_field.lookup_xy(x, y).min(axis=1)
+        field = self.object_field
+        bound = cap + field.error + GROUP_SLACK
+        out = np.full(len(poses), np.inf)
+        # the whole object first (its origin within ``reach`` of every point), then groups of points
+        todo = np.flatnonzero(field.lookup_xy(poses[:, 0], poses[:, 1]) <= bound + self._reach)
+        if not len(todo):
+            return out
+        c, s, x0, y0 = c[todo], s[todo], poses[todo, 0, None], poses[todo, 1, None]
+        centres, radii, px, py = self._groups
+        gx = (c * centres[None, :, 0] - s * centres[None, :, 1]) + x0
+        gy = (s * centres[None, :, 0] + c * centres[None, :, 1]) + y0
+        pose, group = np.nonzero(field.lookup_xy(gx, gy) <= bound + radii[None, :])   # (n, groups)
+        groups = np.full((len(todo), len(radii)), np.inf)
+        if len(pose):
+            # px, py (groups, k): a group's points, its own repeated to one length (the same minimum)
+            qx, qy, cp, sp = px[group], py[group], c[pose], s[pose]
+            x = (cp * qx - sp * qy) + x0[pose]
+            y = (sp * qx + cp * qy) + y0[pose]
+            groups[pose, group] = field.lookup_xy(x, y).min(axis=1)
+        out[todo] = groups.min(axis=1)
+        return out
+
+    def clearance(self, formation: PairFormation, poses: np.ndarray, cap: float | None = None) -> np.ndarray:
+        """(n,) [m] smallest of: the object's clearance from the walls, each nominal base's clearance; with ``cap``,
+        that value's minimum with ``cap`` [m] (the same numbers, with fewer lookups)."""
         c, s = np.cos(poses[:, 2])[:, None], np.sin(poses[:, 2])[:, None]
-        px, py = self.points[None, :, 0], self.points[None, :, 1]
-        x = (c * px - s * py) + poses[:, 0, None]
-        y = (s * px + c * py) + poses[:, 1, None]
-        clear = self.object_field.lookup_xy(x, y).min(axis=1)
+        clear = self._object_clearance(poses, c, s, cap)
         for k in range(2):
             bx, by = formation.p_object_base[k]
             nx, ny = (c[:, 0] * bx - s[:, 0] * by) + poses[:, 0], (s[:, 0] * bx + c[:, 0] * by) + poses[:, 1]
@@ -72,7 +110,7 @@ class CorridorRelaxer:
             else:
                 signed = self.grid.base_clearance.lookup_xy(nx, ny) - self.grid.base_field.lookup_xy(nx, ny)
             clear = np.minimum(clear, signed + formation.formation_radius[k])
-        return clear
+        return clear if cap is None else np.minimum(clear, cap)
 
     def relax(self, formation: PairFormation, path: np.ndarray) -> np.ndarray:
         """(n, 7) relaxed corridor from the prefilter's chain (n0, 7); start and goal stay where they are."""
@@ -111,8 +149,8 @@ class CorridorRelaxer:
             new = ~known[idx]
             if new.any():
                 fresh = trials[new]
-                trial_clear[idx[new]] = np.minimum(
-                    self.clearance(formation, fresh.reshape(-1, 3)).reshape(fresh.shape[:2]), CLEARANCE_CAP)
+                trial_clear[idx[new]] = self.clearance(formation, fresh.reshape(-1, 3),
+                                                       CLEARANCE_CAP).reshape(fresh.shape[:2])
                 known[idx[new]] = True
             clear = trial_clear[idx]
             pull = np.linalg.norm((trials - mid[:, None, :]) * scale, axis=2)
@@ -128,3 +166,22 @@ class CorridorRelaxer:
             # a free goal yaw: let the last pose turn as its neighbour does
             poses[-1, 2] = poses[-2, 2]
         return configurations_along(formation, poses[:, :2], poses[:, 2])
+
+
+def _point_groups(points: np.ndarray, cell: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The points (k, 2) grouped by square cells of ``cell`` [m]: (centres (g, 2), radii (g,) [m]: the farthest
+    member from its centre, x and y (g, n) of the members, each group's own repeated to the largest group's
+    size)."""
+    keys = np.floor(points / cell).astype(np.int64)
+    _, group = np.unique(keys, axis=0, return_inverse=True)
+    group = group.ravel()
+    n = np.bincount(group).max()
+    centres, radii, members = [], [], []
+    for g in range(group.max() + 1):
+        idx = np.flatnonzero(group == g)
+        centre = 0.5 * (points[idx].min(axis=0) + points[idx].max(axis=0))
+        centres.append(centre)
+        radii.append(float(np.hypot(*(points[idx] - centre).T).max()))
+        members.append(np.resize(idx, n))
+    members = np.array(members)
+    return np.array(centres), np.array(radii), points[members, 0], points[members, 1]
