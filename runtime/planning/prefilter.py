@@ -23,7 +23,7 @@ from typing import NamedTuple
 
 import numpy as np
 from scipy.ndimage import label
-from scipy.sparse import coo_matrix
+from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from cograsp.runtime.geometry.polygon import points_in_polygon
@@ -298,21 +298,23 @@ class FormationGrid:
             padded[0], padded[-1] = padded[-2], padded[1]
         padded = padded.ravel()
         at = np.ravel_multi_index((l + 1, r + 1, c + 1), (L + 2, ny + 2, nx + 2))
-        src, dst, w = [], [], []
-        for dl in (-1, 0, 1):
-            for dr in (-1, 0, 1):
-                for dc in (-1, 0, 1):
-                    if (dl, dr, dc) <= (0, 0, 0):
-                        continue  # each undirected edge once
-                    nb = padded[at + (dl * (ny + 2) + dr) * (nx + 2) + dc]
-                    good = nb >= 0
-                    src.append(np.flatnonzero(good))
-                    dst.append(nb[good])
-                    step = math.sqrt((dr * self.cell_xy) ** 2 + (dc * self.cell_xy) ** 2
-                                     + (dl * self.cell_yaw * rho) ** 2)
-                    w.append(step * 0.5 * (node_cost[np.flatnonzero(good)] + node_cost[nb[good]]))
-        src, dst, w = np.concatenate(src), np.concatenate(dst), np.concatenate(w)
-        graph = coo_matrix((w, (src, dst)), shape=(len(idx), len(idx))).tocsr()
+        # each undirected edge once: the 13 neighbour offsets after (0, 0, 0), in the order that sorts a row's
+        # neighbours by id; the rows come out as the canonical CSR (sorted indices) that coo_matrix.tocsr gives
+        ahead = [(dl, dr, dc) for dl in (-1, 0, 1) for dr in (-1, 0, 1) for dc in (-1, 0, 1)
+                 if (dl, dr, dc) > (0, 0, 0)]
+        shift = np.array([(dl * (ny + 2) + dr) * (nx + 2) + dc for dl, dr, dc in ahead])
+        half_step = np.array([math.sqrt((dr * self.cell_xy) ** 2 + (dc * self.cell_xy) ** 2
+                                        + (dl * self.cell_yaw * rho) ** 2) for dl, dr, dc in ahead]) * 0.5
+        nb = padded[at[:, None] + shift[None, :]]                                     # (nodes, 13)
+        if full_turn:  # the last layer: its 9 offsets into the next layer (the first) have the smaller ids
+            last = l == L - 1
+            nb[last] = np.roll(nb[last], -4, axis=1)   # after its 4 offsets within the layer
+            half_step = np.where(last[:, None], np.roll(half_step, -4), half_step[None, :])
+        good = nb >= 0
+        w = (half_step * (node_cost[:, None] + node_cost[nb]))[good]
+        indptr = np.zeros(len(idx) + 1, dtype=np.int32)
+        np.cumsum(good.sum(axis=1), out=indptr[1:])
+        graph = csr_matrix((w, nb[good].astype(np.int32), indptr), shape=(len(idx), len(idx)))
         s_node = lookup[np.ravel_multi_index(start, mask.shape)]
         dist, pred = dijkstra(graph, directed=False, indices=s_node, return_predecessors=True)
         goals = lookup[np.ravel_multi_index((goal_layers, np.full(len(goal_layers), goal_rc[0]),
