@@ -69,7 +69,9 @@ class DistanceField:
         row = np.floor((y - self.origin[1]) / self.resolution).astype(np.int64)
         ny, nx = self.values.shape
         # on the values framed by one cell of ``outside``, every point off the grid clips onto the frame
-        return self._framed.take(np.clip(row + 1, 0, ny + 1) * (nx + 2) + np.clip(col + 1, 0, nx + 1))
+        # (np.minimum / np.maximum: the same integers as np.clip, at a fraction of its call overhead)
+        return self._framed.take(np.minimum(np.maximum(row + 1, 0), ny + 1) * (nx + 2)
+                                 + np.minimum(np.maximum(col + 1, 0), nx + 1))
 
     @cached_property
     def _framed(self) -> np.ndarray:

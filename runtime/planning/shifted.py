@@ -51,8 +51,9 @@ class BaseClearance:
         """(clearance (n,) [m], unit gradient (n, 2)) at base centres (n, 2) (nearest cell)."""
         p = np.asarray(points, dtype=float).reshape(-1, 2)
         ny, nx = self.signed.shape
-        col = np.clip(np.floor((p[:, 0] - self.origin[0]) / self.resolution).astype(np.int64), 0, nx - 1)
-        row = np.clip(np.floor((p[:, 1] - self.origin[1]) / self.resolution).astype(np.int64), 0, ny - 1)
+        # (np.minimum / np.maximum: the same integers as np.clip, at a fraction of its call overhead)
+        col = np.minimum(np.maximum(np.floor((p[:, 0] - self.origin[0]) / self.resolution).astype(np.int64), 0), nx - 1)
+        row = np.minimum(np.maximum(np.floor((p[:, 1] - self.origin[1]) / self.resolution).astype(np.int64), 0), ny - 1)
         return self.signed[row, col], self.grad[row, col]
 
 
