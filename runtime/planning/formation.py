@@ -157,8 +157,11 @@ def grasp_bearings(situation: Situation, q: np.ndarray, p_object_grasp: np.ndarr
     return np.arctan2(d[..., 1], d[..., 0]) - robots.base.yaw
 
 
-def pair_formation(situation: Situation, candidates: GraspCandidates, i: int, j: int) -> PairFormation:
-    """The formation of candidates ``i`` (robot 1) and ``j`` (robot 2) at the start pose."""
+def pair_formation(situation: Situation, candidates: GraspCandidates, i: int, j: int,
+                   radius_cache: dict[bytes, tuple[float, float]] | None = None) -> PairFormation:
+    """The formation of candidates ``i`` (robot 1) and ``j`` (robot 2) at the start pose. ``radius_cache``: a
+    dict kept across the pairs of one situation, where each base place's ``formation_radius`` is kept (keyed by
+    the place's exact bytes: a candidate's radius is the same in every pair it is part of)."""
     T0 = situation.T_world_object_start
     rows = candidates.configs[[i, j]]
     p_grasp = situation.object.grasp_points[candidates.grasp_index[[i, j]]]
@@ -166,9 +169,14 @@ def pair_formation(situation: Situation, candidates: GraspCandidates, i: int, j:
     yaws = np.linspace(-np.pi, np.pi, RELATIVE_YAW_SAMPLES, endpoint=False)
     radii, windows = [], []
     for k in range(2):
-        r, w = formation_radius(footprint_clearance(situation, p_base[k], yaws), yaws)
-        radii.append(r)
-        windows.append(w)
+        key = p_base[k].tobytes()
+        have = radius_cache.get(key) if radius_cache is not None else None
+        if have is None:
+            have = formation_radius(footprint_clearance(situation, p_base[k], yaws), yaws)
+            if radius_cache is not None:
+                radius_cache[key] = have
+        radii.append(have[0])
+        windows.append(have[1])
     base = situation.robots.base
     q0 = np.concatenate([rows[0, :2], rows[1, :2], [T0.x, T0.y, T0.yaw]])
     limit, margin = situation.robots.joint1

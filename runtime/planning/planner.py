@@ -130,6 +130,7 @@ class CooperativePlanner:
         #: object poses (n, 3) along the verified trajectories of this situation's pairs, newest last (borrowed)
         self.object_paths: list[np.ndarray] = []
         self._last_direct_failure = "not tried"
+        self._radius_cache: dict[bytes, tuple[float, float]] = {}   # formation radii per base place (formation)
 
     # -- shared state ------------------------------------------------------------------------------------------
     @cached_property
@@ -164,7 +165,7 @@ class CooperativePlanner:
         return RegionChain(self.situation, use_cache=self.options.use_cache)
 
     def formation(self, i: int, j: int) -> PairFormation:
-        return pair_formation(self.situation, self.candidates, i, j)
+        return pair_formation(self.situation, self.candidates, i, j, self._radius_cache)
 
     # -- the pipeline ------------------------------------------------------------------------------------------
     def _check_indices(self, i: int, j: int) -> None:
