@@ -85,14 +85,43 @@ def lookup_on_grid(field: DistanceField, first_center: np.ndarray, step: float, 
     (ny, nx) and offsets (L, 2) [m]: the same as ``field.lookup`` on those points. When ``step`` is a whole number
     of field cells, each offset is one strided slice of the field (no per-point arithmetic)."""
     ny, nx = shape
-    ratio = step / field.resolution
-    k = int(round(ratio))
     offsets = np.asarray(offsets, dtype=float).reshape(-1, 2)
-    if k < 1 or abs(ratio - k) > 1e-9:
+    slices = _grid_slices(field, first_center, step, shape, offsets)
+    if slices is None:
         xs = first_center[0] + step * np.arange(nx)
         ys = first_center[1] + step * np.arange(ny)
         pts = np.stack(np.meshgrid(xs, ys), axis=-1)
         return field.lookup(pts[None] + offsets[:, None, None, :])
+    out = np.empty((len(offsets), ny, nx))
+    for n, cells in enumerate(slices):
+        out[n] = cells
+    return out
+
+
+def any_above_on_grid(field: DistanceField, first_center: np.ndarray, step: float, shape: tuple[int, int],
+                      offsets: np.ndarray, thresholds: np.ndarray) -> np.ndarray:
+    """(ny, nx) bool: ``np.any(lookup_on_grid(...) > thresholds[:, None, None], axis=0)`` for offsets (L, 2) [m]
+    and thresholds (L,) [m], without the (L, ny, nx) values in memory (one slice at a time)."""
+    offsets = np.asarray(offsets, dtype=float).reshape(-1, 2)
+    slices = _grid_slices(field, first_center, step, shape, offsets)
+    if slices is None:
+        values = lookup_on_grid(field, first_center, step, shape, offsets)
+        return np.any(values > np.asarray(thresholds)[:, None, None], axis=0)
+    out = np.zeros(shape, dtype=bool)
+    for cells, threshold in zip(slices, thresholds):
+        out |= cells > threshold
+    return out
+
+
+def _grid_slices(field: DistanceField, first_center: np.ndarray, step: float, shape: tuple[int, int],
+                 offsets: np.ndarray):
+    """The field's values on the grid of ``lookup_on_grid``, one strided view (ny, nx) per offset (a
+    generator), or None when ``step`` is not a whole number of field cells."""
+    ny, nx = shape
+    ratio = step / field.resolution
+    k = int(round(ratio))
+    if k < 1 or abs(ratio - k) > 1e-9:
+        return None
     # the field index of grid point (r, c) is floor(a + k c) = floor(a) + k c for the offset's base index a
     col0 = np.floor((first_center[0] + offsets[:, 0] - field.origin[0]) / field.resolution).astype(np.int64)
     row0 = np.floor((first_center[1] + offsets[:, 1] - field.origin[1]) / field.resolution).astype(np.int64)
@@ -100,11 +129,8 @@ def lookup_on_grid(field: DistanceField, first_center: np.ndarray, step: float, 
     pad = int(max(0, -col0.min(), -row0.min(), col0.max() + k * (nx - 1) + 1 - fx,
                   row0.max() + k * (ny - 1) + 1 - fy))
     values = _padded(field, pad)
-    out = np.empty((len(offsets), ny, nx))
-    for n in range(len(offsets)):
-        r, c = row0[n] + pad, col0[n] + pad
-        out[n] = values[r:r + k * (ny - 1) + 1:k, c:c + k * (nx - 1) + 1:k]
-    return out
+    return (values[r:r + k * (ny - 1) + 1:k, c:c + k * (nx - 1) + 1:k]
+            for r, c in zip((row0 + pad).tolist(), (col0 + pad).tolist()))
 
 
 _PADDED: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()

@@ -31,6 +31,7 @@ from cograsp.runtime.geometry.transforms import rotate_points
 from cograsp.runtime.planning.fields import (
     FIELD_RESOLUTION,
     DistanceField,
+    any_above_on_grid,
     base_clearance,
     base_free_distance,
     lookup_on_grid,
@@ -134,8 +135,9 @@ class FormationGrid:
             # a point moves at most this far between the cell centre pose and any pose in the cell
             slack = self.cell_reach + rho * (self.cell_yaw / 2) + self.wall_field.error
             for k in np.unique(todo):
-                depth = self._object_lookup(self.wall_field, pts, k)
-                self._object_layers[k] = ~np.any(depth > slack[:, None, None], axis=0)
+                too_deep = any_above_on_grid(self.wall_field, self.centers[0, 0], self.cell_xy, (self.ny, self.nx),
+                                             self._object_offsets(pts, k), slack)
+                self._object_layers[k] = ~too_deep
                 self._object_done[k] = True
         return self._object_layers[index]
 
@@ -166,10 +168,14 @@ class FormationGrid:
     def _object_lookup(self, field: DistanceField, points: np.ndarray, k: int) -> np.ndarray:
         """(len(points), ny, nx): ``field`` at object points ``points`` (object frame) with the object at every
         cell centre of layer index ``k`` (yaw ``yaw0 + (k - n_half) cell_yaw``)."""
+        return lookup_on_grid(field, self.centers[0, 0], self.cell_xy, (self.ny, self.nx),
+                              self._object_offsets(points, k))
+
+    def _object_offsets(self, points: np.ndarray, k: int) -> np.ndarray:
+        """(len(points), 2) [m]: object points (object frame) turned to the yaw of layer index ``k``."""
         yaw = self.yaw0 + (k - self.n_half) * self.cell_yaw
         c, s = math.cos(yaw), math.sin(yaw)
-        offsets = points @ np.array([[c, s], [-s, c]])
-        return lookup_on_grid(field, self.centers[0, 0], self.cell_xy, (self.ny, self.nx), offsets)
+        return points @ np.array([[c, s], [-s, c]])
 
     @cached_property
     def base_clearance(self) -> DistanceField:
