@@ -31,7 +31,7 @@ test-all: venv
 	$(BIN)/python -m pytest -q
 
 lint: venv
-	$(BIN)/ruff check runtime drivers export sim_twin learning tests bench
+	$(BIN)/ruff check cograsp runtime drivers export sim_twin learning tests bench setup.py
 
 # the pictures in docs/scenes.md
 figures: venv
