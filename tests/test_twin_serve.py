@@ -188,10 +188,15 @@ def test_the_twin_steps_only_while_its_follower_waits(served):
     _, view, _ = served
     t0, n0 = view.clock.now(), len(view.truth["object"])
     time.sleep(0.5)  # this thread runs (half a second of wall time): the twin must not step
-    assert view.clock.now() == t0 and len(view.truth["object"]) == n0
+    assert view.clock.now() == t0
+    # a sample of a step before t0 may still arrive (it can overtake its clock message); none of a later step
+    late = [t for t, _ in view.truth["object"][n0:]]
+    assert all(t <= t0 + 1e-9 for t in late), (t0, late)
     view.clock.sleep(0.25)
-    assert view.clock.now() == pytest.approx(t0 + 0.25, abs=1 / 240)
-    assert len(view.truth["object"]) - n0 == pytest.approx(30, abs=1)  # 120 Hz
+    t1 = view.clock.now()
+    assert t1 == pytest.approx(t0 + 0.25, abs=1 / 240)
+    stepped = [t for t, _ in view.truth["object"] if t0 + 1e-9 < t <= t1 + 1e-9]
+    assert len(stepped) == pytest.approx(30, abs=1)  # 120 Hz (the last may still be on its way)
 
 
 @pytest.mark.slow  # ~6 s: the reach from the home posture alone takes 2.9 s at the joints' speed limit
@@ -259,8 +264,8 @@ def test_base_follows_setpoints_and_stops_within_150_ms_of_the_last(served):
     try:
         # setpoints are refused until the twin has seen the runtime's token
         t_rt = clock.now()
-        assert view.wait_until(lambda: any(t > t_rt and st.runtime_alive for t, st in view.status["robot1/base"]),
-                               1.0)
+        assert view.wait_until(lambda: any(t > t_rt and st.runtime_alive
+                                           for t, st in view.status.get("robot1/base", [])), 1.0)
         x0, y0, _ = view.position("dingo1")
         v = 0.3  # [m/s] a ramp along +x, with its feed-forward
         t_start = clock.now()
