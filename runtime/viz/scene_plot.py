@@ -36,7 +36,8 @@ def draw_scene(ax, scene: SceneConfig, *, labels: bool = True) -> None:
         ax.add_patch(PolygonPatch(o.polygon.vertices, closed=True, facecolor=color, edgecolor="black", lw=0.6,
                                   alpha=0.9, zorder=1))
         if labels and o.kind == "table":
-            ax.text(*o.center, o.name.replace("table_", "T"), ha="center", va="center", fontsize=7, zorder=5)
+            ax.text(*o.center, o.name.replace("table_", "T"), ha="center", va="center", fontsize=7, zorder=5,
+                    clip_on=True)  # a label outside a close-up would squeeze the figure's layout
     for r in scene.rooms:
         ax.plot(*r.center, marker="x" if r.occupied else "*", ms=9, color="grey" if r.occupied else "#d62728",
                 zorder=4)
