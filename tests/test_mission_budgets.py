@@ -131,3 +131,20 @@ def test_a_demo_that_times_out_in_the_mission_still_writes_its_report_and_logs(t
     assert rep["outcome"] == "timeout" and rep["stage"] in {"wait_for_system", "decision", "mission"}
     assert "did not end within 600 s" in rep["reason"]
     assert (out / "twin.log").is_file() and (out / "runtime.log").is_file() and (out / "paths.png").is_file()
+
+
+def test_no_start_place_cuts_another_off_from_the_table():
+    """Procedural situation 36: the second place once lay at the mouth of the only passage, so the first robot,
+    parked across the wall, had no approach left to the table with it parked there."""
+    from cograsp.runtime.grasping.candidates import sample_grasp_candidates
+    from cograsp.runtime.scene.datasets import load_dataset
+    from cograsp.runtime.timing.limits import base_limits
+
+    situation = load_dataset(ROOT / "configs/datasets/procedural.yaml").situation(36)
+    parked = parking_places(situation)
+    bases = sample_grasp_candidates(situation).p_world_base
+    for k, other in ((0, 1), (1, 0)):
+        goal = bases[int(np.argmin(np.linalg.norm(bases - parked[k], axis=1)))]
+        plan = plan_approach(situation, parked[k], goal, other_base=parked[other],
+                             limits=base_limits(situation.robots), budget=ApproachBudget())
+        assert np.linalg.norm(plan.p[-1] - goal) < 1e-3, (k, plan.p[-1], goal)

@@ -598,7 +598,8 @@ def parking_places(situation: Situation, count: int = 2, clearance: float = PARK
                    time_limit: float = math.inf, approach_budget: ApproachBudget | None = None) -> np.ndarray:
     """(count, 2) free base positions [m] near the start table: each footprint (with margin) at least ``clearance``
     [m] from the table, the object and the other places, as close to the table as that allows; from each an
-    approach exists to the nearest grasp base position (checked with ``plan_approach``, the other robots parked).
+    approach exists to the nearest grasp base position (checked with ``plan_approach``) with the place before it
+    parked, and no place cuts an earlier one off (each earlier approach is checked again with the new place parked).
     Deterministic: candidates on a fixed grid, ordered by their gap to the table, then by position.
 
     Bounded (stage ``start_places``): at most ``approaches`` approaches are planned, each within
@@ -640,16 +641,24 @@ def parking_places(situation: Situation, count: int = 2, clearance: float = PARK
                                              _footprints(situation, p[None])[0])) < clearance:
             continue
         if len(bases):
-            goal = bases[int(np.argmin(np.linalg.norm(bases - p, axis=1)))]
-            other = chosen[-1] if chosen else None
-            work.spend("approaches", 1, f"{len(chosen)} found, {skipped} passed over")
+            # p's approach with the place before it parked, and each earlier place's with p parked: a robot
+            # parked in a passage must not cut another off from the table
+            routes = [(p, chosen[-1] if chosen else None)] + [(q, p) for q in chosen]
             budget = approach_budget or ApproachBudget()
-            try:
-                plan_approach(situation, p, goal, other_base=other, limits=limits,
-                              budget=budget._replace(time_limit=min(budget.time_limit, max(work.remaining(), 0.0))))
-            except StageError as exc:
-                if isinstance(exc, BudgetExceeded) and exc.unit == "s" and work.remaining() <= 0:
-                    work.check()  # the stage's own time limit, not the approach's
+            blocked = False
+            for start, other in routes:
+                goal = bases[int(np.argmin(np.linalg.norm(bases - start, axis=1)))]
+                work.spend("approaches", 1, f"{len(chosen)} found, {skipped} passed over")
+                try:
+                    plan_approach(situation, start, goal, other_base=other, limits=limits,
+                                  budget=budget._replace(time_limit=min(budget.time_limit,
+                                                                        max(work.remaining(), 0.0))))
+                except StageError as exc:
+                    if isinstance(exc, BudgetExceeded) and exc.unit == "s" and work.remaining() <= 0:
+                        work.check()  # the stage's own time limit, not the approach's
+                    blocked = True
+                    break
+            if blocked:
                 skipped += 1
                 continue
         chosen.append(p)
