@@ -27,3 +27,10 @@ def test_both_panels_of_a_situation_fill_the_figure():
         assert len(heights) == 2 and min(heights) > 0.5, heights
     finally:
         plt.close(fig)
+
+
+def test_the_rank_picture_tells_top_probabilities_apart():
+    from cograsp.runtime.viz.rank_plot import probability_text
+
+    assert [probability_text(p) for p in (0.5, 0.994, 0.9997, 0.99999, 1.0)] == ["0.50", "0.99", "1-3e-04",
+                                                                                 "1-1e-05", "1"]

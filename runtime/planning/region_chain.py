@@ -75,10 +75,13 @@ class RegionBudget:
     def spend(self, what: str) -> None:
         """Take one region of kind ``what`` ("base" or "object"); raises ``NoRegionChain`` when none is left or the
         deadline has passed."""
+        # the verdict stays no_region_chain: infeasible as far as the search went, which the text says it cut short
         if self.left[what] <= 0:
-            raise NoRegionChain(f"{what} regions: this pair's budget of new regions is spent")
+            raise NoRegionChain(f"{what} regions: this pair's budget of new regions is spent before a chain joined"
+                                " start and goal (not searched further, so not proved infeasible)")
         if time.perf_counter() > self.deadline:
-            raise NoRegionChain(f"regions: this pair's {self.time_limit:.0f} s for growing regions ran out")
+            raise NoRegionChain(f"regions: this pair's {self.time_limit:.0f} s for growing regions ran out before a"
+                                " chain joined start and goal (not searched further, so not proved infeasible)")
         self.left[what] -= 1
 
 

@@ -39,7 +39,15 @@ def ranked_pairs_figure(situation: Situation, candidates: GraspCandidates, ranke
     ax_zoom.set_xlim(cx - half, cx + half)
     ax_zoom.set_ylim(cy - half, cy + half)
     ax_map.set_title(situation.name, fontsize=9)
-    best = ", ".join(f"{i}-{j} ({p:.2f})" for (i, j), p in zip(ranked.pairs[:3], ranked.probabilities[:3]))
+    best = ", ".join(f"{i}-{j} ({probability_text(p)})" for (i, j), p in zip(ranked.pairs[:3],
+                                                                          ranked.probabilities[:3]))
     ax_zoom.set_title(f"top {n} pairs of m = {candidates.m} (P feasible): {best}", fontsize=8)
     fig.tight_layout()
     return fig
+
+
+def probability_text(p: float) -> str:
+    """``p`` in two decimals, or as ``1-3e-04`` where two decimals would print 1.00 for every top pair."""
+    if p < 0.995:
+        return f"{p:.2f}"
+    return "1" if 1.0 - p < 1e-12 else f"1-{1.0 - p:.0e}"
