@@ -223,6 +223,27 @@ def test_rank_cli_prints_pairs_and_draws(tmp_path, capsys):
     assert main(["rank", str(ROOT / "configs/tasks/default.yaml"), "--model", str(tmp_path / "no.onnx")]) == 2
 
 
+def test_rank_cli_lists_the_missions_search_order(capsys):
+    """``cograsp rank --mission`` prints the pairs the mission would plan, in its order (``pair_order``: the start
+    checks first, then the mission config's rule on grasp-point pairs)."""
+    from cograsp.runtime.cli.main import main
+    from cograsp.runtime.grasping.candidates import sample_grasp_candidates
+    from cograsp.runtime.mission.config import load_mission
+    from cograsp.runtime.mission.decide import pair_order
+    from cograsp.runtime.scene.tasks import load_task
+
+    model = ROOT / "models/ce_planner.onnx"
+    task = ROOT / "configs/tasks/default.yaml"
+    assert main(["rank", str(task), "--model", str(model), "-k", "8", "--mission"]) == 0
+    rows = [line.split() for line in capsys.readouterr().out.splitlines()]
+    listed = [(int(r[1]), int(r[2])) for r in rows if len(r) == 7 and r[0].isdigit()]
+    situation = load_task(task).situation
+    cands = sample_grasp_candidates(situation)
+    expected, _ = pair_order(situation, cands, 8, "ranked", OnnxGraspRanker(model),
+                             per_grasp_pair=load_mission("default").per_grasp_pair)
+    assert listed == [tuple(map(int, p)) for p in expected]
+
+
 def test_shipped_model_ranks_the_default_task():
     model = ROOT / "models" / "ce_synthetic.onnx"
     assert model.is_file(), "the shipped model is part of the repository"

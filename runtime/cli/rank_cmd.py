@@ -12,7 +12,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         description="Samples the task's grasp candidates (App. A), scores every unordered pair with the CE model"
         " (max(A_ij, A_ji), A = E_center E_context^T) and prints the k best with P(feasible) = sigmoid(A / tau)."
         " The list holds at most --per-grasp-pair pairs on the same two grasp points before every other two had theirs"
-        " (default 1; 0: the plain score order). --robots N ranks N-robot tuples (Sec. III-D) instead. --out draws"
+        " (default 1; 0: the plain score order). --mission lists them as the mission searches them (the start checks"
+        " first, then the mission config's rule). --robots N ranks N-robot tuples (Sec. III-D) instead. --out draws"
         " the top pairs.",
     )
     p.add_argument("task", help="TASK.yaml")
@@ -21,6 +22,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--per-grasp-pair", type=int, default=1, metavar="N",
                    help="pairs on the same two grasp points before every other two had theirs (default 1; 0: the"
                    " plain score order)")
+    p.add_argument("--mission", nargs="?", const="default", metavar="MISSION",
+                   help="list the pairs in the order the mission searches them instead: the planner's start checks"
+                   " first, then the mission config's per_grasp_pair (configs/mission/MISSION.yaml or a file;"
+                   " default: default)")
     p.add_argument("--robots", type=int, default=2, help="robots per tuple (default 2: pairs)")
     p.add_argument("--out", help="picture of the top pairs (.png)")
     p.set_defaults(func=run)
@@ -55,7 +60,21 @@ def run(args: argparse.Namespace) -> int:
         for rank, (t, s) in enumerate(zip(r.tuples, r.scores), 1):
             print(f"  {rank:2d}. center {t[0]} with {', '.join(str(x) for x in t[1:])}  affinity {s:+.3f}")
         return 0
-    r = ranker.rank(sample, args.top, per_grasp_pair=args.per_grasp_pair or None)
+    if args.mission is not None:
+        from cograsp.runtime.mission.config import load_mission
+        from cograsp.runtime.mission.decide import pair_order
+
+        cfg = load_mission(args.mission)
+        every = ranker.rank(sample, cands.m * (cands.m - 1) // 2)
+        where = {tuple(map(int, pair)): k for k, pair in enumerate(every.pairs)}
+        ordered, _ = pair_order(situation, cands, args.top, "ranked", ranker, per_grasp_pair=cfg.per_grasp_pair)
+        rows = [where[tuple(map(int, pair))] for pair in ordered]
+        r = every._replace(pairs=every.pairs[rows], scores=every.scores[rows], probabilities=every.probabilities[rows])
+        args.per_grasp_pair = cfg.per_grasp_pair
+        print(f"the mission's search order ({args.mission}: start checks first, then per_grasp_pair"
+              f" {cfg.per_grasp_pair})")
+    else:
+        r = ranker.rank(sample, args.top, per_grasp_pair=args.per_grasp_pair or None)
     dt = time.perf_counter() - t0
     rule = (f"at most {args.per_grasp_pair} per two grasp points first" if args.per_grasp_pair
             else "plain score order")
