@@ -500,3 +500,20 @@ def test_the_fidelity_audit_replans_pairs_in_their_plan_order_and_writes_the_con
     assert f"fidelity audit: {len(result.rows)} pairs of 1 situations" in result.summary()
     card, bad = write_card(out)
     assert not bad and "idelity" in card.read_text()
+
+
+def test_a_fast_trajectory_that_replays_clean_witnesses_feasibility_in_the_fidelity_rates(tmp_path: Path):
+    from cograsp.learning.data.fidelity import FidelityResult
+
+    def row(fast, full, clean, weight=1.0):
+        return {"situation": "s", "fast_feasible": fast, "full_feasible": full,
+                "fast_replay_clean": clean if fast else None, "weight": weight}
+
+    rows = [row(True, True, True), row(True, False, True), row(True, False, False, 2.0), row(False, True, None),
+            row(False, False, None)]
+    r = FidelityResult(rows, {}, 0.0, tmp_path / "f.json").rates()
+    assert r["fast_feasible_full_infeasible"]["k"] == 2 and r["fast_feasible_full_infeasible"]["n"] == 3
+    assert r["fast_feasible_full_infeasible"]["rate"] == pytest.approx(3 / 4)
+    # only the pair whose own trajectory is not clean is unconfirmed
+    assert r["fast_feasible_unwitnessed"]["k"] == 1 and r["fast_feasible_unwitnessed"]["rate"] == pytest.approx(2 / 4)
+    assert r["fast_infeasible_full_feasible"]["k"] == 1 and r["fast_infeasible_full_feasible"]["n"] == 2

@@ -354,8 +354,11 @@ def _fidelity_section(folder: Path) -> list[str]:
           f"- fast infeasible but full feasible (of the full judge's feasible labels):"
           f" **{rate(r['fast_infeasible_full_feasible'])}**",
           f"- the fast judge's feasible trajectories replaying clean in the twin:"
-          f" **{rate(r['fast_feasible_replay_clean'])}**", ""]
-    return L
+          f" **{rate(r['fast_feasible_replay_clean'])}**"]
+    if "fast_feasible_unwitnessed" in r:
+        L.append(f"- fast feasible, full infeasible and the fast trajectory not replaying clean (fast labels that"
+                 f" nothing confirms): **{rate(r['fast_feasible_unwitnessed'])}**")
+    return L + [""]
 
 
 def _audit_section(folder: Path) -> list[str]:

@@ -12,11 +12,14 @@ object paths of earlier feasible pairs, so those are planned again first, at mos
   reproducible), and, when it calls the pair feasible, the **twin's replay of its trajectory** (carried as the
   labels' full judge carries it): the replay-clean rate of the arm-aware planner;
 - the **full judge** (regions and the NLP, then the replay, ``cograsp.learning.data.label.label_pair``), with regions
-  grown only for the sampled pairs of the situation.
+  grown only for the sampled pairs of the situation. It plans the same earlier feasible pairs first (without a
+  replay), so both judges borrow from the same object paths.
 
 Rates (weighted): fast feasible but full infeasible, over the fast judge's feasible labels; fast infeasible but
 full feasible, over the full judge's feasible labels; each with a Wilson 95 % interval at the effective sample
-size.
+size. A fast-feasible pair whose own trajectory replays clean is feasible whatever the full judge found (the
+trajectory is a witness), so ``fast_feasible_unwitnessed`` also counts the fast feasible, full infeasible pairs
+whose trajectory does not replay clean: the fast labels that nothing confirms.
 """
 
 from __future__ import annotations
@@ -68,6 +71,7 @@ class FidelityResult(NamedTuple):
             "fast_feasible_full_infeasible": _rate(fast & ~full, fast, w),
             "fast_infeasible_full_feasible": _rate(~fast & full, full, w),
             "fast_feasible_replay_clean": _rate(fast & clean, fast, w),
+            "fast_feasible_unwitnessed": _rate(fast & ~full & ~clean, fast, w),
         }
 
     def summary(self) -> str:
@@ -84,6 +88,8 @@ class FidelityResult(NamedTuple):
                           line("fast infeasible, full feasible (of full feasible)",
                                r["fast_infeasible_full_feasible"]),
                           line("fast feasible pairs whose trajectory replays clean", r["fast_feasible_replay_clean"]),
+                          line("fast feasible, full infeasible and the fast trajectory not clean",
+                               r["fast_feasible_unwitnessed"]),
                           f"wrote {self.path}"])
 
 
@@ -175,6 +181,7 @@ def fidelity_audit(folder: str | Path, *, sample: int = 1000, seed: int = 0, pro
                     if not plan.feasible:
                         raise SpecError(f"{sh.path.name}: pair ({i}, {j}) was labelled feasible and is not on"
                                         f" re-planning ({plan.reason}): the fast labels do not reproduce")
+                    full.plan_pair(i, j)  # the full judge borrows from the same earlier pairs as the fast one
                     continue
                 wanted.discard(k)
                 row = {"situation": sh.meta["situation"], "object": sh.meta["object"], "table": sh.meta["table"],
