@@ -188,9 +188,11 @@ def test_bad_inputs_have_clear_errors():
     with pytest.raises(ModelError, match=r"candidate configurations hold 1 NaN or infinite values \(first at index"
                                          r" \(3, 1\)\)"):
         ranker.rank(SituationSample(s.raster, s.p_world_vertices, bad, s.p_world_goal))
-    big = OccupancyRaster(np.zeros((80, 300), bool), np.zeros(2), 0.05)  # 15 m x 4 m
-    with pytest.raises(ModelError, match=r"map of 15.00 x 4.00 m does not fit the model's canvas of 12.80 x 6.40 m"):
-        ranker.rank(SituationSample(big, s.p_world_vertices, s.configs, s.p_world_goal))
+    big = OccupancyRaster(np.zeros((80, 300), bool), np.zeros(2), 0.05)  # 15 m x 4 m: ranked through a window
+    wide = s.configs.copy()
+    wide[0, [0, 2]], wide[1, [0, 2]] = 0.5, 14.5
+    with pytest.raises(ModelError, match=r"the object and its grasp candidates span 14.00 m along x"):
+        ranker.rank(SituationSample(big, s.p_world_vertices, wide, s.p_world_goal))
     x = ranker.inputs(s)
     with pytest.raises(ModelError, match="map input is 32 x 64 cells, the model takes 64 x 128"):
         ranker.run(x._replace(map=x.map[:, :, :32, :64]))

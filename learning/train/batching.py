@@ -9,7 +9,7 @@ from typing import NamedTuple
 import numpy as np
 import torch
 
-from cograsp.runtime.ranking.features import Normalisation, build_inputs, map_canvas, same_grasp_mask
+from cograsp.runtime.ranking.features import Normalisation, build_inputs, map_canvas, map_window, same_grasp_mask
 from cograsp.runtime.ranking.sample import LABEL_UNKNOWN, SituationSample
 
 
@@ -43,15 +43,16 @@ class Batch(NamedTuple):
 
 
 def prepare(samples, norm: Normalisation) -> list[Prepared]:
-    """Model inputs of every sample; canvases are computed once per distinct raster."""
+    """Model inputs of every sample; canvases are computed once per distinct raster and window."""
     canvases: dict[str, np.ndarray] = {}
     out = []
     for s in samples:
+        window = map_window(s)
         key = hashlib.sha1(np.packbits(s.raster.occupied).tobytes() + np.asarray(s.raster.origin).tobytes()
-                           + np.float64(s.raster.resolution).tobytes()).hexdigest()
+                           + np.float64(s.raster.resolution).tobytes() + window.origin.tobytes()).hexdigest()
         if key not in canvases:
-            canvases[key] = map_canvas(s.raster)
-        x = build_inputs(s, norm, canvases[key])
+            canvases[key] = map_canvas(s.raster, origin=window.origin)
+        x = build_inputs(s, norm, canvases[key], window)
         labels = (np.full((s.m, s.m), LABEL_UNKNOWN, np.int8) if s.labels is None
                   else np.asarray(s.labels, np.int8)[np.ix_(x.order, x.order)])
         same = same_grasp_mask(np.asarray(s.configs)[x.order])

@@ -27,6 +27,7 @@ from cograsp.runtime.ranking.features import (
     build_inputs,
     grasp_ids,
     map_canvas,
+    map_window,
     same_grasp_mask,
 )
 from cograsp.runtime.ranking.model_digest import check_digest
@@ -110,7 +111,7 @@ class OnnxGraspRanker:
         self.info = _check_metadata(self.path, dict(self.session.get_modelmeta().custom_metadata_map))
         # the m x m product inside the graph ranked faster than numpy's (bench/ranking.py): use it when present
         self._outputs = list(outs[:3]) if "affinity" in outs else list(OUTPUT_NAMES)
-        self._canvas: dict[int, np.ndarray] = {}
+        self._canvas: dict[tuple, np.ndarray] = {}
         self._probe()
 
     def _probe(self) -> None:
@@ -126,10 +127,11 @@ class OnnxGraspRanker:
 
     # -- inputs ----------------------------------------------------------------------------------------------------
     def inputs(self, sample: SituationSample) -> ModelInputs:
-        key = id(sample.raster)
-        if key not in self._canvas:  # a scene's raster is shared by its situations: resample it once
-            self._canvas = {key: map_canvas(sample.raster)}
-        return build_inputs(sample, self.info.normalisation, self._canvas[key])
+        window = map_window(sample)
+        key = (id(sample.raster), *window.origin.tolist())
+        if key not in self._canvas:  # a scene's raster is shared by its situations: resample it once per window
+            self._canvas = {key: map_canvas(sample.raster, origin=window.origin)}
+        return build_inputs(sample, self.info.normalisation, self._canvas[key], window)
 
     def run(self, x: ModelInputs, canonical: bool = False) -> Embeddings:
         """Embeddings of model inputs, rows back in the caller's order (``canonical``: left in ``x.order``)."""
