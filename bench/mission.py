@@ -8,7 +8,9 @@ Sec. IV-C, plus the default lab task) it measures, per situation:
   (those they prove infeasible, in ms, do not count; at most the mission's ``max_screened`` looked at), each
   feasible one's transport timed with Ruckig and re-checked (``time_verified``; a pair no timing keeps inside its
   corridor is passed over, as the executive does); the latency from the situation to the timed transport
-  setpoints, with ranking, planning and timing apart;
+  setpoints, with ranking, planning and timing apart. As the mission config's ``fast_first`` (or ``--judges``):
+  the k pairs first by the fast judge, the full planner only on those it leaves unproved (``--judges full``: the
+  full planner on each, for a comparison by ``--versus``);
 * the same planner and rule on the pairs in uniformly random order (the baseline): planner calls and time to the
   first feasible pair; the ratios random / ranked are printed;
 * the chosen pair's timed transport replayed in the twin (``cograsp.sim_twin.replay``: both robots, hinge grasps, every
@@ -88,6 +90,16 @@ def arm_postures(situation, formation) -> list[str]:
     return out
 
 
+def last_verdicts(tried: list[dict]) -> list[dict]:
+    """One entry per pair looked at, in rank order: its last verdict, the seconds of all its calls."""
+    out: dict[int, dict] = {}
+    for t in tried:
+        prev = out.get(t["rank"])
+        s = t["s"] + (prev["s"] if prev else 0.0)
+        out[t["rank"]] = {"rank": t["rank"], "pair": t["pair"], "verdict": t["verdict"], "s": s}
+    return [out[r] for r in sorted(out)]
+
+
 def one_situation(situation, ranker, k: int, seed: int, ranked_first: bool, mission_cfg,
                   orders: tuple[str, ...] = ("ranked", "random")) -> dict:
     from cograsp.runtime.errors import TimingError
@@ -127,7 +139,7 @@ def one_situation(situation, ranker, k: int, seed: int, ranked_first: bool, miss
         t = time.perf_counter()
         d = decide(situation, cands, k, order, ranker=ranker, planner=planner, seed=seed,
                    max_screened=mission_cfg.max_screened, per_grasp_pair=mission_cfg.per_grasp_pair,
-                   accept=accept)
+                   accept=accept, fast_first=mission_cfg.fast_first)
         total = time.perf_counter() - t
         untimed = [t for t in d.tried if t["verdict"] == UNTIMED]
         entry = {"feasible": d.result is not None, "rank": d.rank, "planner_calls": d.planner_calls,
@@ -135,9 +147,11 @@ def one_situation(situation, ranker, k: int, seed: int, ranked_first: bool, miss
                                                    for t in untimed],
                  "ranking_s": d.ranking_s, "planning_s": d.planning_s, "timing_s": d.accept_s,
                  "to_decision_s": total,
-                 # every pair looked at, so that other search orders can be replayed from these verdicts
-                 "tried": [{"rank": t["rank"], "pair": t["pair"], "verdict": t["verdict"], "s": t["s"]}
-                           for t in d.tried]}
+                 "fast_first": mission_cfg.fast_first,
+                 "full_planner_calls": sum(1 for t in d.tried if t.get("judge") == "full"),
+                 # every pair looked at, so that other search orders can be replayed from these verdicts (a pair
+                 # the fast judge left to the full planner: its last verdict, its seconds summed)
+                 "tried": last_verdicts(d.tried)}
         if d.result is not None and order == "ranked":
             entry["pair"] = [int(d.result.i), int(d.result.j)]
             entry["postures"] = arm_postures(situation, d.result.formation)
@@ -185,6 +199,9 @@ def main(argv: list[str] | None = None) -> int:
                     " largest K) into this picture")
     ap.add_argument("--max-screened", type=int, default=None, metavar="N", help="ranked (or random) pairs looked"
                     " at, at most (default: the mission config's max_screened)")
+    ap.add_argument("--judges", choices=("fast-first", "full"), default=None, help="fast-first: each searched"
+                    " pair first by the fast judge, the full planner only on those it leaves unproved; full: the full"
+                    " planner on each (default: the mission config's fast_first)")
     ap.add_argument("--orders", nargs="+", choices=("ranked", "random"), default=["ranked", "random"],
                     help="the search orders to run (default both); one alone extends an earlier run of both to a"
                     " larger k, read together through --k-curve")
@@ -256,6 +273,8 @@ def main(argv: list[str] | None = None) -> int:
         args.k = cfg.top_k
     if args.max_screened is not None:
         cfg = dataclasses.replace(cfg, max_screened=args.max_screened)
+    if args.judges is not None:
+        cfg = dataclasses.replace(cfg, fast_first=args.judges == "fast-first")
     rows = []
     with tempfile.TemporaryDirectory(prefix="cograsp-bench-mission-") as tmp:
         os.environ["COGRASP_CACHE"] = tmp

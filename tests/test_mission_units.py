@@ -335,16 +335,24 @@ def test_per_grasp_pair_defers_crowded_grasp_points_and_keeps_every_pair(situati
 
 
 class _ScriptedPlanner:
-    """Stands in for CooperativePlanner: the verdict of each pair given, every call recorded."""
+    """Stands in for CooperativePlanner: the verdict of each pair given (``fast``: the fast judge's, where it
+    differs), every call recorded (a fast judge's call as ``("fast", i, j)``)."""
 
-    def __init__(self, verdicts: dict[tuple[int, int], str]):
-        self.verdicts, self.calls = verdicts, []
+    def __init__(self, verdicts: dict[tuple[int, int], str], fast: dict[tuple[int, int], str] | None = None):
+        from cograsp.runtime.planning.planner import PlannerOptions
 
-    def plan_pair(self, i: int, j: int):
+        self.verdicts, self.fast, self.calls = verdicts, fast or {}, []
+        self.options = PlannerOptions()
+
+    def plan_pair(self, i: int, j: int, options=None):
         from cograsp.runtime.planning.planner import PlanResult
 
-        self.calls.append((i, j))
-        reason = self.verdicts[(i, j)]
+        if options is not None and not options.regions:
+            self.calls.append(("fast", i, j))
+            reason = self.fast.get((i, j), self.verdicts[(i, j)])
+        else:
+            self.calls.append((i, j))
+            reason = self.verdicts[(i, j)]
         return PlanResult(i, j, reason == "", reason, "", None, None, {"total": 0.01}, 1)
 
 
@@ -379,6 +387,35 @@ def test_verify_in_order_plans_on_past_a_feasible_pair_its_accept_turns_down(sit
     # without an accept the planner's verdict decides
     res, rank, _, _ = verify_in_order(situation, cands, pairs, _ScriptedPlanner(planner.verdicts))
     assert (res.i, res.j, rank) == (*b, 2)
+
+
+def test_fast_first_verifies_the_top_pairs_by_the_fast_judge_and_the_full_planner_only_where_it_cannot_tell(
+        situation):
+    from cograsp.runtime.grasping.candidates import sample_grasp_candidates
+    from cograsp.runtime.mission.decide import pair_order, planned_count, verify_in_order
+
+    cands = sample_grasp_candidates(situation)
+    pairs, _ = pair_order(situation, cands, 4, "random", seed=5)
+    a, b, c, d = (tuple(int(v) for v in p) for p in pairs)
+    full = {a: "", b: "bases_blocked", c: "", d: ""}
+    fast = {a: "not_proved", c: "not_proved"}
+    # the fast judge verifies d, the 4th: taken before the full planner grows regions for a
+    planner = _ScriptedPlanner(full, fast)
+    res, rank, tried, _ = verify_in_order(situation, cands, pairs, planner, fast_first=True)
+    assert (res.i, res.j, rank) == (*d, 4)
+    assert planner.calls == [("fast", *a), ("fast", *b), ("fast", *c), ("fast", *d)]
+    assert [t["judge"] for t in tried] == ["fast"] * 4
+    # k = 3 searched: the same three pairs as without fast_first; the full planner then on the two left unproved
+    planner = _ScriptedPlanner(full, fast)
+    res, rank, tried, _ = verify_in_order(situation, cands, pairs, planner, max_planned=3, fast_first=True)
+    assert (res.i, res.j, rank) == (*a, 1)
+    assert planner.calls == [("fast", *a), ("fast", *b), ("fast", *c), a]
+    assert planned_count(tried) == 3 and [t["judge"] for t in tried] == ["fast"] * 3 + ["full"]
+    # nothing feasible: every unproved pair goes to the full planner, in rank order
+    none = {p: "no_region_chain" for p in (a, b, c, d)}
+    planner = _ScriptedPlanner(none, {a: "not_proved", b: "bases_blocked", c: "not_proved", d: "not_proved"})
+    res, rank, tried, _ = verify_in_order(situation, cands, pairs, planner, fast_first=True)
+    assert res is None and rank == 0 and planner.calls[4:] == [a, c, d] and planned_count(tried) == 4
 
 
 def test_executive_rejects_bad_arguments_before_touching_the_bus(situation):

@@ -1,4 +1,4 @@
-# Extra training object (not in the paper; issue E/H): an L-shaped plate, 1.20 x 0.80 m, arms 0.35 m wide, 14 grasp points spaced evenly along its perimeter (4.00 m).
+# Extra training object (not in the paper): an L-shaped plate, 1.20 x 0.80 m, arms 0.35 m wide, 14 grasp points spaced evenly along its perimeter (4.00 m).
 # Trains the CE model on more shapes than the paper's bar and rectangle; none of the novel objects' shapes.
 name: l_plate
 polygon: [[-0.55, -0.4], [0.65, -0.4], [0.65, -0.05], [-0.2, -0.05], [-0.2, 0.4], [-0.55, 0.4]]

@@ -1,4 +1,4 @@
-# Extra training object (not in the paper; issue E/H): an isosceles trapezoid, 1.30 m base, 0.60 m top, 0.70 m high, 12 grasp points spaced evenly along its perimeter (3.47 m).
+# Extra training object (not in the paper): an isosceles trapezoid, 1.30 m base, 0.60 m top, 0.70 m high, 12 grasp points spaced evenly along its perimeter (3.47 m).
 # Trains the CE model on more shapes than the paper's bar and rectangle; none of the novel objects' shapes.
 name: trapezoid
 polygon: [[-0.65, -0.3], [0.65, -0.3], [0.3, 0.4], [-0.3, 0.4]]

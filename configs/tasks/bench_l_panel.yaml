@@ -1,4 +1,4 @@
-# Planner benchmark situation (issue B): the lab's L-shaped panel on table_3 of training arrangement A (m = 102
+# Planner benchmark situation: the lab's L-shaped panel on table_3 of training arrangement A (m = 102
 # candidates), to the nearest room across the passage. The training set's objects are the bar and the rectangle;
 # this puts the non-convex L-panel into a training scene for the benchmark.
 scene: training_a

@@ -100,6 +100,8 @@ class MissionConfig:
         max_screened: ranked pairs looked at, at most (those proved infeasible included).
         per_grasp_pair: at most this many ranked pairs on the same two grasp points before every other two have
             had their turn (``cograsp.runtime.mission.decide.pair_order``).
+        fast_first: each of the top pairs first by the fast judge (no regions, no NLP), the full planner only on
+            the pairs it leaves unproved (``cograsp.runtime.mission.decide.verify_in_order``).
         rate: setpoint rate [Hz].
         usage: share of every limit the timed motions may use.
         approach, transport: base limits of those phases (the robots config caps them).
@@ -113,6 +115,7 @@ class MissionConfig:
     top_k: int = 60
     max_screened: int = 2000
     per_grasp_pair: int = 2
+    fast_first: bool = True
     rate: float = 50.0
     usage: float = 0.9
     approach: MotionLimits = MotionLimits(0.4, 0.5, 2.0)
@@ -142,8 +145,8 @@ def _dataclass_from(cls, f: Fields, defaults, bounds: dict[str, tuple[float, flo
 def parse_mission(data: dict, source: str | Path | None = None) -> MissionConfig:
     f = Fields(data, source)
     d = MissionConfig()
-    f.check_keys([], ["type", "model", "top_k", "max_screened", "per_grasp_pair", "rate", "usage", "approach",
-                      "transport", "arm", "supervisor", "retreat", "timeouts"])
+    f.check_keys([], ["type", "model", "top_k", "max_screened", "per_grasp_pair", "fast_first", "rate", "usage",
+                      "approach", "transport", "arm", "supervisor", "retreat", "timeouts"])
     if f.has("type"):
         f.string("type", choices=["mission"])
     model = d.model
@@ -177,7 +180,7 @@ def parse_mission(data: dict, source: str | Path | None = None) -> MissionConfig
     max_screened = f.integer("max_screened", max(d.max_screened, top_k), minimum=top_k, maximum=MAX_SCREENED)
     per_grasp_pair = f.integer("per_grasp_pair", d.per_grasp_pair, minimum=1, maximum=MAX_TOP_K)
     return MissionConfig(model=model, top_k=top_k, max_screened=max_screened, per_grasp_pair=per_grasp_pair,
-                         rate=rate, usage=usage,
+                         fast_first=f.boolean("fast_first", d.fast_first), rate=rate, usage=usage,
                          retreat=f.number("retreat", d.retreat, positive=True, unit="m", maximum=MAX_RETREAT,
                                           why="metres each base backs away"), timeouts=timeouts,
                          source=Path(source) if source else None, **sub)

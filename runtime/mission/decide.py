@@ -59,7 +59,8 @@ def is_search(verdict: str) -> bool:
 
 
 def planned_count(tried: list[dict]) -> int:
-    return sum(1 for t in tried if is_search(t["verdict"]))
+    """Distinct pairs searched (a pair the fast judge left to the full planner has two entries, one rank)."""
+    return len({t["rank"] for t in tried if is_search(t["verdict"])})
 
 
 def accept_seconds(tried: list[dict]) -> float:
@@ -103,7 +104,8 @@ def pair_order(situation: Situation, candidates: GraspCandidates, k: int, order:
 
 def verify_in_order(situation: Situation, candidates: GraspCandidates, pairs: np.ndarray, planner=None,
                     deadline: float = math.inf, max_planned: int | None = None,
-                    accept: Callable[[Any], str | None] | None = None) -> tuple[Any, int, list[dict], float]:
+                    accept: Callable[[Any], str | None] | None = None, fast_first: bool = False
+                    ) -> tuple[Any, int, list[dict], float]:
     """Plan ``pairs`` in order until one is feasible and ``accept``-ed, ``max_planned`` pairs were searched past
     the planner's start checks and sound prefilters (pairs those prove infeasible, in milliseconds, do not count),
     or the monotonic ``deadline`` [s] passes; (result or None, its rank, what was tried, planner seconds without
@@ -111,26 +113,29 @@ def verify_in_order(situation: Situation, candidates: GraspCandidates, pairs: np
 
     ``accept(result)`` -> None takes a feasible pair; a string turns it down with that reason (verdict
     ``UNTIMED``; it counts as searched) and the next pair is planned. The mission times the transport there: a
-    path the planner verified may still have no timing whose setpoints pass the dense re-check."""
+    path the planner verified may still have no timing whose setpoints pass the dense re-check.
+
+    ``fast_first``: the same pairs (the first ``max_planned`` searched), but each first by the fast judge (the
+    planner without regions and the NLP: milliseconds to a second a pair), and only the pairs it leaves
+    ``not_proved`` then by the full planner, in order. The first pair the fast judge verifies is taken even where
+    the full planner would have found an earlier one; a feasible verdict is the same trajectory either way (both
+    try the direct routes first). Each ``tried`` entry names its ``judge``."""
     from cograsp.runtime.drake_log import quiet_drake
     from cograsp.runtime.planning.formation import check_start
     from cograsp.runtime.planning.planner import CooperativePlanner
 
     quiet_drake()
     planner = planner or CooperativePlanner(situation, candidates)
+    fast = planner.options._replace(regions=False) if fast_first else None
     t = time.perf_counter()
-    tried = []
-    planned = 0
-    for rank, (i, j) in enumerate(pairs, 1):
-        if time.monotonic() > deadline:
-            break
-        i, j = int(i), int(j)
-        if not check_start(situation, candidates, i, j).ok:
-            tried.append({"rank": rank, "pair": [i, j], "verdict": "start", "s": 0.0})
-            continue
-        res = planner.plan_pair(i, j)
+    tried: list[dict] = []
+    deferred: list[tuple[int, int, int]] = []
+
+    def attempt(rank: int, i: int, j: int, options, judge: str):
+        res = planner.plan_pair(i, j, options)
         verdict = "feasible" if res.feasible else res.reason
-        entry = {"rank": rank, "pair": [i, j], "verdict": verdict, "s": res.timings.get("total", math.nan)}
+        entry = {"rank": rank, "pair": [i, j], "verdict": verdict, "s": res.timings.get("total", math.nan),
+                 "judge": judge}
         tried.append(entry)
         if res.feasible and accept is not None:
             t_accept = time.perf_counter()
@@ -139,25 +144,49 @@ def verify_in_order(situation: Situation, candidates: GraspCandidates, pairs: np
             if why is not None:
                 entry.update(verdict=UNTIMED, why=str(why))
                 log.warning("verify rank %d pair (%d, %d): feasible but turned down: %s", rank, i, j, why)
-        log.info("verify rank %d pair (%d, %d): %s (%.2f s)", rank, i, j, entry["verdict"],
+        log.info("verify rank %d pair (%d, %d), %s judge: %s (%.2f s)", rank, i, j, judge, entry["verdict"],
                  res.timings.get("total", 0.0))
-        if entry["verdict"] == "feasible":
-            return res, rank, tried, time.perf_counter() - t - accept_seconds(tried)
-        if is_search(entry["verdict"]):
+        return res, entry["verdict"]
+
+    def done(res, rank):
+        return res, rank, tried, time.perf_counter() - t - accept_seconds(tried)
+
+    planned = 0
+    for rank, (i, j) in enumerate(pairs, 1):
+        if time.monotonic() > deadline:
+            break
+        i, j = int(i), int(j)
+        if not check_start(situation, candidates, i, j).ok:
+            tried.append({"rank": rank, "pair": [i, j], "verdict": "start", "s": 0.0})
+            continue
+        res, verdict = attempt(rank, i, j, fast, "fast" if fast_first else "full")
+        if verdict == "feasible":
+            return done(res, rank)
+        if fast_first and verdict == "not_proved":
+            deferred.append((rank, i, j))
+        if is_search(verdict):
             planned += 1
             if max_planned is not None and planned >= max_planned:
                 break
-    return None, 0, tried, time.perf_counter() - t - accept_seconds(tried)
+    for rank, i, j in deferred:
+        if time.monotonic() > deadline:
+            break
+        res, verdict = attempt(rank, i, j, None, "full")
+        if verdict == "feasible":
+            return done(res, rank)
+    return done(None, 0)
 
 
 def decide(situation: Situation, candidates: GraspCandidates, k: int, order: str = "ranked", ranker=None,
            planner=None, seed: int = 0, deadline: float = math.inf, max_screened: int | None = None,
-           per_grasp_pair: int | None = None, accept: Callable[[Any], str | None] | None = None) -> Decision:
+           per_grasp_pair: int | None = None, accept: Callable[[Any], str | None] | None = None,
+           fast_first: bool = False) -> Decision:
     """Order the pairs, then verify them until one is feasible (and ``accept``-ed) or ``k`` were searched past the
     prefilters, looking at ``max_screened`` pairs at most (default ``k``: every pair counts); see
-    :func:`pair_order` and :func:`verify_in_order`."""
+    :func:`pair_order` and :func:`verify_in_order` (``fast_first``)."""
     pairs, ranking_s = pair_order(situation, candidates, max(k, max_screened or k), order, ranker, seed,
                                   per_grasp_pair)
     result, rank, tried, planning_s = verify_in_order(situation, candidates, pairs, planner, deadline,
-                                                      max_planned=k if max_screened else None, accept=accept)
+                                                      max_planned=k if max_screened else None, accept=accept,
+                                                      fast_first=fast_first)
     return Decision(result, rank, tried, ranking_s if order == "ranked" else 0.0, planning_s, pairs)

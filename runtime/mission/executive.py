@@ -321,7 +321,8 @@ class MissionExecutive:
         t_verify = time.monotonic()
         res, rank, tried, planning_s = verify_in_order(self.situation, self.cands, self.ranked, planner=planner,
                                                        deadline=t_verify + budget,
-                                                       max_planned=self.cfg.top_k, accept=self._time_transport)
+                                                       max_planned=self.cfg.top_k, accept=self._time_transport,
+                                                       fast_first=self.cfg.fast_first)
         planned = planned_count(tried)
         untimed = sum(1 for t in tried if t["verdict"] == UNTIMED)
         self.decision.update(planning_s=planning_s, timing_s=accept_seconds(tried), tried=tried,

@@ -185,9 +185,11 @@ class CooperativePlanner:
         formation = self.formation(i, j)
         return formation, self.grid.check(formation, want_path=want_path)
 
-    def plan_pair(self, i: int, j: int) -> PlanResult:
-        """Plan candidates ``i`` (robot 1) and ``j`` (robot 2); see :class:`PlanResult`."""
-        return self._keep_path(self._plan_pair(i, j))
+    def plan_pair(self, i: int, j: int, options: PlannerOptions | None = None) -> PlanResult:
+        """Plan candidates ``i`` (robot 1) and ``j`` (robot 2); see :class:`PlanResult`. ``options``: for this
+        pair only, instead of the planner's own (e.g. ``regions=False``: the fast judge first, the full one
+        later on the same caches)."""
+        return self._keep_path(self._plan_pair(i, j, options=options))
 
     def nlp_problem(self, i: int, j: int) -> NlpProblem | PlanResult:
         """The stages of ``plan_pair`` before the NLP: the NLP's input of pair (i, j), or the ``PlanResult`` of a
@@ -204,8 +206,9 @@ class CooperativePlanner:
             self.object_paths.append(poses[np.r_[True, np.abs(np.diff(poses, axis=0)).max(axis=1) > 1e-9]])
         return result
 
-    def _plan_pair(self, i: int, j: int, solve: bool = True) -> PlanResult | NlpProblem:
-        options = self.options
+    def _plan_pair(self, i: int, j: int, solve: bool = True, options: PlannerOptions | None = None
+                   ) -> PlanResult | NlpProblem:
+        options = options or self.options
         run = _Run(i, j)
         self._last_direct_failure = "not tried"
         self._check_indices(i, j)
