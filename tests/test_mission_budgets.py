@@ -148,3 +148,22 @@ def test_no_start_place_cuts_another_off_from_the_table():
         plan = plan_approach(situation, parked[k], goal, other_base=parked[other],
                              limits=base_limits(situation.robots), budget=ApproachBudget())
         assert np.linalg.norm(plan.p[-1] - goal) < 1e-3, (k, plan.p[-1], goal)
+
+
+def test_start_places_keep_the_waiting_arm_off_the_walls():
+    """Procedural situation 0: the second place once left robot 2's home-posture gripper 29 mm inside the east
+    wall (the twin refused to start). The arm's spheres at home (as the twin solves its start) now clear every wall
+    and table by the arm check's margin; the place that was taken does not."""
+    from cograsp.runtime.arm.poses import HOME_TOOL, home_posture
+    from cograsp.runtime.grasping.candidates import sample_grasp_candidates
+    from cograsp.runtime.planning.arm_check import ArmCheck
+    from cograsp.runtime.scene.datasets import load_dataset
+    from cograsp.sim_twin.arm_ik import ArmIk
+
+    twin_home = ArmIk().solve_grasp(np.array(HOME_TOOL))
+    assert twin_home.ok and np.abs(np.asarray(twin_home.q) - home_posture()).max() < 1e-3
+    situation = load_dataset(ROOT / "configs/datasets/procedural.yaml").situation(0)
+    arm = ArmCheck(situation, sample_grasp_candidates(situation))
+    parked = parking_places(situation)
+    assert np.all(arm.posture_gaps(parked, home_posture()) >= arm.clearance)
+    assert arm.posture_gaps(np.array([[8.423, 2.1885]]), home_posture())[0] < 0.0

@@ -26,6 +26,7 @@ Heights (world z of the tool point, which is the grasp point's height, :func:`gr
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import NamedTuple
 
@@ -241,3 +242,18 @@ def grasp_heights(situation: Situation) -> GraspHeights:
     place = max(set_down, lowest)
     return GraspHeights(rest=rest, pre_grasp=rest + PRE_GRASP_CLEARANCE, carry=obj.grasp_height, place=place,
                         drop=place - set_down, place_surface=name)
+
+
+@functools.cache
+def home_posture() -> np.ndarray:
+    """(6,) [rad] the arm's joints at ``HOME_TOOL``, solved as the twin solves its start (a cold start, no
+    object): what a robot waiting at its start place holds. Raises ValueError if the model does not reach it."""
+    from cograsp.runtime.arm.ik import solve_cold
+
+    p = np.asarray(HOME_TOOL, dtype=float)
+    res = solve_cold(p, grasp_tool_rotation(p))
+    if not res.ok:
+        raise ValueError(f"the arm model does not reach its home tool point {HOME_TOOL}")
+    q = np.array(res.q, dtype=float)
+    q.setflags(write=False)
+    return q

@@ -597,7 +597,8 @@ def parking_places(situation: Situation, count: int = 2, clearance: float = PARK
                    limits: AxisLimits | None = None, *, approaches: int = PARKING_APPROACHES,
                    time_limit: float = math.inf, approach_budget: ApproachBudget | None = None) -> np.ndarray:
     """(count, 2) free base positions [m] near the start table: each footprint (with margin) at least ``clearance``
-    [m] from the table, the object and the other places, as close to the table as that allows; from each an
+    [m] from the table, the object and the other places, as close to the table as that allows, the arm in its home
+    posture clear of every wall and table (``ArmCheck.posture_gaps``, as the twin starts it); from each an
     approach exists to the nearest grasp base position (checked with ``plan_approach``) with the place before it
     parked, and no place cuts an earlier one off (each earlier approach is checked again with the new place parked).
     Deterministic: candidates on a fixed grid, ordered by their gap to the table, then by position.
@@ -605,8 +606,10 @@ def parking_places(situation: Situation, count: int = 2, clearance: float = PARK
     Bounded (stage ``start_places``): at most ``approaches`` approaches are planned, each within
     ``approach_budget`` (a place whose approach fails or spends its budget is passed over), all within
     ``time_limit`` [s]; past either a ``BudgetExceeded``, and too few places a ``StartPlacesError``."""
+    from cograsp.runtime.arm.poses import home_posture
     from cograsp.runtime.geometry.convex import batch_distances
     from cograsp.runtime.grasping.candidates import sample_grasp_candidates
+    from cograsp.runtime.planning.arm_check import ArmCheck
 
     if not isinstance(count, int) or count < 1:
         raise StartPlacesError(f"count: {count!r} is not allowed (must be an integer >= 1)")
@@ -630,8 +633,13 @@ def parking_places(situation: Situation, count: int = 2, clearance: float = PARK
     gap = np.min([batch_distances(feet, v) for v in near], axis=0)
     ok = gap >= clearance
     grid, gap = grid[ok], gap[ok]
+    candidates = sample_grasp_candidates(situation)
+    # the arm waits in its home posture, reaching past the footprint: it must clear the walls and tables too
+    arm = ArmCheck(situation, candidates)
+    ok = arm.posture_gaps(grid, home_posture()) >= arm.clearance
+    grid, gap = grid[ok], gap[ok]
     order = np.lexsort((grid[:, 1], grid[:, 0], np.round(gap, 6)))
-    bases = sample_grasp_candidates(situation).p_world_base
+    bases = candidates.p_world_base
     chosen: list[np.ndarray] = []
     work = Budget(Stage.START_PLACES, f"{count} start places", {"approaches": approaches}, time_limit)
     skipped = 0

@@ -210,6 +210,36 @@ class ArmCheck:
             self._robot_violations(t, q, spheres, radii, violations)
         return ArmCheckResult(not violations, violations, len(t))
 
+    def posture_gaps(self, p_world_base: np.ndarray, q_arm: np.ndarray) -> np.ndarray:
+        """(n,) the least gap [m] between the arm in posture ``q_arm`` (6,) [rad], on bases at ``p_world_base``
+        (n, 2) [m], and any wall or table (a vertical prism from the floor to its height); inf where no sphere comes
+        within ``clearance`` of the obstacles' footprints. E.g. the home posture a robot waits in at its start."""
+        p_world_base = np.asarray(p_world_base, dtype=float).reshape(-1, 2)
+        n = len(p_world_base)
+        gaps = np.full(n, np.inf)
+        if self.field is None or n == 0:
+            return gaps
+        centres, radii = link_spheres(dh_frames_batch(np.asarray(q_arm, dtype=float)[None]))
+        k = len(radii)
+        world = np.repeat(centres, n, axis=0)
+        world[..., :2] = centres[..., :2] @ self.R_base.T
+        world += self._arm_base(p_world_base)[:, None, :]
+        flat = world.reshape(-1, 3)
+        rad = np.tile(radii, n)
+        idx = np.flatnonzero(self.field.lookup(flat[:, :2]) - self.field.error <= rad + self.clearance)
+        pts, rad, base = flat[idx], rad[idx], idx // k
+        for _, _, verts, height in self.obstacles:
+            lo, hi = verts.min(axis=0), verts.max(axis=0)
+            reach = rad + self.clearance
+            cand = np.flatnonzero(np.all(pts[:, :2] >= lo - reach[:, None], axis=1)
+                                  & np.all(pts[:, :2] <= hi + reach[:, None], axis=1)
+                                  & (pts[:, 2] - reach < height))
+            if len(cand):
+                gap = np.hypot(_polygon_distance(pts[cand, :2], verts),
+                               np.maximum(pts[cand, 2] - height, 0.0)) - rad[cand]
+                np.minimum.at(gaps, base[cand], gap)
+        return gaps
+
     def _obstacle_violations(self, r: int, t: np.ndarray, centres: np.ndarray, radii: np.ndarray,
                              violations: list[ArmViolation]) -> None:
         if self.field is None:
