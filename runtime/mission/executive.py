@@ -360,7 +360,7 @@ class MissionExecutive:
                                                          formation=res.formation, carry=self.heights.carry)
         except TimingError as exc:
             return str(exc)
-        self.who, self.transport, self.timed = who, transport, timed
+        self.who, self.transport, self.timed, self.plan = who, transport, timed, res
         return None
 
     # -- moving -----------------------------------------------------------------------------------------------------
@@ -463,9 +463,21 @@ class MissionExecutive:
 
     def _reach(self) -> None:
         h = self.heights
-        prog = motions.arm_program("reach", self._home(), self._tools(h.pre_grasp), self.cfg,
-                                   gripper=0.0, cylindrical=True, normals=self._normals())
+        goals, why = self._reach_postures(h.pre_grasp)
+        if goals is not None:
+            prog = motions.joint_reach_program("reach", {r: arm_poses.home_posture() for r in goals}, goals,
+                                               self.cfg, gripper=0.0)
+        else:
+            log.warning("reach: along arcs about each arm's axis, not into the planner's postures (%s); the arms"
+                        " may end on other IK branches than the planner verified", why)
+            prog = motions.arm_program("reach", self._home(), self._tools(h.pre_grasp), self.cfg,
+                                       gripper=0.0, cylindrical=True, normals=self._normals())
+        self.decision["reach"] = "joint_path" if goals is not None else f"arcs ({why})"
         self._stream(prog, "reach")
+
+    def _reach_postures(self, z: float) -> tuple[dict[str, np.ndarray] | None, str]:
+        return motions.reach_postures(self.situation, self.cands, self.plan, self.who, self._tools(z),
+                                      self._normals())
 
     def _grasp(self) -> None:
         h = self.heights

@@ -2,8 +2,10 @@
 
 - approach: one base at a time to its grasp base position around the obstacles, the object and the other robot
   standing still (GCS in the R^2 regions, Ruckig: ``cograsp.runtime.mission.approach``);
-- reach: both tools from home to above their grasp points, swinging about the arm's axis (cylindrical
-  coordinates r, bearing, z, one synchronised Ruckig move), so the path never crosses the arm's own column;
+- reach: both arms from home into the postures the planner tracked the transport from (``reach_postures``), on
+  the straight joint-space path streamed as its tool poses (``joint_reach_program``), so that the arms lift and
+  carry on the IK branch the planner verified; where that path is not clear, the tools from home to above their
+  grasp points swinging about the arm's axis (cylindrical coordinates r, bearing, z, one synchronised Ruckig move);
 - descend / lift / place: both tools straight up or down together;
 - grip: the gripper commands held for ``close_time``;
 - transport: the planner's chain timed by ``cograsp.runtime.timing.path_following.time_path`` (one s(t) for the whole
@@ -18,6 +20,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from cograsp.runtime.arm import gen3lite
 from cograsp.runtime.arm import poses as arm_poses
 from cograsp.runtime.geometry.rotations import matrix_quaternion
 from cograsp.runtime.geometry.transforms import Pose2
@@ -114,6 +117,72 @@ def arm_program(name: str, starts: dict[str, np.ndarray], goals: dict[str, np.nd
         q = base[None] + u * delta[None]
         arms[r] = _arm_track(_cartesian(q) if cylindrical else q, gripper, (normals or {}).get(r))
     return Program(name, cfg.rate, {}, arms)
+
+
+#: [rad/s] the joint speed of a joint-path reach, a share of the arm's own limit: the links sweep no faster
+#: than the tool moves on the mission's Cartesian moves
+JOINT_REACH_SPEED = 0.25 * gen3lite.JOINT_SPEED
+JOINT_PATH_SAMPLES = 200  # FK samples that measure a joint path's tool length
+
+
+def joint_reach_program(name: str, starts: dict[str, np.ndarray], goals: dict[str, np.ndarray], cfg: MissionConfig,
+                        gripper: float = math.nan) -> Program:
+    """Every arm in ``starts`` from its start to its goal joints (6,) [rad] on the straight joint-space path,
+    synchronised by one progress u in [0, 1] timed by Ruckig, streamed as the tool poses of that path (forward
+    kinematics): an arm that follows a dense pose stream by warm-started IK, as the twin and the Kortex reach do,
+    ends in the goal posture, on the IK branch the planner verified, not on whichever branch a Cartesian move
+    happens to leave it. The progress limits keep every tool under ``cfg.arm.max_speed`` (times the usage) and
+    every joint under ``JOINT_REACH_SPEED``."""
+    a = cfg.arm
+    u_dense = np.linspace(0.0, 1.0, JOINT_PATH_SAMPLES)[:, None]
+    tool_len, joint_len = [], []
+    for r in starts:
+        q0, q1 = np.asarray(starts[r], dtype=float), np.asarray(goals[r], dtype=float)
+        p = gen3lite.dh_frames_batch(q0[None] + u_dense * (q1 - q0)[None])[:, -1, :3, 3]
+        tool_len.append(float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum()))
+        joint_len.append(float(np.abs(q1 - q0).max()))
+    # progress per second: tool [m] over its length, joints [rad] over the largest turn
+    scale = max(max(tool_len) / a.max_speed, max(joint_len) / JOINT_REACH_SPEED, 1e-6)
+    lim = axis_limits(1.0 / scale, (a.max_accel / a.max_speed) / scale, (a.max_jerk / a.max_speed) / scale, 1,
+                      allow_unlimited=False)
+    u = move([0.0], [1.0], lim, rate=cfg.rate, usage=cfg.usage).q[:, :1]
+    arms = {}
+    for r in starts:
+        q0, q1 = np.asarray(starts[r], dtype=float), np.asarray(goals[r], dtype=float)
+        T = gen3lite.dh_frames_batch(q0[None] + u * (q1 - q0)[None])[:, -1]
+        quat = np.array([matrix_quaternion(R) for R in T[:, :3, :3]])
+        g = np.full(len(u), gripper, dtype=float)
+        arms[r] = ArmTrack(T[:, :3, 3].copy(), quat, g)
+    return Program(name, cfg.rate, {}, arms)
+
+
+def reach_postures(situation: Situation, candidates, plan, who: Assignment, tools: dict[str, np.ndarray],
+                   normals: dict[str, np.ndarray]) -> tuple[dict[str, np.ndarray] | None, str]:
+    """Where a joint-path reach takes each arm: ({robot: joints (6,) [rad]} at its pre-grasp tool position
+    ``tools[robot]`` (3,) (arm base frame; the palm off the object's outward normal ``normals[robot]``), on the IK
+    branch the planner tracked the transport of ``plan`` (a feasible PlanResult) from
+    (``ArmCheck.start_postures``), "") when both exist and the straight joint path from the home posture keeps
+    every link clear of the walls and tables; else (None, why)."""
+    from cograsp.runtime.arm.ik import refine
+    from cograsp.runtime.planning.arm_check import ArmCheck
+
+    check = ArmCheck(situation, candidates)
+    starts = check.start_postures(plan.formation, plan.chain)
+    q_home = arm_poses.home_posture()
+    u = np.linspace(0.0, 1.0, 41)[:, None]
+    goals = {}
+    for k, r in enumerate(who.robots):
+        if not starts[k].ok:
+            return None, f"{r}: no planner posture at the carry height"
+        ans = refine(starts[k].q, tools[r], arm_poses.grasp_tool_rotation(tools[r], normals[r]))
+        if not ans.ok:
+            return None, f"{r}: the pre-grasp is {1000 * ans.position_error:.0f} mm off the planner's branch"
+        gaps = check.posture_gaps(who.p_world_base[k], q_home[None] + u * (ans.q - q_home)[None])
+        if gaps.min() < check.clearance:
+            return None, (f"{r}: the joint path from home comes {1000 * gaps.min():.0f} mm from a wall or table"
+                          f" (margin {1000 * check.clearance:.0f} mm)")
+        goals[r] = ans.q
+    return goals, ""
 
 
 def grip_program(name: str, tools: dict[str, np.ndarray], gripper: float, cfg: MissionConfig,

@@ -162,23 +162,38 @@ class ArmCheck:
     def _answers(p: np.ndarray, R: np.ndarray, starts: np.ndarray) -> list[IkResult]:
         return cold_answers(p, R, starts)
 
+    def _carry_targets(self, formation, q: np.ndarray, r: int) -> tuple[np.ndarray, np.ndarray, tuple[float, float]]:
+        """Robot ``r``'s tool targets along samples q (n, 7) of a chain at the carry height: (p_arm_tool (n, 3),
+        R_arm_tool (n, 3, 3), how far the grasp's bearing turns (min, max) [rad] from the first sample)."""
+        c, s = np.cos(q[:, 6]), np.sin(q[:, 6])
+        rot = np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)       # (n, 2, 2) R(yaw)
+        g = int(self.candidates.grasp_index[(formation.i, formation.j)[r]])
+        p_world_grasp = np.einsum("nij,j->ni", rot, self.situation.object.grasp_points[g]) + q[:, 4:6]
+        n_world = np.einsum("nij,j->ni", rot, self.normals[g])
+        p_arm, R_arm = self.targets(q[:, 2 * r:2 * r + 2], p_world_grasp, n_world, self.z_carry)
+        bearing = np.unwrap(np.arctan2(p_arm[:, 1], p_arm[:, 0]))
+        return p_arm, R_arm, (float((bearing - bearing[0]).min()), float((bearing - bearing[0]).max()))
+
+    def start_postures(self, formation, chain: Chain) -> tuple[IkResult, IkResult]:
+        """Both arms' postures at the start of ``chain`` at the carry height, the ones :meth:`check` tracks the
+        trajectory from (the twin's cold start and choice for the bearing's coming turn): the branch a mission
+        must bring its arms onto before the lift. Check each ``ok``."""
+        _, q = arm_samples(chain, self.spacing, self.grasp_radius)
+        out = []
+        for r, cand in enumerate((formation.i, formation.j)):
+            _, _, turn = self._carry_targets(formation, q, r)
+            out.append(self._cold_answers(int(cand), turn)[0])
+        return out[0], out[1]
+
     # -- the check -----------------------------------------------------------------------------------------------
     def check(self, formation, chain: Chain) -> ArmCheckResult:
         """Both arms along ``chain`` for the pair of ``formation`` (see the module docstring); it stops at the
         first kind of violation found (reach, then obstacles, then the other robot)."""
         t, q = arm_samples(chain, self.spacing, self.grasp_radius)
         violations: list[ArmViolation] = []
-        obj = self.situation.object
-        c, s = np.cos(q[:, 6]), np.sin(q[:, 6])
-        rot = np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)       # (n, 2, 2) R(yaw)
-        grasp_idx = self.candidates.grasp_index[[formation.i, formation.j]]
         postures = []
         for r, cand in enumerate((formation.i, formation.j)):
-            p_world_grasp = np.einsum("nij,j->ni", rot, obj.grasp_points[grasp_idx[r]]) + q[:, 4:6]
-            n_world = np.einsum("nij,j->ni", rot, self.normals[grasp_idx[r]])
-            p_arm, R_arm = self.targets(q[:, 2 * r:2 * r + 2], p_world_grasp, n_world, self.z_carry)
-            bearing = np.unwrap(np.arctan2(p_arm[:, 1], p_arm[:, 0]))
-            turn = (float((bearing - bearing[0]).min()), float((bearing - bearing[0]).max()))
+            p_arm, R_arm, turn = self._carry_targets(formation, q, r)
             cold, start_ok = self._cold_answers(int(cand), turn)
             if not start_ok:
                 violations.append(ArmViolation(f"robot{r + 1}_arm_reach", 0.0, POSITION_TOL,
@@ -211,18 +226,21 @@ class ArmCheck:
         return ArmCheckResult(not violations, violations, len(t))
 
     def posture_gaps(self, p_world_base: np.ndarray, q_arm: np.ndarray) -> np.ndarray:
-        """(n,) the least gap [m] between the arm in posture ``q_arm`` (6,) [rad], on bases at ``p_world_base``
-        (n, 2) [m], and any wall or table (a vertical prism from the floor to its height); inf where no sphere comes
-        within ``clearance`` of the obstacles' footprints. E.g. the home posture a robot waits in at its start."""
+        """(n,) the least gap [m] between the arm in postures ``q_arm`` (6,) or (n, 6) [rad], on bases at
+        ``p_world_base`` (2,) or (n, 2) [m], and any wall or table (a vertical prism from the floor to its height);
+        inf where no sphere comes within ``clearance`` of the obstacles' footprints. E.g. the home posture a robot
+        waits in at its start place, or the postures of an arm's reach."""
         p_world_base = np.asarray(p_world_base, dtype=float).reshape(-1, 2)
-        n = len(p_world_base)
+        q_arm = np.asarray(q_arm, dtype=float).reshape(-1, 6)
+        n = max(len(p_world_base), len(q_arm))
+        p_world_base = np.broadcast_to(p_world_base, (n, 2))
         gaps = np.full(n, np.inf)
-        if self.field is None or n == 0:
+        if self.field is None or len(p_world_base) == 0 or len(q_arm) == 0:
             return gaps
-        centres, radii = link_spheres(dh_frames_batch(np.asarray(q_arm, dtype=float)[None]))
+        centres, radii = link_spheres(dh_frames_batch(q_arm))
         k = len(radii)
-        world = np.repeat(centres, n, axis=0)
-        world[..., :2] = centres[..., :2] @ self.R_base.T
+        world = np.broadcast_to(centres, (n, k, 3)).copy()
+        world[..., :2] = world[..., :2] @ self.R_base.T
         world += self._arm_base(p_world_base)[:, None, :]
         flat = world.reshape(-1, 3)
         rad = np.tile(radii, n)
