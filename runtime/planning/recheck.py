@@ -127,7 +127,6 @@ def _check(situation: Situation, formation: PairFormation, chain: Chain, samples
     base = situation.robots.base
     half = 0.5 * np.array(base.footprint) + base.margin
     corners = ConvexPolygon.box((0, 0), 2 * half, base.yaw).vertices
-    footprints = [q[:, None, 2 * i:2 * i + 2] + corners[None] for i in range(2)]
 
     # broad phase: a segment stays inside the bounding box of its control points (Bezier), so samples of segments
     # whose box cannot reach an obstacle are apart from it; only the others are tested (same values, 0 elsewhere)
@@ -191,16 +190,19 @@ def _check(situation: Situation, formation: PairFormation, chain: Chain, samples
         return RecheckResult(False, violations, len(t))
 
     # bases: map bounds, obstacles, each other
+    cspace_lo, cspace_hi = geometry.base_cspace_boxes
     for i in range(2):
         box = (q[:, 2 * i:2 * i + 2] + corners.min(axis=0), q[:, 2 * i:2 * i + 2] + corners.max(axis=0))
         out = np.maximum(scene.lower - box[0], box[1] - scene.upper).max(axis=1)
         report(f"base{i + 1}_outside_map", np.maximum(out, 0.0), LENGTH_TOL, f"robot {i + 1} leaves the map")
         seg_lo, seg_hi = C[:, :, 2 * i:2 * i + 2].min(axis=1), C[:, :, 2 * i:2 * i + 2].max(axis=1)
-        for o, cspace in zip(scene.obstacles, geometry.base_cspace_obstacles):
-            segs = segments_meeting(seg_lo, seg_hi, cspace.vertices.min(axis=0), cspace.vertices.max(axis=0))
-            if not len(segs):
-                continue
-            idx = samples_of(segs)
+        # (M, obstacles): the segment boxes against every c-space box at once (the same comparisons as
+        # segments_meeting, one obstacle at a time)
+        meets = (np.all(seg_lo[:, None, :] <= cspace_hi[None] + _PAD, axis=2)
+                 & np.all(seg_hi[:, None, :] >= cspace_lo[None] - _PAD, axis=2))
+        for n in np.flatnonzero(meets.any(axis=0)):
+            o, cspace = scene.obstacles[n], geometry.base_cspace_obstacles[n]
+            idx = samples_of(np.flatnonzero(meets[:, n]))
             depth = np.zeros(len(t))
             depth[idx] = cspace_depth(cspace, q[idx, 2 * i:2 * i + 2])
             report(f"base{i + 1}_hits_{o.name}", depth, LENGTH_TOL,
@@ -241,8 +243,16 @@ def _check(situation: Situation, formation: PairFormation, chain: Chain, samples
             near = np.flatnonzero(piece.signed_distance_bound(centres[i]) <= reach + _PAD)
             depth = np.zeros(len(t))
             if len(near):
-                rel = footprints[i][near] - q[near, None, 4:6]
-                depth[near] = batch_penetration(np.einsum("nkd,ned->nke", rel, axes[near]), piece.vertices)
+                rel = (q[near, None, 2 * i:2 * i + 2] + corners[None]) - q[near, None, 4:6]
+                local = np.einsum("nkd,ned->nke", rel, axes[near])     # (n, 4, 2) footprint, object frame
+                # a footprint whose corners all lie beyond one edge of the piece is apart from it (one of the
+                # separating axes the penetration tries; where that margin is lost to rounding, the true depth is
+                # far below LENGTH_TOL either way): the full test only for the others
+                A, b = piece.halfplanes
+                beyond = ((local @ A.T - b).min(axis=1) > 0.0).any(axis=1)
+                test = np.flatnonzero(~beyond)
+                if len(test):
+                    depth[near[test]] = batch_penetration(local[test], piece.vertices)
             report(f"base{i + 1}_hits_object", depth, LENGTH_TOL, f"robot {i + 1} footprint overlaps the object")
 
     return RecheckResult(not violations, violations, len(t))

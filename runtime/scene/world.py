@@ -42,6 +42,12 @@ class SceneGeometry:
         return tuple(o.polygon.minkowski_sum(self.base_clearance) for o in self.scene.obstacles)
 
     @cached_property
+    def base_cspace_boxes(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lower (k, 2), upper (k, 2)) [m]: the bounding box of each of ``base_cspace_obstacles``."""
+        boxes = [(c.vertices.min(axis=0), c.vertices.max(axis=0)) for c in self.base_cspace_obstacles]
+        return (np.array([lo for lo, _ in boxes]).reshape(-1, 2), np.array([hi for _, hi in boxes]).reshape(-1, 2))
+
+    @cached_property
     def base_center_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """(lower (2,), upper (2,)) [m]: a base centre inside keeps its grown footprint inside the map."""
         half = 0.5 * (self.base_clearance.vertices.max(axis=0) - self.base_clearance.vertices.min(axis=0))
