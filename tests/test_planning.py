@@ -465,6 +465,25 @@ def test_grid_lookup_equals_pointwise_lookup(straight):
     np.testing.assert_array_equal(odd, field.lookup(pts[None] + offsets[:, None, None, :]))
 
 
+def test_prefilter_components_match_scipy_label():
+    """The prefilter's connected components (26-neighbourhood) are scipy.ndimage.label's, cell for cell up to the
+    label numbers, on random masks of the grids' shapes (a layer of one, of two, many)."""
+    from scipy.ndimage import label
+
+    from cograsp.runtime.planning import prefilter
+
+    rng = np.random.default_rng(3)
+    for shape in ((1, 60, 100), (2, 60, 100), (36, 60, 100), (7, 120, 200)):
+        for density in (0.2, 0.35, 0.6):
+            mask = rng.random(shape) < density
+            ours = prefilter._components(mask)
+            ref, _ = label(mask, structure=np.ones((3, 3, 3), dtype=bool))
+            assert np.array_equal(ours > 0, mask)
+            # the same partition: label pairs (ours, ref) map one to one
+            pairs = np.unique(np.stack([ours[mask].astype(np.int64), ref[mask]]), axis=1)
+            assert len(np.unique(pairs[0])) == pairs.shape[1] == len(np.unique(pairs[1]))
+
+
 # -- infeasible pairs get the right reason -------------------------------------------------------------------------
 
 
