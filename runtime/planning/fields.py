@@ -231,11 +231,18 @@ def _walls(scene: SceneConfig, height: float, resolution: float) -> tuple[np.nda
     """((ny, nx) bool over the map grown by ``OUTSIDE_PAD``: inside an obstacle taller than ``height`` or outside
     the map, origin (2,))."""
     centers, origin = _grid(scene.lower - OUTSIDE_PAD, scene.upper + OUTSIDE_PAD, resolution)
-    flat = centers.reshape(-1, 2)
-    wall = np.any((flat < scene.lower) | (flat > scene.upper), axis=1)
+    wall = np.any((centers < scene.lower) | (centers > scene.upper), axis=2)
+    xs, ys = centers[0, :, 0], centers[:, 0, 1]
     for o in scene.obstacles_taller_than(height):
-        wall |= o.polygon.contains(flat)
-    return wall.reshape(centers.shape[:2]), origin
+        # only the cells around the obstacle's bounding box can be inside it (a cell of slack for the contact
+        # tolerance): the same cells, without testing the whole map
+        lo, hi = o.polygon.vertices.min(axis=0) - resolution, o.polygon.vertices.max(axis=0) + resolution
+        c0, c1 = np.searchsorted(xs, lo[0]), np.searchsorted(xs, hi[0], side="right")
+        r0, r1 = np.searchsorted(ys, lo[1]), np.searchsorted(ys, hi[1], side="right")
+        if c0 < c1 and r0 < r1:
+            block = centers[r0:r1, c0:c1]
+            wall[r0:r1, c0:c1] |= o.polygon.contains(block.reshape(-1, 2)).reshape(block.shape[:2])
+    return wall, origin
 
 
 def base_free_distance(scene: SceneConfig, resolution: float = FIELD_RESOLUTION) -> DistanceField:

@@ -383,7 +383,7 @@ class _Run:
 
 def prepare_scene(situation: Situation) -> float:
     """Build, once per process, what the planner needs that depends only on the scene and the object's shape:
-    the wall fields of both prefilter grids and the base-free rasters (0.3-0.5 s on this machine). The mission
+    the wall fields of both prefilter grids and of the arm check, and the base-free rasters. The mission
     calls it while it waits for the system, before any live pose is known, so that a decision pays only for what
     the poses change. Returns the seconds it took (about 0 once done)."""
     t = time.perf_counter()
@@ -393,6 +393,10 @@ def prepare_scene(situation: Situation) -> float:
     for resolution in sorted({FIELD_RESOLUTION, FINE_FIELD_RESOLUTION, RASTER_RESOLUTION, BASE_PATH_RESOLUTION}):
         base_free_raster(scene, resolution)
     wall_clearance_field(scene, height)
+    if scene.obstacles:  # the arm check's obstacle field (the arms reach over everything, whatever its height)
+        from cograsp.runtime.planning.arm_check import ARM_FIELD_RESOLUTION
+
+        wall_clearance_field(scene, 0.0, ARM_FIELD_RESOLUTION)
     return time.perf_counter() - t
 
 
