@@ -167,3 +167,17 @@ def test_start_places_keep_the_waiting_arm_off_the_walls():
     parked = parking_places(situation)
     assert np.all(arm.posture_gaps(parked, home_posture()) >= arm.clearance)
     assert arm.posture_gaps(np.array([[8.423, 2.1885]]), home_posture())[0] < 0.0
+
+
+def test_posture_gaps_of_no_bases_or_no_postures_are_empty():
+    from cograsp.runtime.arm.poses import home_posture
+    from cograsp.runtime.grasping.candidates import sample_grasp_candidates
+    from cograsp.runtime.planning.arm_check import ArmCheck
+    from cograsp.runtime.scene.datasets import load_dataset
+
+    situation = load_dataset(ROOT / "configs/datasets/procedural.yaml").situation(0)
+    arm = ArmCheck(situation, sample_grasp_candidates(situation))
+    assert arm.posture_gaps(np.zeros((0, 2)), home_posture()).shape == (0,)
+    assert arm.posture_gaps(np.zeros(2), np.zeros((0, 6))).shape == (0,)
+    two = arm.posture_gaps(np.array([[8.423, 2.1885], [5.773, 3.9885]]), home_posture())
+    assert two.shape == (2,) and two[0] < 0.0 <= arm.clearance <= two[1]

@@ -232,10 +232,12 @@ class ArmCheck:
         waits in at its start place, or the postures of an arm's reach."""
         p_world_base = np.asarray(p_world_base, dtype=float).reshape(-1, 2)
         q_arm = np.asarray(q_arm, dtype=float).reshape(-1, 6)
+        if len(p_world_base) == 0 or len(q_arm) == 0:
+            return np.full(0, np.inf)
         n = max(len(p_world_base), len(q_arm))
         p_world_base = np.broadcast_to(p_world_base, (n, 2))
         gaps = np.full(n, np.inf)
-        if self.field is None or len(p_world_base) == 0 or len(q_arm) == 0:
+        if self.field is None:
             return gaps
         centres, radii = link_spheres(dh_frames_batch(q_arm))
         k = len(radii)
