@@ -204,6 +204,7 @@ def test_demo_runs_the_whole_mission_and_the_object_reaches_the_goal_without_con
     d = mission["decision"]
     assert 1 <= d["chosen_rank"] <= d["planner_calls"] <= 20
     assert d["m"] >= 2 and d["ranking_s"] > 0 and d["planning_s"] > 0
+    assert d["reach"] == "joint_path", d["reach"]  # into the postures the planner tracked the transport from
     assert r.goal_distance <= 0.25, r.object_final
     assert r.contacts == [], r.contacts
     assert mission["tracking"]["transport"]["base_max_m"] < 0.15
