@@ -17,6 +17,7 @@ import pytest
 
 from cograsp.runtime.arm import gen3lite
 from cograsp.runtime.arm import poses as arm_poses
+from cograsp.runtime.geometry.transforms import Pose2
 from cograsp.runtime.mission import motions
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -47,20 +48,21 @@ def mission_parts():
     return situation, cands, plan, cfg, who, h, tools, normals, transport
 
 
-def follow(robot: str, programs, seconds_of_last: float = 3.0) -> dict[str, float]:
-    """Each program's worst tool lag [m] of a detached twin arm fed its pose setpoints."""
+def follow(robot: str, programs, seconds_of_last: float = 3.0, q_start=None) -> dict[str, float]:
+    """Each program's worst tool lag [m] of a detached twin arm (at ``q_start``, default home) fed its pose
+    setpoints (the last program for ``seconds_of_last`` only)."""
     from cograsp.runtime.bus.deploy import load_deploy
     from cograsp.runtime.bus.limits import pose_moved
     from cograsp.runtime.geometry.rotations import quaternion_matrix, quaternion_to_euler_deg
     from cograsp.sim_twin.arm_ik import ArmIk
     from cograsp.sim_twin.backends.arm import POSE_RESEND, TwinArm
 
-    arm = TwinArm.detached(load_deploy("loopback").robot(robot).arm, ArmIk(), np.array(arm_poses.home_posture()),
-                           name=robot)
+    q0 = arm_poses.home_posture() if q_start is None else q_start
+    arm = TwinArm.detached(load_deploy("loopback").robot(robot).arm, ArmIk(), np.array(q0), name=robot)
     last, t_arm, t_start, lags = None, 0.0, 0.0, {}
     for k, prog in enumerate(programs):
         track = prog.arms[robot]
-        n = len(track.p) if k < len(programs) - 1 else int(seconds_of_last * prog.rate)
+        n = len(track.p) if k < len(programs) - 1 else min(len(track.p), int(seconds_of_last * prog.rate))
         worst = 0.0
         for i in range(n):
             target = tuple(track.p[i]) + quaternion_to_euler_deg(tuple(track.quat[i]))
@@ -108,6 +110,32 @@ def test_an_arc_reach_from_home_leaves_robot_1_off_the_planners_branch():
                                cylindrical=True, normals=normals)
     lags = follow("robot1", programs_after(arcs, cfg, h, tools, normals, transport))
     assert lags["lift"] > 0.05 and lags["transport"] > 0.05, lags
+
+
+def test_after_the_place_the_arms_go_home_on_a_joint_path_from_the_branch_they_carried_on():
+    from cograsp.runtime.planning.arm_check import ArmCheck
+
+    situation, cands, plan, cfg, who, h, _, _, transport = mission_parts()
+    q_end = transport.bases[who.robots[0]].p[-1], transport.bases[who.robots[1]].p[-1]
+    at_goal = who._replace(p_world_base=np.array(q_end))
+    q_last = plan.chain.sample(2)[1][-1]
+    T_end = Pose2(float(q_last[4]), float(q_last[5]), float(q_last[6]))
+    tools = {z: {r: motions.tool_at(situation, at_goal, k, T_end, z) for k, r in enumerate(who.robots)}
+             for z in (h.carry, h.rest + cfg.arm.pre_grasp)}
+    normals = {r: motions.normal_at(situation, at_goal, k, T_end) for k, r in enumerate(who.robots)}
+    starts, why = motions.reach_postures(situation, cands, plan, at_goal, tools[h.rest + cfg.arm.pre_grasp], normals,
+                                         at="end")
+    assert starts is not None, why
+    home = motions.joint_reach_program("home", starts, {r: arm_poses.home_posture() for r in starts}, cfg)
+    ends = ArmCheck(situation, cands).end_postures(plan.formation, plan.chain)
+    for k, r in enumerate(who.robots):
+        np.testing.assert_allclose(home.arms[r].p[-1], arm_poses.HOME_TOOL, atol=2e-3)
+        clear = motions.arm_program("clear", {r: tools[h.carry][r]}, {r: tools[h.rest + cfg.arm.pre_grasp][r]}, cfg,
+                                    normals=normals)
+        lags = follow(r, [clear, home], seconds_of_last=60.0, q_start=ends[k].q)
+        assert max(lags.values()) < 5e-3, (r, lags)
+    with pytest.raises(ValueError, match="allowed: start, end"):
+        motions.reach_postures(situation, cands, plan, at_goal, tools[h.carry], normals, at="middle")
 
 
 def test_the_joint_reach_keeps_to_the_tool_and_joint_speed_limits():

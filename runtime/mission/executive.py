@@ -250,7 +250,7 @@ class MissionExecutive:
     def decision_summary(self) -> dict[str, Any]:
         """The decision in a few numbers (what ``mission/state`` carries after ``verify`` and at the end)."""
         keys = ("m", "planner_calls", "planned", "untimed", "chosen_rank", "chosen_pair", "robots", "ranking_s",
-                "planning_s", "timing_s", "decision_latency_s", "transport_s", "approach")
+                "planning_s", "timing_s", "decision_latency_s", "transport_s", "approach", "reach")
         return {k: self.decision[k] for k in keys if k in self.decision}
 
     def _wait_for_system(self) -> None:
@@ -528,8 +528,17 @@ class MissionExecutive:
         n = self._normals()
         self._stream(motions.arm_program("clear", self._tools(h.place), self._tools(h.pre_grasp), self.cfg,
                                          gripper=0.0, normals=n), "retreat")
-        self._stream(motions.arm_program("home", self._tools(h.pre_grasp), self._home(), self.cfg,
-                                         gripper=0.0, cylindrical=True, normals=n), "retreat")
+        # back home on the joint path from the branch the arms carried on (arcs from there may need another)
+        starts, why = motions.reach_postures(self.situation, self.cands, self.plan, self.who,
+                                             self._tools(h.pre_grasp), n, at="end")
+        if starts is not None:
+            home = motions.joint_reach_program("home", starts, {r: arm_poses.home_posture() for r in starts},
+                                               self.cfg, gripper=0.0)
+        else:
+            log.warning("home: along arcs about each arm's axis (%s)", why)
+            home = motions.arm_program("home", self._tools(h.pre_grasp), self._home(), self.cfg, gripper=0.0,
+                                       cylindrical=True, normals=n)
+        self._stream(home, "retreat")
         here = {r: self.who.p_world_base[k].copy() for k, r in enumerate(self.who.robots)}
         for k, r in enumerate(self.who.robots):
             other = self.who.robots[1 - k]

@@ -157,26 +157,29 @@ def joint_reach_program(name: str, starts: dict[str, np.ndarray], goals: dict[st
 
 
 def reach_postures(situation: Situation, candidates, plan, who: Assignment, tools: dict[str, np.ndarray],
-                   normals: dict[str, np.ndarray]) -> tuple[dict[str, np.ndarray] | None, str]:
-    """Where a joint-path reach takes each arm: ({robot: joints (6,) [rad]} at its pre-grasp tool position
-    ``tools[robot]`` (3,) (arm base frame; the palm off the object's outward normal ``normals[robot]``), on the IK
-    branch the planner tracked the transport of ``plan`` (a feasible PlanResult) from
-    (``ArmCheck.start_postures``), "") when both exist and the straight joint path from the home posture keeps
-    every link clear of the walls and tables; else (None, why)."""
+                   normals: dict[str, np.ndarray], at: str = "start") -> tuple[dict[str, np.ndarray] | None, str]:
+    """Where a joint path between home and the grasp takes each arm: ({robot: joints (6,) [rad]} at its tool
+    position ``tools[robot]`` (3,) (arm base frame; the palm off the object's outward normal ``normals[robot]``),
+    on the IK branch the planner tracked the transport of ``plan`` (a feasible PlanResult) on, "") when both exist
+    and the straight joint path from the home posture keeps every link clear of the walls and tables; else (None,
+    why). ``at``: ``start`` (the reach to the pre-grasp: ``ArmCheck.start_postures``) or ``end`` (back home from
+    above the placed object: ``ArmCheck.end_postures``)."""
     from cograsp.runtime.arm.ik import refine
     from cograsp.runtime.planning.arm_check import ArmCheck
 
+    if at not in ("start", "end"):
+        raise ValueError(f"at: {at!r} is not allowed (allowed: start, end)")
     check = ArmCheck(situation, candidates)
-    starts = check.start_postures(plan.formation, plan.chain)
+    branch = (check.start_postures if at == "start" else check.end_postures)(plan.formation, plan.chain)
     q_home = arm_poses.home_posture()
     u = np.linspace(0.0, 1.0, 41)[:, None]
     goals = {}
     for k, r in enumerate(who.robots):
-        if not starts[k].ok:
-            return None, f"{r}: no planner posture at the carry height"
-        ans = refine(starts[k].q, tools[r], arm_poses.grasp_tool_rotation(tools[r], normals[r]))
+        if not branch[k].ok:
+            return None, f"{r}: no planner posture at the carry height at the transport's {at}"
+        ans = refine(branch[k].q, tools[r], arm_poses.grasp_tool_rotation(tools[r], normals[r]))
         if not ans.ok:
-            return None, f"{r}: the pre-grasp is {1000 * ans.position_error:.0f} mm off the planner's branch"
+            return None, f"{r}: the tool target is {1000 * ans.position_error:.0f} mm off the planner's branch"
         gaps = check.posture_gaps(who.p_world_base[k], q_home[None] + u * (ans.q - q_home)[None])
         if gaps.min() < check.clearance:
             return None, (f"{r}: the joint path from home comes {1000 * gaps.min():.0f} mm from a wall or table"

@@ -185,6 +185,17 @@ class ArmCheck:
             out.append(self._cold_answers(int(cand), turn)[0])
         return out[0], out[1]
 
+    def end_postures(self, formation, chain: Chain) -> tuple[IkResult, IkResult]:
+        """Both arms' postures at the end of ``chain`` at the carry height, tracked along it from
+        :meth:`start_postures` as :meth:`check` tracks them: where the arms are when the transport ends."""
+        _, q = arm_samples(chain, self.spacing, self.grasp_radius)
+        out = []
+        for r, cand in enumerate((formation.i, formation.j)):
+            p_arm, R_arm, turn = self._carry_targets(formation, q, r)
+            tr = track(p_arm, R_arm, self._cold_answers(int(cand), turn)[0].q, stop_at_failure=True)
+            out.append(IkResult(tr.q[-1], float(tr.position_error[-1]), float(tr.angle_error[-1])))
+        return out[0], out[1]
+
     # -- the check -----------------------------------------------------------------------------------------------
     def check(self, formation, chain: Chain) -> ArmCheckResult:
         """Both arms along ``chain`` for the pair of ``formation`` (see the module docstring); it stops at the
