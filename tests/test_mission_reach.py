@@ -151,3 +151,34 @@ def test_the_joint_reach_keeps_to_the_tool_and_joint_speed_limits():
     np.testing.assert_allclose(p[-1], gen3lite.tool_pose(q1)[:3, 3], atol=1e-9)
     with pytest.raises(KeyError):
         motions.joint_reach_program("reach", {"robot1": q0}, {}, cfg)
+
+
+def test_a_pre_grasp_well_below_the_carry_height_is_reached_on_the_planners_branch():
+    """Procedural situation 12, pair (95, 253): the pre-grasp lies 9 cm below the carry height (0.51 against
+    0.60 m); one IK refinement from the carry posture missed it by 118 mm, a tracked line reaches it."""
+    from cograsp.runtime.arm.ik import refine
+    from cograsp.runtime.grasping.candidates import sample_grasp_candidates
+    from cograsp.runtime.planning.arm_check import ArmCheck
+    from cograsp.runtime.planning.planner import CooperativePlanner
+    from cograsp.runtime.scene.datasets import load_dataset
+
+    situation = load_dataset(ROOT / "configs/datasets/procedural.yaml").situation(12)
+    cands = sample_grasp_candidates(situation)
+    pair = (95, 253)
+    plan = CooperativePlanner(situation, cands).plan_pair(*pair)
+    assert plan.feasible, plan.reason
+    who = motions.Assignment(("robot1", "robot2"), cands.p_world_base[list(pair)].copy(),
+                             tuple(int(cands.grasp_index[k]) for k in pair), situation.robots.base.yaw)
+    h = arm_poses.grasp_heights(situation)
+    assert h.carry - h.pre_grasp > 0.05
+    T = situation.T_world_object_start
+    tools = {r: motions.tool_at(situation, who, k, T, h.pre_grasp) for k, r in enumerate(who.robots)}
+    normals = {r: motions.normal_at(situation, who, k, T) for k, r in enumerate(who.robots)}
+    goals, why = motions.reach_postures(situation, cands, plan, who, tools, normals)
+    assert goals is not None, why
+    starts = ArmCheck(situation, cands).start_postures(plan.formation, plan.chain)
+    misses = []
+    for k, r in enumerate(who.robots):
+        np.testing.assert_allclose(gen3lite.tool_pose(goals[r])[:3, 3], tools[r], atol=5e-3)
+        misses.append(refine(starts[k].q, tools[r], arm_poses.grasp_tool_rotation(tools[r], normals[r])).ok)
+    assert not all(misses)  # what a single refinement gives

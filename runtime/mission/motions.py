@@ -123,6 +123,7 @@ def arm_program(name: str, starts: dict[str, np.ndarray], goals: dict[str, np.nd
 #: than the tool moves on the mission's Cartesian moves
 JOINT_REACH_SPEED = 0.25 * gen3lite.JOINT_SPEED
 JOINT_PATH_SAMPLES = 200  # FK samples that measure a joint path's tool length
+LINE_SAMPLES = 21         # IK samples from the planner's carry posture to a reach's tool target (5 mm apart at 10 cm)
 
 
 def joint_reach_program(name: str, starts: dict[str, np.ndarray], goals: dict[str, np.ndarray], cfg: MissionConfig,
@@ -164,7 +165,7 @@ def reach_postures(situation: Situation, candidates, plan, who: Assignment, tool
     and the straight joint path from the home posture keeps every link clear of the walls and tables; else (None,
     why). ``at``: ``start`` (the reach to the pre-grasp: ``ArmCheck.start_postures``) or ``end`` (back home from
     above the placed object: ``ArmCheck.end_postures``)."""
-    from cograsp.runtime.arm.ik import refine
+    from cograsp.runtime.arm.ik import track
     from cograsp.runtime.planning.arm_check import ArmCheck
 
     if at not in ("start", "end"):
@@ -177,14 +178,21 @@ def reach_postures(situation: Situation, candidates, plan, who: Assignment, tool
     for k, r in enumerate(who.robots):
         if not branch[k].ok:
             return None, f"{r}: no planner posture at the carry height at the transport's {at}"
-        ans = refine(branch[k].q, tools[r], arm_poses.grasp_tool_rotation(tools[r], normals[r]))
-        if not ans.ok:
-            return None, f"{r}: the tool target is {1000 * ans.position_error:.0f} mm off the planner's branch"
-        gaps = check.posture_gaps(who.p_world_base[k], q_home[None] + u * (ans.q - q_home)[None])
+        # from the planner's posture at the carry height along the straight line to the tool target (the
+        # pre-grasp may lie 10 cm or more below the carry height), one branch all the way
+        p_from = gen3lite.tool_pose(branch[k].q)[:3, 3]
+        line = p_from[None] + np.linspace(0.0, 1.0, LINE_SAMPLES)[:, None] * (np.asarray(tools[r]) - p_from)[None]
+        R = np.array([arm_poses.grasp_tool_rotation(x, normals[r]) for x in line])
+        tr = track(line, R, branch[k].q)
+        if not tr.ok[-1]:
+            return None, (f"{r}: the tool target is {1000 * tr.position_error[-1]:.0f} mm off the planner's"
+                          " branch")
+        q_goal = tr.q[-1]
+        gaps = check.posture_gaps(who.p_world_base[k], q_home[None] + u * (q_goal - q_home)[None])
         if gaps.min() < check.clearance:
             return None, (f"{r}: the joint path from home comes {1000 * gaps.min():.0f} mm from a wall or table"
                           f" (margin {1000 * check.clearance:.0f} mm)")
-        goals[r] = ans.q
+        goals[r] = q_goal
     return goals, ""
 
 
