@@ -188,3 +188,26 @@ def test_path_ending_at_rest_is_timed_quickly(situation):
     assert plan.duration < 10.0 and plan.compute_time < 10.0
     assert_collision_free(situation, plan.p, other=other)
     assert_timed_well(plan, p_start, p_goal, base_limits(situation.robots))
+
+
+def test_a_base_the_transport_left_on_the_map_bound_retreats_a_short_way_sideways():
+    """Procedural situation 12, pair (95, 253): robot 2 ends its transport 1 mm past the base-centre bounds in a
+    corner where every direction within 90 degrees of straight back is blocked at 0.25-0.5 m."""
+    import math
+
+    from cograsp.runtime.planning.planner import CooperativePlanner
+    from cograsp.runtime.scene.datasets import load_dataset
+
+    root = Path(__file__).resolve().parents[1]
+    situation = load_dataset(root / "configs/datasets/procedural.yaml").situation(12)
+    plan = CooperativePlanner(situation, sample_grasp_candidates(situation)).plan_pair(95, 253)
+    q = plan.chain.sample(2)[1][-1]
+    T = Pose2(float(q[4]), float(q[5]), float(q[6]))
+    lo, hi = situation.geometry.base_center_bounds
+    assert 0 < float(np.max(np.r_[lo - q[2:4], q[2:4] - hi])) <= 0.005
+    out = retreat(situation, q[2:4], T_world_object=T, other_base=q[0:2], robot="robot2", distance=0.5)  # the mission's
+    d = out.p[-1] - out.p[0]
+    assert 0.1 <= float(np.linalg.norm(d)) <= 0.5 + 1e-9
+    centre = T.apply(situation.object.polygon).mean(axis=0)
+    away = out.p[0] - centre
+    assert math.degrees(abs(math.remainder(math.atan2(d[1], d[0]) - math.atan2(away[1], away[0]), math.tau))) <= 90.5

@@ -561,8 +561,13 @@ def retreat(situation: Situation, p_base, *, T_world_object: Pose2, other_base=N
             distance: float = RETREAT_DISTANCE, limits: AxisLimits | None = None, rate: float = 50.0,
             robot: str = "robot", budget: ApproachBudget | None = None) -> ApproachPlan:
     """Back a base off from ``p_base`` (2,), away from the placed object at ``T_world_object``, by ``distance`` [m]
-    (directions turned up to 90 degrees from straight away, and shorter distances, are tried in a fixed order)."""
+    (directions turned up to 90 degrees from straight away, and shorter distances down to 0.3 of it, are tried in a
+    fixed order). A base up to ``RETREAT_START_SLACK`` outside the base-centre bounds starts from inside them."""
     p_base = _point("p_base", p_base)
+    lo, hi = situation.geometry.base_center_bounds
+    inside = np.clip(p_base, lo, hi)
+    if float(np.max(np.abs(inside - p_base))) <= RETREAT_START_SLACK:
+        p_base = inside
     if not np.isfinite(distance) or distance <= 0:
         raise ApproachError(f"distance: {distance:g} m is not allowed (must be > 0)")
     centre = T_world_object.apply(situation.object.polygon).mean(axis=0)
@@ -570,7 +575,7 @@ def retreat(situation: Situation, p_base, *, T_world_object: Pose2, other_base=N
     heading = math.atan2(away[1], away[0])
     obstacles = approach_obstacles(situation, other_base=other_base, T_world_object=T_world_object)
     last = "every target is in collision"
-    for scale in (1.0, 0.75, 0.5):
+    for scale in (1.0, 0.75, 0.5, 0.3):
         for turn in (0, 20, -20, 40, -40, 60, -60, 90, -90):
             a = heading + math.radians(turn)
             target = p_base + scale * distance * np.array([math.cos(a), math.sin(a)])
@@ -590,6 +595,9 @@ def _footprints(situation: Situation, centres: np.ndarray) -> np.ndarray:
     return situation.robots.base.clearance_polygon().vertices[None] + centres[:, None, :]
 
 
+#: [m] the planner's chain may end a base on the bound of the base centres (its own tolerance): a retreat starts
+#: from the nearest point inside when the base stands this close outside
+RETREAT_START_SLACK = 0.005
 PARKING_APPROACHES = 40   # approaches ``parking_places`` plans at most (one per place tried) before giving up
 
 
