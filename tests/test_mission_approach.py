@@ -191,8 +191,8 @@ def test_path_ending_at_rest_is_timed_quickly(situation):
 
 
 def test_a_base_the_transport_left_on_the_map_bound_retreats_a_short_way_sideways():
-    """Procedural situation 12, pair (95, 253): robot 2 ends its transport 1 mm past the base-centre bounds in a
-    corner where every direction within 90 degrees of straight back is blocked at 0.25-0.5 m."""
+    """Procedural situation 12, pair (95, 253): robot 2 ends its planned transport 1 mm past the base-centre bounds,
+    in a corner."""
     import math
 
     from cograsp.runtime.planning.planner import CooperativePlanner
@@ -210,4 +210,4 @@ def test_a_base_the_transport_left_on_the_map_bound_retreats_a_short_way_sideway
     assert 0.1 <= float(np.linalg.norm(d)) <= 0.5 + 1e-9
     centre = T.apply(situation.object.polygon).mean(axis=0)
     away = out.p[0] - centre
-    assert math.degrees(abs(math.remainder(math.atan2(d[1], d[0]) - math.atan2(away[1], away[0]), math.tau))) <= 90.5
+    assert math.degrees(abs(math.remainder(math.atan2(d[1], d[0]) - math.atan2(away[1], away[0]), math.tau))) <= 150.5

@@ -561,8 +561,8 @@ def retreat(situation: Situation, p_base, *, T_world_object: Pose2, other_base=N
             distance: float = RETREAT_DISTANCE, limits: AxisLimits | None = None, rate: float = 50.0,
             robot: str = "robot", budget: ApproachBudget | None = None) -> ApproachPlan:
     """Back a base off from ``p_base`` (2,), away from the placed object at ``T_world_object``, by ``distance`` [m]
-    (directions turned up to 90 degrees from straight away, and shorter distances down to 0.3 of it, are tried in a
-    fixed order). A base up to ``RETREAT_START_SLACK`` outside the base-centre bounds starts from inside them."""
+    (directions turned up to 150 degrees from straight away, and shorter distances down to 0.3 of it, are tried in
+    a fixed order). A base up to ``RETREAT_START_SLACK`` outside the base-centre bounds starts from inside them."""
     p_base = _point("p_base", p_base)
     lo, hi = situation.geometry.base_center_bounds
     inside = np.clip(p_base, lo, hi)
@@ -576,7 +576,8 @@ def retreat(situation: Situation, p_base, *, T_world_object: Pose2, other_base=N
     obstacles = approach_obstacles(situation, other_base=other_base, T_world_object=T_world_object)
     last = "every target is in collision"
     for scale in (1.0, 0.75, 0.5, 0.3):
-        for turn in (0, 20, -20, 40, -40, 60, -60, 90, -90):
+        # past 90 degrees last: sideways along the object (its footprint is an obstacle of the check) out of a corner
+        for turn in (0, 20, -20, 40, -40, 60, -60, 90, -90, 120, -120, 150, -150):
             a = heading + math.radians(turn)
             target = p_base + scale * distance * np.array([math.cos(a), math.sin(a)])
             if _collision_report(situation, obstacles, target) is not None:
