@@ -19,6 +19,7 @@ from cograsp.runtime.arm import gen3lite
 from cograsp.runtime.arm import poses as arm_poses
 from cograsp.runtime.geometry.transforms import Pose2
 from cograsp.runtime.mission import motions
+from cograsp.runtime.planning.arm_check import ArmCheck
 
 ROOT = Path(__file__).resolve().parents[1]
 PAIR = (104, 211)
@@ -89,7 +90,8 @@ def programs_after(reach, cfg, h, tools, normals, transport):
 
 def test_the_reach_brings_each_arm_onto_the_planners_branch_and_it_carries_without_lag():
     situation, cands, plan, cfg, who, h, tools, normals, transport = mission_parts()
-    goals, why = motions.reach_postures(situation, cands, plan, who, tools[h.rest + cfg.arm.pre_grasp], normals)
+    goals, why = motions.reach_postures(ArmCheck(situation, cands), plan, who, tools[h.rest + cfg.arm.pre_grasp],
+                                        normals)
     assert goals is not None, why
     reach = motions.joint_reach_program("reach", {r: arm_poses.home_posture() for r in goals}, goals, cfg,
                                         gripper=0.0)
@@ -113,8 +115,6 @@ def test_an_arc_reach_from_home_leaves_robot_1_off_the_planners_branch():
 
 
 def test_after_the_place_the_arms_go_home_on_a_joint_path_from_the_branch_they_carried_on():
-    from cograsp.runtime.planning.arm_check import ArmCheck
-
     situation, cands, plan, cfg, who, h, _, _, transport = mission_parts()
     q_end = transport.bases[who.robots[0]].p[-1], transport.bases[who.robots[1]].p[-1]
     at_goal = who._replace(p_world_base=np.array(q_end))
@@ -123,11 +123,11 @@ def test_after_the_place_the_arms_go_home_on_a_joint_path_from_the_branch_they_c
     tools = {z: {r: motions.tool_at(situation, at_goal, k, T_end, z) for k, r in enumerate(who.robots)}
              for z in (h.carry, h.rest + cfg.arm.pre_grasp)}
     normals = {r: motions.normal_at(situation, at_goal, k, T_end) for k, r in enumerate(who.robots)}
-    starts, why = motions.reach_postures(situation, cands, plan, at_goal, tools[h.rest + cfg.arm.pre_grasp], normals,
-                                         at="end")
+    check = ArmCheck(situation, cands)
+    starts, why = motions.reach_postures(check, plan, at_goal, tools[h.rest + cfg.arm.pre_grasp], normals, at="end")
     assert starts is not None, why
     home = motions.joint_reach_program("home", starts, {r: arm_poses.home_posture() for r in starts}, cfg)
-    ends = ArmCheck(situation, cands).end_postures(plan.formation, plan.chain)
+    ends = check.end_postures(plan.formation, plan.chain)
     for k, r in enumerate(who.robots):
         np.testing.assert_allclose(home.arms[r].p[-1], arm_poses.HOME_TOOL, atol=2e-3)
         clear = motions.arm_program("clear", {r: tools[h.carry][r]}, {r: tools[h.rest + cfg.arm.pre_grasp][r]}, cfg,
@@ -135,7 +135,7 @@ def test_after_the_place_the_arms_go_home_on_a_joint_path_from_the_branch_they_c
         lags = follow(r, [clear, home], seconds_of_last=60.0, q_start=ends[k].q)
         assert max(lags.values()) < 5e-3, (r, lags)
     with pytest.raises(ValueError, match="allowed: start, end"):
-        motions.reach_postures(situation, cands, plan, at_goal, tools[h.carry], normals, at="middle")
+        motions.reach_postures(check, plan, at_goal, tools[h.carry], normals, at="middle")
 
 
 def test_the_joint_reach_keeps_to_the_tool_and_joint_speed_limits():
@@ -174,9 +174,10 @@ def test_a_pre_grasp_well_below_the_carry_height_is_reached_on_the_planners_bran
     T = situation.T_world_object_start
     tools = {r: motions.tool_at(situation, who, k, T, h.pre_grasp) for k, r in enumerate(who.robots)}
     normals = {r: motions.normal_at(situation, who, k, T) for k, r in enumerate(who.robots)}
-    goals, why = motions.reach_postures(situation, cands, plan, who, tools, normals)
+    check = ArmCheck(situation, cands)
+    goals, why = motions.reach_postures(check, plan, who, tools, normals)
     assert goals is not None, why
-    starts = ArmCheck(situation, cands).start_postures(plan.formation, plan.chain)
+    starts = check.start_postures(plan.formation, plan.chain)
     misses = []
     for k, r in enumerate(who.robots):
         np.testing.assert_allclose(gen3lite.tool_pose(goals[r])[:3, 3], tools[r], atol=5e-3)

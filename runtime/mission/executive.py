@@ -317,6 +317,7 @@ class MissionExecutive:
         # the planner's own budgets (``PlannerOptions``: per pair, its region growth and each NLP solve, bounded in
         # work with wall-clock caps) inside the decision's time limit
         planner = CooperativePlanner(self.situation, self.cands, self.planner_options)
+        self.arm_check = planner.arm  # its cold starts serve the reach and the way home too
         budget = self._timeout("verify")
         t_verify = time.monotonic()
         res, rank, tried, planning_s = verify_in_order(self.situation, self.cands, self.ranked, planner=planner,
@@ -463,7 +464,8 @@ class MissionExecutive:
 
     def _reach(self) -> None:
         h = self.heights
-        goals, why = self._reach_postures(h.pre_grasp)
+        goals, why = motions.reach_postures(self.arm_check, self.plan, self.who, self._tools(h.pre_grasp),
+                                            self._normals())
         if goals is not None:
             prog = motions.joint_reach_program("reach", {r: arm_poses.home_posture() for r in goals}, goals,
                                                self.cfg, gripper=0.0)
@@ -474,10 +476,6 @@ class MissionExecutive:
                                        gripper=0.0, cylindrical=True, normals=self._normals())
         self.decision["reach"] = "joint_path" if goals is not None else f"arcs ({why})"
         self._stream(prog, "reach")
-
-    def _reach_postures(self, z: float) -> tuple[dict[str, np.ndarray] | None, str]:
-        return motions.reach_postures(self.situation, self.cands, self.plan, self.who, self._tools(z),
-                                      self._normals())
 
     def _grasp(self) -> None:
         h = self.heights
@@ -529,8 +527,8 @@ class MissionExecutive:
         self._stream(motions.arm_program("clear", self._tools(h.place), self._tools(h.pre_grasp), self.cfg,
                                          gripper=0.0, normals=n), "retreat")
         # back home on the joint path from the branch the arms carried on (arcs from there may need another)
-        starts, why = motions.reach_postures(self.situation, self.cands, self.plan, self.who,
-                                             self._tools(h.pre_grasp), n, at="end")
+        starts, why = motions.reach_postures(self.arm_check, self.plan, self.who, self._tools(h.pre_grasp), n,
+                                             at="end")
         if starts is not None:
             home = motions.joint_reach_program("home", starts, {r: arm_poses.home_posture() for r in starts},
                                                self.cfg, gripper=0.0)

@@ -157,20 +157,19 @@ def joint_reach_program(name: str, starts: dict[str, np.ndarray], goals: dict[st
     return Program(name, cfg.rate, {}, arms)
 
 
-def reach_postures(situation: Situation, candidates, plan, who: Assignment, tools: dict[str, np.ndarray],
-                   normals: dict[str, np.ndarray], at: str = "start") -> tuple[dict[str, np.ndarray] | None, str]:
+def reach_postures(check, plan, who: Assignment, tools: dict[str, np.ndarray], normals: dict[str, np.ndarray],
+                   at: str = "start") -> tuple[dict[str, np.ndarray] | None, str]:
     """Where a joint path between home and the grasp takes each arm: ({robot: joints (6,) [rad]} at its tool
     position ``tools[robot]`` (3,) (arm base frame; the palm off the object's outward normal ``normals[robot]``),
     on the IK branch the planner tracked the transport of ``plan`` (a feasible PlanResult) on, "") when both exist
     and the straight joint path from the home posture keeps every link clear of the walls and tables; else (None,
-    why). ``at``: ``start`` (the reach to the pre-grasp: ``ArmCheck.start_postures``) or ``end`` (back home from
-    above the placed object: ``ArmCheck.end_postures``)."""
+    why). ``check``: the situation's ``ArmCheck`` (the planner's own, ``CooperativePlanner.arm``, keeps the cold
+    starts it made). ``at``: ``start`` (the reach to the pre-grasp: ``ArmCheck.start_postures``) or ``end`` (back
+    home from above the placed object: ``ArmCheck.end_postures``)."""
     from cograsp.runtime.arm.ik import track
-    from cograsp.runtime.planning.arm_check import ArmCheck
 
     if at not in ("start", "end"):
         raise ValueError(f"at: {at!r} is not allowed (allowed: start, end)")
-    check = ArmCheck(situation, candidates)
     branch = (check.start_postures if at == "start" else check.end_postures)(plan.formation, plan.chain)
     q_home = arm_poses.home_posture()
     u = np.linspace(0.0, 1.0, 41)[:, None]

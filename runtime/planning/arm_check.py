@@ -226,10 +226,7 @@ class ArmCheck:
         spheres = []
         for r in range(2):
             centres, radii = link_spheres(dh_frames_batch(postures[r]))
-            # arm base frame -> world: turn by the base yaw about z, then move to the arm base
-            world = centres.copy()
-            world[..., :2] = centres[..., :2] @ self.R_base.T
-            world += self._arm_base(q[:, 2 * r:2 * r + 2])[:, None, :]
+            world = self._to_world(centres, q[:, 2 * r:2 * r + 2])
             spheres.append(world)
             self._obstacle_violations(r, t, world, radii, violations)
         if not violations:
@@ -252,24 +249,38 @@ class ArmCheck:
             return gaps
         centres, radii = link_spheres(dh_frames_batch(q_arm))
         k = len(radii)
-        world = np.broadcast_to(centres, (n, k, 3)).copy()
-        world[..., :2] = world[..., :2] @ self.R_base.T
-        world += self._arm_base(p_world_base)[:, None, :]
-        flat = world.reshape(-1, 3)
+        flat = self._to_world(np.broadcast_to(centres, (n, k, 3)), p_world_base).reshape(-1, 3)
         rad = np.tile(radii, n)
         idx = np.flatnonzero(self.field.lookup(flat[:, :2]) - self.field.error <= rad + self.clearance)
         pts, rad, base = flat[idx], rad[idx], idx // k
         for _, _, verts, height in self.obstacles:
-            lo, hi = verts.min(axis=0), verts.max(axis=0)
-            reach = rad + self.clearance
-            cand = np.flatnonzero(np.all(pts[:, :2] >= lo - reach[:, None], axis=1)
-                                  & np.all(pts[:, :2] <= hi + reach[:, None], axis=1)
-                                  & (pts[:, 2] - reach < height))
+            cand, gap = self._prism_gaps(pts, rad, verts, height)
             if len(cand):
-                gap = np.hypot(_polygon_distance(pts[cand, :2], verts),
-                               np.maximum(pts[cand, 2] - height, 0.0)) - rad[cand]
                 np.minimum.at(gaps, base[cand], gap)
         return gaps
+
+    def _to_world(self, centres: np.ndarray, p_world_base: np.ndarray) -> np.ndarray:
+        """(n, k, 3) sphere centres (n, k, 3) in the arm base frame moved to the world, bases at (n, 2): turned by
+        the base yaw about z, then moved to the arm base."""
+        world = np.array(centres, dtype=float)
+        world[..., :2] = world[..., :2] @ self.R_base.T
+        world += self._arm_base(p_world_base)[:, None, :]
+        return world
+
+    def _prism_gaps(self, pts: np.ndarray, rad: np.ndarray, verts: np.ndarray, height: float
+                    ) -> tuple[np.ndarray, np.ndarray]:
+        """(indices into ``pts`` of the spheres (centres (n, 3), radii (n,)) whose box comes within ``clearance``
+        of an obstacle prism (footprint ``verts``, floor to ``height``), their gaps to it [m])."""
+        lo, hi = verts.min(axis=0), verts.max(axis=0)
+        reach = rad + self.clearance
+        cand = np.flatnonzero(np.all(pts[:, :2] >= lo - reach[:, None], axis=1)
+                              & np.all(pts[:, :2] <= hi + reach[:, None], axis=1)
+                              & (pts[:, 2] - reach < height))
+        if not len(cand):
+            return cand, np.zeros(0)
+        dxy = _polygon_distance(pts[cand, :2], verts)
+        dz = np.maximum(pts[cand, 2] - height, 0.0)
+        return cand, np.hypot(dxy, dz) - rad[cand]
 
     def _obstacle_violations(self, r: int, t: np.ndarray, centres: np.ndarray, radii: np.ndarray,
                              violations: list[ArmViolation]) -> None:
@@ -284,16 +295,9 @@ class ArmCheck:
         pts, rad = flat[idx], np.tile(radii, len(centres))[idx]
         sample = idx // centres.shape[1]
         for name, kind, verts, height in self.obstacles:
-            lo, hi = verts.min(axis=0), verts.max(axis=0)
-            reach = rad + self.clearance
-            cand = np.flatnonzero(np.all(pts[:, :2] >= lo - reach[:, None], axis=1)
-                                  & np.all(pts[:, :2] <= hi + reach[:, None], axis=1)
-                                  & (pts[:, 2] - reach < height))
+            cand, gap = self._prism_gaps(pts, rad, verts, height)
             if not len(cand):
                 continue
-            dxy = _polygon_distance(pts[cand, :2], verts)
-            dz = np.maximum(pts[cand, 2] - height, 0.0)
-            gap = np.hypot(dxy, dz) - rad[cand]
             bad = gap < self.clearance
             if bad.any():
                 k = cand[np.flatnonzero(bad)]
